@@ -1,0 +1,2 @@
+//! Control: controllers, Riccati design, trajectories, and the servo loop.
+pub mod trajectory;

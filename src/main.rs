@@ -1,0 +1,124 @@
+//! The `ballstriker` binary: parse the command line, load the profile, pick the
+//! rig, run one command (or the console). Library errors are typed; here at the
+//! edge they become one line on stderr and exit status 2.
+
+mod cli;
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "ballstriker",
+    version,
+    about = "Lab console and CLI for the automated ball-striking rig",
+    long_about = "Lab console and CLI for the automated ball-striking rig.\n\
+                  With no command, starts the console on the simulated rig."
+)]
+pub struct Cli {
+    #[command(flatten)]
+    pub global: GlobalArgs,
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct GlobalArgs {
+    /// Rig profile: a name in profiles/ or a path to a .toml file.
+    #[arg(
+        long,
+        global = true,
+        default_value = "rpi-2006",
+        value_name = "NAME|PATH"
+    )]
+    pub profile: String,
+    /// Override a profile value for this run (repeatable), e.g. --set ball.mass_kg=0.0027.
+    #[arg(long = "set", global = true, value_name = "SECTION.KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Print exactly one JSON object on stdout.
+    #[arg(long, global = true)]
+    pub json: bool,
+    /// The rig: "sim" (the simulated rig, default) or "serial:PATH".
+    #[arg(long, global = true, default_value = "sim")]
+    pub rig: String,
+    /// Run the simulated rig at wall-clock pace instead of simulated time.
+    #[arg(long, global = true)]
+    pub realtime: bool,
+    /// Seed for the simulated rig (default: the profile's sim.seed).
+    #[arg(long, global = true)]
+    pub seed: Option<u64>,
+    /// Export the run's plot to this file (.png or .svg).
+    #[arg(long, global = true, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Validate or print a rig profile.
+    #[command(subcommand)]
+    Profile(ProfileCmd),
+    /// Print the model's status (profile, key figures).
+    Status,
+    /// Predict a vertical launch: apex, and when and how fast the ball falls through the strike zone.
+    Predict(cli::physics::PredictArgs),
+    /// A struck ball's 2-D flight with drag, to the floor.
+    Flight(cli::physics::FlightArgs),
+    /// The pan-tilt model at a tilt: mass matrix, gravity, linearisation.
+    Model(cli::physics::ModelArgs),
+    /// LQR and Kalman gain design from a system file.
+    #[command(subcommand)]
+    Design(cli::design::DesignCmd),
+    /// A closed-loop step on one axis of the current rig.
+    Step(cli::servo::StepArgs),
+    /// Sinusoid tracking on the pan.
+    Track(cli::servo::TrackArgs),
+    /// Plan a strike trajectory (E8) and check it against the limits.
+    Trajectory(cli::servo::TrajectoryArgs),
+    /// Model validation: the rig against the model with the same input.
+    Validate(cli::servo::ValidateArgs),
+    /// Friction identification.
+    #[command(subcommand)]
+    Ident(cli::ident::IdentCmd),
+    /// Run the ball detector on a video, an image folder, a camera or the simulated camera.
+    Vision(cli::vision::VisionArgs),
+    /// Camera calibration.
+    #[command(subcommand)]
+    Calibrate(cli::vision::CalibrateCmd),
+    /// Run logs.
+    #[command(subcommand)]
+    Logs(cli::logs::LogsCmd),
+    /// Export a recorded run's plot.
+    Export(cli::logs::ExportArgs),
+    /// The interactive console.
+    Tui(cli::tui::TuiArgs),
+}
+
+#[derive(Subcommand, Debug)]
+pub enum ProfileCmd {
+    /// Validate a profile (by name or path; default: --profile).
+    Check { name: Option<String> },
+    /// Print the effective profile (with --set overrides applied).
+    Show,
+}
+
+fn main() {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            match e.kind() {
+                ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
+                    let _ = e.print();
+                    std::process::exit(0);
+                }
+                _ => {
+                    let msg = e.to_string();
+                    let first = msg.lines().next().unwrap_or("bad arguments");
+                    eprintln!("ballstriker: {}", first.trim_start_matches("error: "));
+                    std::process::exit(2);
+                }
+            }
+        }
+    };
+    std::process::exit(cli::run(cli));
+}

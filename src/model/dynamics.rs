@@ -1,0 +1,380 @@
+//! The pan-tilt unit's nonlinear model (report eq. E1, appendix 6.10):
+//! M(θ)θ̈ + C(θ, θ̇) + G(θ) + F(θ̇) = τ, with direction-dependent Coulomb and
+//! viscous friction, stiction, amplifier saturation and encoder quantisation.
+//! Pure: no threads, no I/O; the simulated rig steps it.
+
+use crate::profile::{Axis, Profile};
+use nalgebra::{Matrix2, Matrix4, Matrix4x2, Vector2, Vector4};
+
+/// Friction of one joint, each direction its own Coulomb and viscous terms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointFriction {
+    pub coulomb_positive_nm: f64,
+    pub viscous_positive_nm_s_per_rad: f64,
+    pub coulomb_negative_nm: f64,
+    pub viscous_negative_nm_s_per_rad: f64,
+    /// Break-away torque: a resting joint moves only when the net torque exceeds it.
+    pub stiction_nm: f64,
+}
+
+impl JointFriction {
+    pub fn from_axis(a: &Axis) -> Self {
+        Self {
+            coulomb_positive_nm: a.friction.coulomb_positive_nm,
+            viscous_positive_nm_s_per_rad: a.friction.viscous_positive_nm_s_per_rad,
+            coulomb_negative_nm: a.friction.coulomb_negative_nm,
+            viscous_negative_nm_s_per_rad: a.friction.viscous_negative_nm_s_per_rad,
+            stiction_nm: a.stiction_nm(),
+        }
+    }
+    pub const ZERO: Self = Self {
+        coulomb_positive_nm: 0.0,
+        viscous_positive_nm_s_per_rad: 0.0,
+        coulomb_negative_nm: 0.0,
+        viscous_negative_nm_s_per_rad: 0.0,
+        stiction_nm: 0.0,
+    };
+    /// Kinetic friction torque when moving in direction `dir` (+1 or −1).
+    #[inline]
+    pub fn moving_nm(&self, dir: f64, velocity_rad_s: f64) -> f64 {
+        if dir >= 0.0 {
+            self.coulomb_positive_nm + self.viscous_positive_nm_s_per_rad * velocity_rad_s
+        } else {
+            -self.coulomb_negative_nm + self.viscous_negative_nm_s_per_rad * velocity_rad_s
+        }
+    }
+    /// Friction torque F(θ̇) = Fc·sgn(θ̇) + Fv·θ̇ (zero at rest), for models and feed-forward.
+    #[inline]
+    pub fn torque_nm(&self, velocity_rad_s: f64) -> f64 {
+        if velocity_rad_s == 0.0 {
+            0.0
+        } else {
+            self.moving_nm(velocity_rad_s.signum(), velocity_rad_s)
+        }
+    }
+    fn is_zero(&self) -> bool {
+        *self == Self::ZERO
+    }
+}
+
+/// Coefficients of the mass matrix, gravity and coupling, precomputed from the
+/// link parameters (MODEL.md). Depend on the tilt θ2 only.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PanTiltModel {
+    /// M11 = m11_0 + m11_cc·c² + m11_sc·s·c
+    pub m11_0: f64,
+    pub m11_cc: f64,
+    pub m11_sc: f64,
+    /// M12 = m12_s·s + m12_c·c
+    pub m12_s: f64,
+    pub m12_c: f64,
+    pub m22: f64,
+    /// G2 = −(g_s·s + g_c·c)
+    pub g_s: f64,
+    pub g_c: f64,
+    pub friction: [JointFriction; 2],
+    /// Joint torque per amplifier volt, per axis.
+    pub torque_per_volt_nm_per_v: [f64; 2],
+    pub max_voltage_v: [f64; 2],
+    pub rad_per_count: [f64; 2],
+}
+
+/// State of the pan-tilt unit: angles and rates, plus which joints are stuck.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct JointState {
+    pub position_rad: [f64; 2],
+    pub velocity_rad_s: [f64; 2],
+    /// A joint held by stiction (at rest until the net torque breaks it free).
+    pub stuck: [bool; 2],
+}
+
+impl JointState {
+    pub fn at(pan_rad: f64, tilt_rad: f64) -> Self {
+        Self {
+            position_rad: [pan_rad, tilt_rad],
+            velocity_rad_s: [0.0, 0.0],
+            stuck: [true, true],
+        }
+    }
+}
+
+impl PanTiltModel {
+    pub fn from_profile(p: &Profile) -> Self {
+        let a = &p.link_a;
+        let b = &p.link_b;
+        let g = p.world.gravity_mps2;
+        let (la1, la2) = (a.com_x_m, a.com_y_m);
+        let (lb1, lb2, lb3) = (b.com_x_m, b.com_y_m, b.com_z_m);
+        let (ma, mb) = (a.mass_kg, b.mass_kg);
+        Self {
+            m11_0: a.izz_kg_m2
+                + ma * (la1 * la1 + la2 * la2)
+                + p.pan.reflected_inertia_kg_m2()
+                + b.ixx_kg_m2
+                + mb * (lb2 * lb2 + lb3 * lb3),
+            m11_cc: b.izz_kg_m2 + mb * lb1 * lb1 - b.ixx_kg_m2 - mb * lb3 * lb3,
+            m11_sc: -2.0 * b.ixz_kg_m2 + 2.0 * mb * lb1 * lb3,
+            m12_s: -b.ixy_kg_m2 + mb * lb1 * lb2,
+            m12_c: b.iyz_kg_m2 - mb * lb2 * lb3,
+            m22: b.iyy_kg_m2 + mb * (lb1 * lb1 + lb3 * lb3) + p.tilt.reflected_inertia_kg_m2(),
+            g_s: mb * g * lb3,
+            g_c: mb * g * lb1,
+            friction: [
+                JointFriction::from_axis(&p.pan),
+                JointFriction::from_axis(&p.tilt),
+            ],
+            torque_per_volt_nm_per_v: [
+                p.pan.torque_per_volt_nm_per_v(),
+                p.tilt.torque_per_volt_nm_per_v(),
+            ],
+            max_voltage_v: [p.pan.max_voltage_v, p.tilt.max_voltage_v],
+            rad_per_count: [p.pan.rad_per_count(), p.tilt.rad_per_count()],
+        }
+    }
+
+    /// The same model with no friction at all (for energy checks and linear design).
+    pub fn frictionless(mut self) -> Self {
+        self.friction = [JointFriction::ZERO; 2];
+        self
+    }
+
+    pub fn mass_matrix(&self, tilt_rad: f64) -> Matrix2<f64> {
+        let (s, c) = tilt_rad.sin_cos();
+        let m11 = self.m11_0 + self.m11_cc * c * c + self.m11_sc * s * c;
+        let m12 = self.m12_s * s + self.m12_c * c;
+        Matrix2::new(m11, m12, m12, self.m22)
+    }
+
+    /// ∂M11/∂θ2 and ∂M12/∂θ2.
+    #[inline]
+    fn mass_derivatives(&self, tilt_rad: f64) -> (f64, f64) {
+        let (s, c) = tilt_rad.sin_cos();
+        let dm11 = -2.0 * self.m11_cc * s * c + self.m11_sc * (c * c - s * s);
+        let dm12 = self.m12_s * c - self.m12_c * s;
+        (dm11, dm12)
+    }
+
+    /// Velocity coupling C(θ, θ̇) (centrifugal and Coriolis torques).
+    pub fn coupling_nm(&self, tilt_rad: f64, velocity_rad_s: [f64; 2]) -> Vector2<f64> {
+        let (dm11, dm12) = self.mass_derivatives(tilt_rad);
+        let [w1, w2] = velocity_rad_s;
+        Vector2::new(dm11 * w1 * w2 + dm12 * w2 * w2, -0.5 * dm11 * w1 * w1)
+    }
+
+    /// Gravity torque G(θ): zero on the vertical pan axis.
+    pub fn gravity_nm(&self, tilt_rad: f64) -> Vector2<f64> {
+        let (s, c) = tilt_rad.sin_cos();
+        Vector2::new(0.0, -(self.g_s * s + self.g_c * c))
+    }
+
+    /// ∂G2/∂θ2.
+    pub fn gravity_stiffness_nm_per_rad(&self, tilt_rad: f64) -> f64 {
+        let (s, c) = tilt_rad.sin_cos();
+        -(self.g_s * c - self.g_c * s)
+    }
+
+    /// Potential energy, zero with the paddle's centre of mass level with the tilt axis.
+    pub fn potential_energy_j(&self, tilt_rad: f64) -> f64 {
+        let (s, c) = tilt_rad.sin_cos();
+        self.g_s * c - self.g_c * s
+    }
+
+    pub fn energy_j(&self, st: &JointState) -> f64 {
+        let w = Vector2::new(st.velocity_rad_s[0], st.velocity_rad_s[1]);
+        0.5 * (w.transpose() * self.mass_matrix(st.position_rad[1]) * w)[(0, 0)]
+            + self.potential_energy_j(st.position_rad[1])
+    }
+
+    /// Amplifier: volts to joint torque, with the command saturated at the axis maximum.
+    pub fn voltage_to_torque_nm(&self, axis: usize, voltage_v: f64) -> f64 {
+        let v = voltage_v.clamp(-self.max_voltage_v[axis], self.max_voltage_v[axis]);
+        v * self.torque_per_volt_nm_per_v[axis]
+    }
+
+    /// Encoder reading: whole counts (floor of the angle over one count).
+    pub fn encoder_counts(&self, axis: usize, position_rad: f64) -> i64 {
+        (position_rad / self.rad_per_count[axis]).floor() as i64
+    }
+
+    /// Joint accelerations for given torques and friction torques.
+    #[inline]
+    fn accel(&self, tilt: f64, vel: [f64; 2], drive: Vector2<f64>) -> Option<Vector2<f64>> {
+        let rhs = drive - self.coupling_nm(tilt, vel) - self.gravity_nm(tilt);
+        self.mass_matrix(tilt).try_inverse().map(|mi| mi * rhs)
+    }
+
+    /// Derivative of the state for moving joints in fixed directions `dir`
+    /// (the friction branch is held over one step so RK4 sees a smooth field);
+    /// joints with `locked` set are held at zero velocity.
+    #[inline]
+    fn derivative(
+        &self,
+        x: &Vector4<f64>,
+        torque: &Vector2<f64>,
+        dir: [f64; 2],
+        locked: [bool; 2],
+    ) -> Vector4<f64> {
+        let tilt = x[1];
+        let vel = [x[2], x[3]];
+        let mut fr = Vector2::zeros();
+        for i in 0..2 {
+            if !locked[i] {
+                fr[i] = self.friction[i].moving_nm(dir[i], vel[i]);
+            }
+        }
+        let acc = match (locked[0], locked[1]) {
+            (false, false) => self
+                .accel(tilt, vel, torque - fr)
+                .unwrap_or_else(Vector2::zeros),
+            (true, true) => Vector2::zeros(),
+            (lock0, _) => {
+                // One joint locked: the other moves with its own diagonal inertia.
+                let j = if lock0 { 1 } else { 0 };
+                let m = self.mass_matrix(tilt);
+                let rhs =
+                    torque[j] - fr[j] - self.coupling_nm(tilt, vel)[j] - self.gravity_nm(tilt)[j];
+                let mut a = Vector2::zeros();
+                a[j] = rhs / m[(j, j)];
+                a
+            }
+        };
+        Vector4::new(x[2], x[3], acc[0], acc[1])
+    }
+
+    /// Friction torque a resting joint `i` must supply to stay at rest while the
+    /// other joint moves (or rests too), for the break-away test.
+    fn holding_torque(
+        &self,
+        st: &JointState,
+        torque: &Vector2<f64>,
+        i: usize,
+        other_locked: bool,
+    ) -> f64 {
+        let tilt = st.position_rad[1];
+        let vel = st.velocity_rad_s;
+        let c = self.coupling_nm(tilt, vel);
+        let g = self.gravity_nm(tilt);
+        let j = 1 - i;
+        let m = self.mass_matrix(tilt);
+        let aj = if other_locked {
+            0.0
+        } else {
+            let dir = if vel[j] != 0.0 { vel[j].signum() } else { 1.0 };
+            (torque[j] - self.friction[j].moving_nm(dir, vel[j]) - c[j] - g[j]) / m[(j, j)]
+        };
+        torque[i] - c[i] - g[i] - m[(i, j)] * aj
+    }
+
+    /// Advance the state by `dt_s` with joint torques held constant (zero-order
+    /// hold, as a servo loop applies them). Classical RK4 on the smooth branch;
+    /// stiction and zero crossings are handled at step boundaries (Karnopp).
+    pub fn step(&self, st: &mut JointState, torque_nm: [f64; 2], dt_s: f64) {
+        let tau = Vector2::new(torque_nm[0], torque_nm[1]);
+        // Decide which joints are locked by stiction for this step.
+        let mut locked = [false; 2];
+        let mut dir = [1.0; 2];
+        for i in 0..2 {
+            if self.friction[i].is_zero() {
+                st.stuck[i] = false;
+            }
+            if st.stuck[i] {
+                let hold = self.holding_torque(st, &tau, i, st.stuck[1 - i]);
+                if hold.abs() <= self.friction[i].stiction_nm {
+                    locked[i] = true;
+                } else {
+                    st.stuck[i] = false;
+                    dir[i] = hold.signum();
+                }
+            } else if st.velocity_rad_s[i] != 0.0 {
+                dir[i] = st.velocity_rad_s[i].signum();
+            }
+        }
+        let x = Vector4::new(
+            st.position_rad[0],
+            st.position_rad[1],
+            st.velocity_rad_s[0],
+            st.velocity_rad_s[1],
+        );
+        let k1 = self.derivative(&x, &tau, dir, locked);
+        let k2 = self.derivative(&(x + k1 * (0.5 * dt_s)), &tau, dir, locked);
+        let k3 = self.derivative(&(x + k2 * (0.5 * dt_s)), &tau, dir, locked);
+        let k4 = self.derivative(&(x + k3 * dt_s), &tau, dir, locked);
+        let xn = x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt_s / 6.0);
+        st.position_rad = [xn[0], xn[1]];
+        st.velocity_rad_s = [xn[2], xn[3]];
+        for i in 0..2 {
+            if locked[i] {
+                st.velocity_rad_s[i] = 0.0;
+                continue;
+            }
+            // A moving joint whose velocity crossed zero comes to rest; whether
+            // it breaks free again is decided at the next step.
+            let has_friction = !self.friction[i].is_zero();
+            if has_friction && (st.velocity_rad_s[i] * dir[i] < 0.0) {
+                st.velocity_rad_s[i] = 0.0;
+                st.stuck[i] = true;
+            }
+        }
+    }
+
+    /// Linearisation about rest at tilt `tilt_rad` (report E2–E5), state
+    /// (θ1, θ2, θ̇1, θ̇2), input (τ1, τ2); Coulomb friction cancelled, viscous
+    /// kept (the positive-direction coefficients, as in the report's
+    /// initialisation file).
+    pub fn linearize(&self, tilt_rad: f64) -> (Matrix4<f64>, Matrix4x2<f64>) {
+        let m = self.mass_matrix(tilt_rad);
+        let mi = m.try_inverse().unwrap_or_else(Matrix2::zeros);
+        let dg = Matrix2::new(0.0, 0.0, 0.0, self.gravity_stiffness_nm_per_rad(tilt_rad));
+        let fv = Matrix2::new(
+            self.friction[0].viscous_positive_nm_s_per_rad,
+            0.0,
+            0.0,
+            self.friction[1].viscous_positive_nm_s_per_rad,
+        );
+        let a21 = -mi * dg;
+        let a22 = -mi * fv;
+        let mut a = Matrix4::zeros();
+        a[(0, 2)] = 1.0;
+        a[(1, 3)] = 1.0;
+        a.fixed_view_mut::<2, 2>(2, 0).copy_from(&a21);
+        a.fixed_view_mut::<2, 2>(2, 2).copy_from(&a22);
+        let mut b = Matrix4x2::zeros();
+        b.fixed_view_mut::<2, 2>(2, 0).copy_from(&mi);
+        (a, b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::profile;
+
+    fn model() -> PanTiltModel {
+        let p = profile::parse(profile::EMBEDDED_DEFAULT, "x")
+            .unwrap()
+            .profile;
+        PanTiltModel::from_profile(&p)
+    }
+
+    #[test]
+    fn gravity_at_quarter_turn_matches_model_md() {
+        let g = model().gravity_nm(std::f64::consts::FRAC_PI_4);
+        assert!((g[1] + 0.300).abs() < 0.002, "{}", g[1]);
+    }
+
+    #[test]
+    fn stiction_holds_below_breakaway() {
+        let m = model();
+        // Pan: 2.0 V is below its 2.5 V break-away.
+        let mut st = JointState::at(0.0, std::f64::consts::PI);
+        for _ in 0..1000 {
+            m.step(&mut st, [m.voltage_to_torque_nm(0, 2.0), 0.0], 0.001);
+        }
+        assert_eq!(st.position_rad[0], 0.0);
+        let mut st = JointState::at(0.0, std::f64::consts::PI);
+        for _ in 0..1000 {
+            m.step(&mut st, [m.voltage_to_torque_nm(0, 3.0), 0.0], 0.001);
+        }
+        assert!(st.velocity_rad_s[0] > 0.5);
+    }
+}

@@ -1,0 +1,294 @@
+//! How every command and the console reach a rig: the `Rig` trait, the
+//! commands it takes, and the telemetry it streams. The servo loop runs on the
+//! rig side (beside the plant in `SimRig`, or on the device behind a serial
+//! link); the host only asks, stamps and reads.
+
+// pub mod sim; (the simulated rig; added with the servo loop)
+
+use crate::control::trajectory::Trajectory;
+use crossbeam_channel::Receiver;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// One of the two joints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AxisId {
+    Pan,
+    Tilt,
+}
+
+impl AxisId {
+    pub const ALL: [AxisId; 2] = [AxisId::Pan, AxisId::Tilt];
+    pub fn index(self) -> usize {
+        match self {
+            AxisId::Pan => 0,
+            AxisId::Tilt => 1,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            AxisId::Pan => "pan",
+            AxisId::Tilt => "tilt",
+        }
+    }
+}
+
+impl std::str::FromStr for AxisId {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "pan" => Ok(AxisId::Pan),
+            "tilt" => Ok(AxisId::Tilt),
+            other => Err(format!("unknown axis '{other}' (expected pan or tilt)")),
+        }
+    }
+}
+
+/// Which closed-loop controller drives an axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerKind {
+    #[default]
+    Pid,
+    Lqg,
+}
+
+impl std::str::FromStr for ControllerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "pid" => Ok(ControllerKind::Pid),
+            "lqg" => Ok(ControllerKind::Lqg),
+            other => Err(format!(
+                "unknown controller '{other}' (expected pid or lqg)"
+            )),
+        }
+    }
+}
+
+/// An open-loop voltage program for one axis (friction sweeps): a short kick to
+/// break stiction, then a constant voltage, both applied inside the servo loop
+/// with its safety limits live.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct VoltageProgram {
+    pub kick_voltage_v: f64,
+    pub kick_duration_s: f64,
+    pub hold_voltage_v: f64,
+}
+
+/// What an axis is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum AxisMode {
+    /// No torque.
+    #[default]
+    Idle,
+    /// Closed loop to a fixed position.
+    Hold,
+    /// Closed loop along a trajectory.
+    Track,
+    /// Open-loop voltage.
+    Voltage,
+}
+
+/// Why the servo loop tripped (any trip drives zero torque until re-armed).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TripReason {
+    EStop,
+    VelocityLimit,
+    PositionLimit,
+    FollowingError,
+    Watchdog,
+}
+
+impl TripReason {
+    pub fn describe(self) -> &'static str {
+        match self {
+            TripReason::EStop => "e-stop",
+            TripReason::VelocityLimit => "velocity limit",
+            TripReason::PositionLimit => "position limit",
+            TripReason::FollowingError => "following error",
+            TripReason::Watchdog => "watchdog",
+        }
+    }
+}
+
+/// A trip: why, on which axis (none for the e-stop), and when in rig time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Trip {
+    pub reason: TripReason,
+    pub axis: Option<AxisId>,
+    pub t_s: f64,
+    /// The value that crossed the limit (rad/s, rad, or rad of error).
+    pub value: f64,
+}
+
+/// Gains the servo loop can swap in without stopping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GainSet {
+    pub pid: [crate::profile::Pid; 2],
+    pub lqr_pan: crate::profile::LqrWeights,
+    pub kalman_pan: crate::profile::KalmanWeights,
+}
+
+impl GainSet {
+    pub fn from_profile(p: &crate::profile::Profile) -> Self {
+        Self {
+            pid: [p.control.pid_pan.clone(), p.control.pid_tilt.clone()],
+            lqr_pan: p.control.lqr_pan.clone(),
+            kalman_pan: p.control.kalman_pan.clone(),
+        }
+    }
+}
+
+/// Commands to the rig. Each is applied by the servo loop at the start of a period.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    /// Enable the amplifiers (refused while an e-stop or trip is latched).
+    Arm,
+    /// Zero torque, amplifiers off.
+    Disarm,
+    /// Latch an e-stop: zero torque until `Rearm`.
+    EStop,
+    /// Clear a latched e-stop or trip (the rig stays disarmed until `Arm`).
+    Rearm,
+    SetController {
+        axis: AxisId,
+        kind: ControllerKind,
+    },
+    SetGains(Box<GainSet>),
+    /// Hold the axis at a position, closed loop.
+    SetPoint {
+        axis: AxisId,
+        position_rad: f64,
+    },
+    /// Follow a trajectory, closed loop; its time 0 is when the loop takes it.
+    Follow {
+        axis: AxisId,
+        trajectory: Box<Trajectory>,
+    },
+    /// Open loop: kick, then constant voltage until another command.
+    Voltage {
+        axis: AxisId,
+        program: VoltageProgram,
+    },
+    /// Stop driving the axis (zero torque, stays armed).
+    Idle {
+        axis: AxisId,
+    },
+    /// Fire the launcher (the speed is drawn from the profile's spread, or given).
+    Launch {
+        speed_mps: Option<f64>,
+    },
+}
+
+/// One servo period's record.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Sample {
+    pub t_s: f64,
+    pub counts: [i64; 2],
+    /// Encoder position, rad.
+    pub position_rad: [f64; 2],
+    /// The loop's velocity estimate, rad/s.
+    pub velocity_est_rad_s: [f64; 2],
+    /// The reference the loop follows (position, velocity).
+    pub reference_rad: [f64; 2],
+    pub reference_velocity_rad_s: [f64; 2],
+    pub torque_nm: [f64; 2],
+    pub voltage_v: [f64; 2],
+    pub mode: [AxisMode; 2],
+    pub armed: bool,
+    pub tripped: bool,
+}
+
+/// A simulated ball's life, as the rig knows it (a real rig knows only launches).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum BallEvent {
+    Launched {
+        t_s: f64,
+        speed_mps: f64,
+    },
+    /// The ball passed down through the strike-zone height.
+    CrossedZone {
+        t_s: f64,
+        speed_mps: f64,
+    },
+    /// The paddle met the ball.
+    Struck {
+        t_s: f64,
+        paddle_speed_mps: f64,
+        ball_speed_mps: f64,
+    },
+    Landed {
+        t_s: f64,
+        distance_m: f64,
+    },
+}
+
+/// What the rig streams back.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Telemetry {
+    Samples(Vec<Sample>),
+    Trip(Trip),
+    Ball(BallEvent),
+    /// A command was refused (e.g. arming while an e-stop is latched).
+    Refused {
+        reason: String,
+    },
+    /// Simulated time reached the host's grant (lock-step mode only).
+    Reached {
+        t_s: f64,
+    },
+}
+
+/// The rig's health, for status bars.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Health {
+    pub t_s: f64,
+    pub armed: bool,
+    pub tripped: Option<Trip>,
+    pub steps: u64,
+    pub telemetry_dropped: u64,
+    /// Real-time mode: measured period error statistics, microseconds.
+    pub period_error_p50_us: f64,
+    pub period_error_p99_us: f64,
+    pub period_error_max_us: f64,
+    pub overruns: u64,
+    pub servo_rate_hz: f64,
+}
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum RigError {
+    #[error("the rig is gone (its loop stopped)")]
+    Disconnected,
+    #[error("the rig's command queue is full")]
+    QueueFull,
+    #[error("{0}")]
+    Refused(String),
+    #[error("rig: {0}")]
+    Other(String),
+}
+
+/// A rig: simulated in-process, or a real one behind a serial link.
+pub trait Rig: Send {
+    /// A short name for status bars: "simulated", "serial:/dev/ttyUSB0".
+    fn name(&self) -> String;
+    /// True when the rig runs at wall-clock pace.
+    fn is_realtime(&self) -> bool;
+    /// Queue a command for the servo loop.
+    fn send(&self, cmd: Command) -> Result<(), RigError>;
+    /// The telemetry stream.
+    fn telemetry(&self) -> &Receiver<Telemetry>;
+    /// Let rig time advance by `dt_s` and collect what it streamed meanwhile.
+    /// In simulated time this runs the loop that far as fast as it can; at
+    /// wall-clock pace it waits that long.
+    fn run_for(&mut self, dt_s: f64) -> Result<Vec<Telemetry>, RigError>;
+    /// The latest health report.
+    fn health(&self) -> Health;
+    /// Rig time of the last report, seconds.
+    fn now_s(&self) -> f64 {
+        self.health().t_s
+    }
+}
