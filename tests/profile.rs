@@ -1,0 +1,156 @@
+//! Profile loading: the shipped profile is valid, and every kind of invalid
+//! profile is rejected with a message naming the file, the line and the key.
+use ballstriker::profile::{self, ProfileError, EMBEDDED_DEFAULT};
+
+fn err_of(text: &str) -> ProfileError {
+    profile::parse(text, "bad.toml").expect_err("must be rejected")
+}
+
+fn replace_line(key_prefix: &str, new_line: &str) -> String {
+    let mut done = false;
+    let out: Vec<String> = EMBEDDED_DEFAULT
+        .lines()
+        .map(|l| {
+            if !done && l.trim_start().starts_with(key_prefix) {
+                done = true;
+                new_line.to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    assert!(done, "no line starts with {key_prefix}");
+    out.join("\n")
+}
+
+fn line_number_of(text: &str, needle: &str) -> usize {
+    text.lines().position(|l| l.contains(needle)).unwrap() + 1
+}
+
+#[test]
+fn shipped_profile_is_valid_and_matches_file() {
+    let from_file = profile::load("profiles/rpi-2006.toml", &[]).unwrap();
+    let embedded = profile::parse(EMBEDDED_DEFAULT, "<embedded>").unwrap();
+    assert_eq!(from_file.profile, embedded.profile);
+}
+
+#[test]
+fn unknown_key_is_named_with_line() {
+    let text = EMBEDDED_DEFAULT.replace("[ball]\n", "[ball]\nmass_lb = 1.0\n");
+    let e = err_of(&text);
+    let msg = e.to_string();
+    assert!(msg.contains("ball.mass_lb"), "{msg}");
+    assert!(msg.contains("bad.toml:"), "{msg}");
+    let line = line_number_of(&text, "mass_lb");
+    assert!(
+        msg.contains(&format!(":{line}:")),
+        "{msg} (expected line {line})"
+    );
+}
+
+#[test]
+fn missing_key_is_named() {
+    let text = replace_line("drag_coefficient", "");
+    let msg = err_of(&text).to_string();
+    assert!(msg.contains("ball.drag_coefficient"), "{msg}");
+    assert!(msg.contains("missing"), "{msg}");
+}
+
+#[test]
+fn wrong_type_is_named_with_line() {
+    let text = replace_line("diameter_m", "diameter_m = \"forty\"");
+    let msg = err_of(&text).to_string();
+    assert!(msg.contains("ball.diameter_m"), "{msg}");
+    let line = line_number_of(&text, "\"forty\"");
+    assert!(
+        msg.contains(&format!(":{line}:")),
+        "{msg} (expected line {line})"
+    );
+}
+
+#[test]
+fn negative_mass_is_named_with_line() {
+    let text = replace_line("mass_kg = 0.0027", "mass_kg = -0.0027");
+    let msg = err_of(&text).to_string();
+    assert!(msg.contains("ball.mass_kg"), "{msg}");
+    let line = line_number_of(&text, "mass_kg = -0.0027");
+    assert!(
+        msg.contains(&format!(":{line}:")),
+        "{msg} (expected line {line})"
+    );
+}
+
+#[test]
+fn inertia_not_positive_definite_is_rejected() {
+    // A product of inertia larger than the principal moments.
+    let text = replace_line("ixy_kg_m2 = -0.0003", "ixy_kg_m2 = -0.0100");
+    let msg = err_of(&text).to_string();
+    assert!(msg.contains("link_a."), "{msg}");
+    assert!(msg.contains("positive definite"), "{msg}");
+}
+
+#[test]
+fn limits_of_the_wrong_sign_are_rejected() {
+    let text = replace_line("torque_limit_nm = 0.72", "torque_limit_nm = -0.72");
+    let msg = err_of(&text).to_string();
+    assert!(msg.contains("pan.torque_limit_nm"), "{msg}");
+    let text = replace_line("position_min_rad = -6.2832", "position_min_rad = 1.0");
+    let msg = err_of(&text).to_string();
+    assert!(msg.contains("pan.position_min_rad"), "{msg}");
+    let text = replace_line(
+        "velocity_limit_rad_s = 90.0",
+        "velocity_limit_rad_s = -90.0",
+    );
+    let msg = err_of(&text).to_string();
+    assert!(msg.contains("pan.velocity_limit_rad_s"), "{msg}");
+}
+
+#[test]
+fn syntax_error_names_line() {
+    let text = EMBEDDED_DEFAULT.replace("[ball]\n", "[ball\n");
+    let msg = err_of(&text).to_string();
+    let line = line_number_of(&text, "[ball");
+    assert!(msg.contains(&format!("bad.toml:{line}:")), "{msg}");
+}
+
+#[test]
+fn overrides_are_validated_like_the_file() {
+    for key in [
+        "ball.mass_kg",
+        "ball.diameter_m",
+        "ball.drag_coefficient",
+        "ball.air_density_kg_m3",
+        "world.gravity_mps2",
+    ] {
+        let ok = profile::parse_with_overrides(EMBEDDED_DEFAULT, "x", &[format!("{key}=0.5")]);
+        assert!(ok.is_ok(), "{key}: {:?}", ok.err());
+        let bad = profile::parse_with_overrides(EMBEDDED_DEFAULT, "x", &[format!("{key}=-1")])
+            .expect_err("negative must fail");
+        assert!(bad.to_string().contains(key), "{bad}");
+    }
+    let e = profile::parse_with_overrides(EMBEDDED_DEFAULT, "x", &["ball.colour=1".into()])
+        .unwrap_err();
+    assert!(e.to_string().contains("ball.colour"), "{e}");
+    let e = profile::parse_with_overrides(EMBEDDED_DEFAULT, "x", &["ball.mass_kg=heavy".into()])
+        .unwrap_err();
+    assert!(e.to_string().contains("ball.mass_kg"), "{e}");
+    let e = profile::parse_with_overrides(EMBEDDED_DEFAULT, "x", &["nonsense".into()]).unwrap_err();
+    assert!(matches!(e, ProfileError::Override { .. }), "{e}");
+}
+
+#[test]
+fn override_keeps_comments_in_effective_text() {
+    let p =
+        profile::parse_with_overrides(EMBEDDED_DEFAULT, "x", &["ball.drag_coefficient=0.5".into()])
+            .unwrap();
+    assert_eq!(p.profile.ball.drag_coefficient, 0.5);
+    assert!(p
+        .text
+        .contains("# [published] measurements range 0.40-0.50"));
+}
+
+#[test]
+fn profile_by_unknown_name_is_an_error() {
+    let e = profile::load("no-such-rig", &[]).unwrap_err();
+    assert!(matches!(e, ProfileError::NotFound { .. }), "{e}");
+}
