@@ -141,3 +141,61 @@ pub fn parse_pair(s: &str) -> Result<(f64, f64), String> {
         .map_err(|_| format!("'{b}' is not a number"))?;
     Ok((x, y))
 }
+
+/// Open the rig named by `--rig`: the simulated rig (default), or a serial one.
+pub fn make_rig(ctx: &Ctx) -> anyhow::Result<Box<dyn ballstriker::rig::Rig>> {
+    use ballstriker::rig::sim::{SimOptions, SimRig};
+    let rig = ctx.global.rig.as_str();
+    if rig == "sim" || rig == "simulated" {
+        let opts = if ctx.global.realtime {
+            SimOptions::realtime(ctx.seed())
+        } else {
+            SimOptions::simulated(ctx.seed())
+        };
+        return Ok(Box::new(SimRig::new(&ctx.profile.profile, opts)?));
+    }
+    if let Some(path) = rig.strip_prefix("serial:") {
+        anyhow::bail!("--rig serial:{path}: the serial rig is not available in this build yet (use --rig sim)");
+    }
+    anyhow::bail!("--rig {rig}: expected 'sim' or 'serial:PATH'")
+}
+
+/// The gains in use, as JSON for manifests and plot captions.
+pub fn gains_json(ctx: &Ctx) -> Value {
+    let c = &ctx.profile.profile.control;
+    json!({
+        "pan_kp": c.pid_pan.kp_nm_per_rad, "pan_ki": c.pid_pan.ki_nm_per_rad_s, "pan_kd": c.pid_pan.kd_nm_s_per_rad,
+        "tilt_kp": c.pid_tilt.kp_nm_per_rad, "tilt_ki": c.pid_tilt.ki_nm_per_rad_s, "tilt_kd": c.pid_tilt.kd_nm_s_per_rad,
+        "lqr_q_pos": c.lqr_pan.q_position, "lqr_q_vel": c.lqr_pan.q_velocity, "lqr_r": c.lqr_pan.r_torque,
+    })
+}
+
+/// Start a run log in the logs folder.
+pub fn start_log(
+    ctx: &Ctx,
+    kind: &str,
+    columns: &[&str],
+    extra: Value,
+) -> anyhow::Result<ballstriker::export::runlog::RunLog> {
+    use ballstriker::export::runlog::{default_logs_dir, ManifestInfo, RunLog};
+    let mut info = ManifestInfo::from_profile(&ctx.profile, ctx.command_line.clone());
+    info.gains = gains_json(ctx);
+    info.extra = extra;
+    Ok(RunLog::create(&default_logs_dir(), kind, columns, info)?)
+}
+
+/// Export a finished run's plot when `--plot FILE` was given.
+pub fn maybe_plot(
+    ctx: &Ctx,
+    run_dir: &std::path::Path,
+    kind: &str,
+) -> anyhow::Result<Option<String>> {
+    use ballstriker::export::plots::export_plot;
+    use ballstriker::export::runlog::RunData;
+    let Some(out) = &ctx.global.plot else {
+        return Ok(None);
+    };
+    let data = RunData::load(run_dir)?;
+    export_plot(&data, kind, out, (1600, 1000))?;
+    Ok(Some(out.display().to_string()))
+}

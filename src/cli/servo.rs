@@ -1,9 +1,19 @@
-//! `step`, `track`, `trajectory`, `validate`: closed-loop runs on the current rig.
+//! `step`, `track`, `trajectory`, `validate`: closed-loop runs on the current
+//! rig, their metrics, run logs and plots.
 
-use super::{CmdResult, Ctx};
-use ballstriker::rig::{AxisId, ControllerKind};
+use super::{make_rig, maybe_plot, start_log, CmdResult, Ctx, Output};
+use anyhow::{bail, Context};
+use ballstriker::control::metrics::{step_metrics, StepMetrics};
+use ballstriker::control::trajectory::{plan_strike, Limits, Trajectory, TrajectoryError};
+use ballstriker::export::runlog::RunStatus;
+use ballstriker::model::dynamics::{JointState, PanTiltModel};
+use ballstriker::rig::sim::samples;
+use ballstriker::rig::{
+    AxisId, Command, ControllerKind, Rig, Sample, Telemetry, Trip, VoltageProgram,
+};
 use clap::Args;
-use std::path::PathBuf;
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
 pub struct StepArgs {
@@ -61,15 +71,522 @@ pub struct ValidateArgs {
     pub duration_s: f64,
 }
 
-pub fn step(_ctx: &Ctx, _a: &StepArgs) -> CmdResult {
-    anyhow::bail!("step: not built yet")
+const RUN_COLUMNS: [&str; 6] = [
+    "t_s",
+    "ref_rad",
+    "pos_rad",
+    "vel_est_rad_s",
+    "ref_vel_rad_s",
+    "torque_nm",
+];
+
+fn check_duration(d: f64) -> anyhow::Result<()> {
+    if !(d.is_finite() && d > 0.0 && d <= 600.0) {
+        bail!("--duration-s must be in (0, 600], got {d}");
+    }
+    Ok(())
 }
-pub fn track(_ctx: &Ctx, _a: &TrackArgs) -> CmdResult {
-    anyhow::bail!("track: not built yet")
+
+/// Send commands, then run until `duration_s` of rig time passes, collecting
+/// samples and trips. Commands refused by the rig are errors.
+fn run_collect(
+    rig: &mut dyn Rig,
+    cmds: Vec<Command>,
+    duration_s: f64,
+) -> anyhow::Result<(Vec<Sample>, Vec<Trip>)> {
+    for c in cmds {
+        rig.send(c)?;
+    }
+    let mut out = Vec::new();
+    let mut trips = Vec::new();
+    let mut left = duration_s;
+    while left > 1e-9 {
+        let chunk = left.min(0.1);
+        let tel = rig.run_for(chunk)?;
+        left -= chunk;
+        for t in &tel {
+            match t {
+                Telemetry::Refused { reason } => bail!("the rig refused: {reason}"),
+                Telemetry::Trip(tr) => trips.push(*tr),
+                _ => {}
+            }
+        }
+        out.extend(samples(&tel).copied());
+    }
+    Ok((out, trips))
 }
-pub fn trajectory(_ctx: &Ctx, _a: &TrajectoryArgs) -> CmdResult {
-    anyhow::bail!("trajectory: not built yet")
+
+/// Hold the other axis (the tilt at its set point for pan runs; the pan at
+/// zero for tilt runs) and let it settle.
+fn prepare(ctx: &Ctx, rig: &mut dyn Rig, axis: AxisId) -> anyhow::Result<()> {
+    let tilt_sp = ctx.profile.profile.control.tilt_setpoint_rad;
+    let mut cmds = vec![Command::Rearm, Command::Arm];
+    match axis {
+        AxisId::Pan => {
+            cmds.push(Command::SetPoint {
+                axis: AxisId::Tilt,
+                position_rad: tilt_sp,
+            });
+            cmds.push(Command::SetPoint {
+                axis: AxisId::Pan,
+                position_rad: 0.0,
+            });
+        }
+        AxisId::Tilt => {
+            cmds.push(Command::SetPoint {
+                axis: AxisId::Pan,
+                position_rad: 0.0,
+            });
+        }
+    }
+    let (_, trips) = run_collect(rig, cmds, if axis == AxisId::Pan { 2.5 } else { 0.2 })?;
+    if let Some(t) = trips.first() {
+        bail!(
+            "the rig tripped while preparing: {} at {:.3} s",
+            t.reason.describe(),
+            t.t_s
+        );
+    }
+    Ok(())
 }
-pub fn validate(_ctx: &Ctx, _a: &ValidateArgs) -> CmdResult {
-    anyhow::bail!("validate: not built yet")
+
+fn trips_json(trips: &[Trip]) -> Value {
+    json!(trips
+        .iter()
+        .map(|t| json!({"reason": t.reason, "axis": t.axis.map(|a| a.name()), "t_s": t.t_s, "value": t.value}))
+        .collect::<Vec<_>>())
+}
+
+fn rows(samples: &[Sample], axis: AxisId, t0: f64) -> Vec<[f64; 6]> {
+    let i = axis.index();
+    samples
+        .iter()
+        .map(|s| {
+            [
+                s.t_s - t0,
+                s.reference_rad[i],
+                s.position_rad[i],
+                s.velocity_est_rad_s[i],
+                s.reference_velocity_rad_s[i],
+                s.torque_nm[i],
+            ]
+        })
+        .collect()
+}
+
+fn write_rows(path: &Path, rows: &[[f64; 6]]) -> anyhow::Result<()> {
+    let mut w = csv::Writer::from_path(path)
+        .with_context(|| format!("{}: cannot write", path.display()))?;
+    w.write_record(RUN_COLUMNS)?;
+    for r in rows {
+        w.write_record(r.iter().map(|v| v.to_string()))?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+fn realtime_json(rig: &dyn Rig) -> Value {
+    let h = rig.health();
+    json!({
+        "p50": h.period_error_p50_us,
+        "p99": h.period_error_p99_us,
+        "max": h.period_error_max_us,
+        "servo_rate_hz": h.servo_rate_hz,
+        "overruns": h.overruns,
+        "telemetry_dropped": h.telemetry_dropped,
+    })
+}
+
+fn metrics_json(m: &StepMetrics) -> Value {
+    json!({
+        "rise_time_s": m.rise_time_s,
+        "settling_time_s": m.settling_time_s,
+        "overshoot_pct": m.overshoot_pct,
+        "steady_state_error_rad": m.steady_state_error_rad,
+        "peak_torque_nm": m.peak_torque_nm,
+    })
+}
+
+pub fn step(ctx: &Ctx, a: &StepArgs) -> CmdResult {
+    check_duration(a.duration_s)?;
+    if !a.target_rad.is_finite() {
+        bail!("--target-rad must be finite");
+    }
+    if a.controller == ControllerKind::Lqg && a.axis != AxisId::Pan {
+        bail!("--controller lqg: the LQG is designed for the pan axis only");
+    }
+    let mut rig = make_rig(ctx)?;
+    prepare(ctx, rig.as_mut(), a.axis)?;
+    let start = rig.now_s();
+    let cmds = vec![
+        Command::SetController {
+            axis: a.axis,
+            kind: a.controller,
+        },
+        Command::SetPoint {
+            axis: a.axis,
+            position_rad: a.target_rad,
+        },
+    ];
+    let (samples, trips) = run_collect(rig.as_mut(), cmds, a.duration_s)?;
+    let i = a.axis.index();
+    let t: Vec<f64> = samples.iter().map(|s| s.t_s - start).collect();
+    let y: Vec<f64> = samples.iter().map(|s| s.position_rad[i]).collect();
+    let u: Vec<f64> = samples.iter().map(|s| s.torque_nm[i]).collect();
+    let y0 = y.first().copied().unwrap_or(0.0);
+    let m = step_metrics(&t, &y, &u, y0, a.target_rad);
+    let mut result = metrics_json(&m);
+    result["axis"] = json!(a.axis.name());
+    result["controller"] = json!(a.controller);
+    result["target_rad"] = json!(a.target_rad);
+    result["trips"] = trips_json(&trips);
+    if rig.is_realtime() {
+        let rt = realtime_json(rig.as_ref());
+        result["loop_period_jitter_us"] =
+            json!({"p50": rt["p50"], "p99": rt["p99"], "max": rt["max"]});
+        result["overruns"] = rt["overruns"].clone();
+        result["servo_rate_hz"] = rt["servo_rate_hz"].clone();
+    }
+    let rws = rows(&samples, a.axis, start);
+    finish_run(
+        ctx,
+        "step",
+        "step",
+        &rws,
+        a.csv.as_deref(),
+        json!({"axis": a.axis.name(), "controller": a.controller, "target_rad": a.target_rad}),
+        result,
+        |r| {
+            format!(
+            "{} step to {:.4} rad ({:?}): rise {} s, settling {} s, overshoot {:.2} %, steady-state error {:.2e} rad, peak torque {:.3} N.m, {} trip(s)",
+            a.axis.name(),
+            a.target_rad,
+            a.controller,
+            fmt_opt(r["rise_time_s"].as_f64()),
+            fmt_opt(r["settling_time_s"].as_f64()),
+            r["overshoot_pct"].as_f64().unwrap_or(0.0),
+            r["steady_state_error_rad"].as_f64().unwrap_or(0.0),
+            r["peak_torque_nm"].as_f64().unwrap_or(0.0),
+            trips.len()
+        )
+        },
+    )
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "-".into())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn finish_run(
+    ctx: &Ctx,
+    kind: &str,
+    plot_kind: &str,
+    rws: &[[f64; 6]],
+    csv: Option<&Path>,
+    extra: Value,
+    mut result: Value,
+    text: impl Fn(&Value) -> String,
+) -> CmdResult {
+    let mut log = start_log(ctx, kind, &RUN_COLUMNS, extra)?;
+    for r in rws {
+        log.row(r)?;
+    }
+    if let Some(path) = csv {
+        write_rows(path, rws)?;
+    }
+    log.set_result(result.clone());
+    let dir = log.finish(RunStatus::Completed)?;
+    result["log"] = json!(dir.display().to_string());
+    if let Some(out) = maybe_plot(ctx, &dir, plot_kind)? {
+        result["plot"] = json!(out);
+    }
+    let t = text(&result);
+    Ok(Output::new(result, t))
+}
+
+pub fn track(ctx: &Ctx, a: &TrackArgs) -> CmdResult {
+    check_duration(a.duration_s)?;
+    if a.axis != AxisId::Pan {
+        bail!("--axis: tracking runs on the pan (the tilt only holds set points)");
+    }
+    if !(a.amplitude_rad.is_finite() && a.amplitude_rad > 0.0 && a.amplitude_rad <= 3.0) {
+        bail!("--amplitude-rad must be in (0, 3], got {}", a.amplitude_rad);
+    }
+    if !(a.freq_hz.is_finite() && a.freq_hz > 0.0 && a.freq_hz <= 20.0) {
+        bail!("--freq-hz must be in (0, 20], got {}", a.freq_hz);
+    }
+    let mut rig = make_rig(ctx)?;
+    prepare(ctx, rig.as_mut(), a.axis)?;
+    let start = rig.now_s();
+    let traj = Trajectory::Sine {
+        center_rad: 0.0,
+        amplitude_rad: a.amplitude_rad,
+        freq_hz: a.freq_hz,
+        ramp_s: (0.5 / a.freq_hz).min(1.0),
+        duration_s: a.duration_s,
+    };
+    let cmds = vec![
+        Command::SetController {
+            axis: a.axis,
+            kind: a.controller,
+        },
+        Command::Follow {
+            axis: a.axis,
+            trajectory: Box::new(traj),
+        },
+    ];
+    let (samples, trips) = run_collect(rig.as_mut(), cmds, a.duration_s)?;
+    let i = a.axis.index();
+    let errs: Vec<f64> = samples
+        .iter()
+        .map(|s| s.reference_rad[i] - s.position_rad[i])
+        .collect();
+    let n = errs.len().max(1) as f64;
+    let rms = (errs.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
+    let max = errs.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+    let peak_torque = samples
+        .iter()
+        .fold(0.0f64, |m, s| m.max(s.torque_nm[i].abs()));
+    let mut result = json!({
+        "axis": a.axis.name(),
+        "controller": a.controller,
+        "amplitude_rad": a.amplitude_rad,
+        "freq_hz": a.freq_hz,
+        "rms_error_rad": rms,
+        "max_error_rad": max,
+        "peak_torque_nm": peak_torque,
+        "trips": trips_json(&trips),
+    });
+    if rig.is_realtime() {
+        let rt = realtime_json(rig.as_ref());
+        result["loop_period_jitter_us"] =
+            json!({"p50": rt["p50"], "p99": rt["p99"], "max": rt["max"]});
+        result["overruns"] = rt["overruns"].clone();
+    }
+    let rws = rows(&samples, a.axis, start);
+    finish_run(
+        ctx,
+        "track",
+        "track",
+        &rws,
+        a.csv.as_deref(),
+        json!({"axis": a.axis.name(), "controller": a.controller}),
+        result,
+        |r| {
+            format!(
+            "{} tracking {:.3} rad at {:.2} Hz ({:?}): RMS error {:.5} rad, max {:.5} rad, {} trip(s)",
+            a.axis.name(),
+            a.amplitude_rad,
+            a.freq_hz,
+            a.controller,
+            r["rms_error_rad"].as_f64().unwrap_or(0.0),
+            r["max_error_rad"].as_f64().unwrap_or(0.0),
+            trips.len()
+        )
+        },
+    )
+}
+
+pub fn trajectory(ctx: &Ctx, a: &TrajectoryArgs) -> CmdResult {
+    if a.axis != AxisId::Pan {
+        bail!("--axis: strike trajectories are planned for the pan");
+    }
+    let lim = Limits {
+        velocity_max_rad_s: ctx
+            .profile
+            .profile
+            .control
+            .trajectory
+            .pan_velocity_max_rad_s,
+        accel_max_rad_s2: ctx.profile.profile.control.trajectory.pan_accel_max_rad_s2,
+    };
+    match plan_strike(0.0, a.to_rad, a.arrive_s, a.velocity_rad_s, &lim) {
+        Ok(plan) => {
+            if let Some(path) = &a.csv {
+                let mut w = csv::Writer::from_path(path)
+                    .with_context(|| format!("{}: cannot write", path.display()))?;
+                w.write_record(["t_s", "position_rad", "velocity_rad_s", "accel_rad_s2"])?;
+                let n = ((plan.rest_s + 0.1) / 0.001).ceil() as usize;
+                for k in 0..=n {
+                    let t = k as f64 * 0.001;
+                    let p = plan.trajectory.sample(t);
+                    w.write_record(
+                        [t, p.position_rad, p.velocity_rad_s, p.accel_rad_s2]
+                            .iter()
+                            .map(|v| v.to_string()),
+                    )?;
+                }
+                w.flush()?;
+            }
+            Ok(Output::new(
+                json!({
+                    "feasible": true,
+                    "reason": Value::Null,
+                    "peak_velocity_rad_s": plan.peak_velocity_rad_s,
+                    "peak_accel_rad_s2": plan.peak_accel_rad_s2,
+                    "rest_s": plan.rest_s,
+                    "rest_position_rad": plan.rest_position_rad,
+                    "limits": lim,
+                }),
+                format!(
+                    "feasible: peak {:.3} rad/s, {:.2} rad/s^2; back at rest at {:.3} s, {:.4} rad",
+                    plan.peak_velocity_rad_s,
+                    plan.peak_accel_rad_s2,
+                    plan.rest_s,
+                    plan.rest_position_rad
+                ),
+            ))
+        }
+        Err(TrajectoryError::Infeasible {
+            reason,
+            nearest_feasible_arrive_s,
+        }) => Ok(Output::new(
+            json!({
+                "feasible": false,
+                "reason": reason,
+                "nearest_feasible_arrive_s": nearest_feasible_arrive_s,
+                "peak_velocity_rad_s": Value::Null,
+                "peak_accel_rad_s2": Value::Null,
+                "limits": lim,
+            }),
+            format!("refused: {reason}"),
+        )),
+        Err(e) => Err(e.into()),
+    }
+}
+
+pub fn validate(ctx: &Ctx, a: &ValidateArgs) -> CmdResult {
+    check_duration(a.duration_s)?;
+    let p = &ctx.profile.profile;
+    let mut rig = make_rig(ctx)?;
+    prepare(ctx, rig.as_mut(), a.axis)?;
+    let i = a.axis.index();
+    let start = rig.now_s();
+    let cmds = match a.test.as_str() {
+        "open-loop" => {
+            // A constant voltage well above break-away (the report's constant-torque test).
+            let v = match a.axis {
+                AxisId::Pan => 3.5,
+                AxisId::Tilt => 2.5,
+            };
+            vec![Command::Voltage {
+                axis: a.axis,
+                program: VoltageProgram {
+                    kick_voltage_v: v,
+                    kick_duration_s: 0.0,
+                    hold_voltage_v: v,
+                },
+            }]
+        }
+        "step" => {
+            let target = match a.axis {
+                AxisId::Pan => 0.5,
+                AxisId::Tilt => p.control.tilt_setpoint_rad + 0.3,
+            };
+            vec![Command::SetPoint {
+                axis: a.axis,
+                position_rad: target,
+            }]
+        }
+        "sine" => {
+            if a.axis != AxisId::Pan {
+                bail!("--test sine runs on the pan");
+            }
+            vec![
+                Command::SetController {
+                    axis: AxisId::Pan,
+                    kind: ControllerKind::Lqg,
+                },
+                Command::Follow {
+                    axis: AxisId::Pan,
+                    trajectory: Box::new(Trajectory::Sine {
+                        center_rad: 0.0,
+                        amplitude_rad: 0.5,
+                        freq_hz: 1.0,
+                        ramp_s: 0.5,
+                        duration_s: a.duration_s,
+                    }),
+                },
+            ]
+        }
+        other => bail!("--test {other}: expected open-loop, step or sine"),
+    };
+    let (samples, trips) = run_collect(rig.as_mut(), cmds, a.duration_s)?;
+    if samples.is_empty() {
+        bail!("the rig returned no samples");
+    }
+    // Replay the same torques through the model from the rig's starting pose.
+    let model = PanTiltModel::from_profile(p);
+    let first = &samples[0];
+    let mut st = JointState::at(first.position_rad[0], first.position_rad[1]);
+    st.velocity_rad_s = first.velocity_est_rad_s;
+    st.stuck = [st.velocity_rad_s[0] == 0.0, st.velocity_rad_s[1] == 0.0];
+    let dt = p.servo.period_s;
+    let mut model_pos = Vec::with_capacity(samples.len());
+    let mut model_vel = Vec::with_capacity(samples.len());
+    for s in &samples {
+        model_pos.push(st.position_rad[i]);
+        model_vel.push(st.velocity_rad_s[i]);
+        model.step(&mut st, s.torque_nm, dt);
+    }
+    let rig_pos: Vec<f64> = samples.iter().map(|s| s.position_rad[i]).collect();
+    let rig_vel: Vec<f64> = samples.iter().map(|s| s.velocity_est_rad_s[i]).collect();
+    let stats = |a: &[f64], b: &[f64]| {
+        let n = a.len().max(1) as f64;
+        let rms = (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / n).sqrt();
+        let peak = a
+            .iter()
+            .zip(b)
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        (rms, peak)
+    };
+    let (pr, pp) = stats(&rig_pos, &model_pos);
+    let (vr, vp) = stats(&rig_vel, &model_vel);
+    let result = json!({
+        "axis": a.axis.name(),
+        "test": a.test,
+        "rig": rig.name(),
+        "position_rms_rad": pr,
+        "position_peak_rad": pp,
+        "velocity_rms_rad_s": vr,
+        "velocity_peak_rad_s": vp,
+        "trips": trips_json(&trips),
+    });
+    let columns = [
+        "t_s",
+        "rig_pos_rad",
+        "model_pos_rad",
+        "rig_vel_rad_s",
+        "model_vel_rad_s",
+    ];
+    let mut log = start_log(
+        ctx,
+        "validation",
+        &columns,
+        json!({"axis": a.axis.name(), "test": a.test}),
+    )?;
+    for (k, s) in samples.iter().enumerate() {
+        log.row(&[
+            s.t_s - start,
+            rig_pos[k],
+            model_pos[k],
+            rig_vel[k],
+            model_vel[k],
+        ])?;
+    }
+    log.set_result(result.clone());
+    let dir = log.finish(RunStatus::Completed)?;
+    let mut result = result;
+    result["log"] = json!(dir.display().to_string());
+    if let Some(out) = maybe_plot(ctx, &dir, "validation")? {
+        result["plot"] = json!(out);
+    }
+    let text = format!(
+        "{} {} validation on the {} rig: position RMS {pr:.2e} rad (peak {pp:.2e}), velocity RMS {vr:.2e} rad/s (peak {vp:.2e})",
+        a.axis.name(),
+        a.test,
+        rig.name()
+    );
+    Ok(Output::new(result, text))
 }

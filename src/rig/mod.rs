@@ -3,7 +3,7 @@
 //! rig side (beside the plant in `SimRig`, or on the device behind a serial
 //! link); the host only asks, stamps and reads.
 
-// pub mod sim; (the simulated rig; added with the servo loop)
+pub mod sim;
 
 use crate::control::trajectory::Trajectory;
 use crossbeam_channel::Receiver;
@@ -182,6 +182,8 @@ pub enum Command {
     Launch {
         speed_mps: Option<f64>,
     },
+    /// The host is alive (feeds the loop's watchdog).
+    Heartbeat,
 }
 
 /// One servo period's record.
@@ -206,9 +208,13 @@ pub struct Sample {
 /// A simulated ball's life, as the rig knows it (a real rig knows only launches).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum BallEvent {
+    /// Fired at `speed_mps`, `tilt_from_vertical_rad` off vertical towards
+    /// `azimuth_rad` (from the pan frame's x axis), from the launch point.
     Launched {
         t_s: f64,
         speed_mps: f64,
+        tilt_from_vertical_rad: f64,
+        azimuth_rad: f64,
     },
     /// The ball passed down through the strike-zone height.
     CrossedZone {

@@ -1,0 +1,304 @@
+//! The friction fit: per direction, joint torque against steady velocity by
+//! ordinary least squares — Coulomb friction is the intercept, viscous the
+//! slope — with R², standard errors, 95 % confidence intervals from the t
+//! distribution, and flags for points in the stiction region or far off the line.
+
+use serde::{Deserialize, Serialize};
+use statrs::distribution::{ContinuousCDF, StudentsT};
+use thiserror::Error;
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum FitError {
+    #[error("{direction} direction: {n} usable point(s), at least 3 are needed")]
+    TooFewPoints { direction: &'static str, n: usize },
+    #[error("{direction} direction: all points have the same velocity, the slope is undefined")]
+    Degenerate { direction: &'static str },
+}
+
+/// One measured point of a sweep.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrictionPoint {
+    pub voltage_v: f64,
+    /// Joint torque that friction balanced (voltage × N·m/V, model-compensated
+    /// for inertia and gravity when measured on the rig).
+    pub torque_nm: f64,
+    pub velocity_rad_s: f64,
+}
+
+/// Why a point is flagged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Flag {
+    /// At or below the break-away voltage: stiction, not sliding friction.
+    Stiction,
+    /// More than three residual standard deviations off the line.
+    Outlier,
+    /// The velocity never settled within the timeout.
+    NotSteady,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FittedPoint {
+    #[serde(flatten)]
+    pub point: FrictionPoint,
+    pub flags: Vec<Flag>,
+    pub used: bool,
+}
+
+/// The fit of one direction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DirectionFit {
+    /// Coulomb friction magnitude, N·m (the intercept's magnitude).
+    pub coulomb_nm: f64,
+    /// Viscous coefficient, N·m·s/rad (the slope).
+    pub viscous_nm_s_per_rad: f64,
+    /// Signed intercept and slope of the fitted line torque = a + b·velocity.
+    pub intercept_nm: f64,
+    pub slope_nm_s_per_rad: f64,
+    pub r_squared: f64,
+    pub coulomb_se_nm: f64,
+    pub viscous_se: f64,
+    pub coulomb_ci95_nm: [f64; 2],
+    pub viscous_ci95: [f64; 2],
+    pub n_used: usize,
+    pub points: Vec<FittedPoint>,
+}
+
+/// Ordinary least squares y = a + b·x with standard errors. Returns
+/// (a, b, se_a, se_b, r², residual sd).
+pub fn ols(x: &[f64], y: &[f64]) -> Option<(f64, f64, f64, f64, f64, f64)> {
+    let n = x.len();
+    if n < 3 || y.len() != n {
+        return None;
+    }
+    let nf = n as f64;
+    let mx = x.iter().sum::<f64>() / nf;
+    let my = y.iter().sum::<f64>() / nf;
+    let sxx: f64 = x.iter().map(|v| (v - mx).powi(2)).sum();
+    if sxx <= 0.0 || !sxx.is_finite() {
+        return None;
+    }
+    let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let b = sxy / sxx;
+    let a = my - b * mx;
+    let ssr: f64 = x
+        .iter()
+        .zip(y)
+        .map(|(xi, yi)| (yi - a - b * xi).powi(2))
+        .sum();
+    let sst: f64 = y.iter().map(|v| (v - my).powi(2)).sum();
+    let s2 = ssr / (nf - 2.0);
+    let se_b = (s2 / sxx).sqrt();
+    let se_a = (s2 * (1.0 / nf + mx * mx / sxx)).sqrt();
+    let r2 = if sst > 0.0 { 1.0 - ssr / sst } else { 1.0 };
+    Some((a, b, se_a, se_b, r2, s2.sqrt()))
+}
+
+fn t975(dof: f64) -> f64 {
+    StudentsT::new(0.0, 1.0, dof)
+        .map(|t| t.inverse_cdf(0.975))
+        .unwrap_or(f64::NAN)
+}
+
+/// Fit one direction. `positive` selects the sign convention for Coulomb
+/// (+Fc for positive velocity, −Fc for negative). Points at or below
+/// `breakaway_v` in magnitude are flagged as stiction; points more than 3
+/// residual SDs off a first fit are flagged as outliers. Flagged points are
+/// left out only when `drop_flagged` is set (stiction points always count as
+/// flagged; not-steady flags come in through `extra_flags`).
+pub fn fit_direction(
+    points: &[FrictionPoint],
+    extra_flags: &[Vec<Flag>],
+    positive: bool,
+    breakaway_v: f64,
+    drop_flagged: bool,
+) -> Result<DirectionFit, FitError> {
+    let direction = if positive { "positive" } else { "negative" };
+    let mut fitted: Vec<FittedPoint> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let mut flags = extra_flags.get(i).cloned().unwrap_or_default();
+            if p.voltage_v.abs() <= breakaway_v {
+                flags.push(Flag::Stiction);
+            }
+            FittedPoint {
+                point: *p,
+                flags,
+                used: true,
+            }
+        })
+        .collect();
+    // First pass: everything (or the unflagged points) to find outliers.
+    let pass =
+        |fitted: &[FittedPoint], only_used: bool| -> Option<(f64, f64, f64, f64, f64, f64)> {
+            let (x, y): (Vec<f64>, Vec<f64>) = fitted
+                .iter()
+                .filter(|p| !only_used || p.used)
+                .map(|p| (p.point.velocity_rad_s, p.point.torque_nm))
+                .unzip();
+            ols(&x, &y)
+        };
+    if drop_flagged {
+        for p in fitted.iter_mut() {
+            p.used = p.flags.is_empty();
+        }
+    }
+    let n_used = fitted.iter().filter(|p| p.used).count();
+    if n_used < 3 {
+        return Err(FitError::TooFewPoints {
+            direction,
+            n: n_used,
+        });
+    }
+    let first = pass(&fitted, true).ok_or(FitError::Degenerate { direction })?;
+    let (a0, b0, _, _, _, sd0) = first;
+    if n_used > 3 && sd0 > 0.0 {
+        for p in fitted.iter_mut() {
+            let r = p.point.torque_nm - a0 - b0 * p.point.velocity_rad_s;
+            if (r / sd0).abs() > 3.0 {
+                p.flags.push(Flag::Outlier);
+                if drop_flagged {
+                    p.used = false;
+                }
+            }
+        }
+    }
+    let n_used = fitted.iter().filter(|p| p.used).count();
+    if n_used < 3 {
+        return Err(FitError::TooFewPoints {
+            direction,
+            n: n_used,
+        });
+    }
+    let (a, b, se_a, se_b, r2, _) =
+        pass(&fitted, true).ok_or(FitError::Degenerate { direction })?;
+    let t = t975(n_used as f64 - 2.0);
+    let sign = if positive { 1.0 } else { -1.0 };
+    let coulomb = sign * a;
+    let c_lo = coulomb - t * se_a;
+    let c_hi = coulomb + t * se_a;
+    Ok(DirectionFit {
+        coulomb_nm: coulomb,
+        viscous_nm_s_per_rad: b,
+        intercept_nm: a,
+        slope_nm_s_per_rad: b,
+        r_squared: r2,
+        coulomb_se_nm: se_a,
+        viscous_se: se_b,
+        coulomb_ci95_nm: [c_lo, c_hi],
+        viscous_ci95: [b - t * se_b, b + t * se_b],
+        n_used,
+        points: fitted,
+    })
+}
+
+/// Both directions' fits of one axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrictionFit {
+    pub positive: DirectionFit,
+    pub negative: DirectionFit,
+}
+
+/// Split points by the sign of their velocity (the voltage's sign where the
+/// axis did not move) and fit each direction.
+pub fn fit_both(
+    points: &[(FrictionPoint, Vec<Flag>)],
+    breakaway_v: [f64; 2],
+    drop_flagged: bool,
+) -> Result<FrictionFit, FitError> {
+    let dir_of = |p: &FrictionPoint| {
+        if p.velocity_rad_s != 0.0 {
+            p.velocity_rad_s > 0.0
+        } else {
+            p.voltage_v > 0.0
+        }
+    };
+    let split = |pos: bool| -> (Vec<FrictionPoint>, Vec<Vec<Flag>>) {
+        points
+            .iter()
+            .filter(|(p, _)| dir_of(p) == pos)
+            .map(|(p, f)| (*p, f.clone()))
+            .unzip()
+    };
+    let (pp, pf) = split(true);
+    let (np, nf) = split(false);
+    Ok(FrictionFit {
+        positive: fit_direction(&pp, &pf, true, breakaway_v[0], drop_flagged)?,
+        negative: fit_direction(&np, &nf, false, breakaway_v[1], drop_flagged)?,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exact_line_is_recovered() {
+        let pts: Vec<FrictionPoint> = (1..=6)
+            .map(|i| {
+                let v = i as f64 * 5.0;
+                FrictionPoint {
+                    voltage_v: 3.0 + i as f64,
+                    torque_nm: 0.1339 + 0.0077 * v,
+                    velocity_rad_s: v,
+                }
+            })
+            .collect();
+        let f = fit_direction(&pts, &[], true, 2.5, false).unwrap();
+        assert!((f.coulomb_nm - 0.1339).abs() < 1e-12);
+        assert!((f.viscous_nm_s_per_rad - 0.0077).abs() < 1e-12);
+        assert!((f.r_squared - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn negative_direction_reports_coulomb_magnitude() {
+        let pts: Vec<FrictionPoint> = (1..=5)
+            .map(|i| {
+                let v = -(i as f64) * 4.0;
+                FrictionPoint {
+                    voltage_v: -3.0 - i as f64,
+                    torque_nm: -0.1414 + 0.0082 * v + if i % 2 == 0 { 1e-4 } else { -1e-4 },
+                    velocity_rad_s: v,
+                }
+            })
+            .collect();
+        let f = fit_direction(&pts, &[], false, 2.5, false).unwrap();
+        assert!((f.coulomb_nm - 0.1414).abs() < 1e-3);
+        assert!(f.coulomb_ci95_nm[0] < f.coulomb_nm && f.coulomb_nm < f.coulomb_ci95_nm[1]);
+    }
+
+    #[test]
+    fn outlier_is_flagged_and_dropped_on_request() {
+        let mut pts: Vec<FrictionPoint> = (1..=8)
+            .map(|i| {
+                let v = i as f64 * 5.0;
+                FrictionPoint {
+                    voltage_v: 3.0 + i as f64,
+                    torque_nm: 0.13 + 0.008 * v + (i as f64 * 1.7).sin() * 1e-4,
+                    velocity_rad_s: v,
+                }
+            })
+            .collect();
+        pts[4].torque_nm += 0.05;
+        let kept = fit_direction(&pts, &[], true, 2.5, false).unwrap();
+        assert!(kept.points[4].flags.contains(&Flag::Outlier));
+        assert_eq!(kept.n_used, 8);
+        let dropped = fit_direction(&pts, &[], true, 2.5, true).unwrap();
+        assert_eq!(dropped.n_used, 7);
+        assert!((dropped.viscous_nm_s_per_rad - 0.008).abs() < 1e-4);
+    }
+
+    #[test]
+    fn too_few_points_is_an_error() {
+        let pts = [FrictionPoint {
+            voltage_v: 3.0,
+            torque_nm: 0.2,
+            velocity_rad_s: 5.0,
+        }];
+        assert!(matches!(
+            fit_direction(&pts, &[], true, 2.5, false),
+            Err(FitError::TooFewPoints { .. })
+        ));
+    }
+}

@@ -1,0 +1,758 @@
+//! The friction sweep: a state machine on the host that sends the rig
+//! open-loop voltage programs and reads its telemetry. The rig applies each
+//! program inside its servo loop with its safety limits live; the sweep only
+//! decides what to ask next. For each voltage: a short stiction kick, the
+//! constant voltage, a wait until the velocity is steady (detected, with a
+//! timeout), then an average over a window from encoder counts. Break-away
+//! voltages come from slow ramps from rest.
+//!
+//! Each point is compensated with the model: the torque friction balanced is
+//! k·V − J·Δω/T − mean G(θ) over the window, so a point that has not quite
+//! settled still lies on the friction line; the tilt's window also ends on a
+//! whole turn, so the paddle's gravity load averages out (and what remains is
+//! subtracted). The other axis is held by its PID (the tilt at π/2 during a pan
+//! sweep, the stable attitude under centrifugal load) or left idle (the pan
+//! during a tilt sweep). Both axes are assumed free to rotate
+//! (`continuous_rotation`); otherwise each point's travel is kept within the
+//! position limits by shortening its window.
+
+use super::fit::{fit_both, FitError, Flag, FrictionFit, FrictionPoint};
+use crate::model::dynamics::PanTiltModel;
+use crate::profile::Profile;
+use crate::rig::{AxisId, Command, Rig, RigError, Sample, Telemetry, TripReason, VoltageProgram};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::f64::consts::{PI, TAU};
+use thiserror::Error;
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum SweepError {
+    #[error("voltage {0} V is not a usable sweep voltage (must be finite and non-zero)")]
+    BadVoltage(f64),
+    #[error("voltage {v} V is above the {axis} axis maximum of {max} V")]
+    AboveMax {
+        axis: &'static str,
+        v: f64,
+        max: f64,
+    },
+    #[error("at least 3 voltages per direction are needed, got {0}")]
+    TooFewVoltages(usize),
+    #[error("sweep aborted: {0}")]
+    Aborted(String),
+    #[error(transparent)]
+    Rig(#[from] RigError),
+    #[error(transparent)]
+    Fit(#[from] FitError),
+}
+
+/// How to sweep one axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepConfig {
+    pub axis: AxisId,
+    /// Voltage magnitudes, swept in each direction in increasing order.
+    pub voltages_v: Vec<f64>,
+    pub kick_voltage_v: f64,
+    pub kick_duration_s: f64,
+    /// Least time at each voltage before the steadiness test.
+    pub min_settle_s: f64,
+    /// Measure anyway (the point is flagged not-steady) after this long.
+    pub settle_timeout_s: f64,
+    /// Steady when the inertial torque J·|a| is below this fraction of k·|V|.
+    pub steady_fraction: f64,
+    /// The averaging window (the tilt's runs on to a whole turn).
+    pub window_s: f64,
+    /// Where the other axis is held (pan sweep: the tilt), rad.
+    pub hold_other_rad: f64,
+    /// Time for the other axis to reach its hold before the sweep starts.
+    pub prepare_s: f64,
+    /// Break-away ramp rate, V/s.
+    pub ramp_v_per_s: f64,
+}
+
+impl SweepConfig {
+    /// Defaults for an axis of this profile. The tilt must go over the top
+    /// against the paddle's gravity (0.42 N·m at worst), so its sweep starts
+    /// near 8 V; the pan from just above its break-away.
+    pub fn for_axis(axis: AxisId, p: &Profile) -> Self {
+        let (voltages_v, max) = match axis {
+            AxisId::Pan => (
+                vec![3.0, 4.2, 5.4, 6.6, 7.8, 9.0, 10.2],
+                p.pan.max_voltage_v,
+            ),
+            AxisId::Tilt => (vec![8.0, 8.6, 9.2, 9.8, 10.4], p.tilt.max_voltage_v),
+        };
+        Self {
+            axis,
+            voltages_v: voltages_v.into_iter().filter(|v| *v <= max).collect(),
+            kick_voltage_v: max,
+            kick_duration_s: 0.002,
+            min_settle_s: 0.6,
+            settle_timeout_s: match axis {
+                AxisId::Pan => 3.0,
+                AxisId::Tilt => 2.5,
+            },
+            steady_fraction: 0.02,
+            window_s: 0.5,
+            hold_other_rad: PI / 2.0,
+            prepare_s: 1.5,
+            ramp_v_per_s: 2.0,
+        }
+    }
+
+    pub fn validate(&self, p: &Profile) -> Result<(), SweepError> {
+        let max = match self.axis {
+            AxisId::Pan => p.pan.max_voltage_v,
+            AxisId::Tilt => p.tilt.max_voltage_v,
+        };
+        for &v in &self.voltages_v {
+            if !v.is_finite() || v == 0.0 {
+                return Err(SweepError::BadVoltage(v));
+            }
+            if v.abs() > max {
+                return Err(SweepError::AboveMax {
+                    axis: self.axis.name(),
+                    v,
+                    max,
+                });
+            }
+        }
+        if self.voltages_v.len() < 3 {
+            return Err(SweepError::TooFewVoltages(self.voltages_v.len()));
+        }
+        Ok(())
+    }
+}
+
+/// A recorded point with what the sweep knows about it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepPoint {
+    pub point: FrictionPoint,
+    pub flags: Vec<Flag>,
+    pub window_s: f64,
+    pub turns: f64,
+    /// Torque terms subtracted by the model: inertia × acceleration, mean gravity.
+    pub inertial_nm: f64,
+    pub gravity_nm: f64,
+    pub t_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    NotStarted,
+    Preparing {
+        until_s: f64,
+    },
+    Ramp {
+        sign: f64,
+        start_s: f64,
+        start_rad: f64,
+    },
+    Settle {
+        sign: f64,
+        index: usize,
+        start_s: f64,
+    },
+    Measure {
+        sign: f64,
+        index: usize,
+        steady: bool,
+        start_s: f64,
+    },
+    /// Stopping the axis before the next part; `next` says what follows.
+    Stop {
+        next: Next,
+        since_s: f64,
+        still_since_s: Option<f64>,
+        braking: bool,
+    },
+    Done,
+    Aborted,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Next {
+    Ramp(f64),
+    Sweep(f64),
+    Finish,
+}
+
+/// Where the sweep is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SweepStatus {
+    Running,
+    Done,
+    Aborted(String),
+}
+
+/// The sweep state machine. Feed it every telemetry message; send the
+/// commands it returns.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    cfg: SweepConfig,
+    phase: Phase,
+    status: SweepStatus,
+    axis: usize,
+    torque_per_volt: f64,
+    max_voltage_v: f64,
+    inertia_kg_m2: f64,
+    model: PanTiltModel,
+    rad_per_count: f64,
+    continuous: bool,
+    position_limits_rad: (f64, f64),
+    history: VecDeque<(f64, f64)>,
+    window: WindowAcc,
+    voltage_now_v: f64,
+    last_t_s: f64,
+    start_t_s: f64,
+    points: Vec<SweepPoint>,
+    breakaway_v: [Option<f64>; 2],
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct WindowAcc {
+    t0_s: f64,
+    pos0_rad: f64,
+    vel0_rad_s: f64,
+    gravity_sum_nm: f64,
+    n: usize,
+    turns_at_window: Option<i64>,
+}
+
+impl Sweep {
+    pub fn new(cfg: SweepConfig, p: &Profile) -> Result<Self, SweepError> {
+        cfg.validate(p)?;
+        let model = PanTiltModel::from_profile(p);
+        let (axis, ax) = match cfg.axis {
+            AxisId::Pan => (0, &p.pan),
+            AxisId::Tilt => (1, &p.tilt),
+        };
+        let inertia_kg_m2 = match cfg.axis {
+            AxisId::Pan => model.mass_matrix(cfg.hold_other_rad)[(0, 0)],
+            AxisId::Tilt => model.mass_matrix(0.0)[(1, 1)],
+        };
+        let mut voltages = cfg.voltages_v.iter().map(|v| v.abs()).collect::<Vec<_>>();
+        voltages.sort_by(|a, b| a.total_cmp(b));
+        let cfg = SweepConfig {
+            voltages_v: voltages,
+            ..cfg
+        };
+        Ok(Self {
+            axis,
+            torque_per_volt: ax.torque_per_volt_nm_per_v(),
+            max_voltage_v: ax.max_voltage_v,
+            inertia_kg_m2,
+            rad_per_count: ax.rad_per_count(),
+            continuous: ax.continuous_rotation,
+            position_limits_rad: (ax.position_min_rad, ax.position_max_rad),
+            model,
+            cfg,
+            phase: Phase::NotStarted,
+            status: SweepStatus::Running,
+            history: VecDeque::with_capacity(512),
+            window: WindowAcc::default(),
+            voltage_now_v: 0.0,
+            last_t_s: 0.0,
+            start_t_s: 0.0,
+            points: Vec::new(),
+            breakaway_v: [None, None],
+        })
+    }
+
+    pub fn config(&self) -> &SweepConfig {
+        &self.cfg
+    }
+    pub fn status(&self) -> &SweepStatus {
+        &self.status
+    }
+    pub fn points(&self) -> &[SweepPoint] {
+        &self.points
+    }
+    /// Measured break-away voltages (positive, negative magnitudes).
+    pub fn breakaway_v(&self) -> [Option<f64>; 2] {
+        self.breakaway_v
+    }
+    /// The voltage the sweep is asking for now.
+    pub fn voltage_v(&self) -> f64 {
+        self.voltage_now_v
+    }
+    /// Rig time the sweep has run for.
+    pub fn elapsed_s(&self) -> f64 {
+        self.last_t_s - self.start_t_s
+    }
+    /// 0..1.
+    pub fn progress(&self) -> f64 {
+        let total = 2 * self.cfg.voltages_v.len() + 2;
+        let done = self.points.len() + self.breakaway_v.iter().filter(|b| b.is_some()).count();
+        match self.phase {
+            Phase::Done => 1.0,
+            _ => (done as f64 / total as f64).min(0.99),
+        }
+    }
+    /// A one-line description of the current step, for progress displays.
+    pub fn describe(&self) -> String {
+        match self.phase {
+            Phase::NotStarted => "not started".into(),
+            Phase::Preparing { .. } => "moving the other axis to its hold".into(),
+            Phase::Ramp { sign, .. } => format!(
+                "break-away ramp {}: {:+.2} V",
+                sgn(sign),
+                self.voltage_now_v
+            ),
+            Phase::Settle { .. } => format!("{:+.2} V: settling", self.voltage_now_v),
+            Phase::Measure { .. } => format!("{:+.2} V: measuring", self.voltage_now_v),
+            Phase::Stop { .. } => "stopping".into(),
+            Phase::Done => "done".into(),
+            Phase::Aborted => "aborted".into(),
+        }
+    }
+
+    fn other(&self) -> AxisId {
+        AxisId::ALL[1 - self.axis]
+    }
+    fn me(&self) -> AxisId {
+        AxisId::ALL[self.axis]
+    }
+
+    fn voltage_cmd(&mut self, kick_v: f64, hold_v: f64, kick_s: f64) -> Command {
+        self.voltage_now_v = hold_v;
+        Command::Voltage {
+            axis: self.me(),
+            program: VoltageProgram {
+                kick_voltage_v: kick_v,
+                kick_duration_s: kick_s,
+                hold_voltage_v: hold_v,
+            },
+        }
+    }
+
+    /// The opening commands: arm, put the other axis where it belongs.
+    pub fn start(&mut self, now_s: f64) -> Vec<Command> {
+        self.start_t_s = now_s;
+        self.last_t_s = now_s;
+        self.phase = Phase::Preparing {
+            until_s: now_s + self.cfg.prepare_s,
+        };
+        let mut cmds = vec![Command::Rearm, Command::Arm];
+        match self.me() {
+            AxisId::Pan => cmds.push(Command::SetPoint {
+                axis: AxisId::Tilt,
+                position_rad: self.cfg.hold_other_rad,
+            }),
+            AxisId::Tilt => {
+                cmds.push(Command::Idle { axis: AxisId::Pan });
+                // Hang the paddle (the stable rest) for the break-away ramps.
+                cmds.push(Command::SetPoint {
+                    axis: AxisId::Tilt,
+                    position_rad: nearest_hanging(0.0),
+                });
+            }
+        }
+        cmds
+    }
+
+    /// Stop: zero voltage on the swept axis, everything idle, disarmed.
+    pub fn cancel(&mut self, reason: &str) -> Vec<Command> {
+        if matches!(self.phase, Phase::Done | Phase::Aborted) {
+            return Vec::new();
+        }
+        self.phase = Phase::Aborted;
+        self.status = SweepStatus::Aborted(reason.to_string());
+        self.voltage_now_v = 0.0;
+        vec![
+            Command::Voltage {
+                axis: self.me(),
+                program: VoltageProgram {
+                    kick_voltage_v: 0.0,
+                    kick_duration_s: 0.0,
+                    hold_voltage_v: 0.0,
+                },
+            },
+            Command::Idle { axis: self.me() },
+            Command::Idle { axis: self.other() },
+            Command::Disarm,
+        ]
+    }
+
+    /// Feed one telemetry message; returns the commands to send.
+    pub fn on_telemetry(&mut self, t: &Telemetry) -> Vec<Command> {
+        match t {
+            Telemetry::Samples(s) => {
+                let mut cmds = Vec::new();
+                for sample in s {
+                    cmds.extend(self.on_sample(sample));
+                    if matches!(self.phase, Phase::Done | Phase::Aborted) {
+                        break;
+                    }
+                }
+                cmds
+            }
+            Telemetry::Trip(trip) => {
+                let why = match trip.reason {
+                    TripReason::EStop => "e-stop".to_string(),
+                    r => format!("the rig tripped: {}", r.describe()),
+                };
+                self.cancel(&why)
+            }
+            Telemetry::Refused { reason } => {
+                if matches!(self.phase, Phase::Done | Phase::Aborted | Phase::NotStarted) {
+                    Vec::new()
+                } else {
+                    self.cancel(&format!("the rig refused a command: {reason}"))
+                }
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    /// Velocity from encoder positions over the last `span_s` (None if too little history).
+    fn velocity_over(&self, span_s: f64) -> Option<f64> {
+        let &(t1, p1) = self.history.back()?;
+        let target = t1 - span_s;
+        let &(t0, p0) = self
+            .history
+            .iter()
+            .rev()
+            .find(|(t, _)| *t <= target + 1e-9)?;
+        if t1 - t0 <= 0.0 {
+            return None;
+        }
+        Some((p1 - p0) / (t1 - t0))
+    }
+
+    fn on_sample(&mut self, s: &Sample) -> Vec<Command> {
+        let t = s.t_s;
+        self.last_t_s = t;
+        let pos = s.counts[self.axis] as f64 * self.rad_per_count;
+        self.history.push_back((t, pos));
+        while self.history.len() > 400 {
+            self.history.pop_front();
+        }
+        match self.phase {
+            Phase::NotStarted | Phase::Done | Phase::Aborted => Vec::new(),
+            Phase::Preparing { until_s } => {
+                if t < until_s {
+                    return Vec::new();
+                }
+                let mut cmds = Vec::new();
+                if self.me() == AxisId::Tilt {
+                    cmds.push(Command::Idle { axis: AxisId::Tilt });
+                }
+                self.phase = Phase::Ramp {
+                    sign: 1.0,
+                    start_s: t,
+                    start_rad: pos,
+                };
+                cmds.push(self.voltage_cmd(0.0, 0.0, 0.0));
+                cmds
+            }
+            Phase::Ramp {
+                sign,
+                start_s,
+                start_rad,
+            } => {
+                let moved = (pos - start_rad).abs() > 8.0 * self.rad_per_count;
+                let v = (t - start_s) * self.cfg.ramp_v_per_s;
+                if moved || v > self.max_voltage_v {
+                    if moved {
+                        self.breakaway_v[if sign > 0.0 { 0 } else { 1 }] =
+                            Some(self.voltage_now_v.abs());
+                    }
+                    let next = if sign > 0.0 {
+                        Next::Ramp(-1.0)
+                    } else {
+                        Next::Sweep(1.0)
+                    };
+                    return self.begin_stop(t, next, false);
+                }
+                // Host-side ramp: a new constant voltage each batch (no kick).
+                if (v - self.voltage_now_v.abs()).abs() >= 0.01 {
+                    return vec![self.voltage_cmd(0.0, sign * v, 0.0)];
+                }
+                Vec::new()
+            }
+            Phase::Settle {
+                sign,
+                index,
+                start_s,
+            } => {
+                let elapsed = t - start_s;
+                if elapsed < self.cfg.min_settle_s {
+                    return Vec::new();
+                }
+                let steady = match (self.velocity_over(0.1), self.velocity_at_lag(0.1, 0.1)) {
+                    (Some(v1), Some(v0)) => {
+                        let accel = (v1 - v0) / 0.1;
+                        self.inertia_kg_m2 * accel.abs()
+                            < self.cfg.steady_fraction
+                                * (self.torque_per_volt * self.voltage_now_v).abs()
+                    }
+                    _ => false,
+                };
+                if steady || elapsed >= self.cfg.settle_timeout_s {
+                    self.window = WindowAcc {
+                        t0_s: t,
+                        pos0_rad: pos,
+                        vel0_rad_s: self.velocity_over(0.02).unwrap_or(0.0),
+                        gravity_sum_nm: 0.0,
+                        n: 0,
+                        turns_at_window: None,
+                    };
+                    self.phase = Phase::Measure {
+                        sign,
+                        index,
+                        steady,
+                        start_s: t,
+                    };
+                }
+                Vec::new()
+            }
+            Phase::Measure {
+                sign,
+                index,
+                steady,
+                start_s,
+            } => {
+                let tilt_now = s.position_rad[1];
+                self.window.gravity_sum_nm += self.model.gravity_nm(tilt_now)[self.axis];
+                self.window.n += 1;
+                let elapsed = t - start_s;
+                let travel = pos - self.window.pos0_rad;
+                let turns = (travel.abs() / TAU).floor() as i64;
+                let whole_turns = self.me() == AxisId::Tilt;
+                let mut end = false;
+                if elapsed >= self.cfg.window_s {
+                    if !whole_turns {
+                        end = true;
+                    } else {
+                        match self.window.turns_at_window {
+                            None => self.window.turns_at_window = Some(turns),
+                            Some(n0) => end = turns > n0,
+                        }
+                        // A slow axis may not finish a turn: end at twice the window.
+                        end |= elapsed >= 4.0 * self.cfg.window_s;
+                    }
+                }
+                if !self.continuous {
+                    let (lo, hi) = self.position_limits_rad;
+                    let margin = 0.2 * (hi - lo);
+                    end |= pos < lo + margin || pos > hi - margin;
+                }
+                if !end {
+                    return Vec::new();
+                }
+                let dt = t - self.window.t0_s;
+                let v_mean = travel / dt.max(1e-9);
+                let v_end = self.velocity_over(0.02).unwrap_or(v_mean);
+                let inertial = self.inertia_kg_m2 * (v_end - self.window.vel0_rad_s) / dt.max(1e-9);
+                let gravity = self.window.gravity_sum_nm / self.window.n.max(1) as f64;
+                let volts = self.voltage_now_v;
+                let torque = self.torque_per_volt * volts - inertial - gravity;
+                let mut flags = Vec::new();
+                if !steady {
+                    flags.push(Flag::NotSteady);
+                }
+                self.points.push(SweepPoint {
+                    point: FrictionPoint {
+                        voltage_v: volts,
+                        torque_nm: torque,
+                        velocity_rad_s: v_mean,
+                    },
+                    flags,
+                    window_s: dt,
+                    turns: travel.abs() / TAU,
+                    inertial_nm: inertial,
+                    gravity_nm: gravity,
+                    t_s: t,
+                });
+                let next = index + 1;
+                if next < self.cfg.voltages_v.len() {
+                    self.start_point(t, sign, next)
+                } else if sign > 0.0 {
+                    self.begin_stop(t, Next::Sweep(-1.0), true)
+                } else {
+                    self.begin_stop(t, Next::Finish, true)
+                }
+            }
+            Phase::Stop {
+                next,
+                since_s,
+                still_since_s,
+                braking,
+            } => {
+                let v = self.velocity_over(0.05).unwrap_or(0.0);
+                let mut cmds = Vec::new();
+                let mut braking = braking;
+                // Brake actively against the motion, then let friction hold it.
+                if braking && (v.abs() < 0.5 || t - since_s > 8.0) {
+                    braking = false;
+                    cmds.push(self.voltage_cmd(0.0, 0.0, 0.0));
+                }
+                let still = v.abs() < 0.05;
+                let still_since = match (still, still_since_s) {
+                    (true, None) => Some(t),
+                    (true, s) => s,
+                    (false, _) => None,
+                };
+                let settled = still_since.is_some_and(|s0| t - s0 >= 0.2);
+                if !braking && (settled || t - since_s > 10.0) {
+                    cmds.extend(self.after_stop(t, pos, next));
+                } else {
+                    self.phase = Phase::Stop {
+                        next,
+                        since_s,
+                        still_since_s: still_since,
+                        braking,
+                    };
+                }
+                cmds
+            }
+        }
+    }
+
+    fn velocity_at_lag(&self, span_s: f64, lag_s: f64) -> Option<f64> {
+        let &(t_end, _) = self.history.back()?;
+        let t1 = t_end - lag_s;
+        let t0 = t1 - span_s;
+        let (_, p1) = *self.history.iter().rev().find(|(t, _)| *t <= t1 + 1e-9)?;
+        let (ta, p0) = *self.history.iter().rev().find(|(t, _)| *t <= t0 + 1e-9)?;
+        if t1 - ta <= 0.0 {
+            return None;
+        }
+        Some((p1 - p0) / (t1 - ta))
+    }
+
+    fn start_point(&mut self, t: f64, sign: f64, index: usize) -> Vec<Command> {
+        let v = sign * self.cfg.voltages_v[index];
+        self.phase = Phase::Settle {
+            sign,
+            index,
+            start_s: t,
+        };
+        vec![self.voltage_cmd(sign * self.cfg.kick_voltage_v, v, self.cfg.kick_duration_s)]
+    }
+
+    fn begin_stop(&mut self, t: f64, next: Next, brake: bool) -> Vec<Command> {
+        let v = self.velocity_over(0.05).unwrap_or(0.0);
+        let braking = brake && v.abs() > 0.5;
+        self.phase = Phase::Stop {
+            next,
+            since_s: t,
+            still_since_s: None,
+            braking,
+        };
+        if braking {
+            vec![self.voltage_cmd(0.0, -v.signum() * self.max_voltage_v, 0.0)]
+        } else {
+            vec![self.voltage_cmd(0.0, 0.0, 0.0)]
+        }
+    }
+
+    fn after_stop(&mut self, t: f64, pos: f64, next: Next) -> Vec<Command> {
+        match next {
+            Next::Ramp(sign) => {
+                self.phase = Phase::Ramp {
+                    sign,
+                    start_s: t,
+                    start_rad: pos,
+                };
+                vec![self.voltage_cmd(0.0, 0.0, 0.0)]
+            }
+            Next::Sweep(sign) => self.start_point(t, sign, 0),
+            Next::Finish => {
+                self.phase = Phase::Done;
+                self.status = SweepStatus::Done;
+                self.voltage_now_v = 0.0;
+                vec![
+                    Command::Idle { axis: self.me() },
+                    Command::Idle { axis: self.other() },
+                    Command::Disarm,
+                ]
+            }
+        }
+    }
+
+    /// Fit the points recorded so far.
+    pub fn fit(&self, drop_flagged: bool) -> Result<FrictionFit, FitError> {
+        let pts: Vec<(FrictionPoint, Vec<Flag>)> = self
+            .points
+            .iter()
+            .map(|p| (p.point, p.flags.clone()))
+            .collect();
+        let b = [
+            self.breakaway_v[0].unwrap_or(0.0),
+            self.breakaway_v[1].unwrap_or(0.0),
+        ];
+        fit_both(&pts, b, drop_flagged)
+    }
+}
+
+fn sgn(s: f64) -> &'static str {
+    if s > 0.0 {
+        "+"
+    } else {
+        "-"
+    }
+}
+
+/// The hanging (stable) tilt angle nearest `tilt_rad`: π modulo 2π.
+fn nearest_hanging(tilt_rad: f64) -> f64 {
+    let k = ((tilt_rad - PI) / TAU).round();
+    PI + k * TAU
+}
+
+/// Drive a sweep on a rig to its end: grant rig time in small steps (at
+/// wall-clock pace on a real-time rig), feed the telemetry, send the commands.
+/// `keep_going` is polled every step; returning false cancels the sweep with
+/// zero voltage. `observe` sees every sample batch (for logs and progress).
+pub fn run_sweep(
+    rig: &mut dyn Rig,
+    sweep: &mut Sweep,
+    mut keep_going: impl FnMut(&Sweep) -> bool,
+    mut observe: impl FnMut(&Sweep, &Telemetry),
+) -> Result<(), SweepError> {
+    let now = rig.now_s();
+    for c in sweep.start(now) {
+        rig.send(c)?;
+    }
+    let step_s = 0.01;
+    // A generous bound on rig time so a stuck state machine cannot hang the host.
+    let max_s = 600.0;
+    let t0 = rig.now_s();
+    loop {
+        let tel = rig.run_for(step_s)?;
+        for t in &tel {
+            observe(sweep, t);
+            for c in sweep.on_telemetry(t) {
+                rig.send(c)?;
+            }
+        }
+        match sweep.status() {
+            SweepStatus::Done => break,
+            SweepStatus::Aborted(why) => {
+                // Let the zero-voltage commands take effect before returning.
+                let _ = rig.run_for(step_s)?;
+                return Err(SweepError::Aborted(why.clone()));
+            }
+            SweepStatus::Running => {}
+        }
+        if !keep_going(sweep) {
+            for c in sweep.cancel("cancelled") {
+                rig.send(c)?;
+            }
+            let _ = rig.run_for(step_s)?;
+            return Err(SweepError::Aborted("cancelled".into()));
+        }
+        if rig.now_s() - t0 > max_s {
+            for c in sweep.cancel("timed out") {
+                rig.send(c)?;
+            }
+            let _ = rig.run_for(step_s)?;
+            return Err(SweepError::Aborted(format!(
+                "no end after {max_s} s of rig time"
+            )));
+        }
+    }
+    // Let the closing commands take effect.
+    let _ = rig.run_for(step_s)?;
+    Ok(())
+}
