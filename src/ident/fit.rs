@@ -33,7 +33,8 @@ pub enum Flag {
     Stiction,
     /// More than three residual standard deviations off the line.
     Outlier,
-    /// The velocity never settled within the timeout.
+    /// The velocity had not settled when measured (informational: the model
+    /// compensation keeps such points on the line, so `drop_flagged` keeps them).
     NotSteady,
 }
 
@@ -141,7 +142,10 @@ pub fn fit_direction(
         };
     if drop_flagged {
         for p in fitted.iter_mut() {
-            p.used = p.flags.is_empty();
+            p.used = !p
+                .flags
+                .iter()
+                .any(|f| matches!(f, Flag::Stiction | Flag::Outlier));
         }
     }
     let n_used = fitted.iter().filter(|p| p.used).count();

@@ -67,6 +67,18 @@ pub struct SweepConfig {
     pub prepare_s: f64,
     /// Break-away ramp rate, V/s.
     pub ramp_v_per_s: f64,
+    /// Averaging windows per voltage: more than one samples the line along a
+    /// spin-up (the model compensation keeps each on it).
+    pub windows_per_voltage: usize,
+    /// Stop a voltage's windows once the axis is this fast (keeps the other
+    /// axis's coupled motion within its limits).
+    pub velocity_cap_rad_s: f64,
+    /// Bring the axis to rest between voltages (otherwise they follow as a staircase).
+    pub stop_between_voltages: bool,
+    /// Use the window's energy balance (needed when the other axis moves, as
+    /// the pan does under a spinning tilt); otherwise compensate inertia and
+    /// gravity directly, which is less noisy when the other axis is still.
+    pub energy_balance: bool,
 }
 
 impl SweepConfig {
@@ -75,11 +87,8 @@ impl SweepConfig {
     /// near 8 V; the pan from just above its break-away.
     pub fn for_axis(axis: AxisId, p: &Profile) -> Self {
         let (voltages_v, max) = match axis {
-            AxisId::Pan => (
-                vec![3.0, 4.2, 5.4, 6.6, 7.8, 9.0, 10.2],
-                p.pan.max_voltage_v,
-            ),
-            AxisId::Tilt => (vec![8.0, 8.6, 9.2, 9.8, 10.4], p.tilt.max_voltage_v),
+            AxisId::Pan => (vec![3.0, 4.4, 5.8, 7.2, 8.6, 10.0], p.pan.max_voltage_v),
+            AxisId::Tilt => (vec![8.0, 9.2, 10.4], p.tilt.max_voltage_v),
         };
         Self {
             axis,
@@ -89,13 +98,36 @@ impl SweepConfig {
             min_settle_s: 0.6,
             settle_timeout_s: match axis {
                 AxisId::Pan => 3.0,
-                AxisId::Tilt => 2.5,
+                AxisId::Tilt => 0.4,
             },
-            steady_fraction: 0.02,
-            window_s: 0.5,
-            hold_other_rad: PI / 2.0,
-            prepare_s: 1.5,
+            steady_fraction: 0.05,
+            window_s: match axis {
+                AxisId::Pan => 0.5,
+                AxisId::Tilt => 0.4,
+            },
+            hold_other_rad: match axis {
+                AxisId::Pan => PI / 2.0,
+                AxisId::Tilt => 0.0,
+            },
+            prepare_s: match axis {
+                AxisId::Pan => 1.5,
+                AxisId::Tilt => 3.0,
+            },
             ramp_v_per_s: 2.0,
+            windows_per_voltage: match axis {
+                AxisId::Pan => 1,
+                AxisId::Tilt => 6,
+            },
+            velocity_cap_rad_s: match axis {
+                AxisId::Pan => f64::INFINITY,
+                // The paddle's product of inertia shakes the pan by about
+                // ±0.33 rad whatever the tilt's speed, so the pan's velocity
+                // swings by about a third of the tilt's: 150 rad/s keeps it
+                // well under the pan's limit.
+                AxisId::Tilt => 150.0,
+            },
+            stop_between_voltages: axis == AxisId::Tilt,
+            energy_balance: axis == AxisId::Tilt,
         }
     }
 
@@ -116,7 +148,8 @@ impl SweepConfig {
                 });
             }
         }
-        if self.voltages_v.len() < 3 {
+        let windows = self.voltages_v.len() * self.windows_per_voltage.max(1);
+        if windows < 3 {
             return Err(SweepError::TooFewVoltages(self.voltages_v.len()));
         }
         Ok(())
@@ -157,6 +190,8 @@ enum Phase {
         index: usize,
         steady: bool,
         start_s: f64,
+        window: usize,
+        voltage_start_s: f64,
     },
     /// Stopping the axis before the next part; `next` says what follows.
     Stop {
@@ -173,6 +208,7 @@ enum Phase {
 enum Next {
     Ramp(f64),
     Sweep(f64),
+    Point(f64, usize),
     Finish,
 }
 
@@ -201,6 +237,8 @@ pub struct Sweep {
     position_limits_rad: (f64, f64),
     history: VecDeque<(f64, f64)>,
     window: WindowAcc,
+    /// The current window's samples: t, θ1, θ2 (from counts), τ1, τ2.
+    window_samples: Vec<[f64; 5]>,
     voltage_now_v: f64,
     last_t_s: f64,
     start_t_s: f64,
@@ -250,6 +288,7 @@ impl Sweep {
             status: SweepStatus::Running,
             history: VecDeque::with_capacity(512),
             window: WindowAcc::default(),
+            window_samples: Vec::with_capacity(4096),
             voltage_now_v: 0.0,
             last_t_s: 0.0,
             start_t_s: 0.0,
@@ -281,7 +320,7 @@ impl Sweep {
     }
     /// 0..1.
     pub fn progress(&self) -> f64 {
-        let total = 2 * self.cfg.voltages_v.len() + 2;
+        let total = 2 * self.cfg.voltages_v.len() * self.cfg.windows_per_voltage.max(1) + 2;
         let done = self.points.len() + self.breakaway_v.iter().filter(|b| b.is_some()).count();
         match self.phase {
             Phase::Done => 1.0,
@@ -339,7 +378,10 @@ impl Sweep {
                 position_rad: self.cfg.hold_other_rad,
             }),
             AxisId::Tilt => {
-                cmds.push(Command::Idle { axis: AxisId::Pan });
+                cmds.push(Command::SetPoint {
+                    axis: AxisId::Pan,
+                    position_rad: self.cfg.hold_other_rad,
+                });
                 // Hang the paddle (the stable rest) for the break-away ramps.
                 cmds.push(Command::SetPoint {
                     axis: AxisId::Tilt,
@@ -437,12 +479,8 @@ impl Sweep {
                 if self.me() == AxisId::Tilt {
                     cmds.push(Command::Idle { axis: AxisId::Tilt });
                 }
-                self.phase = Phase::Ramp {
-                    sign: 1.0,
-                    start_s: t,
-                    start_rad: pos,
-                };
-                cmds.push(self.voltage_cmd(0.0, 0.0, 0.0));
+                // Wait until the axis is still before the first break-away ramp.
+                cmds.extend(self.begin_stop(t, Next::Ramp(1.0), false));
                 cmds
             }
             Phase::Ramp {
@@ -497,11 +535,14 @@ impl Sweep {
                         n: 0,
                         turns_at_window: None,
                     };
+                    self.window_samples.clear();
                     self.phase = Phase::Measure {
                         sign,
                         index,
                         steady,
                         start_s: t,
+                        window: 0,
+                        voltage_start_s: start_s,
                     };
                 }
                 Vec::new()
@@ -511,10 +552,19 @@ impl Sweep {
                 index,
                 steady,
                 start_s,
+                window,
+                voltage_start_s,
             } => {
                 let tilt_now = s.position_rad[1];
                 self.window.gravity_sum_nm += self.model.gravity_nm(tilt_now)[self.axis];
                 self.window.n += 1;
+                self.window_samples.push([
+                    t,
+                    s.counts[0] as f64 * self.model.rad_per_count[0],
+                    s.counts[1] as f64 * self.model.rad_per_count[1],
+                    s.torque_nm[0],
+                    s.torque_nm[1],
+                ]);
                 let elapsed = t - start_s;
                 let travel = pos - self.window.pos0_rad;
                 let turns = (travel.abs() / TAU).floor() as i64;
@@ -537,16 +587,36 @@ impl Sweep {
                     let margin = 0.2 * (hi - lo);
                     end |= pos < lo + margin || pos > hi - margin;
                 }
+                let too_fast = self
+                    .velocity_over(0.02)
+                    .is_some_and(|v| v.abs() > self.cfg.velocity_cap_rad_s);
+                if too_fast && elapsed < 0.5 * self.cfg.window_s {
+                    // Too short to be worth a point: move on.
+                    return self.next_voltage(t, sign, index);
+                }
+                end |= too_fast;
                 if !end {
                     return Vec::new();
                 }
                 let dt = t - self.window.t0_s;
                 let v_mean = travel / dt.max(1e-9);
                 let v_end = self.velocity_over(0.02).unwrap_or(v_mean);
-                let inertial = self.inertia_kg_m2 * (v_end - self.window.vel0_rad_s) / dt.max(1e-9);
-                let gravity = self.window.gravity_sum_nm / self.window.n.max(1) as f64;
                 let volts = self.voltage_now_v;
-                let torque = self.torque_per_volt * volts - inertial - gravity;
+                let (v_mean, torque, inertial, gravity) = match self.energy_point(volts) {
+                    Some(e) => (e.velocity_rad_s, e.torque_nm, e.kinetic_nm, e.potential_nm),
+                    None => {
+                        let inertial =
+                            self.inertia_kg_m2 * (v_end - self.window.vel0_rad_s) / dt.max(1e-9);
+                        let gravity = self.window.gravity_sum_nm / self.window.n.max(1) as f64;
+                        (
+                            v_mean,
+                            self.torque_per_volt * volts - inertial - gravity,
+                            inertial,
+                            gravity,
+                        )
+                    }
+                };
+                self.window_samples.clear();
                 let mut flags = Vec::new();
                 if !steady {
                     flags.push(Flag::NotSteady);
@@ -564,14 +634,29 @@ impl Sweep {
                     gravity_nm: gravity,
                     t_s: t,
                 });
-                let next = index + 1;
-                if next < self.cfg.voltages_v.len() {
-                    self.start_point(t, sign, next)
-                } else if sign > 0.0 {
-                    self.begin_stop(t, Next::Sweep(-1.0), true)
-                } else {
-                    self.begin_stop(t, Next::Finish, true)
+                let more = window + 1 < self.cfg.windows_per_voltage.max(1)
+                    && !too_fast
+                    && t - voltage_start_s < 30.0;
+                if more {
+                    self.window = WindowAcc {
+                        t0_s: t,
+                        pos0_rad: pos,
+                        vel0_rad_s: v_end,
+                        gravity_sum_nm: 0.0,
+                        n: 0,
+                        turns_at_window: None,
+                    };
+                    self.phase = Phase::Measure {
+                        sign,
+                        index,
+                        steady,
+                        start_s: t,
+                        window: window + 1,
+                        voltage_start_s,
+                    };
+                    return Vec::new();
                 }
+                self.next_voltage(t, sign, index)
             }
             Phase::Stop {
                 next,
@@ -621,6 +706,91 @@ impl Sweep {
         Some((p1 - p0) / (t1 - ta))
     }
 
+    /// The energy balance over the window: the swept motor's work k·V·Δθ, plus
+    /// the other motor's work, less the change in kinetic and potential energy
+    /// (the model's mass matrix and gravity) and the other axis's friction
+    /// losses (the profile's friction), is what this axis's friction
+    /// dissipated. For F = Fc + Fv·ω of one sign, that is Fc·Δθ + Fv·∫ω²dt,
+    /// so (∫ω²dt/Δθ, dissipation/Δθ) lies exactly on the friction line
+    /// however the speed varied — through gravity's pull over a turn, a
+    /// spin-up, or the other axis's coupled motion.
+    fn energy_point(&self, volts: f64) -> Option<EnergyPoint> {
+        let w = &self.window_samples;
+        let n = w.len();
+        if n < 2 * (H + M) + 10 || !self.cfg.energy_balance {
+            return None;
+        }
+        let me = 1 + self.axis;
+        let other = 1 + (1 - self.axis);
+        let vel =
+            |k: usize, col: usize| (w[k + 2][col] - w[k - 2][col]) / (w[k + 2][0] - w[k - 2][0]);
+        // Edge velocities over ±H samples (wider smooths the pan's wobble away).
+        let vel_wide =
+            |k: usize, col: usize| (w[k + H][col] - w[k - H][col]) / (w[k + H][0] - w[k - H][0]);
+        // Energies are averaged over M samples centred on each edge: the
+        // encoder's noise in a single velocity estimate is what limits a window.
+        let (a, b) = (H + M / 2, n - H - 1 - M / 2);
+        let energy = |k: usize| {
+            let om = nalgebra::Vector2::new(vel_wide(k, 1), vel_wide(k, 2));
+            let m = self.model.mass_matrix(w[k][2]);
+            (
+                0.5 * (om.transpose() * m * om)[(0, 0)],
+                self.model.potential_energy_j(w[k][2]),
+            )
+        };
+        let block = |c: usize| {
+            let (mut ke, mut pe) = (0.0, 0.0);
+            for k in c - M / 2..=c + M / 2 {
+                let (e, p) = energy(k);
+                ke += e;
+                pe += p;
+            }
+            (ke / M as f64, pe / M as f64)
+        };
+        let (ke_a, pe_a) = block(a);
+        let (ke_b, pe_b) = block(b);
+        let dtheta = w[b][me] - w[a][me];
+        if dtheta.abs() < 1e-6 {
+            return None;
+        }
+        let other_axis = &self.model.friction[other - 1];
+        let (mut work_other, mut loss_other, mut s2) = (0.0, 0.0, 0.0);
+        for k in a..b {
+            let d_other = w[k + 1][other] - w[k][other];
+            work_other += w[k][2 + other] * d_other;
+            let v_other = vel(k.max(2), other);
+            // Below a deadband the other axis is taken to be at rest (encoder
+            // noise must not count as motion).
+            if v_other.abs() > 0.5 {
+                loss_other += other_axis.torque_nm(v_other) * d_other;
+            }
+            s2 += vel(k.max(2), me) * (w[k + 1][me] - w[k][me]);
+        }
+        let work_me = self.torque_per_volt * volts * dtheta;
+        let dissipated = work_me + work_other - (ke_b - ke_a) - (pe_b - pe_a) - loss_other;
+        Some(EnergyPoint {
+            velocity_rad_s: s2 / dtheta,
+            torque_nm: dissipated / dtheta,
+            kinetic_nm: (ke_b - ke_a) / dtheta,
+            potential_nm: (pe_b - pe_a) / dtheta,
+        })
+    }
+
+    fn next_voltage(&mut self, t: f64, sign: f64, index: usize) -> Vec<Command> {
+        let next = index + 1;
+        if next < self.cfg.voltages_v.len() {
+            if self.cfg.stop_between_voltages {
+                self.begin_stop(t, Next::Point(sign, next), true)
+            } else {
+                self.start_point(t, sign, next)
+            }
+        } else if sign > 0.0 {
+            self.begin_stop(t, Next::Sweep(-1.0), true)
+        } else {
+            self.begin_stop(t, Next::Finish, true)
+        }
+    }
+
     fn start_point(&mut self, t: f64, sign: f64, index: usize) -> Vec<Command> {
         let v = sign * self.cfg.voltages_v[index];
         self.phase = Phase::Settle {
@@ -628,7 +798,15 @@ impl Sweep {
             index,
             start_s: t,
         };
-        vec![self.voltage_cmd(sign * self.cfg.kick_voltage_v, v, self.cfg.kick_duration_s)]
+        let mut cmds = Vec::new();
+        if self.me() == AxisId::Tilt {
+            // The pan runs free while the tilt spins: a servo holding it would
+            // only add its own losses to the tilt's (the energy balance counts
+            // the pan's friction from the profile).
+            cmds.push(Command::Idle { axis: AxisId::Pan });
+        }
+        cmds.push(self.voltage_cmd(sign * self.cfg.kick_voltage_v, v, self.cfg.kick_duration_s));
+        cmds
     }
 
     fn begin_stop(&mut self, t: f64, next: Next, brake: bool) -> Vec<Command> {
@@ -658,6 +836,7 @@ impl Sweep {
                 vec![self.voltage_cmd(0.0, 0.0, 0.0)]
             }
             Next::Sweep(sign) => self.start_point(t, sign, 0),
+            Next::Point(sign, index) => self.start_point(t, sign, index),
             Next::Finish => {
                 self.phase = Phase::Done;
                 self.status = SweepStatus::Done;
@@ -685,6 +864,18 @@ impl Sweep {
         fit_both(&pts, b, drop_flagged)
     }
 }
+
+struct EnergyPoint {
+    velocity_rad_s: f64,
+    torque_nm: f64,
+    kinetic_nm: f64,
+    potential_nm: f64,
+}
+
+/// Half-width, in samples, of the velocity estimate at a window's edges.
+const H: usize = 2;
+/// Samples averaged for the energy at each edge (odd).
+const M: usize = 21;
 
 fn sgn(s: f64) -> &'static str {
     if s > 0.0 {
