@@ -47,8 +47,9 @@ pub struct GlobalArgs {
     /// Seed for the simulated rig (default: the profile's sim.seed).
     #[arg(long, global = true)]
     pub seed: Option<u64>,
-    /// Export the run's plot to this file (.png or .svg).
-    #[arg(long, global = true, value_name = "FILE")]
+    /// Run commands: export the run's plot to this file (.png or .svg).
+    /// `export`: the plot kind to draw.
+    #[arg(long, global = true, value_name = "FILE|KIND")]
     pub plot: Option<PathBuf>,
 }
 

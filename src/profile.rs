@@ -442,7 +442,7 @@ fn blame(
     line: usize,
     message: String,
 ) -> ProfileError {
-    if overridden.iter().any(|o| *o == key) {
+    if overridden.contains(&key) {
         ProfileError::Override { key, message }
     } else {
         ProfileError::Invalid {

@@ -1,19 +1,136 @@
-//! The interactive console.
+//! The interactive console: `ballstriker` with no command, or `ballstriker tui`.
+//! Builds the rig (the simulated one at wall-clock pace), the simulated
+//! camera's vision pipeline, the session's run log and the theme, then hands
+//! them to the library's console.
 
-use super::{CmdResult, Ctx};
+use super::{CmdResult, Ctx, Output};
+use anyhow::{bail, Context};
+use ballstriker::export::{default_logs_dir, ManifestInfo};
+use ballstriker::rig::sim::{SimOptions, SimRig};
+use ballstriker::rig::Rig;
+use ballstriker::tui::app::{lqg_designer, State};
+use ballstriker::tui::export::png_exporter;
+use ballstriker::tui::friction::ident_factory;
+use ballstriker::tui::live_vision::{LaunchRelay, Shared, SimVisionFeed};
+use ballstriker::tui::runlog::ConsoleLog;
+use ballstriker::tui::theme::{ColorDepth, Theme};
+use ballstriker::tui::worker::TelemetryTap;
+use ballstriker::tui::{self, ConsoleConfig, VisionFeed};
 use clap::Args;
+use serde_json::json;
+use std::io::IsTerminal;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 #[derive(Args, Debug, Default)]
 pub struct TuiArgs {
-    /// Colour theme: a name in themes/ or a path.
+    /// Colour theme: dark (default), light, mono (the default under NO_COLOR), or a path to a .toml file.
     #[arg(long)]
     pub theme: Option<String>,
     /// Play a recorded session back.
     #[arg(long)]
     pub replay: Option<PathBuf>,
+    /// The most redraws per second (the screen is redrawn only when something changed).
+    #[arg(long, value_name = "HZ")]
+    pub fps: Option<f64>,
+    /// Where `e` writes PNGs (default: the session's run-log folder).
+    #[arg(long, value_name = "DIR")]
+    pub export_dir: Option<PathBuf>,
+    /// Do not write a run log for the session.
+    #[arg(long)]
+    pub no_log: bool,
+    /// Run without the simulated camera (the Vision pane stays empty).
+    #[arg(long)]
+    pub no_camera: bool,
 }
 
-pub fn run(ctx: &Ctx, _a: &TuiArgs) -> CmdResult {
-    super::physics::status(ctx)
+/// The default redraw cap.
+const DEFAULT_FPS: f64 = 20.0;
+
+pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
+    if ctx.global.json {
+        bail!("the console is interactive; --json is for the other commands");
+    }
+    if a.replay.is_some() {
+        bail!("--replay: playing a session back is not supported yet (see `ballstriker logs list` and `ballstriker export`)");
+    }
+    let fps = a.fps.unwrap_or(DEFAULT_FPS);
+    if !(fps.is_finite() && (1.0..=60.0).contains(&fps)) {
+        bail!("--fps must be between 1 and 60, got {fps}");
+    }
+    let theme_name = a
+        .theme
+        .clone()
+        .unwrap_or_else(|| Theme::default_name(std::env::var("NO_COLOR").ok().as_deref()).into());
+    let theme = Theme::load(&theme_name)?.for_depth(ColorDepth::detect());
+    if !std::io::stdout().is_terminal() {
+        bail!("the console needs a terminal on stdout (use the other commands for scripts)");
+    }
+    let p = &ctx.profile.profile;
+    let rig: Box<dyn Rig> = match ctx.global.rig.as_str() {
+        "sim" => Box::new(
+            SimRig::new(p, SimOptions::realtime(ctx.seed()))
+                .context("starting the simulated rig")?,
+        ),
+        other if other.starts_with("serial:") => {
+            bail!("--rig {other}: serial rigs are not supported by this build yet (use --rig sim)")
+        }
+        other => bail!("--rig {other}: expected sim or serial:PATH"),
+    };
+    let mut state = State::new(&ctx.profile, &rig.name());
+    let mut taps: Vec<Box<dyn TelemetryTap>> = Vec::new();
+    let mut log_dir = None;
+    if !a.no_log {
+        let mut info = ManifestInfo::from_profile(&ctx.profile, ctx.command_line.clone());
+        info.gains = serde_json::to_value(ballstriker::rig::GainSet::from_profile(p))?;
+        info.extra = json!({"rig": rig.name(), "seed": ctx.seed()});
+        match ConsoleLog::create(&default_logs_dir(), info) {
+            Ok(log) => {
+                log_dir = log.dir();
+                state.status.log_path = log_dir.clone();
+                taps.push(Box::new(log));
+            }
+            Err(e) => {
+                state.status.log_path = None;
+                state.message = Some(ballstriker::tui::app::Message {
+                    text: format!("no run log: {e}"),
+                    level: ballstriker::tui::app::Level::Warn,
+                });
+            }
+        }
+    }
+    let mut vision: Option<Box<dyn VisionFeed>> = None;
+    if ctx.global.rig == "sim" && !a.no_camera {
+        let shared = Arc::new(Shared::default());
+        taps.push(Box::new(LaunchRelay::new(shared.clone(), p)));
+        match SimVisionFeed::new(p, shared, ctx.seed()) {
+            Ok(v) => vision = Some(Box::new(v)),
+            Err(e) => state.vision.error = Some(format!("no camera: {e}")),
+        }
+    }
+    let export_dir = a
+        .export_dir
+        .clone()
+        .or_else(|| log_dir.clone())
+        .unwrap_or_else(|| default_logs_dir().join("exports"));
+    tui::run(ConsoleConfig {
+        state,
+        theme,
+        rig,
+        sweep_factory: ident_factory(),
+        designer: lqg_designer(),
+        exporter: png_exporter(p.meta.name.clone()),
+        export_dir,
+        vision,
+        taps,
+        redraw_hz: fps,
+    })?;
+    let text = match &log_dir {
+        Some(d) => format!("console closed; run log {}", d.display()),
+        None => "console closed".to_string(),
+    };
+    Ok(Output::new(
+        json!({"ok": true, "log": log_dir.map(|d| d.display().to_string())}),
+        text,
+    ))
 }

@@ -155,12 +155,29 @@ pub fn fit_direction(
             n: n_used,
         });
     }
-    let first = pass(&fitted, true).ok_or(FitError::Degenerate { direction })?;
-    let (a0, b0, _, _, _, sd0) = first;
-    if n_used > 3 && sd0 > 0.0 {
-        for p in fitted.iter_mut() {
-            let r = p.point.torque_nm - a0 - b0 * p.point.velocity_rad_s;
-            if (r / sd0).abs() > 3.0 {
+    pass(&fitted, true).ok_or(FitError::Degenerate { direction })?;
+    // Outliers by deleted residuals: each point against the line fitted to the
+    // others (a point's own pull on the line would otherwise mask it; with few
+    // points a residual can never reach 3 SDs of a fit that includes it).
+    if n_used > 4 {
+        let mut outlier = vec![false; fitted.len()];
+        for (i, p) in fitted.iter().enumerate() {
+            if !p.used {
+                continue;
+            }
+            let (x, y): (Vec<f64>, Vec<f64>) = fitted
+                .iter()
+                .enumerate()
+                .filter(|(j, q)| *j != i && q.used)
+                .map(|(_, q)| (q.point.velocity_rad_s, q.point.torque_nm))
+                .unzip();
+            if let Some((a, b, _, _, _, sd)) = ols(&x, &y) {
+                let r = p.point.torque_nm - a - b * p.point.velocity_rad_s;
+                outlier[i] = sd > 0.0 && (r / sd).abs() > 4.0;
+            }
+        }
+        for (p, o) in fitted.iter_mut().zip(outlier) {
+            if o {
                 p.flags.push(Flag::Outlier);
                 if drop_flagged {
                     p.used = false;

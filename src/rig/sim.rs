@@ -608,7 +608,7 @@ fn run_realtime(
     let mut batch: Vec<Sample> = Vec::with_capacity(BATCH);
     let t0 = Instant::now();
     let mut n: u32 = 0;
-    let mut send = |t: Telemetry, dropped: &mut u64| match tx.try_send(t) {
+    let send = |t: Telemetry, dropped: &mut u64| match tx.try_send(t) {
         Ok(()) => true,
         Err(TrySendError::Full(_)) => {
             *dropped += 1;

@@ -1,0 +1,469 @@
+//! The pan axis's LQG tracking controller (report section 2.5): LQR state
+//! feedback on the position and velocity errors, a steady-state Kalman filter
+//! estimating position, velocity and a slowly varying disturbance torque from
+//! the quantised encoder, and feed-forward of the reference's inertia torque
+//! and of the identified friction, with a break-away kick when the reference
+//! leaves rest.
+//!
+//! The model is the linearised pan at a given tilt, J·θ̈ = τ − Fv·θ̇ + d, with
+//! J = M11(tilt) and Coulomb friction cancelled by the feed-forward; it is
+//! discretised at the servo period with a zero-order hold. The disturbance d
+//! is a random-walk state of the observer: whatever the friction compensation
+//! gets wrong (its coefficients, the direction-dependent viscous term, the
+//! moment the axis actually reverses) is estimated and cancelled, which is the
+//! controller's integral action. The observer is fed the torque actually
+//! applied after saturation, so a saturated move cannot wind it up.
+//!
+//! `design` allocates (it solves two Riccati equations); `update`, the call
+//! the 1 kHz servo loop makes, works on fixed-size values only.
+
+use super::kalman;
+use super::lqr;
+use super::riccati::RiccatiError;
+use super::trajectory::TrajectoryPoint;
+use crate::model::dynamics::{JointFriction, PanTiltModel};
+use crate::profile;
+use nalgebra::{DMatrix, Matrix3, Matrix4, Vector3};
+use serde::Serialize;
+use thiserror::Error;
+
+/// Why a controller could not be designed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ControlError {
+    #[error("{name} = {value}: must be {requirement}")]
+    BadParameter {
+        name: &'static str,
+        value: f64,
+        requirement: &'static str,
+    },
+    #[error("pan LQR design: {0}")]
+    Lqr(RiccatiError),
+    #[error("pan Kalman filter design: {0}")]
+    Kalman(RiccatiError),
+}
+
+/// The designed gains, for display.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LqgGains {
+    /// State feedback on (position error rad, velocity error rad/s), N·m per unit.
+    pub k: [f64; 2],
+    /// Predictor-form observer gain on (position, velocity, disturbance torque).
+    pub l: [f64; 3],
+    /// Update-form observer gain (the one `update` applies), same order.
+    pub m: [f64; 3],
+    /// The pan inertia M11 the design used, kg·m².
+    pub inertia_kg_m2: f64,
+}
+
+/// Random walk of the disturbance state: its standard deviation grows by
+/// this many process-torque sigmas per √s. [chosen] by simulation on the full
+/// model (the 1 Hz sine of `tests/control_loops.rs`): 1 gives the lowest error
+/// with the nominal friction (0.19 mrad RMS), 3 costs little there (0.23) and
+/// follows a wrong friction model much better (0.46 instead of 0.76 mrad with
+/// half the friction, 2.9 instead of 3.8 with double); beyond 10 the
+/// encoder's quantisation starts to leak into the estimate.
+const DISTURBANCE_SIGMAS_PER_SQRT_S: f64 = 3.0;
+/// Below this reference speed the reference is at rest: no friction
+/// feed-forward, and leaving it triggers the break-away kick.
+const REFERENCE_REST_RAD_S: f64 = 1e-4;
+/// The report breaks stiction with a 2 ms voltage spike.
+const KICK_DURATION_S: f64 = 0.002;
+/// The kick exceeds the break-away torque by this factor: at exactly the
+/// break-away torque a joint stays stuck.
+const KICK_MARGIN: f64 = 1.2;
+
+/// The pan LQG controller with friction and reference feed-forward.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PanLqg {
+    inertia_kg_m2: f64,
+    viscous_model_nm_s_per_rad: f64,
+    friction: JointFriction,
+    k: [f64; 2],
+    /// Observer model on (θ, ω, d) and its torque input, ZOH at the period.
+    ad: Matrix3<f64>,
+    bd: Vector3<f64>,
+    m: Vector3<f64>,
+    l: Vector3<f64>,
+    kick_steps: u32,
+    /// Half an encoder count, added to each reading (see `update`).
+    half_count_rad: f64,
+    /// The estimate before this period's measurement (a priori).
+    x_prior: Vector3<f64>,
+    /// The estimate after it (a posteriori).
+    x_post: Vector3<f64>,
+    kick_remaining: u32,
+    kick_direction: f64,
+    reference_moving: bool,
+}
+
+fn positive(name: &'static str, value: f64) -> Result<f64, ControlError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(ControlError::BadParameter {
+            name,
+            value,
+            requirement: "finite and positive",
+        })
+    }
+}
+
+fn non_negative(name: &'static str, value: f64) -> Result<f64, ControlError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(value)
+    } else {
+        Err(ControlError::BadParameter {
+            name,
+            value,
+            requirement: "finite and not negative",
+        })
+    }
+}
+
+/// Zero-order-hold discretisation of the augmented pan (θ, ω, d) with torque
+/// input: the exponential of [[A, B], [0, 0]]·T gives Φ and Γ at once.
+/// `None` when the numbers overflow (an inertia near zero, say).
+fn discretise(
+    inertia_kg_m2: f64,
+    viscous_nm_s_per_rad: f64,
+    period_s: f64,
+) -> Option<(Matrix3<f64>, Vector3<f64>)> {
+    let mut block = Matrix4::<f64>::zeros();
+    block[(0, 1)] = 1.0;
+    block[(1, 1)] = -viscous_nm_s_per_rad / inertia_kg_m2;
+    block[(1, 2)] = 1.0 / inertia_kg_m2;
+    block[(1, 3)] = 1.0 / inertia_kg_m2;
+    let scaled = block * period_s;
+    if !scaled.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let e = scaled.exp();
+    e.iter().all(|v| v.is_finite()).then(|| {
+        (
+            e.fixed_view::<3, 3>(0, 0).into_owned(),
+            e.fixed_view::<3, 1>(0, 3).into_owned(),
+        )
+    })
+}
+
+fn sane_limit(limit_nm: f64) -> f64 {
+    if limit_nm.is_nan() {
+        0.0
+    } else {
+        limit_nm.abs()
+    }
+}
+
+impl PanLqg {
+    /// Design the controller for the pan at `tilt_rad`. The LQR weighs
+    /// (position error, velocity error, torque) with `lqr`; the observer's
+    /// process noise is a torque of `process_torque_sigma_nm` held over each
+    /// period, its measurement noise `measurement_sigma_rad`.
+    pub fn design(
+        model: &PanTiltModel,
+        tilt_rad: f64,
+        lqr: &profile::LqrWeights,
+        kalman: &profile::KalmanWeights,
+        period_s: f64,
+    ) -> Result<PanLqg, ControlError> {
+        if !tilt_rad.is_finite() {
+            return Err(ControlError::BadParameter {
+                name: "tilt_rad",
+                value: tilt_rad,
+                requirement: "finite",
+            });
+        }
+        let period_s = positive("period_s", period_s)?;
+        let inertia_kg_m2 = positive("pan inertia M11", model.mass_matrix(tilt_rad)[(0, 0)])?;
+        let friction = model.friction[0];
+        let viscous = non_negative(
+            "pan viscous friction",
+            0.5 * (friction.viscous_positive_nm_s_per_rad + friction.viscous_negative_nm_s_per_rad),
+        )?;
+        let q_position = non_negative("lqr.q_position", lqr.q_position)?;
+        let q_velocity = non_negative("lqr.q_velocity", lqr.q_velocity)?;
+        let r_torque = positive("lqr.r_torque", lqr.r_torque)?;
+        let sigma_torque = positive(
+            "kalman.process_torque_sigma_nm",
+            kalman.process_torque_sigma_nm,
+        )?;
+        let sigma_meas = positive("kalman.measurement_sigma_rad", kalman.measurement_sigma_rad)?;
+
+        let rad_per_count = positive("pan encoder rad per count", model.rad_per_count[0])?;
+        let (ad, bd) =
+            discretise(inertia_kg_m2, viscous, period_s).ok_or(ControlError::BadParameter {
+                name: "pan inertia M11",
+                value: inertia_kg_m2,
+                requirement: "large enough for the period's discretisation not to overflow",
+            })?;
+
+        let a2 = DMatrix::from_fn(2, 2, |i, j| ad[(i, j)]);
+        let b2 = DMatrix::from_fn(2, 1, |i, _| bd[i]);
+        let q = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![q_position, q_velocity]));
+        let r = DMatrix::from_element(1, 1, r_torque);
+        let reg = lqr::lqr_discrete(&a2, &b2, &q, &r).map_err(ControlError::Lqr)?;
+
+        let a3 = DMatrix::from_fn(3, 3, |i, j| ad[(i, j)]);
+        let c3 = DMatrix::from_row_slice(1, 3, &[1.0, 0.0, 0.0]);
+        let sigma_d = sigma_torque * DISTURBANCE_SIGMAS_PER_SQRT_S * period_s.sqrt();
+        let mut w = DMatrix::from_fn(3, 3, |i, j| sigma_torque * sigma_torque * bd[i] * bd[j]);
+        w[(2, 2)] += sigma_d * sigma_d;
+        let v = DMatrix::from_element(1, 1, sigma_meas * sigma_meas);
+        let est = kalman::kalman_discrete(&a3, &c3, &w, &v).map_err(ControlError::Kalman)?;
+
+        let kick_steps = (KICK_DURATION_S / period_s).round().clamp(1.0, 1e6) as u32;
+        Ok(PanLqg {
+            inertia_kg_m2,
+            viscous_model_nm_s_per_rad: viscous,
+            friction,
+            k: [reg.k[(0, 0)], reg.k[(0, 1)]],
+            ad,
+            bd,
+            m: Vector3::new(est.m[(0, 0)], est.m[(1, 0)], est.m[(2, 0)]),
+            l: Vector3::new(est.l[(0, 0)], est.l[(1, 0)], est.l[(2, 0)]),
+            kick_steps,
+            half_count_rad: 0.5 * rad_per_count,
+            x_prior: Vector3::zeros(),
+            x_post: Vector3::zeros(),
+            kick_remaining: 0,
+            kick_direction: 0.0,
+            reference_moving: false,
+        })
+    }
+
+    /// Start again from rest at the encoder reading `measured_rad`, with no
+    /// disturbance estimate.
+    pub fn reset(&mut self, measured_rad: f64) {
+        let p = if measured_rad.is_finite() {
+            measured_rad + self.half_count_rad
+        } else {
+            0.0
+        };
+        self.x_prior = Vector3::new(p, 0.0, 0.0);
+        self.x_post = self.x_prior;
+        self.kick_remaining = 0;
+        self.kick_direction = 0.0;
+        self.reference_moving = false;
+    }
+
+    /// Friction feed-forward at the reference velocity, per direction; the
+    /// break-away torque instead while a kick lasts.
+    #[inline]
+    fn friction_feedforward_nm(&mut self, velocity_rad_s: f64) -> f64 {
+        let moving = velocity_rad_s.abs() > REFERENCE_REST_RAD_S;
+        if moving && !self.reference_moving {
+            self.kick_remaining = self.kick_steps;
+            self.kick_direction = velocity_rad_s.signum();
+        }
+        self.reference_moving = moving;
+        if !moving {
+            self.kick_remaining = 0;
+            return 0.0;
+        }
+        let kinetic = self.friction.torque_nm(velocity_rad_s);
+        if self.kick_remaining > 0 && velocity_rad_s.signum() == self.kick_direction {
+            self.kick_remaining -= 1;
+            let breakaway = KICK_MARGIN * self.friction.stiction_nm;
+            let viscous = kinetic - self.friction.moving_nm(self.kick_direction, 0.0);
+            let kick = self.kick_direction * breakaway + viscous;
+            if kick.abs() > kinetic.abs() {
+                return kick;
+            }
+        }
+        kinetic
+    }
+
+    /// One servo period: filter the measurement, compute the torque for the
+    /// reference, predict the next state. The torque is within ±`limit_nm`.
+    /// A non-finite measurement or reference gives zero torque and leaves the
+    /// controller as it was.
+    ///
+    /// `measured_rad` is the encoder reading, whole counts × rad per count. The
+    /// encoder floors (`PanTiltModel::encoder_counts`), so a reading is on
+    /// average half a count below the angle; the observer adds that half count
+    /// back, or the loop would hold the axis 0.77 mrad off its reference.
+    pub fn update(&mut self, measured_rad: f64, reference: TrajectoryPoint, limit_nm: f64) -> f64 {
+        let limit = sane_limit(limit_nm);
+        let TrajectoryPoint {
+            position_rad: r,
+            velocity_rad_s: rd,
+            accel_rad_s2: rdd,
+        } = reference;
+        if !(measured_rad.is_finite() && r.is_finite() && rd.is_finite() && rdd.is_finite()) {
+            return 0.0;
+        }
+        let innovation = measured_rad + self.half_count_rad - self.x_prior[0];
+        self.x_post = self.x_prior + self.m * innovation;
+        let friction_ff = self.friction_feedforward_nm(rd);
+        let feedforward = self.inertia_kg_m2 * rdd + friction_ff;
+        let feedback =
+            -self.k[0] * (self.x_post[0] - r) - self.k[1] * (self.x_post[1] - rd) - self.x_post[2];
+        let raw = feedforward + feedback;
+        let torque = if raw.is_nan() {
+            0.0
+        } else {
+            raw.clamp(-limit, limit)
+        };
+        // The linear model sees the applied torque less the Coulomb part of the
+        // compensation (its viscous term models the rest).
+        let model_input = torque - friction_ff + self.viscous_model_nm_s_per_rad * rd;
+        self.x_prior = self.ad * self.x_post + self.bd * model_input;
+        if !(self.x_prior.iter().all(|v| v.is_finite())
+            && self.x_post.iter().all(|v| v.is_finite()))
+        {
+            self.reset(measured_rad);
+        }
+        torque
+    }
+
+    /// The filtered (a-posteriori) position, rad, and velocity, rad/s.
+    pub fn estimate(&self) -> (f64, f64) {
+        (self.x_post[0], self.x_post[1])
+    }
+
+    /// The estimated disturbance torque the controller is cancelling, N·m.
+    pub fn disturbance_nm(&self) -> f64 {
+        self.x_post[2]
+    }
+
+    /// The gains, for display and logs.
+    pub fn gains(&self) -> LqgGains {
+        LqgGains {
+            k: self.k,
+            l: [self.l[0], self.l[1], self.l[2]],
+            m: [self.m[0], self.m[1], self.m[2]],
+            inertia_kg_m2: self.inertia_kg_m2,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn setup() -> (PanTiltModel, profile::Profile) {
+        let p = profile::parse(profile::EMBEDDED_DEFAULT, "test")
+            .unwrap()
+            .profile;
+        (PanTiltModel::from_profile(&p), p)
+    }
+
+    #[test]
+    fn zoh_matches_the_double_integrator_with_damping() {
+        let (ad, bd) = discretise(0.01, 0.0, 0.001).unwrap();
+        // Frictionless: θ += Tω + T²/(2J)(τ + d), ω += T/J(τ + d).
+        assert!((ad[(0, 1)] - 0.001).abs() < 1e-15);
+        assert!((ad[(0, 2)] - 0.5e-6 / 0.01).abs() < 1e-15);
+        assert!((bd[0] - 0.5e-6 / 0.01).abs() < 1e-15);
+        assert!((bd[1] - 0.1).abs() < 1e-13);
+        assert_eq!(ad[(2, 2)], 1.0);
+        let (ad, _) = discretise(0.01, 0.005, 0.001).unwrap();
+        assert!(discretise(1e-320, 0.0, 0.001).is_none());
+        assert!((ad[(1, 1)] - (-0.5f64 * 0.001 / 1.0).exp()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn design_gives_a_stable_loop_and_observer() {
+        let (model, p) = setup();
+        let c = PanLqg::design(
+            &model,
+            p.control.tilt_setpoint_rad,
+            &p.control.lqr_pan,
+            &p.control.kalman_pan,
+            p.servo.period_s,
+        )
+        .unwrap();
+        let g = c.gains();
+        assert!(g.k[0] > 0.0 && g.k[1] > 0.0, "{g:?}");
+        let j = model.mass_matrix(p.control.tilt_setpoint_rad)[(0, 0)];
+        assert_eq!(g.inertia_kg_m2, j);
+    }
+
+    #[test]
+    fn bad_parameters_are_named() {
+        let (model, p) = setup();
+        let mut lqr = p.control.lqr_pan.clone();
+        lqr.r_torque = 0.0;
+        let e = PanLqg::design(&model, 0.7, &lqr, &p.control.kalman_pan, 0.001).unwrap_err();
+        assert!(matches!(
+            e,
+            ControlError::BadParameter {
+                name: "lqr.r_torque",
+                ..
+            }
+        ));
+        let e = PanLqg::design(
+            &model,
+            f64::NAN,
+            &p.control.lqr_pan,
+            &p.control.kalman_pan,
+            0.001,
+        )
+        .unwrap_err();
+        assert!(matches!(
+            e,
+            ControlError::BadParameter {
+                name: "tilt_rad",
+                ..
+            }
+        ));
+        // No position weight: the position mode is not detectable.
+        let mut lqr = p.control.lqr_pan.clone();
+        lqr.q_position = 0.0;
+        let e = PanLqg::design(&model, 0.7, &lqr, &p.control.kalman_pan, 0.001).unwrap_err();
+        assert!(
+            matches!(e, ControlError::Lqr(RiccatiError::NotDetectable { .. })),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn leaving_rest_kicks_for_two_milliseconds_then_cancels_kinetic_friction() {
+        let (model, p) = setup();
+        let mut c = PanLqg::design(
+            &model,
+            0.785,
+            &p.control.lqr_pan,
+            &p.control.kalman_pan,
+            0.001,
+        )
+        .unwrap();
+        let f = model.friction[0];
+        assert_eq!(c.friction_feedforward_nm(0.0), 0.0);
+        let v = 0.5;
+        let kick = KICK_MARGIN * f.stiction_nm + f.viscous_positive_nm_s_per_rad * v;
+        assert!((c.friction_feedforward_nm(v) - kick).abs() < 1e-15);
+        assert!((c.friction_feedforward_nm(v) - kick).abs() < 1e-15);
+        assert!((c.friction_feedforward_nm(v) - f.torque_nm(v)).abs() < 1e-15);
+        // Reversing while moving is no start from rest: no kick.
+        assert!((c.friction_feedforward_nm(-v) - f.torque_nm(-v)).abs() < 1e-15);
+        // Back to rest, then away in the negative direction: kick again.
+        assert_eq!(c.friction_feedforward_nm(0.0), 0.0);
+        let kick = -KICK_MARGIN * f.stiction_nm - f.viscous_negative_nm_s_per_rad * v;
+        assert!((c.friction_feedforward_nm(-v) - kick).abs() < 1e-15);
+    }
+
+    #[test]
+    fn holds_still_at_rest_without_torque() {
+        let (model, p) = setup();
+        let mut c = PanLqg::design(
+            &model,
+            0.785,
+            &p.control.lqr_pan,
+            &p.control.kalman_pan,
+            0.001,
+        )
+        .unwrap();
+        let half_count = 0.5 * model.rad_per_count[0];
+        c.reset(0.25);
+        let at = TrajectoryPoint {
+            position_rad: 0.25 + half_count,
+            ..Default::default()
+        };
+        for _ in 0..100 {
+            let t = c.update(0.25, at, 0.72);
+            assert!(t.abs() < 1e-12);
+        }
+        assert_eq!(c.estimate(), (0.25 + half_count, 0.0));
+    }
+}

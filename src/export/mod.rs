@@ -1,0 +1,78 @@
+//! Run logs and plot export. Every run (friction sweep, step, track,
+//! validation, vision run, console session) records its samples in
+//! `logs/<date>-<kind>-<id>/data.csv` beside a `manifest.json` saying what was
+//! run, with which profile and gains, and how it ended ([`runlog`]). Recorded
+//! runs, or series held in memory by the console, are drawn into report-ready
+//! PNG or SVG plots ([`plots`]); long traces are thinned for drawing only
+//! ([`decimate`]).
+
+pub mod decimate;
+pub mod plots;
+pub mod runlog;
+
+pub use plots::{
+    export_plot, parse_size, plot_kinds, render_rgb, render_series, Caption, PlotSummary,
+    DEFAULT_SIZE,
+};
+pub use runlog::{
+    default_logs_dir, list_runs, Manifest, ManifestInfo, RunData, RunLog, RunState, RunStatus,
+    RunSummary,
+};
+
+use std::path::PathBuf;
+use thiserror::Error;
+
+/// Everything that can go wrong while logging a run or exporting a plot.
+#[derive(Debug, Error)]
+pub enum ExportError {
+    #[error("{}: {cause}", path.display())]
+    Io {
+        path: PathBuf,
+        cause: std::io::Error,
+    },
+    #[error("{}:{line}: {message}", file.display())]
+    Csv {
+        file: PathBuf,
+        line: u64,
+        message: String,
+    },
+    #[error("{}: bad manifest: {message}", file.display())]
+    Manifest { file: PathBuf, message: String },
+    #[error("run kind '{kind}' is not valid: use lowercase letters, digits and '-'")]
+    InvalidRunKind { kind: String },
+    #[error("run columns: {message}")]
+    InvalidColumns { message: String },
+    #[error("row has {got} values but the run has {expected} columns")]
+    RowWidth { expected: usize, got: usize },
+    #[error("bad plot size '{given}': {reason} (expected WxH, e.g. 1600x1000)")]
+    BadSize { given: String, reason: String },
+    #[error("unknown plot kind '{kind}' (known: {known})")]
+    UnknownPlotKind { kind: String, known: String },
+    #[error("plot '{kind}' needs column '{column}' (the data has: {available})")]
+    MissingColumn {
+        kind: String,
+        column: String,
+        available: String,
+    },
+    #[error("column '{column}' has {len} values, expected {expected} like the others")]
+    ColumnLength {
+        column: String,
+        len: usize,
+        expected: usize,
+    },
+    #[error("plot '{kind}': no finite samples to draw")]
+    NoData { kind: String },
+    #[error("cannot load the plot font: {message}")]
+    Font { message: String },
+    #[error("drawing failed: {message}")]
+    Draw { message: String },
+}
+
+impl ExportError {
+    pub(crate) fn io(path: impl Into<PathBuf>, cause: std::io::Error) -> Self {
+        ExportError::Io {
+            path: path.into(),
+            cause,
+        }
+    }
+}

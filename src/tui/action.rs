@@ -1,0 +1,118 @@
+//! What the operator asked for, apart from how it was typed: raw terminal
+//! events go through the keymap and come out as an `Action`, and only
+//! `App::apply` turns actions into state changes and rig commands.
+
+/// The console's panes, in tab order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PaneId {
+    Encoders,
+    Vision,
+    Friction,
+    Gains,
+    Strike,
+}
+
+impl PaneId {
+    pub const ALL: [PaneId; 5] = [
+        PaneId::Encoders,
+        PaneId::Vision,
+        PaneId::Friction,
+        PaneId::Gains,
+        PaneId::Strike,
+    ];
+
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    pub fn title(self) -> &'static str {
+        match self {
+            PaneId::Encoders => "Encoders",
+            PaneId::Vision => "Vision",
+            PaneId::Friction => "Friction ID",
+            PaneId::Gains => "Gains",
+            PaneId::Strike => "Strike",
+        }
+    }
+
+    /// The short name used in file names (exports).
+    pub fn slug(self) -> &'static str {
+        match self {
+            PaneId::Encoders => "encoders",
+            PaneId::Vision => "vision",
+            PaneId::Friction => "friction",
+            PaneId::Gains => "gains",
+            PaneId::Strike => "strike",
+        }
+    }
+
+    pub fn next(self) -> Self {
+        Self::ALL[(self.index() + 1) % Self::ALL.len()]
+    }
+
+    pub fn prev(self) -> Self {
+        Self::ALL[(self.index() + Self::ALL.len() - 1) % Self::ALL.len()]
+    }
+}
+
+/// Everything the operator can ask for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    // ---- everywhere
+    /// Quit (asks first while the rig is armed).
+    Quit,
+    FocusPane(PaneId),
+    NextPane,
+    PrevPane,
+    ToggleHelp,
+    /// Ask the servo loop to latch an e-stop.
+    EStop,
+    Arm,
+    Disarm,
+    /// Clear a latched e-stop or trip (the rig stays disarmed).
+    Rearm,
+    /// Export the focused pane's plot as a PNG.
+    Export,
+    /// Answer to a confirmation question.
+    Confirm(bool),
+    // ---- forms (every pane's editable fields)
+    SelectPrev,
+    SelectNext,
+    /// Edit (or toggle) the selected field.
+    Edit,
+    // ---- text entry
+    InputChar(char),
+    InputBackspace,
+    InputCommit,
+    InputCancel,
+    // ---- encoders
+    TogglePause,
+    ZoomIn,
+    ZoomOut,
+    ToggleAutoscale,
+    /// Show the other axis (narrow terminals show one at a time).
+    ToggleAxis,
+    /// Type a set point for the shown axis.
+    BeginSetPoint,
+    /// A step of the step size from the current reference, + or −.
+    Step(f64),
+    StepSizeUp,
+    StepSizeDown,
+    /// Switch the shown axis between PID and LQG.
+    ToggleController,
+    /// Stop driving the shown axis (zero torque, stays armed).
+    IdleAxis,
+    // ---- friction
+    StartSweep,
+    CancelSweep,
+    SaveFriction,
+    // ---- gains
+    ApplyGains,
+    Undo,
+    ToggleDiff,
+    RevertDraft,
+    SaveGains,
+    // ---- strike
+    Launch,
+    ClearHistory,
+}

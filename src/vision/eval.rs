@@ -1,0 +1,295 @@
+//! Scoring the pipeline on the simulated camera: every simulated launch goes
+//! through the same worker (detector, tracker, fit) as real footage, and the
+//! results are compared with the simulation's truth: detection rate among
+//! frames with the ball wholly in view, detections in frames without it,
+//! centroid error in pixels, and the launch speed and time errors.
+
+use super::calib::Calibration;
+use super::detect::{Detection, Detector, DetectorConfig};
+use super::sim_camera::simulate_launches;
+use super::track::{FitOptions, LaunchFit};
+use super::worker::{FrameResult, VisionWorker, WorkerOptions};
+use super::VisionError;
+use crate::model::ball::BallModel;
+use crate::profile::Profile;
+use serde::Serialize;
+
+/// Nearest-rank percentile (p in 0..=100) of unsorted values; NaN when empty.
+pub fn percentile(values: &[f64], p: f64) -> f64 {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let rank = ((p / 100.0) * v.len() as f64).ceil() as usize;
+    v[rank.clamp(1, v.len()) - 1]
+}
+
+/// Median (the mean of the middle two for an even count); NaN when empty.
+pub fn median(values: &[f64]) -> f64 {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Settings of a simulated run.
+#[derive(Debug, Clone)]
+pub struct SimRunOptions {
+    pub launches: u32,
+    pub seed: u64,
+    pub roi_half_width_m: f64,
+    /// Override the detector's per-channel lower threshold.
+    pub threshold_low: Option<u8>,
+    pub worker: WorkerOptions,
+}
+
+/// One detection, with the frame it came from.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct FrameDetection {
+    pub launch: u32,
+    pub frame: u64,
+    pub t_s: f64,
+    pub detection: Detection,
+}
+
+/// The score of one simulated launch.
+#[derive(Debug, Clone, Serialize)]
+pub struct LaunchScore {
+    pub launch: u32,
+    /// The vertical part of the launch speed (what the fit estimates).
+    pub v0_true_mps: f64,
+    pub angle_true_rad: f64,
+    /// Launch time on the simulation clock, and as the frames' host clock
+    /// sees it (plus the camera's latency).
+    pub t_launch_true_s: f64,
+    pub t_launch_true_host_s: f64,
+    pub fit: Option<LaunchFit>,
+    pub fit_error: Option<String>,
+    pub v0_rel_error: Option<f64>,
+    pub t_launch_error_s: Option<f64>,
+    pub frames: u64,
+    pub frames_in_view: u64,
+    pub detected_in_view: u64,
+    pub detection_rate: f64,
+    pub frames_without_ball: u64,
+    pub false_detections: u64,
+    pub median_centroid_error_px: f64,
+    pub max_centroid_error_px: f64,
+}
+
+/// The score of a whole simulated run.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimScore {
+    pub launches: Vec<LaunchScore>,
+    pub frames: u64,
+    pub frames_in_view: u64,
+    pub detected_in_view: u64,
+    pub detection_rate: f64,
+    pub frames_without_ball: u64,
+    pub false_detections: u64,
+    pub median_centroid_error_px: f64,
+    pub max_abs_v0_rel_error: Option<f64>,
+    pub mean_abs_v0_rel_error: Option<f64>,
+    pub ms_per_frame_median: f64,
+    pub ms_per_frame_p99: f64,
+    /// The same in the detecting thread's CPU time (preemption excluded).
+    pub cpu_ms_per_frame_median: f64,
+    pub cpu_ms_per_frame_p99: f64,
+    pub detections: Vec<FrameDetection>,
+    pub saved_frames: Option<u64>,
+    pub dropped_frames: Option<u64>,
+}
+
+/// Run `opts.launches` simulated launches through the pipeline and score them.
+pub fn run_sim(profile: &Profile, opts: &SimRunOptions) -> Result<SimScore, VisionError> {
+    let calib = Calibration::from_profile(&profile.camera)?;
+    let model = BallModel::from_profile(profile);
+    let mut cfg = DetectorConfig::for_rig(
+        profile,
+        &calib,
+        profile.camera.width_px,
+        profile.camera.height_px,
+        opts.roi_half_width_m,
+    )?;
+    if let Some(lo) = opts.threshold_low {
+        cfg.lower_bgr = [lo; 3];
+    }
+    let sims = simulate_launches(profile, opts.launches, opts.seed)?;
+    let mut launches = Vec::new();
+    let mut all_ms = Vec::new();
+    let mut all_cpu_ms = Vec::new();
+    let mut all_err = Vec::new();
+    let mut detections = Vec::new();
+    let (mut saved, mut dropped) = (None::<u64>, None::<u64>);
+    for (i, sim) in sims.into_iter().enumerate() {
+        let view = sim.camera.view().clone();
+        let mut wopts = opts.worker.clone();
+        wopts.fit = FitOptions {
+            strike_height_m: Some(profile.strike.zone_height_m),
+            ..wopts.fit
+        };
+        if let Some(dir) = &opts.worker.save_frames {
+            wopts.save_frames = Some(dir.join(format!("launch_{i:03}")));
+        }
+        let worker = VisionWorker::spawn(
+            Box::new(sim.camera),
+            Detector::new(cfg.clone())?,
+            calib.clone(),
+            model,
+            wopts,
+        )?;
+        let (results, summary) = worker.run_to_end()?;
+        if let Some(s) = &summary.saver {
+            *saved.get_or_insert(0) += s.saved;
+            *dropped.get_or_insert(0) += s.dropped;
+        }
+        let mut score = score_launch(i as u32, &results, &view, &sim.launch, profile);
+        let best = summary
+            .fits
+            .iter()
+            .filter_map(|f| f.as_ref().ok())
+            .max_by_key(|f| f.points_used)
+            .cloned();
+        match best {
+            Some(f) => {
+                score.v0_rel_error = Some((f.v0_mps - score.v0_true_mps) / score.v0_true_mps);
+                score.t_launch_error_s = Some(f.t_launch_s - score.t_launch_true_host_s);
+                score.fit = Some(f);
+            }
+            None => {
+                score.fit_error = Some(
+                    summary
+                        .fits
+                        .iter()
+                        .find_map(|f| f.as_ref().err().cloned())
+                        .unwrap_or_else(|| "no track".into()),
+                );
+            }
+        }
+        for r in &results {
+            all_ms.push(r.stats.processing_ms);
+            all_cpu_ms.push(r.stats.processing_cpu_ms);
+            if let Some(d) = r.detection {
+                let t = view.truth_at(r.index);
+                if t.fully_in_view {
+                    if let Some((u, v)) = t.centroid_px {
+                        all_err.push((d.x_px - u).hypot(d.y_px - v));
+                    }
+                }
+                detections.push(FrameDetection {
+                    launch: i as u32,
+                    frame: r.index,
+                    t_s: r.t_s,
+                    detection: d,
+                });
+            }
+        }
+        launches.push(score);
+    }
+    let sum = |f: fn(&LaunchScore) -> u64| launches.iter().map(f).sum::<u64>();
+    let frames = sum(|l| l.frames);
+    let frames_in_view = sum(|l| l.frames_in_view);
+    let detected_in_view = sum(|l| l.detected_in_view);
+    let frames_without_ball = sum(|l| l.frames_without_ball);
+    let false_detections = sum(|l| l.false_detections);
+    let rel: Vec<f64> = launches.iter().filter_map(|l| l.v0_rel_error).map(f64::abs).collect();
+    Ok(SimScore {
+        frames,
+        frames_in_view,
+        detected_in_view,
+        detection_rate: if frames_in_view > 0 {
+            detected_in_view as f64 / frames_in_view as f64
+        } else {
+            f64::NAN
+        },
+        frames_without_ball,
+        false_detections,
+        median_centroid_error_px: median(&all_err),
+        max_abs_v0_rel_error: rel.iter().copied().reduce(f64::max),
+        mean_abs_v0_rel_error: (!rel.is_empty()).then(|| rel.iter().sum::<f64>() / rel.len() as f64),
+        ms_per_frame_median: median(&all_ms),
+        ms_per_frame_p99: percentile(&all_ms, 99.0),
+        cpu_ms_per_frame_median: median(&all_cpu_ms),
+        cpu_ms_per_frame_p99: percentile(&all_cpu_ms, 99.0),
+        launches,
+        detections,
+        saved_frames: saved,
+        dropped_frames: dropped,
+    })
+}
+
+fn score_launch(
+    launch: u32,
+    results: &[FrameResult],
+    view: &super::sim_camera::SimView,
+    truth: &super::sim_camera::VerticalLaunch,
+    profile: &Profile,
+) -> LaunchScore {
+    let mut frames_in_view = 0;
+    let mut detected_in_view = 0;
+    let mut frames_without_ball = 0;
+    let mut false_detections = 0;
+    let mut errs = Vec::new();
+    for r in results {
+        let t = view.truth_at(r.index);
+        if t.fully_in_view {
+            frames_in_view += 1;
+            if let Some(d) = r.detection {
+                detected_in_view += 1;
+                if let Some((u, v)) = t.centroid_px {
+                    errs.push((d.x_px - u).hypot(d.y_px - v));
+                }
+            }
+        } else if t.absent {
+            frames_without_ball += 1;
+            if r.detection.is_some() {
+                false_detections += 1;
+            }
+        }
+    }
+    LaunchScore {
+        launch,
+        v0_true_mps: truth.vertical_speed_mps(),
+        angle_true_rad: truth.angle_rad,
+        t_launch_true_s: truth.t_launch_s,
+        t_launch_true_host_s: truth.t_launch_s + profile.camera.latency_s,
+        fit: None,
+        fit_error: None,
+        v0_rel_error: None,
+        t_launch_error_s: None,
+        frames: results.len() as u64,
+        frames_in_view,
+        detected_in_view,
+        detection_rate: if frames_in_view > 0 {
+            detected_in_view as f64 / frames_in_view as f64
+        } else {
+            f64::NAN
+        },
+        frames_without_ball,
+        false_detections,
+        median_centroid_error_px: median(&errs),
+        max_centroid_error_px: errs.iter().copied().fold(f64::NAN, f64::max),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(percentile(&v, 99.0), 99.0);
+        assert_eq!(percentile(&v, 100.0), 100.0);
+        assert_eq!(median(&v), 50.5);
+        assert!(median(&[]).is_nan());
+    }
+}

@@ -1,0 +1,89 @@
+//! The vision subsystem: where frames come from (webcam, video file, image
+//! folder, or a simulated camera that renders the ball as the rig's webcam
+//! would see it), the ball detector (threshold, particles, filtering by size
+//! and orientation), pixel-to-world calibration (two-point ruler, dot grid
+//! with lens distortion, or the profile's camera geometry), the drag-model
+//! track fit that gives the launch speed and launch time, frame saving for
+//! review, and a worker thread that runs the whole pipeline for the console.
+
+pub mod calib;
+pub mod detect;
+pub mod eval;
+pub mod saver;
+pub mod sim_camera;
+pub mod source;
+pub mod track;
+pub mod worker;
+
+use opencv::core::Mat;
+use std::path::PathBuf;
+use thiserror::Error;
+
+/// One captured frame.
+#[derive(Debug)]
+pub struct Frame {
+    /// The picture, 8-bit BGR (`CV_8UC3`).
+    pub image: Mat,
+    /// Capture timestamp, seconds (the source's clock: host clock for a
+    /// camera, file time for a video or image folder, simulated host clock
+    /// for the simulated camera).
+    pub t_s: f64,
+    /// Frame number from the start of the source (gaps mean lost frames).
+    pub index: u64,
+}
+
+/// Everything that can go wrong in the vision subsystem.
+#[derive(Debug, Error)]
+pub enum VisionError {
+    #[error("camera {device}: no such device")]
+    CameraNotFound { device: String },
+    #[error("camera {device}: cannot open: {reason}")]
+    CameraOpen { device: String, reason: String },
+    #[error("camera {device}: no frame within {timeout_s} s")]
+    CameraTimeout { device: String, timeout_s: f64 },
+    #[error("{}: no such file or folder", path.display())]
+    NotFound { path: PathBuf },
+    #[error("{}: cannot read: {reason}", path.display())]
+    Unreadable { path: PathBuf, reason: String },
+    #[error("{}: no images in folder (looked for png, jpg, jpeg, bmp, tif, tiff, ppm, pgm)", path.display())]
+    EmptyFolder { path: PathBuf },
+    #[error("{}:{line}: {message}", path.display())]
+    Timestamps {
+        path: PathBuf,
+        line: u64,
+        message: String,
+    },
+    #[error("frame {index}: {message}")]
+    BadFrame { index: u64, message: String },
+    #[error("{field}: {message}")]
+    Config {
+        field: &'static str,
+        message: String,
+    },
+    #[error("calibration: {0}")]
+    Calibration(String),
+    #[error("{}: calibration file: {reason}", path.display())]
+    CalibrationFile { path: PathBuf, reason: String },
+    #[error("calibration '{name}' not found (looked for {looked})")]
+    CalibrationNotFound { name: String, looked: String },
+    #[error("track fit: {0}")]
+    Fit(String),
+    #[error("opencv: {0}")]
+    OpenCv(String),
+    #[error("{}: cannot write: {reason}", path.display())]
+    Write { path: PathBuf, reason: String },
+}
+
+impl From<opencv::Error> for VisionError {
+    fn from(e: opencv::Error) -> Self {
+        VisionError::OpenCv(e.message)
+    }
+}
+
+pub use calib::{Calibration, Intrinsics, PlaneCamera};
+pub use detect::{Detection, Detector, DetectorConfig, FrameStats};
+pub use saver::FrameSaver;
+pub use sim_camera::{BallTruth, SimCamera, SimCameraConfig, VerticalLaunch};
+pub use source::FrameSource;
+pub use track::{LaunchFit, TimestampModel, Tracker};
+pub use worker::{VisionWorker, WorkerMessage};

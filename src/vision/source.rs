@@ -1,0 +1,581 @@
+//! Frame sources behind one trait: a V4L2 webcam (through OpenCV
+//! `VideoCapture`, with a capture thread where the newest frame wins so the
+//! pipeline never works on a stale frame, stamped at capture), a video file,
+//! and a folder of images (sorted by name) with an optional timestamps CSV.
+//! The simulated camera (`sim_camera`) implements the same trait.
+
+use super::{Frame, VisionError};
+use opencv::core::Mat;
+use opencv::prelude::*;
+use opencv::videoio::{self, VideoCapture};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+/// Something that produces frames, one at a time.
+pub trait FrameSource: Send {
+    /// The next frame, `Ok(None)` at the end of the source.
+    fn next_frame(&mut self) -> Result<Option<Frame>, VisionError>;
+    /// The source's nominal frame period, when it has one.
+    fn nominal_period_s(&self) -> Option<f64>;
+    /// A short description for messages and the console.
+    fn describe(&self) -> String;
+    /// Frames the source itself had to drop (a camera whose consumer was
+    /// slower than the camera); zero for file sources.
+    fn dropped_frames(&self) -> u64 {
+        0
+    }
+}
+
+/// Run `f` with OpenCV's own logging silenced (its backends print probing
+/// warnings to stderr when a file or device does not open; the typed error
+/// says what went wrong instead), then restore the previous level.
+pub fn quiet_opencv<T>(f: impl FnOnce() -> T) -> T {
+    let previous = opencv::core::set_log_level(opencv::core::LogLevel::LOG_LEVEL_SILENT).ok();
+    let out = f();
+    if let Some(level) = previous {
+        let _ = opencv::core::set_log_level(level);
+    }
+    out
+}
+
+const IMAGE_EXTENSIONS: [&str; 8] = ["png", "jpg", "jpeg", "bmp", "tif", "tiff", "ppm", "pgm"];
+
+fn io_error(path: &Path, e: std::io::Error) -> VisionError {
+    if e.kind() == std::io::ErrorKind::NotFound {
+        VisionError::NotFound { path: path.into() }
+    } else {
+        VisionError::Unreadable {
+            path: path.into(),
+            reason: e.to_string(),
+        }
+    }
+}
+
+/// The image files of a folder, sorted by name.
+pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>, VisionError> {
+    let rd = std::fs::read_dir(dir).map_err(|e| io_error(dir, e))?;
+    let mut files = Vec::new();
+    for entry in rd {
+        let entry = entry.map_err(|e| io_error(dir, e))?;
+        let p = entry.path();
+        let is_image = p
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()));
+        if is_image && p.is_file() {
+            files.push(p);
+        }
+    }
+    if files.is_empty() {
+        return Err(VisionError::EmptyFolder { path: dir.into() });
+    }
+    files.sort_by(|a, b| a.file_name().cmp(&b.file_name()));
+    Ok(files)
+}
+
+/// Read an image file as 8-bit BGR.
+pub fn read_image(path: &Path) -> Result<Mat, VisionError> {
+    let name = path.to_str().ok_or_else(|| VisionError::Unreadable {
+        path: path.into(),
+        reason: "path is not valid UTF-8".into(),
+    })?;
+    if !path.exists() {
+        return Err(VisionError::NotFound { path: path.into() });
+    }
+    let img = quiet_opencv(|| opencv::imgcodecs::imread(name, opencv::imgcodecs::IMREAD_COLOR))?;
+    if img.empty() {
+        return Err(VisionError::Unreadable {
+            path: path.into(),
+            reason: "not an image OpenCV can decode".into(),
+        });
+    }
+    Ok(img)
+}
+
+/// Parse a timestamps CSV: header `frame,t_s`, then one row per frame.
+/// Every error names its line. Frames must be unique and their times
+/// increase with the frame number.
+pub fn read_timestamps(path: &Path) -> Result<Vec<(u64, f64)>, VisionError> {
+    let text = std::fs::read_to_string(path).map_err(|e| io_error(path, e))?;
+    let err = |line: u64, message: String| VisionError::Timestamps {
+        path: path.into(),
+        line,
+        message,
+    };
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .from_reader(text.as_bytes());
+    let headers = rdr.headers().map_err(|e| err(1, e.to_string()))?.clone();
+    let names: Vec<&str> = headers.iter().collect();
+    if names != ["frame", "t_s"] {
+        return Err(err(
+            1,
+            format!("header must be 'frame,t_s', got '{}'", names.join(",")),
+        ));
+    }
+    let mut rows: Vec<(u64, f64, u64)> = Vec::new();
+    for rec in rdr.records() {
+        let rec = rec.map_err(|e| {
+            let line = e.position().map(|p| p.line()).unwrap_or(0);
+            err(line, e.to_string())
+        })?;
+        let line = rec.position().map(|p| p.line()).unwrap_or(0);
+        if rec.iter().all(|f| f.is_empty()) {
+            continue;
+        }
+        if rec.len() != 2 {
+            return Err(err(line, format!("expected 2 fields (frame,t_s), got {}", rec.len())));
+        }
+        let frame: u64 = rec[0]
+            .parse()
+            .map_err(|_| err(line, format!("frame '{}' is not a non-negative integer", &rec[0])))?;
+        let t_s: f64 = rec[1]
+            .parse()
+            .map_err(|_| err(line, format!("t_s '{}' is not a number", &rec[1])))?;
+        if !t_s.is_finite() {
+            return Err(err(line, format!("t_s '{}' is not finite", &rec[1])));
+        }
+        rows.push((frame, t_s, line));
+    }
+    if rows.is_empty() {
+        return Err(err(1, "no rows after the header".into()));
+    }
+    let mut sorted = rows.clone();
+    sorted.sort_by_key(|r| r.0);
+    for w in sorted.windows(2) {
+        if w[0].0 == w[1].0 {
+            return Err(err(
+                w[1].2.max(w[0].2),
+                format!("frame {} appears twice (lines {} and {})", w[0].0, w[0].2, w[1].2),
+            ));
+        }
+        if w[1].1 <= w[0].1 {
+            return Err(err(
+                w[1].2,
+                format!(
+                    "t_s {} of frame {} is not after frame {}'s {}",
+                    w[1].1, w[1].0, w[0].0, w[0].1
+                ),
+            ));
+        }
+    }
+    Ok(sorted.into_iter().map(|(f, t, _)| (f, t)).collect())
+}
+
+/// A folder of images, sorted by name; timestamps from a CSV, or spaced at
+/// `frame_rate_hz` without one.
+pub struct ImageFolderSource {
+    dir: PathBuf,
+    files: Vec<PathBuf>,
+    times_s: Vec<f64>,
+    next: usize,
+    period_s: f64,
+}
+
+impl ImageFolderSource {
+    pub fn open(dir: &Path, timestamps: Option<&Path>, frame_rate_hz: f64) -> Result<Self, VisionError> {
+        if !dir.exists() {
+            return Err(VisionError::NotFound { path: dir.into() });
+        }
+        if !(frame_rate_hz.is_finite() && frame_rate_hz > 0.0) {
+            return Err(VisionError::Config {
+                field: "camera.frame_rate_hz",
+                message: format!("must be positive, got {frame_rate_hz}"),
+            });
+        }
+        let files = list_images(dir)?;
+        let period_s = 1.0 / frame_rate_hz;
+        let times_s = match timestamps {
+            None => (0..files.len()).map(|i| i as f64 * period_s).collect(),
+            Some(csv_path) => {
+                let rows = read_timestamps(csv_path)?;
+                let mut times = vec![f64::NAN; files.len()];
+                for &(frame, t) in &rows {
+                    let slot = usize::try_from(frame).ok().and_then(|i| times.get_mut(i));
+                    match slot {
+                        Some(s) => *s = t,
+                        None => {
+                            return Err(VisionError::Timestamps {
+                                path: csv_path.into(),
+                                line: 0,
+                                message: format!(
+                                    "frame {frame} is beyond the folder's {} images (frames count from 0)",
+                                    files.len()
+                                ),
+                            })
+                        }
+                    }
+                }
+                if let Some(i) = times.iter().position(|t| t.is_nan()) {
+                    return Err(VisionError::Timestamps {
+                        path: csv_path.into(),
+                        line: 0,
+                        message: format!("no row for frame {i} ({})", files[i].display()),
+                    });
+                }
+                times
+            }
+        };
+        Ok(Self {
+            dir: dir.into(),
+            files,
+            times_s,
+            next: 0,
+            period_s,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.files.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.files.is_empty()
+    }
+}
+
+impl FrameSource for ImageFolderSource {
+    fn next_frame(&mut self) -> Result<Option<Frame>, VisionError> {
+        let i = self.next;
+        let Some(path) = self.files.get(i) else {
+            return Ok(None);
+        };
+        let image = read_image(path)?;
+        self.next += 1;
+        Ok(Some(Frame {
+            image,
+            t_s: self.times_s[i],
+            index: i as u64,
+        }))
+    }
+    fn nominal_period_s(&self) -> Option<f64> {
+        Some(self.period_s)
+    }
+    fn describe(&self) -> String {
+        format!("image folder {} ({} images)", self.dir.display(), self.files.len())
+    }
+}
+
+/// A video file read through OpenCV; frame times are index / the file's
+/// frame rate (or the fallback rate when the file has none).
+pub struct VideoFileSource {
+    path: PathBuf,
+    cap: VideoCapture,
+    index: u64,
+    period_s: f64,
+}
+
+impl VideoFileSource {
+    pub fn open(path: &Path, fallback_rate_hz: f64) -> Result<Self, VisionError> {
+        if !path.exists() {
+            return Err(VisionError::NotFound { path: path.into() });
+        }
+        if path.is_dir() {
+            return Err(VisionError::Unreadable {
+                path: path.into(),
+                reason: "is a folder, not a video".into(),
+            });
+        }
+        std::fs::File::open(path).map_err(|e| io_error(path, e))?;
+        let name = path.to_str().ok_or_else(|| VisionError::Unreadable {
+            path: path.into(),
+            reason: "path is not valid UTF-8".into(),
+        })?;
+        let cap = quiet_opencv(|| VideoCapture::from_file(name, videoio::CAP_ANY))?;
+        if !cap.is_opened()? {
+            return Err(VisionError::Unreadable {
+                path: path.into(),
+                reason: "not a video OpenCV can open".into(),
+            });
+        }
+        let fps = cap.get(videoio::CAP_PROP_FPS)?;
+        let rate = if fps.is_finite() && fps > 0.0 && fps < 10_000.0 {
+            fps
+        } else {
+            fallback_rate_hz
+        };
+        if !(rate.is_finite() && rate > 0.0) {
+            return Err(VisionError::Config {
+                field: "camera.frame_rate_hz",
+                message: format!("must be positive, got {rate}"),
+            });
+        }
+        Ok(Self {
+            path: path.into(),
+            cap,
+            index: 0,
+            period_s: 1.0 / rate,
+        })
+    }
+}
+
+impl FrameSource for VideoFileSource {
+    fn next_frame(&mut self) -> Result<Option<Frame>, VisionError> {
+        let mut image = Mat::default();
+        if !self.cap.read(&mut image)? || image.empty() {
+            if self.index == 0 {
+                return Err(VisionError::Unreadable {
+                    path: self.path.clone(),
+                    reason: "no frame could be decoded".into(),
+                });
+            }
+            return Ok(None);
+        }
+        let i = self.index;
+        self.index += 1;
+        Ok(Some(Frame {
+            image,
+            t_s: i as f64 * self.period_s,
+            index: i,
+        }))
+    }
+    fn nominal_period_s(&self) -> Option<f64> {
+        Some(self.period_s)
+    }
+    fn describe(&self) -> String {
+        format!("video {}", self.path.display())
+    }
+}
+
+/// Settings requested from a webcam.
+#[derive(Debug, Clone, Copy)]
+pub struct CameraRequest {
+    pub width_px: u32,
+    pub height_px: u32,
+    pub frame_rate_hz: f64,
+    /// How long to wait for a frame before giving up.
+    pub timeout_s: f64,
+}
+
+struct Slot {
+    frame: Option<Frame>,
+    ended: Option<VisionError>,
+}
+
+struct Shared {
+    slot: Mutex<Slot>,
+    ready: Condvar,
+    stop: AtomicBool,
+    overwritten: AtomicU64,
+}
+
+/// A V4L2 webcam. A capture thread grabs frames as fast as the camera gives
+/// them, stamps each right after `grab()` (seconds since the source opened,
+/// host monotonic clock), and keeps only the newest: a consumer that falls
+/// behind skips frames (counted) rather than processing stale ones.
+pub struct CameraSource {
+    device: String,
+    shared: Arc<Shared>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    period_s: f64,
+    timeout: Duration,
+}
+
+fn camera_index(device: &str) -> Option<i32> {
+    device
+        .strip_prefix("/dev/video")
+        .or_else(|| device.strip_prefix("camera:"))
+        .and_then(|n| n.parse().ok())
+}
+
+/// Whether an input string names a camera (`/dev/videoN` or `camera:N`).
+pub fn is_camera(input: &str) -> bool {
+    input.starts_with("/dev/video") || input.starts_with("camera:")
+}
+
+impl CameraSource {
+    pub fn open(device: &str, req: CameraRequest) -> Result<Self, VisionError> {
+        let index = camera_index(device).ok_or_else(|| VisionError::CameraNotFound {
+            device: device.into(),
+        })?;
+        let node = PathBuf::from(format!("/dev/video{index}"));
+        if !node.exists() {
+            return Err(VisionError::CameraNotFound {
+                device: device.into(),
+            });
+        }
+        let mut cap = quiet_opencv(|| VideoCapture::new(index, videoio::CAP_V4L2)).map_err(|e| VisionError::CameraOpen {
+            device: device.into(),
+            reason: e.message,
+        })?;
+        if !cap.is_opened()? {
+            return Err(VisionError::CameraOpen {
+                device: device.into(),
+                reason: "VideoCapture did not open the device".into(),
+            });
+        }
+        // MJPG where offered (these settings are requests; a camera that
+        // does not offer them keeps its own).
+        let mjpg = mjpg_fourcc();
+        let _ = cap.set(videoio::CAP_PROP_FOURCC, f64::from(mjpg));
+        let _ = cap.set(videoio::CAP_PROP_FRAME_WIDTH, f64::from(req.width_px));
+        let _ = cap.set(videoio::CAP_PROP_FRAME_HEIGHT, f64::from(req.height_px));
+        let _ = cap.set(videoio::CAP_PROP_FPS, req.frame_rate_hz);
+        let _ = cap.set(videoio::CAP_PROP_BUFFERSIZE, 1.0);
+        let fps = cap.get(videoio::CAP_PROP_FPS).unwrap_or(0.0);
+        let rate = if fps.is_finite() && fps > 0.0 { fps } else { req.frame_rate_hz };
+        let shared = Arc::new(Shared {
+            slot: Mutex::new(Slot {
+                frame: None,
+                ended: None,
+            }),
+            ready: Condvar::new(),
+            stop: AtomicBool::new(false),
+            overwritten: AtomicU64::new(0),
+        });
+        let sh = Arc::clone(&shared);
+        let dev = device.to_string();
+        let thread = std::thread::Builder::new()
+            .name("vision-capture".into())
+            .spawn(move || capture_loop(cap, sh, dev))
+            .map_err(|e| VisionError::CameraOpen {
+                device: device.into(),
+                reason: format!("cannot start the capture thread: {e}"),
+            })?;
+        Ok(Self {
+            device: device.into(),
+            shared,
+            thread: Some(thread),
+            period_s: 1.0 / rate,
+            timeout: Duration::from_secs_f64(req.timeout_s.clamp(0.1, 600.0)),
+        })
+    }
+}
+
+fn mjpg_fourcc() -> i32 {
+    // 'M' | 'J' << 8 | 'P' << 16 | 'G' << 24 if OpenCV cannot say.
+    opencv::videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap_or(0x4750_4A4D)
+}
+
+fn capture_loop(mut cap: VideoCapture, sh: Arc<Shared>, device: String) {
+    let epoch = Instant::now();
+    let mut index = 0u64;
+    while !sh.stop.load(Ordering::Relaxed) {
+        let grabbed = cap.grab();
+        let t_s = epoch.elapsed().as_secs_f64();
+        let mut image = Mat::default();
+        let ok = match grabbed {
+            Ok(true) => cap.retrieve(&mut image, 0).unwrap_or(false) && !image.empty(),
+            _ => false,
+        };
+        let Ok(mut slot) = sh.slot.lock() else {
+            return;
+        };
+        if !ok {
+            slot.ended = Some(VisionError::CameraOpen {
+                device: device.clone(),
+                reason: "the camera stopped delivering frames".into(),
+            });
+            sh.ready.notify_all();
+            return;
+        }
+        if slot.frame.is_some() {
+            sh.overwritten.fetch_add(1, Ordering::Relaxed);
+        }
+        slot.frame = Some(Frame { image, t_s, index });
+        index += 1;
+        sh.ready.notify_all();
+    }
+}
+
+impl FrameSource for CameraSource {
+    fn next_frame(&mut self) -> Result<Option<Frame>, VisionError> {
+        let deadline = Instant::now() + self.timeout;
+        let mut slot = self
+            .shared
+            .slot
+            .lock()
+            .map_err(|_| VisionError::CameraOpen {
+                device: self.device.clone(),
+                reason: "capture thread panicked".into(),
+            })?;
+        loop {
+            if let Some(f) = slot.frame.take() {
+                return Ok(Some(f));
+            }
+            if let Some(e) = slot.ended.take() {
+                return Err(e);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(VisionError::CameraTimeout {
+                    device: self.device.clone(),
+                    timeout_s: self.timeout.as_secs_f64(),
+                });
+            }
+            let (s, _) = self
+                .shared
+                .ready
+                .wait_timeout(slot, deadline - now)
+                .map_err(|_| VisionError::CameraOpen {
+                    device: self.device.clone(),
+                    reason: "capture thread panicked".into(),
+                })?;
+            slot = s;
+        }
+    }
+    fn nominal_period_s(&self) -> Option<f64> {
+        Some(self.period_s)
+    }
+    fn describe(&self) -> String {
+        format!("camera {}", self.device)
+    }
+    fn dropped_frames(&self) -> u64 {
+        self.shared.overwritten.load(Ordering::Relaxed)
+    }
+}
+
+impl Drop for CameraSource {
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Open `--input`: a camera (`/dev/videoN`, `camera:N`), a folder of images
+/// (with an optional timestamps CSV), or a video file.
+pub fn open_input(
+    input: &str,
+    timestamps: Option<&Path>,
+    camera: &crate::profile::Camera,
+) -> Result<Box<dyn FrameSource>, VisionError> {
+    if is_camera(input) {
+        if timestamps.is_some() {
+            return Err(VisionError::Config {
+                field: "--timestamps",
+                message: "a camera stamps its own frames".into(),
+            });
+        }
+        let req = CameraRequest {
+            width_px: camera.width_px,
+            height_px: camera.height_px,
+            frame_rate_hz: camera.frame_rate_hz,
+            timeout_s: 5.0,
+        };
+        return Ok(Box::new(CameraSource::open(input, req)?));
+    }
+    let path = Path::new(input);
+    if !path.exists() {
+        return Err(VisionError::NotFound { path: path.into() });
+    }
+    if path.is_dir() {
+        return Ok(Box::new(ImageFolderSource::open(
+            path,
+            timestamps,
+            camera.frame_rate_hz,
+        )?));
+    }
+    if timestamps.is_some() {
+        return Err(VisionError::Config {
+            field: "--timestamps",
+            message: "timestamps are for an image folder; a video has its own frame rate".into(),
+        });
+    }
+    Ok(Box::new(VideoFileSource::open(path, camera.frame_rate_hz)?))
+}

@@ -1,0 +1,285 @@
+//! The vision pipeline on its own thread, for the console and the CLI: frames
+//! from a source → detector → tracker (drag-model fit) → optional frame
+//! saver, one result per frame on a crossbeam channel (detection, stats, a
+//! small thresholded preview bitmap, the current fit), stoppable at any time.
+
+use super::calib::Calibration;
+use super::detect::{Detection, Detector, FrameStats, Preview};
+use super::saver::{FrameSaver, SaverStats};
+use super::source::FrameSource;
+use super::track::{FitOptions, LaunchFit, TimestampModel, Tracker};
+use super::VisionError;
+use crate::model::ball::BallModel;
+use crossbeam_channel::{bounded, Receiver, SendTimeoutError, Sender};
+use serde::Serialize;
+use opencv::prelude::*;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// Worker settings.
+#[derive(Debug, Clone)]
+pub struct WorkerOptions {
+    /// Preview width in cells (the frame is downsampled to fit).
+    pub preview_width: u32,
+    /// Results queued for the consumer before the worker waits.
+    pub channel_capacity: usize,
+    /// Save frames with the ball into this folder, queueing at most `save_queue` frames.
+    pub save_frames: Option<PathBuf>,
+    pub save_queue: usize,
+    pub fit: FitOptions,
+    /// Seconds without the ball that separate two launches.
+    pub launch_gap_s: f64,
+}
+
+impl Default for WorkerOptions {
+    fn default() -> Self {
+        Self {
+            preview_width: 80,
+            channel_capacity: 64,
+            save_frames: None,
+            save_queue: 16,
+            fit: FitOptions::default(),
+            launch_gap_s: 0.8,
+        }
+    }
+}
+
+/// The result of one frame.
+#[derive(Debug, Clone, Serialize)]
+pub struct FrameResult {
+    pub index: u64,
+    pub t_s: f64,
+    pub detection: Option<Detection>,
+    pub stats: FrameStats,
+    pub preview: Preview,
+    /// The fit of the launch being tracked, once it has enough points.
+    pub fit: Option<LaunchFit>,
+}
+
+/// What the worker did, sent once at the end.
+#[derive(Debug, Clone, Serialize)]
+pub struct WorkerSummary {
+    pub frames: u64,
+    pub detections: u64,
+    /// One per launch (track) seen: the fit, or why it failed.
+    pub fits: Vec<Result<LaunchFit, String>>,
+    pub clock: Option<TimestampModel>,
+    pub saver: Option<SaverStats>,
+    /// Frames the source itself skipped (a camera outrunning the pipeline).
+    pub source_dropped: u64,
+    /// The worker was stopped before the source ended.
+    pub stopped: bool,
+}
+
+/// Messages from the worker.
+#[derive(Debug)]
+pub enum WorkerMessage {
+    Frame(Box<FrameResult>),
+    Finished(Box<WorkerSummary>),
+    Failed(VisionError),
+}
+
+/// A running pipeline.
+pub struct VisionWorker {
+    rx: Receiver<WorkerMessage>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+fn send(tx: &Sender<WorkerMessage>, stop: &AtomicBool, mut msg: WorkerMessage) -> bool {
+    loop {
+        match tx.send_timeout(msg, Duration::from_millis(50)) {
+            Ok(()) => return true,
+            Err(SendTimeoutError::Timeout(m)) => {
+                if stop.load(Ordering::Relaxed) {
+                    return false;
+                }
+                msg = m;
+            }
+            Err(SendTimeoutError::Disconnected(_)) => return false,
+        }
+    }
+}
+
+impl VisionWorker {
+    /// Start the pipeline on its own thread.
+    pub fn spawn(
+        source: Box<dyn FrameSource>,
+        detector: Detector,
+        calibration: Calibration,
+        model: BallModel,
+        opts: WorkerOptions,
+    ) -> Result<Self, VisionError> {
+        let saver = match &opts.save_frames {
+            Some(dir) => Some(FrameSaver::spawn(dir, opts.save_queue)?),
+            None => None,
+        };
+        let (tx, rx) = bounded(opts.channel_capacity.max(1));
+        let stop = Arc::new(AtomicBool::new(false));
+        let st = Arc::clone(&stop);
+        let thread = std::thread::Builder::new()
+            .name("vision-worker".into())
+            .spawn(move || run(source, detector, calibration, model, opts, saver, tx, st))
+            .map_err(|e| VisionError::Config {
+                field: "worker",
+                message: format!("cannot start the worker thread: {e}"),
+            })?;
+        Ok(Self {
+            rx,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// Per-frame results, then one `Finished` (or `Failed`).
+    pub fn receiver(&self) -> &Receiver<WorkerMessage> {
+        &self.rx
+    }
+
+    /// Ask the worker to stop after the current frame.
+    pub fn stop(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+
+    /// Consume every message until the source ends: all per-frame results
+    /// and the summary, or the first error.
+    pub fn run_to_end(self) -> Result<(Vec<FrameResult>, WorkerSummary), VisionError> {
+        let mut frames = Vec::new();
+        loop {
+            match self.rx.recv() {
+                Ok(WorkerMessage::Frame(f)) => frames.push(*f),
+                Ok(WorkerMessage::Finished(s)) => return Ok((frames, *s)),
+                Ok(WorkerMessage::Failed(e)) => return Err(e),
+                Err(_) => {
+                    return Err(VisionError::Config {
+                        field: "worker",
+                        message: "the worker ended without a summary".into(),
+                    })
+                }
+            }
+        }
+    }
+
+    /// Stop and wait for the thread.
+    pub fn join(mut self) {
+        self.stop();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for VisionWorker {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run(
+    mut source: Box<dyn FrameSource>,
+    mut detector: Detector,
+    calibration: Calibration,
+    model: BallModel,
+    opts: WorkerOptions,
+    mut saver: Option<FrameSaver>,
+    tx: Sender<WorkerMessage>,
+    stop: Arc<AtomicBool>,
+) {
+    let mut tracker = Tracker::new(model, opts.fit).with_gap_s(opts.launch_gap_s);
+    let mut frames = 0u64;
+    let mut detections = 0u64;
+    let mut fit: Option<LaunchFit> = None;
+    let mut stopped = false;
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            stopped = true;
+            break;
+        }
+        let frame = match source.next_frame() {
+            Ok(Some(f)) => f,
+            Ok(None) => break,
+            Err(e) => {
+                let _ = send(&tx, &stop, WorkerMessage::Failed(e));
+                return;
+            }
+        };
+        frames += 1;
+        if frames == 1 {
+            // First-use allocations happen here, not in the first timed frame.
+            let _ = detector.warm_up(frame.image.cols(), frame.image.rows(), &calibration);
+        }
+        tracker.observe_frame(frame.index, frame.t_s);
+        let outcome = match detector.detect(&frame.image, &calibration) {
+            Ok(o) => o,
+            Err(VisionError::BadFrame { message, .. }) => {
+                let e = VisionError::BadFrame {
+                    index: frame.index,
+                    message,
+                };
+                let _ = send(&tx, &stop, WorkerMessage::Failed(e));
+                return;
+            }
+            Err(e) => {
+                let _ = send(&tx, &stop, WorkerMessage::Failed(e));
+                return;
+            }
+        };
+        if let Some(d) = &outcome.detection {
+            detections += 1;
+            let new_track = tracker
+                .tracks()
+                .last()
+                .and_then(|t| t.last())
+                .is_none_or(|l| frame.t_s - l.t_s > opts.launch_gap_s);
+            if new_track {
+                fit = None;
+            }
+            tracker.add_detection(frame.index, frame.t_s, d.y_m);
+            if let Some(Ok(f)) = tracker.fit_current() {
+                fit = Some(f);
+            }
+            if let Some(s) = saver.as_mut() {
+                s.offer(frame.index, &frame.image, d);
+            }
+        }
+        let preview = detector.preview(opts.preview_width).unwrap_or(Preview {
+            width: 0,
+            height: 0,
+            cell_px: 1,
+            bits: Vec::new(),
+        });
+        let result = FrameResult {
+            index: frame.index,
+            t_s: frame.t_s,
+            detection: outcome.detection,
+            stats: outcome.stats,
+            preview,
+            fit: fit.clone(),
+        };
+        if !send(&tx, &stop, WorkerMessage::Frame(Box::new(result))) {
+            stopped = true;
+            break;
+        }
+    }
+    let summary = WorkerSummary {
+        frames,
+        detections,
+        fits: tracker
+            .fit_all()
+            .into_iter()
+            .map(|r| r.map_err(|e| e.to_string()))
+            .collect(),
+        clock: tracker.clock(),
+        saver: saver.map(FrameSaver::finish),
+        source_dropped: source.dropped_frames(),
+        stopped,
+    };
+    let _ = send(&tx, &stop, WorkerMessage::Finished(Box::new(summary)));
+}

@@ -1,0 +1,340 @@
+//! Friction identification: the sweep on the simulated rig recovers the
+//! profile's friction, the fit is ordinary least squares, bad CSVs are
+//! rejected with their line, a cancelled sweep leaves zero voltage, and
+//! `--save` keeps the profile's comments.
+use assert_cmd::Command as Bin;
+use ballstriker::ident::fit::{fit_direction, FrictionPoint};
+use ballstriker::ident::save::{update_text, FrictionUpdate};
+use ballstriker::ident::sweep::{run_sweep, Sweep, SweepConfig, SweepError};
+use ballstriker::profile::{self, EMBEDDED_DEFAULT};
+use ballstriker::rig::sim::{samples, SimOptions, SimRig};
+use ballstriker::rig::{AxisId, AxisMode, Command, Rig};
+use serde_json::Value;
+use std::io::Write;
+
+fn prof() -> ballstriker::profile::Profile {
+    profile::parse(EMBEDDED_DEFAULT, "test").unwrap().profile
+}
+
+fn within(got: f64, want: f64, rel: f64) -> bool {
+    ((got - want) / want).abs() <= rel
+}
+
+#[test]
+fn sweep_recovers_profile_friction_both_axes() {
+    let p = prof();
+    for axis in [AxisId::Pan, AxisId::Tilt] {
+        let mut rig = SimRig::new(&p, SimOptions::simulated(7)).unwrap();
+        let mut sweep = Sweep::new(SweepConfig::for_axis(axis, &p), &p).unwrap();
+        let t0 = rig.now_s();
+        run_sweep(&mut rig, &mut sweep, |_| true, |_, _| {}).unwrap();
+        let span = rig.now_s() - t0;
+        assert!(span < 60.0, "{axis:?} sweep took {span} s of rig time");
+        let fit = sweep.fit(false).unwrap();
+        let f = match axis {
+            AxisId::Pan => &p.pan.friction,
+            AxisId::Tilt => &p.tilt.friction,
+        };
+        let checks = [
+            ("coulomb+", fit.positive.coulomb_nm, f.coulomb_positive_nm),
+            (
+                "viscous+",
+                fit.positive.viscous_nm_s_per_rad,
+                f.viscous_positive_nm_s_per_rad,
+            ),
+            ("coulomb-", fit.negative.coulomb_nm, f.coulomb_negative_nm),
+            (
+                "viscous-",
+                fit.negative.viscous_nm_s_per_rad,
+                f.viscous_negative_nm_s_per_rad,
+            ),
+        ];
+        for (name, got, want) in checks {
+            assert!(within(got, want, 0.05), "{axis:?} {name}: {got} vs {want}");
+        }
+        let b = sweep.breakaway_v();
+        let want_b = match axis {
+            AxisId::Pan => p.pan.friction.breakaway_voltage_v,
+            AxisId::Tilt => p.tilt.friction.breakaway_voltage_v,
+        };
+        for v in b {
+            let v = v.expect("break-away found");
+            assert!(
+                within(v, want_b, 0.15),
+                "{axis:?} break-away {v} vs {want_b}"
+            );
+        }
+    }
+}
+
+#[test]
+fn fit_agrees_with_ols_computed_another_way() {
+    // Points with noise; OLS by the normal equations solved with nalgebra's QR.
+    let pts: Vec<FrictionPoint> = (0..9)
+        .map(|i| {
+            let v = 3.0 + 6.5 * i as f64;
+            FrictionPoint {
+                voltage_v: 3.0 + i as f64,
+                torque_nm: 0.1339 + 0.0077 * v + 0.002 * ((i * 7 % 5) as f64 - 2.0),
+                velocity_rad_s: v,
+            }
+        })
+        .collect();
+    let f = fit_direction(&pts, &[], true, 0.0, false).unwrap();
+    let a = nalgebra::DMatrix::from_fn(pts.len(), 2, |r, c| {
+        if c == 0 {
+            1.0
+        } else {
+            pts[r].velocity_rad_s
+        }
+    });
+    let y = nalgebra::DVector::from_iterator(pts.len(), pts.iter().map(|p| p.torque_nm));
+    let x = a.clone().svd(true, true).solve(&y, 1e-14).unwrap();
+    assert!(
+        (f.intercept_nm - x[0]).abs() < 1e-9 * x[0].abs().max(1.0),
+        "{} vs {}",
+        f.intercept_nm,
+        x[0]
+    );
+    assert!(
+        (f.slope_nm_s_per_rad - x[1]).abs() < 1e-9,
+        "{} vs {}",
+        f.slope_nm_s_per_rad,
+        x[1]
+    );
+    // R² the long way
+    let my = y.mean();
+    let ssr: f64 = (0..pts.len())
+        .map(|i| (y[i] - x[0] - x[1] * pts[i].velocity_rad_s).powi(2))
+        .sum();
+    let sst: f64 = y.iter().map(|v| (v - my).powi(2)).sum();
+    assert!((f.r_squared - (1.0 - ssr / sst)).abs() < 1e-9);
+}
+
+fn write_csv(text: &str) -> tempfile::NamedTempFile {
+    let mut f = tempfile::NamedTempFile::new().unwrap();
+    f.write_all(text.as_bytes()).unwrap();
+    f
+}
+
+fn ident_fit(path: &std::path::Path) -> std::process::Output {
+    Bin::cargo_bin("ballstriker")
+        .unwrap()
+        .args(["ident", "fit", "--axis", "pan", "--json", "--csv"])
+        .arg(path)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn ident_fit_on_csv_matches_torque_per_volt() {
+    let k = (2.6f64 / 0.506) * 6.3 * 0.0216 * 0.1;
+    let mut s = String::from("time_s,voltage_v,velocity_rad_s,comment\n");
+    for (v, w) in [
+        (3.0, 9.85),
+        (5.0, 27.8),
+        (7.0, 45.9),
+        (9.0, 64.0),
+        (-3.0, -8.3),
+        (-5.0, -25.4),
+        (-7.0, -42.4),
+        (-9.0, -59.5),
+    ] {
+        s.push_str(&format!("0,{v},{w},x\n"));
+    }
+    let f = write_csv(&s);
+    let out = ident_fit(f.path());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    // Recompute the positive fit by hand.
+    let xs = [9.85, 27.8, 45.9, 64.0];
+    let ys: Vec<f64> = [3.0, 5.0, 7.0, 9.0].iter().map(|v| v * k).collect();
+    let mx = xs.iter().sum::<f64>() / 4.0;
+    let my = ys.iter().sum::<f64>() / 4.0;
+    let b = xs
+        .iter()
+        .zip(&ys)
+        .map(|(x, y)| (x - mx) * (y - my))
+        .sum::<f64>()
+        / xs.iter().map(|x| (x - mx).powi(2)).sum::<f64>();
+    let a = my - b * mx;
+    let got_b = j["positive"]["viscous_nm_s_per_rad"].as_f64().unwrap();
+    let got_a = j["positive"]["coulomb_nm"].as_f64().unwrap();
+    assert!(
+        (got_b - b).abs() < 1e-9 && (got_a - a).abs() < 1e-9,
+        "{got_a} {got_b} vs {a} {b}"
+    );
+}
+
+#[test]
+fn bad_csvs_are_rejected_with_the_line() {
+    let cases = [
+        ("voltage_v,speed\n3,4\n", ":1:", "velocity_rad_s"),
+        (
+            "voltage_v,velocity_rad_s\n3,10\n4,abc\n5,30\n",
+            ":3:",
+            "abc",
+        ),
+        (
+            "voltage_v,velocity_rad_s\n3,10\n4,20\n-3,-10\n-4,-20\n-5,-30\n",
+            "",
+            "positive",
+        ),
+        ("voltage_v,velocity_rad_s\n3,10\n4,20,99\n", ":3:", ""),
+    ];
+    for (text, line, word) in cases {
+        let f = write_csv(text);
+        let out = ident_fit(f.path());
+        assert_eq!(out.status.code(), Some(2), "{text}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(line), "{err} (want {line})");
+        assert!(err.contains(word), "{err} (want {word})");
+        assert_eq!(err.trim().lines().count(), 1);
+    }
+    let out = ident_fit(std::path::Path::new("/nonexistent/points.csv"));
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn cancelling_mid_sweep_leaves_zero_voltage() {
+    let p = prof();
+    let mut rig = SimRig::new(&p, SimOptions::simulated(3)).unwrap();
+    let mut sweep = Sweep::new(SweepConfig::for_axis(AxisId::Pan, &p), &p).unwrap();
+    let r = run_sweep(&mut rig, &mut sweep, |s| s.points().len() < 2, |_, _| {});
+    assert!(matches!(r, Err(SweepError::Aborted(_))), "{r:?}");
+    let tel = rig.run_for(0.05).unwrap();
+    let last = samples(&tel).last().copied().expect("samples");
+    assert_eq!(last.voltage_v, [0.0, 0.0]);
+    assert_eq!(last.torque_nm, [0.0, 0.0]);
+    assert_eq!(last.mode, [AxisMode::Idle, AxisMode::Idle]);
+    assert!(!last.armed);
+}
+
+#[test]
+fn estop_mid_sweep_aborts_with_zero_voltage() {
+    let p = prof();
+    let mut rig = SimRig::new(&p, SimOptions::simulated(4)).unwrap();
+    let mut sweep = Sweep::new(SweepConfig::for_axis(AxisId::Pan, &p), &p).unwrap();
+    let mut fired = false;
+    let r = run_sweep(
+        &mut rig,
+        &mut sweep,
+        |_| true,
+        |s, _| {
+            if s.points().len() == 1 && !fired {
+                fired = true;
+            }
+        },
+    );
+    // Drive it by hand instead: start, run a while, e-stop.
+    drop(r);
+    let mut rig = SimRig::new(&p, SimOptions::simulated(4)).unwrap();
+    let mut sweep = Sweep::new(SweepConfig::for_axis(AxisId::Pan, &p), &p).unwrap();
+    for c in sweep.start(rig.now_s()) {
+        rig.send(c).unwrap();
+    }
+    let mut aborted = false;
+    for k in 0..1500 {
+        if k == 900 {
+            rig.send(Command::EStop).unwrap();
+        }
+        for t in rig.run_for(0.01).unwrap() {
+            for c in sweep.on_telemetry(&t) {
+                rig.send(c).unwrap();
+            }
+        }
+        if matches!(
+            sweep.status(),
+            ballstriker::ident::sweep::SweepStatus::Aborted(_)
+        ) {
+            aborted = true;
+        }
+        if aborted && k > 905 {
+            break;
+        }
+    }
+    let tel = rig.run_for(0.02).unwrap();
+    let last = samples(&tel).last().copied().unwrap();
+    assert_eq!(last.voltage_v, [0.0, 0.0]);
+    assert!(last.tripped, "the e-stop stays latched");
+    // Re-arming is refused until Rearm.
+    rig.send(Command::Arm).unwrap();
+    let tel = rig.run_for(0.01).unwrap();
+    assert!(tel
+        .iter()
+        .any(|t| matches!(t, ballstriker::rig::Telemetry::Refused { .. })));
+    let _ = fired;
+}
+
+#[test]
+fn save_keeps_comments_and_layout() {
+    let u = FrictionUpdate {
+        coulomb_positive_nm: 0.1351,
+        viscous_positive_nm_s_per_rad: 0.00771,
+        coulomb_negative_nm: 0.1402,
+        viscous_negative_nm_s_per_rad: 0.00819,
+        breakaway_voltage_v: Some(2.55),
+    };
+    let out = update_text(EMBEDDED_DEFAULT, "rpi-2006.toml", AxisId::Pan, &u).unwrap();
+    let before: Vec<&str> = EMBEDDED_DEFAULT.lines().collect();
+    let after: Vec<&str> = out.lines().collect();
+    assert_eq!(before.len(), after.len(), "no lines added or removed");
+    let changed: Vec<(usize, &&str)> = after
+        .iter()
+        .enumerate()
+        .filter(|(i, l)| before[*i] != **l)
+        .collect();
+    assert_eq!(changed.len(), 5, "{changed:?}");
+    for (i, l) in &changed {
+        // the trailing comment on each changed line survives
+        let old_comment = before[*i].split_once('#').map(|x| x.1.trim());
+        assert_eq!(
+            l.split_once('#').map(|x| x.1.trim()),
+            old_comment,
+            "line {i}: {l}"
+        );
+    }
+    assert!(out.contains("coulomb_positive_nm = 0.1351"));
+    assert!(out.contains("# The report contradicts itself here"));
+    let p = profile::parse(&out, "x").unwrap().profile;
+    assert_eq!(p.pan.friction.viscous_negative_nm_s_per_rad, 0.00819);
+    assert_eq!(p.tilt.friction, prof().tilt.friction);
+}
+
+#[test]
+fn cli_save_writes_atomically_with_backup() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("rig.toml");
+    std::fs::write(&path, EMBEDDED_DEFAULT).unwrap();
+    let logs = dir.path().join("logs");
+    let out = Bin::cargo_bin("ballstriker")
+        .unwrap()
+        .env("BALLSTRIKER_LOGS", &logs)
+        .args(["--profile"])
+        .arg(&path)
+        .args(["ident", "friction", "--axis", "pan", "--save", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let backup = j["saved"]["backup"].as_str().unwrap();
+    assert_eq!(std::fs::read_to_string(backup).unwrap(), EMBEDDED_DEFAULT);
+    let new = std::fs::read_to_string(&path).unwrap();
+    assert_ne!(new, EMBEDDED_DEFAULT);
+    assert!(new.contains("# [report] table 2.1, Fc1"));
+    profile::parse(&new, "saved").unwrap();
+    let c = j["positive"]["coulomb_nm"].as_f64().unwrap();
+    assert!(within(c, 0.1339, 0.05));
+    // the run log exists with its CSV of points
+    let log = j["log"].as_str().unwrap();
+    let csv = std::fs::read_to_string(std::path::Path::new(log).join("data.csv")).unwrap();
+    assert!(csv.lines().count() >= 13, "{csv}");
+}

@@ -1,0 +1,244 @@
+//! The real binary in a real terminal: tmux runs `ballstriker` (the console
+//! on the simulated rig at wall-clock pace) in a shell, the test types keys
+//! with `send-keys` and reads the screen with `capture-pane`. It visits every
+//! pane, runs a short friction sweep, makes a launch test, exports a PNG and
+//! quits, then checks the shell is back (the terminal was restored) and the
+//! session's run log was written. Skipped, with a message, without tmux.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+struct Tmux {
+    name: String,
+}
+
+impl Tmux {
+    fn run(args: &[&str]) -> String {
+        let out = Command::new("tmux").args(args).output().expect("tmux runs");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+
+    fn start(dir: &Path, w: u16, h: u16) -> Self {
+        let name = format!("bs-e2e-{}", std::process::id());
+        let status = Command::new("tmux")
+            .args([
+                "new-session",
+                "-d",
+                "-s",
+                &name,
+                "-x",
+                &w.to_string(),
+                "-y",
+                &h.to_string(),
+                "-c",
+                dir.to_str().unwrap(),
+                "env -u NO_COLOR TERM=xterm-256color PS1='e2e$ ' sh",
+            ])
+            .status()
+            .expect("tmux starts");
+        assert!(status.success());
+        Self { name }
+    }
+
+    fn keys(&self, keys: &[&str]) {
+        let mut args = vec!["send-keys", "-t", &self.name];
+        args.extend_from_slice(keys);
+        Self::run(&args);
+    }
+
+    /// Type literal text (no key-name lookup).
+    fn text(&self, s: &str) {
+        Self::run(&["send-keys", "-t", &self.name, "-l", s]);
+    }
+
+    fn resize(&self, w: u16, h: u16) {
+        Self::run(&[
+            "resize-window",
+            "-t",
+            &self.name,
+            "-x",
+            &w.to_string(),
+            "-y",
+            &h.to_string(),
+        ]);
+    }
+
+    /// Wait until `ok(screen)`; the screen on timeout in the panic.
+    fn wait_for_screen(&self, ok: impl Fn(&str) -> bool, timeout_s: u64) -> String {
+        let deadline = Instant::now() + Duration::from_secs(timeout_s);
+        loop {
+            let s = self.screen();
+            if ok(&s) {
+                return s;
+            }
+            if Instant::now() > deadline {
+                panic!("timed out after {timeout_s} s; screen:\n{s}");
+            }
+            std::thread::sleep(Duration::from_millis(150));
+        }
+    }
+
+    fn screen(&self) -> String {
+        Self::run(&["capture-pane", "-p", "-t", &self.name])
+    }
+
+    /// Wait until the screen contains `needle`; the screen on timeout in the panic.
+    fn wait_for(&self, needle: &str, timeout_s: u64) -> String {
+        let deadline = Instant::now() + Duration::from_secs(timeout_s);
+        loop {
+            let s = self.screen();
+            if s.contains(needle) {
+                return s;
+            }
+            if Instant::now() > deadline {
+                panic!("timed out after {timeout_s} s waiting for {needle:?}; screen:\n{s}");
+            }
+            std::thread::sleep(Duration::from_millis(150));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux")
+            .args(["kill-session", "-t", &self.name])
+            .status();
+    }
+}
+
+fn have_tmux() -> bool {
+    Command::new("tmux")
+        .arg("-V")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+/// Replace a field's value: open it, clear it, type, accept.
+fn set_field(t: &Tmux, value: &str) {
+    t.keys(&["Enter"]);
+    for _ in 0..8 {
+        t.keys(&["BSpace"]);
+    }
+    t.text(value);
+    t.keys(&["Enter"]);
+}
+
+fn run_dir(dir: &Path) -> PathBuf {
+    std::fs::read_dir(dir.join("logs"))
+        .expect("a logs folder")
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .find(|p| p.to_string_lossy().contains("-console-"))
+        .expect("a console run log")
+}
+
+#[test]
+fn console_end_to_end_in_tmux() {
+    if !have_tmux() {
+        eprintln!("tui_e2e: tmux is not installed; skipping the end-to-end console test");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let profile = dir.path().join("rig.toml");
+    std::fs::write(&profile, ballstriker::profile::EMBEDDED_DEFAULT).unwrap();
+    let t = Tmux::start(dir.path(), 120, 40);
+    t.wait_for("e2e$", 10);
+    let exe = env!("CARGO_BIN_EXE_ballstriker");
+    t.text(&format!("{exe} --profile {}", profile.display()));
+    t.keys(&["Enter"]);
+    let s = t.wait_for("1 Encoders", 60);
+    assert!(s.contains("position (rad)"), "{s}");
+    t.wait_for("servo ", 10);
+
+    // Every pane, by number and by Tab.
+    t.keys(&["2"]);
+    t.wait_for("thresholded frame", 10);
+    t.keys(&["Tab"]);
+    t.wait_for("fit (95 % CI) vs profile", 10);
+    t.keys(&["Tab"]);
+    t.wait_for("gains (Enter edits", 10);
+    t.keys(&["5"]);
+    t.wait_for("launch test", 10);
+    t.keys(&["BTab"]);
+    t.wait_for("gains (Enter edits", 10);
+    t.keys(&["?"]);
+    t.wait_for("Gains — keys", 10);
+    t.keys(&["Escape"]);
+    t.keys(&["1"]);
+    t.wait_for("velocity (rad/s)", 10);
+
+    // Smaller terminals: the console redraws to fit, down to 20×5.
+    t.resize(80, 24);
+    let s = t.wait_for_screen(|s| s.lines().count() <= 24 && s.contains("1 Encoders"), 10);
+    assert!(s.contains("E-STOP"), "{s}");
+    t.resize(20, 5);
+    t.wait_for_screen(|s| s.lines().count() <= 5 && s.contains("disarmed"), 10);
+    t.resize(120, 40);
+    t.wait_for_screen(|s| s.contains("torque (N·m)") && s.lines().count() > 30, 10);
+
+    // A short friction sweep on the pan: 4 to 8 V, three steps each way.
+    t.keys(&["3"]);
+    t.wait_for("lowest |V|", 10);
+    t.keys(&["A"]);
+    t.wait_for("ARMED", 10);
+    t.keys(&["j"]);
+    set_field(&t, "4");
+    t.keys(&["j"]);
+    set_field(&t, "8");
+    t.keys(&["j"]);
+    set_field(&t, "3");
+    let s = t.wait_for("3 (both signs)", 10);
+    assert!(s.contains("4 V") && s.contains("8 V"), "{s}");
+    t.keys(&["r"]);
+    t.wait_for("running", 10);
+    let s = t.wait_for("done 100 %", 150);
+    assert!(s.contains("R²"), "{s}");
+
+    // A launch test: arm (the sweep disarms at its end), launch, wait for the crossing.
+    t.keys(&["5"]);
+    t.wait_for("launch test", 10);
+    t.keys(&["A"]);
+    t.wait_for("armed: l launches", 10);
+    t.keys(&["l"]);
+    let s = t.wait_for("crossed the zone", 30);
+    assert!(
+        s.contains("prediction error") || s.contains("no prediction"),
+        "{s}"
+    );
+
+    // Export this pane's plot.
+    t.keys(&["e"]);
+    let s = t.wait_for(".png", 60);
+    let line = s
+        .lines()
+        .find(|l| l.contains("exported ") || l.contains("export failed"))
+        .unwrap_or_else(|| panic!("no export message:\n{s}"))
+        .trim()
+        .to_string();
+    assert!(line.starts_with("exported "), "{line}");
+    let png = dir.path().join(line.trim_start_matches("exported ").trim());
+    let bytes = std::fs::read(&png).unwrap_or_else(|e| panic!("{}: {e}", png.display()));
+    assert_eq!(&bytes[1..4], b"PNG");
+
+    // Quit: armed, so it asks first; then the shell is back.
+    t.keys(&["q"]);
+    t.wait_for("Disarm and quit?", 10);
+    t.keys(&["y"]);
+    let s = t.wait_for("console closed", 30);
+    assert!(
+        !s.contains("1 Encoders"),
+        "the UI is gone after quitting:\n{s}"
+    );
+    t.wait_for("e2e$", 10);
+
+    // The session's run log was finished.
+    let run = run_dir(dir.path());
+    let manifest = std::fs::read_to_string(run.join("manifest.json")).unwrap();
+    assert!(manifest.contains("\"status\": \"completed\""), "{manifest}");
+    assert!(manifest.contains("\"kind\": \"console\""), "{manifest}");
+    let csv = std::fs::read_to_string(run.join("data.csv")).unwrap();
+    assert!(csv.lines().count() > 100, "the log holds samples");
+    assert!(csv.starts_with("t_s,pan_rad,tilt_rad"), "{}", &csv[..60]);
+}
