@@ -74,6 +74,15 @@ fn axis_of(ctx: &Ctx, axis: AxisId) -> &Axis {
     }
 }
 
+fn stiction_region(voltage_v: f64, breakaway_v: [Option<f64>; 2]) -> bool {
+    let b = if voltage_v >= 0.0 {
+        breakaway_v[0]
+    } else {
+        breakaway_v[1]
+    };
+    b.is_some_and(|b| voltage_v.abs() <= b)
+}
+
 /// Parse "3,4.5,6" into voltages.
 pub fn parse_voltages(s: &str) -> anyhow::Result<Vec<f64>> {
     s.split(',')
@@ -153,7 +162,13 @@ fn write_points_csv(path: &Path, points: &[(FrictionPoint, Vec<Flag>)]) -> anyho
             } else {
                 "-1".into()
             },
-            if f.is_empty() { "0".into() } else { "1".into() },
+            if f.iter()
+                .any(|x| matches!(x, Flag::Stiction | Flag::Outlier))
+            {
+                "1".into()
+            } else {
+                "0".into()
+            },
         ])?;
     }
     w.flush()?;
@@ -186,6 +201,7 @@ fn friction(
         "torque_nm",
         "velocity_rad_s",
         "flagged",
+        "steady",
         "t_s",
         "window_s",
         "inertial_nm",
@@ -212,7 +228,19 @@ fn friction(
                     pt.point.voltage_v,
                     pt.point.torque_nm,
                     pt.point.velocity_rad_s,
-                    if pt.flags.is_empty() { 0.0 } else { 1.0 },
+                    // Flagged as it is recorded: in the stiction region (at or
+                    // below the break-away measured first). Outliers are only
+                    // known after the fit; they are in the manifest's result.
+                    if stiction_region(pt.point.voltage_v, s.breakaway_v()) {
+                        1.0
+                    } else {
+                        0.0
+                    },
+                    if pt.flags.contains(&Flag::NotSteady) {
+                        0.0
+                    } else {
+                        1.0
+                    },
                     pt.t_s,
                     pt.window_s,
                     pt.inertial_nm,

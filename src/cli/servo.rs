@@ -191,7 +191,9 @@ fn realtime_json(rig: &dyn Rig) -> Value {
         "p50": h.period_error_p50_us,
         "p99": h.period_error_p99_us,
         "max": h.period_error_max_us,
-        "servo_rate_hz": h.servo_rate_hz,
+                "servo_rate_hz": h.servo_rate_hz,
+        "mean_period_us": h.mean_period_us,
+        "skipped_periods": h.skipped_periods,
         "overruns": h.overruns,
         "telemetry_dropped": h.telemetry_dropped,
     })
@@ -246,6 +248,8 @@ pub fn step(ctx: &Ctx, a: &StepArgs) -> CmdResult {
             json!({"p50": rt["p50"], "p99": rt["p99"], "max": rt["max"]});
         result["overruns"] = rt["overruns"].clone();
         result["servo_rate_hz"] = rt["servo_rate_hz"].clone();
+        result["mean_period_us"] = rt["mean_period_us"].clone();
+        result["skipped_periods"] = rt["skipped_periods"].clone();
     }
     let rws = rows(&samples, a.axis, start);
     finish_run(

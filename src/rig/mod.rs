@@ -262,7 +262,14 @@ pub struct Health {
     pub period_error_p99_us: f64,
     pub period_error_max_us: f64,
     pub overruns: u64,
+    /// Loop updates actually run per second (overruns skip updates).
     pub servo_rate_hz: f64,
+    /// Real-time mode: mean spacing of the deadlines the loop ran on
+    /// (wall time between the first and last update over the number of
+    /// periods between them, skipped ones included): shows drift, microseconds.
+    pub mean_period_us: f64,
+    /// Real-time mode: loop periods skipped after overruns.
+    pub skipped_periods: u64,
 }
 
 #[derive(Debug, Error, Clone, PartialEq)]

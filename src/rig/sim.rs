@@ -65,6 +65,16 @@ pub fn design_lqg(
     gains: &GainSet,
     tilt_rad: f64,
 ) -> Option<PanLqg> {
+    try_design_lqg(model, p, gains, tilt_rad).ok()
+}
+
+/// As `design_lqg`, keeping the reason a design failed.
+pub fn try_design_lqg(
+    model: &PanTiltModel,
+    p: &Profile,
+    gains: &GainSet,
+    tilt_rad: f64,
+) -> Result<PanLqg, crate::control::lqg::ControlError> {
     PanLqg::design(
         model,
         tilt_rad,
@@ -72,7 +82,6 @@ pub fn design_lqg(
         &gains.kalman_pan,
         p.servo.period_s,
     )
-    .ok()
 }
 
 /// A ball in flight, in the pan frame: x, y horizontal, z up from the launch point.
@@ -235,6 +244,8 @@ struct World {
     plant: Plant,
     servo: ServoLoop,
     gains: GainSet,
+    /// Why the pan LQG could not be designed, if it could not.
+    lqg_error: Option<String>,
     t_s: f64,
     steps: u64,
     torque_nm: [f64; 2],
@@ -251,8 +262,9 @@ impl World {
     fn new(p: &Profile, opts: &SimOptions) -> Self {
         let model = PanTiltModel::from_profile(p);
         let gains = GainSet::from_profile(p);
-        let lqg = design_lqg(&model, p, &gains, p.control.tilt_setpoint_rad);
-        let servo = ServoLoop::new(ServoConfig::from_profile(p), &gains, lqg);
+        let lqg = try_design_lqg(&model, p, &gains, p.control.tilt_setpoint_rad);
+        let lqg_error = lqg.as_ref().err().map(|e| e.to_string());
+        let servo = ServoLoop::new(ServoConfig::from_profile(p), &gains, lqg.ok());
         let noise = p.sim.encoder_noise_counts;
         let mut state = JointState::at(opts.start_rad[0], opts.start_rad[1]);
         state.stuck = [true, true];
@@ -273,6 +285,7 @@ impl World {
             },
             servo,
             gains,
+            lqg_error,
             t_s: 0.0,
             steps: 0,
             torque_nm: [0.0; 2],
@@ -306,6 +319,7 @@ impl World {
                         self.gains = (**g).clone();
                         self.servo.set_pid_gains(g);
                         self.servo.set_lqg(Some(l));
+                        self.lqg_error = None;
                     }
                     Err(e) => {
                         return Some(Telemetry::Refused {
@@ -314,6 +328,17 @@ impl World {
                     }
                 }
                 return None;
+            }
+            Command::SetController {
+                kind: crate::rig::ControllerKind::Lqg,
+                ..
+            } if self.servo.lqg().is_none() => {
+                return Some(Telemetry::Refused {
+                    reason: format!(
+                        "no pan LQG: its design failed: {}",
+                        self.lqg_error.as_deref().unwrap_or("unknown reason")
+                    ),
+                });
             }
             _ => {}
         }
@@ -362,8 +387,11 @@ struct PeriodStats {
     max_us: f64,
     count: u64,
     overruns: u64,
+    skipped: u64,
     first: Option<Instant>,
     last: Option<Instant>,
+    first_index: u64,
+    last_index: u64,
 }
 
 impl PeriodStats {
@@ -373,12 +401,19 @@ impl PeriodStats {
             max_us: 0.0,
             count: 0,
             overruns: 0,
+            skipped: 0,
             first: None,
             last: None,
+            first_index: 0,
+            last_index: 0,
         }
     }
     #[inline]
-    fn record(&mut self, err_us: f64, now: Instant) {
+    fn record(&mut self, err_us: f64, now: Instant, grid_index: u64) {
+        if self.first.is_none() {
+            self.first_index = grid_index;
+        }
+        self.last_index = grid_index;
         let b = (err_us.max(0.0) as usize).min(self.buckets.len() - 1);
         self.buckets[b] += 1;
         self.max_us = self.max_us.max(err_us);
@@ -485,10 +520,15 @@ fn update_health(
             h.period_error_p99_us = st.percentile(0.99);
             h.period_error_max_us = st.max_us;
             h.overruns = st.overruns;
+            h.skipped_periods = st.skipped;
             if let (Some(a), Some(b)) = (st.first, st.last) {
                 let span = b.duration_since(a).as_secs_f64();
                 if st.count > 1 && span > 0.0 {
                     h.servo_rate_hz = (st.count - 1) as f64 / span;
+                    let periods = st.last_index.saturating_sub(st.first_index);
+                    if periods > 0 {
+                        h.mean_period_us = span * 1e6 / periods as f64;
+                    }
                 }
             }
         } else {
@@ -632,12 +672,13 @@ fn run_realtime(
             // Overrun: skip the missed updates rather than catching up in a burst.
             let missed = (late.as_nanos() / period.as_nanos()) as u32;
             stats.overruns += 1;
+            stats.skipped += missed as u64;
             for _ in 0..missed {
                 w.step_plant_only();
             }
             n = n.wrapping_add(missed);
         }
-        stats.record(late.as_secs_f64() * 1e6, woke);
+        stats.record(late.as_secs_f64() * 1e6, woke, n as u64);
         while let Ok(m) = rx.try_recv() {
             match m {
                 Msg::Shutdown => return,
