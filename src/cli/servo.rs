@@ -6,8 +6,7 @@ use anyhow::{bail, Context};
 use ballstriker::control::metrics::{step_metrics, StepMetrics};
 use ballstriker::control::trajectory::{plan_strike, Limits, Trajectory, TrajectoryError};
 use ballstriker::export::runlog::RunStatus;
-use ballstriker::model::dynamics::{JointState, PanTiltModel};
-use ballstriker::rig::sim::samples;
+use ballstriker::rig::sim::{samples, SimOptions, SimRig};
 use ballstriker::rig::{
     AxisId, Command, ControllerKind, Rig, Sample, Telemetry, Trip, VoltageProgram,
 };
@@ -516,24 +515,29 @@ pub fn validate(ctx: &Ctx, a: &ValidateArgs) -> CmdResult {
         }
         other => bail!("--test {other}: expected open-loop, step or sine"),
     };
+    let cmds_model = cmds.clone();
     let (samples, trips) = run_collect(rig.as_mut(), cmds, a.duration_s)?;
     if samples.is_empty() {
         bail!("the rig returned no samples");
     }
-    // Replay the same torques through the model from the rig's starting pose.
-    let model = PanTiltModel::from_profile(p);
-    let first = &samples[0];
-    let mut st = JointState::at(first.position_rad[0], first.position_rad[1]);
-    st.velocity_rad_s = first.velocity_est_rad_s;
-    st.stuck = [st.velocity_rad_s[0] == 0.0, st.velocity_rad_s[1] == 0.0];
-    let dt = p.servo.period_s;
-    let mut model_pos = Vec::with_capacity(samples.len());
-    let mut model_vel = Vec::with_capacity(samples.len());
-    for s in &samples {
-        model_pos.push(st.position_rad[i]);
-        model_vel.push(st.velocity_rad_s[i]);
-        model.step(&mut st, s.torque_nm, dt);
-    }
+    // The model: the same profile's plant in simulated time with an ideal
+    // encoder (still quantised, no noise), driven by the same commands
+    // through the same servo loop, so closed-loop tests compare like with like.
+    let mut ideal = p.clone();
+    ideal.sim.encoder_noise_counts = 0.0;
+    let mut model_rig = SimRig::new(&ideal, SimOptions::simulated(ctx.seed()))?;
+    prepare(ctx, &mut model_rig, a.axis)?;
+    let (model_samples, _) = run_collect(&mut model_rig, cmds_model, a.duration_s)?;
+    let n = samples.len().min(model_samples.len());
+    let samples = &samples[..n];
+    let model_pos: Vec<f64> = model_samples[..n]
+        .iter()
+        .map(|s| s.position_rad[i])
+        .collect();
+    let model_vel: Vec<f64> = model_samples[..n]
+        .iter()
+        .map(|s| s.velocity_est_rad_s[i])
+        .collect();
     let rig_pos: Vec<f64> = samples.iter().map(|s| s.position_rad[i]).collect();
     let rig_vel: Vec<f64> = samples.iter().map(|s| s.velocity_est_rad_s[i]).collect();
     let stats = |a: &[f64], b: &[f64]| {
