@@ -8,6 +8,7 @@
 
 pub mod decimate;
 pub mod plots;
+pub mod replay;
 pub mod runlog;
 
 pub use plots::{
