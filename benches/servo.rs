@@ -52,7 +52,7 @@ fn benches(c: &mut Criterion) {
             // counts that follow the trajectory, so the loop stays in its normal path
             let r = plan.trajectory.sample(t).position_rad;
             let counts = [(r / (std::f64::consts::TAU / 4096.0)) as i64, 512];
-            if k % 700 == 0 {
+            if k.is_multiple_of(700) {
                 lp.heartbeat();
             }
             black_box(lp.step(black_box(t), black_box(counts)))

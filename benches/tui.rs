@@ -282,20 +282,21 @@ fn idle_cpu(extra: &str, pane_key: &str) -> Option<String> {
         "idle console `{extra}` on pane {pane_key}: {:.1} % of one core over {secs} s",
         pct(total(&after).saturating_sub(total(&before)))
     )];
+    // Threads of the same name (two vision workers) are added up.
     let mut per: Vec<(String, u64)> = Vec::new();
-    for (comm, t) in &after {
-        let t0 = before
-            .iter()
-            .filter(|(c, _)| c == comm)
-            .map(|x| x.1)
-            .sum::<u64>();
-        let t1: u64 = after.iter().filter(|(c, _)| c == comm).map(|x| x.1).sum();
-        if !per.iter().any(|(c, _)| c == comm) {
-            per.push((comm.clone(), t1.saturating_sub(t0)));
+    for (comm, _) in &after {
+        if per.iter().any(|(c, _)| c == comm) {
+            continue;
         }
-        let _ = t;
+        let sum = |v: &[(String, u64)]| {
+            v.iter()
+                .filter(|(c, _)| c == comm)
+                .map(|x| x.1)
+                .sum::<u64>()
+        };
+        per.push((comm.clone(), sum(&after).saturating_sub(sum(&before))));
     }
-    per.sort_by(|a, b| b.1.cmp(&a.1));
+    per.sort_by_key(|x| std::cmp::Reverse(x.1));
     for (comm, d) in per {
         lines.push(format!("    thread {comm:<16} {:.1} %", pct(d)));
     }
@@ -303,6 +304,9 @@ fn idle_cpu(extra: &str, pane_key: &str) -> Option<String> {
 }
 
 fn main() {
+    // `cargo bench` passes --bench; `cargo test --all-targets` runs this once
+    // as a smoke test without it, and then the slow measurements are skipped.
+    let benching = std::env::args().any(|a| a == "--bench");
     let mut c = Criterion::default().configure_from_args();
     bench_frames(&mut c);
     c.final_summary();
@@ -314,7 +318,7 @@ fn main() {
             bytes_per_second(pane, 20.0)
         );
     }
-    if std::env::var_os("BALLSTRIKER_BENCH_SKIP_IDLE").is_none() {
+    if benching && std::env::var_os("BALLSTRIKER_BENCH_SKIP_IDLE").is_none() {
         println!();
         for (extra, key) in [("", "1"), ("", "4"), ("--no-camera", "1")] {
             match idle_cpu(extra, key) {

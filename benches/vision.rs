@@ -13,14 +13,23 @@ use std::sync::Arc;
 fn benches(c: &mut Criterion) {
     // One core: no OpenCV worker threads.
     opencv::core::set_num_threads(1).unwrap();
-    let p = profile::parse(profile::EMBEDDED_DEFAULT, "bench").unwrap().profile;
+    let p = profile::parse(profile::EMBEDDED_DEFAULT, "bench")
+        .unwrap()
+        .profile;
     let m = BallModel::from_profile(&p);
     // The ball rising fast at 0.4 m: a blurred vertical streak.
     let truth: Arc<dyn BallTruth> = Arc::new(move |t: f64| Some((0.0, 0.4 + 6.0 * t)));
     let cam = SimCamera::from_profile(&p, truth, 1, 1).unwrap();
     let (frame, _) = cam.render(0).unwrap();
     let cal = Calibration::from_profile(&p.camera).unwrap();
-    let cfg = DetectorConfig::for_rig(&p, &cal, 640, 480, 0.2).unwrap();
+    let cfg = DetectorConfig::for_rig(
+        &p,
+        &cal,
+        640,
+        480,
+        DetectorConfig::default_roi_half_width_m(&p),
+    )
+    .unwrap();
 
     let mut band = Detector::new(cfg.clone()).unwrap();
     assert!(band.detect(&frame, &cal).unwrap().detection.is_some());
@@ -33,24 +42,6 @@ fn benches(c: &mut Criterion) {
         b.iter(|| full.detect(black_box(&frame), &cal).unwrap())
     });
 
-    {
-        use opencv::prelude::*;
-        let lo = opencv::core::Scalar::all(150.0);
-        let hi = opencv::core::Scalar::all(255.0);
-        let mut mask = opencv::core::Mat::default();
-        c.bench_function("tmp_inrange_full", |b| b.iter(|| opencv::core::in_range(&frame, &lo, &hi, &mut mask).unwrap()));
-        let mut l = opencv::core::Mat::default();
-        let mut s = opencv::core::Mat::default();
-        let mut ce = opencv::core::Mat::default();
-        c.bench_function("tmp_cc_full", |b| b.iter(|| opencv::imgproc::connected_components_with_stats(&mask, &mut l, &mut s, &mut ce, 8, opencv::core::CV_32S).unwrap()));
-        for (name, algo) in [("sauf", opencv::imgproc::CCL_SAUF), ("bbdt", opencv::imgproc::CCL_BBDT), ("spaghetti", opencv::imgproc::CCL_SPAGHETTI)] {
-            c.bench_function(&format!("tmp_cc_{name}"), |b| b.iter(|| opencv::imgproc::connected_components_with_stats_with_algorithm(&mask, &mut l, &mut s, &mut ce, 8, opencv::core::CV_32S, algo).unwrap()));
-        }
-        c.bench_function("tmp_cc_nostats", |b| b.iter(|| opencv::imgproc::connected_components(&mask, &mut l, 8, opencv::core::CV_32S).unwrap()));
-        c.bench_function("tmp_bounding_rect", |b| b.iter(|| opencv::imgproc::bounding_rect(&mask).unwrap()));
-        c.bench_function("tmp_count_nonzero", |b| b.iter(|| opencv::core::count_non_zero(&mask).unwrap()));
-        let _ = mask.rows();
-    }
     // A 40-point track, fitted with outlier rejection.
     let pts: Vec<TrackPoint> = (0..40)
         .map(|i| {
@@ -58,7 +49,8 @@ fn benches(c: &mut Criterion) {
             TrackPoint {
                 index: i as u64,
                 t_s: t,
-                height_m: m.vertical_state(6.8, t - 0.2).0 + 0.001 * ((i * 37 % 11) as f64 - 5.0) / 5.0,
+                height_m: m.vertical_state(6.8, t - 0.2).0
+                    + 0.001 * ((i * 37 % 11) as f64 - 5.0) / 5.0,
             }
         })
         .collect();

@@ -8,5 +8,5 @@ pub mod ident; // friction identification: sweeps, fit, save
 pub mod model; // pan-tilt dynamics, ball flight, paddle impact
 pub mod profile; // rig profiles: load, override, validate
 pub mod rig; // the Rig trait, the simulated rig
-pub mod vision; // frame sources, ball detector, calibration, tracking
 pub mod tui; // the interactive console
+pub mod vision; // frame sources, ball detector, calibration, tracking

@@ -338,3 +338,19 @@ fn cli_save_writes_atomically_with_backup() {
     let csv = std::fs::read_to_string(std::path::Path::new(log).join("data.csv")).unwrap();
     assert!(csv.lines().count() >= 13, "{csv}");
 }
+
+#[test]
+fn a_sweep_does_not_clear_a_latched_estop() {
+    let p = prof();
+    let mut rig = SimRig::new(&p, SimOptions::simulated(5)).unwrap();
+    rig.send(Command::EStop).unwrap();
+    rig.run_for(0.01).unwrap();
+    let mut sweep = Sweep::new(SweepConfig::for_axis(AxisId::Pan, &p), &p).unwrap();
+    let r = run_sweep(&mut rig, &mut sweep, |_| true, |_, _| {});
+    match r {
+        Err(SweepError::Aborted(why)) => assert!(why.contains("refused"), "{why}"),
+        other => panic!("{other:?}"),
+    }
+    let tel = rig.run_for(0.02).unwrap();
+    assert!(samples(&tel).all(|s| s.tripped && s.torque_nm == [0.0, 0.0]));
+}

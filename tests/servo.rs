@@ -359,9 +359,9 @@ proptest! {
             }
             lp.heartbeat();
             let out = lp.step(k as f64 * 0.001, [c.0, c.1]);
-            for i in 0..2 {
-                prop_assert!(out.sample.torque_nm[i].abs() <= limits[i] + 1e-12, "axis {i}: {} > {}", out.sample.torque_nm[i], limits[i]);
-                prop_assert!(out.sample.torque_nm[i].is_finite());
+            for (i, (tau, lim)) in out.sample.torque_nm.iter().zip(limits).enumerate() {
+                prop_assert!(tau.abs() <= lim + 1e-12, "axis {i}: {tau} > {lim}");
+                prop_assert!(tau.is_finite());
             }
         }
     }

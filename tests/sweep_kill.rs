@@ -9,7 +9,15 @@ fn killed_sweep_leaves_a_readable_csv() {
     let bin = assert_cmd::cargo::cargo_bin("ballstriker");
     let mut child = std::process::Command::new(bin)
         .env("BALLSTRIKER_LOGS", logs.path())
-        .args(["--realtime", "ident", "friction", "--axis", "pan", "--voltages", "3,4,5,6"])
+        .args([
+            "--realtime",
+            "ident",
+            "friction",
+            "--axis",
+            "pan",
+            "--voltages",
+            "3,4,5,6",
+        ])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
@@ -19,7 +27,9 @@ fn killed_sweep_leaves_a_readable_csv() {
     let dir = loop {
         assert!(Instant::now() < deadline, "no points recorded in time");
         std::thread::sleep(Duration::from_millis(200));
-        let Some(entry) = std::fs::read_dir(logs.path()).unwrap().flatten().next() else { continue };
+        let Some(entry) = std::fs::read_dir(logs.path()).unwrap().flatten().next() else {
+            continue;
+        };
         let csv = std::fs::read_to_string(entry.path().join("data.csv")).unwrap_or_default();
         if csv.lines().count() >= 3 {
             break entry.path();

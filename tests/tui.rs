@@ -376,6 +376,11 @@ fn encoders_pane_shows_both_axes_and_status_bar() {
         narrow.contains("pan ") && !narrow.contains("tilt 0"),
         "{narrow}"
     );
+    let status = narrow.lines().last().unwrap();
+    assert!(
+        status.contains("space E-STOP") && status.contains("rpi-2006"),
+        "the short status bar keeps the e-stop key and the profile: {status}"
+    );
     h.keys("x");
     let narrow = h.render(80, 24);
     assert!(narrow.contains("tilt "), "{narrow}");
@@ -445,6 +450,16 @@ fn encoder_keys_zoom_pause_autoscale_and_set_points() {
             kind: ballstriker::rig::ControllerKind::Lqg
         }
     )));
+    assert!(h.render(120, 40).contains("pan LQG"));
+    // The tilt has no LQG: the console says so instead of asking.
+    h.clear_sent();
+    h.keys("xc");
+    h.pump();
+    assert!(h.message().contains("PID only"), "{}", h.message());
+    assert!(!h
+        .sent()
+        .iter()
+        .any(|c| matches!(c, Command::SetController { .. })));
 }
 
 #[test]
@@ -1210,5 +1225,154 @@ fn theme_files_load_and_malformed_ones_name_file_line_and_key() {
             .unwrap()
             .for_depth(ballstriker::tui::theme::ColorDepth::Ansi256);
         assert!(!matches!(t.base.fg, Some(ratatui::style::Color::Rgb(..))));
+    }
+}
+
+/// A rig whose loop dies: its `run_for` panics.
+struct PanickingRig(FakeRig);
+
+impl Rig for PanickingRig {
+    fn name(&self) -> String {
+        "doomed".into()
+    }
+    fn is_realtime(&self) -> bool {
+        true
+    }
+    fn send(&self, cmd: Command) -> Result<(), RigError> {
+        self.0.send(cmd)
+    }
+    fn telemetry(&self) -> &Receiver<Telemetry> {
+        self.0.telemetry()
+    }
+    fn run_for(&mut self, _dt_s: f64) -> Result<Vec<Telemetry>, RigError> {
+        panic!("simulated failure inside the rig");
+    }
+    fn health(&self) -> Health {
+        self.0.health()
+    }
+}
+
+#[test]
+fn a_dead_rig_worker_is_reported_not_hidden() {
+    let (rig, _sent, _tx) = FakeRig::new();
+    let (req_tx, req_rx) = unbounded();
+    let (up_tx, up_rx) = unbounded();
+    let worker = RigWorker::new(Box::new(PanickingRig(rig)), up_tx, fake_factory(3));
+    let handle = worker.spawn(req_rx).unwrap();
+    assert!(handle.join().is_err(), "the worker thread panicked");
+    let gone = up_rx
+        .try_iter()
+        .find_map(|u| match u {
+            Update::RigGone(why) => Some(why),
+            _ => None,
+        })
+        .expect("a RigGone update");
+    assert!(gone.contains("internal error"), "{gone}");
+    let dir = tempfile::tempdir().unwrap();
+    let loaded = loaded_in(dir.path());
+    let (jobs_tx, _jobs_rx) = unbounded();
+    let mut app = App::new(
+        State::new(&loaded, "doomed"),
+        req_tx,
+        jobs_tx,
+        lqg_designer(),
+        recording_exporter(Arc::default()),
+        dir.path().to_path_buf(),
+    );
+    app.ingest(Update::RigGone(gone));
+    let screen = render_state(&app, &Theme::builtin("dark").unwrap(), 120, 40);
+    assert!(screen.contains("LOST"), "{screen}");
+    app.apply(Action::Arm);
+    assert!(app.state.message.unwrap().text.contains("stopped"));
+}
+
+mod random_sessions {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn key_strategy() -> impl Strategy<Value = KeyCode> {
+        prop_oneof![
+            proptest::sample::select(
+                "0123456789.-+=eAaDdRrsStTlLjkcCpzxiu?q!<> nyE"
+                    .chars()
+                    .collect::<Vec<_>>()
+            )
+            .prop_map(KeyCode::Char),
+            Just(KeyCode::Enter),
+            Just(KeyCode::Esc),
+            Just(KeyCode::Tab),
+            Just(KeyCode::BackTab),
+            Just(KeyCode::Backspace),
+            Just(KeyCode::Up),
+            Just(KeyCode::Down),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+        /// Any key sequence, any terminal size: no panic, and the e-stop is
+        /// always one key away.
+        #[test]
+        fn any_keys_any_size(
+            keys in proptest::collection::vec(key_strategy(), 0..60),
+            w in 1u16..220,
+            h in 1u16..70,
+        ) {
+            let mut harness = Harness::with(fake_factory(3), None);
+            for (i, k) in keys.iter().enumerate() {
+                harness.press(*k);
+                if i % 5 == 0 {
+                    harness.pump();
+                }
+                if harness.app.state.quit {
+                    break;
+                }
+            }
+            let screen = harness.render(w, h);
+            prop_assert_eq!(screen.lines().count(), h as usize);
+            harness.clear_sent();
+            harness.press(KeyCode::Char(' '));
+            harness.pump();
+            prop_assert!(harness.sent().contains(&Command::EStop) || harness.app.state.quit);
+        }
+    }
+}
+
+#[test]
+fn cli_refuses_bad_console_options_with_one_line() {
+    use assert_cmd::Command as Cmd;
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "name = \"x\"\n[style]\nbase = \"#zz0000\"\n").unwrap();
+    let out = Cmd::cargo_bin("ballstriker")
+        .unwrap()
+        .args(["tui", "--theme", bad.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.toml:3: style.base:"), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    for (args, needle) in [
+        (vec!["tui", "--fps", "0"], "--fps must be between 1 and 60"),
+        (
+            vec!["tui", "--rig", "serial:/dev/null"],
+            "serial rigs are not supported",
+        ),
+        (vec!["tui", "--json"], "interactive"),
+        // No terminal on stdout here: said plainly, nothing drawn.
+        (vec!["tui", "--no-log"], "needs a terminal"),
+    ] {
+        let out = Cmd::cargo_bin("ballstriker")
+            .unwrap()
+            .args(&args)
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(out.stdout.is_empty(), "{args:?}");
     }
 }

@@ -210,7 +210,11 @@ fn console_end_to_end_in_tmux() {
 
     // Export this pane's plot.
     t.keys(&["e"]);
-    let s = t.wait_for(".png", 60);
+    // "exporting …" first, then "exported PATH" (or why not) when the job ends.
+    let s = t.wait_for_screen(
+        |s| s.contains("exported ") || s.contains("export failed"),
+        60,
+    );
     let line = s
         .lines()
         .find(|l| l.contains("exported ") || l.contains("export failed"))

@@ -5,7 +5,9 @@
 //! sheet's true distances. Also the ruler and grid through the CLI.
 
 use assert_cmd::Command;
-use ballstriker::vision::calib::{calibrate_grid_folder, Calibration, GridOptions, Intrinsics, PlaneCamera};
+use ballstriker::vision::calib::{
+    calibrate_grid_folder, Calibration, GridOptions, Intrinsics, PlaneCamera,
+};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use opencv::core::{Mat, Scalar, Vector, CV_8UC1};
 use opencv::prelude::*;
@@ -65,7 +67,10 @@ fn render(cam: &PlaneCamera) -> Mat {
     let mut img = Mat::new_rows_cols_with_default(H, W, CV_8UC1, Scalar::all(0.0)).unwrap();
     let r_dot = 0.3 * SPACING_M;
     let margin = 1.2 * SPACING_M;
-    let (xmax, ymax) = (f64::from(COLS - 1) * SPACING_M, f64::from(ROWS - 1) * SPACING_M);
+    let (xmax, ymax) = (
+        f64::from(COLS - 1) * SPACING_M,
+        f64::from(ROWS - 1) * SPACING_M,
+    );
     let data = img.data_bytes_mut().unwrap();
     for v in 0..H {
         for u in 0..W {
@@ -75,9 +80,16 @@ fn render(cam: &PlaneCamera) -> Mat {
                     let uu = f64::from(u) + (f64::from(sx) - 1.0) / 3.0;
                     let vv = f64::from(v) + (f64::from(sy) - 1.0) / 3.0;
                     let level = match cam.unproject(uu, vv) {
-                        Some((x, y)) if x > -margin && x < xmax + margin && y > -margin && y < ymax + margin => {
-                            let gx = (x / SPACING_M).round().clamp(0.0, f64::from(COLS - 1)) * SPACING_M;
-                            let gy = (y / SPACING_M).round().clamp(0.0, f64::from(ROWS - 1)) * SPACING_M;
+                        Some((x, y))
+                            if x > -margin
+                                && x < xmax + margin
+                                && y > -margin
+                                && y < ymax + margin =>
+                        {
+                            let gx =
+                                (x / SPACING_M).round().clamp(0.0, f64::from(COLS - 1)) * SPACING_M;
+                            let gy =
+                                (y / SPACING_M).round().clamp(0.0, f64::from(ROWS - 1)) * SPACING_M;
                             if (x - gx).hypot(y - gy) < r_dot {
                                 25.0
                             } else {
@@ -99,13 +111,34 @@ fn render(cam: &PlaneCamera) -> Mat {
 fn poses() -> Vec<Pose> {
     vec![
         // First: upright, facing the camera (this one defines the launch plane).
-        Pose { rot: [0.0, 0.0, 0.0], centre_m: [0.0, 0.0, 0.52] },
-        Pose { rot: [0.35, 0.0, 0.0], centre_m: [0.05, 0.06, 0.50] },
-        Pose { rot: [-0.3, 0.25, 0.05], centre_m: [-0.06, -0.05, 0.48] },
-        Pose { rot: [0.0, -0.4, 0.0], centre_m: [0.08, -0.04, 0.55] },
-        Pose { rot: [0.2, 0.35, -0.1], centre_m: [-0.07, 0.05, 0.53] },
-        Pose { rot: [-0.25, -0.3, 0.15], centre_m: [0.02, 0.07, 0.47] },
-        Pose { rot: [0.1, 0.1, 0.3], centre_m: [0.0, 0.0, 0.45] },
+        Pose {
+            rot: [0.0, 0.0, 0.0],
+            centre_m: [0.0, 0.0, 0.52],
+        },
+        Pose {
+            rot: [0.35, 0.0, 0.0],
+            centre_m: [0.05, 0.06, 0.50],
+        },
+        Pose {
+            rot: [-0.3, 0.25, 0.05],
+            centre_m: [-0.06, -0.05, 0.48],
+        },
+        Pose {
+            rot: [0.0, -0.4, 0.0],
+            centre_m: [0.08, -0.04, 0.55],
+        },
+        Pose {
+            rot: [0.2, 0.35, -0.1],
+            centre_m: [-0.07, 0.05, 0.53],
+        },
+        Pose {
+            rot: [-0.25, -0.3, 0.15],
+            centre_m: [0.02, 0.07, 0.47],
+        },
+        Pose {
+            rot: [0.1, 0.1, 0.3],
+            centre_m: [0.0, 0.0, 0.45],
+        },
     ]
 }
 
@@ -118,7 +151,9 @@ fn write_images(dir: &Path) -> Vec<PlaneCamera> {
             let cam = plane_camera(&k, p);
             let img = render(&cam);
             let path = dir.join(format!("grid_{i:02}.png"));
-            assert!(opencv::imgcodecs::imwrite(path.to_str().unwrap(), &img, &Vector::new()).unwrap());
+            assert!(
+                opencv::imgcodecs::imwrite(path.to_str().unwrap(), &img, &Vector::new()).unwrap()
+            );
             cam
         })
         .collect()
@@ -135,8 +170,16 @@ fn grid_calibration_recovers_the_camera() {
         origin_px: None,
     };
     let rep = calibrate_grid_folder(dir.path(), &opts).unwrap();
-    assert!(rep.rejected.is_empty(), "grid not found in {:?}", rep.rejected);
-    assert!(rep.rms_reprojection_px < 0.5, "rms {}", rep.rms_reprojection_px);
+    assert!(
+        rep.rejected.is_empty(),
+        "grid not found in {:?}",
+        rep.rejected
+    );
+    assert!(
+        rep.rms_reprojection_px < 0.5,
+        "rms {}",
+        rep.rms_reprojection_px
+    );
     for (name, e) in &rep.per_image_rms_px {
         assert!(*e < 0.5, "{name}: {e}");
     }
@@ -146,11 +189,23 @@ fn grid_calibration_recovers_the_camera() {
     let (k, t) = (c.camera.intrinsics, true_intrinsics());
     assert!((k.fx_px / t.fx_px - 1.0).abs() < 0.01, "fx {}", k.fx_px);
     assert!((k.fy_px / t.fy_px - 1.0).abs() < 0.01, "fy {}", k.fy_px);
-    assert!((k.cx_px - t.cx_px).abs() < 3.0 && (k.cy_px - t.cy_px).abs() < 3.0, "c {} {}", k.cx_px, k.cy_px);
+    assert!(
+        (k.cx_px - t.cx_px).abs() < 3.0 && (k.cy_px - t.cy_px).abs() < 3.0,
+        "c {} {}",
+        k.cx_px,
+        k.cy_px
+    );
     // The lens: compare where the two models put points across the image
     // (coefficients trade off against each other; the mapping must agree).
     let mut worst = 0.0f64;
-    for &(x, y) in &[(-0.4, -0.3), (0.4, -0.3), (-0.4, 0.3), (0.4, 0.3), (0.0, 0.33), (0.2, 0.1)] {
+    for &(x, y) in &[
+        (-0.4, -0.3),
+        (0.4, -0.3),
+        (-0.4, 0.3),
+        (0.4, 0.3),
+        (0.0, 0.33),
+        (0.2, 0.1),
+    ] {
         let a = t.to_pixel(x, y);
         let b = k.to_pixel(x, y);
         worst = worst.max((a.0 - b.0).hypot(a.1 - b.1));
@@ -166,7 +221,11 @@ fn grid_calibration_recovers_the_camera() {
         let (x, h) = rep.calibration.pixel_to_world(u, v).unwrap();
         // World: x right, height up; the sheet's rows run down the image.
         assert!((x - xg).abs() < 5e-4, "dot ({c},{r}): x {x} vs {xg}");
-        assert!((h + yg).abs() < 5e-4, "dot ({c},{r}): height {h} vs {}", -yg);
+        assert!(
+            (h + yg).abs() < 5e-4,
+            "dot ({c},{r}): height {h} vs {}",
+            -yg
+        );
     }
     assert!(rep.px_per_m_at_origin > 1200.0 && rep.px_per_m_at_origin < 1450.0);
 
@@ -199,7 +258,10 @@ fn grid_origin_can_be_the_launch_point() {
     // The top row of dots is 5 spacings above the launch point.
     let (u, v) = cams[0].project(xl, 0.0).unwrap();
     let (x, h) = rep.calibration.pixel_to_world(u, v).unwrap();
-    assert!(x.abs() < 5e-4 && (h - 5.0 * SPACING_M).abs() < 5e-4, "{x} {h}");
+    assert!(
+        x.abs() < 5e-4 && (h - 5.0 * SPACING_M).abs() < 5e-4,
+        "{x} {h}"
+    );
 }
 
 #[test]
@@ -207,16 +269,28 @@ fn too_few_grid_images_is_an_error() {
     let dir = tempfile::tempdir().unwrap();
     let k = true_intrinsics();
     let img = render(&plane_camera(&k, &poses()[0]));
-    opencv::imgcodecs::imwrite(dir.path().join("a.png").to_str().unwrap(), &img, &Vector::new()).unwrap();
+    opencv::imgcodecs::imwrite(
+        dir.path().join("a.png").to_str().unwrap(),
+        &img,
+        &Vector::new(),
+    )
+    .unwrap();
     let blank = Mat::new_rows_cols_with_default(H, W, CV_8UC1, Scalar::all(200.0)).unwrap();
-    opencv::imgcodecs::imwrite(dir.path().join("b.png").to_str().unwrap(), &blank, &Vector::new()).unwrap();
+    opencv::imgcodecs::imwrite(
+        dir.path().join("b.png").to_str().unwrap(),
+        &blank,
+        &Vector::new(),
+    )
+    .unwrap();
     let opts = GridOptions {
         cols: COLS,
         rows: ROWS,
         spacing_m: SPACING_M,
         origin_px: None,
     };
-    let e = calibrate_grid_folder(dir.path(), &opts).unwrap_err().to_string();
+    let e = calibrate_grid_folder(dir.path(), &opts)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("found in 1 image") && e.contains("b.png"), "{e}");
 }
 
@@ -245,7 +319,18 @@ fn cli_calibrate_grid_and_ruler() {
     let ruler = dir.path().join("ruler.json");
     let o = Command::cargo_bin("ballstriker")
         .unwrap()
-        .args(["--json", "calibrate", "ruler", "--p1", "320,455", "--p2", "320,255", "--distance-m", "1.0", "--out"])
+        .args([
+            "--json",
+            "calibrate",
+            "ruler",
+            "--p1",
+            "320,455",
+            "--p2",
+            "320,255",
+            "--distance-m",
+            "1.0",
+            "--out",
+        ])
         .arg(&ruler)
         .output()
         .unwrap();
@@ -259,7 +344,17 @@ fn cli_calibrate_grid_and_ruler() {
     // Bad input: status 2 and one line.
     let o = Command::cargo_bin("ballstriker")
         .unwrap()
-        .args(["calibrate", "ruler", "--p1", "320,455", "--p2", "320,455", "--distance-m", "1.0", "--out"])
+        .args([
+            "calibrate",
+            "ruler",
+            "--p1",
+            "320,455",
+            "--p2",
+            "320,455",
+            "--distance-m",
+            "1.0",
+            "--out",
+        ])
         .arg(&ruler)
         .output()
         .unwrap();
@@ -268,7 +363,17 @@ fn cli_calibrate_grid_and_ruler() {
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     let o = Command::cargo_bin("ballstriker")
         .unwrap()
-        .args(["calibrate", "ruler", "--p1", "320;455", "--p2", "320,255", "--distance-m", "1.0", "--out"])
+        .args([
+            "calibrate",
+            "ruler",
+            "--p1",
+            "320;455",
+            "--p2",
+            "320,255",
+            "--distance-m",
+            "1.0",
+            "--out",
+        ])
         .arg(&ruler)
         .output()
         .unwrap();
@@ -297,5 +402,9 @@ fn grid_fixtures_calibrate() {
     };
     let rep = calibrate_grid_folder(&dir, &opts).unwrap();
     assert_eq!(rep.per_image_rms_px.len(), 7);
-    assert!(rep.rms_reprojection_px < 0.5, "rms {}", rep.rms_reprojection_px);
+    assert!(
+        rep.rms_reprojection_px < 0.5,
+        "rms {}",
+        rep.rms_reprojection_px
+    );
 }

@@ -14,49 +14,94 @@ fn bin() -> Command {
 }
 
 fn json_of(o: &std::process::Output) -> Value {
-    assert!(o.status.success(), "status {:?}: {}", o.status, String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "status {:?}: {}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
     let text = String::from_utf8(o.stdout.clone()).unwrap();
-    assert_eq!(text.trim_end().lines().count(), 1, "one JSON object on one line");
+    assert_eq!(
+        text.trim_end().lines().count(),
+        1,
+        "one JSON object on one line"
+    );
     serde_json::from_str(&text).unwrap()
 }
 
 #[test]
 fn vision_sim_json() {
-    let o = bin().args(["vision", "--sim", "--launches", "2", "--seed", "4", "--json"]).output().unwrap();
+    let o = bin()
+        .args([
+            "vision",
+            "--sim",
+            "--launches",
+            "2",
+            "--seed",
+            "4",
+            "--json",
+        ])
+        .output()
+        .unwrap();
     let j = json_of(&o);
     assert_eq!(j["sim"], Value::Bool(true));
     assert!(j["frames"].as_u64().unwrap() > 80);
     let dets = j["detections"].as_array().unwrap();
     assert!(dets.len() > 60);
-    for key in ["frame", "t_s", "x_px", "y_px", "top_y_px", "x_m", "y_m", "area_px", "launch"] {
-        assert!(dets[0].get(key).is_some(), "detection lacks {key}: {}", dets[0]);
+    for key in [
+        "frame", "t_s", "x_px", "y_px", "top_y_px", "x_m", "y_m", "area_px", "launch",
+    ] {
+        assert!(
+            dets[0].get(key).is_some(),
+            "detection lacks {key}: {}",
+            dets[0]
+        );
     }
     let launch = &j["launch"];
     for key in ["v0_mps", "v0_sigma_mps", "t_launch_s"] {
-        assert!(launch[key].as_f64().is_some(), "launch lacks {key}: {launch}");
+        assert!(
+            launch[key].as_f64().is_some(),
+            "launch lacks {key}: {launch}"
+        );
     }
     let overall = &j["overall"];
-    assert!(overall["detection_rate"].as_f64().unwrap() >= 0.99, "{overall}");
+    assert!(
+        overall["detection_rate"].as_f64().unwrap() >= 0.99,
+        "{overall}"
+    );
     assert_eq!(overall["false_detections"].as_u64(), Some(0));
     assert!(overall["median_centroid_error_px"].as_f64().unwrap() < 0.5);
     assert!(overall["max_abs_v0_rel_error"].as_f64().unwrap() < 0.02);
     let per = j["per_launch"].as_array().unwrap();
     assert_eq!(per.len(), 2);
     for l in per {
-        let (fit, truth) = (l["v0_fit_mps"].as_f64().unwrap(), l["v0_true_mps"].as_f64().unwrap());
+        let (fit, truth) = (
+            l["v0_fit_mps"].as_f64().unwrap(),
+            l["v0_true_mps"].as_f64().unwrap(),
+        );
         assert!(((fit - truth) / truth).abs() < 0.02);
     }
     assert!(j["ms_per_frame"]["median"].as_f64().unwrap() > 0.0);
-    assert!(j["ms_per_frame"]["p99"].as_f64().unwrap() >= j["ms_per_frame"]["median"].as_f64().unwrap());
+    assert!(
+        j["ms_per_frame"]["p99"].as_f64().unwrap() >= j["ms_per_frame"]["median"].as_f64().unwrap()
+    );
     // Another seed, other launches.
-    let o2 = bin().args(["vision", "--sim", "--seed", "5", "--json"]).output().unwrap();
+    let o2 = bin()
+        .args(["vision", "--sim", "--seed", "5", "--json"])
+        .output()
+        .unwrap();
     let j2 = json_of(&o2);
-    assert_ne!(j2["per_launch"][0]["v0_true_mps"], j["per_launch"][0]["v0_true_mps"]);
+    assert_ne!(
+        j2["per_launch"][0]["v0_true_mps"],
+        j["per_launch"][0]["v0_true_mps"]
+    );
 }
 
 #[test]
 fn vision_on_an_image_folder_with_timestamps_and_saving() {
-    let p = profile::parse(profile::EMBEDDED_DEFAULT, "t").unwrap().profile;
+    let p = profile::parse(profile::EMBEDDED_DEFAULT, "t")
+        .unwrap()
+        .profile;
     let sims = simulate_launches(&p, 1, 21).unwrap();
     let sim = &sims[0];
     let dir = tempfile::tempdir().unwrap();
@@ -87,8 +132,14 @@ fn vision_on_an_image_folder_with_timestamps_and_saving() {
     let j = json_of(&o);
     assert_eq!(j["frames"].as_u64(), Some(n));
     let dets = j["detections"].as_array().unwrap();
-    let in_view = (0..n).filter(|&i| sim.camera.view().truth_at(i).fully_in_view).count();
-    assert!(dets.len() >= in_view, "{} detections, {in_view} frames in view", dets.len());
+    let in_view = (0..n)
+        .filter(|&i| sim.camera.view().truth_at(i).fully_in_view)
+        .count();
+    assert!(
+        dets.len() >= in_view,
+        "{} detections, {in_view} frames in view",
+        dets.len()
+    );
     let v0 = j["launch"]["v0_mps"].as_f64().unwrap();
     let truth = sim.launch.vertical_speed_mps();
     assert!(((v0 - truth) / truth).abs() < 0.02, "v0 {v0} vs {truth}");
@@ -108,7 +159,17 @@ fn vision_on_an_image_folder_with_timestamps_and_saving() {
     let (_, v1px) = cal.world_to_pixel(0.0, 1.0).unwrap();
     let ruler = dir.path().join("ruler.toml");
     let o = bin()
-        .args(["calibrate", "ruler", "--p1", &format!("{u0},{v0px}"), "--p2", &format!("{u0},{v1px}"), "--distance-m", "1", "--out"])
+        .args([
+            "calibrate",
+            "ruler",
+            "--p1",
+            &format!("{u0},{v0px}"),
+            "--p2",
+            &format!("{u0},{v1px}"),
+            "--distance-m",
+            "1",
+            "--out",
+        ])
         .arg(&ruler)
         .output()
         .unwrap();
@@ -125,7 +186,10 @@ fn vision_on_an_image_folder_with_timestamps_and_saving() {
     let j2 = json_of(&o);
     assert_eq!(j2["calibration"], "ruler");
     let v0r = j2["launch"]["v0_mps"].as_f64().unwrap();
-    assert!((v0r - v0).abs() < 1e-6 * v0, "ruler {v0r} vs profile camera {v0}");
+    assert!(
+        (v0r - v0).abs() < 1e-6 * v0,
+        "ruler {v0r} vs profile camera {v0}"
+    );
 }
 
 fn assert_fails(args: &[&str], needle: &str) {
@@ -139,14 +203,29 @@ fn assert_fails(args: &[&str], needle: &str) {
 
 #[test]
 fn vision_errors_exit_with_status_2() {
-    assert_fails(&["vision", "--input", "/no/such/clip.avi", "--json"], "no such file");
+    assert_fails(
+        &["vision", "--input", "/no/such/clip.avi", "--json"],
+        "no such file",
+    );
     assert_fails(&["vision", "--input", "/dev/video93"], "no such device");
     assert_fails(&["vision"], "--input");
-    assert_fails(&["vision", "--input", "/tmp", "--calib", "no_such_calibration"], "not found");
+    assert_fails(
+        &[
+            "vision",
+            "--input",
+            "/tmp",
+            "--calib",
+            "no_such_calibration",
+        ],
+        "not found",
+    );
     let dir = tempfile::tempdir().unwrap();
     let junk = dir.path().join("clip.mp4");
     std::fs::write(&junk, "not a video").unwrap();
-    assert_fails(&["vision", "--input", junk.to_str().unwrap()], "cannot read");
+    assert_fails(
+        &["vision", "--input", junk.to_str().unwrap()],
+        "cannot read",
+    );
     assert_fails(&["vision", "--sim", "--launches", "0"], "--launches");
     assert_fails(&["vision", "--sim", "--roi-half-width-m", "-1"], "roi");
 }

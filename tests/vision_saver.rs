@@ -68,12 +68,15 @@ fn a_full_queue_drops_frames_instead_of_blocking() {
     let accepted = (0..25).filter(|&i| saver.offer(i, &img, &d)).count() as u64;
     assert!((2..=3).contains(&accepted), "accepted {accepted}");
     assert_eq!(saver.dropped(), 25 - accepted);
+    // Handing over a frame without a copy drops the same way.
+    assert!(!saver.offer_owned(99, img.clone(), &d));
+    assert_eq!(saver.dropped(), 26 - accepted);
     assert_eq!(written.load(Ordering::SeqCst), 0);
     drop(open);
     let stats = saver.finish();
-    assert_eq!(stats.offered, 25);
+    assert_eq!(stats.offered, 26);
     assert_eq!(stats.saved, accepted);
-    assert_eq!(stats.dropped, 25 - accepted);
+    assert_eq!(stats.dropped, 26 - accepted);
     assert_eq!(stats.saved + stats.dropped, stats.offered);
     assert_eq!(written.load(Ordering::SeqCst), accepted);
 }
@@ -90,7 +93,8 @@ fn png_saver_writes_frames_with_the_detection_drawn() {
     let stats = saver.finish();
     assert_eq!((stats.saved, stats.dropped, stats.errors), (2, 0, 0));
     let path = out.join("frame_000007.png");
-    let back = opencv::imgcodecs::imread(path.to_str().unwrap(), opencv::imgcodecs::IMREAD_COLOR).unwrap();
+    let back =
+        opencv::imgcodecs::imread(path.to_str().unwrap(), opencv::imgcodecs::IMREAD_COLOR).unwrap();
     assert_eq!((back.cols(), back.rows()), (200, 120));
     // The rectangle (green) two pixels outside the particle's box.
     let edge = back.at_2d::<Vec3b>(49, 100).unwrap();
@@ -108,5 +112,8 @@ fn unwritable_folder_is_an_error() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("a_file");
     std::fs::write(&file, "x").unwrap();
-    assert!(matches!(FrameSaver::spawn(&file.join("sub"), 4), Err(VisionError::Write { .. })));
+    assert!(matches!(
+        FrameSaver::spawn(&file.join("sub"), 4),
+        Err(VisionError::Write { .. })
+    ));
 }

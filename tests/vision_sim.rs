@@ -11,14 +11,16 @@ use ballstriker::vision::worker::WorkerOptions;
 use std::sync::Arc;
 
 fn profile() -> Profile {
-    profile::parse(profile::EMBEDDED_DEFAULT, "test").unwrap().profile
+    profile::parse(profile::EMBEDDED_DEFAULT, "test")
+        .unwrap()
+        .profile
 }
 
-fn opts(launches: u32, seed: u64) -> SimRunOptions {
+fn opts(p: &Profile, launches: u32, seed: u64) -> SimRunOptions {
     SimRunOptions {
         launches,
         seed,
-        roi_half_width_m: 0.2,
+        roi_half_width_m: DetectorConfig::default_roi_half_width_m(p),
         threshold_low: None,
         worker: WorkerOptions::default(),
     }
@@ -27,14 +29,28 @@ fn opts(launches: u32, seed: u64) -> SimRunOptions {
 #[test]
 fn simulated_launches_meet_the_targets_at_default_noise() {
     let p = profile();
-    let s = run_sim(&p, &opts(4, 11)).unwrap();
-    assert!(s.frames_in_view > 100, "{} frames in view", s.frames_in_view);
+    let s = run_sim(&p, &opts(&p, 4, 11)).unwrap();
+    assert!(
+        s.frames_in_view > 100,
+        "{} frames in view",
+        s.frames_in_view
+    );
     assert!(s.frames_without_ball > 20);
-    assert!(s.detection_rate >= 0.99, "detection rate {}", s.detection_rate);
+    assert!(
+        s.detection_rate >= 0.99,
+        "detection rate {}",
+        s.detection_rate
+    );
     assert_eq!(s.false_detections, 0);
-    assert!(s.median_centroid_error_px < 0.5, "centroid error {}", s.median_centroid_error_px);
+    assert!(
+        s.median_centroid_error_px < 0.5,
+        "centroid error {}",
+        s.median_centroid_error_px
+    );
     for l in &s.launches {
-        let e = l.v0_rel_error.unwrap_or_else(|| panic!("launch {} has no fit: {:?}", l.launch, l.fit_error));
+        let e = l
+            .v0_rel_error
+            .unwrap_or_else(|| panic!("launch {} has no fit: {:?}", l.launch, l.fit_error));
         assert!(e.abs() < 0.02, "launch {}: v0 error {e}", l.launch);
         let f = l.fit.as_ref().unwrap();
         // The fit's own uncertainty is honest: the error is within 5 σ.
@@ -59,10 +75,18 @@ fn green_ball_and_more_noise_still_work() {
     let mut p = profile();
     p.camera.ball_color = BallColor::Green;
     p.camera.noise_sigma = 8.0;
-    let s = run_sim(&p, &opts(2, 5)).unwrap();
-    assert!(s.detection_rate >= 0.99, "detection rate {}", s.detection_rate);
+    let s = run_sim(&p, &opts(&p, 2, 5)).unwrap();
+    assert!(
+        s.detection_rate >= 0.99,
+        "detection rate {}",
+        s.detection_rate
+    );
     assert_eq!(s.false_detections, 0);
-    assert!(s.median_centroid_error_px < 0.5, "{}", s.median_centroid_error_px);
+    assert!(
+        s.median_centroid_error_px < 0.5,
+        "{}",
+        s.median_centroid_error_px
+    );
     assert!(s.max_abs_v0_rel_error.unwrap() < 0.02);
 }
 
@@ -94,10 +118,21 @@ fn dirt_and_lighting_gradient_without_a_ball_give_no_detections() {
     .unwrap();
     frames.extend((0..5).map(|i| cam.render(i).unwrap().0));
 
-    let base = DetectorConfig::for_rig(&p, &cal, 640, 480, 0.2).unwrap();
+    let base = DetectorConfig::for_rig(
+        &p,
+        &cal,
+        640,
+        480,
+        DetectorConfig::default_roi_half_width_m(&p),
+    )
+    .unwrap();
     // The report's threshold, in the band and over the whole frame.
     for roi in [base.roi, None] {
-        let mut d = Detector::new(DetectorConfig { roi, ..base.clone() }).unwrap();
+        let mut d = Detector::new(DetectorConfig {
+            roi,
+            ..base.clone()
+        })
+        .unwrap();
         for f in &frames {
             let o = d.detect(f, &cal).unwrap();
             assert!(o.detection.is_none(), "false detection {:?}", o.detection);
@@ -120,14 +155,17 @@ fn dirt_and_lighting_gradient_without_a_ball_give_no_detections() {
         assert_eq!(o.stats.rejected.total(), o.stats.particles);
         particles += o.stats.particles;
     }
-    assert!(particles >= 50 * frames.len() as u32, "only {particles} specks passed the low threshold");
+    assert!(
+        particles >= 50 * frames.len() as u32,
+        "only {particles} specks passed the low threshold"
+    );
 }
 
 #[test]
 fn same_seed_same_result() {
     let p = profile();
-    let a = run_sim(&p, &opts(1, 3)).unwrap();
-    let b = run_sim(&p, &opts(1, 3)).unwrap();
+    let a = run_sim(&p, &opts(&p, 1, 3)).unwrap();
+    let b = run_sim(&p, &opts(&p, 1, 3)).unwrap();
     assert_eq!(a.detections.len(), b.detections.len());
     for (x, y) in a.detections.iter().zip(&b.detections) {
         assert_eq!(x.detection.x_px, y.detection.x_px);

@@ -16,14 +16,22 @@ fn frame(level: f64) -> Mat {
 }
 
 fn write_png(path: &Path, level: f64) {
-    assert!(opencv::imgcodecs::imwrite(path.to_str().unwrap(), &frame(level), &Vector::new()).unwrap());
+    assert!(
+        opencv::imgcodecs::imwrite(path.to_str().unwrap(), &frame(level), &Vector::new()).unwrap()
+    );
 }
 
 /// Five frames whose names sort differently from their creation order; the
 /// grey level tells which is which.
 fn folder() -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
-    for (name, level) in [("f_03.png", 30.0), ("f_00.png", 0.0), ("f_04.png", 40.0), ("f_01.png", 10.0), ("f_02.png", 20.0)] {
+    for (name, level) in [
+        ("f_03.png", 30.0),
+        ("f_00.png", 0.0),
+        ("f_04.png", 40.0),
+        ("f_01.png", 10.0),
+        ("f_02.png", 20.0),
+    ] {
         write_png(&dir.path().join(name), level);
     }
     std::fs::write(dir.path().join("notes.txt"), "not an image").unwrap();
@@ -51,7 +59,11 @@ fn folder_is_read_in_name_order_at_the_profile_rate() {
 fn folder_with_timestamps_csv() {
     let dir = folder();
     let csv = dir.path().join("ts.csv");
-    std::fs::write(&csv, "frame,t_s\n0,10.000\n1,10.034\n2,10.066\n3,10.101\n4,10.133\n").unwrap();
+    std::fs::write(
+        &csv,
+        "frame,t_s\n0,10.000\n1,10.034\n2,10.066\n3,10.101\n4,10.133\n",
+    )
+    .unwrap();
     let mut src = ImageFolderSource::open(dir.path(), Some(&csv), 30.0).unwrap();
     let mut t = Vec::new();
     while let Some(f) = src.next_frame().unwrap() {
@@ -59,10 +71,14 @@ fn folder_with_timestamps_csv() {
     }
     assert_eq!(t, vec![10.000, 10.034, 10.066, 10.101, 10.133]);
     // Rows in any order are fine.
-    std::fs::write(&csv, "frame,t_s\n4,10.133\n0,10.000\n2,10.066\n1,10.034\n3,10.101\n").unwrap();
+    std::fs::write(
+        &csv,
+        "frame,t_s\n4,10.133\n0,10.000\n2,10.066\n1,10.034\n3,10.101\n",
+    )
+    .unwrap();
     let rows = read_timestamps(&csv).unwrap();
-    assert_eq!(rows[0], (0, 10.000));
-    assert_eq!(rows[4], (4, 10.133));
+    assert_eq!((rows[0].frame, rows[0].t_s, rows[0].line), (0, 10.000, 3));
+    assert_eq!((rows[4].frame, rows[4].t_s, rows[4].line), (4, 10.133, 2));
 }
 
 fn csv_error(body: &str) -> (u64, String) {
@@ -71,9 +87,12 @@ fn csv_error(body: &str) -> (u64, String) {
     std::fs::write(&csv, body).unwrap();
     match ImageFolderSource::open(dir.path(), Some(&csv), 30.0) {
         Err(e @ VisionError::Timestamps { .. }) => {
-            let VisionError::Timestamps { line, .. } = &e else { unreachable!() };
+            let VisionError::Timestamps { line, .. } = &e else {
+                unreachable!()
+            };
             (*line, e.to_string())
         }
+        Err(e @ VisionError::TimestampsMissing { .. }) => (0, e.to_string()),
         Err(e) => panic!("wrong error: {e}"),
         Ok(_) => panic!("accepted a bad CSV: {body:?}"),
     }
@@ -107,7 +126,8 @@ fn bad_timestamp_rows_are_errors_naming_the_line() {
     assert!(msg.contains("twice"), "{msg}");
 
     // A frame the folder does not have, and a frame without a time.
-    let (_, msg) = csv_error("frame,t_s\n0,0.0\n1,0.03\n2,0.06\n3,0.1\n4,0.13\n9,0.3\n");
+    let (line, msg) = csv_error("frame,t_s\n0,0.0\n1,0.03\n2,0.06\n3,0.1\n4,0.13\n9,0.3\n");
+    assert_eq!(line, 7, "{msg}");
     assert!(msg.contains("frame 9"), "{msg}");
     let (_, msg) = csv_error("frame,t_s\n0,0.0\n1,0.03\n2,0.06\n4,0.13\n");
     assert!(msg.contains("no row for frame 3"), "{msg}");
@@ -115,7 +135,9 @@ fn bad_timestamp_rows_are_errors_naming_the_line() {
 
 #[test]
 fn unreadable_paths_are_errors() {
-    let p = profile::parse(profile::EMBEDDED_DEFAULT, "t").unwrap().profile;
+    let p = profile::parse(profile::EMBEDDED_DEFAULT, "t")
+        .unwrap()
+        .profile;
     let missing = open_input("/no/such/place/frames", None, &p.camera);
     assert!(matches!(missing, Err(VisionError::NotFound { .. })));
 
@@ -127,7 +149,11 @@ fn unreadable_paths_are_errors() {
     let junk = empty.path().join("clip.avi");
     std::fs::write(&junk, b"this is not a video at all").unwrap();
     let r = open_input(junk.to_str().unwrap(), None, &p.camera);
-    assert!(matches!(r, Err(VisionError::Unreadable { .. })), "{:?}", r.err());
+    assert!(
+        matches!(r, Err(VisionError::Unreadable { .. })),
+        "{:?}",
+        r.err()
+    );
 
     // An image file OpenCV cannot decode: the error names it when it is read.
     let dir = folder();
@@ -136,7 +162,9 @@ fn unreadable_paths_are_errors() {
     assert!(src.next_frame().unwrap().is_some());
     assert!(src.next_frame().unwrap().is_some());
     match src.next_frame() {
-        Err(e @ VisionError::Unreadable { .. }) => assert!(e.to_string().contains("f_02.png"), "{e}"),
+        Err(e @ VisionError::Unreadable { .. }) => {
+            assert!(e.to_string().contains("f_02.png"), "{e}")
+        }
         other => panic!("expected an unreadable image, got {other:?}"),
     }
 
@@ -147,7 +175,9 @@ fn unreadable_paths_are_errors() {
 
 #[test]
 fn video_file_round_trip() {
-    let p = profile::parse(profile::EMBEDDED_DEFAULT, "t").unwrap().profile;
+    let p = profile::parse(profile::EMBEDDED_DEFAULT, "t")
+        .unwrap()
+        .profile;
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("clip.avi");
     let fourcc = opencv::videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
@@ -195,7 +225,9 @@ fn a_missing_camera_is_a_typed_error() {
             Ok(_) => panic!("{dev}: opened a camera that is not there"),
         }
     }
-    let p = profile::parse(profile::EMBEDDED_DEFAULT, "t").unwrap().profile;
+    let p = profile::parse(profile::EMBEDDED_DEFAULT, "t")
+        .unwrap()
+        .profile;
     assert!(matches!(
         open_input("/dev/video97", None, &p.camera),
         Err(VisionError::CameraNotFound { .. })

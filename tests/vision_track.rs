@@ -19,7 +19,14 @@ struct Synthetic {
 
 /// Frames 0..70 at 30 Hz; the ball is launched at `t_launch_s` (true clock)
 /// and seen until it falls below the launch point.
-fn synthetic(m: &BallModel, v0: f64, t_launch_s: f64, jitter_s: f64, noise_m: f64, seed: u64) -> Synthetic {
+fn synthetic(
+    m: &BallModel,
+    v0: f64,
+    t_launch_s: f64,
+    jitter_s: f64,
+    noise_m: f64,
+    seed: u64,
+) -> Synthetic {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let jitter = Normal::new(0.0, jitter_s).unwrap();
     let noise = Normal::new(0.0, noise_m).unwrap();
@@ -63,20 +70,41 @@ fn recovers_v0_and_t_launch_with_jitter_and_an_outlier() {
         strike_height_m: Some(0.5),
         ..FitOptions::default()
     };
-    for (seed, (v0, tl)) in [(6.8, 0.21), (6.5, 0.15), (7.1, 0.27)].into_iter().enumerate() {
+    for (seed, (v0, tl)) in [(6.8, 0.21), (6.5, 0.15), (7.1, 0.27)]
+        .into_iter()
+        .enumerate()
+    {
         let s = synthetic(&m, v0, tl, 0.003, 0.001, seed as u64);
         let clock = TimestampModel::fit(&s.stamps).unwrap();
         assert!(clock.steady);
         let f = fit_track(&m, &s.points, Some(&clock), &opts).unwrap();
-        assert!(((f.v0_mps - v0) / v0).abs() < 0.003, "v0 {} vs {v0}", f.v0_mps);
+        assert!(
+            ((f.v0_mps - v0) / v0).abs() < 0.003,
+            "v0 {} vs {v0}",
+            f.v0_mps
+        );
         // t_launch is on the host clock: it carries the latency.
-        assert!((f.t_launch_s - (tl + LATENCY_S)).abs() < 0.002, "t_launch {} vs {}", f.t_launch_s, tl + LATENCY_S);
-        assert_eq!(f.outliers, vec![s.outlier_index], "outliers {:?}", f.outliers);
+        assert!(
+            (f.t_launch_s - (tl + LATENCY_S)).abs() < 0.002,
+            "t_launch {} vs {}",
+            f.t_launch_s,
+            tl + LATENCY_S
+        );
+        assert_eq!(
+            f.outliers,
+            vec![s.outlier_index],
+            "outliers {:?}",
+            f.outliers
+        );
         assert_eq!(f.points_used, s.points.len() - 1);
         // Uncertainties are consistent with the errors.
         assert!(f.v0_sigma_mps > 0.0 && (f.v0_mps - v0).abs() < 5.0 * f.v0_sigma_mps);
         let dt = f.t_launch_s - tl - LATENCY_S;
-        assert!(f.t_launch_sigma_s > 0.0 && dt.abs() < 5.0 * f.t_launch_sigma_s, "{dt} vs σ {}", f.t_launch_sigma_s);
+        assert!(
+            f.t_launch_sigma_s > 0.0 && dt.abs() < 5.0 * f.t_launch_sigma_s,
+            "{dt} vs σ {}",
+            f.t_launch_sigma_s
+        );
         // The strike prediction agrees with the model at the true values.
         let truth = m.predict(v0, 0.5).unwrap();
         let st = f.strike.unwrap();
@@ -140,6 +168,9 @@ fn tracker_splits_launches_and_fits_each() {
     let fits = tr.fit_all();
     assert_eq!(fits.len(), 2);
     let v: Vec<f64> = fits.iter().map(|f| f.as_ref().unwrap().v0_mps).collect();
-    assert!((v[0] - 6.6).abs() < 1e-3 && (v[1] - 7.0).abs() < 1e-3, "{v:?}");
+    assert!(
+        (v[0] - 6.6).abs() < 1e-3 && (v[1] - 7.0).abs() < 1e-3,
+        "{v:?}"
+    );
     assert!((tr.fit_current().unwrap().unwrap().v0_mps - 7.0).abs() < 1e-3);
 }

@@ -119,7 +119,7 @@ fn run_collect(
 /// zero for tilt runs) and let it settle.
 fn prepare(ctx: &Ctx, rig: &mut dyn Rig, axis: AxisId) -> anyhow::Result<()> {
     let tilt_sp = ctx.profile.profile.control.tilt_setpoint_rad;
-    let mut cmds = vec![Command::Rearm, Command::Arm];
+    let mut cmds = vec![Command::Arm];
     match axis {
         AxisId::Pan => {
             cmds.push(Command::SetPoint {

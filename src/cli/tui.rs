@@ -63,20 +63,21 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         .clone()
         .unwrap_or_else(|| Theme::default_name(std::env::var("NO_COLOR").ok().as_deref()).into());
     let theme = Theme::load(&theme_name)?.for_depth(ColorDepth::detect());
-    if !std::io::stdout().is_terminal() {
-        bail!("the console needs a terminal on stdout (use the other commands for scripts)");
-    }
-    let p = &ctx.profile.profile;
-    let rig: Box<dyn Rig> = match ctx.global.rig.as_str() {
-        "sim" => Box::new(
-            SimRig::new(p, SimOptions::realtime(ctx.seed()))
-                .context("starting the simulated rig")?,
-        ),
+    match ctx.global.rig.as_str() {
+        "sim" => {}
         other if other.starts_with("serial:") => {
             bail!("--rig {other}: serial rigs are not supported by this build yet (use --rig sim)")
         }
         other => bail!("--rig {other}: expected sim or serial:PATH"),
-    };
+    }
+    if !std::io::stdout().is_terminal() {
+        bail!("the console needs a terminal on stdout (use the other commands for scripts)");
+    }
+    let p = &ctx.profile.profile;
+    // The console runs the simulated rig at wall-clock pace (checked above).
+    let rig: Box<dyn Rig> = Box::new(
+        SimRig::new(p, SimOptions::realtime(ctx.seed())).context("starting the simulated rig")?,
+    );
     let mut state = State::new(&ctx.profile, &rig.name());
     let mut taps: Vec<Box<dyn TelemetryTap>> = Vec::new();
     let mut log_dir = None;

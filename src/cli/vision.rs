@@ -34,9 +34,11 @@ pub struct VisionArgs {
     /// Number of simulated launches.
     #[arg(long, default_value_t = 1)]
     pub launches: u32,
-    /// Half width of the region of interest around the launch column, metres.
-    #[arg(long, default_value_t = 0.2, allow_hyphen_values = true)]
-    pub roi_half_width_m: f64,
+    /// Half width of the region of interest around the launch column, metres
+    /// (default: three standard deviations of the launcher's sideways drift
+    /// at landing plus two ball diameters).
+    #[arg(long, allow_hyphen_values = true)]
+    pub roi_half_width_m: Option<f64>,
     /// Lower threshold on every channel (default 150, the report's).
     #[arg(long)]
     pub threshold_low: Option<u8>,
@@ -115,14 +117,16 @@ fn opt_num(v: f64) -> Value {
     }
 }
 
-fn check_roi(a: &VisionArgs) -> anyhow::Result<()> {
-    if !(a.roi_half_width_m.is_finite() && a.roi_half_width_m > 0.0) {
-        bail!(
-            "--roi-half-width-m must be positive, got {}",
-            a.roi_half_width_m
-        );
+fn roi_half_width_m(ctx: &Ctx, a: &VisionArgs) -> anyhow::Result<f64> {
+    match a.roi_half_width_m {
+        Some(w) if !(w.is_finite() && w > 0.0) => {
+            bail!("--roi-half-width-m must be positive, got {w}")
+        }
+        Some(w) => Ok(w),
+        None => Ok(DetectorConfig::default_roi_half_width_m(
+            &ctx.profile.profile,
+        )),
     }
-    Ok(())
 }
 
 /// FFmpeg (inside OpenCV's video reader) prints its own complaints about a
@@ -136,13 +140,13 @@ fn quiet_ffmpeg() {
 }
 
 pub fn run(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
-    check_roi(a)?;
+    let roi_half_width_m = roi_half_width_m(ctx, a)?;
     quiet_ffmpeg();
     if a.sim {
         if a.timestamps.is_some() || a.calib.is_some() {
             bail!("--sim uses the profile's camera: --timestamps and --calib do not apply");
         }
-        return run_simulated(ctx, a);
+        return run_simulated(ctx, a, roi_half_width_m);
     }
     let Some(input) = a.input.as_deref() else {
         bail!("vision needs --input PATH (video, image folder or /dev/videoN) or --sim");
@@ -158,7 +162,7 @@ pub fn run(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
         Calibration::Camera(c) => (c.image_width_px, c.image_height_px),
         Calibration::Ruler(_) => (p.camera.width_px, p.camera.height_px),
     };
-    let mut cfg = DetectorConfig::for_rig(p, &calib, w, h, a.roi_half_width_m)?;
+    let mut cfg = DetectorConfig::for_rig(p, &calib, w, h, roi_half_width_m)?;
     if let Some(lo) = a.threshold_low {
         cfg.lower_bgr = [lo; 3];
     }
@@ -171,7 +175,7 @@ pub fn run(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
         },
         ..WorkerOptions::default()
     };
-    let worker = VisionWorker::spawn(
+    let worker = VisionWorker::spawn_with(
         source,
         Detector::new(cfg)?,
         calib.clone(),
@@ -198,7 +202,7 @@ pub fn run(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
         "frames": summary.frames,
         "detections": detections,
         "launch": best.map(fit_json),
-        "launches": summary.fits.iter().map(|f| match f {
+        "tracks": summary.fits.iter().map(|f| match f {
             Ok(f) => fit_json(f),
             Err(e) => json!({"error": e}),
         }).collect::<Vec<_>>(),
@@ -257,7 +261,7 @@ fn best_fit(summary: &WorkerSummary) -> Option<&LaunchFit> {
         .max_by_key(|f| f.points_used)
 }
 
-fn run_simulated(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
+fn run_simulated(ctx: &Ctx, a: &VisionArgs, roi_half_width_m: f64) -> CmdResult {
     if a.launches == 0 || a.launches > 1000 {
         bail!("--launches must be in 1..=1000, got {}", a.launches);
     }
@@ -265,7 +269,7 @@ fn run_simulated(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
     let opts = SimRunOptions {
         launches: a.launches,
         seed: ctx.seed(),
-        roi_half_width_m: a.roi_half_width_m,
+        roi_half_width_m,
         threshold_low: a.threshold_low,
         worker: WorkerOptions {
             save_frames: a.save_frames.clone(),

@@ -1,10 +1,10 @@
 //! Control: controllers, Riccati design, trajectories, and the servo loop.
-pub mod trajectory;
-pub mod riccati;
-pub mod lqr;
 pub mod kalman;
-pub mod pid;
 pub mod lqg;
+pub mod lqr;
 pub mod metrics;
+pub mod pid;
+pub mod riccati;
 pub mod safety;
 pub mod servo;
+pub mod trajectory;

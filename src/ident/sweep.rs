@@ -371,7 +371,9 @@ impl Sweep {
         self.phase = Phase::Preparing {
             until_s: now_s + self.cfg.prepare_s,
         };
-        let mut cmds = vec![Command::Rearm, Command::Arm];
+        // Arm only: a latched e-stop or trip stays latched (the rig refuses to
+        // arm, and the refusal aborts the sweep); clearing it is the operator's call.
+        let mut cmds = vec![Command::Arm];
         match self.me() {
             AxisId::Pan => cmds.push(Command::SetPoint {
                 axis: AxisId::Tilt,

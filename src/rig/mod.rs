@@ -296,7 +296,10 @@ pub trait Rig: Send {
     fn telemetry(&self) -> &Receiver<Telemetry>;
     /// Let rig time advance by `dt_s` and collect what it streamed meanwhile.
     /// In simulated time this runs the loop that far as fast as it can; at
-    /// wall-clock pace it waits that long.
+    /// wall-clock pace it waits that long. Each call (like any command) is
+    /// also the host's heartbeat: a rig driving an axis trips its watchdog
+    /// when the host is silent for a second, so a host that only reads
+    /// `telemetry()` must send `Command::Heartbeat` at least every 0.5 s.
     fn run_for(&mut self, dt_s: f64) -> Result<Vec<Telemetry>, RigError>;
     /// The latest health report.
     fn health(&self) -> Health;

@@ -813,6 +813,14 @@ impl App {
             Action::StepSizeDown => s.encoders.step_index = s.encoders.step_index.saturating_sub(1),
             Action::ToggleController => {
                 let axis = s.encoders.axis;
+                if axis != AxisId::Pan {
+                    // The servo loop would refuse it: say so before asking.
+                    s.say(
+                        Level::Warn,
+                        "the tilt runs PID only (the LQG is designed for the pan)",
+                    );
+                    return;
+                }
                 let k = &mut s.encoders.controller[axis.index()];
                 *k = match *k {
                     ControllerKind::Pid => ControllerKind::Lqg,
@@ -1350,7 +1358,13 @@ impl App {
                 );
             }
             Update::Ball(b) => self.ball_event(b),
-            Update::Refused(r) => s.say(Level::Error, format!("refused: {r}")),
+            Update::Refused(r) => {
+                if r.contains("LQG") && !r.contains("gains") {
+                    // A refused switch to the LQG: the loop kept the PID.
+                    s.encoders.controller[AxisId::Pan.index()] = ControllerKind::Pid;
+                }
+                s.say(Level::Error, format!("refused: {r}"));
+            }
             Update::SendFailed(r) => s.say(Level::Error, format!("not sent: {r}")),
             Update::Health(h) => {
                 let changed = s.status.health != h;
@@ -1404,10 +1418,6 @@ impl App {
                     Err(e) => s.say(Level::Error, format!("export failed: {e}")),
                 }
             }
-            Update::RunLog(r) => match r {
-                Ok(p) => s.status.log_path = Some(p),
-                Err(e) => s.say(Level::Warn, format!("no run log: {e}")),
-            },
             Update::RigGone(why) => {
                 if s.status.rig_gone.is_none() {
                     s.say(Level::Error, format!("rig lost: {why}"));

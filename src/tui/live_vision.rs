@@ -223,7 +223,7 @@ impl SimVisionFeed {
             ..WorkerOptions::default()
         };
         let launch_gap_s = opts.launch_gap_s;
-        let worker = VisionWorker::spawn(
+        let worker = VisionWorker::spawn_with(
             Box::new(source),
             detector,
             calib,

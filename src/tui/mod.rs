@@ -166,7 +166,10 @@ pub fn run(cfg: ConsoleConfig) -> Result<(), TuiError> {
             Some(
                 std::thread::Builder::new()
                     .name("vision".into())
-                    .spawn(move || v.run(tx, st))
+                    .spawn(move || {
+                        let _farewell = VisionFarewell(tx.clone());
+                        v.run(tx, st)
+                    })
                     .map_err(TuiError::Thread)?,
             )
         }
@@ -255,6 +258,19 @@ fn event_loop(
                 }
                 _ => {}
             }
+        }
+    }
+}
+
+/// Tells the Vision pane when the vision thread dies of a panic.
+struct VisionFarewell(Sender<Update>);
+
+impl Drop for VisionFarewell {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            let _ = self.0.send(Update::Vision(vision::VisionUpdate::Error(
+                "the vision pipeline stopped on an internal error".into(),
+            )));
         }
     }
 }

@@ -47,6 +47,9 @@ pub struct AxisSeries {
 /// Per-block minimum and maximum of every channel, blocks `block_s` long and
 /// aligned to multiples of it: a wide window draws from these instead of
 /// every sample.
+/// Running (min, max) of every channel of both axes.
+type Extremes = [[(f32, f32); Channel::COUNT]; 2];
+
 #[derive(Debug, Clone)]
 struct Level {
     block_s: f64,
@@ -55,7 +58,7 @@ struct Level {
     lo: [[VecDeque<f32>; Channel::COUNT]; 2],
     hi: [[VecDeque<f32>; Channel::COUNT]; 2],
     /// The block being filled: its index and running extremes.
-    open: Option<(i64, [[(f32, f32); Channel::COUNT]; 2])>,
+    open: Option<(i64, Extremes)>,
 }
 
 impl Level {
@@ -96,10 +99,10 @@ impl Level {
     fn close(&mut self) {
         if let Some((k, acc)) = self.open.take() {
             self.t_s.push_back(k as f64 * self.block_s);
-            for axis in 0..2 {
-                for ch in 0..Channel::COUNT {
-                    self.lo[axis][ch].push_back(acc[axis][ch].0);
-                    self.hi[axis][ch].push_back(acc[axis][ch].1);
+            for ((lo, hi), a) in self.lo.iter_mut().zip(self.hi.iter_mut()).zip(acc.iter()) {
+                for ((l, h), (min, max)) in lo.iter_mut().zip(hi.iter_mut()).zip(a.iter()) {
+                    l.push_back(*min);
+                    h.push_back(*max);
                 }
             }
         }
@@ -108,11 +111,8 @@ impl Level {
     fn pop_before(&mut self, t_s: f64) {
         while self.t_s.front().is_some_and(|t| *t + self.block_s < t_s) {
             self.t_s.pop_front();
-            for axis in 0..2 {
-                for ch in 0..Channel::COUNT {
-                    self.lo[axis][ch].pop_front();
-                    self.hi[axis][ch].pop_front();
-                }
+            for col in self.lo.iter_mut().chain(self.hi.iter_mut()).flatten() {
+                col.pop_front();
             }
         }
     }

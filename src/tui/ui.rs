@@ -123,14 +123,20 @@ fn render_message(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
     f.render_widget(Paragraph::new(line).style(theme.base), area);
 }
 
-/// The status bar's spans, most important first (a narrow terminal cuts the tail).
-pub fn status_spans<'a>(s: &State, theme: &Theme) -> Vec<Span<'a>> {
+/// The status bar's spans, most important first (a narrow terminal cuts the
+/// tail). Below 110 columns the same facts are written shorter.
+pub fn status_spans<'a>(s: &State, theme: &Theme, width: u16) -> Vec<Span<'a>> {
     let st = &s.status;
     let h = &st.health;
+    let compact = width < 110;
     let mut spans = Vec::new();
     if let Some(t) = st.latched {
         spans.push(Span::styled(
-            format!(" E-STOP LATCHED ({}) R clears ", t.reason.describe()),
+            if compact {
+                " E-STOP LATCHED (R) ".to_string()
+            } else {
+                format!(" E-STOP LATCHED ({}) R clears ", t.reason.describe())
+            },
             theme.estop,
         ));
     } else if st.armed {
@@ -138,19 +144,39 @@ pub fn status_spans<'a>(s: &State, theme: &Theme) -> Vec<Span<'a>> {
     } else {
         spans.push(Span::styled(" disarmed ", theme.muted));
     }
-    spans.push(Span::styled(" space/! E-STOP ", theme.key_hint));
+    spans.push(Span::styled(
+        if compact {
+            " space E-STOP "
+        } else {
+            " space/! E-STOP "
+        },
+        theme.key_hint,
+    ));
     let sep = || Span::styled("│", theme.border);
     spans.push(sep());
+    let rig = if compact {
+        st.rig_name
+            .split_whitespace()
+            .next()
+            .unwrap_or("rig")
+            .to_string()
+    } else {
+        st.rig_name.clone()
+    };
     let health = if let Some(why) = &st.rig_gone {
-        Span::styled(format!(" {} LOST: {why} ", st.rig_name), theme.error)
+        Span::styled(format!(" {rig} LOST: {why} "), theme.error)
     } else {
         let degraded = h.overruns > 0 || h.telemetry_dropped > 0;
-        let mut text = format!(" {} ", st.rig_name);
+        let mut text = format!(" {rig} ");
         if degraded {
-            text.push_str(&format!(
-                "overruns {} drops {} ",
-                h.overruns, h.telemetry_dropped
-            ));
+            if compact {
+                text.push_str(&format!("ovr {} drop {} ", h.overruns, h.telemetry_dropped));
+            } else {
+                text.push_str(&format!(
+                    "overruns {} drops {} ",
+                    h.overruns, h.telemetry_dropped
+                ));
+            }
         } else {
             text.push_str("ok ");
         }
@@ -159,12 +185,20 @@ pub fn status_spans<'a>(s: &State, theme: &Theme) -> Vec<Span<'a>> {
     spans.push(health);
     spans.push(sep());
     spans.push(Span::styled(
-        format!(
-            " servo {} Hz jitter p99 {} µs max {} µs ",
-            num(h.servo_rate_hz, 4),
-            num(h.period_error_p99_us, 3),
-            num(h.period_error_max_us, 3)
-        ),
+        if compact {
+            format!(
+                " {} Hz p99 {} µs ",
+                num(h.servo_rate_hz, 4),
+                num(h.period_error_p99_us, 3)
+            )
+        } else {
+            format!(
+                " servo {} Hz jitter p99 {} µs max {} µs ",
+                num(h.servo_rate_hz, 4),
+                num(h.period_error_p99_us, 3),
+                num(h.period_error_max_us, 3)
+            )
+        },
         theme.base,
     ));
     spans.push(sep());
@@ -173,27 +207,28 @@ pub fn status_spans<'a>(s: &State, theme: &Theme) -> Vec<Span<'a>> {
         theme.muted,
     ));
     spans.push(sep());
-    spans.push(Span::styled(
-        format!(" profile {} ", st.profile_label),
-        theme.base,
-    ));
+    let profile = if compact {
+        s.profile.meta.name.clone()
+    } else {
+        format!("profile {}", st.profile_label)
+    };
+    spans.push(Span::styled(format!(" {profile} "), theme.base));
     spans.push(sep());
-    spans.push(Span::styled(
-        format!(
-            " log {} ",
-            st.log_path
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_else(|| "none".into())
-        ),
-        theme.muted,
-    ));
+    let log = match &st.log_path {
+        Some(p) if compact => p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| p.display().to_string()),
+        Some(p) => p.display().to_string(),
+        None => "none".into(),
+    };
+    spans.push(Span::styled(format!(" log {log} "), theme.muted));
     spans
 }
 
 fn render_status(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
     f.render_widget(
-        Paragraph::new(Line::from(status_spans(s, theme))).style(theme.base),
+        Paragraph::new(Line::from(status_spans(s, theme, area.width))).style(theme.base),
         area,
     );
 }

@@ -48,7 +48,7 @@ impl Bitmap {
     /// Is any pixel lit in the source rectangle `[x0, x1) × [y0, y1)`?
     pub fn any(&self, x0: usize, x1: usize, y0: usize, y1: usize) -> bool {
         let (x1, y1) = (x1.min(self.width), y1.min(self.height));
-        (y0..y1).any(|y| (x0..x1).any(|x| self.bits[y * self.width + x]))
+        (y0..y1).any(|y| (x0..x1).any(|x| self.bits.get(y * self.width + x) == Some(&true)))
     }
 }
 

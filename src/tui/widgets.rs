@@ -181,6 +181,22 @@ mod tests {
     }
 
     #[test]
+    fn half_blocks_survive_a_bitmap_shorter_than_its_size() {
+        let bm = Bitmap {
+            width: 10,
+            height: 10,
+            bits: vec![true; 7],
+        };
+        let area = Rect::new(0, 0, 5, 3);
+        let mut buf = Buffer::empty(area);
+        HalfBlocks {
+            bitmap: &bm,
+            style: Style::default(),
+        }
+        .render(area, &mut buf);
+    }
+
+    #[test]
     fn padded_ranges_are_never_empty() {
         let (a, b) = padded(1.0, 1.0, 0.1);
         assert!(b > a);

@@ -38,8 +38,6 @@ pub enum Update {
     Vision(super::vision::VisionUpdate),
     /// An export finished (the file written, or why not).
     Exported(Result<std::path::PathBuf, String>),
-    /// The console's run log (its folder), once it exists.
-    RunLog(Result<std::path::PathBuf, String>),
     RigGone(String),
 }
 
@@ -300,8 +298,26 @@ impl RigWorker {
         self,
         requests: Receiver<Request>,
     ) -> std::io::Result<std::thread::JoinHandle<()>> {
+        let farewell = Farewell(self.out.clone());
         std::thread::Builder::new()
             .name("rig-worker".into())
-            .spawn(move || self.run(requests))
+            .spawn(move || {
+                let _farewell = farewell;
+                self.run(requests)
+            })
+    }
+}
+
+/// Tells the console when the worker thread dies of a panic (the console
+/// keeps running and says the rig is lost, rather than freezing silently).
+struct Farewell(Sender<Update>);
+
+impl Drop for Farewell {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            let _ = self.0.send(Update::RigGone(
+                "the rig worker stopped on an internal error".into(),
+            ));
+        }
     }
 }

@@ -299,6 +299,7 @@ impl Calibration {
         match self {
             Calibration::Ruler(_) => "ruler",
             Calibration::Camera(c) if c.source == "grid" => "grid",
+            Calibration::Camera(c) if c.source == "profile" => "profile",
             Calibration::Camera(_) => "camera",
         }
     }
@@ -330,7 +331,9 @@ impl Calibration {
 
     /// Write to `path`: JSON if it ends in `.json`, TOML otherwise.
     pub fn save(&self, path: &Path) -> Result<(), VisionError> {
-        let is_json = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
+        let is_json = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json"));
         let text = if is_json {
             serde_json::to_string_pretty(self).map_err(|e| VisionError::CalibrationFile {
                 path: path.into(),
@@ -366,7 +369,9 @@ impl Calibration {
                 }
             }
         })?;
-        let is_json = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
+        let is_json = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json"));
         let cal: Calibration = if is_json {
             serde_json::from_str(&text).map_err(|e| VisionError::CalibrationFile {
                 path: path.into(),
@@ -396,7 +401,9 @@ impl Calibration {
         if looks_like_path || p.is_file() {
             return Self::load_file(p);
         }
-        let base = dir.map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("calibrations"));
+        let base = dir
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from("calibrations"));
         let candidates = [
             base.join(format!("{name_or_path}.toml")),
             base.join(format!("{name_or_path}.json")),
@@ -442,7 +449,9 @@ impl Calibration {
                     .chain(c.camera.plane_to_camera.iter().flatten())
                     .all(|v| v.is_finite());
                 if !finite || i.fx_px <= 0.0 || i.fy_px <= 0.0 {
-                    return Err("camera intrinsics must be finite with positive focal lengths".into());
+                    return Err(
+                        "camera intrinsics must be finite with positive focal lengths".into(),
+                    );
                 }
                 if c.camera.h().try_inverse().is_none() {
                     return Err("plane_to_camera is singular".into());
@@ -483,7 +492,11 @@ pub struct GridReport {
 
 /// Find a symmetric dot grid (`cols` × `rows`) in an image; centres in
 /// OpenCV's order (row by row).
-pub fn find_dot_grid(image: &Mat, cols: u32, rows: u32) -> Result<Option<Vec<(f64, f64)>>, VisionError> {
+pub fn find_dot_grid(
+    image: &Mat,
+    cols: u32,
+    rows: u32,
+) -> Result<Option<Vec<(f64, f64)>>, VisionError> {
     let mut gray = Mat::default();
     let src = if image.channels() == 3 {
         opencv::imgproc::cvt_color_def(image, &mut gray, opencv::imgproc::COLOR_BGR2GRAY)?;
@@ -500,7 +513,10 @@ pub fn find_dot_grid(image: &Mat, cols: u32, rows: u32) -> Result<Option<Vec<(f6
         return Ok(None);
     }
     Ok(Some(
-        centers.iter().map(|p| (f64::from(p.x), f64::from(p.y))).collect(),
+        centers
+            .iter()
+            .map(|p| (f64::from(p.x), f64::from(p.y)))
+            .collect(),
     ))
 }
 
@@ -519,18 +535,26 @@ fn rodrigues(rvec: &Mat) -> Result<Matrix3<f64>, VisionError> {
 fn mat3x1(v: &Mat) -> Result<Vector3<f64>, VisionError> {
     let d = v.data_typed::<f64>()?;
     if d.len() < 3 {
-        return Err(VisionError::Calibration("pose vector has fewer than 3 values".into()));
+        return Err(VisionError::Calibration(
+            "pose vector has fewer than 3 values".into(),
+        ));
     }
     Ok(Vector3::new(d[0], d[1], d[2]))
 }
 
 /// Calibrate from named images of a symmetric dot grid. The first image in
 /// which the grid is found defines the launch plane.
-pub fn calibrate_grid(images: &[(String, Mat)], opts: &GridOptions) -> Result<GridReport, VisionError> {
+pub fn calibrate_grid(
+    images: &[(String, Mat)],
+    opts: &GridOptions,
+) -> Result<GridReport, VisionError> {
     if opts.cols < 2 || opts.rows < 2 {
         return Err(VisionError::Config {
             field: "grid",
-            message: format!("a grid needs at least 2×2 dots, got {}×{}", opts.cols, opts.rows),
+            message: format!(
+                "a grid needs at least 2×2 dots, got {}×{}",
+                opts.cols, opts.rows
+            ),
         });
     }
     if !(opts.spacing_m.is_finite() && opts.spacing_m > 0.0) {
@@ -640,7 +664,9 @@ pub fn calibrate_grid(images: &[(String, Mat)], opts: &GridOptions) -> Result<Gr
     };
     let (x0, y0) = match opts.origin_px {
         Some((u, v)) => grid_cam.unproject(u, v).ok_or_else(|| {
-            VisionError::Calibration(format!("origin pixel ({u}, {v}) does not map onto the grid plane"))
+            VisionError::Calibration(format!(
+                "origin pixel ({u}, {v}) does not map onto the grid plane"
+            ))
         })?,
         None => (0.0, 0.0),
     };
@@ -757,7 +783,9 @@ mod tests {
 
     #[test]
     fn profile_camera_projects_launch_point_near_bottom_centre() {
-        let p = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap().profile;
+        let p = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t")
+            .unwrap()
+            .profile;
         let cam = PlaneCamera::from_profile(&p.camera).unwrap();
         let (u, v) = cam.project(0.0, 0.0).unwrap();
         assert!((u - 319.5).abs() < 1e-9);
@@ -791,21 +819,29 @@ mod tests {
                     let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
                     (x - y).abs() <= 1e-12 * x.abs().max(1.0)
                 }
-                (V::Array(x), V::Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(p, q)| walk(p, q)),
+                (V::Array(x), V::Array(y)) => {
+                    x.len() == y.len() && x.iter().zip(y).all(|(p, q)| walk(p, q))
+                }
                 (V::Object(x), V::Object(y)) => {
-                    x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| walk(v, w)))
+                    x.len() == y.len()
+                        && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| walk(v, w)))
                 }
                 _ => a == b,
             }
         }
-        let (va, vb) = (serde_json::to_value(a).unwrap(), serde_json::to_value(b).unwrap());
+        let (va, vb) = (
+            serde_json::to_value(a).unwrap(),
+            serde_json::to_value(b).unwrap(),
+        );
         assert!(walk(&va, &vb), "{va} != {vb}");
     }
 
     #[test]
     fn save_and_load_round_trip_toml_and_json() {
         let dir = tempfile::tempdir().unwrap();
-        let p = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap().profile;
+        let p = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t")
+            .unwrap()
+            .profile;
         let cams = [
             Calibration::Ruler(RulerCalibration::new((320.0, 450.0), (322.0, 250.0), 1.0).unwrap()),
             Calibration::from_profile(&p.camera).unwrap(),

@@ -72,6 +72,27 @@ pub struct DetectorConfig {
 }
 
 impl DetectorConfig {
+    /// A band wide enough for the launcher's spread: three standard
+    /// deviations of the lateral drift at landing (the sideways speed
+    /// v0·sin(angle) kept up for the whole flight, an upper bound with drag),
+    /// plus two ball diameters, and at least 0.1 m.
+    pub fn default_roi_half_width_m(profile: &Profile) -> f64 {
+        let l = &profile.launcher;
+        let model = crate::model::ball::BallModel::from_profile(profile);
+        let v0 = l.speed_mean_mps.abs().max(0.5);
+        let flight_s = model
+            .predict(v0, -l.height_above_floor_m.max(0.0))
+            .map(|p| p.strike_time_s)
+            .unwrap_or(2.0 * v0 / profile.world.gravity_mps2.max(1.0));
+        let drift = 3.0 * v0 * l.angle_sigma_rad.abs().min(0.5).sin() * flight_s;
+        let w = drift + 2.0 * profile.ball.diameter_m;
+        if w.is_finite() {
+            w.max(0.1)
+        } else {
+            0.3
+        }
+    }
+
     /// Settings for the profile's ball seen through `calib`: a band
     /// `roi_half_width_m` either side of the launch column, and size bounds
     /// from the ball's diameter and the longest streak a launch up to 1.5×
@@ -159,9 +180,9 @@ pub struct RejectCounts {
     pub runner_up: u32,
     /// Its pixel did not map onto the launch plane.
     pub off_plane: u32,
-    /// Touches the frame's edge: partly out of the picture, so its centroid
-    /// would be biased.
-    pub at_frame_edge: u32,
+    /// Touches the edge of the region of interest (or of the frame): partly
+    /// outside what was thresholded, so its centroid would be biased.
+    pub at_edge: u32,
 }
 
 impl RejectCounts {
@@ -174,7 +195,7 @@ impl RejectCounts {
             + self.not_vertical
             + self.runner_up
             + self.off_plane
-            + self.at_frame_edge
+            + self.at_edge
     }
     pub fn add(&mut self, o: &RejectCounts) {
         self.too_small += o.too_small;
@@ -185,7 +206,7 @@ impl RejectCounts {
         self.not_vertical += o.not_vertical;
         self.runner_up += o.runner_up;
         self.off_plane += o.off_plane;
-        self.at_frame_edge += o.at_frame_edge;
+        self.at_edge += o.at_edge;
     }
 }
 
@@ -285,7 +306,12 @@ enum Verdict {
 
 impl Detector {
     pub fn new(config: DetectorConfig) -> Result<Self, VisionError> {
-        if config.lower_bgr.iter().zip(config.upper_bgr.iter()).any(|(l, u)| l > u) {
+        if config
+            .lower_bgr
+            .iter()
+            .zip(config.upper_bgr.iter())
+            .any(|(l, u)| l > u)
+        {
             return Err(VisionError::Config {
                 field: "threshold",
                 message: format!(
@@ -294,7 +320,8 @@ impl Detector {
                 ),
             });
         }
-        if !(config.min_area_px <= config.max_area_px && config.min_width_px <= config.max_width_px) {
+        if !(config.min_area_px <= config.max_area_px && config.min_width_px <= config.max_width_px)
+        {
             return Err(VisionError::Config {
                 field: "size bounds",
                 message: "minimum above maximum".into(),
@@ -318,7 +345,15 @@ impl Detector {
         &self.config
     }
 
-    fn classify(&self, left: i32, top: i32, w: i32, h: i32, area: f64, label: i32) -> Result<Verdict, VisionError> {
+    fn classify(
+        &self,
+        left: i32,
+        top: i32,
+        w: i32,
+        h: i32,
+        area: f64,
+        label: i32,
+    ) -> Result<Verdict, VisionError> {
         let c = &self.config;
         if area < c.min_area_px {
             return Ok(Verdict::Reject(|r| r.too_small += 1));
@@ -336,7 +371,8 @@ impl Detector {
             return Ok(Verdict::Reject(|r| r.too_tall += 1));
         }
         // Second central moments of the particle's own pixels.
-        let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0f64, 0f64, 0f64, 0f64, 0f64, 0f64);
+        let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) =
+            (0f64, 0f64, 0f64, 0f64, 0f64, 0f64);
         for y in top..top + h {
             let row = self.labels.at_row::<i32>(y)?;
             let Some(cells) = row.get(left as usize..(left + w) as usize) else {
@@ -373,17 +409,26 @@ impl Detector {
         if elongation >= c.round_elongation && tilt_deg > c.max_tilt_deg {
             return Ok(Verdict::Reject(|r| r.not_vertical += 1));
         }
-        Ok(Verdict::Candidate { elongation, tilt_deg })
+        Ok(Verdict::Candidate {
+            elongation,
+            tilt_deg,
+        })
     }
 
     /// Run the detector once on a blank frame of this size with one blob in
     /// it, so that the first real frame does not pay for first-use
     /// allocations inside OpenCV (the working images are then reused).
-    pub fn warm_up(&mut self, width_px: i32, height_px: i32, calib: &Calibration) -> Result<(), VisionError> {
+    pub fn warm_up(
+        &mut self,
+        width_px: i32,
+        height_px: i32,
+        calib: &Calibration,
+    ) -> Result<(), VisionError> {
         if width_px <= 0 || height_px <= 0 {
             return Ok(());
         }
-        let mut blank = Mat::new_rows_cols_with_default(height_px, width_px, CV_8UC3, Scalar::all(0.0))?;
+        let mut blank =
+            Mat::new_rows_cols_with_default(height_px, width_px, CV_8UC3, Scalar::all(0.0))?;
         let roi = self
             .config
             .roi
@@ -395,13 +440,25 @@ impl Detector {
                 height: height_px,
             });
         let c = opencv::core::Point::new(roi.x + roi.width / 2, roi.y + roi.height / 2);
-        opencv::imgproc::circle(&mut blank, c, 3, Scalar::all(255.0), -1, opencv::imgproc::LINE_8, 0)?;
+        opencv::imgproc::circle(
+            &mut blank,
+            c,
+            3,
+            Scalar::all(255.0),
+            -1,
+            opencv::imgproc::LINE_8,
+            0,
+        )?;
         self.detect(&blank, calib)?;
         Ok(())
     }
 
     /// Find the ball in one 8-bit BGR frame.
-    pub fn detect(&mut self, image: &Mat, calib: &Calibration) -> Result<DetectOutcome, VisionError> {
+    pub fn detect(
+        &mut self,
+        image: &Mat,
+        calib: &Calibration,
+    ) -> Result<DetectOutcome, VisionError> {
         if image.typ() != CV_8UC3 {
             return Err(VisionError::BadFrame {
                 index: 0,
@@ -433,8 +490,12 @@ impl Detector {
         // Label only the box around the pixels that passed: usually just the
         // ball, so the labelling touches a few hundred pixels, not the band.
         let bb = opencv::imgproc::bounding_rect(&self.mask)?;
-        if self.labels.rows() != roi.height || self.labels.cols() != roi.width || self.labels.typ() != CV_32S {
-            self.labels = Mat::new_rows_cols_with_default(roi.height, roi.width, CV_32S, Scalar::all(0.0))?;
+        if self.labels.rows() != roi.height
+            || self.labels.cols() != roi.width
+            || self.labels.typ() != CV_32S
+        {
+            self.labels =
+                Mat::new_rows_cols_with_default(roi.height, roi.width, CV_32S, Scalar::all(0.0))?;
         }
         let n = if bb.width > 0 && bb.height > 0 {
             let sub = self.mask.roi(bb)?;
@@ -461,27 +522,32 @@ impl Detector {
         for i in 1..n {
             let st = self.stats.at_row::<i32>(i)?;
             let (left, top, bw, bh, area) = (st[0], st[1], st[2], st[3], f64::from(st[4]));
-            // In frame coordinates: a particle cut by the frame's edge.
-            let (fx0, fy0) = (left + ox, top + oy);
-            if fx0 <= 0 || fy0 <= 0 || fx0 + bw >= w || fy0 + bh >= h {
-                rejected.at_frame_edge += 1;
+            // A particle cut by the edge of the region (or frame), in region
+            // coordinates.
+            let (rx0, ry0) = (left + bb.x, top + bb.y);
+            if rx0 <= 0 || ry0 <= 0 || rx0 + bw >= roi.width || ry0 + bh >= roi.height {
+                rejected.at_edge += 1;
                 continue;
             }
-            let verdict = self.classify(left + bb.x, top + bb.y, bw, bh, area, i)?;
+            let verdict = self.classify(rx0, ry0, bw, bh, area, i)?;
             let (elongation, tilt_deg) = match verdict {
                 Verdict::Reject(f) => {
                     f(&mut rejected);
                     continue;
                 }
-                Verdict::Candidate { elongation, tilt_deg } => (elongation, tilt_deg),
+                Verdict::Candidate {
+                    elongation,
+                    tilt_deg,
+                } => (elongation, tilt_deg),
             };
             let cen = self.centroids.at_row::<f64>(i)?;
             let x_px = cen[0] + f64::from(ox);
             let y_px = cen[1] + f64::from(oy);
             let top_y_px = f64::from(top + oy);
-            let (Some((x_m, y_m)), Some((_, top_m))) =
-                (calib.pixel_to_world(x_px, y_px), calib.pixel_to_world(x_px, top_y_px))
-            else {
+            let (Some((x_m, y_m)), Some((_, top_m))) = (
+                calib.pixel_to_world(x_px, y_px),
+                calib.pixel_to_world(x_px, top_y_px),
+            ) else {
                 rejected.off_plane += 1;
                 continue;
             };
@@ -579,7 +645,9 @@ mod tests {
     use opencv::core::Point;
 
     fn setup() -> (Profile, Calibration, DetectorConfig) {
-        let p = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap().profile;
+        let p = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t")
+            .unwrap()
+            .profile;
         let cal = Calibration::from_profile(&p.camera).unwrap();
         let cfg = DetectorConfig::for_rig(&p, &cal, 640, 480, 0.2).unwrap();
         (p, cal, cfg)
@@ -595,7 +663,15 @@ mod tests {
         let cx = cfg.column_x_px.unwrap().round() as i32;
         let mut img = black();
         // A vertical streak 8 px wide, 18 px tall: the ball at launch speed.
-        opencv::imgproc::rectangle(&mut img, Rect::new(cx - 4, 200, 8, 18), Scalar::all(255.0), -1, 8, 0).unwrap();
+        opencv::imgproc::rectangle(
+            &mut img,
+            Rect::new(cx - 4, 200, 8, 18),
+            Scalar::all(255.0),
+            -1,
+            8,
+            0,
+        )
+        .unwrap();
         let mut d = Detector::new(cfg.clone()).unwrap();
         let out = d.detect(&img, &cal).unwrap();
         let det = out.detection.expect("found");
@@ -605,7 +681,15 @@ mod tests {
         assert!(det.y_m > 0.0);
         // Same streak lying on its side: wrong orientation.
         let mut img = black();
-        opencv::imgproc::rectangle(&mut img, Rect::new(cx - 9, 200, 18, 7), Scalar::all(255.0), -1, 8, 0).unwrap();
+        opencv::imgproc::rectangle(
+            &mut img,
+            Rect::new(cx - 9, 200, 18, 7),
+            Scalar::all(255.0),
+            -1,
+            8,
+            0,
+        )
+        .unwrap();
         let out = d.detect(&img, &cal).unwrap();
         assert!(out.detection.is_none());
         assert_eq!(out.stats.particles, 1);
@@ -618,10 +702,28 @@ mod tests {
         let cx = cfg.column_x_px.unwrap().round() as i32;
         let mut img = black();
         for k in 0..5 {
-            opencv::imgproc::circle(&mut img, Point::new(cx - 20 + 10 * k, 100), 1, Scalar::all(255.0), -1, 8, 0).unwrap();
+            opencv::imgproc::circle(
+                &mut img,
+                Point::new(cx - 20 + 10 * k, 100),
+                1,
+                Scalar::all(255.0),
+                -1,
+                8,
+                0,
+            )
+            .unwrap();
         }
         // A big blob (a hand in the picture).
-        opencv::imgproc::circle(&mut img, Point::new(cx, 300), 30, Scalar::all(255.0), -1, 8, 0).unwrap();
+        opencv::imgproc::circle(
+            &mut img,
+            Point::new(cx, 300),
+            30,
+            Scalar::all(255.0),
+            -1,
+            8,
+            0,
+        )
+        .unwrap();
         let mut d = Detector::new(cfg).unwrap();
         let out = d.detect(&img, &cal).unwrap();
         assert!(out.detection.is_none());
@@ -634,9 +736,26 @@ mod tests {
     fn outside_the_roi_is_ignored_and_the_preview_marks_the_ball() {
         let (_, cal, cfg) = setup();
         let mut img = black();
-        opencv::imgproc::rectangle(&mut img, Rect::new(20, 200, 8, 18), Scalar::all(255.0), -1, 8, 0).unwrap();
+        opencv::imgproc::rectangle(
+            &mut img,
+            Rect::new(20, 200, 8, 18),
+            Scalar::all(255.0),
+            -1,
+            8,
+            0,
+        )
+        .unwrap();
         let cx = cfg.column_x_px.unwrap().round() as i32;
-        opencv::imgproc::circle(&mut img, Point::new(cx, 100), 4, Scalar::all(255.0), -1, 8, 0).unwrap();
+        opencv::imgproc::circle(
+            &mut img,
+            Point::new(cx, 100),
+            4,
+            Scalar::all(255.0),
+            -1,
+            8,
+            0,
+        )
+        .unwrap();
         let mut d = Detector::new(cfg).unwrap();
         let out = d.detect(&img, &cal).unwrap();
         let det = out.detection.unwrap();
@@ -651,10 +770,66 @@ mod tests {
     }
 
     #[test]
+    fn particles_cut_by_the_frame_or_band_edge_are_rejected() {
+        let (_, cal, cfg) = setup();
+        let roi = cfg.roi.unwrap();
+        let cx = cfg.column_x_px.unwrap().round() as i32;
+        let mut d = Detector::new(cfg).unwrap();
+        // Leaving the picture at the bottom.
+        let mut img = black();
+        opencv::imgproc::circle(
+            &mut img,
+            Point::new(cx, 478),
+            4,
+            Scalar::all(255.0),
+            -1,
+            8,
+            0,
+        )
+        .unwrap();
+        let out = d.detect(&img, &cal).unwrap();
+        assert!(out.detection.is_none());
+        assert_eq!(out.stats.rejected.at_edge, 1);
+        // Half outside the band on the right.
+        let mut img = black();
+        let x = roi.x + roi.width - 2;
+        opencv::imgproc::circle(
+            &mut img,
+            Point::new(x, 200),
+            4,
+            Scalar::all(255.0),
+            -1,
+            8,
+            0,
+        )
+        .unwrap();
+        let out = d.detect(&img, &cal).unwrap();
+        assert!(out.detection.is_none());
+        assert_eq!(out.stats.rejected.at_edge, 1);
+    }
+
+    #[test]
+    fn default_band_covers_the_launchers_spread() {
+        let (mut p, _, _) = setup();
+        let w = DetectorConfig::default_roi_half_width_m(&p);
+        // 3 × 6.8 m/s × sin(0.01) × ~1.3 s flight + 2 × 40 mm.
+        assert!(w > 0.3 && w < 0.4, "{w}");
+        p.launcher.angle_sigma_rad = 0.03;
+        assert!(DetectorConfig::default_roi_half_width_m(&p) > 2.5 * w - 0.2);
+        p.launcher.angle_sigma_rad = 0.0;
+        assert!((DetectorConfig::default_roi_half_width_m(&p) - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
     fn wrong_frame_type_is_an_error() {
         let (_, cal, cfg) = setup();
-        let gray = Mat::new_rows_cols_with_default(480, 640, opencv::core::CV_8UC1, Scalar::all(0.0)).unwrap();
+        let gray =
+            Mat::new_rows_cols_with_default(480, 640, opencv::core::CV_8UC1, Scalar::all(0.0))
+                .unwrap();
         let mut d = Detector::new(cfg).unwrap();
-        assert!(matches!(d.detect(&gray, &cal), Err(VisionError::BadFrame { .. })));
+        assert!(matches!(
+            d.detect(&gray, &cal),
+            Err(VisionError::BadFrame { .. })
+        ));
     }
 }

@@ -139,7 +139,7 @@ pub fn run_sim(profile: &Profile, opts: &SimRunOptions) -> Result<SimScore, Visi
         if let Some(dir) = &opts.worker.save_frames {
             wopts.save_frames = Some(dir.join(format!("launch_{i:03}")));
         }
-        let worker = VisionWorker::spawn(
+        let worker = VisionWorker::spawn_with(
             Box::new(sim.camera),
             Detector::new(cfg.clone())?,
             calib.clone(),
@@ -200,7 +200,11 @@ pub fn run_sim(profile: &Profile, opts: &SimRunOptions) -> Result<SimScore, Visi
     let detected_in_view = sum(|l| l.detected_in_view);
     let frames_without_ball = sum(|l| l.frames_without_ball);
     let false_detections = sum(|l| l.false_detections);
-    let rel: Vec<f64> = launches.iter().filter_map(|l| l.v0_rel_error).map(f64::abs).collect();
+    let rel: Vec<f64> = launches
+        .iter()
+        .filter_map(|l| l.v0_rel_error)
+        .map(f64::abs)
+        .collect();
     Ok(SimScore {
         frames,
         frames_in_view,
@@ -214,7 +218,8 @@ pub fn run_sim(profile: &Profile, opts: &SimRunOptions) -> Result<SimScore, Visi
         false_detections,
         median_centroid_error_px: median(&all_err),
         max_abs_v0_rel_error: rel.iter().copied().reduce(f64::max),
-        mean_abs_v0_rel_error: (!rel.is_empty()).then(|| rel.iter().sum::<f64>() / rel.len() as f64),
+        mean_abs_v0_rel_error: (!rel.is_empty())
+            .then(|| rel.iter().sum::<f64>() / rel.len() as f64),
         ms_per_frame_median: median(&all_ms),
         ms_per_frame_p99: percentile(&all_ms, 99.0),
         cpu_ms_per_frame_median: median(&all_cpu_ms),

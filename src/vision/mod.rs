@@ -53,6 +53,8 @@ pub enum VisionError {
         line: u64,
         message: String,
     },
+    #[error("{}: {message}", path.display())]
+    TimestampsMissing { path: PathBuf, message: String },
     #[error("frame {index}: {message}")]
     BadFrame { index: u64, message: String },
     #[error("{field}: {message}")]

@@ -32,7 +32,15 @@ pub fn draw_detection(image: &mut Mat, d: &Detection) -> Result<(), VisionError>
         0,
     )?;
     let c = Point::new(d.x_px.round() as i32, d.y_px.round() as i32);
-    opencv::imgproc::circle(image, c, 1, Scalar::new(0.0, 0.0, 255.0, 0.0), -1, opencv::imgproc::LINE_8, 0)?;
+    opencv::imgproc::circle(
+        image,
+        c,
+        1,
+        Scalar::new(0.0, 0.0, 255.0, 0.0),
+        -1,
+        opencv::imgproc::LINE_8,
+        0,
+    )?;
     for (dx, dy) in [(1, 0), (0, 1)] {
         opencv::imgproc::line(
             image,
@@ -63,7 +71,12 @@ impl PngSink {
 }
 
 impl FrameSink for PngSink {
-    fn write(&mut self, index: u64, mut image: Mat, detection: &Detection) -> Result<(), VisionError> {
+    fn write(
+        &mut self,
+        index: u64,
+        mut image: Mat,
+        detection: &Detection,
+    ) -> Result<(), VisionError> {
         draw_detection(&mut image, detection)?;
         let path = self.dir.join(format!("frame_{index:06}.png"));
         let name = path.to_str().ok_or_else(|| VisionError::Write {
@@ -167,11 +180,31 @@ impl FrameSaver {
             detection: *detection,
         }) {
             Ok(()) => true,
-            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
                 self.dropped += 1;
                 false
             }
         }
+    }
+
+    /// Like [`FrameSaver::offer`], for a frame the caller no longer needs:
+    /// no copy at all.
+    pub fn offer_owned(&mut self, index: u64, image: Mat, detection: &Detection) -> bool {
+        self.offered += 1;
+        let sent = match self.tx.as_ref().filter(|_| self.worker.is_some()) {
+            Some(tx) => tx
+                .try_send(Job {
+                    index,
+                    image,
+                    detection: *detection,
+                })
+                .is_ok(),
+            None => false,
+        };
+        if !sent {
+            self.dropped += 1;
+        }
+        sent
     }
 
     pub fn dropped(&self) -> u64 {

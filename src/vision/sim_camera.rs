@@ -128,7 +128,11 @@ impl VerticalLaunch {
 
     /// A launch as the profile's launcher makes them: speed from
     /// `speed_mean_mps ± speed_sigma_mps`, angle from `angle_sigma_rad`.
-    pub fn random(profile: &Profile, rng: &mut impl Rng, t_launch_s: f64) -> Result<Self, VisionError> {
+    pub fn random(
+        profile: &Profile,
+        rng: &mut impl Rng,
+        t_launch_s: f64,
+    ) -> Result<Self, VisionError> {
         let l = &profile.launcher;
         let speed = Normal::new(l.speed_mean_mps, l.speed_sigma_mps.max(0.0))
             .map_err(|e| VisionError::Config {
@@ -227,15 +231,32 @@ impl SimCameraConfig {
     }
 
     fn check(&self) -> Result<(), VisionError> {
-        let bad = |field: &'static str, message: String| Err(VisionError::Config { field, message });
-        if self.width_px == 0 || self.height_px == 0 || self.width_px > 8192 || self.height_px > 8192 {
-            return bad("camera.width_px", format!("{}×{} is not a usable size", self.width_px, self.height_px));
+        let bad =
+            |field: &'static str, message: String| Err(VisionError::Config { field, message });
+        if self.width_px == 0
+            || self.height_px == 0
+            || self.width_px > 8192
+            || self.height_px > 8192
+        {
+            return bad(
+                "camera.width_px",
+                format!("{}×{} is not a usable size", self.width_px, self.height_px),
+            );
         }
         if !(self.frame_rate_hz.is_finite() && self.frame_rate_hz > 0.0) {
-            return bad("camera.frame_rate_hz", format!("must be positive, got {}", self.frame_rate_hz));
+            return bad(
+                "camera.frame_rate_hz",
+                format!("must be positive, got {}", self.frame_rate_hz),
+            );
         }
-        if !(self.exposure_s.is_finite() && self.exposure_s >= 0.0 && self.exposure_s <= 1.0 / self.frame_rate_hz) {
-            return bad("camera.exposure_s", format!("must be within [0, frame period], got {}", self.exposure_s));
+        if !(self.exposure_s.is_finite()
+            && self.exposure_s >= 0.0
+            && self.exposure_s <= 1.0 / self.frame_rate_hz)
+        {
+            return bad(
+                "camera.exposure_s",
+                format!("must be within [0, frame period], got {}", self.exposure_s),
+            );
         }
         for (f, v) in [
             ("camera.noise_sigma", self.noise_sigma),
@@ -254,11 +275,13 @@ impl SimCameraConfig {
 
     /// Ball radiance per channel (B, G, R), in grey levels before the sensor
     /// clips at 255: the ball is brighter than the sensor's range, so most of
-    /// its pixels read 255, as the report's histograms show.
+    /// its pixels read 255, as the report's histograms show. The report's
+    /// green ball also has most pixels above 150 in all three channels: a
+    /// light green, saturated in green, a little darker in blue and red.
     pub fn ball_radiance_bgr(&self) -> [f32; 3] {
         match self.ball_color {
             BallColor::White => [300.0, 300.0, 300.0],
-            BallColor::Green => [185.0, 300.0, 200.0],
+            BallColor::Green => [240.0, 320.0, 250.0],
         }
     }
 }
@@ -276,7 +299,8 @@ pub struct FrameTruth {
     /// Centroid of the blurred ball's image (mean of the disc centres over
     /// the exposure), pixels.
     pub centroid_px: Option<(f64, f64)>,
-    /// The whole ball is in the picture during the whole exposure.
+    /// The whole ball is in the picture during the whole exposure, clear of
+    /// the outermost row and column of pixels.
     pub fully_in_view: bool,
     /// No part of the ball is in the picture at any time of the exposure.
     pub absent: bool,
@@ -365,7 +389,10 @@ impl SimView {
         let t_host_s = self.host_stamp(index, &mut rng);
         let t_mid_s = self.t_mid_s(index);
         let (subs, n) = self.sub_samples(index);
-        let (w, h) = (f64::from(self.config.width_px), f64::from(self.config.height_px));
+        let (w, h) = (
+            f64::from(self.config.width_px),
+            f64::from(self.config.height_px),
+        );
         let mut sum = (0.0, 0.0);
         let mut count = 0usize;
         let mut fully = true;
@@ -376,10 +403,13 @@ impl SimView {
                     sum.0 += s.u_px;
                     sum.1 += s.v_px;
                     count += 1;
-                    let inside = s.u_px - s.r_px >= 0.0
-                        && s.u_px + s.r_px <= w - 1.0
-                        && s.v_px - s.r_px >= 0.0
-                        && s.v_px + s.r_px <= h - 1.0;
+                    // Clear of the outermost pixel rows and columns: a
+                    // particle touching the border cannot be told from one
+                    // the border cuts, so the detector refuses those.
+                    let inside = s.u_px - s.r_px >= 0.5
+                        && s.u_px + s.r_px <= w - 1.5
+                        && s.v_px - s.r_px >= 0.5
+                        && s.v_px + s.r_px <= h - 1.5;
                     fully &= inside;
                     let overlaps = s.u_px + s.r_px > -0.5
                         && s.u_px - s.r_px < w - 0.5
@@ -436,10 +466,11 @@ impl SimCamera {
         let sigma = view.config.noise_sigma;
         let n = 1usize << NOISE_TABLE_BITS;
         let noise = if sigma > 0.0 {
-            let normal = statrs::distribution::Normal::new(0.0, sigma).map_err(|e| VisionError::Config {
-                field: "camera.noise_sigma",
-                message: e.to_string(),
-            })?;
+            let normal =
+                statrs::distribution::Normal::new(0.0, sigma).map_err(|e| VisionError::Config {
+                    field: "camera.noise_sigma",
+                    message: e.to_string(),
+                })?;
             use statrs::distribution::ContinuousCDF;
             (0..n)
                 .map(|i| normal.inverse_cdf((i as f64 + 0.5) / n as f64) as f32)
@@ -497,8 +528,14 @@ impl SimCamera {
                 rng.random_range(60.0..122.0),
                 rng.random_range(60.0..122.0),
             ];
-            let (x0, x1) = ((cx - r - 1.0).floor().max(0.0) as usize, ((cx + r + 1.0).ceil() as usize).min(w - 1));
-            let (y0, y1) = ((cy - r - 1.0).floor().max(0.0) as usize, ((cy + r + 1.0).ceil() as usize).min(h - 1));
+            let (x0, x1) = (
+                (cx - r - 1.0).floor().max(0.0) as usize,
+                ((cx + r + 1.0).ceil() as usize).min(w - 1),
+            );
+            let (y0, y1) = (
+                (cy - r - 1.0).floor().max(0.0) as usize,
+                ((cy + r + 1.0).ceil() as usize).min(h - 1),
+            );
             for y in y0..=y1 {
                 for x in x0..=x1 {
                     let d = (x as f64 - cx).hypot(y as f64 - cy);
@@ -525,7 +562,8 @@ impl SimCamera {
         let (w, h) = (cfg.width_px as usize, cfg.height_px as usize);
         let mut rng = self.view.frame_rng(index);
         let t_host = self.view.host_stamp(index, &mut rng);
-        let mut img = Mat::new_rows_cols_with_default(h as i32, w as i32, CV_8UC3, Scalar::all(0.0))?;
+        let mut img =
+            Mat::new_rows_cols_with_default(h as i32, w as i32, CV_8UC3, Scalar::all(0.0))?;
         let mask = (1u64 << NOISE_TABLE_BITS) - 1;
         let noise = &self.noise;
         {
@@ -539,9 +577,9 @@ impl SimCamera {
                 }
             }
             let done = (out.len() / 4) * 4;
-            for i in done..out.len() {
+            for (o, b) in out[done..].iter_mut().zip(&self.background[done..]) {
                 let n = noise[(rng.next_u64() & mask) as usize];
-                out[i] = (self.background[i] + n).round().clamp(0.0, 255.0) as u8;
+                *o = (b + n).round().clamp(0.0, 255.0) as u8;
             }
         }
         // The ball: coverage of the disc averaged over the exposure's sub-samples.
@@ -622,7 +660,11 @@ pub struct SimLaunch {
 /// `n` launches as the profile's launcher and camera make them, deterministic
 /// for `seed`. Each runs from a little before the launch until the ball has
 /// left the picture.
-pub fn simulate_launches(profile: &Profile, n: u32, seed: u64) -> Result<Vec<SimLaunch>, VisionError> {
+pub fn simulate_launches(
+    profile: &Profile,
+    n: u32,
+    seed: u64,
+) -> Result<Vec<SimLaunch>, VisionError> {
     let mut out = Vec::with_capacity(n as usize);
     for i in 0..n {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -643,7 +685,9 @@ mod tests {
     use super::*;
 
     fn profile() -> Profile {
-        crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap().profile
+        crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t")
+            .unwrap()
+            .profile
     }
 
     #[test]
@@ -683,7 +727,9 @@ mod tests {
         assert!(t.fully_in_view && !t.absent);
         let (u, v) = t.centroid_px.unwrap();
         let (img, _) = cam.render(0).unwrap();
-        let px = img.at_2d::<opencv::core::Vec3b>(v.round() as i32, u.round() as i32).unwrap();
+        let px = img
+            .at_2d::<opencv::core::Vec3b>(v.round() as i32, u.round() as i32)
+            .unwrap();
         assert!(px[0] == 255 && px[1] == 255 && px[2] == 255, "{px:?}");
     }
 

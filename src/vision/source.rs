@@ -94,10 +94,19 @@ pub fn read_image(path: &Path) -> Result<Mat, VisionError> {
     Ok(img)
 }
 
+/// One row of a timestamps CSV.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimestampRow {
+    pub frame: u64,
+    pub t_s: f64,
+    /// Line in the file (the header is line 1).
+    pub line: u64,
+}
+
 /// Parse a timestamps CSV: header `frame,t_s`, then one row per frame.
 /// Every error names its line. Frames must be unique and their times
-/// increase with the frame number.
-pub fn read_timestamps(path: &Path) -> Result<Vec<(u64, f64)>, VisionError> {
+/// increase with the frame number. Rows come back sorted by frame.
+pub fn read_timestamps(path: &Path) -> Result<Vec<TimestampRow>, VisionError> {
     let text = std::fs::read_to_string(path).map_err(|e| io_error(path, e))?;
     let err = |line: u64, message: String| VisionError::Timestamps {
         path: path.into(),
@@ -128,11 +137,17 @@ pub fn read_timestamps(path: &Path) -> Result<Vec<(u64, f64)>, VisionError> {
             continue;
         }
         if rec.len() != 2 {
-            return Err(err(line, format!("expected 2 fields (frame,t_s), got {}", rec.len())));
+            return Err(err(
+                line,
+                format!("expected 2 fields (frame,t_s), got {}", rec.len()),
+            ));
         }
-        let frame: u64 = rec[0]
-            .parse()
-            .map_err(|_| err(line, format!("frame '{}' is not a non-negative integer", &rec[0])))?;
+        let frame: u64 = rec[0].parse().map_err(|_| {
+            err(
+                line,
+                format!("frame '{}' is not a non-negative integer", &rec[0]),
+            )
+        })?;
         let t_s: f64 = rec[1]
             .parse()
             .map_err(|_| err(line, format!("t_s '{}' is not a number", &rec[1])))?;
@@ -150,7 +165,10 @@ pub fn read_timestamps(path: &Path) -> Result<Vec<(u64, f64)>, VisionError> {
         if w[0].0 == w[1].0 {
             return Err(err(
                 w[1].2.max(w[0].2),
-                format!("frame {} appears twice (lines {} and {})", w[0].0, w[0].2, w[1].2),
+                format!(
+                    "frame {} appears twice (lines {} and {})",
+                    w[0].0, w[0].2, w[1].2
+                ),
             ));
         }
         if w[1].1 <= w[0].1 {
@@ -163,7 +181,10 @@ pub fn read_timestamps(path: &Path) -> Result<Vec<(u64, f64)>, VisionError> {
             ));
         }
     }
-    Ok(sorted.into_iter().map(|(f, t, _)| (f, t)).collect())
+    Ok(sorted
+        .into_iter()
+        .map(|(frame, t_s, line)| TimestampRow { frame, t_s, line })
+        .collect())
 }
 
 /// A folder of images, sorted by name; timestamps from a CSV, or spaced at
@@ -177,7 +198,11 @@ pub struct ImageFolderSource {
 }
 
 impl ImageFolderSource {
-    pub fn open(dir: &Path, timestamps: Option<&Path>, frame_rate_hz: f64) -> Result<Self, VisionError> {
+    pub fn open(
+        dir: &Path,
+        timestamps: Option<&Path>,
+        frame_rate_hz: f64,
+    ) -> Result<Self, VisionError> {
         if !dir.exists() {
             return Err(VisionError::NotFound { path: dir.into() });
         }
@@ -194,26 +219,28 @@ impl ImageFolderSource {
             Some(csv_path) => {
                 let rows = read_timestamps(csv_path)?;
                 let mut times = vec![f64::NAN; files.len()];
-                for &(frame, t) in &rows {
-                    let slot = usize::try_from(frame).ok().and_then(|i| times.get_mut(i));
+                for row in &rows {
+                    let slot = usize::try_from(row.frame)
+                        .ok()
+                        .and_then(|i| times.get_mut(i));
                     match slot {
-                        Some(s) => *s = t,
+                        Some(s) => *s = row.t_s,
                         None => {
                             return Err(VisionError::Timestamps {
                                 path: csv_path.into(),
-                                line: 0,
+                                line: row.line,
                                 message: format!(
-                                    "frame {frame} is beyond the folder's {} images (frames count from 0)",
-                                    files.len()
-                                ),
+                                "frame {} is beyond the folder's {} images (frames count from 0)",
+                                row.frame,
+                                files.len()
+                            ),
                             })
                         }
                     }
                 }
                 if let Some(i) = times.iter().position(|t| t.is_nan()) {
-                    return Err(VisionError::Timestamps {
+                    return Err(VisionError::TimestampsMissing {
                         path: csv_path.into(),
-                        line: 0,
                         message: format!("no row for frame {i} ({})", files[i].display()),
                     });
                 }
@@ -256,7 +283,11 @@ impl FrameSource for ImageFolderSource {
         Some(self.period_s)
     }
     fn describe(&self) -> String {
-        format!("image folder {} ({} images)", self.dir.display(), self.files.len())
+        format!(
+            "image folder {} ({} images)",
+            self.dir.display(),
+            self.files.len()
+        )
     }
 }
 
@@ -398,10 +429,13 @@ impl CameraSource {
                 device: device.into(),
             });
         }
-        let mut cap = quiet_opencv(|| VideoCapture::new(index, videoio::CAP_V4L2)).map_err(|e| VisionError::CameraOpen {
-            device: device.into(),
-            reason: e.message,
-        })?;
+        let mut cap =
+            quiet_opencv(|| VideoCapture::new(index, videoio::CAP_V4L2)).map_err(|e| {
+                VisionError::CameraOpen {
+                    device: device.into(),
+                    reason: e.message,
+                }
+            })?;
         if !cap.is_opened()? {
             return Err(VisionError::CameraOpen {
                 device: device.into(),
@@ -417,7 +451,11 @@ impl CameraSource {
         let _ = cap.set(videoio::CAP_PROP_FPS, req.frame_rate_hz);
         let _ = cap.set(videoio::CAP_PROP_BUFFERSIZE, 1.0);
         let fps = cap.get(videoio::CAP_PROP_FPS).unwrap_or(0.0);
-        let rate = if fps.is_finite() && fps > 0.0 { fps } else { req.frame_rate_hz };
+        let rate = if fps.is_finite() && fps > 0.0 {
+            fps
+        } else {
+            req.frame_rate_hz
+        };
         let shared = Arc::new(Shared {
             slot: Mutex::new(Slot {
                 frame: None,

@@ -242,7 +242,13 @@ struct Solution {
 }
 
 /// Residuals h_i − y(v0, t_i − t_launch) and their Jacobian over `sel`.
-fn residuals(m: &BallModel, t: &[f64], h: &[f64], sel: &[bool], p: &Vector2<f64>) -> (f64, Matrix2<f64>, Vector2<f64>) {
+fn residuals(
+    m: &BallModel,
+    t: &[f64],
+    h: &[f64],
+    sel: &[bool],
+    p: &Vector2<f64>,
+) -> (f64, Matrix2<f64>, Vector2<f64>) {
     let (v0, tl) = (p[0], p[1]);
     let dv = 1e-6 * v0.abs().max(1.0);
     let mut rss = 0.0;
@@ -270,7 +276,13 @@ fn rss_only(m: &BallModel, t: &[f64], h: &[f64], sel: &[bool], p: &Vector2<f64>)
         .sum()
 }
 
-fn levenberg_marquardt(m: &BallModel, t: &[f64], h: &[f64], sel: &[bool], p0: Vector2<f64>) -> Result<Solution, VisionError> {
+fn levenberg_marquardt(
+    m: &BallModel,
+    t: &[f64],
+    h: &[f64],
+    sel: &[bool],
+    p0: Vector2<f64>,
+) -> Result<Solution, VisionError> {
     let mut p = p0;
     let (mut rss, mut jtj, mut jtr) = residuals(m, t, h, sel, &p);
     let mut lambda = 1e-3;
@@ -309,12 +321,20 @@ fn levenberg_marquardt(m: &BallModel, t: &[f64], h: &[f64], sel: &[bool], p0: Ve
     if !(rss.is_finite() && p.iter().all(|v| v.is_finite())) {
         return Err(VisionError::Fit("the fit diverged".into()));
     }
-    Ok(Solution { p, jtj, rss, iterations })
+    Ok(Solution {
+        p,
+        jtj,
+        rss,
+        iterations,
+    })
 }
 
 /// A first guess from a parabola through the points (apex → v0 by E13).
 fn initial_guess(m: &BallModel, t: &[f64], h: &[f64], sel: &[bool]) -> Vector2<f64> {
-    let pts: Vec<(f64, f64)> = (0..t.len()).filter(|&i| sel[i]).map(|i| (t[i], h[i])).collect();
+    let pts: Vec<(f64, f64)> = (0..t.len())
+        .filter(|&i| sel[i])
+        .map(|i| (t[i], h[i]))
+        .collect();
     let from_apex = |t_apex: f64, h_apex: f64| {
         let v0 = if m.k_per_m > 0.0 {
             let vt = m.terminal_speed_mps();
@@ -345,22 +365,32 @@ fn initial_guess(m: &BallModel, t: &[f64], h: &[f64], sel: &[bool]) -> Vector2<f
             }
         }
     }
-    let (t_hi, h_hi) = pts
-        .iter()
-        .copied()
-        .fold((tm, f64::NEG_INFINITY), |a, b| if b.1 > a.1 { b } else { a });
+    let (t_hi, h_hi) =
+        pts.iter().copied().fold(
+            (tm, f64::NEG_INFINITY),
+            |a, b| if b.1 > a.1 { b } else { a },
+        );
     from_apex(t_hi, h_hi.max(0.05))
 }
 
 /// Fit the drag model to `(time, height)` points.
-pub fn fit_heights(m: &BallModel, t: &[f64], h: &[f64], opts: &FitOptions) -> Result<(HeightFit, Vec<bool>), VisionError> {
+pub fn fit_heights(
+    m: &BallModel,
+    t: &[f64],
+    h: &[f64],
+    opts: &FitOptions,
+) -> Result<(HeightFit, Vec<bool>), VisionError> {
     let n = t.len();
     if n != h.len() {
-        return Err(VisionError::Fit("times and heights differ in length".into()));
+        return Err(VisionError::Fit(
+            "times and heights differ in length".into(),
+        ));
     }
     let min_points = opts.min_points.max(3);
     if n < min_points {
-        return Err(VisionError::Fit(format!("{n} points; at least {min_points} are needed")));
+        return Err(VisionError::Fit(format!(
+            "{n} points; at least {min_points} are needed"
+        )));
     }
     if t.iter().chain(h.iter()).any(|v| !v.is_finite()) {
         return Err(VisionError::Fit("times and heights must be finite".into()));
@@ -369,10 +399,15 @@ pub fn fit_heights(m: &BallModel, t: &[f64], h: &[f64], opts: &FitOptions) -> Re
     let mut sol = levenberg_marquardt(m, t, h, &sel, initial_guess(m, t, h, &sel))?;
     let mut total_iterations = sol.iterations;
     for _ in 0..opts.max_rounds {
-        let res: Vec<f64> = (0..n).map(|i| h[i] - height_at(m, sol.p[0], t[i] - sol.p[1])).collect();
+        let res: Vec<f64> = (0..n)
+            .map(|i| h[i] - height_at(m, sol.p[0], t[i] - sol.p[1]))
+            .collect();
         let mut abs_in: Vec<f64> = (0..n).filter(|&i| sel[i]).map(|i| res[i].abs()).collect();
         let sigma = (1.4826 * median(&mut abs_in)).max(opts.sigma_floor_m);
-        let new_sel: Vec<bool> = res.iter().map(|r| r.abs() <= opts.outlier_sigma * sigma).collect();
+        let new_sel: Vec<bool> = res
+            .iter()
+            .map(|r| r.abs() <= opts.outlier_sigma * sigma)
+            .collect();
         if new_sel.iter().filter(|s| **s).count() < min_points || new_sel == sel {
             break;
         }
@@ -423,11 +458,9 @@ pub fn fit_track(
     let used = sel.iter().filter(|s| **s).count();
     let dof = used.saturating_sub(2).max(1) as f64;
     let s2 = sol.rss / dof;
-    let cov = sol
-        .jtj
-        .try_inverse()
-        .map(|c| c * s2)
-        .ok_or_else(|| VisionError::Fit("the track does not determine v0 and t_launch (singular)".into()))?;
+    let cov = sol.jtj.try_inverse().map(|c| c * s2).ok_or_else(|| {
+        VisionError::Fit("the track does not determine v0 and t_launch (singular)".into())
+    })?;
     let (v0, tl) = (sol.v0_mps, sol.t_launch_s);
     // On the steady clock, the clock line's own error moves every frame time
     // (an offset error shifts them all; a period error stretches them about
@@ -439,7 +472,11 @@ pub fn fit_track(
             let dp = cc[(1, 1)].sqrt().max(1e-9);
             let idx: Vec<f64> = points.iter().map(|p| p.index as f64 - mid).collect();
             let shifted = |sign: f64| -> Result<Vector2<f64>, VisionError> {
-                let ts: Vec<f64> = t.iter().zip(&idx).map(|(ti, di)| ti + sign * dp * di).collect();
+                let ts: Vec<f64> = t
+                    .iter()
+                    .zip(&idx)
+                    .map(|(ti, di)| ti + sign * dp * di)
+                    .collect();
                 Ok(levenberg_marquardt(m, &ts, &h, &sel, Vector2::new(v0, tl))?.p)
             };
             let d = (shifted(1.0)? - shifted(-1.0)?) / (2.0 * dp);
@@ -499,6 +536,11 @@ pub fn fit_track(
     })
 }
 
+/// How many recent frames the tracker's frame clock is fitted to (about a
+/// minute at 30 frames/s: long enough for a precise period, short enough
+/// that a long session's refits stay cheap).
+pub const CLOCK_WINDOW_FRAMES: usize = 2048;
+
 /// Collects frame stamps and ball heights as they arrive, splits them into
 /// launches (a gap of `gap_s` without the ball starts a new one) and fits them.
 #[derive(Debug, Clone)]
@@ -529,14 +571,22 @@ impl Tracker {
         self
     }
 
-    /// Every frame, ball or not: feeds the frame clock.
+    /// Every frame, ball or not: feeds the frame clock (the last
+    /// [`CLOCK_WINDOW_FRAMES`] frames are kept).
     pub fn observe_frame(&mut self, index: u64, t_s: f64) {
+        if self.stamps.len() >= 2 * CLOCK_WINDOW_FRAMES {
+            self.stamps.drain(..self.stamps.len() - CLOCK_WINDOW_FRAMES);
+        }
         self.stamps.push((index, t_s));
     }
 
     /// A ball height seen in a frame.
     pub fn add_detection(&mut self, index: u64, t_s: f64, height_m: f64) {
-        let p = TrackPoint { index, t_s, height_m };
+        let p = TrackPoint {
+            index,
+            t_s,
+            height_m,
+        };
         match self.tracks.last_mut() {
             Some(tr) if tr.last().is_some_and(|l| t_s - l.t_s <= self.gap_s) => tr.push(p),
             _ => self.tracks.push(vec![p]),
@@ -544,7 +594,8 @@ impl Tracker {
     }
 
     pub fn clock(&self) -> Option<TimestampModel> {
-        TimestampModel::fit(&self.stamps)
+        let from = self.stamps.len().saturating_sub(CLOCK_WINDOW_FRAMES);
+        TimestampModel::fit(&self.stamps[from..])
     }
 
     pub fn tracks(&self) -> &[Vec<TrackPoint>] {
@@ -554,7 +605,12 @@ impl Tracker {
     /// Fit the launch being tracked now (the last one).
     pub fn fit_current(&self) -> Option<Result<LaunchFit, VisionError>> {
         let tr = self.tracks.last()?;
-        Some(fit_track(&self.model, tr, self.clock().as_ref(), &self.opts))
+        Some(fit_track(
+            &self.model,
+            tr,
+            self.clock().as_ref(),
+            &self.opts,
+        ))
     }
 
     /// Fit every launch seen.
@@ -574,16 +630,41 @@ mod tests {
     #[test]
     fn timestamp_model_recovers_a_steady_clock() {
         let stamps: Vec<(u64, f64)> = (0..60)
-            .map(|i| (i, 0.5 + i as f64 / 30.0 + if i % 2 == 0 { 0.002 } else { -0.002 }))
+            .map(|i| {
+                (
+                    i,
+                    0.5 + i as f64 / 30.0 + if i % 2 == 0 { 0.002 } else { -0.002 },
+                )
+            })
             .collect();
         let c = TimestampModel::fit(&stamps).unwrap();
         assert!((c.period_s - 1.0 / 30.0).abs() < 1e-5);
         assert!((c.offset_s - 0.5).abs() < 1e-3);
         assert!(c.steady);
         // An erratic clock is not steady.
-        let erratic: Vec<(u64, f64)> = (0..60).map(|i| (i, (i as f64 / 30.0) + 0.03 * ((i * 7919 % 13) as f64 - 6.0))).collect();
+        let erratic: Vec<(u64, f64)> = (0..60)
+            .map(|i| (i, (i as f64 / 30.0) + 0.03 * ((i * 7919 % 13) as f64 - 6.0)))
+            .collect();
         assert!(!TimestampModel::fit(&erratic).unwrap().steady);
         assert!(TimestampModel::fit(&stamps[..2]).is_none());
+    }
+
+    #[test]
+    fn tracker_clock_uses_a_bounded_window() {
+        let m = BallModel::new(0.0027, 0.040, 0.45, 1.2, 9.807);
+        let mut tr = Tracker::new(m, FitOptions::default());
+        // A clock that changes rate halfway: only the recent rate counts.
+        for i in 0..6000u64 {
+            let t = if i < 3000 {
+                i as f64 / 25.0
+            } else {
+                120.0 + (i - 3000) as f64 / 30.0
+            };
+            tr.observe_frame(i, t);
+        }
+        let c = tr.clock().unwrap();
+        assert_eq!(c.frames, CLOCK_WINDOW_FRAMES);
+        assert!((c.period_s - 1.0 / 30.0).abs() < 1e-12);
     }
 
     #[test]
@@ -591,7 +672,10 @@ mod tests {
         let m = BallModel::new(0.0027, 0.040, 0.45, 1.2, 9.807);
         let (v0, tl) = (6.8, 0.213);
         let t: Vec<f64> = (7..45).map(|i| f64::from(i) / 30.0).collect();
-        let h: Vec<f64> = t.iter().map(|&ti| m.vertical_state(v0, ti - tl).0).collect();
+        let h: Vec<f64> = t
+            .iter()
+            .map(|&ti| m.vertical_state(v0, ti - tl).0)
+            .collect();
         let (s, sel) = fit_heights(&m, &t, &h, &FitOptions::default()).unwrap();
         assert!((s.v0_mps - v0).abs() < 1e-7, "{}", s.v0_mps);
         assert!((s.t_launch_s - tl).abs() < 1e-8);
@@ -602,6 +686,12 @@ mod tests {
     fn too_few_points_is_an_error() {
         let m = BallModel::new(0.0027, 0.040, 0.45, 1.2, 9.807);
         assert!(fit_heights(&m, &[0.1, 0.2], &[0.5, 0.9], &FitOptions::default()).is_err());
-        assert!(fit_heights(&m, &[0.1, 0.2, 0.3, 0.4, f64::NAN], &[0.5, 0.9, 1.0, 1.1, 1.2], &FitOptions::default()).is_err());
+        assert!(fit_heights(
+            &m,
+            &[0.1, 0.2, 0.3, 0.4, f64::NAN],
+            &[0.5, 0.9, 1.0, 1.1, 1.2],
+            &FitOptions::default()
+        )
+        .is_err());
     }
 }

@@ -11,8 +11,8 @@ use super::track::{FitOptions, LaunchFit, TimestampModel, Tracker};
 use super::VisionError;
 use crate::model::ball::BallModel;
 use crossbeam_channel::{bounded, Receiver, SendTimeoutError, Sender};
-use serde::Serialize;
 use opencv::prelude::*;
+use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -105,8 +105,24 @@ fn send(tx: &Sender<WorkerMessage>, stop: &AtomicBool, mut msg: WorkerMessage) -
 }
 
 impl VisionWorker {
-    /// Start the pipeline on its own thread.
+    /// Start the pipeline on its own thread with the default options.
     pub fn spawn(
+        source: Box<dyn FrameSource>,
+        detector: Detector,
+        calibration: Calibration,
+        model: BallModel,
+    ) -> Result<Self, VisionError> {
+        Self::spawn_with(
+            source,
+            detector,
+            calibration,
+            model,
+            WorkerOptions::default(),
+        )
+    }
+
+    /// Start the pipeline on its own thread.
+    pub fn spawn_with(
         source: Box<dyn FrameSource>,
         detector: Detector,
         calibration: Calibration,
@@ -202,7 +218,7 @@ fn run(
             stopped = true;
             break;
         }
-        let frame = match source.next_frame() {
+        let mut frame = match source.next_frame() {
             Ok(Some(f)) => f,
             Ok(None) => break,
             Err(e) => {
@@ -246,7 +262,8 @@ fn run(
                 fit = Some(f);
             }
             if let Some(s) = saver.as_mut() {
-                s.offer(frame.index, &frame.image, d);
+                // The frame is not needed after this: hand it over uncopied.
+                s.offer_owned(frame.index, std::mem::take(&mut frame.image), d);
             }
         }
         let preview = detector.preview(opts.preview_width).unwrap_or(Preview {

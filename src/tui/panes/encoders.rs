@@ -86,11 +86,11 @@ pub fn render(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
         Span::styled(format!("window {} s", num(e.window_s(), 3)), theme.accent),
         Span::styled(
             format!(
-                " · autoscale {} · step {} rad · pan {:?} · tilt {:?}",
+                " · autoscale {} · step {} rad · pan {} · tilt {}",
                 if e.autoscale { "on" } else { "off" },
                 num(e.step_size_rad(), 3),
-                e.controller[0],
-                e.controller[1]
+                format!("{:?}", e.controller[0]).to_uppercase(),
+                format!("{:?}", e.controller[1]).to_uppercase()
             ),
             theme.muted,
         ),
@@ -140,7 +140,7 @@ fn render_axis(f: &mut Frame, area: Rect, s: &State, theme: &Theme, axis: AxisId
     f.render_widget(Paragraph::new(readout), line);
     // Each chart needs about 5 rows to say anything; drop the lower ones first.
     let n = match charts.height {
-        h if h >= 15 => 3,
+        h if h >= 24 => 3,
         h if h >= 10 => 2,
         h if h >= 4 => 1,
         _ => 0,

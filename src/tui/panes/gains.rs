@@ -21,7 +21,7 @@ pub fn render(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
         render_table(f, l, s, theme, true);
         f.render_widget(Paragraph::new(side).block(block(theme, "design", false)), r);
     } else {
-        let side_h = (side.len() as u16 + 2).min(area.height / 2);
+        let side_h = (side.len() as u16 + 2).min(area.height / 3).max(3);
         let [l, r] = Layout::vertical([Constraint::Min(0), Constraint::Length(side_h)]).areas(area);
         render_table(f, l, s, theme, area.width >= 64);
         f.render_widget(Paragraph::new(side).block(block(theme, "design", false)), r);

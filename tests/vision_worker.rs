@@ -1,0 +1,111 @@
+//! The vision worker: per-frame results with preview and fit on a channel,
+//! a summary at the end, and stopping a source that would run for ever.
+
+use ballstriker::model::ball::BallModel;
+use ballstriker::profile::{self, Profile};
+use ballstriker::vision::calib::Calibration;
+use ballstriker::vision::detect::{Detector, DetectorConfig};
+use ballstriker::vision::sim_camera::{simulate_launches, SimCamera};
+use ballstriker::vision::worker::{VisionWorker, WorkerMessage, WorkerOptions};
+use std::time::Duration;
+
+fn profile() -> Profile {
+    profile::parse(profile::EMBEDDED_DEFAULT, "t")
+        .unwrap()
+        .profile
+}
+
+fn detector(p: &Profile, cal: &Calibration) -> Detector {
+    Detector::new(
+        DetectorConfig::for_rig(
+            p,
+            cal,
+            640,
+            480,
+            DetectorConfig::default_roi_half_width_m(p),
+        )
+        .unwrap(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn results_carry_detection_preview_and_fit() {
+    let p = profile();
+    let cal = Calibration::from_profile(&p.camera).unwrap();
+    let sim = simulate_launches(&p, 1, 2).unwrap().remove(0);
+    let frames = sim.camera.view().config.frames;
+    let w = VisionWorker::spawn_with(
+        Box::new(sim.camera),
+        detector(&p, &cal),
+        cal,
+        BallModel::from_profile(&p),
+        WorkerOptions::default(),
+    )
+    .unwrap();
+    let (results, summary) = w.run_to_end().unwrap();
+    assert_eq!(results.len() as u64, frames);
+    assert_eq!(summary.frames, frames);
+    assert!(!summary.stopped);
+    let with_ball: Vec<_> = results.iter().filter(|r| r.detection.is_some()).collect();
+    assert_eq!(summary.detections, with_ball.len() as u64);
+    // The preview: 80 cells across, with the ball's cell set.
+    let r = with_ball[with_ball.len() / 2];
+    assert_eq!((r.preview.width, r.preview.height), (80, 60));
+    let d = r.detection.unwrap();
+    let cell = r.preview.cell_px as f64;
+    let (cx, cy) = ((d.x_px / cell) as usize, (d.y_px / cell) as usize);
+    assert_eq!(r.preview.bits[cy * 80 + cx], 1);
+    // No fit before five detections; a fit once there are enough, close to the truth.
+    assert!(with_ball[2].fit.is_none());
+    let last = results
+        .last()
+        .unwrap()
+        .fit
+        .as_ref()
+        .expect("a fit by the end");
+    let truth = sim.launch.vertical_speed_mps();
+    assert!(((last.v0_mps - truth) / truth).abs() < 0.01);
+    assert_eq!(summary.fits.len(), 1);
+    assert!(summary.clock.unwrap().steady);
+}
+
+#[test]
+fn stop_ends_an_endless_source() {
+    let p = profile();
+    let cal = Calibration::from_profile(&p.camera).unwrap();
+    let sim = simulate_launches(&p, 1, 2).unwrap().remove(0);
+    let endless = SimCamera::from_profile(&p, sim.launch.clone(), u64::MAX, 4).unwrap();
+    let w = VisionWorker::spawn_with(
+        Box::new(endless),
+        detector(&p, &cal),
+        cal,
+        BallModel::from_profile(&p),
+        WorkerOptions {
+            channel_capacity: 4,
+            ..WorkerOptions::default()
+        },
+    )
+    .unwrap();
+    for _ in 0..5 {
+        match w.receiver().recv_timeout(Duration::from_secs(30)).unwrap() {
+            WorkerMessage::Frame(_) => {}
+            other => panic!("expected a frame, got {other:?}"),
+        }
+    }
+    w.stop();
+    // Frames already queued, then the summary saying it was stopped.
+    let mut n = 0;
+    loop {
+        match w.receiver().recv_timeout(Duration::from_secs(30)).unwrap() {
+            WorkerMessage::Frame(_) => n += 1,
+            WorkerMessage::Finished(s) => {
+                assert!(s.stopped);
+                break;
+            }
+            WorkerMessage::Failed(e) => panic!("{e}"),
+        }
+        assert!(n < 10, "the worker kept going after stop");
+    }
+    w.join();
+}
