@@ -273,3 +273,43 @@ fn amplifier_saturates() {
     assert!((m.voltage_to_torque_nm(0, 50.0) - 10.3 * 0.0699225).abs() < 1e-5);
     assert!((m.voltage_to_torque_nm(1, -50.0) + 10.4 * 0.0699225).abs() < 1e-5);
 }
+
+#[test]
+fn closed_forms_agree_with_the_crates_own_flight_integration() {
+    // A vertical launch from the floor through `flight`: its flight time is the
+    // E11 + E12 time back to the launch height, its apex E13, its impact speed
+    // the E12 speed at height zero.
+    for &(c, v0) in &[(0.5, 7.25), (0.45, 6.8), (0.4, 4.0)] {
+        let m = BallModel::new(0.0027, 0.040, c, 1.2, 9.807);
+        let f = flight(
+            &m,
+            v0,
+            90.0,
+            0.0,
+            FlightOptions {
+                step_s: 2.5e-4,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let p = m.predict(v0, 0.0).unwrap();
+        assert!(
+            rel(f.flight_time_s, p.strike_time_s) < 1e-9,
+            "{} vs {}",
+            f.flight_time_s,
+            p.strike_time_s
+        );
+        assert!(
+            rel(f.apex_height_m, p.apex_height_m) < 1e-9,
+            "{} vs {}",
+            f.apex_height_m,
+            p.apex_height_m
+        );
+        assert!(
+            rel(f.impact_speed_mps, p.strike_speed_mps) < 1e-9,
+            "{} vs {}",
+            f.impact_speed_mps,
+            p.strike_speed_mps
+        );
+    }
+}

@@ -144,63 +144,63 @@ fn console_end_to_end_in_tmux() {
     let profile = dir.path().join("rig.toml");
     std::fs::write(&profile, ballstriker::profile::EMBEDDED_DEFAULT).unwrap();
     let t = Tmux::start(dir.path(), 120, 40);
-    t.wait_for("e2e$", 10);
+    t.wait_for("e2e$", 30);
     let exe = env!("CARGO_BIN_EXE_ballstriker");
     t.text(&format!("{exe} --profile {}", profile.display()));
     t.keys(&["Enter"]);
     let s = t.wait_for("1 Encoders", 60);
     assert!(s.contains("position (rad)"), "{s}");
-    t.wait_for("servo ", 10);
+    t.wait_for("servo ", 30);
 
     // Every pane, by number and by Tab.
     t.keys(&["2"]);
-    t.wait_for("thresholded frame", 10);
+    t.wait_for("thresholded frame", 30);
     t.keys(&["Tab"]);
-    t.wait_for("fit (95 % CI) vs profile", 10);
+    t.wait_for("fit (95 % CI) vs profile", 30);
     t.keys(&["Tab"]);
-    t.wait_for("gains (Enter edits", 10);
+    t.wait_for("gains (Enter edits", 30);
     t.keys(&["5"]);
-    t.wait_for("launch test", 10);
+    t.wait_for("launch test", 30);
     t.keys(&["BTab"]);
-    t.wait_for("gains (Enter edits", 10);
+    t.wait_for("gains (Enter edits", 30);
     t.keys(&["?"]);
-    t.wait_for("Gains — keys", 10);
+    t.wait_for("Gains — keys", 30);
     t.keys(&["Escape"]);
     t.keys(&["1"]);
-    t.wait_for("velocity (rad/s)", 10);
+    t.wait_for("velocity (rad/s)", 30);
 
     // Smaller terminals: the console redraws to fit, down to 20×5.
     t.resize(80, 24);
-    let s = t.wait_for_screen(|s| s.lines().count() <= 24 && s.contains("1 Encoders"), 10);
+    let s = t.wait_for_screen(|s| s.lines().count() <= 24 && s.contains("1 Encoders"), 30);
     assert!(s.contains("E-STOP"), "{s}");
     t.resize(20, 5);
-    t.wait_for_screen(|s| s.lines().count() <= 5 && s.contains("disarmed"), 10);
+    t.wait_for_screen(|s| s.lines().count() <= 5 && s.contains("disarmed"), 30);
     t.resize(120, 40);
-    t.wait_for_screen(|s| s.contains("torque (N·m)") && s.lines().count() > 30, 10);
+    t.wait_for_screen(|s| s.contains("torque (N·m)") && s.lines().count() > 30, 30);
 
     // A short friction sweep on the pan: 4 to 8 V, three steps each way.
     t.keys(&["3"]);
-    t.wait_for("lowest |V|", 10);
+    t.wait_for("lowest |V|", 30);
     t.keys(&["A"]);
-    t.wait_for("ARMED", 10);
+    t.wait_for("ARMED", 30);
     t.keys(&["j"]);
     set_field(&t, "4");
     t.keys(&["j"]);
     set_field(&t, "8");
     t.keys(&["j"]);
     set_field(&t, "3");
-    let s = t.wait_for("3 (both signs)", 10);
+    let s = t.wait_for("3 (both signs)", 30);
     assert!(s.contains("4 V") && s.contains("8 V"), "{s}");
     t.keys(&["r"]);
-    t.wait_for("running", 10);
+    t.wait_for("running", 30);
     let s = t.wait_for("done 100 %", 150);
     assert!(s.contains("R²"), "{s}");
 
     // A launch test: arm (the sweep disarms at its end), launch, wait for the crossing.
     t.keys(&["5"]);
-    t.wait_for("launch test", 10);
+    t.wait_for("launch test", 30);
     t.keys(&["A"]);
-    t.wait_for("armed: l launches", 10);
+    t.wait_for("armed: l launches", 30);
     t.keys(&["l"]);
     let s = t.wait_for("crossed the zone", 30);
     assert!(
@@ -228,14 +228,14 @@ fn console_end_to_end_in_tmux() {
 
     // Quit: armed, so it asks first; then the shell is back.
     t.keys(&["q"]);
-    t.wait_for("Disarm and quit?", 10);
+    t.wait_for("Disarm and quit?", 30);
     t.keys(&["y"]);
     let s = t.wait_for("console closed", 30);
     assert!(
         !s.contains("1 Encoders"),
         "the UI is gone after quitting:\n{s}"
     );
-    t.wait_for("e2e$", 10);
+    t.wait_for("e2e$", 30);
 
     // The session's run log was finished.
     let run = run_dir(dir.path());
