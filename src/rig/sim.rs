@@ -659,11 +659,15 @@ fn run_realtime(
     loop {
         n = n.wrapping_add(1);
         let deadline = t0 + period * n;
+        // Spin the last stretch only while armed: a disarmed rig has no
+        // torque to time, and an idle console should not burn a core.
+        let armed = w.servo.armed();
+        let margin = if armed { spin } else { Duration::ZERO };
         let now = Instant::now();
-        if deadline > now + spin {
-            std::thread::sleep(deadline - now - spin);
+        if deadline > now + margin {
+            std::thread::sleep(deadline - now - margin);
         }
-        while Instant::now() < deadline {
+        while armed && Instant::now() < deadline {
             std::hint::spin_loop();
         }
         let woke = Instant::now();
@@ -678,7 +682,10 @@ fn run_realtime(
             }
             n = n.wrapping_add(missed);
         }
-        stats.record(late.as_secs_f64() * 1e6, woke, n as u64);
+        // Period error is what matters while the loop drives the rig.
+        if armed {
+            stats.record(late.as_secs_f64() * 1e6, woke, n as u64);
+        }
         while let Ok(m) = rx.try_recv() {
             match m {
                 Msg::Shutdown => return,
