@@ -1,7 +1,8 @@
 //! The interactive console: `ballstriker` with no command, or `ballstriker tui`.
 //! Builds the rig (the simulated one at wall-clock pace), the simulated
 //! camera's vision pipeline, the session's run log and the theme, then hands
-//! them to the library's console.
+//! them to the library's console. `--replay DIR` plays a recorded console
+//! session back through the same panes instead (read-only, no run log).
 
 use super::{CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
@@ -12,6 +13,7 @@ use ballstriker::tui::app::{lqg_designer, State};
 use ballstriker::tui::export::png_exporter;
 use ballstriker::tui::friction::ident_factory;
 use ballstriker::tui::live_vision::{LaunchRelay, Shared, SimVisionFeed};
+use ballstriker::tui::replay::{Pace, ReplayControl, ReplayRig};
 use ballstriker::tui::runlog::ConsoleLog;
 use ballstriker::tui::theme::{ColorDepth, Theme};
 use ballstriker::tui::worker::TelemetryTap;
@@ -51,9 +53,15 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
     if ctx.global.json {
         bail!("the console is interactive; --json is for the other commands");
     }
-    if a.replay.is_some() {
-        bail!("--replay: playing a session back is not supported yet (see `ballstriker logs list` and `ballstriker export`)");
-    }
+    // A recording that cannot be played is refused before anything else is
+    // set up (and without needing a terminal).
+    let replay = match &a.replay {
+        Some(dir) => Some(
+            ReplayControl::load(dir)
+                .with_context(|| format!("--replay {}: cannot play it back", dir.display()))?,
+        ),
+        None => None,
+    };
     let fps = a.fps.unwrap_or(DEFAULT_FPS);
     if !(fps.is_finite() && (1.0..=60.0).contains(&fps)) {
         bail!("--fps must be between 1 and 60, got {fps}");
@@ -63,6 +71,9 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         .clone()
         .unwrap_or_else(|| Theme::default_name(std::env::var("NO_COLOR").ok().as_deref()).into());
     let theme = Theme::load(&theme_name)?.for_depth(ColorDepth::detect());
+    if let Some(control) = replay {
+        return run_replay(ctx, a, control, theme, fps);
+    }
     match ctx.global.rig.as_str() {
         "sim" => {}
         other if other.starts_with("serial:") => {
@@ -125,6 +136,7 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         vision,
         taps,
         redraw_hz: fps,
+        replay: None,
     })?;
     let text = match &log_dir {
         Some(d) => format!("console closed; run log {}", d.display()),
@@ -133,5 +145,37 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
     Ok(Output::new(
         json!({"ok": true, "log": log_dir.map(|d| d.display().to_string())}),
         text,
+    ))
+}
+
+/// Play a recorded session back: the replay stands in for the rig, there is
+/// no camera, and no run log is written.
+fn run_replay(ctx: &Ctx, a: &TuiArgs, control: ReplayControl, theme: Theme, fps: f64) -> CmdResult {
+    if !std::io::stdout().is_terminal() {
+        bail!("the console needs a terminal on stdout (use `ballstriker export` to plot a run)");
+    }
+    let source = control.status().source;
+    let rig: Box<dyn Rig> = Box::new(ReplayRig::new(control.clone(), Pace::WallClock));
+    let state = State::new(&ctx.profile, &rig.name());
+    let export_dir = a
+        .export_dir
+        .clone()
+        .unwrap_or_else(|| default_logs_dir().join("exports"));
+    tui::run(ConsoleConfig {
+        state,
+        theme,
+        rig,
+        sweep_factory: ident_factory(),
+        designer: lqg_designer(),
+        exporter: png_exporter(ctx.profile.profile.meta.name.clone()),
+        export_dir,
+        vision: None,
+        taps: Vec::new(),
+        redraw_hz: fps,
+        replay: Some(control),
+    })?;
+    Ok(Output::new(
+        json!({"ok": true, "replayed": source}),
+        format!("replay of {source} closed"),
     ))
 }

@@ -1,11 +1,14 @@
 //! Replay of a recorded console session: the samples of its run log played
 //! back at a chosen speed, with pause and seek, as the console's panes would
-//! have received them from the rig. Pure: the caller supplies wall-clock time.
+//! have received them from the rig, with the rig's recorded events (trips,
+//! balls, refusals) at their times. Pure: the caller supplies wall-clock time.
 
-use super::runlog::RunData;
+use super::runlog::{RunData, DATA_FILE, MANIFEST_FILE};
 use super::ExportError;
-use crate::rig::{AxisMode, Sample};
-use std::path::Path;
+use crate::rig::{AxisMode, BallEvent, Sample, Telemetry, Trip};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
 
 /// Columns a console session records (see `tui::runlog`).
 const NEEDED: [&str; 9] = [
@@ -23,10 +26,56 @@ const NEEDED: [&str; 9] = [
 pub const MIN_SPEED: f64 = 0.125;
 pub const MAX_SPEED: f64 = 64.0;
 
+/// Why a run folder cannot be played back.
+#[derive(Debug, Error)]
+pub enum ReplayError {
+    #[error(transparent)]
+    Load(#[from] ExportError),
+    #[error(
+        "{}: not a console session (a '{kind}' run): replay needs column '{column}', the run has: {available}",
+        dir.display()
+    )]
+    NotASession {
+        dir: PathBuf,
+        kind: String,
+        column: String,
+        available: String,
+    },
+    #[error("{}: the recording has no samples to play", file.display())]
+    Empty { file: PathBuf },
+    #[error("{}:{line}: t_s {message}", file.display())]
+    BadTime {
+        file: PathBuf,
+        line: usize,
+        message: String,
+    },
+}
+
+/// One of the rig's recorded events, due at session time `t_s`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayEvent {
+    pub t_s: f64,
+    /// As the rig streamed it (a trip, a ball event, a refusal).
+    pub telemetry: Telemetry,
+}
+
+/// What one step of playback delivered.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Played<'a> {
+    pub samples: &'a [Sample],
+    pub events: &'a [ReplayEvent],
+}
+
 /// A session being played back.
 #[derive(Debug, Clone)]
 pub struct Replay {
     samples: Vec<Sample>,
+    /// Recorded events in time order.
+    events: Vec<ReplayEvent>,
+    /// Index of the first event not yet delivered.
+    next_event: usize,
+    /// What loading skipped or noticed (a partial last line, unreadable events).
+    pub notes: Vec<String>,
     /// Playback position in session time, seconds.
     position_s: f64,
     speed: f64,
@@ -38,23 +87,46 @@ pub struct Replay {
 
 impl Replay {
     /// Load a recorded run folder. Any run with the console's columns plays.
-    pub fn load(dir: &Path) -> Result<Self, ExportError> {
+    pub fn load(dir: &Path) -> Result<Self, ReplayError> {
         let data = RunData::load(dir)?;
         Self::from_data(&data)
     }
 
-    pub fn from_data(data: &RunData) -> Result<Self, ExportError> {
+    pub fn from_data(data: &RunData) -> Result<Self, ReplayError> {
         let mut cols = Vec::with_capacity(NEEDED.len());
         for name in NEEDED {
             match data.column(name) {
                 Some(c) => cols.push(c),
                 None => {
-                    return Err(ExportError::MissingColumn {
-                        kind: "replay".into(),
+                    return Err(ReplayError::NotASession {
+                        dir: data.dir.clone(),
+                        kind: data.manifest.kind.clone(),
                         column: name.into(),
                         available: data.columns.join(", "),
                     })
                 }
+            }
+        }
+        let file = data.dir.join(DATA_FILE);
+        if cols[0].is_empty() {
+            return Err(ReplayError::Empty { file });
+        }
+        // Playback finds its place by binary search: the clock must be finite
+        // and never go backwards. Line 1 is the header.
+        for (k, t) in cols[0].iter().enumerate() {
+            let message = if !t.is_finite() {
+                Some(format!("is {t}, not a finite time"))
+            } else if k > 0 && *t < cols[0][k - 1] {
+                Some(format!("goes backwards ({} after {})", t, cols[0][k - 1]))
+            } else {
+                None
+            };
+            if let Some(message) = message {
+                return Err(ReplayError::BadTime {
+                    file,
+                    line: k + 2,
+                    message,
+                });
             }
         }
         let opt = |name: &str| data.column(name);
@@ -78,8 +150,17 @@ impl Replay {
             });
         }
         let start = samples.first().map_or(0.0, |s| s.t_s);
+        let mut notes = data.notes.clone();
+        let events = recorded_events(
+            &data.manifest.extra,
+            &data.dir.join(MANIFEST_FILE),
+            &mut notes,
+        );
         Ok(Self {
             samples,
+            events,
+            next_event: 0,
+            notes,
             position_s: start,
             speed: 1.0,
             paused: false,
@@ -137,6 +218,7 @@ impl Replay {
         };
         self.position_s = t;
         self.next = self.samples.partition_point(|s| s.t_s <= t);
+        self.next_event = self.events.partition_point(|e| e.t_s <= t);
     }
     pub fn seek_by(&mut self, dt_s: f64) {
         self.seek(self.position_s + dt_s);
@@ -145,14 +227,34 @@ impl Replay {
     /// Advance by `wall_dt_s` of wall-clock time at the current speed and
     /// return the samples that became due (none while paused).
     pub fn advance(&mut self, wall_dt_s: f64) -> &[Sample] {
+        self.play(wall_dt_s).samples
+    }
+
+    /// Like `advance`, with the recorded events that became due as well.
+    pub fn play(&mut self, wall_dt_s: f64) -> Played<'_> {
         if self.paused || !(wall_dt_s.is_finite() && wall_dt_s > 0.0) {
-            return &[];
+            return Played {
+                samples: &[],
+                events: &[],
+            };
         }
         self.position_s = (self.position_s + wall_dt_s * self.speed).min(self.end_s());
+        let pos = self.position_s;
         let from = self.next;
-        let to = from + self.samples[from..].partition_point(|s| s.t_s <= self.position_s);
+        let to = from + self.samples[from..].partition_point(|s| s.t_s <= pos);
         self.next = to;
-        &self.samples[from..to]
+        let e_from = self.next_event;
+        let e_to = e_from + self.events[e_from..].partition_point(|e| e.t_s <= pos);
+        self.next_event = e_to;
+        Played {
+            samples: &self.samples[from..to],
+            events: &self.events[e_from..e_to],
+        }
+    }
+
+    /// Every recorded event, in time order.
+    pub fn events(&self) -> &[ReplayEvent] {
+        &self.events
     }
 
     /// The recorded samples in the `span_s` before the playback position.
@@ -162,6 +264,94 @@ impl Replay {
             .partition_point(|s| s.t_s < self.position_s - span_s);
         &self.samples[lo..self.next.max(lo)]
     }
+}
+
+/// The console's events from a manifest's `extra.events` (see
+/// `tui::runlog`): `{"trip": Trip}`, `{"ball": BallEvent}` and
+/// `{"refused": reason, "t_s": t}`. An entry that cannot be read, or a
+/// refusal without a time (older recordings), is skipped with a note.
+fn recorded_events(extra: &Value, manifest: &Path, notes: &mut Vec<String>) -> Vec<ReplayEvent> {
+    let Some(list) = extra.get("events") else {
+        return Vec::new();
+    };
+    let Some(list) = list.as_array() else {
+        notes.push(format!(
+            "{}: extra.events is not a list: no events replayed",
+            manifest.display()
+        ));
+        return Vec::new();
+    };
+    let mut events = Vec::with_capacity(list.len());
+    let mut skipped = Vec::new();
+    for (i, v) in list.iter().enumerate() {
+        match parse_event(v) {
+            Ok(e) => events.push(e),
+            Err(why) => skipped.push(format!("[{i}] {why}")),
+        }
+    }
+    if !skipped.is_empty() {
+        let shown: Vec<&str> = skipped.iter().take(3).map(String::as_str).collect();
+        notes.push(format!(
+            "{}: {} recorded event(s) skipped: {}{}",
+            manifest.display(),
+            skipped.len(),
+            shown.join("; "),
+            if skipped.len() > shown.len() {
+                "; …"
+            } else {
+                ""
+            }
+        ));
+    }
+    // Stable: events recorded at the same time keep their order.
+    events.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    events
+}
+
+fn parse_event(v: &Value) -> Result<ReplayEvent, String> {
+    let finite = |t: f64| {
+        if t.is_finite() {
+            Ok(t)
+        } else {
+            Err(format!("time {t} is not finite"))
+        }
+    };
+    if let Some(trip) = v.get("trip") {
+        let trip: Trip = serde_json::from_value(trip.clone()).map_err(|e| format!("trip: {e}"))?;
+        return Ok(ReplayEvent {
+            t_s: finite(trip.t_s)?,
+            telemetry: Telemetry::Trip(trip),
+        });
+    }
+    if let Some(ball) = v.get("ball") {
+        let ball: BallEvent =
+            serde_json::from_value(ball.clone()).map_err(|e| format!("ball: {e}"))?;
+        let t = match ball {
+            BallEvent::Launched { t_s, .. }
+            | BallEvent::CrossedZone { t_s, .. }
+            | BallEvent::Struck { t_s, .. }
+            | BallEvent::Landed { t_s, .. } => t_s,
+        };
+        return Ok(ReplayEvent {
+            t_s: finite(t)?,
+            telemetry: Telemetry::Ball(ball),
+        });
+    }
+    if let Some(reason) = v.get("refused") {
+        let reason = reason
+            .as_str()
+            .ok_or("refused: the reason is not text")?
+            .to_string();
+        let t = v
+            .get("t_s")
+            .and_then(Value::as_f64)
+            .ok_or("refused: no time recorded")?;
+        return Ok(ReplayEvent {
+            t_s: finite(t)?,
+            telemetry: Telemetry::Refused { reason },
+        });
+    }
+    Err("not a trip, ball or refusal".into())
 }
 
 #[cfg(test)]
@@ -253,5 +443,97 @@ mod tests {
             e.to_string().contains("t_s") || e.to_string().contains("pan_rad"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn recorded_events_play_at_their_times_and_bad_ones_are_noted() {
+        use crate::rig::{AxisId, TripReason};
+        let tmp = tempfile::tempdir().unwrap();
+        let cols = [
+            "t_s",
+            "pan_rad",
+            "tilt_rad",
+            "pan_vel_rad_s",
+            "tilt_vel_rad_s",
+        ];
+        let cols: Vec<&str> = cols
+            .iter()
+            .copied()
+            .chain(NEEDED[5..].iter().copied())
+            .collect();
+        let mut log =
+            RunLog::create(tmp.path(), "console", &cols, ManifestInfo::default()).unwrap();
+        for k in 0..301 {
+            let mut row = vec![0.0; cols.len()];
+            row[0] = 10.0 + k as f64 * 0.01;
+            log.row(&row).unwrap();
+        }
+        let trip = Trip {
+            reason: TripReason::VelocityLimit,
+            axis: Some(AxisId::Tilt),
+            t_s: 12.5,
+            value: 31.0,
+        };
+        let ball = BallEvent::Launched {
+            t_s: 11.0,
+            speed_mps: 4.0,
+            tilt_from_vertical_rad: 0.1,
+            azimuth_rad: 0.0,
+        };
+        log.set_extra(
+            "events",
+            serde_json::json!([
+                {"trip": trip},
+                {"ball": ball},
+                {"refused": "arming while latched", "t_s": 11.5},
+                {"refused": "no time"},
+                {"mystery": 1},
+            ]),
+        );
+        let dir = log.finish(RunStatus::Completed).unwrap();
+        let mut r = Replay::load(&dir).unwrap();
+        assert_eq!(r.events().len(), 3);
+        assert!(
+            r.notes
+                .iter()
+                .any(|n| n.contains("2 recorded event(s) skipped")),
+            "{:?}",
+            r.notes
+        );
+        let p = r.play(1.2);
+        assert_eq!(p.events.len(), 1, "{:?}", p.events);
+        assert!(matches!(p.events[0].telemetry, Telemetry::Ball(_)));
+        let p = r.play(0.5);
+        assert!(matches!(
+            &p.events[0].telemetry,
+            Telemetry::Refused { reason } if reason == "arming while latched"
+        ));
+        // A seek past an event skips it; a seek back delivers it again.
+        r.seek(12.6);
+        assert!(r.play(0.1).events.is_empty());
+        r.seek(12.0);
+        let p = r.play(1.0);
+        assert_eq!(p.events.len(), 1);
+        assert_eq!(p.events[0].telemetry, Telemetry::Trip(trip));
+    }
+
+    #[test]
+    fn a_clock_that_goes_backwards_names_the_line_and_an_empty_run_is_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut log =
+            RunLog::create(tmp.path(), "console", &NEEDED, ManifestInfo::default()).unwrap();
+        for t in [0.0, 0.01, 0.005] {
+            let mut row = [0.0; NEEDED.len()];
+            row[0] = t;
+            log.row(&row).unwrap();
+        }
+        let dir = log.finish(RunStatus::Completed).unwrap();
+        let e = Replay::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("data.csv:4: t_s goes backwards"), "{e}");
+
+        let log = RunLog::create(tmp.path(), "console", &NEEDED, ManifestInfo::default()).unwrap();
+        let dir = log.finish(RunStatus::Completed).unwrap();
+        let e = Replay::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("no samples to play"), "{e}");
     }
 }

@@ -115,4 +115,32 @@ pub enum Action {
     // ---- strike
     Launch,
     ClearHistory,
+    // ---- replay (a recorded session played back)
+    ReplayTogglePause,
+    ReplaySlower,
+    ReplayFaster,
+    /// Move the playback position by this many seconds of session time.
+    ReplaySeek(f64),
+    /// Back to the recording's start.
+    ReplayRestart,
+}
+
+impl Action {
+    /// Would this drive the rig (so a replay, which has none, refuses it)?
+    pub fn drives_rig(&self) -> bool {
+        matches!(
+            self,
+            Action::EStop
+                | Action::Arm
+                | Action::Disarm
+                | Action::Rearm
+                | Action::BeginSetPoint
+                | Action::Step(_)
+                | Action::ToggleController
+                | Action::IdleAxis
+                | Action::StartSweep
+                | Action::ApplyGains
+                | Action::Launch
+        )
+    }
 }

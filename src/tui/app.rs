@@ -7,6 +7,7 @@
 use super::action::{Action, PaneId};
 use super::friction::{FrictionFit, FrictionPoint, SweepPhase, SweepPlan, SweepStatus};
 use super::keymap::{Keymap, Mode};
+use super::replay::{ReplayControl, ReplayStatus, READ_ONLY};
 use super::series::{AxisSeries, Channel};
 use super::vision::{Bitmap, LaunchFit, TrackPoint, VisionStats, VisionUpdate};
 use super::worker::{Request, Update};
@@ -24,6 +25,9 @@ pub const WINDOWS_S: [f64; 8] = [0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0];
 pub const RETENTION_S: f64 = 60.0;
 /// Step sizes the `<` / `>` keys step through, rad.
 pub const STEP_SIZES_RAD: [f64; 6] = [0.01, 0.05, 0.1, 0.2, 0.5, 1.0];
+
+/// What the console says when a replay reaches the end of its recording.
+const END_OF_REPLAY: &str = "end of the recording: Home or 0 plays it again, , goes back 5 s";
 
 /// How serious a status-line message is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -475,6 +479,8 @@ pub struct State {
     pub quit: bool,
     /// Exports started and not yet finished.
     pub exports_pending: usize,
+    /// Set when the console plays a recorded session back.
+    pub replay: Option<ReplayStatus>,
 }
 
 impl State {
@@ -538,6 +544,7 @@ impl State {
             profile: p,
             quit: false,
             exports_pending: 0,
+            replay: None,
         }
     }
 
@@ -592,6 +599,8 @@ pub struct App {
     designer: Designer,
     exporter: Exporter,
     export_dir: PathBuf,
+    /// The playback, when the rig is a session replay.
+    replay: Option<ReplayControl>,
     /// Something changed since the last redraw.
     pub dirty: bool,
 }
@@ -613,10 +622,97 @@ impl App {
             designer,
             exporter,
             export_dir,
+            replay: None,
             dirty: true,
         };
         app.redesign();
         app
+    }
+
+    /// The rig is a session replay played through `control`: the replay
+    /// keys are bound and everything that would drive the rig is refused.
+    pub fn with_replay(mut self, control: ReplayControl) -> Self {
+        let st = control.status();
+        self.keymap = Keymap::replay();
+        let notes = control.notes();
+        let s = &mut self.state;
+        s.status.log_path = None;
+        if s.vision.error.is_none() {
+            s.vision.error = Some("replay: the session's camera was not recorded".into());
+        }
+        match notes.first() {
+            Some(n) => s.say(Level::Warn, n.clone()),
+            None => s.say(
+                Level::Info,
+                format!(
+                    "replaying {} ({:.1} s, read-only): P pauses, [ ] speed, , . seek",
+                    st.source, st.duration_s
+                ),
+            ),
+        }
+        s.replay = Some(st);
+        self.replay = Some(control);
+        self.dirty = true;
+        self
+    }
+
+    /// Copy the playback's state into `State`; true when it changed.
+    fn refresh_replay(&mut self) -> bool {
+        let Some(c) = &self.replay else { return false };
+        let now = c.status();
+        let was = self.state.replay.replace(now.clone());
+        if now.finished && !was.as_ref().is_some_and(|w| w.finished) {
+            self.state.say(Level::Info, END_OF_REPLAY);
+        }
+        was.as_ref() != Some(&now)
+    }
+
+    /// Playback keys.
+    fn apply_replay(&mut self, action: Action) {
+        let Some(c) = self.replay.clone() else {
+            return;
+        };
+        match action {
+            Action::ReplayTogglePause => c.toggle_pause(),
+            Action::ReplaySlower => c.slower(),
+            Action::ReplayFaster => c.faster(),
+            Action::ReplaySeek(dt) => c.seek_by(dt),
+            Action::ReplayRestart => c.restart(),
+            _ => return,
+        }
+        let st = c.status();
+        let text = match action {
+            Action::ReplayTogglePause if st.paused => {
+                format!("replay paused at {:.1} s", st.position_s)
+            }
+            Action::ReplayTogglePause => "replay playing".to_string(),
+            Action::ReplaySlower | Action::ReplayFaster => format!("replay speed ×{}", st.speed),
+            _ if st.finished => END_OF_REPLAY.to_string(),
+            _ => format!("replay at {:.1} s of {:.1} s", st.position_s, st.duration_s),
+        };
+        self.state.say(Level::Info, text);
+        // After the message: reaching the end says so instead.
+        self.refresh_replay();
+        if matches!(action, Action::ReplaySeek(_) | Action::ReplayRestart) {
+            // The worker answers with the history at the new position, after
+            // whatever it streamed before the seek.
+            self.request(Request::ReplayRebuild {
+                span_s: self.state.encoders.series.retention_s(),
+            });
+        }
+    }
+
+    /// What a refused action says in a replay.
+    fn refuse_in_replay(&mut self, action: &Action) {
+        let what = match action {
+            Action::EStop => "no rig to e-stop",
+            Action::Arm | Action::Disarm | Action::Rearm => "no rig to arm or disarm",
+            Action::StartSweep => "no rig to sweep",
+            Action::ApplyGains => "no servo loop to apply gains to",
+            Action::Launch => "no launcher",
+            _ => "the recording cannot be driven",
+        };
+        self.state.say(Level::Warn, format!("{READ_ONLY}: {what}"));
     }
 
     fn request(&mut self, r: Request) {
@@ -642,10 +738,15 @@ impl App {
     /// Apply one action.
     pub fn apply(&mut self, action: Action) {
         self.dirty = true;
+        if self.replay.is_some() && action.drives_rig() {
+            self.refuse_in_replay(&action);
+            return;
+        }
         let s = &mut self.state;
         match action {
             Action::Quit => {
-                if s.status.armed {
+                // A replay's "armed" is the recording's: nothing to disarm.
+                if s.status.armed && s.replay.is_none() {
                     s.confirm = Some(Confirm::Quit);
                 } else {
                     self.command(Command::Disarm);
@@ -878,6 +979,11 @@ impl App {
             }
             Action::Launch => self.launch(),
             Action::ClearHistory => s.strike.history.clear(),
+            Action::ReplayTogglePause
+            | Action::ReplaySlower
+            | Action::ReplayFaster
+            | Action::ReplaySeek(_)
+            | Action::ReplayRestart => self.apply_replay(action),
         }
     }
 
@@ -1338,8 +1444,59 @@ impl App {
                     }
                     visible |= s.pane == PaneId::Encoders;
                 }
+                visible |= self.refresh_replay();
                 self.dirty |= visible;
                 return;
+            }
+            Update::ReplayHistory(history) => {
+                let e = &mut s.encoders;
+                e.series.clear();
+                e.skipped = 0;
+                for smp in &history {
+                    e.series.push(smp);
+                }
+                if let Some(last) = history.last() {
+                    s.status.rig_t_s = last.t_s;
+                    s.status.armed = last.armed;
+                    s.status.modes = last.mode;
+                }
+                if let Some(c) = &self.replay {
+                    // Launches after the new position have not happened yet.
+                    let t = c.session_t_s();
+                    let st = &mut s.strike;
+                    st.history
+                        .retain(|l| l.launched_t_s.is_none_or(|l0| l0 <= t));
+                    if st
+                        .current
+                        .as_ref()
+                        .is_some_and(|l| l.launched_t_s.is_none_or(|l0| l0 > t))
+                    {
+                        st.current = None;
+                    }
+                }
+                self.refresh_replay();
+            }
+            Update::Trip(t) if s.replay.is_some() => {
+                // Recorded: shown, not latched (there is nothing to re-arm).
+                let axis = t
+                    .axis
+                    .map(|a| format!(" on {}", a.name()))
+                    .unwrap_or_default();
+                s.say(
+                    Level::Error,
+                    format!(
+                        "recorded TRIP: {}{axis} at t={:.3} s",
+                        t.reason.describe(),
+                        t.t_s
+                    ),
+                );
+            }
+            Update::Refused(r) if s.replay.is_some() => {
+                if r == READ_ONLY {
+                    s.say(Level::Warn, READ_ONLY);
+                } else {
+                    s.say(Level::Error, format!("recorded refusal: {r}"));
+                }
             }
             Update::Trip(t) => {
                 s.status.latched = Some(t);
@@ -1430,6 +1587,20 @@ impl App {
     }
 
     fn ball_event(&mut self, b: BallEvent) {
+        if self.replay.is_some() && matches!(b, BallEvent::Launched { .. }) {
+            // A recorded launch: a new test in the Strike pane (no camera
+            // fit was recorded, so no prediction).
+            let rig_zone = self.state.profile.strike.zone_height_m;
+            let st = &mut self.state.strike;
+            st.launches += 1;
+            st.current = Some(LaunchTest {
+                number: st.launches,
+                zone_height_m: st.zone_height_m,
+                target_distance_m: st.target_distance_m,
+                rig_zone_height_m: rig_zone,
+                ..Default::default()
+            });
+        }
         let st = &mut self.state.strike;
         let Some(cur) = &mut st.current else { return };
         match b {

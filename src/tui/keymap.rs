@@ -55,6 +55,7 @@ impl Key {
             KeyCode::Down => "↓".into(),
             KeyCode::Left => "←".into(),
             KeyCode::Right => "→".into(),
+            KeyCode::Home => "Home".into(),
             KeyCode::F(n) => format!("F{n}"),
             other => format!("{other:?}"),
         };
@@ -245,7 +246,60 @@ impl Default for Keymap {
     }
 }
 
+/// How far `,` / `.` (and ← / →) move a replay, seconds.
+pub const REPLAY_SEEK_S: f64 = 5.0;
+
 impl Keymap {
+    /// The keys of a session replay: the usual ones plus playback control
+    /// (everywhere), with the keys that would drive the rig saying they
+    /// do nothing here.
+    pub fn replay() -> Self {
+        use Action as A;
+        let mut km = Self::default();
+        let mut global = vec![
+            bind(
+                &[Key::ch('P')],
+                A::ReplayTogglePause,
+                "replay: pause / play",
+            ),
+            bind(&[Key::ch('[')], A::ReplaySlower, "replay: half the speed"),
+            bind(&[Key::ch(']')], A::ReplayFaster, "replay: double the speed"),
+            bind(
+                &[Key::ch(','), Key::code(KeyCode::Left)],
+                A::ReplaySeek(-REPLAY_SEEK_S),
+                "replay: back 5 s",
+            ),
+            bind(
+                &[Key::ch('.'), Key::code(KeyCode::Right)],
+                A::ReplaySeek(REPLAY_SEEK_S),
+                "replay: forward 5 s",
+            ),
+            bind(
+                &[Key::code(KeyCode::Home), Key::ch('0')],
+                A::ReplayRestart,
+                "replay: back to the start",
+            ),
+        ];
+        for mut b in std::mem::take(&mut km.global) {
+            b.help = match b.action {
+                A::EStop => "e-stop: none in a replay (read-only)",
+                A::Arm | A::Disarm | A::Rearm => "arming: none in a replay (read-only)",
+                A::Quit => "quit",
+                _ => b.help,
+            };
+            global.push(b);
+        }
+        km.global = global;
+        for (_, bindings) in &mut km.panes {
+            for b in bindings.iter_mut() {
+                if b.action.drives_rig() {
+                    b.help = "drives the rig: not in a replay (read-only)";
+                }
+            }
+        }
+        km
+    }
+
     pub fn pane(&self, pane: PaneId) -> &[Binding] {
         self.panes
             .iter()
@@ -388,5 +442,41 @@ mod tests {
             .iter()
             .any(|(k, t)| k == "space / !" && t.contains("E-STOP")));
         assert!(h.iter().any(|(k, _)| k == "q / Ctrl-c"));
+    }
+
+    #[test]
+    fn replay_keys_are_global_unshadowed_and_in_help() {
+        let km = Keymap::replay();
+        for pane in PaneId::ALL {
+            let m = Mode::Normal(pane);
+            let r = |c| km.resolve(m, &ev(c));
+            assert_eq!(r(KeyCode::Char('P')), Some(Action::ReplayTogglePause));
+            assert_eq!(r(KeyCode::Char('[')), Some(Action::ReplaySlower));
+            assert_eq!(r(KeyCode::Char(']')), Some(Action::ReplayFaster));
+            assert_eq!(r(KeyCode::Char(',')), Some(Action::ReplaySeek(-5.0)));
+            assert_eq!(r(KeyCode::Right), Some(Action::ReplaySeek(5.0)));
+            assert_eq!(r(KeyCode::Home), Some(Action::ReplayRestart));
+            assert_eq!(r(KeyCode::Char('0')), Some(Action::ReplayRestart));
+            // The e-stop keys still resolve (the console answers "read-only").
+            assert_eq!(r(KeyCode::Char(' ')), Some(Action::EStop));
+            let help = km.help(pane);
+            assert!(help
+                .iter()
+                .any(|(k, t)| k == "Home / 0" && t.contains("start")));
+            assert!(help
+                .iter()
+                .any(|(k, t)| k == ", / ←" && t.contains("back 5 s")));
+        }
+        // The live console does not have them.
+        let live = Keymap::default();
+        assert_eq!(
+            live.resolve(Mode::Normal(PaneId::Encoders), &ev(KeyCode::Char('P'))),
+            None
+        );
+        // Typing a value still types '.' and '0'.
+        assert_eq!(
+            km.resolve(Mode::Input, &ev(KeyCode::Char('.'))),
+            Some(Action::InputChar('.'))
+        );
     }
 }

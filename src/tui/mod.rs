@@ -17,6 +17,7 @@ pub mod keymap;
 pub mod live_vision;
 pub mod panes;
 pub mod profile_edit;
+pub mod replay;
 pub mod runlog;
 pub mod series;
 pub mod theme;
@@ -64,6 +65,8 @@ pub struct ConsoleConfig {
     pub taps: Vec<Box<dyn TelemetryTap>>,
     /// The most redraws per second.
     pub redraw_hz: f64,
+    /// Set when `rig` plays a recorded session back: the keys' handle on it.
+    pub replay: Option<replay::ReplayControl>,
 }
 
 /// Restore the terminal: leave raw mode and the alternate screen, show the
@@ -151,12 +154,16 @@ pub fn run(cfg: ConsoleConfig) -> Result<(), TuiError> {
         vision,
         taps,
         redraw_hz,
+        replay,
     } = cfg;
     let (req_tx, req_rx) = unbounded::<Request>();
     let (up_tx, up_rx) = unbounded::<Update>();
     let mut worker = RigWorker::new(rig, up_tx.clone(), sweep_factory);
     for t in taps {
         worker.tap(t);
+    }
+    if let Some(c) = &replay {
+        worker.replay(c.clone());
     }
     let worker_handle = worker.spawn(req_rx).map_err(TuiError::Thread)?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -176,6 +183,9 @@ pub fn run(cfg: ConsoleConfig) -> Result<(), TuiError> {
         None => None,
     };
     let mut app = App::new(state, req_tx.clone(), up_tx, designer, exporter, export_dir);
+    if let Some(c) = replay {
+        app = app.with_replay(c);
+    }
     let result = {
         let guard = TerminalGuard::enter();
         match guard {

@@ -1,7 +1,9 @@
 //! The console session's run log (`logs/<date>-console-<id>/`): the encoder
 //! samples at 100 Hz in the columns the `encoders` plot reads, and the rig's
-//! events (trips, refusals, balls) in the manifest. It is a telemetry tap on
-//! the rig worker, so it records whatever the screen is doing.
+//! events in the manifest's `extra.events` (`{"trip": ..}`, `{"ball": ..}`,
+//! and `{"refused": reason, "t_s": ..}` stamped with the newest sample's
+//! time), which `ballstriker tui --replay` plays back. It is a telemetry tap
+//! on the rig worker, so it records whatever the screen is doing.
 
 use super::worker::TelemetryTap;
 use crate::export::{ExportError, ManifestInfo, RunLog, RunStatus};
@@ -32,6 +34,8 @@ const MAX_EVENTS: usize = 2000;
 pub struct ConsoleLog {
     log: Option<RunLog>,
     seen: u64,
+    /// Rig time of the newest sample (refusals carry no time of their own).
+    last_t_s: f64,
     events: Vec<Value>,
     error: Option<String>,
 }
@@ -42,6 +46,7 @@ impl ConsoleLog {
         Ok(Self {
             log: Some(log),
             seen: 0,
+            last_t_s: 0.0,
             events: Vec::new(),
             error: None,
         })
@@ -72,6 +77,9 @@ impl ConsoleLog {
 impl TelemetryTap for ConsoleLog {
     fn samples(&mut self, samples: &[Sample]) {
         let Some(log) = &mut self.log else { return };
+        if let Some(last) = samples.last() {
+            self.last_t_s = last.t_s;
+        }
         for s in samples {
             if self.seen.is_multiple_of(DECIMATION) {
                 if let Err(e) = log.row(&Self::row(s)) {
@@ -92,7 +100,7 @@ impl TelemetryTap for ConsoleLog {
         let v = match t {
             Telemetry::Trip(trip) => json!({"trip": trip}),
             Telemetry::Ball(b) => json!({"ball": b}),
-            Telemetry::Refused { reason } => json!({"refused": reason}),
+            Telemetry::Refused { reason } => json!({"refused": reason, "t_s": self.last_t_s}),
             _ => return,
         };
         self.events.push(v);

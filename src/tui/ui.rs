@@ -114,6 +114,11 @@ fn render_message(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
             Level::Error => theme.error,
         };
         Line::from(Span::styled(m.text.clone(), style))
+    } else if s.replay.is_some() {
+        Line::from(Span::styled(
+            "replay (read-only) · P pause · [ ] speed · , . seek 5 s · Home start · ? keys · q quit",
+            theme.muted,
+        ))
     } else {
         Line::from(Span::styled(
             "Tab/1-5 panes · ? keys · space e-stop · q quit",
@@ -130,7 +135,33 @@ pub fn status_spans<'a>(s: &State, theme: &Theme, width: u16) -> Vec<Span<'a>> {
     let h = &st.health;
     let compact = width < 110;
     let mut spans = Vec::new();
-    if let Some(t) = st.latched {
+    if let Some(r) = &s.replay {
+        // A replay has no live rig: where the playback is comes first, and
+        // the armed state shown is the recording's.
+        spans.push(Span::styled(
+            format!(" REPLAY {} ", r.label()),
+            theme.accent,
+        ));
+        if r.paused {
+            spans.push(Span::styled(" PAUSED ", theme.warn));
+        } else if r.finished {
+            spans.push(Span::styled(" END ", theme.muted));
+        }
+        spans.push(Span::styled(
+            if st.armed {
+                " rec armed "
+            } else {
+                " rec disarmed "
+            },
+            theme.muted,
+        ));
+        if width >= 150 {
+            spans.push(Span::styled(
+                " P pause · [ ] speed · , . seek ",
+                theme.key_hint,
+            ));
+        }
+    } else if let Some(t) = st.latched {
         spans.push(Span::styled(
             if compact {
                 " E-STOP LATCHED (R) ".to_string()
@@ -144,17 +175,26 @@ pub fn status_spans<'a>(s: &State, theme: &Theme, width: u16) -> Vec<Span<'a>> {
     } else {
         spans.push(Span::styled(" disarmed ", theme.muted));
     }
-    spans.push(Span::styled(
-        if compact {
-            " space E-STOP "
-        } else {
-            " space/! E-STOP "
-        },
-        theme.key_hint,
-    ));
+    if s.replay.is_none() {
+        spans.push(Span::styled(
+            if compact {
+                " space E-STOP "
+            } else {
+                " space/! E-STOP "
+            },
+            theme.key_hint,
+        ));
+    }
     let sep = || Span::styled("│", theme.border);
     spans.push(sep());
-    let rig = if compact {
+    let rig = if let Some(r) = &s.replay {
+        // The run folder's name says which recording; its path is long.
+        let name = std::path::Path::new(&r.source)
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| r.source.clone());
+        format!("replay {name}")
+    } else if compact {
         st.rig_name
             .split_whitespace()
             .next()
@@ -183,24 +223,10 @@ pub fn status_spans<'a>(s: &State, theme: &Theme, width: u16) -> Vec<Span<'a>> {
         Span::styled(text, if degraded { theme.warn } else { theme.ok })
     };
     spans.push(health);
-    spans.push(sep());
-    spans.push(Span::styled(
-        if compact {
-            format!(
-                " {} Hz p99 {} µs ",
-                num(h.servo_rate_hz, 4),
-                num(h.period_error_p99_us, 3)
-            )
-        } else {
-            format!(
-                " servo {} Hz jitter p99 {} µs max {} µs ",
-                num(h.servo_rate_hz, 4),
-                num(h.period_error_p99_us, 3),
-                num(h.period_error_max_us, 3)
-            )
-        },
-        theme.base,
-    ));
+    if s.replay.is_none() {
+        spans.push(sep());
+        spans.push(servo_span(h, theme, compact));
+    }
     spans.push(sep());
     spans.push(Span::styled(
         format!(" t {:.0} s ", st.rig_t_s.floor()),
@@ -224,6 +250,27 @@ pub fn status_spans<'a>(s: &State, theme: &Theme, width: u16) -> Vec<Span<'a>> {
     };
     spans.push(Span::styled(format!(" log {log} "), theme.muted));
     spans
+}
+
+/// The servo loop's rate and jitter.
+fn servo_span<'a>(h: &crate::rig::Health, theme: &Theme, compact: bool) -> Span<'a> {
+    Span::styled(
+        if compact {
+            format!(
+                " {} Hz p99 {} µs ",
+                num(h.servo_rate_hz, 4),
+                num(h.period_error_p99_us, 3)
+            )
+        } else {
+            format!(
+                " servo {} Hz jitter p99 {} µs max {} µs ",
+                num(h.servo_rate_hz, 4),
+                num(h.period_error_p99_us, 3),
+                num(h.period_error_max_us, 3)
+            )
+        },
+        theme.base,
+    )
 }
 
 fn render_status(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {

@@ -19,6 +19,11 @@ pub enum Request {
     Rig(Command),
     StartSweep(SweepPlan),
     CancelSweep,
+    /// Replay: after a seek, send the recorded history of the last `span_s`
+    /// before the new position (after every sample streamed before it).
+    ReplayRebuild {
+        span_s: f64,
+    },
     Shutdown,
 }
 
@@ -39,6 +44,8 @@ pub enum Update {
     /// An export finished (the file written, or why not).
     Exported(Result<std::path::PathBuf, String>),
     RigGone(String),
+    /// Replay: the charts' contents after a seek (clear, then these).
+    ReplayHistory(Vec<Sample>),
 }
 
 /// Optional side jobs fed from the worker's telemetry (e.g. the run log).
@@ -63,6 +70,8 @@ pub struct RigWorker {
     pending: Vec<Sample>,
     last_flush: Instant,
     gone: bool,
+    /// The playback when the rig is a session replay.
+    replay: Option<super::replay::ReplayControl>,
 }
 
 impl RigWorker {
@@ -79,7 +88,13 @@ impl RigWorker {
             pending: Vec::new(),
             last_flush: Instant::now(),
             gone: false,
+            replay: None,
         }
+    }
+
+    /// The rig is a session replay played through `control`.
+    pub fn replay(&mut self, control: super::replay::ReplayControl) {
+        self.replay = Some(control);
     }
 
     /// Add a telemetry tap (the console's run log).
@@ -129,6 +144,13 @@ impl RigWorker {
                 }
             }
             Request::CancelSweep => self.abort_sweep("cancelled"),
+            Request::ReplayRebuild { span_s } => {
+                if let Some(c) = self.replay.clone() {
+                    // What was streamed before goes first; the history replaces it.
+                    self.flush();
+                    let _ = self.out.send(Update::ReplayHistory(c.history(span_s)));
+                }
+            }
             Request::Shutdown => {
                 self.flush();
                 self.abort_sweep("console closed");
