@@ -231,6 +231,14 @@ pub fn step(ctx: &Ctx, a: &StepArgs) -> CmdResult {
     ];
     let (samples, trips) = run_collect(rig.as_mut(), cmds, a.duration_s)?;
     let i = a.axis.index();
+    // Time zero is the period the loop took the new set point, whatever the
+    // host's timing (at wall-clock pace commands land when they land).
+    let k0 = samples
+        .iter()
+        .position(|s| s.reference_rad[i] == a.target_rad)
+        .unwrap_or(0);
+    let samples = &samples[k0..];
+    let start = samples.first().map_or(start, |s| s.t_s);
     let t: Vec<f64> = samples.iter().map(|s| s.t_s - start).collect();
     let y: Vec<f64> = samples.iter().map(|s| s.position_rad[i]).collect();
     let u: Vec<f64> = samples.iter().map(|s| s.torque_nm[i]).collect();
