@@ -413,7 +413,7 @@ pub fn parse_with_overrides(
                     None => key,
                 },
             };
-            return Err(blame(&effective, source, &overridden, key, line, message));
+            return Err(blame(source, &overridden, key, line, message));
         }
     };
     let checked_doc: toml_edit::ImDocument<&str> = toml_edit::ImDocument::parse(effective.as_str())
@@ -424,7 +424,7 @@ pub fn parse_with_overrides(
         })?;
     if let Err((key, message)) = validate(&profile) {
         let line = key_line(&checked_doc, &effective, &key).unwrap_or(1);
-        return Err(blame(&effective, source, &overridden, key, line, message));
+        return Err(blame(source, &overridden, key, line, message));
     }
     Ok(LoadedProfile {
         profile,
@@ -435,7 +435,6 @@ pub fn parse_with_overrides(
 }
 
 fn blame(
-    _text: &str,
     source: &str,
     overridden: &[String],
     key: String,

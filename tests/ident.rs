@@ -217,21 +217,7 @@ fn cancelling_mid_sweep_leaves_zero_voltage() {
 #[test]
 fn estop_mid_sweep_aborts_with_zero_voltage() {
     let p = prof();
-    let mut rig = SimRig::new(&p, SimOptions::simulated(4)).unwrap();
-    let mut sweep = Sweep::new(SweepConfig::for_axis(AxisId::Pan, &p), &p).unwrap();
-    let mut fired = false;
-    let r = run_sweep(
-        &mut rig,
-        &mut sweep,
-        |_| true,
-        |s, _| {
-            if s.points().len() == 1 && !fired {
-                fired = true;
-            }
-        },
-    );
-    // Drive it by hand instead: start, run a while, e-stop.
-    drop(r);
+    // Start a sweep, let it run 9 s, then e-stop.
     let mut rig = SimRig::new(&p, SimOptions::simulated(4)).unwrap();
     let mut sweep = Sweep::new(SweepConfig::for_axis(AxisId::Pan, &p), &p).unwrap();
     for c in sweep.start(rig.now_s()) {
@@ -267,7 +253,6 @@ fn estop_mid_sweep_aborts_with_zero_voltage() {
     assert!(tel
         .iter()
         .any(|t| matches!(t, ballstriker::rig::Telemetry::Refused { .. })));
-    let _ = fired;
 }
 
 #[test]
