@@ -258,7 +258,7 @@ pub fn step(ctx: &Ctx, a: &StepArgs) -> CmdResult {
         result["mean_period_us"] = rt["mean_period_us"].clone();
         result["skipped_periods"] = rt["skipped_periods"].clone();
     }
-    let rws = rows(&samples, a.axis, start);
+    let rws = rows(samples, a.axis, start);
     finish_run(
         ctx,
         "step",
