@@ -25,8 +25,10 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-/// Frames per second while no ball is in flight.
-pub const IDLE_FRAME_RATE_HZ: f64 = 4.0;
+/// Frames per second while no ball is in flight: enough to show the camera
+/// is alive; each rendered frame costs a few milliseconds of CPU, so an idle
+/// console stays cheap.
+pub const IDLE_FRAME_RATE_HZ: f64 = 2.0;
 /// The camera keeps full rate this long after the ball lands.
 const AFTER_LANDING_S: f64 = 0.5;
 
