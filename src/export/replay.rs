@@ -10,8 +10,9 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-/// Columns a console session records (see `tui::runlog`).
-const NEEDED: [&str; 9] = [
+/// The columns of a console session's `data.csv` (written by `tui::runlog`,
+/// read back here): one shared definition of the format.
+pub const CONSOLE_COLUMNS: [&str; 12] = [
     "t_s",
     "pan_rad",
     "tilt_rad",
@@ -21,7 +22,16 @@ const NEEDED: [&str; 9] = [
     "tilt_ref_rad",
     "pan_torque_nm",
     "tilt_torque_nm",
+    "pan_voltage_v",
+    "tilt_voltage_v",
+    "armed",
 ];
+
+/// The columns replay cannot do without (voltages and armed are optional).
+const NEEDED: [&str; 9] = {
+    let c = CONSOLE_COLUMNS;
+    [c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]]
+};
 
 pub const MIN_SPEED: f64 = 0.125;
 pub const MAX_SPEED: f64 = 64.0;
@@ -360,20 +370,7 @@ mod tests {
     use crate::export::runlog::{ManifestInfo, RunLog, RunStatus};
 
     fn session(dir: &Path, n: usize) -> std::path::PathBuf {
-        let cols = [
-            "t_s",
-            "pan_rad",
-            "tilt_rad",
-            "pan_vel_rad_s",
-            "tilt_vel_rad_s",
-            "pan_ref_rad",
-            "tilt_ref_rad",
-            "pan_torque_nm",
-            "tilt_torque_nm",
-            "pan_voltage_v",
-            "tilt_voltage_v",
-            "armed",
-        ];
+        let cols = CONSOLE_COLUMNS;
         let mut log = RunLog::create(dir, "console", &cols, ManifestInfo::default()).unwrap();
         for k in 0..n {
             let t = k as f64 * 0.01;

@@ -11,21 +11,8 @@ use crate::rig::{Sample, Telemetry};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 
-/// The CSV columns.
-pub const COLUMNS: [&str; 12] = [
-    "t_s",
-    "pan_rad",
-    "tilt_rad",
-    "pan_vel_rad_s",
-    "tilt_vel_rad_s",
-    "pan_ref_rad",
-    "tilt_ref_rad",
-    "pan_torque_nm",
-    "tilt_torque_nm",
-    "pan_voltage_v",
-    "tilt_voltage_v",
-    "armed",
-];
+/// The CSV columns (the format replay reads back).
+pub const COLUMNS: [&str; 12] = crate::export::replay::CONSOLE_COLUMNS;
 
 /// Keep one sample in this many (1 kHz → 100 Hz).
 pub const DECIMATION: u64 = 10;
