@@ -1,0 +1,164 @@
+//! The plan from a fitted track: the second camera's reading, the
+//! lateral line and the swing.
+
+use super::*;
+
+impl Sequence {
+    /// The second camera's reading τ after the launch: the ball's offset
+    /// across its image and its rate, from its own track's launch time and
+    /// the first camera's launch speed (`None` until its track fits).
+    pub(super) fn second_reading(&self, v0_mps: f64, tau_s: f64) -> Option<(f64, f64)> {
+        let tracker = self.tracker2.as_ref()?;
+        let fit = tracker.fit_current()?.ok()?;
+        let clock = tracker.clock();
+        let (taus, xs): (Vec<f64>, Vec<f64>) = self
+            .lateral2
+            .iter()
+            .map(|&(i, t, x)| {
+                let t = clock.as_ref().map_or(t, |c| c.time_s(i, t));
+                (t - fit.t_launch_s, x)
+            })
+            .unzip();
+        let l = fit_lateral(&self.ball_model, v0_mps, &taus, &xs).ok()?;
+        Some(l.at(&self.ball_model, v0_mps, tau_s))
+    }
+
+    pub(super) fn lateral_at(&self, t_host_s: f64) -> (f64, f64) {
+        // Least squares line through the detections' lateral positions.
+        let n = self.lateral.len() as f64;
+        if n < 2.0 {
+            return (self.lateral.first().map_or(0.0, |p| p.1), 0.0);
+        }
+        let mt = self.lateral.iter().map(|p| p.0).sum::<f64>() / n;
+        let mx = self.lateral.iter().map(|p| p.1).sum::<f64>() / n;
+        let (mut sxx, mut sxy) = (0.0, 0.0);
+        for (t, x) in &self.lateral {
+            sxx += (t - mt) * (t - mt);
+            sxy += (t - mt) * (x - mx);
+        }
+        let v = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+        (mx + v * (t_host_s - mt), v)
+    }
+
+    pub(super) fn plan(
+        &mut self,
+        fit: &LaunchFit,
+        t_zone_s: f64,
+        fall_speed_mps: f64,
+        now_s: f64,
+        started: Instant,
+    ) -> Vec<Command> {
+        self.record.v0_est_mps = Some(fit.v0_mps);
+
+        let (x_m, v_mps) = self.lateral_at(t_zone_s + self.cfg.camera_latency_s);
+        let mut at = BallAtZone::vertical(fall_speed_mps);
+        match self.planner.line_of_sight {
+            LineOfSight::Radial => {
+                at.swing_offset_m = x_m;
+                at.swing_velocity_mps = v_mps;
+            }
+            LineOfSight::Swing => {
+                at.radial_offset_m = x_m;
+                at.radial_velocity_mps = v_mps;
+            }
+        }
+        let unread = at;
+        let tau_zone = fit.strike.map(|s| s.time_s - fit.t_launch_s);
+        if let Some((d, vd)) = tau_zone.and_then(|tau| self.second_reading(fit.v0_mps, tau)) {
+            self.record.measured_offset_m = Some(d);
+            match self.planner.line_of_sight {
+                LineOfSight::Radial => {
+                    at.radial_offset_m = d;
+                    at.radial_velocity_mps = vd;
+                }
+                LineOfSight::Swing => {
+                    at.swing_offset_m = d;
+                    at.swing_velocity_mps = vd;
+                }
+            }
+        }
+        let aim = self.target_m - self.corrections.range_m;
+        let solved = self
+            .planner
+            .solve_speed(
+                &at,
+                self.choice.tilt_rad,
+                aim,
+                self.corrections.strike_angle_rad,
+            )
+            .or_else(|e| {
+                // No swing speed sends a ball met where the second camera
+                // reads it to the target, yet the face meets it: swing as
+                // one camera would (the reading's offset unassumed) rather
+                // than let a ball within reach go by.
+                let meets = self
+                    .planner
+                    .outcome(
+                        &at,
+                        self.choice.tilt_rad,
+                        self.planner.pan_speed_range_rad_s.0,
+                        self.corrections.strike_angle_rad,
+                    )
+                    .is_some();
+                if self.record.measured_offset_m.is_some() && meets {
+                    self.planner.solve_speed(
+                        &unread,
+                        self.choice.tilt_rad,
+                        aim,
+                        self.corrections.strike_angle_rad,
+                    )
+                } else {
+                    Err(e)
+                }
+            });
+        let plan = match solved {
+            Ok(p) => p,
+            Err(e) => {
+                let reason = if self
+                    .planner
+                    .outcome(
+                        &at,
+                        self.choice.tilt_rad,
+                        self.planner.pan_speed_range_rad_s.0,
+                        self.corrections.strike_angle_rad,
+                    )
+                    .is_none()
+                {
+                    AbortReason::OutOfReach
+                } else {
+                    AbortReason::PlanInfeasible(e.to_string())
+                };
+                return self.abort(reason, now_s);
+            }
+        };
+        // The paddle arrives when the ball is `contact_height` above the zone.
+        let contact_s =
+            t_zone_s - plan.contact_height_m / fall_speed_mps + self.corrections.timing_s;
+        let start_rad = self
+            .last_sample
+            .map_or(self.pan_rest_rad, |s| s.position_rad[0]);
+        let arrive_s = contact_s - now_s;
+        let traj = match plan_strike(
+            start_rad,
+            plan.strike_angle_rad,
+            arrive_s,
+            plan.pan_speed_rad_s,
+            &self.limits,
+        ) {
+            Ok(t) => t,
+            Err(e) => return self.abort(AbortReason::PlanInfeasible(e.to_string()), now_s),
+        };
+        self.record.plan_latency_ms = Some(started.elapsed().as_secs_f64() * 1e3);
+        self.record.plan = Some(plan);
+        self.record.pan_speed_rad_s = Some(plan.pan_speed_rad_s);
+        self.record.predicted_strike_time_s = Some(contact_s);
+        self.contact_s = contact_s;
+        self.enter(StrikeState::Planned, now_s);
+        self.enter(StrikeState::Swinging, now_s);
+        vec![Command::FollowFrom {
+            axis: AxisId::Pan,
+            trajectory: Box::new(traj.trajectory),
+            t0_s: now_s,
+        }]
+    }
+}
