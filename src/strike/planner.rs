@@ -28,6 +28,14 @@ const PLAN_STEP_S: f64 = 0.004;
 /// be chosen for its low sensitivity; without any that has it, the one with
 /// the most headroom is chosen.
 const MIN_HEADROOM: f64 = 0.1;
+/// How many σ of the launch spread (speed, and offset along and across the
+/// swing) a face angle must reach the target across to count as robust.
+const ROBUST_SIGMAS: f64 = 2.0;
+/// Face angles whose landing spread from the unseen offset is within
+/// this fraction, plus `NEAR_SIGMA_ABS_M`, of the least are taken as
+/// about as accurate, and a robust one among them is preferred.
+const NEAR_SIGMA_REL: f64 = 0.0;
+const NEAR_SIGMA_ABS_M: f64 = 0.003;
 /// One σ of the second camera's reading of the offset along the first
 /// camera's line of sight at the zone, m (`vision --sim --cameras 2` on the
 /// default world measures an RMS error under 1 mm; twice that allows for
@@ -147,6 +155,10 @@ pub struct TiltChoice {
     /// The nominal swing speed's distance from the ends of the pan's range,
     /// as a fraction of it.
     pub headroom: f64,
+    /// The target is within this face angle's reach for launches
+    /// `ROBUST_SIGMAS` σ off the mean in speed and in offset along and
+    /// across the swing.
+    pub robust: bool,
 }
 
 /// The planner's fixed data, from the profile.
@@ -166,6 +178,13 @@ pub struct Planner {
     pub nominal_fall_speed_mps: f64,
     /// One σ of the radial offset at the zone (the launcher's angle spread), m.
     pub radial_sigma_m: f64,
+    /// The fall speeds through the zone of launches ±`ROBUST_SIGMAS` σ off
+    /// the launcher's mean speed, m/s (slow, fast).
+    pub fall_speed_spread_mps: (f64, f64),
+    /// One σ of the ball's offset at the zone along each horizontal axis
+    /// from the launcher's angle spread, m (kept when a second camera
+    /// measures the radial one: the reach must still cover it).
+    pub launch_offset_sigma_m: f64,
     pub line_of_sight: LineOfSight,
     /// How far up or down the face (a fraction of its radius) a ball offset
     /// along the swing may be met square at the strike angle; beyond it
@@ -194,6 +213,13 @@ impl Planner {
         // axis of a launch σ off vertical is σ/√2) carried for the flight time.
         let radial_sigma_m =
             v0 * (p.launcher.angle_sigma_rad / std::f64::consts::SQRT_2).sin() * pred.strike_time_s;
+        let dv = ROBUST_SIGMAS * p.launcher.speed_sigma_mps;
+        let fall = |v: f64| {
+            ball.predict(v, p.strike.zone_height_m)
+                .map(|x| x.strike_speed_mps)
+                .unwrap_or(pred.strike_speed_mps)
+        };
+        let fall_speed_spread_mps = (fall((v0 - dv).max(0.1)), fall(v0 + dv));
         Ok(Self {
             ball,
             impact: ImpactModel::from_profile(p),
@@ -207,6 +233,8 @@ impl Planner {
             pan_speed_range_rad_s: (w_min, w_max),
             nominal_fall_speed_mps: pred.strike_speed_mps,
             radial_sigma_m,
+            fall_speed_spread_mps,
+            launch_offset_sigma_m: radial_sigma_m,
             line_of_sight: p.strike.camera_line_of_sight,
             face_use: p.strike.face_square_fraction,
         })
@@ -433,9 +461,38 @@ impl Planner {
         out
     }
 
+    /// Whether `target_m` is within this face angle's reach for every
+    /// corner of the launch spread: slow and fast, offset either way along
+    /// the swing and across it.
+    fn reaches_across_spread(&self, tilt_rad: f64, target_m: f64) -> bool {
+        let (slow, fast) = self.fall_speed_spread_mps;
+        let o = ROBUST_SIGMAS * self.launch_offset_sigma_m;
+        // Across the swing only as far as half the face's radius: beyond
+        // the face no swing meets the ball at all (the geometric bound).
+        let r = o.min(0.5 * self.face_radius_m);
+        for fall_speed_mps in [slow, fast] {
+            for swing_offset_m in [-o, o] {
+                for radial_offset_m in [-r, r] {
+                    let at = BallAtZone {
+                        fall_speed_mps,
+                        swing_offset_m,
+                        radial_offset_m,
+                        ..BallAtZone::vertical(fall_speed_mps)
+                    };
+                    match self.range_span_m(&at, tilt_rad) {
+                        Some((lo, hi)) if lo <= target_m && target_m <= hi => {}
+                        _ => return false,
+                    }
+                }
+            }
+        }
+        true
+    }
+
     /// Choose the face angle for `target_m` before the launch: of the
-    /// angles that reach it with some headroom in swing speed (a launch
-    /// faster or slower than the mean must still be reachable), the one
+    /// angles that reach it for launches off the mean (2 σ faster or slower,
+    /// offset either way: robust) and with some headroom in swing speed,
+    /// the one
     /// whose landing moves least with the
     /// radial offset the camera cannot see (it moves the contact point
     /// along the paddle's radius, and so the paddle's speed there). With a
@@ -443,7 +500,7 @@ impl Planner {
     /// with what remains unmeasured.
     pub fn choose_tilt(&self, target_m: f64) -> Result<TiltChoice, PlanError> {
         let at = BallAtZone::vertical(self.nominal_fall_speed_mps);
-        let mut best: Option<TiltChoice> = None;
+        let mut candidates: Vec<TiltChoice> = Vec::with_capacity(TILT_GRID);
         let d = 0.005;
         for tilt in self.tilt_grid() {
             let Ok(plan) = self.solve_speed(&at, tilt, target_m, 0.0) else {
@@ -471,28 +528,49 @@ impl Planner {
             // launch, or the learned correction, can still be met.
             let (w0, w1) = self.pan_speed_range_rad_s;
             let headroom = ((w - w0).min(w1 - w) / (w1 - w0)).max(0.0);
+            let robust = self.reaches_across_spread(tilt, target_m);
             let c = TiltChoice {
+                robust,
                 tilt_rad: tilt,
                 nominal: plan,
                 range_per_radial_m: slope,
                 range_sigma_from_radial_m: sigma,
                 headroom,
             };
-            let better = match best {
-                None => true,
-                Some(b) => {
-                    let (ok_c, ok_b) = (headroom >= MIN_HEADROOM, b.headroom >= MIN_HEADROOM);
-                    match (ok_c, ok_b) {
-                        (true, true) => sigma < b.range_sigma_from_radial_m,
-                        (false, false) => headroom > b.headroom,
-                        (ok, _) => ok,
-                    }
-                }
-            };
-            if better {
-                best = Some(c);
-            }
+            candidates.push(c);
         }
+        // Of the angles with headroom, those whose spread from the unseen
+        // offset is near the least are about as accurate; among them a
+        // robust one is preferred, then the least spread. Without any
+        // angle with headroom, the one with the most.
+        let with_headroom = |c: &&TiltChoice| c.headroom >= MIN_HEADROOM;
+        let least = candidates
+            .iter()
+            .filter(with_headroom)
+            .map(|c| c.range_sigma_from_radial_m)
+            .min_by(f64::total_cmp);
+        let best = match least {
+            Some(s) => {
+                let near = |c: &&TiltChoice| {
+                    c.range_sigma_from_radial_m <= s * (1.0 + NEAR_SIGMA_REL) + NEAR_SIGMA_ABS_M
+                };
+                candidates
+                    .iter()
+                    .filter(with_headroom)
+                    .filter(near)
+                    .min_by(|a, b| {
+                        b.robust.cmp(&a.robust).then(
+                            a.range_sigma_from_radial_m
+                                .total_cmp(&b.range_sigma_from_radial_m),
+                        )
+                    })
+                    .copied()
+            }
+            None => candidates
+                .iter()
+                .max_by(|a, b| a.headroom.total_cmp(&b.headroom))
+                .copied(),
+        };
         best.ok_or_else(|| {
             let (min_m, max_m) = self.reachable_m().unwrap_or((f64::NAN, f64::NAN));
             PlanError::Unreachable {
@@ -538,6 +616,42 @@ mod tests {
             .unwrap()
             .profile;
         Planner::from_profile(&p).unwrap()
+    }
+
+    #[test]
+    fn with_a_second_camera_the_face_angle_reaches_across_the_launch_spread() {
+        // With the offset measured, many face angles are about as
+        // accurate; the one chosen must still reach the target for a
+        // launch 2 σ off the mean (the slowest-swing angles do not: a fast
+        // ball then needs a swing slower than the pan's slowest).
+        let p = planner().with_radial_measured();
+        for target_m in [1.0, 1.08, 1.5, 2.0] {
+            let c = p.choose_tilt(target_m).unwrap();
+            assert!(c.robust, "{target_m} m: {c:?}");
+            assert!(p.reaches_across_spread(c.tilt_rad, target_m));
+            // The slowest-swing angle that reaches the nominal ball is not robust.
+            let at = BallAtZone::vertical(p.nominal_fall_speed_mps);
+            let slowest = p
+                .tilt_grid()
+                .filter(|&t| p.solve_speed(&at, t, target_m, 0.0).is_ok())
+                .min_by(|&a, &b| {
+                    let w = |t| {
+                        p.solve_speed(&at, t, target_m, 0.0)
+                            .unwrap()
+                            .pan_speed_rad_s
+                    };
+                    w(a).total_cmp(&w(b))
+                })
+                .unwrap();
+            assert!(
+                !p.reaches_across_spread(slowest, target_m),
+                "{target_m} m at {slowest}"
+            );
+        }
+        // One camera: the unseen offset's spread decides (unchanged rule).
+        let one = planner();
+        let c = one.choose_tilt(2.0).unwrap();
+        assert!(c.headroom >= MIN_HEADROOM, "{c:?}");
     }
 
     #[test]
