@@ -1,0 +1,392 @@
+//! The drag-model fit of one track by Levenberg–Marquardt: the first
+//! guess, the outlier rounds, the covariance and the strike prediction.
+
+use super::{median, TimestampModel};
+use crate::model::ball::BallModel;
+use crate::vision::VisionError;
+use nalgebra::{Matrix2, Vector2};
+use serde::Serialize;
+
+/// One measured ball height.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrackPoint {
+    pub index: u64,
+    /// The frame's stamp as the source gave it.
+    pub t_s: f64,
+    pub height_m: f64,
+}
+
+/// Fit settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitOptions {
+    /// Reject points whose residual exceeds this many robust σ.
+    pub outlier_sigma: f64,
+    /// The robust σ never goes below this (the detector's own noise), metres.
+    pub sigma_floor_m: f64,
+    pub min_points: usize,
+    pub max_rounds: usize,
+    /// The strike zone's height above the launch point, for the prediction.
+    pub strike_height_m: Option<f64>,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        Self {
+            outlier_sigma: 3.0,
+            sigma_floor_m: 0.002,
+            min_points: 5,
+            max_rounds: 10,
+            strike_height_m: None,
+        }
+    }
+}
+
+/// When and how fast the fitted ball falls through the strike zone.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StrikePrediction {
+    pub height_m: f64,
+    /// Same clock as the frame times.
+    pub time_s: f64,
+    pub time_sigma_s: f64,
+    pub speed_mps: f64,
+}
+
+/// A fitted launch.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LaunchFit {
+    pub v0_mps: f64,
+    pub v0_sigma_mps: f64,
+    /// Launch time on the frames' clock (it includes the camera's latency).
+    pub t_launch_s: f64,
+    pub t_launch_sigma_s: f64,
+    /// Correlation of the v0 and t_launch estimates.
+    pub correlation: f64,
+    pub residual_rms_m: f64,
+    pub points_used: usize,
+    /// Frame indices rejected as outliers.
+    pub outliers: Vec<u64>,
+    pub apex_time_s: f64,
+    pub apex_height_m: f64,
+    pub strike: Option<StrikePrediction>,
+    /// Whether the frame times came from the steady clock (true) or the raw stamps.
+    pub steady_clock: bool,
+    pub iterations: usize,
+}
+
+pub(super) fn height_at(m: &BallModel, v0: f64, tau: f64) -> f64 {
+    if tau < 0.0 {
+        v0 * tau
+    } else {
+        m.vertical_state(v0, tau).0
+    }
+}
+
+fn velocity_at(m: &BallModel, v0: f64, tau: f64) -> f64 {
+    if tau < 0.0 {
+        v0
+    } else {
+        m.vertical_state(v0, tau).1
+    }
+}
+
+struct Solution {
+    p: Vector2<f64>,
+    jtj: Matrix2<f64>,
+    rss: f64,
+    iterations: usize,
+}
+
+/// Residuals h_i − y(v0, t_i − t_launch) and their Jacobian over `sel`.
+fn residuals(
+    m: &BallModel,
+    t: &[f64],
+    h: &[f64],
+    sel: &[bool],
+    p: &Vector2<f64>,
+) -> (f64, Matrix2<f64>, Vector2<f64>) {
+    let (v0, tl) = (p[0], p[1]);
+    let dv = 1e-6 * v0.abs().max(1.0);
+    let mut rss = 0.0;
+    let mut jtj = Matrix2::zeros();
+    let mut jtr = Vector2::zeros();
+    for i in 0..t.len() {
+        if !sel[i] {
+            continue;
+        }
+        let tau = t[i] - tl;
+        let r = h[i] - height_at(m, v0, tau);
+        let dy_dv0 = (height_at(m, v0 + dv, tau) - height_at(m, v0 - dv, tau)) / (2.0 * dv);
+        let j = Vector2::new(-dy_dv0, velocity_at(m, v0, tau));
+        rss += r * r;
+        jtj += j * j.transpose();
+        jtr += j * r;
+    }
+    (rss, jtj, jtr)
+}
+
+fn rss_only(m: &BallModel, t: &[f64], h: &[f64], sel: &[bool], p: &Vector2<f64>) -> f64 {
+    (0..t.len())
+        .filter(|&i| sel[i])
+        .map(|i| (h[i] - height_at(m, p[0], t[i] - p[1])).powi(2))
+        .sum()
+}
+
+fn levenberg_marquardt(
+    m: &BallModel,
+    t: &[f64],
+    h: &[f64],
+    sel: &[bool],
+    p0: Vector2<f64>,
+) -> Result<Solution, VisionError> {
+    let mut p = p0;
+    let (mut rss, mut jtj, mut jtr) = residuals(m, t, h, sel, &p);
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    for it in 0..200 {
+        iterations = it + 1;
+        let mut damped = jtj;
+        for k in 0..2 {
+            damped[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
+        }
+        let Some(step) = damped.lu().solve(&(-jtr)) else {
+            lambda *= 10.0;
+            continue;
+        };
+        let mut cand = p + step;
+        cand[0] = cand[0].max(0.05);
+        let c_rss = rss_only(m, t, h, sel, &cand);
+        if c_rss.is_finite() && c_rss <= rss {
+            let small = (cand - p).abs();
+            p = cand;
+            let r = residuals(m, t, h, sel, &p);
+            rss = r.0;
+            jtj = r.1;
+            jtr = r.2;
+            lambda = (lambda / 3.0).max(1e-12);
+            if small[0] < 1e-10 * p[0].abs().max(1.0) && small[1] < 1e-12 {
+                break;
+            }
+        } else {
+            lambda *= 4.0;
+            if lambda > 1e12 {
+                break;
+            }
+        }
+    }
+    if !(rss.is_finite() && p.iter().all(|v| v.is_finite())) {
+        return Err(VisionError::Fit("the fit diverged".into()));
+    }
+    Ok(Solution {
+        p,
+        jtj,
+        rss,
+        iterations,
+    })
+}
+
+/// A first guess from a parabola through the points (apex → v0 by E13).
+fn initial_guess(m: &BallModel, t: &[f64], h: &[f64], sel: &[bool]) -> Vector2<f64> {
+    let pts: Vec<(f64, f64)> = (0..t.len())
+        .filter(|&i| sel[i])
+        .map(|i| (t[i], h[i]))
+        .collect();
+    let from_apex = |t_apex: f64, h_apex: f64| {
+        let v0 = if m.k_per_m > 0.0 {
+            let vt = m.terminal_speed_mps();
+            vt * ((2.0 * m.k_per_m * h_apex).exp_m1()).max(0.0).sqrt()
+        } else {
+            (2.0 * m.gravity_mps2 * h_apex.max(0.0)).sqrt()
+        }
+        .clamp(0.5, 50.0);
+        Vector2::new(v0, t_apex - m.apex_time_s(v0))
+    };
+    // Least squares h = a + b·τ + c·τ², τ about the mean time.
+    let n = pts.len() as f64;
+    let tm = pts.iter().map(|p| p.0).sum::<f64>() / n.max(1.0);
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut atb = nalgebra::Vector3::<f64>::zeros();
+    for &(ti, hi) in &pts {
+        let x = ti - tm;
+        let row = nalgebra::Vector3::new(1.0, x, x * x);
+        ata += row * row.transpose();
+        atb += row * hi;
+    }
+    if let Some(c) = ata.lu().solve(&atb) {
+        if c[2] < -0.5 {
+            let x_apex = -c[1] / (2.0 * c[2]);
+            let h_apex = c[0] + c[1] * x_apex + c[2] * x_apex * x_apex;
+            if h_apex > 0.0 && h_apex.is_finite() {
+                return from_apex(tm + x_apex, h_apex);
+            }
+        }
+    }
+    let (t_hi, h_hi) =
+        pts.iter().copied().fold(
+            (tm, f64::NEG_INFINITY),
+            |a, b| if b.1 > a.1 { b } else { a },
+        );
+    from_apex(t_hi, h_hi.max(0.05))
+}
+
+/// Fit the drag model to `(time, height)` points.
+pub fn fit_heights(
+    m: &BallModel,
+    t: &[f64],
+    h: &[f64],
+    opts: &FitOptions,
+) -> Result<(HeightFit, Vec<bool>), VisionError> {
+    let n = t.len();
+    if n != h.len() {
+        return Err(VisionError::Fit(
+            "times and heights differ in length".into(),
+        ));
+    }
+    let min_points = opts.min_points.max(3);
+    if n < min_points {
+        return Err(VisionError::Fit(format!(
+            "{n} points; at least {min_points} are needed"
+        )));
+    }
+    if t.iter().chain(h.iter()).any(|v| !v.is_finite()) {
+        return Err(VisionError::Fit("times and heights must be finite".into()));
+    }
+    let mut sel = vec![true; n];
+    let mut sol = levenberg_marquardt(m, t, h, &sel, initial_guess(m, t, h, &sel))?;
+    let mut total_iterations = sol.iterations;
+    for _ in 0..opts.max_rounds {
+        let res: Vec<f64> = (0..n)
+            .map(|i| h[i] - height_at(m, sol.p[0], t[i] - sol.p[1]))
+            .collect();
+        let mut abs_in: Vec<f64> = (0..n).filter(|&i| sel[i]).map(|i| res[i].abs()).collect();
+        let sigma = (1.4826 * median(&mut abs_in)).max(opts.sigma_floor_m);
+        let new_sel: Vec<bool> = res
+            .iter()
+            .map(|r| r.abs() <= opts.outlier_sigma * sigma)
+            .collect();
+        if new_sel.iter().filter(|s| **s).count() < min_points || new_sel == sel {
+            break;
+        }
+        sel = new_sel;
+        // Restart from a fresh guess on the cleaned points as well as from the
+        // current solution; keep the better.
+        let a = levenberg_marquardt(m, t, h, &sel, sol.p)?;
+        let b = levenberg_marquardt(m, t, h, &sel, initial_guess(m, t, h, &sel))?;
+        total_iterations += a.iterations + b.iterations;
+        sol = if b.rss < a.rss { b } else { a };
+    }
+    Ok((
+        HeightFit {
+            v0_mps: sol.p[0],
+            t_launch_s: sol.p[1],
+            jtj: sol.jtj,
+            rss: sol.rss,
+            iterations: total_iterations,
+        },
+        sel,
+    ))
+}
+
+/// The bare result of [`fit_heights`].
+#[derive(Debug, Clone, Copy)]
+pub struct HeightFit {
+    pub v0_mps: f64,
+    pub t_launch_s: f64,
+    jtj: Matrix2<f64>,
+    rss: f64,
+    pub iterations: usize,
+}
+
+/// Fit a track: frame times through `clock` (when given), outliers
+/// rejected, uncertainties from the covariance, the strike predicted.
+pub fn fit_track(
+    m: &BallModel,
+    points: &[TrackPoint],
+    clock: Option<&TimestampModel>,
+    opts: &FitOptions,
+) -> Result<LaunchFit, VisionError> {
+    let t: Vec<f64> = points
+        .iter()
+        .map(|p| clock.map_or(p.t_s, |c| c.time_s(p.index, p.t_s)))
+        .collect();
+    let h: Vec<f64> = points.iter().map(|p| p.height_m).collect();
+    let (sol, sel) = fit_heights(m, &t, &h, opts)?;
+    let used = sel.iter().filter(|s| **s).count();
+    let dof = used.saturating_sub(2).max(1) as f64;
+    let s2 = sol.rss / dof;
+    let cov = sol.jtj.try_inverse().map(|c| c * s2).ok_or_else(|| {
+        VisionError::Fit("the track does not determine v0 and t_launch (singular)".into())
+    })?;
+    let (v0, tl) = (sol.v0_mps, sol.t_launch_s);
+    // On the steady clock, the clock line's own error moves every frame time
+    // (an offset error shifts them all; a period error stretches them about
+    // the track): propagate both into (v0, t_launch).
+    let clock_cov = match clock {
+        Some(c) if c.steady => {
+            let mid = points.iter().map(|p| p.index as f64).sum::<f64>() / points.len() as f64;
+            let cc = c.covariance_at(mid);
+            let dp = cc[(1, 1)].sqrt().max(1e-9);
+            let idx: Vec<f64> = points.iter().map(|p| p.index as f64 - mid).collect();
+            let shifted = |sign: f64| -> Result<Vector2<f64>, VisionError> {
+                let ts: Vec<f64> = t
+                    .iter()
+                    .zip(&idx)
+                    .map(|(ti, di)| ti + sign * dp * di)
+                    .collect();
+                Ok(levenberg_marquardt(m, &ts, &h, &sel, Vector2::new(v0, tl))?.p)
+            };
+            let d = (shifted(1.0)? - shifted(-1.0)?) / (2.0 * dp);
+            let g = Matrix2::new(0.0, d[0], 1.0, d[1]);
+            g * cc * g.transpose()
+        }
+        _ => Matrix2::zeros(),
+    };
+    let total = cov + clock_cov;
+    let v0_sigma = total[(0, 0)].max(0.0).sqrt();
+    let tl_sigma = total[(1, 1)].max(0.0).sqrt();
+    let correlation = if total[(0, 0)] > 0.0 && total[(1, 1)] > 0.0 {
+        total[(0, 1)] / (total[(0, 0)] * total[(1, 1)]).sqrt()
+    } else {
+        0.0
+    };
+    let strike = match opts.strike_height_m {
+        Some(zone) => match m.predict(v0, zone) {
+            Ok(p) => {
+                let dv = 1e-6 * v0.max(1.0);
+                let dt_dv0 = match (m.predict(v0 + dv, zone), m.predict(v0 - dv, zone)) {
+                    (Ok(a), Ok(b)) => (a.strike_time_s - b.strike_time_s) / (2.0 * dv),
+                    _ => 0.0,
+                };
+                let g = Vector2::new(dt_dv0, 1.0);
+                let var = (g.transpose() * total * g)[(0, 0)];
+                Some(StrikePrediction {
+                    height_m: zone,
+                    time_s: tl + p.strike_time_s,
+                    time_sigma_s: var.max(0.0).sqrt(),
+                    speed_mps: p.strike_speed_mps,
+                })
+            }
+            Err(_) => None,
+        },
+        None => None,
+    };
+    Ok(LaunchFit {
+        v0_mps: v0,
+        v0_sigma_mps: v0_sigma,
+        t_launch_s: tl,
+        t_launch_sigma_s: tl_sigma,
+        correlation,
+        residual_rms_m: (sol.rss / used.max(1) as f64).sqrt(),
+        points_used: used,
+        outliers: points
+            .iter()
+            .zip(sel.iter())
+            .filter(|(_, s)| !**s)
+            .map(|(p, _)| p.index)
+            .collect(),
+        apex_time_s: tl + m.apex_time_s(v0),
+        apex_height_m: m.apex_height_m(v0),
+        strike,
+        steady_clock: clock.is_some_and(|c| c.steady),
+        iterations: sol.iterations,
+    })
+}

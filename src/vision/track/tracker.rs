@@ -1,0 +1,93 @@
+//! The tracker: frame stamps and ball heights as they arrive, split into
+//! launches and fitted.
+
+use super::{fit_track, FitOptions, LaunchFit, TimestampModel, TrackPoint};
+use crate::model::ball::BallModel;
+use crate::vision::VisionError;
+
+/// How many recent frames the tracker's frame clock is fitted to (about a
+/// minute at 30 frames/s: long enough for a precise period, short enough
+/// that a long session's refits stay cheap).
+pub const CLOCK_WINDOW_FRAMES: usize = 2048;
+
+/// Collects frame stamps and ball heights as they arrive, splits them into
+/// launches (a gap of `gap_s` without the ball starts a new one) and fits them.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    model: BallModel,
+    opts: FitOptions,
+    gap_s: f64,
+    stamps: Vec<(u64, f64)>,
+    tracks: Vec<Vec<TrackPoint>>,
+}
+
+impl Tracker {
+    pub fn new(model: BallModel, opts: FitOptions) -> Self {
+        Self {
+            model,
+            opts,
+            gap_s: 0.8,
+            stamps: Vec::new(),
+            tracks: Vec::new(),
+        }
+    }
+
+    /// Change the gap that separates launches.
+    pub fn with_gap_s(mut self, gap_s: f64) -> Self {
+        if gap_s.is_finite() && gap_s > 0.0 {
+            self.gap_s = gap_s;
+        }
+        self
+    }
+
+    /// Every frame, ball or not: feeds the frame clock (the last
+    /// [`CLOCK_WINDOW_FRAMES`] frames are kept).
+    pub fn observe_frame(&mut self, index: u64, t_s: f64) {
+        if self.stamps.len() >= 2 * CLOCK_WINDOW_FRAMES {
+            self.stamps.drain(..self.stamps.len() - CLOCK_WINDOW_FRAMES);
+        }
+        self.stamps.push((index, t_s));
+    }
+
+    /// A ball height seen in a frame.
+    pub fn add_detection(&mut self, index: u64, t_s: f64, height_m: f64) {
+        let p = TrackPoint {
+            index,
+            t_s,
+            height_m,
+        };
+        match self.tracks.last_mut() {
+            Some(tr) if tr.last().is_some_and(|l| t_s - l.t_s <= self.gap_s) => tr.push(p),
+            _ => self.tracks.push(vec![p]),
+        }
+    }
+
+    pub fn clock(&self) -> Option<TimestampModel> {
+        let from = self.stamps.len().saturating_sub(CLOCK_WINDOW_FRAMES);
+        TimestampModel::fit(&self.stamps[from..])
+    }
+
+    pub fn tracks(&self) -> &[Vec<TrackPoint>] {
+        &self.tracks
+    }
+
+    /// Fit the launch being tracked now (the last one).
+    pub fn fit_current(&self) -> Option<Result<LaunchFit, VisionError>> {
+        let tr = self.tracks.last()?;
+        Some(fit_track(
+            &self.model,
+            tr,
+            self.clock().as_ref(),
+            &self.opts,
+        ))
+    }
+
+    /// Fit every launch seen.
+    pub fn fit_all(&self) -> Vec<Result<LaunchFit, VisionError>> {
+        let clock = self.clock();
+        self.tracks
+            .iter()
+            .map(|tr| fit_track(&self.model, tr, clock.as_ref(), &self.opts))
+            .collect()
+    }
+}
