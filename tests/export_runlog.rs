@@ -326,3 +326,36 @@ fn a_running_manifest_with_a_reused_or_dead_pid_is_interrupted() {
         assert_eq!(read_manifest(dir).unwrap().status, RunState::Running);
     }
 }
+
+#[test]
+fn a_manifest_updated_mid_run_survives_the_process_dying() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut run = RunLog::create(
+        tmp.path(),
+        "vision",
+        &["frame", "t_s"],
+        export_support::info(json!({"camera": {"device": "/dev/video0", "timestamps": null}})),
+    )
+    .unwrap();
+    let dir = run.dir().to_path_buf();
+    assert!(read_manifest(&dir).unwrap().extra["camera"]["timestamps"].is_null());
+    run.row(&[0.0, 0.1]).unwrap();
+    run.set_extra(
+        "camera",
+        json!({"device": "/dev/video0", "timestamps": "driver"}),
+    );
+    // Set but not yet written: the file still has the old value.
+    assert!(read_manifest(&dir).unwrap().extra["camera"]["timestamps"].is_null());
+    run.update_manifest().unwrap();
+    run.row(&[1.0, 0.133]).unwrap();
+    // The process dies here: no finish, no drop.
+    std::mem::forget(run);
+    let m = read_manifest(&dir).unwrap();
+    assert_eq!(m.status, RunState::Running);
+    assert_eq!(m.end, None);
+    assert_eq!(m.extra["camera"]["timestamps"], "driver");
+    assert_eq!(m.rows, 1);
+    assert_eq!(data_lines(&dir), 1 + 2);
+    // Nothing but the two files (the atomic write's temp file is gone).
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2);
+}

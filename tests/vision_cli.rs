@@ -490,3 +490,159 @@ fn vision_sim_with_two_cameras_reports_the_depth_and_v0() {
             > 0.9
     );
 }
+
+/// Write every frame of a simulated camera as PNGs in `dir`, with its
+/// timestamps CSV; the number of frames.
+fn write_clip(
+    cam: &ballstriker::vision::SimCamera,
+    dir: &std::path::Path,
+) -> (std::path::PathBuf, u64) {
+    std::fs::create_dir(dir).unwrap();
+    let csv_path = dir.with_extension("csv");
+    let mut csv = std::fs::File::create(&csv_path).unwrap();
+    writeln!(csv, "frame,t_s").unwrap();
+    let n = cam.view().config.frames;
+    for i in 0..n {
+        let (img, t) = cam.render(i).unwrap();
+        let path = dir.join(format!("img_{i:04}.png"));
+        assert!(opencv::imgcodecs::imwrite(path.to_str().unwrap(), &img, &Vector::new()).unwrap());
+        writeln!(csv, "{i},{t:?}").unwrap();
+    }
+    (csv_path, n)
+}
+
+#[test]
+fn two_recorded_inputs_fit_together_as_the_simulated_two_camera_run_does() {
+    use ballstriker::rig::world::{World, WorldSpec};
+    let seed = 7u64;
+    let lp = profile::parse(profile::EMBEDDED_DEFAULT, "t").unwrap();
+    let world = World::build(&lp, &WorldSpec::Perturbed, seed).unwrap();
+    let pairs = world.simulate_launch_pairs(1, seed).unwrap();
+    let (one, two) = &pairs[0];
+    let tmp = tempfile::tempdir().unwrap();
+    let (dir1, dir2) = (tmp.path().join("cam1"), tmp.path().join("cam2"));
+    let (csv1, _) = write_clip(&one.camera, &dir1);
+    let (csv2, n2) = write_clip(&two.camera, &dir2);
+    let seed_arg = seed.to_string();
+    let o = bin()
+        .args(["--json", "--seed", &seed_arg, "vision", "--input"])
+        .arg(&dir1)
+        .arg("--timestamps")
+        .arg(&csv1)
+        .arg("--input2")
+        .arg(&dir2)
+        .arg("--timestamps2")
+        .arg(&csv2)
+        .output()
+        .unwrap();
+    let j = json_of(&o);
+    let sim = json_of(
+        &bin()
+            .args([
+                "--json",
+                "--seed",
+                &seed_arg,
+                "vision",
+                "--sim",
+                "--cameras",
+                "2",
+            ])
+            .output()
+            .unwrap(),
+    );
+    assert_eq!(j["cameras"], 2);
+    assert!(
+        j["source"].as_str().unwrap().contains("cam1"),
+        "{}",
+        j["source"]
+    );
+    assert!(j["second_camera"]["source"]
+        .as_str()
+        .unwrap()
+        .contains("cam2"));
+    assert_eq!(j["second_camera"]["frames"], n2);
+    let (l, s) = (
+        &j["two_view"]["per_launch"][0],
+        &sim["two_view"]["per_launch"][0],
+    );
+    assert!(l["fit_error"].is_null(), "{l}");
+    let f = |v: &Value, k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k}: {v}"));
+    // The same frames, each view on its own clock: the same joint fit,
+    // within what the backgrounds (learnt from the recording here, from the
+    // empty scene in the simulated run) move the detections by (seed 7:
+    // 2e-5 of v0, 3 µm of depth, 1.4 µs of clock offset; allowed 2e-4,
+    // 0.2 mm, 0.2 ms).
+    let (v0, v0_sim) = (f(l, "v0_mps"), f(s, "v0_mps"));
+    assert!(((v0 - v0_sim) / v0_sim).abs() < 2e-4, "v0 {v0} vs {v0_sim}");
+    let (d, d_sim) = (f(l, "depth_fit_m"), f(s, "depth_fit_m"));
+    assert!((d - d_sim).abs() < 2e-4, "depth {d} vs {d_sim}");
+    let (c, c_sim) = (f(l, "clock_offset_fit_s"), f(s, "clock_offset_fit_s"));
+    eprintln!(
+        "two inputs: v0 {v0} m/s (simulated run {v0_sim}), depth {d} m ({d_sim}), clock offset {c} s ({c_sim})"
+    );
+    assert!((c - c_sim).abs() < 2e-4, "clock offset {c} vs {c_sim}");
+    // And close to the world's truth, as the simulated run is.
+    assert!((v0 - f(s, "v0_true_mps")).abs() / f(s, "v0_true_mps") < 0.01);
+    assert_eq!(j["two_view"]["v0_mps"], l["v0_mps"]);
+
+    // Errors name the input they are about.
+    let missing = tmp.path().join("nowhere");
+    let o = bin()
+        .args(["vision", "--input"])
+        .arg(&dir1)
+        .arg("--input2")
+        .arg(&missing)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--input2") && err.contains("nowhere"), "{err}");
+    // A timestamps file with more frames than the folder has images.
+    let long_csv = tmp.path().join("long.csv");
+    let mut text = std::fs::read_to_string(&csv2).unwrap();
+    text.push_str(&format!("{n2},99.0\n"));
+    std::fs::write(&long_csv, text).unwrap();
+    let o = bin()
+        .args(["vision", "--input"])
+        .arg(&dir1)
+        .arg("--timestamps")
+        .arg(&csv1)
+        .arg("--input2")
+        .arg(&dir2)
+        .arg("--timestamps2")
+        .arg(&long_csv)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--input2") && err.contains("long.csv") && err.contains("beyond"),
+        "{err}"
+    );
+    // A second view with no launch in it: nothing to pair.
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    for (i, img) in two.camera.empty_scene(12).unwrap().iter().enumerate() {
+        let path = empty.join(format!("e_{i:03}.png"));
+        assert!(opencv::imgcodecs::imwrite(path.to_str().unwrap(), img, &Vector::new()).unwrap());
+    }
+    let o = bin()
+        .args(["vision", "--input"])
+        .arg(&dir1)
+        .arg("--input2")
+        .arg(&empty)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--input2") && err.contains("cannot be paired"),
+        "{err}"
+    );
+    assert_fails(&["vision", "--input2", "/tmp"], "--input2");
+    assert_fails(&["vision", "--sim", "--input2", "/tmp"], "--input2");
+    assert_fails(
+        &["vision", "--input", "/tmp", "--timestamps2", "x.csv"],
+        "--timestamps2",
+    );
+}

@@ -4,9 +4,12 @@
 use ballstriker::model::ball::BallModel;
 use ballstriker::profile::{self, Profile};
 use ballstriker::vision::calib::Calibration;
+use ballstriker::vision::camera::{CameraGrant, CameraRequest, Readback, StampSource};
 use ballstriker::vision::detect::{Detector, DetectorConfig};
 use ballstriker::vision::sim_camera::{simulate_launches, SimCamera};
+use ballstriker::vision::source::FrameSource;
 use ballstriker::vision::worker::{VisionWorker, WorkerMessage, WorkerOptions};
+use ballstriker::vision::{Frame, VisionError};
 use std::time::Duration;
 
 fn profile() -> Profile {
@@ -155,4 +158,86 @@ fn adaptive_results_carry_the_window_colour_and_background() {
     assert_eq!((bg.width_px, bg.height_px, bg.frames), (640, 480, 9));
     // The profile's sensor noise, measured.
     assert!((f64::from(bg.noise_median) - p.camera.noise_sigma).abs() < 1.0);
+}
+
+/// The simulated camera dressed as a webcam: a grant, and each frame's
+/// timestamp source known only once the frame has been taken (as a
+/// `CameraSource` learns it from the capture thread).
+struct StampedCamera {
+    inner: SimCamera,
+    taken: u64,
+    grant: CameraGrant,
+}
+
+impl FrameSource for StampedCamera {
+    fn next_frame(&mut self) -> Result<Option<Frame>, VisionError> {
+        let f = self.inner.next_frame()?;
+        if f.is_some() {
+            self.taken += 1;
+        }
+        Ok(f)
+    }
+    fn nominal_period_s(&self) -> Option<f64> {
+        self.inner.nominal_period_s()
+    }
+    fn describe(&self) -> String {
+        "camera /dev/video0 (simulated)".into()
+    }
+    fn stamp_source(&self) -> Option<StampSource> {
+        // The driver's stamps from the third frame on.
+        match self.taken {
+            0 => None,
+            1 | 2 => Some(StampSource::ArrivalMinusLatency),
+            _ => Some(StampSource::Driver),
+        }
+    }
+    fn camera_grant(&self) -> Option<CameraGrant> {
+        let mut g = self.grant.clone();
+        g.timestamps = self.stamp_source();
+        Some(g)
+    }
+}
+
+#[test]
+fn a_cameras_timestamp_source_reaches_each_result_and_the_summary() {
+    let p = profile();
+    let cal = Calibration::from_profile(&p.camera).unwrap();
+    let sim = simulate_launches(&p, 1, 3).unwrap().remove(0);
+    let req = CameraRequest::from_profile(&p.camera);
+    let source = StampedCamera {
+        inner: sim.camera,
+        taken: 0,
+        grant: CameraGrant::from_readback("/dev/video0", &req, &Readback::default()),
+    };
+    let w = VisionWorker::spawn_with(
+        Box::new(source),
+        detector(&p, &cal),
+        cal,
+        BallModel::from_profile(&p),
+        WorkerOptions::default(),
+    )
+    .unwrap();
+    let mut seen = Vec::new();
+    let (results, summary) = w.run_to_end_with(&mut |r| seen.push(r.stamps)).unwrap();
+    assert_eq!(seen.len(), results.len());
+    assert_eq!(seen[0], Some(StampSource::ArrivalMinusLatency));
+    assert_eq!(seen[1], Some(StampSource::ArrivalMinusLatency));
+    assert!(seen[2..].iter().all(|s| *s == Some(StampSource::Driver)));
+    assert_eq!(
+        summary.camera.and_then(|g| g.timestamps),
+        Some(StampSource::Driver)
+    );
+    // A recording has neither.
+    let sim = simulate_launches(&p, 1, 3).unwrap().remove(0);
+    let cal = Calibration::from_profile(&p.camera).unwrap();
+    let w = VisionWorker::spawn(
+        Box::new(sim.camera),
+        detector(&p, &cal),
+        cal,
+        BallModel::from_profile(&p),
+    )
+    .unwrap();
+    let (results, summary) = w.run_to_end().unwrap();
+    assert!(results.iter().all(|r| r.stamps.is_none()));
+    assert!(summary.camera.is_none());
 }

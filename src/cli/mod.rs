@@ -15,6 +15,8 @@ pub mod strike;
 pub mod tui;
 pub mod vision;
 pub mod vision_adaptive;
+pub mod vision_log;
+pub mod vision_two;
 
 use crate::{Cli, Command, GlobalArgs, ProfileCmd};
 use ballstriker::profile::{self, LoadedProfile};

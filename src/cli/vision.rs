@@ -5,17 +5,21 @@ use super::report_vision::{
     VisionReport,
 };
 use super::vision_adaptive::{adaptive_of, calibrate_background, ColourArg, DetectorKind};
+use super::vision_log::{CameraLog, CAMERA_LOG_COLUMNS};
 use super::{parse_pair, CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
 use ballstriker::model::ball::BallModel;
+use ballstriker::profile::Profile;
 use ballstriker::vision::calib::{calibrate_grid_folder, GridOptions, RulerCalibration};
+use ballstriker::vision::camera::CameraGrant;
 use ballstriker::vision::detect::{BackgroundModel, DetectorConfig, RejectCounts};
 use ballstriker::vision::eval::{median, percentile, run_sim, SceneChange, SimRunOptions};
 use ballstriker::vision::eval_two::run_sim_two;
 use ballstriker::vision::launch_calib::{self, LaunchCalibError, LaunchSource};
 use ballstriker::vision::source::open_input;
+use ballstriker::vision::source::FrameSource;
 use ballstriker::vision::track::{FitOptions, LaunchFit};
-use ballstriker::vision::worker::{WorkerOptions, WorkerSummary};
+use ballstriker::vision::worker::{FrameResult, WorkerOptions, WorkerSummary};
 use ballstriker::vision::{Calibration, Detector, VisionWorker};
 use clap::{Args, Subcommand};
 use serde_json::{json, Value};
@@ -26,6 +30,20 @@ pub struct VisionArgs {
     /// A video file, a folder of images, or a camera (/dev/videoN).
     #[arg(long, conflicts_with = "sim")]
     pub input: Option<String>,
+    /// The second camera's footage (the profile's [camera2]): a video file,
+    /// a folder of images or a camera, as --input; the two views are fitted
+    /// each on its own clock and then together into the 3-D path.
+    #[arg(long, conflicts_with = "sim")]
+    pub input2: Option<String>,
+    /// Timestamps CSV (frame,t_s) for an image folder given to --input2.
+    #[arg(long)]
+    pub timestamps2: Option<PathBuf>,
+    /// Calibration file (path or name) of the second camera.
+    #[arg(long)]
+    pub calib2: Option<String>,
+    /// A background saved by `calibrate background` for the second camera.
+    #[arg(long)]
+    pub background2: Option<PathBuf>,
     /// A webcam by index or node (7, /dev/video7): the same as --input /dev/video7.
     #[arg(long, conflicts_with_all = ["sim", "input"])]
     pub device: Option<String>,
@@ -200,16 +218,13 @@ pub fn run(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
         if a.timestamps.is_some() || a.calib.is_some() {
             bail!("--sim uses the profile's camera: --timestamps and --calib do not apply");
         }
+        if a.timestamps2.is_some() || a.calib2.is_some() || a.background2.is_some() {
+            bail!("--sim uses the profile's cameras: --timestamps2, --calib2 and --background2 do not apply");
+        }
         if a.background.is_some() {
             bail!("--sim learns its background from the simulated scene with no ball: --background does not apply");
         }
         return run_simulated(ctx, a, roi_half_width_m);
-    }
-    if a.cameras != 1 {
-        bail!(
-            "--cameras {}: two cameras are fitted together on the simulated rig only (--sim); a second real input is not wired yet",
-            a.cameras
-        );
     }
     let device_input = match a.device.as_deref() {
         Some(d) => Some(
@@ -225,27 +240,126 @@ pub fn run(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
         None => None,
     };
     let Some(input) = a.input.as_deref().or(device_input.as_deref()) else {
+        if a.input2.is_some() {
+            bail!(
+                "--input2 is the second camera: it needs --input PATH or --device N for the first"
+            );
+        }
         bail!(
             "vision needs --input PATH (video, image folder or /dev/videoN), --device N or --sim"
         );
     };
-    let p = &ctx.profile.profile;
-    let calib = match &a.calib {
-        Some(c) => Calibration::load(c, None).context("--calib")?,
+    let first = ViewInput {
+        flag: if a.input.is_some() {
+            "--input"
+        } else {
+            "--device"
+        },
+        input: input.to_string(),
+        timestamps: a.timestamps.clone(),
+        calib: a.calib.clone(),
+        background: a.background.clone(),
+        save_frames: a.save_frames.clone(),
+        roi_half_width_m: a.roi_half_width_m,
+    };
+    match (a.cameras, &a.input2) {
+        (1, None) => {}
+        (1 | 2, Some(input2)) => {
+            let second = ViewInput {
+                flag: "--input2",
+                input: input2.clone(),
+                timestamps: a.timestamps2.clone(),
+                calib: a.calib2.clone(),
+                background: a.background2.clone(),
+                save_frames: a.save_frames.as_ref().map(|d| d.join("camera2")),
+                roi_half_width_m: a.roi_half_width_m,
+            };
+            return super::vision_two::run_two(ctx, a, first, second);
+        }
+        (2, None) => bail!(
+            "--cameras 2 needs the second camera's footage: --input2 PATH|/dev/videoN (or --sim for the simulated rig's two cameras)"
+        ),
+        (n, _) => bail!("--cameras must be 1 or 2, got {n}"),
+    }
+    for (flag, set) in [
+        ("--timestamps2", a.timestamps2.is_some()),
+        ("--calib2", a.calib2.is_some()),
+        ("--background2", a.background2.is_some()),
+    ] {
+        if set {
+            bail!("{flag} is for the second camera: it needs --input2");
+        }
+    }
+    let (report, _, _) = prepare_view(ctx, a, &ctx.profile.profile, &first)?.run()?;
+    Output::report(&report)
+}
+
+/// One input of `vision`, with the settings that are its own.
+pub struct ViewInput {
+    /// The flag that named it, for messages.
+    pub flag: &'static str,
+    pub input: String,
+    pub timestamps: Option<PathBuf>,
+    pub calib: Option<String>,
+    pub background: Option<PathBuf>,
+    pub save_frames: Option<PathBuf>,
+    pub roi_half_width_m: Option<f64>,
+}
+
+/// An input opened, with its detector ready, not yet read.
+pub struct PreparedView {
+    source: Box<dyn FrameSource>,
+    description: String,
+    grant: Option<CameraGrant>,
+    calib: Calibration,
+    detector: Detector,
+    adaptive: bool,
+    background: Option<String>,
+    camera_log: Option<CameraLog>,
+    opts: WorkerOptions,
+    model: BallModel,
+}
+
+/// Open `v` through profile `p`'s camera (`[camera]`, or `[camera2]` for
+/// the second input), its calibration and detector; a webcam's run log is
+/// started here.
+pub fn prepare_view(
+    ctx: &Ctx,
+    a: &VisionArgs,
+    p: &Profile,
+    v: &ViewInput,
+) -> anyhow::Result<PreparedView> {
+    let roi_half_width_m = match v.roi_half_width_m {
+        Some(w) => w,
+        None => DetectorConfig::default_roi_half_width_m(p),
+    };
+    let input = v.input.as_str();
+    let calib = match &v.calib {
+        Some(c) => Calibration::load(c, None).with_context(|| {
+            if v.flag == "--input2" {
+                "--calib2"
+            } else {
+                "--calib"
+            }
+        })?,
         None => Calibration::from_profile(&p.camera)?,
     };
-    let source = open_input(input, a.timestamps.as_deref(), &p.camera)?;
+    let source = open_input(input, v.timestamps.as_deref(), &p.camera)?;
     let description = source.describe();
     let grant = source.camera_grant();
     // A webcam's run is logged: what it was asked and granted in the
-    // manifest, the detections as rows.
-    let mut camera_log = match &grant {
-        Some(g) => Some(super::start_log(
-            ctx,
-            "vision",
-            &CAMERA_LOG_COLUMNS,
-            json!({"camera": g, "device": input}),
-        )?),
+    // manifest (where its frames' times come from once they arrive), the
+    // detections as rows while it runs.
+    let camera_log = match &grant {
+        Some(g) => Some(CameraLog::new(
+            super::start_log(
+                ctx,
+                "vision",
+                &CAMERA_LOG_COLUMNS,
+                json!({"camera": g, "device": input}),
+            )?,
+            g.clone(),
+        )),
         None => None,
     };
     let (w, h) = match &calib {
@@ -263,15 +377,21 @@ pub fn run(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
         cfg.lower_bgr = [lo; 3];
     }
     let mut detector = Detector::new(cfg)?;
-    let background = match (&adaptive, &a.background) {
+    let background = match (&adaptive, &v.background) {
         (_, Some(dir)) => {
-            detector.set_background(BackgroundModel::load(dir).context("--background")?)?;
+            detector.set_background(BackgroundModel::load(dir).with_context(|| {
+                if v.flag == "--input2" {
+                    "--background2"
+                } else {
+                    "--background"
+                }
+            })?)?;
             Some(dir.display().to_string())
         }
         // A recording can be read twice: learn the background from all of
         // it first (a camera learns from its first frames instead).
         (Some(_), None) if !ballstriker::vision::source::is_camera(input) => {
-            let mut first = open_input(input, a.timestamps.as_deref(), &p.camera)?;
+            let mut first = open_input(input, v.timestamps.as_deref(), &p.camera)?;
             detector.set_background(BackgroundModel::learn_from_source(
                 first.as_mut(),
                 31,
@@ -283,7 +403,7 @@ pub fn run(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
         (None, None) => None,
     };
     let opts = WorkerOptions {
-        save_frames: a.save_frames.clone(),
+        save_frames: v.save_frames.clone(),
         save_queue: a.save_queue.max(1),
         fit: FitOptions {
             strike_height_m: Some(p.strike.zone_height_m),
@@ -291,86 +411,103 @@ pub fn run(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
         },
         ..WorkerOptions::default()
     };
-    let worker = VisionWorker::spawn_with(
+    Ok(PreparedView {
         source,
+        description,
+        grant,
+        calib,
         detector,
-        calib.clone(),
-        BallModel::from_profile(p),
-        opts,
-    )?;
-    let (results, summary) = worker.run_to_end()?;
-    let ms: Vec<f64> = results.iter().map(|r| r.stats.processing_ms).collect();
-    let cpu_ms: Vec<f64> = results.iter().map(|r| r.stats.processing_cpu_ms).collect();
-    let mut rejected = RejectCounts::default();
-    let mut particles = 0u64;
-    let mut detections = Vec::new();
-    for r in &results {
-        rejected.add(&r.stats.rejected);
-        particles += u64::from(r.stats.particles);
-        if let Some(d) = &r.detection {
-            detections.push(DetectionSummary::of(r.index, r.t_s, d, None));
-        }
-    }
-    let mut report = VisionReport {
-        source: description,
-        calibration: calib.kind(),
-        detector: if adaptive.is_some() {
-            "adaptive"
-        } else {
-            "fixed"
-        },
+        adaptive: adaptive.is_some(),
         background,
-        frames: summary.frames,
-        detections,
-        launch: best_fit(&summary).map(FitSummary::from),
-        tracks: summary
-            .fits
-            .iter()
-            .map(|f| match f {
-                Ok(f) => TrackEntry::Fit(f.into()),
-                Err(e) => TrackEntry::Error {
-                    error: e.to_string(),
-                },
-            })
-            .collect(),
-        ms_per_frame: FrameMs {
-            median: median(&ms),
-            p99: percentile(&ms, 99.0),
-        },
-        cpu_ms_per_frame: FrameMs {
-            median: median(&cpu_ms),
-            p99: percentile(&cpu_ms, 99.0),
-        },
-        particles,
-        rejected,
-        timestamps: summary.clock,
-        source_dropped_frames: summary.source_dropped,
-        camera: grant,
-        log: None,
-        saved_frames: None,
-        dropped_frames: None,
-        save_error: None,
-    };
-    if let Some(mut log) = camera_log.take() {
-        for r in &results {
-            if let Some(d) = &r.detection {
-                log.row(&[r.index as f64, r.t_s, d.x_px, d.y_px, d.x_m, d.y_m])?;
-            }
-        }
-        log.set_result(serde_json::to_value(&report)?);
-        let dir = log.finish(ballstriker::export::runlog::RunStatus::Completed)?;
-        report.log = Some(dir.display().to_string());
-    }
-    if let Some(s) = &summary.saver {
-        report.saved_frames = Some(s.saved);
-        report.dropped_frames = Some(s.dropped);
-        report.save_error = s.first_error.clone();
-    }
-    Output::report(&report)
+        camera_log,
+        opts,
+        model: BallModel::from_profile(p),
+    })
 }
 
-/// The rows of a webcam run's log: one per detection.
-const CAMERA_LOG_COLUMNS: [&str; 6] = ["frame", "t_s", "x_px", "y_px", "x_m", "y_m"];
+impl PreparedView {
+    /// Read the input to its end: the report, every frame's result and the
+    /// worker's summary (a webcam's run log finished).
+    pub fn run(self) -> anyhow::Result<(VisionReport, Vec<FrameResult>, WorkerSummary)> {
+        let PreparedView {
+            source,
+            description,
+            grant,
+            calib,
+            detector,
+            adaptive,
+            background,
+            mut camera_log,
+            opts,
+            model,
+        } = self;
+        let worker = VisionWorker::spawn_with(source, detector, calib.clone(), model, opts)?;
+        let (results, summary) = worker.run_to_end_with(&mut |r| {
+            if let Some(log) = camera_log.as_mut() {
+                log.frame(r);
+            }
+        })?;
+        let ms: Vec<f64> = results.iter().map(|r| r.stats.processing_ms).collect();
+        let cpu_ms: Vec<f64> = results.iter().map(|r| r.stats.processing_cpu_ms).collect();
+        let mut rejected = RejectCounts::default();
+        let mut particles = 0u64;
+        let mut detections = Vec::new();
+        for r in &results {
+            rejected.add(&r.stats.rejected);
+            particles += u64::from(r.stats.particles);
+            if let Some(d) = &r.detection {
+                detections.push(DetectionSummary::of(r.index, r.t_s, d, None));
+            }
+        }
+        let mut report = VisionReport {
+            source: description,
+            calibration: calib.kind(),
+            detector: if adaptive { "adaptive" } else { "fixed" },
+            background,
+            frames: summary.frames,
+            detections,
+            launch: best_fit(&summary).map(FitSummary::from),
+            tracks: summary
+                .fits
+                .iter()
+                .map(|f| match f {
+                    Ok(f) => TrackEntry::Fit(f.into()),
+                    Err(e) => TrackEntry::Error {
+                        error: e.to_string(),
+                    },
+                })
+                .collect(),
+            ms_per_frame: FrameMs {
+                median: median(&ms),
+                p99: percentile(&ms, 99.0),
+            },
+            cpu_ms_per_frame: FrameMs {
+                median: median(&cpu_ms),
+                p99: percentile(&cpu_ms, 99.0),
+            },
+            particles,
+            rejected,
+            timestamps: summary.clock,
+            source_dropped_frames: summary.source_dropped,
+            camera: summary.camera.clone().or(grant),
+            log: None,
+            saved_frames: None,
+            dropped_frames: None,
+            save_error: None,
+        };
+        if let Some(log) = camera_log.take() {
+            let result = serde_json::to_value(&report)?;
+            let dir = log.finish(summary.camera.as_ref(), result)?;
+            report.log = Some(dir.display().to_string());
+        }
+        if let Some(s) = &summary.saver {
+            report.saved_frames = Some(s.saved);
+            report.dropped_frames = Some(s.dropped);
+            report.save_error = s.first_error.clone();
+        }
+        Ok((report, results, summary))
+    }
+}
 
 fn best_fit(summary: &WorkerSummary) -> Option<&LaunchFit> {
     summary

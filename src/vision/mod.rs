@@ -16,6 +16,7 @@ pub mod saver;
 pub mod sim_camera;
 pub mod source;
 pub mod track;
+pub mod two_input;
 pub mod two_view;
 pub mod worker;
 

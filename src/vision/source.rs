@@ -34,6 +34,12 @@ pub trait FrameSource: Send {
     fn camera_grant(&self) -> Option<super::camera::CameraGrant> {
         None
     }
+    /// A webcam's source of the latest frame's time (the driver's stamp, or
+    /// arrival minus the calibrated latency); `None` for other sources and
+    /// before the first frame.
+    fn stamp_source(&self) -> Option<super::camera::StampSource> {
+        None
+    }
 }
 
 /// Run `f` with OpenCV's own logging silenced (its backends print probing
@@ -709,6 +715,9 @@ impl FrameSource for CameraSource {
     }
     fn camera_grant(&self) -> Option<CameraGrant> {
         Some(self.grant())
+    }
+    fn stamp_source(&self) -> Option<StampSource> {
+        self.shared.slot.lock().ok().and_then(|s| s.stamps)
     }
     fn dropped_frames(&self) -> u64 {
         self.shared.overwritten.load(Ordering::Relaxed)

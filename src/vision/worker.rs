@@ -4,6 +4,7 @@
 //! small thresholded preview bitmap, the current fit), stoppable at any time.
 
 use super::calib::Calibration;
+use super::camera::{CameraGrant, StampSource};
 use super::detect::{
     BackgroundSummary, ColourModel, Detection, Detector, FrameStats, Preview, RectPx,
 };
@@ -71,6 +72,10 @@ pub struct FrameResult {
     pub background_frames_missing: Option<u32>,
     /// The band the detector searches (its configured region of interest).
     pub roi_px: Option<RectPx>,
+    /// A webcam's source of this frame's time (driver stamp, or arrival
+    /// minus the calibrated latency); `None` for recordings.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stamps: Option<StampSource>,
 }
 
 /// Why a track has no fit: the tracker's error as its message, so that the
@@ -103,6 +108,9 @@ pub struct WorkerSummary {
     pub source_dropped: u64,
     /// The worker was stopped before the source ended.
     pub stopped: bool,
+    /// A webcam's granted settings at the end, with where its frames' times
+    /// came from; `None` for recordings.
+    pub camera: Option<CameraGrant>,
 }
 
 /// Messages from the worker.
@@ -215,10 +223,22 @@ impl VisionWorker {
     /// Consume every message until the source ends: all per-frame results
     /// and the summary, or the first error.
     pub fn run_to_end(self) -> Result<(Vec<FrameResult>, WorkerSummary), VisionError> {
+        self.run_to_end_with(&mut |_| {})
+    }
+
+    /// [`VisionWorker::run_to_end`], handing each frame's result to
+    /// `on_frame` as it arrives (to log a camera's run while it goes).
+    pub fn run_to_end_with(
+        self,
+        on_frame: &mut dyn FnMut(&FrameResult),
+    ) -> Result<(Vec<FrameResult>, WorkerSummary), VisionError> {
         let mut frames = Vec::new();
         loop {
             match self.rx.recv() {
-                Ok(WorkerMessage::Frame(f)) => frames.push(*f),
+                Ok(WorkerMessage::Frame(f)) => {
+                    on_frame(&f);
+                    frames.push(*f);
+                }
                 Ok(WorkerMessage::Finished(s)) => return Ok((frames, *s)),
                 Ok(WorkerMessage::Failed(e)) => return Err(e),
                 Err(_) => {
@@ -349,6 +369,7 @@ fn run(
             threshold_grey: detector.typical_threshold_grey(),
             background_frames_missing: detector.background_frames_missing(),
             roi_px: detector.config().roi,
+            stamps: source.stamp_source(),
         };
         if !send(&tx, &stop, WorkerMessage::Frame(Box::new(result))) {
             stopped = true;
@@ -367,6 +388,7 @@ fn run(
         saver: saver.map(FrameSaver::finish),
         source_dropped: source.dropped_frames(),
         stopped,
+        camera: source.camera_grant(),
     };
     let _ = send(&tx, &stop, WorkerMessage::Finished(Box::new(summary)));
 }

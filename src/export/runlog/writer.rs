@@ -238,6 +238,14 @@ impl RunLog {
         }
     }
 
+    /// Rewrite the manifest (still status "running") with what is known now,
+    /// atomically, so a run killed later still shows it: facts learnt only
+    /// once the run is under way (a camera's timestamp source, from its
+    /// first frame), and the rows written so far.
+    pub fn update_manifest(&self) -> Result<(), ExportError> {
+        self.write_manifest()
+    }
+
     /// End the run: sync the CSV and write the final manifest atomically.
     /// Returns the run's folder.
     pub fn finish(mut self, status: RunStatus) -> Result<PathBuf, ExportError> {
