@@ -17,6 +17,7 @@ pub mod vision;
 pub mod vision_adaptive;
 pub mod vision_log;
 pub mod vision_two;
+pub mod vision_view;
 
 use crate::{Cli, Command, GlobalArgs, ProfileCmd};
 use ballstriker::profile::{self, LoadedProfile};

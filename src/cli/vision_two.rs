@@ -7,7 +7,8 @@
 
 use super::report::Report;
 use super::report_vision::VisionReport;
-use super::vision::{prepare_view, ViewInput, VisionArgs};
+use super::vision::VisionArgs;
+use super::vision_view::{prepare_view, ViewInput};
 use super::{CmdResult, Ctx, Output};
 use anyhow::{anyhow, Context};
 use ballstriker::model::ball::BallModel;
