@@ -1,22 +1,17 @@
 //! `vision` and `calibrate`: the ball detector and camera calibration, headless.
 
-use super::report_vision::{
-    DetectionSummary, FitSummary, FrameMs, SimVisionReport, TrackEntry, TwoCameraVisionReport,
-    VisionReport,
-};
+use super::report_vision::{SimVisionReport, TwoCameraVisionReport};
 use super::vision_adaptive::{adaptive_of, calibrate_background, ColourArg, DetectorKind};
+use super::vision_view::{prepare_view, ViewInput};
 use super::{parse_pair, CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
-use ballstriker::model::ball::BallModel;
 use ballstriker::vision::calib::{calibrate_grid_folder, GridOptions, RulerCalibration};
-use ballstriker::vision::detect::{BackgroundModel, DetectorConfig, RejectCounts};
-use ballstriker::vision::eval::{median, percentile, run_sim, SceneChange, SimRunOptions};
+use ballstriker::vision::detect::DetectorConfig;
+use ballstriker::vision::eval::{median, run_sim, SceneChange, SimRunOptions};
 use ballstriker::vision::eval_two::run_sim_two;
 use ballstriker::vision::launch_calib::{self, LaunchCalibError, LaunchSource};
-use ballstriker::vision::source::open_input;
-use ballstriker::vision::track::{FitOptions, LaunchFit};
-use ballstriker::vision::worker::{WorkerOptions, WorkerSummary};
-use ballstriker::vision::{Calibration, Detector, VisionWorker};
+use ballstriker::vision::worker::WorkerOptions;
+use ballstriker::vision::{Calibration, Detector};
 use clap::{Args, Subcommand};
 use serde_json::{json, Value};
 use std::path::PathBuf;
@@ -26,6 +21,20 @@ pub struct VisionArgs {
     /// A video file, a folder of images, or a camera (/dev/videoN).
     #[arg(long, conflicts_with = "sim")]
     pub input: Option<String>,
+    /// The second camera's footage (the profile's [camera2]): a video file,
+    /// a folder of images or a camera, as --input; the two views are fitted
+    /// each on its own clock and then together into the 3-D path.
+    #[arg(long, conflicts_with = "sim")]
+    pub input2: Option<String>,
+    /// Timestamps CSV (frame,t_s) for an image folder given to --input2.
+    #[arg(long)]
+    pub timestamps2: Option<PathBuf>,
+    /// Calibration file (path or name) of the second camera.
+    #[arg(long)]
+    pub calib2: Option<String>,
+    /// A background saved by `calibrate background` for the second camera.
+    #[arg(long)]
+    pub background2: Option<PathBuf>,
     /// A webcam by index or node (7, /dev/video7): the same as --input /dev/video7.
     #[arg(long, conflicts_with_all = ["sim", "input"])]
     pub device: Option<String>,
@@ -200,16 +209,13 @@ pub fn run(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
         if a.timestamps.is_some() || a.calib.is_some() {
             bail!("--sim uses the profile's camera: --timestamps and --calib do not apply");
         }
+        if a.timestamps2.is_some() || a.calib2.is_some() || a.background2.is_some() {
+            bail!("--sim uses the profile's cameras: --timestamps2, --calib2 and --background2 do not apply");
+        }
         if a.background.is_some() {
             bail!("--sim learns its background from the simulated scene with no ball: --background does not apply");
         }
         return run_simulated(ctx, a, roi_half_width_m);
-    }
-    if a.cameras != 1 {
-        bail!(
-            "--cameras {}: two cameras are fitted together on the simulated rig only (--sim); a second real input is not wired yet",
-            a.cameras
-        );
     }
     let device_input = match a.device.as_deref() {
         Some(d) => Some(
@@ -225,159 +231,58 @@ pub fn run(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
         None => None,
     };
     let Some(input) = a.input.as_deref().or(device_input.as_deref()) else {
+        if a.input2.is_some() {
+            bail!(
+                "--input2 is the second camera: it needs --input PATH or --device N for the first"
+            );
+        }
         bail!(
             "vision needs --input PATH (video, image folder or /dev/videoN), --device N or --sim"
         );
     };
-    let p = &ctx.profile.profile;
-    let calib = match &a.calib {
-        Some(c) => Calibration::load(c, None).context("--calib")?,
-        None => Calibration::from_profile(&p.camera)?,
-    };
-    let source = open_input(input, a.timestamps.as_deref(), &p.camera)?;
-    let description = source.describe();
-    let grant = source.camera_grant();
-    // A webcam's run is logged: what it was asked and granted in the
-    // manifest, the detections as rows.
-    let mut camera_log = match &grant {
-        Some(g) => Some(super::start_log(
-            ctx,
-            "vision",
-            &CAMERA_LOG_COLUMNS,
-            json!({"camera": g, "device": input}),
-        )?),
-        None => None,
-    };
-    let (w, h) = match &calib {
-        Calibration::Camera(c) => (c.image_width_px, c.image_height_px),
-        Calibration::Ruler(_) => (p.camera.width_px, p.camera.height_px),
-    };
-    let adaptive = adaptive_of(a)?;
-    let mut cfg = match &adaptive {
-        Some(ad) => {
-            DetectorConfig::adaptive_for_rig(p, &calib, w, h, roi_half_width_m, ad.clone())?
-        }
-        None => DetectorConfig::for_rig(p, &calib, w, h, roi_half_width_m)?,
-    };
-    if let Some(lo) = a.threshold_low {
-        cfg.lower_bgr = [lo; 3];
-    }
-    let mut detector = Detector::new(cfg)?;
-    let background = match (&adaptive, &a.background) {
-        (_, Some(dir)) => {
-            detector.set_background(BackgroundModel::load(dir).context("--background")?)?;
-            Some(dir.display().to_string())
-        }
-        // A recording can be read twice: learn the background from all of
-        // it first (a camera learns from its first frames instead).
-        (Some(_), None) if !ballstriker::vision::source::is_camera(input) => {
-            let mut first = open_input(input, a.timestamps.as_deref(), &p.camera)?;
-            detector.set_background(BackgroundModel::learn_from_source(
-                first.as_mut(),
-                31,
-                None,
-            )?)?;
-            Some("learnt from the input".to_string())
-        }
-        (Some(_), None) => Some("learnt from the first frames".to_string()),
-        (None, None) => None,
-    };
-    let opts = WorkerOptions {
-        save_frames: a.save_frames.clone(),
-        save_queue: a.save_queue.max(1),
-        fit: FitOptions {
-            strike_height_m: Some(p.strike.zone_height_m),
-            ..FitOptions::default()
-        },
-        ..WorkerOptions::default()
-    };
-    let worker = VisionWorker::spawn_with(
-        source,
-        detector,
-        calib.clone(),
-        BallModel::from_profile(p),
-        opts,
-    )?;
-    let (results, summary) = worker.run_to_end()?;
-    let ms: Vec<f64> = results.iter().map(|r| r.stats.processing_ms).collect();
-    let cpu_ms: Vec<f64> = results.iter().map(|r| r.stats.processing_cpu_ms).collect();
-    let mut rejected = RejectCounts::default();
-    let mut particles = 0u64;
-    let mut detections = Vec::new();
-    for r in &results {
-        rejected.add(&r.stats.rejected);
-        particles += u64::from(r.stats.particles);
-        if let Some(d) = &r.detection {
-            detections.push(DetectionSummary::of(r.index, r.t_s, d, None));
-        }
-    }
-    let mut report = VisionReport {
-        source: description,
-        calibration: calib.kind(),
-        detector: if adaptive.is_some() {
-            "adaptive"
+    let first = ViewInput {
+        flag: if a.input.is_some() {
+            "--input"
         } else {
-            "fixed"
+            "--device"
         },
-        background,
-        frames: summary.frames,
-        detections,
-        launch: best_fit(&summary).map(FitSummary::from),
-        tracks: summary
-            .fits
-            .iter()
-            .map(|f| match f {
-                Ok(f) => TrackEntry::Fit(f.into()),
-                Err(e) => TrackEntry::Error {
-                    error: e.to_string(),
-                },
-            })
-            .collect(),
-        ms_per_frame: FrameMs {
-            median: median(&ms),
-            p99: percentile(&ms, 99.0),
-        },
-        cpu_ms_per_frame: FrameMs {
-            median: median(&cpu_ms),
-            p99: percentile(&cpu_ms, 99.0),
-        },
-        particles,
-        rejected,
-        timestamps: summary.clock,
-        source_dropped_frames: summary.source_dropped,
-        camera: grant,
-        log: None,
-        saved_frames: None,
-        dropped_frames: None,
-        save_error: None,
+        input: input.to_string(),
+        timestamps: a.timestamps.clone(),
+        calib: a.calib.clone(),
+        background: a.background.clone(),
+        save_frames: a.save_frames.clone(),
+        roi_half_width_m: a.roi_half_width_m,
     };
-    if let Some(mut log) = camera_log.take() {
-        for r in &results {
-            if let Some(d) = &r.detection {
-                log.row(&[r.index as f64, r.t_s, d.x_px, d.y_px, d.x_m, d.y_m])?;
-            }
+    match (a.cameras, &a.input2) {
+        (1, None) => {}
+        (1 | 2, Some(input2)) => {
+            let second = ViewInput {
+                flag: "--input2",
+                input: input2.clone(),
+                timestamps: a.timestamps2.clone(),
+                calib: a.calib2.clone(),
+                background: a.background2.clone(),
+                save_frames: a.save_frames.as_ref().map(|d| d.join("camera2")),
+                roi_half_width_m: a.roi_half_width_m,
+            };
+            return super::vision_two::run_two(ctx, a, first, second);
         }
-        log.set_result(serde_json::to_value(&report)?);
-        let dir = log.finish(ballstriker::export::runlog::RunStatus::Completed)?;
-        report.log = Some(dir.display().to_string());
+        (2, None) => bail!(
+            "--cameras 2 needs the second camera's footage: --input2 PATH|/dev/videoN (or --sim for the simulated rig's two cameras)"
+        ),
+        (n, _) => bail!("--cameras must be 1 or 2, got {n}"),
     }
-    if let Some(s) = &summary.saver {
-        report.saved_frames = Some(s.saved);
-        report.dropped_frames = Some(s.dropped);
-        report.save_error = s.first_error.clone();
+    for (flag, set) in [
+        ("--timestamps2", a.timestamps2.is_some()),
+        ("--calib2", a.calib2.is_some()),
+        ("--background2", a.background2.is_some()),
+    ] {
+        if set {
+            bail!("{flag} is for the second camera: it needs --input2");
+        }
     }
+    let (report, _, _) = prepare_view(ctx, a, &ctx.profile.profile, &first)?.run()?;
     Output::report(&report)
-}
-
-/// The rows of a webcam run's log: one per detection.
-const CAMERA_LOG_COLUMNS: [&str; 6] = ["frame", "t_s", "x_px", "y_px", "x_m", "y_m"];
-
-fn best_fit(summary: &WorkerSummary) -> Option<&LaunchFit> {
-    summary
-        .fits
-        .iter()
-        .filter_map(|f| f.as_ref().ok())
-        .max_by_key(|f| f.points_used)
 }
 
 /// Frames of the empty simulated scene a background is learnt from.
