@@ -120,7 +120,7 @@ fn killed_tilt_sweep_keeps_its_raw_telemetry() {
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
 }
 
-/// A wall-clock step killed 1.5 s into a 5 s run has its run folder from
+/// A wall-clock step killed partway (once it has logged rows) into a 5 s run has its run folder from
 /// the start (the manifest's start is the real start), the step's rows and
 /// the raw telemetry streamed up to the kill, and the telemetry plots.
 #[test]
@@ -152,7 +152,19 @@ fn killed_step_keeps_its_rows_and_telemetry() {
             break entry.path();
         }
     };
-    std::thread::sleep(Duration::from_millis(1500).saturating_sub(started.elapsed()));
+    // Kill once the run has logged a few hundred rows (on a loaded host the
+    // child may take a while to start; a fixed delay could kill it before
+    // its first row), well before its 5 s end.
+    loop {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "no rows logged"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+        if RunData::load(&dir).is_ok_and(|d| d.rows() > 700) {
+            break;
+        }
+    }
     child.kill().unwrap(); // SIGKILL on Unix
     child.wait().unwrap();
     let killed = ballstriker::export::runlog::now_rfc3339();
@@ -169,7 +181,7 @@ fn killed_step_keeps_its_rows_and_telemetry() {
     let t = data.column("t_s").unwrap();
     assert!(data.rows() > 300, "{} rows", data.rows());
     assert_eq!(t[0], 0.0);
-    assert!(*t.last().unwrap() < 1.5, "{}", t.last().unwrap());
+    assert!(*t.last().unwrap() < 4.9, "{}", t.last().unwrap());
     let reference = data.column("ref_rad").unwrap();
     assert!(reference.iter().all(|&r| (r - 1.0).abs() < 1e-6));
     let pos = data.column("pos_rad").unwrap();
