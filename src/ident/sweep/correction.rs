@@ -1,0 +1,113 @@
+//! The fit of a sweep's points: the inertia correction of an energy-balance
+//! sweep, then the friction line per direction.
+
+use super::Sweep;
+use crate::ident::fit::{fit_both, FitError, Flag, FrictionFit, FrictionPoint};
+use crate::model::dynamics::JointFriction;
+
+impl Sweep {
+    /// Fit the points recorded so far.
+    pub fn fit(&self, drop_flagged: bool) -> Result<FrictionFit, FitError> {
+        self.fit_with_other_friction_error(0.0, drop_flagged)
+    }
+
+    /// The inertia correction of an energy-balance sweep: the spinning tilt
+    /// never reaches a steady speed below its velocity cap, so each window's
+    /// kinetic-energy change (from the profile's mass matrix) is large beside
+    /// the friction it balances, and a few per cent of inertia error would
+    /// move the Coulomb estimate by tens of per cent. The windows along each
+    /// spin-up carry the information to correct it: torque = a_dir + b_dir·ω +
+    /// ε·kinetic, fitted jointly over both directions; ε is the relative
+    /// error of the model's inertia (world / profile − 1). `None` for sweeps
+    /// without an energy balance or too few points.
+    pub fn inertia_correction(&self) -> Option<f64> {
+        self.inertia_correction_for(&self.points_with_other_error(0.0))
+    }
+
+    fn points_with_other_error(&self, relative_error: f64) -> Vec<(FrictionPoint, Vec<Flag>, f64)> {
+        self.points
+            .iter()
+            .map(|p| {
+                let mut q = p.point;
+                q.torque_nm -= relative_error * p.other_loss_nm;
+                (q, p.flags.clone(), p.inertial_nm)
+            })
+            .collect()
+    }
+
+    fn inertia_correction_for(&self, pts: &[(FrictionPoint, Vec<Flag>, f64)]) -> Option<f64> {
+        // The pan's staircase is close to steady: its inertial terms are
+        // small and noisy, and correcting them makes its estimate worse.
+        if !self.cfg.energy_balance || pts.len() < 6 {
+            return None;
+        }
+        let mut ata = nalgebra::SMatrix::<f64, 5, 5>::zeros();
+        let mut atb = nalgebra::SVector::<f64, 5>::zeros();
+        for (q, _, kinetic) in pts {
+            let pos = q.velocity_rad_s > 0.0;
+            let mut row = nalgebra::SVector::<f64, 5>::zeros();
+            if pos {
+                row[0] = 1.0;
+                row[1] = q.velocity_rad_s;
+            } else {
+                row[2] = 1.0;
+                row[3] = q.velocity_rad_s;
+            }
+            row[4] = *kinetic;
+            ata += row * row.transpose();
+            atb += row * q.torque_nm;
+        }
+        // Steady points carry no inertial term: then there is nothing to correct.
+        if ata[(4, 4)] <= 1e-9 * ata.trace() {
+            return None;
+        }
+        let x = ata.svd(true, true).solve(&atb, 1e-12).ok()?;
+        (x[4].is_finite() && x[4].abs() < 0.5).then_some(x[4])
+    }
+
+    /// The fit again with the other axis's friction losses scaled by
+    /// `1 + relative_error` (each point's charge for them is linear in the
+    /// coefficients): how much the result leans on the other axis's friction.
+    /// Energy-balance sweeps are corrected for the inertia error first.
+    pub fn fit_with_other_friction_error(
+        &self,
+        relative_error: f64,
+        drop_flagged: bool,
+    ) -> Result<FrictionFit, FitError> {
+        let raw = self.points_with_other_error(relative_error);
+        let eps = self.inertia_correction_for(&raw).unwrap_or(0.0);
+        let pts: Vec<(FrictionPoint, Vec<Flag>)> = raw
+            .into_iter()
+            .map(|(mut q, f, kinetic)| {
+                q.torque_nm -= eps * kinetic;
+                (q, f)
+            })
+            .collect();
+        let b = [
+            self.breakaway_v[0].unwrap_or(0.0),
+            self.breakaway_v[1].unwrap_or(0.0),
+        ];
+        fit_both(&pts, b, drop_flagged)
+    }
+}
+
+/// An axis's friction from its identification (Coulomb and viscous per
+/// direction) and break-away voltages, at `torque_per_volt_nm_per_v`.
+pub fn friction_from_fit(
+    fit: &FrictionFit,
+    breakaway_v: [Option<f64>; 2],
+    torque_per_volt_nm_per_v: f64,
+) -> JointFriction {
+    let b = breakaway_v[0]
+        .unwrap_or(0.0)
+        .max(breakaway_v[1].unwrap_or(0.0));
+    JointFriction {
+        coulomb_positive_nm: fit.positive.coulomb_nm,
+        viscous_positive_nm_s_per_rad: fit.positive.viscous_nm_s_per_rad,
+        coulomb_negative_nm: fit.negative.coulomb_nm,
+        viscous_negative_nm_s_per_rad: fit.negative.viscous_nm_s_per_rad,
+        stiction_nm: (b * torque_per_volt_nm_per_v)
+            .max(fit.positive.coulomb_nm)
+            .max(fit.negative.coulomb_nm),
+    }
+}
