@@ -200,6 +200,45 @@ fn bad_csvs_are_rejected_with_the_line() {
 }
 
 #[test]
+fn each_coast_records_as_many_windows_as_asked() {
+    // A coast is cut into `coast_windows` bands of speed down to its floor:
+    // every coast after a spin-up records that many points, each slower than
+    // the last (a window that ran to the floor left no speed for a second).
+    let p = prof();
+    for n in [2, 3] {
+        let mut cfg = SweepConfig::for_axis(AxisId::Tilt, &p);
+        cfg.coast_windows = n;
+        let voltages = cfg.voltages_v.len();
+        let mut rig = SimRig::new(&p, SimOptions::simulated(7)).unwrap();
+        let mut sweep = Sweep::new(cfg, &p).unwrap();
+        run_sweep(&mut rig, &mut sweep, |_| true, |_, _| {}).unwrap();
+        // Consecutive points at zero voltage are one coast's windows.
+        let mut coasts: Vec<Vec<f64>> = Vec::new();
+        let mut in_coast = false;
+        for pt in sweep.points() {
+            let coasting = pt.point.voltage_v.abs() < 1.0;
+            if coasting && !in_coast {
+                coasts.push(Vec::new());
+            }
+            if coasting {
+                coasts.last_mut().unwrap().push(pt.point.velocity_rad_s);
+            }
+            in_coast = coasting;
+        }
+        assert_eq!(coasts.len(), 2 * voltages, "n = {n}: {coasts:?}");
+        for c in &coasts {
+            assert_eq!(c.len(), n, "n = {n}: a coast recorded {c:?}");
+            assert!(
+                c.windows(2).all(|w| w[1].abs() < w[0].abs()),
+                "n = {n}: {c:?}"
+            );
+            assert!(c.iter().all(|v| v.abs() > 40.0), "n = {n}: {c:?}");
+        }
+        sweep.fit(false).unwrap();
+    }
+}
+
+#[test]
 fn cancelling_mid_sweep_leaves_zero_voltage() {
     let p = prof();
     let mut rig = SimRig::new(&p, SimOptions::simulated(3)).unwrap();

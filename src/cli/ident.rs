@@ -42,6 +42,11 @@ pub enum IdentCmd {
         /// "profile" (the profile's, i.e. its last saved identification).
         #[arg(long, default_value = "run", value_name = "run|profile")]
         pan_friction: PanFrictionSource,
+        /// Energy-balance (tilt) sweeps: coasting windows after each
+        /// voltage's spin-up, in equal bands of speed down to the coast's
+        /// floor (default: the sweep's own, 1 for the tilt).
+        #[arg(long, value_name = "N")]
+        coast_windows: Option<usize>,
     },
     /// Fit friction from a recorded CSV (columns voltage_v, velocity_rad_s).
     Fit {
@@ -72,10 +77,14 @@ pub fn run(ctx: &Ctx, cmd: &IdentCmd) -> CmdResult {
             csv,
             drop_flagged,
             pan_friction,
+            coast_windows,
         } => friction(
             ctx,
             *axis,
-            voltages.as_deref(),
+            SweepOverrides {
+                voltages: voltages.as_deref(),
+                coast_windows: *coast_windows,
+            },
             *save,
             csv.as_deref(),
             *drop_flagged,
@@ -172,10 +181,34 @@ fn interrupted(log: RunLog, sig: i32, logged: usize) -> CmdResult {
     Ok(out)
 }
 
+/// The sweep settings given on the command line, over the axis's defaults.
+struct SweepOverrides<'a> {
+    voltages: Option<&'a str>,
+    coast_windows: Option<usize>,
+}
+
+impl SweepOverrides<'_> {
+    fn apply(&self, cfg: &mut SweepConfig) -> anyhow::Result<()> {
+        if let Some(v) = self.voltages {
+            cfg.voltages_v = parse_voltages(v)?;
+        }
+        if let Some(n) = self.coast_windows {
+            if !cfg.energy_balance && n > 0 {
+                bail!(
+                    "--coast-windows: the {} sweep has no energy balance, so it does not coast",
+                    cfg.axis.name()
+                );
+            }
+            cfg.coast_windows = n;
+        }
+        Ok(())
+    }
+}
+
 fn friction(
     ctx: &Ctx,
     axis: AxisId,
-    voltages: Option<&str>,
+    overrides: SweepOverrides,
     do_save: bool,
     csv_out: Option<&Path>,
     drop_flagged: bool,
@@ -183,9 +216,7 @@ fn friction(
 ) -> CmdResult {
     let p = &ctx.profile.profile;
     let mut cfg = SweepConfig::for_axis(axis, p);
-    if let Some(v) = voltages {
-        cfg.voltages_v = parse_voltages(v)?;
-    }
+    overrides.apply(&mut cfg)?;
     if do_save && ctx.profile.path.is_none() {
         bail!(
             "--save: the profile '{}' has no file to save into; pass --profile PATH",

@@ -41,8 +41,9 @@ pub struct SweepConfig {
     /// gravity directly, which is less noisy when the other axis is still.
     pub energy_balance: bool,
     /// Energy-balance sweeps: windows recorded coasting at zero voltage after
-    /// each voltage's spin-up, each from where the last ended down to
-    /// `coast_min_rad_s` (so one is usual: the first ends at the floor). Their kinetic-energy change has the opposite
+    /// each voltage's spin-up, one after another from the coast's start
+    /// speed down to `coast_min_rad_s` in equal bands of speed (the last
+    /// ends at the floor). Their kinetic-energy change has the opposite
     /// sign to a spin-up's at the same speed, which is what separates the
     /// inertia error from the friction line (see [`Sweep::inertia_correction`]).
     #[serde(default)]

@@ -135,6 +135,9 @@ struct Measure {
     voltage_start_s: f64,
     /// At zero voltage after the voltage's spin-up.
     coasting: bool,
+    /// Coasting: the speed the coast began at, rad/s (a magnitude), from
+    /// which its windows' end speeds follow ([`Sweep::coast_window_end_rad_s`]).
+    coast_from_rad_s: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]

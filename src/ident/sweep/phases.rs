@@ -133,6 +133,7 @@ impl Sweep {
                 window: 0,
                 voltage_start_s: start_s,
                 coasting: false,
+                coast_from_rad_s: 0.0,
             });
         }
         Vec::new()
@@ -160,12 +161,13 @@ impl Sweep {
         let whole_turns = self.me() == AxisId::Tilt;
         let mut end = false;
         if m.coasting {
-            // One long window down to the floor speed: the edges'
-            // kinetic-energy noise is small beside all that friction
-            // dissipated (the balance ends it on a whole turn).
+            // Long windows down to the floor speed, in equal bands of speed:
+            // the edges' kinetic-energy noise is small beside all that
+            // friction dissipated (the balance ends each on a whole turn).
+            let end_rad_s = self.coast_window_end_rad_s(m.coast_from_rad_s, m.window);
             end = self
                 .velocity_over(0.02)
-                .is_some_and(|v| v.abs() < self.cfg.coast_min_rad_s)
+                .is_some_and(|v| v.abs() < end_rad_s)
                 || elapsed >= COAST_TIMEOUT_S;
         } else if elapsed >= self.cfg.window_s {
             if !whole_turns {
@@ -291,6 +293,17 @@ impl Sweep {
         } else {
             self.end_voltage(t, pos, m.sign, m.index, m.voltage_start_s)
         }
+    }
+
+    /// The speed (a magnitude, rad/s) at which coast window `window` ends,
+    /// for a coast that began at `from_rad_s`: the span down to
+    /// `coast_min_rad_s` cut into `coast_windows` equal bands of speed, so
+    /// the last window ends at the floor.
+    pub(super) fn coast_window_end_rad_s(&self, from_rad_s: f64, window: usize) -> f64 {
+        let floor = self.cfg.coast_min_rad_s;
+        let n = self.cfg.coast_windows.max(1);
+        let left = n.saturating_sub(window + 1) as f64;
+        floor + (from_rad_s - floor).max(0.0) * left / n as f64
     }
 
     /// Bringing the axis to rest (braking first if asked), then on to `next`.

@@ -37,6 +37,7 @@ impl Sweep {
             window: 0,
             voltage_start_s,
             coasting: true,
+            coast_from_rad_s: v.abs(),
         });
         vec![self.voltage_cmd(0.0, 0.0, 0.0)]
     }
