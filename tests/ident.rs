@@ -239,6 +239,44 @@ fn each_coast_records_as_many_windows_as_asked() {
 }
 
 #[test]
+fn a_tilt_sweep_holds_the_pan_with_its_servo_when_asked() {
+    // While the tilt is driven open loop, the pan is idle by default and in
+    // closed-loop hold with `hold_other`; the sweep runs to its end either way.
+    let p = prof();
+    for hold in [false, true] {
+        let mut cfg = SweepConfig::for_axis(AxisId::Tilt, &p);
+        cfg.hold_other = hold;
+        let mut rig = SimRig::new(&p, SimOptions::simulated(7)).unwrap();
+        let mut sweep = Sweep::new(cfg, &p).unwrap();
+        let (mut driven, mut pan_modes) = (0usize, std::collections::BTreeSet::new());
+        run_sweep(
+            &mut rig,
+            &mut sweep,
+            |_| true,
+            |_, t| {
+                if let ballstriker::rig::Telemetry::Samples(s) = t {
+                    for x in s {
+                        if x.mode[1] == AxisMode::Voltage && x.voltage_v[1].abs() > 5.0 {
+                            driven += 1;
+                            pan_modes.insert(format!("{:?}", x.mode[0]));
+                        }
+                    }
+                }
+            },
+        )
+        .unwrap();
+        assert!(driven > 1000, "{driven} driven samples");
+        let want = if hold { AxisMode::Hold } else { AxisMode::Idle };
+        assert_eq!(
+            pan_modes.into_iter().collect::<Vec<_>>(),
+            vec![format!("{want:?}")],
+            "hold = {hold}"
+        );
+        sweep.fit(false).unwrap();
+    }
+}
+
+#[test]
 fn cancelling_mid_sweep_leaves_zero_voltage() {
     let p = prof();
     let mut rig = SimRig::new(&p, SimOptions::simulated(3)).unwrap();

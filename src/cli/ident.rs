@@ -47,6 +47,10 @@ pub enum IdentCmd {
         /// floor (default: the sweep's own, 1 for the tilt).
         #[arg(long, value_name = "N")]
         coast_windows: Option<usize>,
+        /// Tilt sweeps: hold the pan with its servo while the tilt spins
+        /// ("hold"), or let it run free ("free").
+        #[arg(long, value_name = "hold|free")]
+        pan: Option<PanDuringTilt>,
     },
     /// Fit friction from a recorded CSV (columns voltage_v, velocity_rad_s).
     Fit {
@@ -57,6 +61,15 @@ pub enum IdentCmd {
         #[arg(long)]
         drop_flagged: bool,
     },
+}
+
+/// What the pan does while a tilt sweep spins the tilt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PanDuringTilt {
+    /// Held at its angle by its servo.
+    Hold,
+    /// Left idle, free to turn.
+    Free,
 }
 
 /// Where a tilt sweep's pan friction comes from.
@@ -78,12 +91,14 @@ pub fn run(ctx: &Ctx, cmd: &IdentCmd) -> CmdResult {
             drop_flagged,
             pan_friction,
             coast_windows,
+            pan,
         } => friction(
             ctx,
             *axis,
             SweepOverrides {
                 voltages: voltages.as_deref(),
                 coast_windows: *coast_windows,
+                pan: *pan,
             },
             *save,
             csv.as_deref(),
@@ -185,6 +200,7 @@ fn interrupted(log: RunLog, sig: i32, logged: usize) -> CmdResult {
 struct SweepOverrides<'a> {
     voltages: Option<&'a str>,
     coast_windows: Option<usize>,
+    pan: Option<PanDuringTilt>,
 }
 
 impl SweepOverrides<'_> {
@@ -200,6 +216,12 @@ impl SweepOverrides<'_> {
                 );
             }
             cfg.coast_windows = n;
+        }
+        if let Some(pan) = self.pan {
+            if cfg.axis != AxisId::Tilt {
+                bail!("--pan: only a tilt sweep leaves the pan to choose (a pan sweep drives it)");
+            }
+            cfg.hold_other = pan == PanDuringTilt::Hold;
         }
         Ok(())
     }

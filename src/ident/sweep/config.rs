@@ -24,6 +24,17 @@ pub struct SweepConfig {
     pub window_s: f64,
     /// Where the other axis is held (pan sweep: the tilt), rad.
     pub hold_other_rad: f64,
+    /// Tilt sweeps: keep the pan under its servo at `hold_other_rad` while
+    /// the tilt spins, instead of letting it run free. The servo's work is
+    /// in the energy balance (the applied torque from telemetry), and the
+    /// held pan barely moves, so its kinetic energy and the friction losses
+    /// charged for it stay small. (A pan sweep always holds the tilt.) On
+    /// the report's rig it does not pay: the spinning paddle's product of
+    /// inertia asks the pan for several N·m at tilt speeds of tens of rad/s,
+    /// ten times its torque limit, so the pan's servo saturates and the pan
+    /// still swings by about ±0.5 rad. Off by default.
+    #[serde(default)]
+    pub hold_other: bool,
     /// Time for the other axis to reach its hold before the sweep starts.
     pub prepare_s: f64,
     /// Break-away ramp rate, V/s.
@@ -84,6 +95,7 @@ impl SweepConfig {
                 AxisId::Pan => PI / 2.0,
                 AxisId::Tilt => 0.0,
             },
+            hold_other: false,
             prepare_s: match axis {
                 AxisId::Pan => 1.5,
                 AxisId::Tilt => 3.0,

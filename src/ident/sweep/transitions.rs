@@ -65,10 +65,9 @@ impl Sweep {
             start_s: t,
         };
         let mut cmds = Vec::new();
-        if self.me() == AxisId::Tilt {
-            // The pan runs free while the tilt spins: a servo holding it would
-            // only add its own losses to the tilt's (the energy balance counts
-            // the pan's friction from the profile).
+        if self.me() == AxisId::Tilt && !self.cfg.hold_other {
+            // The pan runs free while the tilt spins (the energy balance
+            // charges its friction losses from the pan's coefficients).
             cmds.push(Command::Idle { axis: AxisId::Pan });
         }
         cmds.push(self.voltage_cmd(sign * self.cfg.kick_voltage_v, v, self.cfg.kick_duration_s));
