@@ -533,7 +533,9 @@ fn friction_on_the_perturbed_world_is_recovered_beside_its_truth() {
         ("5", "pan", [0.03; 2], [0.05; 2]),
         // Seed 5's tilt: the positive viscous coefficient is still +7.0 %
         // off (the one coefficient of seeds 1-5 beyond its 5 % bound); this
-        // bound keeps it from getting worse until the cause is found.
+        // bound keeps it from getting worse. It is within the sweep's own
+        // scatter: on the exact world the positive viscous spreads by 3.6 %
+        // rms over seeds 1-10 (seed 8: -8.9 %).
         ("5", "tilt", [0.03; 2], [0.08, 0.05]),
     ] {
         let v = ident_json(&["--seed", seed, "ident", "friction", "--axis", axis]);
