@@ -200,6 +200,83 @@ fn bad_csvs_are_rejected_with_the_line() {
 }
 
 #[test]
+fn each_coast_records_as_many_windows_as_asked() {
+    // A coast is cut into `coast_windows` bands of speed down to its floor:
+    // every coast after a spin-up records that many points, each slower than
+    // the last (a window that ran to the floor left no speed for a second).
+    let p = prof();
+    for n in [2, 3] {
+        let mut cfg = SweepConfig::for_axis(AxisId::Tilt, &p);
+        cfg.coast_windows = n;
+        let voltages = cfg.voltages_v.len();
+        let mut rig = SimRig::new(&p, SimOptions::simulated(7)).unwrap();
+        let mut sweep = Sweep::new(cfg, &p).unwrap();
+        run_sweep(&mut rig, &mut sweep, |_| true, |_, _| {}).unwrap();
+        // Consecutive points at zero voltage are one coast's windows.
+        let mut coasts: Vec<Vec<f64>> = Vec::new();
+        let mut in_coast = false;
+        for pt in sweep.points() {
+            let coasting = pt.point.voltage_v.abs() < 1.0;
+            if coasting && !in_coast {
+                coasts.push(Vec::new());
+            }
+            if coasting {
+                coasts.last_mut().unwrap().push(pt.point.velocity_rad_s);
+            }
+            in_coast = coasting;
+        }
+        assert_eq!(coasts.len(), 2 * voltages, "n = {n}: {coasts:?}");
+        for c in &coasts {
+            assert_eq!(c.len(), n, "n = {n}: a coast recorded {c:?}");
+            assert!(
+                c.windows(2).all(|w| w[1].abs() < w[0].abs()),
+                "n = {n}: {c:?}"
+            );
+            assert!(c.iter().all(|v| v.abs() > 40.0), "n = {n}: {c:?}");
+        }
+        sweep.fit(false).unwrap();
+    }
+}
+
+#[test]
+fn a_tilt_sweep_holds_the_pan_with_its_servo_when_asked() {
+    // While the tilt is driven open loop, the pan is idle by default and in
+    // closed-loop hold with `hold_other`; the sweep runs to its end either way.
+    let p = prof();
+    for hold in [false, true] {
+        let mut cfg = SweepConfig::for_axis(AxisId::Tilt, &p);
+        cfg.hold_other = hold;
+        let mut rig = SimRig::new(&p, SimOptions::simulated(7)).unwrap();
+        let mut sweep = Sweep::new(cfg, &p).unwrap();
+        let (mut driven, mut pan_modes) = (0usize, std::collections::BTreeSet::new());
+        run_sweep(
+            &mut rig,
+            &mut sweep,
+            |_| true,
+            |_, t| {
+                if let ballstriker::rig::Telemetry::Samples(s) = t {
+                    for x in s {
+                        if x.mode[1] == AxisMode::Voltage && x.voltage_v[1].abs() > 5.0 {
+                            driven += 1;
+                            pan_modes.insert(format!("{:?}", x.mode[0]));
+                        }
+                    }
+                }
+            },
+        )
+        .unwrap();
+        assert!(driven > 1000, "{driven} driven samples");
+        let want = if hold { AxisMode::Hold } else { AxisMode::Idle };
+        assert_eq!(
+            pan_modes.into_iter().collect::<Vec<_>>(),
+            vec![format!("{want:?}")],
+            "hold = {hold}"
+        );
+        sweep.fit(false).unwrap();
+    }
+}
+
+#[test]
 fn cancelling_mid_sweep_leaves_zero_voltage() {
     let p = prof();
     let mut rig = SimRig::new(&p, SimOptions::simulated(3)).unwrap();
@@ -456,7 +533,9 @@ fn friction_on_the_perturbed_world_is_recovered_beside_its_truth() {
         ("5", "pan", [0.03; 2], [0.05; 2]),
         // Seed 5's tilt: the positive viscous coefficient is still +7.0 %
         // off (the one coefficient of seeds 1-5 beyond its 5 % bound); this
-        // bound keeps it from getting worse until the cause is found.
+        // bound keeps it from getting worse. It is within the sweep's own
+        // scatter: on the exact world the positive viscous spreads by 3.6 %
+        // rms over seeds 1-10 (seed 8: -8.9 %).
         ("5", "tilt", [0.03; 2], [0.08, 0.05]),
     ] {
         let v = ident_json(&["--seed", seed, "ident", "friction", "--axis", axis]);
