@@ -1,30 +1,31 @@
 //! The console and the one place its state changes: `App::apply(Action)` for
 //! what the operator asks and `App::ingest(Update)` for what the rig and the
 //! workers report. `App` keeps the global arms (quit, e-stop, arm and disarm,
-//! focus, help, text entry, questions, export, replay playback) and hands the
-//! rest to the pane that owns it; panes answer with [`Effect`]s, which only
-//! `App` carries out. Rig commands leave through the rig worker's request
+//! focus, help, questions) and hands the rest to the pane that owns it; text
+//! entry (`input`), exports (`export`), replay playback (`replay`) and the
+//! calibration jobs (`calibrate`) have their own modules. Panes answer with
+//! [`Effect`]s, which only `App` carries out. Rig commands leave through the rig worker's request
 //! channel; nothing here blocks or does terminal I/O.
 
 use super::action::{Action, PaneId};
-use super::effect::{Confirm, Effect, InputTarget, Level};
+use super::effect::{Confirm, Effect, Level};
 use super::feeds::calibrate::Calibrator;
-use super::feeds::export::{export_stamp, Exporter};
+use super::feeds::export::Exporter;
 use super::feeds::replay::{ReplayControl, READ_ONLY};
 use super::feeds::rig::{Request, Update};
 use super::keymap::Keymap;
 use super::panes::gains::Designer;
 use super::state::State;
 
+mod calibrate;
 pub mod export;
 mod ingest;
+mod input;
+mod replay;
 use crate::rig::Command;
 use crossbeam_channel::Sender;
 use crossterm::event::KeyEvent;
 use std::path::PathBuf;
-
-/// What the console says when a replay reaches the end of its recording.
-const END_OF_REPLAY: &str = "end of the recording: Home or 0 plays it again, , goes back 5 s";
 
 /// The console: its state plus the channels to the rig worker and jobs.
 pub struct App {
@@ -89,79 +90,6 @@ impl App {
         self
     }
 
-    /// The rig is a session replay played through `control`: the replay
-    /// keys are bound and everything that would drive the rig is refused.
-    pub fn with_replay(mut self, control: ReplayControl) -> Self {
-        let st = control.status();
-        self.keymap = Keymap::replay();
-        let notes = control.notes();
-        let s = &mut self.state;
-        s.status.log_path = None;
-        if s.vision.error.is_none() {
-            s.vision.error = Some("replay: the session's camera was not recorded".into());
-        }
-        match notes.first() {
-            Some(n) => s.say(Level::Warn, n.clone()),
-            None => s.say(
-                Level::Info,
-                format!(
-                    "replaying {} ({:.1} s, read-only): P pauses, [ ] speed, , . seek",
-                    st.source, st.duration_s
-                ),
-            ),
-        }
-        s.replay = Some(st);
-        self.replay = Some(control);
-        self.dirty = true;
-        self
-    }
-
-    /// Copy the playback's state into `State`; true when it changed.
-    fn refresh_replay(&mut self) -> bool {
-        let Some(c) = &self.replay else { return false };
-        let now = c.status();
-        let was = self.state.replay.replace(now.clone());
-        if now.finished && !was.as_ref().is_some_and(|w| w.finished) {
-            self.state.say(Level::Info, END_OF_REPLAY);
-        }
-        was.as_ref() != Some(&now)
-    }
-
-    /// Playback keys.
-    fn apply_replay(&mut self, action: Action) {
-        let Some(c) = self.replay.clone() else {
-            return;
-        };
-        match action {
-            Action::ReplayTogglePause => c.toggle_pause(),
-            Action::ReplaySlower => c.slower(),
-            Action::ReplayFaster => c.faster(),
-            Action::ReplaySeek(dt) => c.seek_by(dt),
-            Action::ReplayRestart => c.restart(),
-            _ => return,
-        }
-        let st = c.status();
-        let text = match action {
-            Action::ReplayTogglePause if st.paused => {
-                format!("replay paused at {:.1} s", st.position_s)
-            }
-            Action::ReplayTogglePause => "replay playing".to_string(),
-            Action::ReplaySlower | Action::ReplayFaster => format!("replay speed ×{}", st.speed),
-            _ if st.finished => END_OF_REPLAY.to_string(),
-            _ => format!("replay at {:.1} s of {:.1} s", st.position_s, st.duration_s),
-        };
-        self.state.say(Level::Info, text);
-        // After the message: reaching the end says so instead.
-        self.refresh_replay();
-        if matches!(action, Action::ReplaySeek(_) | Action::ReplayRestart) {
-            // The worker answers with the history at the new position, after
-            // whatever it streamed before the seek.
-            self.request(Request::ReplayRebuild {
-                span_s: self.state.encoders.series.retention_s(),
-            });
-        }
-    }
-
     fn request(&mut self, r: Request) {
         if self.requests.send(r).is_err() {
             self.state.say(
@@ -192,27 +120,6 @@ impl App {
                 Effect::ResetTrack => self.state.vision.reset_track(),
                 Effect::Calibrate(kind) => self.start_calibration(kind),
             }
-        }
-    }
-
-    /// Start a calibration job on its own thread (the pane allowed it).
-    fn start_calibration(&mut self, kind: crate::vision::launch_calib::LaunchCalibKind) {
-        let Some(c) = &self.calibrator else {
-            return;
-        };
-        let s = &mut self.state;
-        match c.spawn(kind, s.profile.clone(), self.jobs.clone()) {
-            Ok(_) => {
-                s.vision.calibration_started(kind, c.launches);
-                s.say(
-                    Level::Info,
-                    format!("{} calibration: {} launches …", kind.name(), c.launches),
-                );
-            }
-            Err(e) => s.say(
-                Level::Error,
-                format!("cannot start the {} calibration: {e}", kind.name()),
-            ),
         }
     }
 
@@ -329,22 +236,10 @@ impl App {
                 self.command(Command::Rearm);
             }
             Action::Export => self.export(),
-            Action::InputChar(c) => {
-                if let Some(i) = &mut s.input {
-                    if i.buffer.len() < 24 {
-                        i.buffer.push(c);
-                    }
-                    i.error = None;
-                }
-            }
-            Action::InputBackspace => {
-                if let Some(i) = &mut s.input {
-                    i.buffer.pop();
-                    i.error = None;
-                }
-            }
-            Action::InputCancel => s.input = None,
-            Action::InputCommit => self.commit_input(),
+            Action::InputChar(_)
+            | Action::InputBackspace
+            | Action::InputCancel
+            | Action::InputCommit => self.edit_input(action),
             Action::ReplayTogglePause
             | Action::ReplaySlower
             | Action::ReplayFaster
@@ -379,71 +274,6 @@ impl App {
             PaneId::Friction => s.friction.update(action, p, armed),
             PaneId::Gains => s.gains.update(action, p, d),
             PaneId::Strike => s.strike.update(action, p, armed),
-        }
-    }
-
-    fn commit_input(&mut self) {
-        let Some(input) = self.state.input.clone() else {
-            return;
-        };
-        let text = input.buffer.trim();
-        let s = &mut self.state;
-        let result = match text.parse::<f64>() {
-            Ok(v) if !v.is_finite() => Err(format!("{v} is not a finite number")),
-            Err(_) => Err(format!("'{text}' is not a number")),
-            Ok(v) => match input.target {
-                InputTarget::SetPoint(axis) => {
-                    s.encoders
-                        .commit_set_point(axis, v, &s.profile, s.status.armed)
-                }
-                InputTarget::Field(PaneId::Friction, i) => s.friction.commit(i, v),
-                InputTarget::Field(PaneId::Gains, i) => {
-                    s.gains.commit(i, v, &s.profile, &self.designer)
-                }
-                InputTarget::Field(PaneId::Strike, i) => s.strike.commit(i, v, &s.profile),
-                InputTarget::Field(_, _) => Ok(Vec::new()),
-            },
-        };
-        match result {
-            Ok(effects) => {
-                s.input = None;
-                self.run(effects);
-            }
-            Err(why) => {
-                if let Some(i) = &mut s.input {
-                    i.error = Some(why.clone());
-                }
-                if let InputTarget::Field(PaneId::Gains, i) = input.target {
-                    s.gains.note_rejected(i, &why);
-                }
-                s.say(Level::Error, format!("rejected: {why}"));
-            }
-        }
-    }
-
-    fn export(&mut self) {
-        let s = &mut self.state;
-        let path = self
-            .export_dir
-            .join(format!("{}-{}.png", s.pane.slug(), export_stamp()));
-        let job = match export::job_for(s, path) {
-            Ok(j) => j,
-            Err(e) => return s.say(Level::Warn, format!("nothing to export: {e}")),
-        };
-        s.exports_pending += 1;
-        s.say(Level::Info, format!("exporting {} …", job.path.display()));
-        let exporter = self.exporter.clone();
-        let tx = self.jobs.clone();
-        let spawned = std::thread::Builder::new()
-            .name("export".into())
-            .spawn(move || {
-                let r = exporter(&job);
-                let _ = tx.send(Update::Exported(r));
-            });
-        if let Err(e) = spawned {
-            self.state.exports_pending -= 1;
-            self.state
-                .say(Level::Error, format!("cannot start the export: {e}"));
         }
     }
 }

@@ -4,7 +4,9 @@
 use crate::export::plots::{caption_gains, Caption};
 use crate::model::ball::BallModel;
 use crate::rig::AxisId;
-use crate::tui::feeds::export::ExportJob;
+use crate::tui::effect::Level;
+use crate::tui::feeds::export::{export_stamp, ExportJob};
+use crate::tui::feeds::rig::Update;
 use crate::tui::series::Channel;
 use crate::tui::state::State;
 use serde_json::json;
@@ -187,4 +189,33 @@ fn friction_job(s: &State, path: PathBuf) -> Result<ExportJob, NothingToExport> 
         caption: Default::default(),
         path,
     })
+}
+
+impl super::App {
+    /// `e`: the focused pane's export, written by a job thread.
+    pub(super) fn export(&mut self) {
+        let s = &mut self.state;
+        let path = self
+            .export_dir
+            .join(format!("{}-{}.png", s.pane.slug(), export_stamp()));
+        let job = match job_for(s, path) {
+            Ok(j) => j,
+            Err(e) => return s.say(Level::Warn, format!("nothing to export: {e}")),
+        };
+        s.exports_pending += 1;
+        s.say(Level::Info, format!("exporting {} …", job.path.display()));
+        let exporter = self.exporter.clone();
+        let tx = self.jobs.clone();
+        let spawned = std::thread::Builder::new()
+            .name("export".into())
+            .spawn(move || {
+                let r = exporter(&job);
+                let _ = tx.send(Update::Exported(r));
+            });
+        if let Err(e) = spawned {
+            self.state.exports_pending -= 1;
+            self.state
+                .say(Level::Error, format!("cannot start the export: {e}"));
+        }
+    }
 }

@@ -1,0 +1,87 @@
+//! A session replay's playback in the console: the replay keys, and the
+//! playback's state copied into `State`.
+
+use super::App;
+use crate::tui::action::Action;
+use crate::tui::effect::Level;
+use crate::tui::feeds::replay::ReplayControl;
+use crate::tui::feeds::rig::Request;
+use crate::tui::keymap::Keymap;
+
+/// What the console says when a replay reaches the end of its recording.
+const END_OF_REPLAY: &str = "end of the recording: Home or 0 plays it again, , goes back 5 s";
+
+impl App {
+    /// The rig is a session replay played through `control`: the replay
+    /// keys are bound and everything that would drive the rig is refused.
+    pub fn with_replay(mut self, control: ReplayControl) -> Self {
+        let st = control.status();
+        self.keymap = Keymap::replay();
+        let notes = control.notes();
+        let s = &mut self.state;
+        s.status.log_path = None;
+        if s.vision.error.is_none() {
+            s.vision.error = Some("replay: the session's camera was not recorded".into());
+        }
+        match notes.first() {
+            Some(n) => s.say(Level::Warn, n.clone()),
+            None => s.say(
+                Level::Info,
+                format!(
+                    "replaying {} ({:.1} s, read-only): P pauses, [ ] speed, , . seek",
+                    st.source, st.duration_s
+                ),
+            ),
+        }
+        s.replay = Some(st);
+        self.replay = Some(control);
+        self.dirty = true;
+        self
+    }
+
+    /// Copy the playback's state into `State`; true when it changed.
+    pub(super) fn refresh_replay(&mut self) -> bool {
+        let Some(c) = &self.replay else { return false };
+        let now = c.status();
+        let was = self.state.replay.replace(now.clone());
+        if now.finished && !was.as_ref().is_some_and(|w| w.finished) {
+            self.state.say(Level::Info, END_OF_REPLAY);
+        }
+        was.as_ref() != Some(&now)
+    }
+
+    /// Playback keys.
+    pub(super) fn apply_replay(&mut self, action: Action) {
+        let Some(c) = self.replay.clone() else {
+            return;
+        };
+        match action {
+            Action::ReplayTogglePause => c.toggle_pause(),
+            Action::ReplaySlower => c.slower(),
+            Action::ReplayFaster => c.faster(),
+            Action::ReplaySeek(dt) => c.seek_by(dt),
+            Action::ReplayRestart => c.restart(),
+            _ => return,
+        }
+        let st = c.status();
+        let text = match action {
+            Action::ReplayTogglePause if st.paused => {
+                format!("replay paused at {:.1} s", st.position_s)
+            }
+            Action::ReplayTogglePause => "replay playing".to_string(),
+            Action::ReplaySlower | Action::ReplayFaster => format!("replay speed ×{}", st.speed),
+            _ if st.finished => END_OF_REPLAY.to_string(),
+            _ => format!("replay at {:.1} s of {:.1} s", st.position_s, st.duration_s),
+        };
+        self.state.say(Level::Info, text);
+        // After the message: reaching the end says so instead.
+        self.refresh_replay();
+        if matches!(action, Action::ReplaySeek(_) | Action::ReplayRestart) {
+            // The worker answers with the history at the new position, after
+            // whatever it streamed before the seek.
+            self.request(Request::ReplayRebuild {
+                span_s: self.state.encoders.series.retention_s(),
+            });
+        }
+    }
+}
