@@ -58,13 +58,21 @@ pub fn min_max_buckets(
     type Open = (i64, [(usize, (f64, f64)); 4]);
     let flush = |open: &mut Option<Open>, out: &mut Vec<(f64, f64)>| {
         if let Some((_, [first, lo, hi, last])) = open.take() {
-            let mut picked = match keep {
-                Keep::MinMax => vec![lo, hi],
-                Keep::EndsAndMinMax => vec![first, lo, hi, last],
+            // In index order, each index once (no allocation: this runs per
+            // bucket for every chart of every frame).
+            let mut picked = [first, lo, hi, last];
+            let picked = match keep {
+                Keep::MinMax => &mut picked[1..3],
+                Keep::EndsAndMinMax => &mut picked[..],
             };
-            picked.sort_by_key(|(i, _)| *i);
-            picked.dedup_by_key(|(i, _)| *i);
-            out.extend(picked.into_iter().map(|(_, p)| p));
+            picked.sort_unstable_by_key(|(i, _)| *i);
+            let mut prev = None;
+            for &(i, p) in picked.iter() {
+                if prev != Some(i) {
+                    out.push(p);
+                    prev = Some(i);
+                }
+            }
         }
     };
     let mut lines: Vec<Vec<(f64, f64)>> = Vec::new();

@@ -1,5 +1,8 @@
 //! Small drawing helpers shared by the panes: the half-block bitmap, chart
-//! ranges and labels, number formatting, and centred pop-up areas.
+//! ranges and labels, number formatting, and centred pop-up areas; the
+//! Braille line chart is in [`line_chart`].
+
+pub mod line_chart;
 
 use super::feeds::vision::Bitmap;
 use super::theme::Theme;

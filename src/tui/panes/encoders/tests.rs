@@ -109,3 +109,56 @@ fn the_view_draws_both_axes_and_the_window() {
     // Tiny areas draw nothing and do not panic.
     testkit::draw(3, 2, |f, a, t| render(f, a, &e, &cx, t));
 }
+
+/// The pane's charts put exactly the cells into the buffer that ratatui's
+/// `Chart` would (text, colours and modifiers), for a busy minute of
+/// samples in every window, autoscaled and fixed, wide and narrow.
+#[test]
+fn the_charts_draw_what_ratatuis_chart_draws() {
+    use ratatui::backend::TestBackend;
+    use ratatui::Terminal;
+    let p = testkit::profile();
+    let mut e = EncodersState::default();
+    let w = std::f64::consts::TAU * 0.5;
+    let batch: Vec<Sample> = (0..60_000)
+        .map(|i| {
+            let t = i as f64 * 0.001;
+            Sample {
+                t_s: t,
+                position_rad: [0.5 * (w * t).sin(), 0.78 + 0.01 * (3.0 * t).cos()],
+                velocity_est_rad_s: [0.5 * w * (w * t).cos(), -0.03 * (3.0 * t).sin()],
+                reference_rad: [0.5 * (w * t).sin(), 0.785],
+                torque_nm: [0.1 * (w * t).cos() + 0.02 * (40.0 * t).sin(), 0.3],
+                armed: true,
+                ..Default::default()
+            }
+        })
+        .collect();
+    e.push_samples(&batch);
+    let cx = testkit::ctx(&p);
+    let theme = crate::tui::theme::Theme::builtin("dark").unwrap();
+    let draw = |e: &EncodersState, w: u16, h: u16, theirs: bool| {
+        super::view::RATATUI_CHART.set(theirs);
+        let mut term = Terminal::new(TestBackend::new(w, h)).unwrap();
+        term.draw(|f| render(f, f.area(), e, &cx, &theme)).unwrap();
+        super::view::RATATUI_CHART.set(false);
+        term.backend().buffer().clone()
+    };
+    let mut compared = 0;
+    for window in 0..WINDOWS_S.len() {
+        e.window_index = window;
+        for autoscale in [true, false] {
+            e.autoscale = autoscale;
+            e.fixed_ranges[0][1] = Some((-0.2, 0.2));
+            for (w, h) in [(200, 60), (120, 40), (80, 24)] {
+                let (mine, theirs) = (draw(&e, w, h, false), draw(&e, w, h, true));
+                assert_eq!(
+                    mine, theirs,
+                    "window {window}, autoscale {autoscale}, {w}×{h}"
+                );
+                compared += 1;
+            }
+        }
+    }
+    assert_eq!(compared, WINDOWS_S.len() * 6);
+}

@@ -8,12 +8,12 @@ use super::EncodersState;
 use crate::rig::{AxisId, AxisMode};
 use crate::tui::series::{AxisSeries, Channel};
 use crate::tui::theme::Theme;
+use crate::tui::widgets::line_chart::{ChartAxis, LineChart, Series};
 use crate::tui::widgets::{block, num, padded, union};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::Style;
-use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
-use ratatui::widgets::{Axis, Chart, Dataset, GraphType, LegendPosition, Paragraph};
+use ratatui::widgets::Paragraph;
 use ratatui::Frame;
 
 /// A chart: its name, unit, and channels with their legend names.
@@ -243,35 +243,43 @@ fn render_chart(
             (l, h)
         }
     });
-    let datasets: Vec<Dataset> = chans
+    let series = chans
         .iter()
         .zip(data.iter())
-        .map(|((ch, label), pts)| {
-            Dataset::default()
-                .name(*label)
-                .marker(Marker::Braille)
-                .graph_type(GraphType::Line)
-                .style(channel_style(theme, *ch))
-                .data(pts)
+        .map(|((ch, label), pts)| Series {
+            name: label,
+            style: channel_style(theme, *ch),
+            points: pts,
         })
         .collect();
     let title = format!("{name} ({unit})");
-    let chart_widget = Chart::new(datasets)
-        .block(block(theme, &title, false))
-        .style(theme.base)
-        .legend_position(Some(LegendPosition::TopLeft))
-        .hidden_legend_constraints((Constraint::Percentage(60), Constraint::Percentage(60)))
-        .x_axis(
-            Axis::default()
-                .style(theme.muted)
-                .bounds([t0, t1.max(t0 + 1e-6)])
-                .labels([format!("{t0:.1} s"), format!("{t1:.1} s")]),
-        )
-        .y_axis(
-            Axis::default()
-                .style(theme.muted)
-                .bounds([lo, hi])
-                .labels([num(lo, 3), num(hi, 3)]),
-        );
-    f.render_widget(chart_widget, area);
+    // The cells of ratatui's `Chart` with Braille line datasets, drawn in
+    // one pass (see `widgets::line_chart`).
+    let chart_widget = LineChart {
+        block: block(theme, &title, false),
+        style: theme.base,
+        x: ChartAxis {
+            bounds: [t0, t1.max(t0 + 1e-6)],
+            labels: [format!("{t0:.1} s"), format!("{t1:.1} s")],
+            style: theme.muted,
+        },
+        y: ChartAxis {
+            bounds: [lo, hi],
+            labels: [num(lo, 3), num(hi, 3)],
+            style: theme.muted,
+        },
+        series,
+        legend_max_percent: 60,
+    };
+    #[cfg(test)]
+    if RATATUI_CHART.get() {
+        return f.render_widget(chart_widget.to_ratatui(), area);
+    }
+    f.render_widget(&chart_widget, area);
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Draw the charts with ratatui's own `Chart` (the tests compare).
+    pub(super) static RATATUI_CHART: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
