@@ -5,6 +5,28 @@
 use super::App;
 use crate::tui::action::{Action, PaneId};
 use crate::tui::effect::{InputTarget, Level};
+use crate::tui::panes::encoders::SetPointError;
+use crate::tui::panes::friction::FrictionInputError;
+use crate::tui::panes::gains::GainInputError;
+use crate::tui::panes::strike::StrikeInputError;
+
+/// Why a typed value is refused: it is not a number, or the pane whose
+/// field it is refuses it (each pane's error names the field and bound).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InputError {
+    #[error("'{text}' is not a number")]
+    NotANumber { text: String },
+    #[error("{value} is not a finite number")]
+    NotFinite { value: f64 },
+    #[error(transparent)]
+    SetPoint(#[from] SetPointError),
+    #[error(transparent)]
+    Friction(#[from] FrictionInputError),
+    #[error(transparent)]
+    Gains(#[from] GainInputError),
+    #[error(transparent)]
+    Strike(#[from] StrikeInputError),
+}
 
 /// The longest text an entry box takes.
 const MAX_INPUT_CHARS: usize = 24;
@@ -40,19 +62,24 @@ impl App {
         };
         let text = input.buffer.trim();
         let s = &mut self.state;
-        let result = match text.parse::<f64>() {
-            Ok(v) if !v.is_finite() => Err(format!("{v} is not a finite number")),
-            Err(_) => Err(format!("'{text}' is not a number")),
+        let result: Result<_, InputError> = match text.parse::<f64>() {
+            Ok(v) if !v.is_finite() => Err(InputError::NotFinite { value: v }),
+            Err(_) => Err(InputError::NotANumber { text: text.into() }),
             Ok(v) => match input.target {
-                InputTarget::SetPoint(axis) => {
-                    s.encoders
-                        .commit_set_point(axis, v, &s.profile, s.status.armed)
+                InputTarget::SetPoint(axis) => s
+                    .encoders
+                    .commit_set_point(axis, v, &s.profile, s.status.armed)
+                    .map_err(Into::into),
+                InputTarget::Field(PaneId::Friction, i) => {
+                    s.friction.commit(i, v).map_err(Into::into)
                 }
-                InputTarget::Field(PaneId::Friction, i) => s.friction.commit(i, v),
-                InputTarget::Field(PaneId::Gains, i) => {
-                    s.gains.commit(i, v, &s.profile, &self.designer)
+                InputTarget::Field(PaneId::Gains, i) => s
+                    .gains
+                    .commit(i, v, &s.profile, &self.designer)
+                    .map_err(Into::into),
+                InputTarget::Field(PaneId::Strike, i) => {
+                    s.strike.commit(i, v, &s.profile).map_err(Into::into)
                 }
-                InputTarget::Field(PaneId::Strike, i) => s.strike.commit(i, v, &s.profile),
                 InputTarget::Field(_, _) => Ok(Vec::new()),
             },
         };
@@ -63,7 +90,7 @@ impl App {
             }
             Err(why) => {
                 if let Some(i) = &mut s.input {
-                    i.error = Some(why.clone());
+                    i.error = Some(why.to_string());
                 }
                 if let InputTarget::Field(PaneId::Gains, i) = input.target {
                     s.gains.note_rejected(i, &why);

@@ -237,7 +237,7 @@ impl RigWorker {
                 }
                 let built = match &self.strike_factory {
                     Some(f) => f(target_m, corrections),
-                    None => Err("this rig has no strike camera (the simulated rig's is the one wired so far)".into()),
+                    None => Err(super::strike::StrikeSetupError::NoStrikeCamera),
                 };
                 match built {
                     Ok((seq, camera)) => {
@@ -251,7 +251,7 @@ impl RigWorker {
                     }
                     Err(e) => {
                         tracing::warn!(reason = %e, "strike refused");
-                        let _ = self.out.send(Update::StrikeRefused(e));
+                        let _ = self.out.send(Update::StrikeRefused(e.to_string()));
                     }
                 }
             }

@@ -8,10 +8,23 @@ use crate::strike::camera::StrikeCamera;
 use crate::strike::run::{feed_frames, feed_telemetry};
 use crate::strike::sequence::{AbortReason, Sequence, StrikeRecord, StrikeState as SeqState};
 use crate::strike::{Corrections, SwingPlan, TiltChoice};
+use crate::vision::VisionError;
+
+/// Why no strike could be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum StrikeSetupError {
+    #[error("this rig has no strike camera (the simulated rig's is the one wired so far)")]
+    NoStrikeCamera,
+    #[error(transparent)]
+    Plan(#[from] crate::strike::PlanError),
+    #[error(transparent)]
+    Camera(#[from] VisionError),
+}
 
 /// Builds a strike for a target with the learned corrections, or says why not.
 pub type StrikeFactory = Box<
-    dyn Fn(f64, Corrections) -> Result<(Sequence, Box<dyn StrikeCamera + Send>), String> + Send,
+    dyn Fn(f64, Corrections) -> Result<(Sequence, Box<dyn StrikeCamera + Send>), StrikeSetupError>
+        + Send,
 >;
 
 /// What the pane is told as the strike goes.
@@ -56,8 +69,8 @@ impl ConsoleStrike {
     }
 
     /// One telemetry message from the rig.
-    pub fn feed(&mut self, t: &Telemetry, now_s: f64) -> Result<Vec<Command>, String> {
-        feed_telemetry(&mut self.seq, self.camera.as_mut(), t, now_s).map_err(|e| e.to_string())
+    pub fn feed(&mut self, t: &Telemetry, now_s: f64) -> Result<Vec<Command>, VisionError> {
+        feed_telemetry(&mut self.seq, self.camera.as_mut(), t, now_s)
     }
 
     /// The clock moved: new frames, timeouts.
@@ -110,10 +123,8 @@ pub fn sim_factory(
     let count = std::sync::atomic::AtomicU64::new(0);
     Box::new(move |target_m, corrections| {
         let n = count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let seq = Sequence::new(&p, SequenceConfig::from_profile(&p), target_m, corrections)
-            .map_err(|e| e.to_string())?;
-        let cam = SimStrikeCamera::new(&p, world.clone(), true, seed.wrapping_add(n))
-            .map_err(|e| e.to_string())?;
+        let seq = Sequence::new(&p, SequenceConfig::from_profile(&p), target_m, corrections)?;
+        let cam = SimStrikeCamera::new(&p, world.clone(), true, seed.wrapping_add(n))?;
         Ok((seq, Box::new(cam) as Box<dyn StrikeCamera + Send>))
     })
 }

@@ -161,21 +161,21 @@ impl EncodersState {
         v: f64,
         profile: &Profile,
         armed: bool,
-    ) -> Result<Vec<Effect>, String> {
+    ) -> Result<Vec<Effect>, SetPointError> {
         let a = match axis {
             AxisId::Pan => &profile.pan,
             AxisId::Tilt => &profile.tilt,
         };
         if v < a.position_min_rad || v > a.position_max_rad {
-            return Err(format!(
-                "{v} rad is outside the {} limits [{}, {}] rad",
-                axis.name(),
-                a.position_min_rad,
-                a.position_max_rad
-            ));
+            return Err(SetPointError::OutsideLimits {
+                axis,
+                value_rad: v,
+                min_rad: a.position_min_rad,
+                max_rad: a.position_max_rad,
+            });
         }
         if !armed {
-            return Err("the rig is not armed (Esc, then A to arm)".into());
+            return Err(SetPointError::NotArmed);
         }
         Ok(set_point(axis, v))
     }
@@ -208,6 +208,20 @@ impl EncodersState {
             self.controller[AxisId::Pan.index()] = ControllerKind::Pid;
         }
     }
+}
+
+/// Why a typed set point is refused.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum SetPointError {
+    #[error("{value_rad} rad is outside the {} limits [{min_rad}, {max_rad}] rad", axis.name())]
+    OutsideLimits {
+        axis: AxisId,
+        value_rad: f64,
+        min_rad: f64,
+        max_rad: f64,
+    },
+    #[error("the rig is not armed (Esc, then A to arm)")]
+    NotArmed,
 }
 
 fn set_point(axis: AxisId, position_rad: f64) -> Vec<Effect> {

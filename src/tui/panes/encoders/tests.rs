@@ -49,8 +49,24 @@ fn set_points_outside_the_limits_are_refused() {
     let p = testkit::profile();
     let e = EncodersState::default();
     let far = p.pan.position_max_rad + 1.0;
-    assert!(e.commit_set_point(AxisId::Pan, far, &p, true).is_err());
-    assert!(e.commit_set_point(AxisId::Pan, 0.0, &p, false).is_err());
+    let err = e.commit_set_point(AxisId::Pan, far, &p, true).unwrap_err();
+    assert!(matches!(
+        err,
+        SetPointError::OutsideLimits {
+            axis: AxisId::Pan,
+            ..
+        }
+    ));
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "{far} rad is outside the pan limits [{}, {}] rad",
+            p.pan.position_min_rad, p.pan.position_max_rad
+        )
+    );
+    let err = e.commit_set_point(AxisId::Pan, 0.0, &p, false).unwrap_err();
+    assert_eq!(err, SetPointError::NotArmed);
+    assert_eq!(err.to_string(), "the rig is not armed (Esc, then A to arm)");
     let fx = e.commit_set_point(AxisId::Pan, 0.0, &p, true).unwrap();
     assert!(fx
         .iter()

@@ -16,6 +16,19 @@ use std::path::Path;
 
 pub use view::render;
 
+/// The steps a sweep may take.
+pub const SWEEP_STEPS: std::ops::RangeInclusive<usize> = 3..=50;
+
+/// Why a typed sweep setting is refused.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum FrictionInputError {
+    /// A sweep voltage (`field`) must be above zero.
+    #[error("must be positive, got {value_v}")]
+    NotPositive { field: FrictionField, value_v: f64 },
+    #[error("a whole number from {min} to {max}, got {value}")]
+    Steps { value: f64, min: usize, max: usize },
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FrictionField {
     Axis,
@@ -197,23 +210,26 @@ impl FrictionState {
     }
 
     /// A typed value for field `index`.
-    pub fn commit(&mut self, index: usize, v: f64) -> Result<Vec<Effect>, String> {
-        match FrictionField::ALL.get(index) {
-            Some(FrictionField::MinVoltage) => {
+    pub fn commit(&mut self, index: usize, v: f64) -> Result<Vec<Effect>, FrictionInputError> {
+        let field = FrictionField::ALL.get(index).copied();
+        match field {
+            Some(f @ (FrictionField::MinVoltage | FrictionField::MaxVoltage)) => {
                 if v <= 0.0 {
-                    return Err(format!("must be positive, got {v}"));
+                    return Err(FrictionInputError::NotPositive {
+                        field: f,
+                        value_v: v,
+                    });
                 }
-                self.v_min_v = v;
-            }
-            Some(FrictionField::MaxVoltage) => {
-                if v <= 0.0 {
-                    return Err(format!("must be positive, got {v}"));
+                if f == FrictionField::MinVoltage {
+                    self.v_min_v = v;
+                } else {
+                    self.v_max_v = v;
                 }
-                self.v_max_v = v;
             }
             Some(FrictionField::Steps) => {
-                if v.fract() != 0.0 || !(3.0..=50.0).contains(&v) {
-                    return Err(format!("a whole number from 3 to 50, got {v}"));
+                let (min, max) = (*SWEEP_STEPS.start(), *SWEEP_STEPS.end());
+                if v.fract() != 0.0 || !(min as f64..=max as f64).contains(&v) {
+                    return Err(FrictionInputError::Steps { value: v, min, max });
                 }
                 self.steps = v as usize;
             }

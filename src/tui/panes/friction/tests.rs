@@ -23,9 +23,35 @@ fn editing_a_voltage_opens_an_entry_and_commits_are_checked() {
     let fx = fr.update(&Action::Edit, &p, false);
     assert!(matches!(fx.as_slice(),
         [Effect::Input(i)] if i.target == InputTarget::Field(PaneId::Friction, 1)));
-    assert!(fr.commit(1, -1.0).is_err());
-    assert!(fr.commit(3, 2.5).is_err());
-    assert!(fr.commit(3, 60.0).is_err());
+    let e = fr.commit(1, -1.0).unwrap_err();
+    assert_eq!(
+        e,
+        FrictionInputError::NotPositive {
+            field: FrictionField::MinVoltage,
+            value_v: -1.0
+        }
+    );
+    assert_eq!(e.to_string(), "must be positive, got -1");
+    let e = fr.commit(2, 0.0).unwrap_err();
+    assert!(matches!(
+        e,
+        FrictionInputError::NotPositive {
+            field: FrictionField::MaxVoltage,
+            ..
+        }
+    ));
+    assert_eq!(
+        fr.commit(3, 2.5).unwrap_err().to_string(),
+        "a whole number from 3 to 50, got 2.5"
+    );
+    assert!(matches!(
+        fr.commit(3, 60.0),
+        Err(FrictionInputError::Steps {
+            min: 3,
+            max: 50,
+            ..
+        })
+    ));
     fr.commit(1, 0.75).unwrap();
     fr.commit(3, 7.0).unwrap();
     assert_eq!((fr.v_min_v, fr.steps), (0.75, 7));

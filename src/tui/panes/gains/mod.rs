@@ -162,6 +162,20 @@ pub enum GainError {
     Negative { value: f64 },
 }
 
+/// Why a typed gain or weight is refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GainInputError {
+    /// The field's own bound.
+    #[error("{source}")]
+    Rule { field: GainField, source: GainError },
+    /// A weight for which the Riccati equations no longer solve.
+    #[error("LQG design failed: {source}")]
+    LqgDesign {
+        field: GainField,
+        source: DesignError,
+    },
+}
+
 /// Why the draft has no LQG design.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DesignError {
@@ -290,14 +304,16 @@ impl GainsState {
         v: f64,
         p: &Profile,
         designer: &Designer,
-    ) -> Result<Vec<Effect>, String> {
+    ) -> Result<Vec<Effect>, GainInputError> {
         let f = GainField::ALL[index.min(GainField::ALL.len() - 1)];
-        f.check(v).map_err(|e| e.to_string())?;
+        f.check(v)
+            .map_err(|source| GainInputError::Rule { field: f, source })?;
         let mut trial = self.draft.clone();
         f.set(&mut trial, v);
         if f.is_lqg() {
             // A weight is only accepted when the Riccati equations still solve.
-            let design = designer(p, &trial).map_err(|e| format!("LQG design failed: {e}"))?;
+            let design = designer(p, &trial)
+                .map_err(|source| GainInputError::LqgDesign { field: f, source })?;
             self.design = Ok(design);
         }
         if trial != self.draft {
@@ -312,7 +328,7 @@ impl GainsState {
     }
 
     /// A typed value for field `index` was rejected.
-    pub fn note_rejected(&mut self, index: usize, why: &str) {
+    pub fn note_rejected(&mut self, index: usize, why: &dyn std::fmt::Display) {
         let f = GainField::ALL[index.min(GainField::ALL.len() - 1)];
         self.rejected = Some(format!("{}: {why}", f.describe().1));
     }

@@ -32,13 +32,35 @@ fn bad_values_are_rejected_and_noted() {
     let p = testkit::profile();
     let d = designer();
     let mut g = GainsState::new(&p);
-    assert!(g.commit(0, -1.0, &p, &d).is_err());
+    let e = g.commit(0, -1.0, &p, &d).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            GainInputError::Rule {
+                field: GainField::Kp(0),
+                source: GainError::Negative { .. }
+            }
+        ),
+        "{e:?}"
+    );
+    assert_eq!(e.to_string(), "must be zero or positive, got -1");
     let r_torque = GainField::ALL
         .iter()
         .position(|f| *f == GainField::LqrRTorque)
         .unwrap();
-    assert!(g.commit(r_torque, 0.0, &p, &d).is_err());
-    g.note_rejected(0, "must be zero or positive");
+    let e = g.commit(r_torque, 0.0, &p, &d).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            GainInputError::Rule {
+                field: GainField::LqrRTorque,
+                source: GainError::NotPositive { .. }
+            }
+        ),
+        "{e:?}"
+    );
+    assert_eq!(e.to_string(), "must be positive, got 0");
+    g.note_rejected(0, &"must be zero or positive");
     assert!(g.rejected.as_deref().unwrap().starts_with("kp:"));
     assert!(!g.draft_pending());
 }

@@ -15,6 +15,20 @@ use crate::rig::{BallEvent, Command};
 
 pub use view::render;
 
+/// The furthest target a launch test may name.
+pub const MAX_TARGET_DISTANCE_M: f64 = 20.0;
+/// The highest strike zone above the launch point.
+pub const MAX_ZONE_HEIGHT_M: f64 = 3.0;
+
+/// Why a typed launch-test setting is refused.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum StrikeInputError {
+    #[error("must be within (0, {max_m}] m, got {value_m}")]
+    TargetDistance { value_m: f64, max_m: f64 },
+    #[error("must be within (0, {max_m}] m above the launch point, got {value_m}")]
+    ZoneHeight { value_m: f64, max_m: f64 },
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StrikeField {
     TargetDistance,
@@ -128,19 +142,28 @@ impl StrikeState {
     }
 
     /// A typed value for field `index`.
-    pub fn commit(&mut self, index: usize, v: f64, p: &Profile) -> Result<Vec<Effect>, String> {
+    pub fn commit(
+        &mut self,
+        index: usize,
+        v: f64,
+        p: &Profile,
+    ) -> Result<Vec<Effect>, StrikeInputError> {
         match StrikeField::ALL.get(index) {
             Some(StrikeField::TargetDistance) => {
-                if v <= 0.0 || v > 20.0 {
-                    return Err(format!("must be within (0, 20] m, got {v}"));
+                if v <= 0.0 || v > MAX_TARGET_DISTANCE_M {
+                    return Err(StrikeInputError::TargetDistance {
+                        value_m: v,
+                        max_m: MAX_TARGET_DISTANCE_M,
+                    });
                 }
                 self.target_distance_m = v;
             }
             Some(StrikeField::ZoneHeight) => {
-                if v <= 0.0 || v > 3.0 {
-                    return Err(format!(
-                        "must be within (0, 3] m above the launch point, got {v}"
-                    ));
+                if v <= 0.0 || v > MAX_ZONE_HEIGHT_M {
+                    return Err(StrikeInputError::ZoneHeight {
+                        value_m: v,
+                        max_m: MAX_ZONE_HEIGHT_M,
+                    });
                 }
                 self.zone_height_m = v;
                 if let Some(cur) = &mut self.current {

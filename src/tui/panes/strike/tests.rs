@@ -66,8 +66,18 @@ fn a_fit_predicts_and_the_crossing_closes_the_test() {
 fn zone_heights_are_checked() {
     let p = testkit::profile();
     let mut st = StrikeState::new(&p);
-    assert!(st.commit(1, 0.0, &p).is_err());
-    assert!(st.commit(0, 25.0, &p).is_err());
+    let e = st.commit(1, 0.0, &p).unwrap_err();
+    assert!(matches!(e, StrikeInputError::ZoneHeight { max_m: 3.0, .. }));
+    assert_eq!(
+        e.to_string(),
+        "must be within (0, 3] m above the launch point, got 0"
+    );
+    let e = st.commit(0, 25.0, &p).unwrap_err();
+    assert!(matches!(
+        e,
+        StrikeInputError::TargetDistance { max_m: 20.0, .. }
+    ));
+    assert_eq!(e.to_string(), "must be within (0, 20] m, got 25");
     st.commit(1, 1.5, &p).unwrap();
     assert_eq!(st.zone_height_m, 1.5);
 }
