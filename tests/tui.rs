@@ -1322,6 +1322,78 @@ fn a_dead_rig_worker_is_reported_not_hidden() {
     assert!(app.state.message.unwrap().text.contains("stopped"));
 }
 
+/// The e-stop key cancels a calibration running from the Vision pane: the
+/// job stops after the launch it is on (no further launch starts) and the
+/// pane says "cancelled by e-stop".
+#[test]
+fn the_estop_cancels_a_running_calibration() {
+    use ballstriker::tui::feeds::calibrate::{CalibError, Calibrator};
+    use std::sync::atomic::{AtomicU32, Ordering};
+    let dir = tempfile::tempdir().unwrap();
+    let loaded = loaded_in(dir.path());
+    let (req_tx, req_rx) = unbounded();
+    let (jobs_tx, jobs_rx) = unbounded();
+    let started = Arc::new(AtomicU32::new(0));
+    let n = started.clone();
+    // Ten slow launches (a launch of the simulated rig takes about this).
+    let calibrator = Calibrator::new(10, move |_, _, progress| {
+        for launch in 1..=10 {
+            n.store(launch, Ordering::SeqCst);
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            progress(launch, 10);
+        }
+        Err(CalibError::Failed("not cancelled".into()))
+    });
+    let mut app = App::new(
+        State::new(&loaded, "sim"),
+        req_tx,
+        jobs_tx,
+        lqg_designer(),
+        recording_exporter(Arc::default()),
+        dir.path().to_path_buf(),
+    )
+    .with_calibrator(Some(calibrator));
+    app.state.status.armed = true;
+    app.apply(Action::FocusPane(PaneId::Vision));
+    app.apply(Action::CalibrateLatency);
+    assert!(app.state.vision.calibrating());
+    // Wait for the first launch, then press the e-stop.
+    loop {
+        let u = jobs_rx
+            .recv_timeout(std::time::Duration::from_secs(10))
+            .expect("calibration progress");
+        app.ingest(u);
+        if started.load(Ordering::SeqCst) >= 1 {
+            break;
+        }
+    }
+    app.handle_key(&KeyEvent::new(KeyCode::Char(' '), KeyModifiers::NONE));
+    assert!(
+        req_rx
+            .try_iter()
+            .any(|r| matches!(r, Request::Rig(Command::EStop))),
+        "the e-stop reached the rig worker"
+    );
+    let at_estop = started.load(Ordering::SeqCst);
+    while app.state.vision.calibrating() {
+        let u = jobs_rx
+            .recv_timeout(std::time::Duration::from_secs(10))
+            .expect("the calibration's end");
+        app.ingest(u);
+    }
+    assert!(
+        started.load(Ordering::SeqCst) <= at_estop + 1,
+        "launches started: {} (e-stop during launch {at_estop})",
+        started.load(Ordering::SeqCst)
+    );
+    let screen = render_state(&app, &Theme::builtin("dark").unwrap(), 120, 40);
+    assert!(screen.contains("cancelled by e-stop"), "{screen}");
+    assert_eq!(
+        app.state.message.as_ref().map(|m| m.text.as_str()),
+        Some("camera latency calibration cancelled by e-stop")
+    );
+}
+
 mod random_sessions {
     use super::*;
     use proptest::prelude::*;

@@ -9,7 +9,7 @@
 
 use super::action::{Action, PaneId};
 use super::effect::{Confirm, Effect, Level};
-use super::feeds::calibrate::Calibrator;
+use super::feeds::calibrate::{CalibCancel, Calibrator};
 use super::feeds::export::Exporter;
 use super::feeds::replay::{ReplayControl, READ_ONLY};
 use super::feeds::rig::{Request, Update};
@@ -47,6 +47,8 @@ pub struct App {
     estop: Option<crate::rig::EStopSwitch>,
     /// Runs the Vision pane's launch calibrations (none: this rig cannot).
     calibrator: Option<Calibrator>,
+    /// Stops the calibration job last started (the e-stop presses it).
+    calibration: Option<CalibCancel>,
 }
 
 impl App {
@@ -71,6 +73,7 @@ impl App {
             dirty: true,
             estop: None,
             calibrator: None,
+            calibration: None,
         };
         let s = &mut app.state;
         s.gains.redesign(&s.profile, &app.designer);
@@ -104,6 +107,7 @@ impl App {
             if let Some(switch) = &self.estop {
                 switch.press();
             }
+            self.cancel_calibration();
         }
         self.request(Request::Rig(c));
     }

@@ -13,9 +13,11 @@
 //! every exit path, a panic included.
 //!
 //! Layout (no module cycles; arrows point at what a module uses):
-//! - `app` (+ `app/ingest`, `app/export`): the global arms (quit, e-stop,
-//!   arm, focus, help, text entry, questions, export dispatch, replay keys);
-//!   routes pane actions and reports to the panes and carries out their effects.
+//! - `app`: the global arms (quit, e-stop, arm, focus, help, questions);
+//!   routes pane actions and reports to the panes and carries out their
+//!   effects. `app/ingest` takes the workers' reports, `app/input` text
+//!   entry, `app/export` exports, `app/replay` the replay keys and
+//!   `app/calibrate` the calibration jobs (which the e-stop cancels).
 //! - `panes/<pane>/`: one folder per pane — its state, its update (actions
 //!   in, `effect::Effect`s out) and its view, with their tests. Panes never
 //!   use `app` or `state`; views read their own state and a `panes::ViewCtx`.
@@ -23,7 +25,8 @@
 //!   (`rig`), the friction sweep (`sweep`), the camera (`camera`, reporting
 //!   `vision` values), exports, the console run log and session replay.
 //! - leaves shared by all: `action`, `effect`, `keymap`, `series`, `theme`,
-//!   `widgets`; `state` gathers the panes' states; `ui` draws
+//!   `widgets` (with `widgets/line_chart`, the Braille charts); `state`
+//!   gathers the panes' states; `ui` draws
 //!   the frame around the focused pane.
 
 pub mod action;

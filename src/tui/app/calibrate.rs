@@ -1,4 +1,5 @@
-//! The Vision pane's launch calibrations, started on their own thread.
+//! The Vision pane's launch calibrations, started on their own thread and
+//! cancelled by the e-stop (the job fires the launcher on its rig).
 
 use super::App;
 use crate::tui::effect::Level;
@@ -12,7 +13,8 @@ impl App {
         };
         let s = &mut self.state;
         match c.spawn(kind, s.profile.clone(), self.jobs.clone()) {
-            Ok(_) => {
+            Ok(job) => {
+                self.calibration = Some(job.cancel);
                 s.vision.calibration_started(kind, c.launches);
                 s.say(
                     Level::Info,
@@ -23,6 +25,18 @@ impl App {
                 Level::Error,
                 format!("cannot start the {} calibration: {e}", kind.name()),
             ),
+        }
+    }
+
+    /// The e-stop: a running calibration stops after its launch in hand
+    /// and reports "cancelled by e-stop" to the Vision pane.
+    pub(super) fn cancel_calibration(&mut self) {
+        if let Some(c) = self.calibration.take() {
+            if self.state.vision.calibrating() {
+                self.state
+                    .say(Level::Warn, "e-stop: cancelling the calibration");
+            }
+            c.cancel();
         }
     }
 }

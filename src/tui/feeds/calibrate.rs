@@ -1,12 +1,14 @@
 //! The Vision pane's launch calibrations (camera latency, drag) on a job
 //! thread: the library's `vision::launch_calib` run against the rig's
-//! launches, reporting each launch and then the result as `Update`s.
+//! launches, reporting each launch and then the result as `Update`s. The
+//! e-stop cancels a running job: it stops after the launch in hand.
 
 use super::rig::Update;
 use crate::profile::Profile;
 use crate::rig::world::World;
 use crate::vision::launch_calib::{self, LaunchCalibKind, LaunchCalibration, LaunchSource};
 use crossbeam_channel::Sender;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 /// Launches per console calibration.
@@ -22,12 +24,50 @@ pub enum CalibUpdate {
         of: u32,
     },
     /// The result, or why there is none.
-    Finished(LaunchCalibKind, Result<LaunchCalibration, String>),
+    Finished(LaunchCalibKind, Result<LaunchCalibration, CalibError>),
 }
 
-type RunFn = dyn Fn(LaunchCalibKind, &Profile, &mut dyn FnMut(u32, u32)) -> Result<LaunchCalibration, String>
+/// Why a calibration job has no result.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibError {
+    /// The calibration itself failed (the library's message).
+    #[error("{0}")]
+    Failed(String),
+    /// The e-stop stopped it.
+    #[error("cancelled by e-stop")]
+    Cancelled,
+    /// It panicked.
+    #[error("the calibration stopped on an internal error")]
+    Internal,
+}
+
+type RunFn = dyn Fn(LaunchCalibKind, &Profile, &mut dyn FnMut(u32, u32)) -> Result<LaunchCalibration, CalibError>
     + Send
     + Sync;
+
+/// Stops a running calibration job after the launch it is on.
+#[derive(Debug, Clone, Default)]
+pub struct CalibCancel(Arc<AtomicBool>);
+
+impl CalibCancel {
+    pub fn cancel(&self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+
+    pub fn is_cancelled(&self) -> bool {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+/// A started job: its cancel switch and its thread.
+#[derive(Debug)]
+pub struct CalibHandle {
+    pub cancel: CalibCancel,
+    pub thread: std::thread::JoinHandle<()>,
+}
+
+/// The unwind payload that leaves a cancelled run from its progress callback.
+struct CancelledRun;
 
 /// Runs calibrations on the console's rig.
 #[derive(Clone)]
@@ -53,7 +93,7 @@ impl Calibrator {
                 LaunchCalibKind,
                 &Profile,
                 &mut dyn FnMut(u32, u32),
-            ) -> Result<LaunchCalibration, String>
+            ) -> Result<LaunchCalibration, CalibError>
             + Send
             + Sync
             + 'static,
@@ -73,12 +113,20 @@ impl Calibrator {
                 seed,
                 launches,
             };
-            launch_calib::calibrate(kind, p, &src, progress).map_err(|e| e.to_string())
+            launch_calib::calibrate(kind, p, &src, progress)
+                .map_err(|e| CalibError::Failed(e.to_string()))
         })
     }
 
-    /// Run one calibration here (blocking), reporting on `tx`.
-    pub fn run_blocking(&self, kind: LaunchCalibKind, profile: &Profile, tx: &Sender<Update>) {
+    /// Run one calibration here (blocking), reporting on `tx`; `cancel`
+    /// stops it after the launch in hand.
+    pub fn run_blocking(
+        &self,
+        kind: LaunchCalibKind,
+        profile: &Profile,
+        tx: &Sender<Update>,
+        cancel: &CalibCancel,
+    ) {
         let of = self.launches;
         let _ = tx.send(Update::Calibration(CalibUpdate::Progress {
             kind,
@@ -91,12 +139,35 @@ impl Calibrator {
                 done,
                 of,
             }));
+            // The library's run has no stop of its own: leave it from its
+            // progress report, which comes between launches (after a
+            // launch's worker has finished, with no lock held). No panic
+            // hook runs for `resume_unwind`, so nothing reaches the terminal.
+            if cancel.is_cancelled() {
+                std::panic::resume_unwind(Box::new(CancelledRun));
+            }
         };
-        // A panic in the fit is reported, not left as a job that never ends.
-        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            (self.run)(kind, profile, &mut progress)
-        }))
-        .unwrap_or_else(|_| Err("the calibration stopped on an internal error".into()));
+        let result = if cancel.is_cancelled() {
+            Err(CalibError::Cancelled)
+        } else {
+            // A panic in the fit is reported, not left as a job that never ends.
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                (self.run)(kind, profile, &mut progress)
+            }))
+            .unwrap_or_else(|payload| {
+                Err(if payload.is::<CancelledRun>() {
+                    CalibError::Cancelled
+                } else {
+                    CalibError::Internal
+                })
+            })
+        };
+        // An e-stop during the last launch's fit still cancels it.
+        let result = if cancel.is_cancelled() {
+            Err(CalibError::Cancelled)
+        } else {
+            result
+        };
         let _ = tx.send(Update::Calibration(CalibUpdate::Finished(kind, result)));
     }
 
@@ -106,11 +177,14 @@ impl Calibrator {
         kind: LaunchCalibKind,
         profile: Profile,
         tx: Sender<Update>,
-    ) -> std::io::Result<std::thread::JoinHandle<()>> {
+    ) -> std::io::Result<CalibHandle> {
         let me = self.clone();
-        std::thread::Builder::new()
+        let cancel = CalibCancel::default();
+        let c = cancel.clone();
+        let thread = std::thread::Builder::new()
             .name("calibration".into())
-            .spawn(move || me.run_blocking(kind, &profile, &tx))
+            .spawn(move || me.run_blocking(kind, &profile, &tx, &c))?;
+        Ok(CalibHandle { cancel, thread })
     }
 }
 
@@ -118,6 +192,99 @@ impl Calibrator {
 mod tests {
     use super::*;
     use crate::profile;
+
+    fn updates(rx: &crossbeam_channel::Receiver<Update>) -> Vec<CalibUpdate> {
+        rx.try_iter()
+            .map(|u| match u {
+                Update::Calibration(c) => c,
+                other => panic!("not a calibration update: {other:?}"),
+            })
+            .collect()
+    }
+
+    /// The e-stop during launch 3 stops the run when that launch is done:
+    /// no fourth launch starts, and the result is "cancelled by e-stop".
+    #[test]
+    fn a_cancel_stops_the_run_after_the_launch_in_hand() {
+        let loaded = profile::parse(profile::EMBEDDED_DEFAULT, "<embedded>").unwrap();
+        let cancel = CalibCancel::default();
+        let started = Arc::new(std::sync::atomic::AtomicU32::new(0));
+        let (c, n) = (cancel.clone(), started.clone());
+        let cal = Calibrator::new(10, move |_, _, progress| {
+            for launch in 1..=10 {
+                n.store(launch, Ordering::SeqCst);
+                if launch == 3 {
+                    c.cancel(); // the operator's key, mid-launch
+                }
+                progress(launch, 10);
+            }
+            Err(CalibError::Failed("ran to the end".into()))
+        });
+        let (tx, rx) = crossbeam_channel::unbounded();
+        cal.run_blocking(LaunchCalibKind::Drag, &loaded.profile, &tx, &cancel);
+        assert_eq!(started.load(Ordering::SeqCst), 3);
+        let got = updates(&rx);
+        let dones: Vec<u32> = got
+            .iter()
+            .filter_map(|u| match u {
+                CalibUpdate::Progress { done, .. } => Some(*done),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(dones, vec![0, 1, 2, 3]);
+        assert_eq!(
+            got.last(),
+            Some(&CalibUpdate::Finished(
+                LaunchCalibKind::Drag,
+                Err(CalibError::Cancelled)
+            ))
+        );
+        assert_eq!(CalibError::Cancelled.to_string(), "cancelled by e-stop");
+        // A panic that is not a cancel is still an internal error.
+        let boom = Calibrator::new(2, |_, _, _| panic!("fit blew up"));
+        boom.run_blocking(
+            LaunchCalibKind::Drag,
+            &loaded.profile,
+            &tx,
+            &CalibCancel::default(),
+        );
+        assert_eq!(
+            updates(&rx).last(),
+            Some(&CalibUpdate::Finished(
+                LaunchCalibKind::Drag,
+                Err(CalibError::Internal)
+            ))
+        );
+    }
+
+    /// On the simulated rig: cancelled after its first launch, a ten-launch
+    /// run stops early and says so.
+    #[test]
+    fn a_cancelled_simulated_calibration_stops_early() {
+        let loaded = profile::parse(profile::EMBEDDED_DEFAULT, "<embedded>").unwrap();
+        let world = Arc::new(World::perturbed(&loaded, 5).unwrap());
+        let cal = Calibrator::simulated(world, 5, 10);
+        let (tx, rx) = crossbeam_channel::unbounded();
+        let job = cal
+            .spawn(LaunchCalibKind::Latency, loaded.profile.clone(), tx)
+            .unwrap();
+        let mut last_done = 0;
+        let finished = loop {
+            match rx.recv_timeout(std::time::Duration::from_secs(120)) {
+                Ok(Update::Calibration(CalibUpdate::Progress { done, .. })) => {
+                    last_done = done;
+                    if done == 1 {
+                        job.cancel.cancel();
+                    }
+                }
+                Ok(Update::Calibration(CalibUpdate::Finished(_, r))) => break r,
+                other => panic!("{other:?}"),
+            }
+        };
+        job.thread.join().unwrap();
+        assert_eq!(finished, Err(CalibError::Cancelled));
+        assert!(last_done < 10, "ran {last_done} launches of 10");
+    }
 
     /// The console's latency calibration on the simulated rig gives what
     /// the CLI's library call gives for the same world and seed, reporting
@@ -132,6 +299,7 @@ mod tests {
         let (tx, rx) = crossbeam_channel::unbounded();
         cal.spawn(LaunchCalibKind::Latency, loaded.profile.clone(), tx)
             .unwrap()
+            .thread
             .join()
             .unwrap();
         let got: Vec<CalibUpdate> = rx

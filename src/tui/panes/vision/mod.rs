@@ -5,7 +5,7 @@ pub mod view;
 
 use super::super::action::Action;
 use super::super::effect::{Confirm, Effect, Level};
-use super::super::feeds::calibrate::CalibUpdate;
+use super::super::feeds::calibrate::{CalibError, CalibUpdate};
 use super::super::feeds::vision::{
     Bitmap, DetectorView, LaunchFit, TrackPoint, VisionControl, VisionStats, VisionUpdate,
 };
@@ -50,6 +50,8 @@ pub enum CalibJob {
         kind: LaunchCalibKind,
         error: String,
     },
+    /// The e-stop stopped it.
+    Cancelled { kind: LaunchCalibKind },
 }
 
 /// What the pane needs to know to start a calibration.
@@ -203,7 +205,15 @@ impl VisionState {
                 });
                 Some(Effect::Say(Level::Ok, text))
             }
+            CalibUpdate::Finished(kind, Err(CalibError::Cancelled)) => {
+                self.calibration = Some(CalibJob::Cancelled { kind });
+                Some(Effect::Say(
+                    Level::Warn,
+                    format!("{} calibration {}", kind.name(), CalibError::Cancelled),
+                ))
+            }
             CalibUpdate::Finished(kind, Err(error)) => {
+                let error = error.to_string();
                 let text = format!("{} calibration failed: {error}", kind.name());
                 self.calibration = Some(CalibJob::Failed { kind, error });
                 Some(Effect::Say(Level::Error, text))

@@ -357,7 +357,7 @@ fn progress_and_results_render_at_both_sizes() {
     }
     v.on_calibration(CalibUpdate::Finished(
         LaunchCalibKind::Drag,
-        Err("track fit: too few points".into()),
+        Err(CalibError::Failed("track fit: too few points".into())),
     ));
     let small = testkit::draw(80, 24, |f, a, t| render(f, a, &v, &cx, t));
     assert!(
@@ -439,4 +439,53 @@ fn the_confirmed_save_writes_through_the_editor_keeping_comments() {
         render(f, a, &v, &testkit::ctx(&profile), t)
     });
     assert!(wide.contains("saved to the profile"), "{wide}");
+}
+
+/// A calibration the e-stop cancelled says so in the pane (both layouts)
+/// and on the status line, and a new one may start.
+#[test]
+fn a_cancelled_calibration_says_cancelled_by_estop() {
+    use crate::tui::action::Action;
+    let p = testkit::profile();
+    let cx = testkit::ctx(&p);
+    let mut v = VisionState::default();
+    assert_eq!(
+        v.update(&Action::CalibrateLatency, ready_gate()),
+        vec![Effect::Calibrate(LaunchCalibKind::Latency)]
+    );
+    v.calibration_started(LaunchCalibKind::Latency, 10);
+    v.on_calibration(CalibUpdate::Progress {
+        kind: LaunchCalibKind::Latency,
+        done: 2,
+        of: 10,
+    });
+    let said = v.on_calibration(CalibUpdate::Finished(
+        LaunchCalibKind::Latency,
+        Err(CalibError::Cancelled),
+    ));
+    assert_eq!(
+        said,
+        Some(Effect::Say(
+            Level::Warn,
+            "camera latency calibration cancelled by e-stop".into()
+        ))
+    );
+    assert_eq!(
+        v.calibration,
+        Some(CalibJob::Cancelled {
+            kind: LaunchCalibKind::Latency
+        })
+    );
+    assert!(!v.calibrating());
+    for (w, h) in [(80, 24), (120, 40)] {
+        let s = testkit::draw(w, h, |f, a, t| render(f, a, &v, &cx, t));
+        assert!(s.contains("cancelled by e-stop"), "{w}x{h}:\n{s}");
+    }
+    // Nothing to save, and a new run may start.
+    let fx = v.update(&Action::SaveCalibration, ready_gate());
+    assert!(matches!(&fx[..], [Effect::Say(Level::Info, _)]), "{fx:?}");
+    assert_eq!(
+        v.update(&Action::CalibrateDrag, ready_gate()),
+        vec![Effect::Calibrate(LaunchCalibKind::Drag)]
+    );
 }

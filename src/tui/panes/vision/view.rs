@@ -148,6 +148,10 @@ fn short_calibration_spans<'a>(j: &CalibJob, theme: &Theme) -> Vec<Span<'a>> {
             format!("{} calibration failed: {error}", kind_label(*kind)),
             theme.error,
         )],
+        CalibJob::Cancelled { kind } => vec![Span::styled(
+            format!("{} calibration cancelled by e-stop", kind_label(*kind)),
+            theme.warn,
+        )],
         CalibJob::Done { result, saved } => {
             let text = match result {
                 LaunchCalibration::Latency(l) => format!(
@@ -193,6 +197,14 @@ fn calibration_lines<'a>(j: &CalibJob, theme: &Theme) -> Vec<Line<'a>> {
                 theme.error,
             ),
             Line::from(Span::styled(error.clone(), theme.error)),
+        ],
+        CalibJob::Cancelled { kind } => vec![
+            kv(
+                "calibration",
+                format!("{} cancelled", kind_label(*kind)),
+                theme.warn,
+            ),
+            Line::from(Span::styled("cancelled by e-stop", theme.warn)),
         ],
         CalibJob::Done { result, saved } => {
             let mut lines = match result {
