@@ -342,7 +342,16 @@ pub fn decimate_min_max(
     }
     min_max_buckets(
         points,
-        |t_s| (t_s / bucket_s).floor() as i64,
+        |t_s| {
+            // floor(), without the libm call per point.
+            let q = t_s / bucket_s;
+            let k = q as i64;
+            if (k as f64) > q {
+                k - 1
+            } else {
+                k
+            }
+        },
         Keep::MinMax,
         Gaps::Skip,
     )

@@ -230,17 +230,30 @@ impl Widget for &LineChart<'_> {
             .x_axis(self.x.to_axis())
             .y_axis(self.y.to_axis());
         // The legend's background is the chart's style where the block
-        // starts, as ratatui samples it before the labels go on.
-        buf.set_style(area, self.style);
-        (&self.block).render(area, buf);
-        let original_style = buf[(area.left(), area.top())].style();
-        frame.render(area, buf);
-        let Some(graph) = self.graph_area(self.block.inner(area)) else {
+        // starts, as ratatui samples it before the labels go on. With a
+        // border at the top left no label reaches that cell, and the frame
+        // is drawn once; without, the block is drawn first to sample it.
+        let inner = self.block.inner(area);
+        let original_style = if inner.left() > area.left() && inner.top() > area.top() {
+            frame.render(area, buf);
+            buf[(area.left(), area.top())].style()
+        } else {
+            buf.set_style(area, self.style);
+            (&self.block).render(area, buf);
+            let style = buf[(area.left(), area.top())].style();
+            frame.render(area, buf);
+            style
+        };
+        let Some(graph) = self.graph_area(inner) else {
             return;
         };
         if !graph.is_empty() && !self.series.is_empty() {
-            let bg = Style::default().bg(self.style.bg.unwrap_or(Color::Reset));
-            buf.set_style(graph, bg);
+            // ratatui's canvas sets the plot's background; the chart's
+            // style has already set it when it has one (a pass over every
+            // cell saved).
+            if self.style.bg.is_none() {
+                buf.set_style(graph, Style::default().bg(Color::Reset));
+            }
             let (w, h) = (graph.width as usize, graph.height as usize);
             let mut grid = DotGrid {
                 width: w,
@@ -390,6 +403,14 @@ mod tests {
             let c = chart(&data, x, y);
             let (mine, theirs) = both(&c, Rect::new(0, 0, 50, 16));
             assert_eq!(mine, theirs, "x {x:?}, y {y:?}");
+        }
+        // No borders and no background colour: the slow paths.
+        let mut c = chart(&data, [0.0, 1.0], [-1.0, 1.0]);
+        c.block = Block::default().title("bare");
+        c.style = Style::default().fg(Color::White);
+        for area in [Rect::new(0, 0, 50, 16), Rect::new(2, 1, 30, 8)] {
+            let (mine, theirs) = both(&c, area);
+            assert_eq!(mine, theirs, "borderless {area:?}");
         }
         // No series: the frame only, like ratatui's chart without datasets.
         let c = chart(&[], [0.0, 1.0], [0.0, 1.0]);
