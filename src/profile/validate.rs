@@ -309,6 +309,30 @@ pub(super) fn check_model_tilt(p: &Profile) -> Check {
 /// have (a gear ratio of 1e308 is not a rig), so nothing downstream
 /// overflows into a wrong diagnosis. Returns the dotted key and why.
 pub fn validate(p: &Profile) -> Check {
+    check_world(p)?;
+    check_servo(p)?;
+    check_axis("pan", &p.pan)?;
+    check_axis("tilt", &p.tilt)?;
+    check_link("link_a", &p.link_a)?;
+    check_link("link_b", &p.link_b)?;
+    check_mass_matrix(p)?;
+    check_control(p)?;
+    check_ball(p)?;
+    check_impact(p)?;
+    check_paddle(p)?;
+    check_launcher(p)?;
+    check_strike(p)?;
+    check_camera("camera", &p.camera)?;
+    if let Some(c2) = &p.camera2 {
+        check_camera("camera2", c2)?;
+    }
+    check_sim(p)?;
+    check_uncertainty(p)?;
+    Ok(())
+}
+
+/// `[world]`: gravity.
+fn check_world(p: &Profile) -> Check {
     in_range_unit(
         "world.gravity_mps2",
         p.world.gravity_mps2,
@@ -316,11 +340,18 @@ pub fn validate(p: &Profile) -> Check {
         100.0,
         "m/s^2",
     )?;
+    Ok(())
+}
+
+/// `[servo]`: the loop period.
+fn check_servo(p: &Profile) -> Check {
     in_range_unit("servo.period_s", p.servo.period_s, 1e-5, 0.1, "s")?;
-    check_axis("pan", &p.pan)?;
-    check_axis("tilt", &p.tilt)?;
-    check_link("link_a", &p.link_a)?;
-    check_link("link_b", &p.link_b)?;
+    Ok(())
+}
+
+/// The links together: the joint-space mass matrix must be positive
+/// definite at every tilt.
+fn check_mass_matrix(p: &Profile) -> Check {
     // The joint-space mass matrix must be positive definite at every tilt.
     let mass = MassMatrixTerms::from_profile(p);
     for i in 0..=360 {
@@ -334,6 +365,12 @@ pub fn validate(p: &Profile) -> Check {
             ));
         }
     }
+    Ok(())
+}
+
+/// `[control]`: set point, PID gains, controllers, LQR weights, Kalman
+/// noise and the trajectory limits.
+fn check_control(p: &Profile) -> Check {
     in_range_unit(
         "control.tilt_setpoint_rad",
         p.control.tilt_setpoint_rad,
@@ -405,6 +442,11 @@ pub fn validate(p: &Profile) -> Check {
         1e6,
         "rad/s^2",
     )?;
+    Ok(())
+}
+
+/// `[ball]`.
+fn check_ball(p: &Profile) -> Check {
     positive_up_to("ball.mass_kg", p.ball.mass_kg, 1e-4, 10.0, "kg")?;
     positive_up_to("ball.diameter_m", p.ball.diameter_m, 1e-3, 1.0, "m")?;
     in_range("ball.drag_coefficient", p.ball.drag_coefficient, 0.0, 10.0)?;
@@ -415,6 +457,11 @@ pub fn validate(p: &Profile) -> Check {
         100.0,
         "kg/m^3",
     )?;
+    Ok(())
+}
+
+/// `[impact]`.
+fn check_impact(p: &Profile) -> Check {
     in_range("impact.restitution", p.impact.restitution, 0.0, 1.0)?;
     in_range(
         "impact.tangential_friction",
@@ -422,6 +469,11 @@ pub fn validate(p: &Profile) -> Check {
         0.0,
         10.0,
     )?;
+    Ok(())
+}
+
+/// `[paddle]`.
+fn check_paddle(p: &Profile) -> Check {
     positive_up_to(
         "paddle.radius_from_pan_axis_m",
         p.paddle.radius_from_pan_axis_m,
@@ -443,6 +495,11 @@ pub fn validate(p: &Profile) -> Check {
         1.0,
         "m",
     )?;
+    Ok(())
+}
+
+/// `[launcher]`.
+fn check_launcher(p: &Profile) -> Check {
     positive_up_to(
         "launcher.speed_mean_mps",
         p.launcher.speed_mean_mps,
@@ -471,6 +528,11 @@ pub fn validate(p: &Profile) -> Check {
         100.0,
         "m",
     )?;
+    Ok(())
+}
+
+/// `[strike]`.
+fn check_strike(p: &Profile) -> Check {
     positive_up_to(
         "strike.zone_height_m",
         p.strike.zone_height_m,
@@ -528,10 +590,11 @@ pub fn validate(p: &Profile) -> Check {
         0.5,
         "rad",
     )?;
-    check_camera("camera", &p.camera)?;
-    if let Some(c2) = &p.camera2 {
-        check_camera("camera2", c2)?;
-    }
+    Ok(())
+}
+
+/// `[sim]`: the simulated rig's imperfections.
+fn check_sim(p: &Profile) -> Check {
     in_range(
         "sim.encoder_noise_counts",
         p.sim.encoder_noise_counts,
@@ -561,7 +624,6 @@ pub fn validate(p: &Profile) -> Check {
         1.0,
     )?;
     in_range("sim.spin_decay_per_s", p.sim.spin_decay_per_s, 0.0, 100.0)?;
-    check_uncertainty(p)?;
     Ok(())
 }
 
