@@ -1340,7 +1340,9 @@ fn the_estop_cancels_a_running_calibration() {
         for launch in 1..=10 {
             n.store(launch, Ordering::SeqCst);
             std::thread::sleep(std::time::Duration::from_millis(100));
-            progress(launch, 10);
+            if progress(launch, 10).is_break() {
+                return Err(CalibError::Cancelled);
+            }
         }
         Err(CalibError::Failed("not cancelled".into()))
     });

@@ -357,7 +357,7 @@ fn save_profile_values(ctx: &Ctx, values: &[(&'static str, f64)]) -> anyhow::Res
 fn calibrate_latency(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
     let src = launch_source(ctx, launches)?;
     let p = &ctx.profile.profile;
-    let cal = launch_calib::calibrate_latency(p, &src, &mut |_, _| {})?;
+    let cal = launch_calib::calibrate_latency(p, &src, &mut ballstriker::vision::never_stop)?;
     let fit = cal.fit;
     let mut out = json!({
         "latency_s": fit.latency_s,
@@ -449,7 +449,7 @@ fn calibrate_launch_point(ctx: &Ctx, frames: u64, save: bool) -> CmdResult {
 fn calibrate_drag(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
     let src = launch_source(ctx, launches)?;
     let p = &ctx.profile.profile;
-    let cal = launch_calib::calibrate_drag(p, &src, &mut |_, _| {})?;
+    let cal = launch_calib::calibrate_drag(p, &src, &mut ballstriker::vision::never_stop)?;
     let fit = &cal.fit;
     let (cd, cd_sigma) = (cal.drag_coefficient, cal.drag_coefficient_sigma);
     let mut out = json!({

@@ -197,14 +197,14 @@ pub struct SimScore {
 
 /// Run `opts.launches` simulated launches through the pipeline and score them.
 pub fn run_sim(profile: &Profile, opts: &SimRunOptions) -> Result<SimScore, VisionError> {
-    run_sim_with_progress(profile, opts, &mut |_, _| {})
+    run_sim_with_progress(profile, opts, &mut super::never_stop)
 }
 
 /// [`run_sim`], telling `progress(done, of)` after each launch is scored.
 pub fn run_sim_with_progress(
     profile: &Profile,
     opts: &SimRunOptions,
-    progress: &mut dyn FnMut(u32, u32),
+    progress: super::Progress<'_>,
 ) -> Result<SimScore, VisionError> {
     let sims = match &opts.world {
         Some(w) => w.simulate_launches(opts.launches, opts.seed)?,
@@ -225,16 +225,17 @@ pub fn score_launches(
     sims: Vec<SimLaunch>,
     truth_latency_s: f64,
 ) -> Result<SimScore, VisionError> {
-    score_launches_with_progress(profile, opts, sims, truth_latency_s, &mut |_, _| {})
+    score_launches_with_progress(profile, opts, sims, truth_latency_s, &mut super::never_stop)
 }
 
-/// [`score_launches`], telling `progress(done, of)` after each launch.
+/// [`score_launches`], telling `progress(done, of)` after each launch; a
+/// `Break` from it stops the run there ([`VisionError::Stopped`]).
 pub fn score_launches_with_progress(
     profile: &Profile,
     opts: &SimRunOptions,
     sims: Vec<SimLaunch>,
     truth_latency_s: f64,
-    progress: &mut dyn FnMut(u32, u32),
+    progress: super::Progress<'_>,
 ) -> Result<SimScore, VisionError> {
     let of = sims.len() as u32;
     let calib = Calibration::from_profile(&profile.camera)?;
@@ -366,7 +367,10 @@ pub fn score_launches_with_progress(
             }
         }
         launches.push(score);
-        progress(launches.len() as u32, of);
+        let done = launches.len() as u32;
+        if progress(done, of).is_break() {
+            return Err(VisionError::Stopped { done, of });
+        }
     }
     let sum = |f: fn(&LaunchScore) -> u64| launches.iter().map(f).sum::<u64>();
     let frames = sum(|l| l.frames);

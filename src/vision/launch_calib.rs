@@ -61,7 +61,7 @@ pub struct LaunchSource {
 pub fn tracked_launches(
     p: &Profile,
     src: &LaunchSource,
-    progress: &mut dyn FnMut(u32, u32),
+    progress: super::Progress<'_>,
 ) -> Result<SimScore, LaunchCalibError> {
     if !LAUNCHES.contains(&src.launches) {
         return Err(LaunchCalibError::Launches(src.launches));
@@ -103,7 +103,7 @@ impl LatencyCalibration {
 pub fn calibrate_latency(
     p: &Profile,
     src: &LaunchSource,
-    progress: &mut dyn FnMut(u32, u32),
+    progress: super::Progress<'_>,
 ) -> Result<LatencyCalibration, LaunchCalibError> {
     let score = tracked_launches(p, src, progress)?;
     let tracks: Vec<TimedTrack> = score
@@ -160,7 +160,7 @@ impl DragCalibration {
 pub fn calibrate_drag(
     p: &Profile,
     src: &LaunchSource,
-    progress: &mut dyn FnMut(u32, u32),
+    progress: super::Progress<'_>,
 ) -> Result<DragCalibration, LaunchCalibError> {
     let score = tracked_launches(p, src, progress)?;
     let model = BallModel::from_profile(p);
@@ -226,7 +226,7 @@ pub fn calibrate(
     kind: LaunchCalibKind,
     p: &Profile,
     src: &LaunchSource,
-    progress: &mut dyn FnMut(u32, u32),
+    progress: super::Progress<'_>,
 ) -> Result<LaunchCalibration, LaunchCalibError> {
     Ok(match kind {
         LaunchCalibKind::Latency => {

@@ -83,6 +83,18 @@ pub enum VisionError {
     OpenCv(String),
     #[error("{}: cannot write: {reason}", path.display())]
     Write { path: PathBuf, reason: String },
+    /// The caller's progress report asked the run to stop.
+    #[error("stopped after {done} of {of} launches")]
+    Stopped { done: u32, of: u32 },
+}
+
+/// What a long run's progress report answers after each step: go on, or
+/// stop there (`std::ops::ControlFlow::Break`).
+pub type Progress<'a> = &'a mut dyn FnMut(u32, u32) -> std::ops::ControlFlow<()>;
+
+/// A progress report that never stops the run.
+pub fn never_stop(_done: u32, _of: u32) -> std::ops::ControlFlow<()> {
+    std::ops::ControlFlow::Continue(())
 }
 
 impl From<opencv::Error> for VisionError {

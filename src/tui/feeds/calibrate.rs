@@ -6,8 +6,12 @@
 use super::rig::Update;
 use crate::profile::Profile;
 use crate::rig::world::World;
-use crate::vision::launch_calib::{self, LaunchCalibKind, LaunchCalibration, LaunchSource};
+use crate::vision::launch_calib::{
+    self, LaunchCalibError, LaunchCalibKind, LaunchCalibration, LaunchSource,
+};
+use crate::vision::{Progress, VisionError};
 use crossbeam_channel::Sender;
+use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -41,7 +45,7 @@ pub enum CalibError {
     Internal,
 }
 
-type RunFn = dyn Fn(LaunchCalibKind, &Profile, &mut dyn FnMut(u32, u32)) -> Result<LaunchCalibration, CalibError>
+type RunFn = dyn Fn(LaunchCalibKind, &Profile, Progress<'_>) -> Result<LaunchCalibration, CalibError>
     + Send
     + Sync;
 
@@ -66,9 +70,6 @@ pub struct CalibHandle {
     pub thread: std::thread::JoinHandle<()>,
 }
 
-/// The unwind payload that leaves a cancelled run from its progress callback.
-struct CancelledRun;
-
 /// Runs calibrations on the console's rig.
 #[derive(Clone)]
 pub struct Calibrator {
@@ -89,11 +90,7 @@ impl Calibrator {
     /// A calibrator from a run function (tests give their own).
     pub fn new(
         launches: u32,
-        run: impl Fn(
-                LaunchCalibKind,
-                &Profile,
-                &mut dyn FnMut(u32, u32),
-            ) -> Result<LaunchCalibration, CalibError>
+        run: impl Fn(LaunchCalibKind, &Profile, Progress<'_>) -> Result<LaunchCalibration, CalibError>
             + Send
             + Sync
             + 'static,
@@ -113,8 +110,10 @@ impl Calibrator {
                 seed,
                 launches,
             };
-            launch_calib::calibrate(kind, p, &src, progress)
-                .map_err(|e| CalibError::Failed(e.to_string()))
+            launch_calib::calibrate(kind, p, &src, progress).map_err(|e| match e {
+                LaunchCalibError::Vision(VisionError::Stopped { .. }) => CalibError::Cancelled,
+                e => CalibError::Failed(e.to_string()),
+            })
         })
     }
 
@@ -139,12 +138,11 @@ impl Calibrator {
                 done,
                 of,
             }));
-            // The library's run has no stop of its own: leave it from its
-            // progress report, which comes between launches (after a
-            // launch's worker has finished, with no lock held). No panic
-            // hook runs for `resume_unwind`, so nothing reaches the terminal.
+            // The run asks after each launch whether to go on.
             if cancel.is_cancelled() {
-                std::panic::resume_unwind(Box::new(CancelledRun));
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
             }
         };
         let result = if cancel.is_cancelled() {
@@ -154,13 +152,7 @@ impl Calibrator {
             std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 (self.run)(kind, profile, &mut progress)
             }))
-            .unwrap_or_else(|payload| {
-                Err(if payload.is::<CancelledRun>() {
-                    CalibError::Cancelled
-                } else {
-                    CalibError::Internal
-                })
-            })
+            .unwrap_or(Err(CalibError::Internal))
         };
         // An e-stop during the last launch's fit still cancels it.
         let result = if cancel.is_cancelled() {
@@ -216,7 +208,9 @@ mod tests {
                 if launch == 3 {
                     c.cancel(); // the operator's key, mid-launch
                 }
-                progress(launch, 10);
+                if progress(launch, 10).is_break() {
+                    return Err(CalibError::Cancelled);
+                }
             }
             Err(CalibError::Failed("ran to the end".into()))
         });
