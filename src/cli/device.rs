@@ -48,6 +48,10 @@ pub struct EmulateArgs {
     /// Stop after this long (default: until killed).
     #[arg(long, value_name = "S")]
     pub duration_s: Option<f64>,
+    /// The world's camera: after each launch, write its frames into this
+    /// directory (PPM, renamed into place when due) for `strike --camera-dir`.
+    #[arg(long, value_name = "DIR")]
+    pub camera_dir: Option<PathBuf>,
 }
 
 pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
@@ -63,6 +67,14 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
     if let Some(d) = a.duration_s {
         if !(d.is_finite() && d > 0.0) {
             bail!("--duration-s must be positive, got {d}");
+        }
+    }
+    if let Some(dir) = &a.camera_dir {
+        if !dir.is_dir() {
+            bail!(
+                "--camera-dir {}: not a directory (create it first)",
+                dir.display()
+            );
         }
     }
     let world = ctx.world()?;
@@ -102,7 +114,15 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
             s.store(true, Ordering::Relaxed);
         });
     }
-    let stats = emulator::run(&ctx.profile.profile, &world, opts, port, log, stop)?;
+    let stats = emulator::run(
+        &ctx.profile.profile,
+        &world,
+        opts,
+        port,
+        log,
+        stop,
+        a.camera_dir.as_deref(),
+    )?;
     Ok(Output::new(
         json!({"port": path, "stats": stats}),
         format!(

@@ -73,8 +73,20 @@ pub struct StrikeReport {
     pub corrections_file: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub landing_typed_ignored: Option<&'static str>,
+    /// Every state passed, with the rig time it was entered.
+    pub states: Vec<StateEntry>,
+    /// The camera the strike saw through, and the frames it handed out.
+    pub camera: String,
+    pub camera_frames: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub log: Option<String>,
+}
+
+/// One state of a strike and when (rig time, s) it was entered.
+#[derive(Debug, Clone, Serialize)]
+pub struct StateEntry {
+    pub state: &'static str,
+    pub t_s: f64,
 }
 
 fn fmt_m(v: Option<f64>) -> String {

@@ -13,8 +13,11 @@ use ballstriker::strike::run::{
 /// One sample in ten of the 1 kHz loop: 100 Hz, as the other runs log.
 const TELEMETRY_DECIMATION: u64 = 10;
 use super::report_strike::{
-    SimStrikeReport, StrikeFailure, StrikeRecordReport, StrikeReport, Strikes,
+    SimStrikeReport, StateEntry, StrikeFailure, StrikeRecordReport, StrikeReport, Strikes,
 };
+use ballstriker::rig::HostClock;
+use ballstriker::strike::camera::{SimStrikeCamera, StrikeCamera};
+use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use ballstriker::strike::sequence::{Sequence, SequenceConfig, StrikeRecord};
 use ballstriker::strike::{PlanError, Planner};
 use clap::{Args, Subcommand};
@@ -36,6 +39,13 @@ pub struct StrikeArgs {
     /// Start from no correction (the file is rewritten after the strike).
     #[arg(long)]
     pub reset_corrections: bool,
+    /// A rig that is not simulated: the camera is a folder another program
+    /// writes frames into (each new file in name order; `emulate --camera-dir`).
+    #[arg(long, value_name = "DIR", conflicts_with = "device")]
+    pub camera_dir: Option<PathBuf>,
+    /// A rig that is not simulated: the camera is this webcam (/dev/videoN).
+    #[arg(long, value_name = "DEVICE")]
+    pub device: Option<String>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -176,17 +186,48 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     }
     let path = corrections_path(a);
     let mut fb = load_feedback(&path, p, a.reset_corrections)?;
-    let seq = Sequence::new(p, SequenceConfig::from_profile(p), target_m, fb.corrections)
+    // Refuse an unreachable target before anything opens.
+    Sequence::new(p, SequenceConfig::from_profile(p), target_m, fb.corrections)
         .map_err(unreachable_error)?;
-    if !ctx.is_sim() {
-        bail!(
-            "strike on {}: the strike needs a camera on this rig's clock; only the simulated rig's camera is wired to the sequence so far",
+    let live = match (&a.camera_dir, &a.device) {
+        (Some(d), _) => Some(LiveInput::Folder(d.clone())),
+        (None, Some(dev)) => Some(LiveInput::Device(dev.clone())),
+        (None, None) => None,
+    };
+    // The camera first (a missing one says so before the rig is opened),
+    // on the rig's clock once the rig is.
+    let (mut rig, mut camera, camera_name): (_, Box<dyn StrikeCamera>, String) = match live {
+        Some(_) if ctx.is_sim() => bail!(
+            "--camera-dir and --device are for a rig that is not simulated; the simulated rig's camera is the world's"
+        ),
+        None if !ctx.is_sim() => bail!(
+            "strike on {}: a camera is needed: --camera-dir DIR (a folder another program writes frames into, e.g. `emulate --camera-dir`) or --device /dev/videoN (a webcam)",
             ctx.global.rig
-        );
-    }
-    let world: Arc<World> = ctx.world()?;
-    let mut rig = super::make_rig(ctx)?;
-    let mut camera = ballstriker::strike::camera::SimStrikeCamera::new(p, world, true, ctx.seed())?;
+        ),
+        None => {
+            let world: Arc<World> = ctx.world()?;
+            let rig = super::make_rig(ctx)?;
+            let cam = SimStrikeCamera::new(p, world, true, ctx.seed())?;
+            (rig, Box::new(cam), "the simulated world's camera".to_string())
+        }
+        Some(input) => {
+            let what = match &input {
+                LiveInput::Folder(d) => format!("--camera-dir {}", d.display()),
+                LiveInput::Device(d) => format!("--device {d}"),
+            };
+            let mut cam = LiveStrikeCamera::open(p, input, HostClock::new(|_| None))
+                .with_context(|| what.clone())?;
+            let rig = super::make_rig(ctx)?;
+            cam.set_clock(rig.host_clock());
+            let name = cam.describe();
+            (rig, Box::new(cam), name)
+        }
+    };
+    let cfg = SequenceConfig {
+        start_lead_s: rig.command_lead_s(),
+        ..SequenceConfig::from_profile(p)
+    };
+    let seq = Sequence::new(p, cfg, target_m, fb.corrections).map_err(unreachable_error)?;
     let servo_rate_hz = 1.0 / p.servo.period_s;
     let mut log = start_log(
         ctx,
@@ -212,7 +253,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     // The simulated rig sees its own landings; a typed one is for a rig
     // that cannot.
     let landing = if ctx.is_sim() { None } else { a.landing_m };
-    let outcome = run_strike(rig.as_mut(), &mut camera, driver, landing, &signalled);
+    let outcome = run_strike(rig.as_mut(), camera.as_mut(), driver, landing, &signalled);
     if let Some(e) = raw_error.lock().ok().and_then(|s| s.clone()) {
         log.set_extra("telemetry_error", json!(e));
     }
@@ -242,6 +283,16 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         landing_typed_ignored: (ctx.is_sim() && a.landing_m.is_some()).then_some(
             "the simulated rig measures its own landings; --landing-m is for a real rig",
         ),
+        states: rec
+            .states
+            .iter()
+            .map(|(s, t_s)| StateEntry {
+                state: s.name(),
+                t_s: *t_s,
+            })
+            .collect(),
+        camera: camera_name,
+        camera_frames: camera.frames(),
         log: None,
     };
     log.set_result(serde_json::to_value(&report)?);

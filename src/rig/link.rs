@@ -137,6 +137,29 @@ pub fn request_realtime_priority(priority: i32) -> bool {
     }
 }
 
+/// Move the calling thread to the ordinary scheduler at a low priority
+/// (nice `nice`): for bulk work spawned from a real-time thread (which it
+/// would otherwise inherit), so that it never holds up the loop or the link.
+pub fn request_background_priority(nice: i32) -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        let param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: sets the calling thread's policy from a valid parameter;
+        // setpriority on the thread's own id changes only its nice value.
+        unsafe {
+            let policy =
+                libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &param) == 0;
+            let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+            policy && libc::setpriority(libc::PRIO_PROCESS, tid, nice) == 0
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = nice;
+        false
+    }
+}
+
 pub fn us_from_s(t_s: f64) -> u64 {
     if t_s.is_finite() && t_s > 0.0 {
         // `as` saturates at u64::MAX.

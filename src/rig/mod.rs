@@ -364,6 +364,38 @@ impl EStopSwitch {
     }
 }
 
+/// Host instants to rig time: how a sensor on the host (a webcam, a folder
+/// another process writes frames into) stamps in the rig's clock. Host
+/// instants are CLOCK_MONOTONIC seconds, except on the simulated rig,
+/// whose mapping is the identity on its simulated clock (its host-side
+/// stamps are simulated time already). Cloned onto a camera's thread.
+#[derive(Clone)]
+pub struct HostClock(std::sync::Arc<dyn Fn(f64) -> Option<f64> + Send + Sync>);
+
+impl HostClock {
+    /// The stamps are rig time already.
+    pub fn identity() -> Self {
+        Self(std::sync::Arc::new(Some))
+    }
+
+    /// A mapping from a function: `None` while it cannot say (a serial
+    /// rig before its clock estimate has a fit).
+    pub fn new(f: impl Fn(f64) -> Option<f64> + Send + Sync + 'static) -> Self {
+        Self(std::sync::Arc::new(f))
+    }
+
+    /// The rig time of host instant `host_s`.
+    pub fn host_to_rig_s(&self, host_s: f64) -> Option<f64> {
+        (self.0)(host_s).filter(|t| t.is_finite())
+    }
+}
+
+impl std::fmt::Debug for HostClock {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("HostClock")
+    }
+}
+
 /// A rig: simulated in-process, or a real one behind a serial link.
 pub trait Rig: Send {
     /// A short name for status bars: "simulated", "serial:/dev/ttyUSB0".
@@ -398,6 +430,18 @@ pub trait Rig: Send {
     /// Rig time of the last report, seconds.
     fn now_s(&self) -> f64 {
         self.health().t_s
+    }
+    /// Host instants to this rig's clock (the identity by default: the
+    /// simulated rig's host-side stamps are its simulated time).
+    fn host_clock(&self) -> HostClock {
+        HostClock::identity()
+    }
+    /// How far ahead of the rig's `now_s` a timed command (a trajectory
+    /// stamped to start at a rig time) must start to reach the loop before
+    /// its start, s: 0 in-process; a serial rig's telemetry and its
+    /// one-at-a-time acknowledged commands need tens of milliseconds.
+    fn command_lead_s(&self) -> f64 {
+        0.0
     }
     /// The simulated world this rig runs in, for run manifests (a real rig: none).
     fn world(&self) -> Option<world::WorldReport> {

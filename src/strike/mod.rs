@@ -3,6 +3,7 @@
 //! and the learned corrections across strikes.
 
 pub mod camera;
+pub mod live_camera;
 pub mod planner;
 pub mod run;
 pub mod sequence;

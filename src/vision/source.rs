@@ -490,6 +490,7 @@ pub struct CameraSource {
     period_s: f64,
     timeout: Duration,
     grant: CameraGrant,
+    epoch_monotonic_s: f64,
 }
 
 /// Whether an input string names a camera (`/dev/videoN` or `camera:N`).
@@ -572,9 +573,10 @@ impl CameraSource {
         let dev = device.to_string();
         let policy = grant.buffer;
         let latency_s = req.latency_s;
+        let epoch = (Instant::now(), monotonic_now_s());
         let thread = std::thread::Builder::new()
             .name("vision-capture".into())
-            .spawn(move || capture_loop(cap, sh, dev, policy, period_s, latency_s))
+            .spawn(move || capture_loop(cap, sh, dev, policy, period_s, latency_s, epoch))
             .map_err(|e| VisionError::CameraOpen {
                 device: device.into(),
                 reason: format!("cannot start the capture thread: {e}"),
@@ -586,7 +588,14 @@ impl CameraSource {
             period_s,
             timeout: Duration::from_secs_f64(req.timeout_s.clamp(0.1, 600.0)),
             grant,
+            epoch_monotonic_s: epoch.1,
         })
+    }
+
+    /// CLOCK_MONOTONIC at the source's time 0, s (its frames' `t_s` are
+    /// seconds since then).
+    pub fn epoch_monotonic_s(&self) -> f64 {
+        self.epoch_monotonic_s
     }
 
     /// What the camera granted, with where the frames' times come from
@@ -612,9 +621,8 @@ fn capture_loop(
     policy: BufferPolicy,
     period_s: f64,
     latency_s: f64,
+    (epoch, epoch_monotonic_s): (Instant, f64),
 ) {
-    let epoch = Instant::now();
-    let epoch_monotonic_s = monotonic_now_s();
     let mut index = 0u64;
     while !sh.stop.load(Ordering::Relaxed) {
         let mut drained = 0u32;

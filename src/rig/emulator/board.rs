@@ -214,10 +214,8 @@ impl Device {
                     );
                     self.send_fault(fault);
                 }
-                Telemetry::Ball(crate::rig::BallEvent::Launched { .. }) => {
-                    self.launched_next = true
-                }
-                Telemetry::Ball(_) | Telemetry::Reached { .. } | Telemetry::Link(_) => {}
+                Telemetry::Ball(ev) => self.on_ball(&ev),
+                Telemetry::Reached { .. } | Telemetry::Link(_) => {}
                 Telemetry::Refused { reason } => {
                     log_event(
                         &mut self.log,
@@ -236,6 +234,58 @@ impl Device {
                 }
             }
         }
+    }
+
+    /// The world's ball: a launch is flagged in the next sample (all the
+    /// host learns) and shown to the camera; the rest is the world's truth,
+    /// logged for scoring only.
+    fn on_ball(&mut self, ev: &crate::rig::BallEvent) {
+        use crate::rig::BallEvent as B;
+        let us = crate::rig::link::us_from_s;
+        let e = match *ev {
+            B::Launched {
+                t_s,
+                speed_mps,
+                tilt_from_vertical_rad,
+                azimuth_rad,
+            } => {
+                self.launched_next = true;
+                let epoch = self.clock.epoch;
+                if let Some(c) = self.camera.as_mut() {
+                    c.on_launch(ev, epoch);
+                }
+                json!({"t_us": us(t_s), "event": "ball_launched", "t_s": t_s, "speed_mps": speed_mps,
+                       "tilt_from_vertical_rad": tilt_from_vertical_rad, "azimuth_rad": azimuth_rad})
+            }
+            B::CrossedZone {
+                t_s,
+                speed_mps,
+                radial_offset_m,
+                swing_offset_m,
+            } => {
+                json!({"t_us": us(t_s), "event": "ball_crossed_zone", "t_s": t_s, "speed_mps": speed_mps,
+                        "radial_offset_m": radial_offset_m, "swing_offset_m": swing_offset_m})
+            }
+            B::Struck {
+                t_s,
+                paddle_speed_mps,
+                ball_speed_mps,
+                face_offset_m,
+                ..
+            } => json!({"t_us": us(t_s), "event": "ball_struck", "t_s": t_s,
+                        "paddle_speed_mps": paddle_speed_mps, "ball_speed_mps": ball_speed_mps,
+                        "face_offset_m": face_offset_m}),
+            B::Landed {
+                t_s,
+                distance_m,
+                range_m,
+                lateral_m,
+            } => {
+                json!({"t_us": us(t_s), "event": "ball_landed", "t_s": t_s, "distance_m": distance_m,
+                        "range_m": range_m, "lateral_m": lateral_m})
+            }
+        };
+        log_event(&mut self.log, e);
     }
 
     fn send_fault(&mut self, f: proto::Fault) {

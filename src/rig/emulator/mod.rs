@@ -24,6 +24,7 @@
 //! the samples to the loop's send latency.
 
 mod board;
+mod camera;
 mod clock;
 mod commands;
 mod faults;
@@ -193,9 +194,12 @@ struct Device {
     lqg_loaded: bool,
     tilt_model_loaded: bool,
     tilt_starts_on_model: bool,
+    /// `--camera-dir`: the world's camera writing each launch's frames.
+    camera: Option<camera::EmulatorCamera>,
 }
 
-/// Run the emulated board on `port` until `stop` is set.
+/// Run the emulated board on `port` until `stop` is set. `camera_dir`:
+/// where the world's camera writes each launch's frames (none: no camera).
 pub fn run(
     profile: &Profile,
     world: &World,
@@ -203,8 +207,20 @@ pub fn run(
     port: Box<dyn BytePort>,
     mut log: Option<Box<dyn Write + Send>>,
     stop: Arc<AtomicBool>,
+    camera_dir: Option<&std::path::Path>,
 ) -> Result<EmulatorStats, EmulatorError> {
     opts.check()?;
+    if let Some(dir) = camera_dir {
+        if !dir.is_dir() {
+            return Err(EmulatorError::BadOption(format!(
+                "--camera-dir {}: not a directory",
+                dir.display()
+            )));
+        }
+    }
+    let (camera_log_tx, camera_log_rx) = crossbeam_channel::unbounded::<serde_json::Value>();
+    let camera =
+        camera_dir.map(|d| camera::EmulatorCamera::new(d, world, opts.seed, camera_log_tx));
     // Before the loop's thread starts, so that it inherits the priority.
     let realtime_priority = super::link::request_realtime_priority(20);
     let rig = SimRig::with_world(
@@ -299,6 +315,7 @@ pub fn run(
         decoder: proto::LinkDecoder::new(),
         lqg_loaded: false,
         tilt_model_loaded: false,
+        camera,
     };
     let mut waiting: VecDeque<Incoming> = VecDeque::new();
     let mut was_cut = false;
@@ -370,6 +387,9 @@ pub fn run(
             let _ = d.rig.send(Command::Heartbeat);
         }
         d.drain_loop();
+        while let Ok(e) = camera_log_rx.try_recv() {
+            log_event(&mut d.log, e);
+        }
         d.repeat_fault(Instant::now());
         d.timed();
         if last_clock_log.elapsed() >= Duration::from_secs(1) {
@@ -381,6 +401,10 @@ pub fn run(
             );
         }
         std::thread::sleep(Duration::from_micros(400));
+    }
+    d.camera = None;
+    while let Ok(e) = camera_log_rx.try_recv() {
+        log_event(&mut d.log, e);
     }
     let _ = writer.join();
     let injected_rx = reader.join().ok();

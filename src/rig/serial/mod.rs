@@ -124,6 +124,8 @@ struct Outstanding {
 
 struct Shared {
     health: Health,
+    /// The link's latest estimate of the device clock (none before a fit).
+    clock: Option<proto::ClockEstimate>,
 }
 
 struct LinkThread {
@@ -223,6 +225,7 @@ impl SerialRig {
         let (cmd_tx, cmd_rx) = bounded(4096);
         let shared = Arc::new(Mutex::new(Shared {
             health: Health::default(),
+            clock: None,
         }));
         let estop = Arc::new(AtomicBool::new(false));
         let stop = Arc::new(AtomicBool::new(false));
@@ -355,4 +358,27 @@ impl Rig for SerialRig {
     fn health(&self) -> Health {
         self.shared.lock().map(|s| s.health).unwrap_or_default()
     }
+
+    /// CLOCK_MONOTONIC seconds to device seconds, through the link's clock
+    /// estimate (republished every 20 ms).
+    fn host_clock(&self) -> super::HostClock {
+        let shared = self.shared.clone();
+        super::HostClock::new(move |host_s| {
+            let e = shared.lock().ok()?.clock?;
+            if !(host_s.is_finite() && host_s >= 0.0) {
+                return None;
+            }
+            Some(e.host_to_device_us((host_s * 1e6).round() as u64) as f64 * 1e-6)
+        })
+    }
+
+    /// The trajectory's own lead (§5) plus the age of the latest sample
+    /// (`now_s` is its time: up to one 10 ms batch and its way here).
+    fn command_lead_s(&self) -> f64 {
+        FOLLOW_LEAD_S + COMMAND_LEAD_MARGIN_S
+    }
 }
+
+/// What `command_lead_s` adds to the trajectory's own lead: a telemetry
+/// batch's span and a few acknowledged commands ahead in the queue, s.
+const COMMAND_LEAD_MARGIN_S: f64 = 0.025;

@@ -125,8 +125,10 @@ impl LinkThread {
         if let Some(i) = &self.info {
             self.health.servo_rate_hz = 1e6 / i.servo_period_us.max(1) as f64;
         }
+        let clock = self.clock.estimate();
         if let Ok(mut s) = self.shared.lock() {
             s.health = self.health;
+            s.clock = clock;
         }
     }
 

@@ -257,7 +257,9 @@ impl Sequence {
                 tilt_from_vertical_rad,
                 ..
             } => {
-                self.record.v0_true_mps = Some(speed_mps * tilt_from_vertical_rad.cos());
+                // A real rig knows only that it fired (its speed reads NaN).
+                let v0 = speed_mps * tilt_from_vertical_rad.cos();
+                self.record.v0_true_mps = v0.is_finite().then_some(v0);
                 Vec::new()
             }
             BallEvent::CrossedZone {

@@ -137,7 +137,10 @@ impl Sequence {
         let start_rad = self
             .last_sample
             .map_or(self.pan_rest_rad, |s| s.position_rad[0]);
-        let arrive_s = contact_s - now_s;
+        // The trajectory's time 0 (later than now on a rig whose commands
+        // take a while to reach its loop).
+        let t0_s = now_s + self.cfg.start_lead_s.max(0.0);
+        let arrive_s = contact_s - t0_s;
         let traj = match plan_strike(
             start_rad,
             plan.strike_angle_rad,
@@ -158,7 +161,7 @@ impl Sequence {
         vec![Command::FollowFrom {
             axis: AxisId::Pan,
             trajectory: Box::new(traj.trajectory),
-            t0_s: now_s,
+            t0_s,
         }]
     }
 }

@@ -128,6 +128,10 @@ pub struct SequenceConfig {
     /// A second camera (`[camera2]`) reads the offset along the first
     /// camera's line of sight; the plan uses it.
     pub second_camera: bool,
+    /// The swing starts this long after the plan, s: the rig's
+    /// `command_lead_s` (0 in-process; a serial rig's trajectory must reach
+    /// the board before its start time).
+    pub start_lead_s: f64,
 }
 
 impl SequenceConfig {
@@ -147,6 +151,7 @@ impl SequenceConfig {
             plan_lead_s: p.strike.plan_lead_s,
             camera_latency_s: p.camera.latency_s,
             second_camera: false,
+            start_lead_s: 0.0,
         }
     }
 }

@@ -1,0 +1,458 @@
+//! The strike's eyes on a rig that is not simulated: a camera on the host
+//! (a V4L2 webcam, or a *live folder* another process writes frames into)
+//! while the servo loop runs on the device. Frames are detected on their
+//! own thread with the profile's detector and calibration, stamped on the
+//! host's CLOCK_MONOTONIC at arrival minus the profile's camera latency
+//! (a webcam's driver stamp where it gives a plausible one), and carried
+//! onto the rig's clock through the rig's [`HostClock`] (a serial rig's
+//! estimate of its device clock) when the sequence asks for them.
+//!
+//! A live folder: each new complete file is taken in name order. The
+//! writer writes each frame under a hidden or non-image name and renames
+//! it into place, so a half-written file is never read; files already in
+//! the folder when it is opened are not frames of this run. A frame's index
+//! is the number its file name ends in (the camera's frame counter, so the
+//! tracker's frame clock sees dropped frames as gaps), else its position.
+
+use super::camera::StrikeCamera;
+use super::sequence::Observation;
+use crate::profile::Profile;
+use crate::rig::{BallEvent, HostClock};
+use crate::vision::calib::Calibration;
+use crate::vision::camera::{monotonic_now_s, CameraRequest};
+use crate::vision::detect::{Detector, DetectorConfig};
+use crate::vision::source::{read_image, CameraSource, FrameSource};
+use crate::vision::{Frame, VisionError};
+use crossbeam_channel::{unbounded, Receiver, Sender};
+use std::collections::{HashSet, VecDeque};
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// How often a live folder is listed for new files, s (the arrival stamp
+/// is late by up to this).
+pub const FOLDER_POLL_S: f64 = 0.001;
+/// Frames captured this long before the launch are kept (the tracker's
+/// frame clock uses them; the ball is still in the tube).
+const BEFORE_LAUNCH_S: f64 = 0.05;
+/// Frames waiting for a launch are kept this long, s.
+const PENDING_KEEP_S: f64 = 1.0;
+
+/// Where a live strike camera's frames come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LiveInput {
+    /// A directory another process writes frames into.
+    Folder(PathBuf),
+    /// A V4L2 webcam (`/dev/videoN`, `camera:N`).
+    Device(String),
+}
+
+impl LiveInput {
+    pub fn describe(&self) -> String {
+        match self {
+            LiveInput::Folder(p) => format!("live folder {}", p.display()),
+            LiveInput::Device(d) => format!("camera {d}"),
+        }
+    }
+}
+
+fn is_image_name(name: &str) -> bool {
+    if name.starts_with('.') {
+        return false;
+    }
+    let Some((_, ext)) = name.rsplit_once('.') else {
+        return false;
+    };
+    ["png", "jpg", "jpeg", "bmp", "tif", "tiff", "ppm", "pgm"]
+        .contains(&ext.to_ascii_lowercase().as_str())
+}
+
+/// The number a file name's stem ends in (`f0000123.ppm` → 123).
+fn trailing_number(name: &str) -> Option<u64> {
+    let stem = name.rsplit_once('.').map_or(name, |(s, _)| s);
+    let digits = stem.len() - stem.trim_end_matches(|c: char| c.is_ascii_digit()).len();
+    (digits > 0 && digits <= 18)
+        .then(|| stem[stem.len() - digits..].parse().ok())
+        .flatten()
+}
+
+/// A directory another process writes frames into, as a [`FrameSource`]:
+/// each new complete image file in name order, stamped at its arrival
+/// (CLOCK_MONOTONIC, s) minus the camera's latency. It ends (`Ok(None)`)
+/// only when its stop flag is set.
+pub struct LiveFolderSource {
+    dir: PathBuf,
+    seen: HashSet<OsString>,
+    /// (file, its index, arrival stamp) listed but not yet read.
+    queue: VecDeque<(PathBuf, u64, f64)>,
+    next_index: u64,
+    latency_s: f64,
+    stop: Arc<AtomicBool>,
+    /// Files listed that could not be read as an image (skipped).
+    pub unreadable: Arc<AtomicU64>,
+}
+
+impl LiveFolderSource {
+    /// `dir` must be a directory; what it holds now is not taken.
+    pub fn open(dir: &Path, latency_s: f64, stop: Arc<AtomicBool>) -> Result<Self, VisionError> {
+        let meta = std::fs::metadata(dir).map_err(|e| match e.kind() {
+            std::io::ErrorKind::NotFound => VisionError::NotFound { path: dir.into() },
+            _ => VisionError::Unreadable {
+                path: dir.into(),
+                reason: e.to_string(),
+            },
+        })?;
+        if !meta.is_dir() {
+            return Err(VisionError::Unreadable {
+                path: dir.into(),
+                reason: "not a directory (a live camera folder is one another program writes frames into)".into(),
+            });
+        }
+        let mut s = Self {
+            dir: dir.into(),
+            seen: HashSet::new(),
+            queue: VecDeque::new(),
+            next_index: 0,
+            latency_s,
+            stop,
+            unreadable: Arc::new(AtomicU64::new(0)),
+        };
+        for name in s.list()? {
+            s.seen.insert(name);
+        }
+        Ok(s)
+    }
+
+    fn list(&self) -> Result<Vec<OsString>, VisionError> {
+        let rd = std::fs::read_dir(&self.dir).map_err(|e| VisionError::Unreadable {
+            path: self.dir.clone(),
+            reason: e.to_string(),
+        })?;
+        Ok(rd
+            .flatten()
+            .map(|e| e.file_name())
+            .filter(|n| n.to_str().is_some_and(is_image_name))
+            .collect())
+    }
+
+    /// List the folder once: new files go on the queue in name order,
+    /// stamped now.
+    fn poll(&mut self) -> Result<(), VisionError> {
+        let mut new: Vec<OsString> = self
+            .list()?
+            .into_iter()
+            .filter(|n| !self.seen.contains(n))
+            .collect();
+        if new.is_empty() {
+            return Ok(());
+        }
+        let arrival_s = monotonic_now_s();
+        new.sort();
+        for name in new {
+            let index = name
+                .to_str()
+                .and_then(trailing_number)
+                .unwrap_or(self.next_index);
+            self.next_index = index + 1;
+            self.queue
+                .push_back((self.dir.join(&name), index, arrival_s - self.latency_s));
+            self.seen.insert(name);
+        }
+        Ok(())
+    }
+}
+
+impl FrameSource for LiveFolderSource {
+    fn next_frame(&mut self) -> Result<Option<Frame>, VisionError> {
+        loop {
+            if self.stop.load(Ordering::Relaxed) {
+                return Ok(None);
+            }
+            while let Some((path, index, t_s)) = self.queue.pop_front() {
+                match read_image(&path) {
+                    Ok(image) => return Ok(Some(Frame { image, t_s, index })),
+                    // Removed or not an image: a lost frame, not the end.
+                    Err(e) => {
+                        if self.unreadable.fetch_add(1, Ordering::Relaxed) == 0 {
+                            tracing::warn!("live camera folder: skipping {}: {e}", path.display());
+                        }
+                    }
+                }
+            }
+            self.poll()?;
+            if self.queue.is_empty() {
+                std::thread::sleep(Duration::from_secs_f64(FOLDER_POLL_S));
+            }
+        }
+    }
+    fn nominal_period_s(&self) -> Option<f64> {
+        None
+    }
+    fn describe(&self) -> String {
+        format!("live folder {}", self.dir.display())
+    }
+}
+
+/// One detected frame, on the host's clock.
+#[derive(Debug, Clone, Copy)]
+struct LiveFrame {
+    index: u64,
+    /// Capture + the profile's latency (the arrival a webcam's frame has),
+    /// CLOCK_MONOTONIC s: the stamp convention of [`Observation`].
+    stamp_host_s: f64,
+    ball: Option<(f64, f64)>,
+}
+
+/// A host camera feeding the strike sequence on the rig's clock.
+pub struct LiveStrikeCamera {
+    rx: Receiver<Result<LiveFrame, VisionError>>,
+    stop: Arc<AtomicBool>,
+    worker: Option<JoinHandle<()>>,
+    clock: HostClock,
+    latency_s: f64,
+    /// The launch being watched, rig time.
+    launch_s: Option<f64>,
+    /// Detected frames not yet handed out, in order.
+    pending: VecDeque<LiveFrame>,
+    frames: u64,
+    done: bool,
+    input: LiveInput,
+    unreadable: Option<Arc<AtomicU64>>,
+}
+
+impl LiveStrikeCamera {
+    /// Open `input` and start detecting on its own thread. `clock`: the
+    /// rig's host-to-rig mapping (`Rig::host_clock`).
+    pub fn open(p: &Profile, input: LiveInput, clock: HostClock) -> Result<Self, VisionError> {
+        let calib = Calibration::from_profile(&p.camera)?;
+        let cfg = DetectorConfig::for_rig(
+            p,
+            &calib,
+            p.camera.width_px,
+            p.camera.height_px,
+            DetectorConfig::default_roi_half_width_m(p),
+        )?;
+        let detector = Detector::new(cfg)?;
+        let latency_s = p.camera.latency_s;
+        let stop = Arc::new(AtomicBool::new(false));
+        let mut unreadable = None;
+        // Each source's stamps as CLOCK_MONOTONIC seconds of the capture.
+        let (source, epoch_s): (Box<dyn FrameSource>, f64) = match &input {
+            LiveInput::Folder(dir) => {
+                let s = LiveFolderSource::open(dir, latency_s, stop.clone())?;
+                unreadable = Some(s.unreadable.clone());
+                (Box::new(s), 0.0)
+            }
+            LiveInput::Device(dev) => {
+                let s = CameraSource::open(dev, CameraRequest::from_profile(&p.camera))?;
+                let e = s.epoch_monotonic_s();
+                (Box::new(s), e)
+            }
+        };
+        let (tx, rx) = unbounded();
+        let worker = {
+            let stop = stop.clone();
+            std::thread::Builder::new()
+                .name("strike-camera".into())
+                .spawn(move || detect_loop(source, detector, calib, epoch_s, latency_s, tx, stop))
+                .map_err(|e| VisionError::Config {
+                    field: "camera",
+                    message: format!("cannot start the camera's thread: {e}"),
+                })?
+        };
+        Ok(Self {
+            rx,
+            stop,
+            worker: Some(worker),
+            clock,
+            latency_s,
+            launch_s: None,
+            pending: VecDeque::new(),
+            frames: 0,
+            done: false,
+            input,
+            unreadable,
+        })
+    }
+
+    pub fn describe(&self) -> String {
+        self.input.describe()
+    }
+
+    /// Use the rig's clock (a camera opened before its rig).
+    pub fn set_clock(&mut self, clock: HostClock) {
+        self.clock = clock;
+    }
+
+    /// Files of a live folder that could not be read (skipped as lost frames).
+    pub fn unreadable_frames(&self) -> u64 {
+        self.unreadable
+            .as_ref()
+            .map_or(0, |u| u.load(Ordering::Relaxed))
+    }
+
+    /// Take what the thread detected (its error, if it stopped on one).
+    fn drain(&mut self) -> Result<(), VisionError> {
+        loop {
+            match self.rx.try_recv() {
+                Ok(Ok(f)) => self.pending.push_back(f),
+                Ok(Err(e)) => return Err(e),
+                Err(_) => return Ok(()),
+            }
+        }
+    }
+}
+
+fn detect_loop(
+    mut source: Box<dyn FrameSource>,
+    mut detector: Detector,
+    calib: Calibration,
+    epoch_s: f64,
+    latency_s: f64,
+    tx: Sender<Result<LiveFrame, VisionError>>,
+    stop: Arc<AtomicBool>,
+) {
+    while !stop.load(Ordering::Relaxed) {
+        let out = match source.next_frame() {
+            Ok(Some(f)) => detector.detect(&f.image, &calib).map(|d| LiveFrame {
+                index: f.index,
+                stamp_host_s: epoch_s + f.t_s + latency_s,
+                ball: d.detection.map(|d| (d.x_m, d.y_m)),
+            }),
+            Ok(None) => return,
+            Err(e) => Err(e),
+        };
+        let failed = out.is_err();
+        if tx.send(out).is_err() || failed {
+            return;
+        }
+    }
+}
+
+impl StrikeCamera for LiveStrikeCamera {
+    fn on_launch(&mut self, ev: &BallEvent) -> Result<(), VisionError> {
+        if let BallEvent::Launched { t_s, .. } = *ev {
+            self.launch_s = Some(t_s);
+            self.done = false;
+        }
+        Ok(())
+    }
+
+    fn frames_until(&mut self, now_s: f64, out: &mut Vec<Observation>) -> Result<(), VisionError> {
+        self.drain()?;
+        while let Some(f) = self.pending.front().copied() {
+            // No clock estimate yet: the frames wait for one.
+            let Some(t_s) = self.clock.host_to_rig_s(f.stamp_host_s) else {
+                return Ok(());
+            };
+            let Some(launch_s) = self.launch_s.filter(|_| !self.done) else {
+                // Nothing to watch yet: keep a while for a launch reported late.
+                if t_s < now_s - PENDING_KEEP_S {
+                    self.pending.pop_front();
+                    continue;
+                }
+                return Ok(());
+            };
+            if t_s - self.latency_s < launch_s - BEFORE_LAUNCH_S {
+                self.pending.pop_front();
+                continue;
+            }
+            if t_s > now_s {
+                return Ok(());
+            }
+            self.pending.pop_front();
+            self.frames += 1;
+            out.push(Observation {
+                index: f.index,
+                t_s,
+                ball: f.ball,
+            });
+        }
+        Ok(())
+    }
+
+    fn done(&mut self) {
+        self.done = true;
+        self.pending.clear();
+    }
+
+    fn frames(&self) -> u64 {
+        self.frames
+    }
+}
+
+impl Drop for LiveStrikeCamera {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        // A worker blocked on its source sees the flag at its next frame.
+        while self.rx.try_recv().is_ok() {}
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_and_indices() {
+        assert!(is_image_name("f0000123.ppm"));
+        assert!(!is_image_name(".f0000123.ppm"));
+        assert!(!is_image_name("f0000123.ppm.tmp"));
+        assert!(!is_image_name("notes"));
+        assert_eq!(trailing_number("f0000123.ppm"), Some(123));
+        assert_eq!(trailing_number("frame.png"), None);
+        assert_eq!(trailing_number("cam2-7.pgm"), Some(7));
+    }
+
+    #[test]
+    fn a_live_folder_takes_new_complete_files_in_name_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let img = opencv::core::Mat::new_rows_cols_with_default(
+            4,
+            6,
+            opencv::core::CV_8UC3,
+            opencv::core::Scalar::all(90.0),
+        )
+        .unwrap();
+        let write = |name: &str| {
+            let tmp = dir.path().join(format!(".{name}.part"));
+            opencv::imgcodecs::imwrite(
+                tmp.with_extension("ppm").to_str().unwrap(),
+                &img,
+                &opencv::core::Vector::new(),
+            )
+            .unwrap();
+            std::fs::rename(tmp.with_extension("ppm"), dir.path().join(name)).unwrap();
+        };
+        write("f0000001.ppm");
+        let stop = Arc::new(AtomicBool::new(false));
+        let mut src = LiveFolderSource::open(dir.path(), 0.03, stop.clone()).unwrap();
+        // A file the writer has not renamed yet is not a frame.
+        std::fs::write(dir.path().join(".f0000009.ppm.part"), b"P6\n").unwrap();
+        write("f0000005.ppm");
+        write("f0000004.ppm");
+        let t0 = monotonic_now_s();
+        let a = src.next_frame().unwrap().unwrap();
+        let b = src.next_frame().unwrap().unwrap();
+        assert_eq!((a.index, b.index), (4, 5));
+        assert_eq!(opencv::prelude::MatTraitConst::cols(&a.image), 6);
+        // Stamped at arrival minus the latency.
+        assert!((a.t_s - (t0 - 0.03)).abs() < 0.5, "{} vs {}", a.t_s, t0);
+        // Garbage under an image name is skipped, counted, not the end.
+        std::fs::write(dir.path().join("f0000006.ppm"), b"not an image").unwrap();
+        write("f0000007.ppm");
+        let c = src.next_frame().unwrap().unwrap();
+        assert_eq!(c.index, 7);
+        assert_eq!(src.unreadable.load(Ordering::Relaxed), 1);
+        stop.store(true, Ordering::Relaxed);
+        assert!(src.next_frame().unwrap().is_none());
+        let missing = LiveFolderSource::open(&dir.path().join("nope"), 0.0, stop);
+        assert!(matches!(missing, Err(VisionError::NotFound { .. })));
+    }
+}
