@@ -32,13 +32,33 @@ struct Emulator {
     child: Child,
     path: String,
     log: PathBuf,
+    /// Where its camera writes frames (`--camera-dir`), if it has one.
+    camera: Option<PathBuf>,
     _dir: tempfile::TempDir,
 }
 
 impl Emulator {
     fn start(extra: &[&str]) -> Emulator {
+        Self::start_with(extra, false)
+    }
+
+    /// An emulator with the world's camera writing into a fresh folder.
+    fn with_camera(extra: &[&str]) -> Emulator {
+        Self::start_with(extra, true)
+    }
+
+    fn start_with(extra: &[&str], camera: bool) -> Emulator {
         let dir = tempfile::tempdir().unwrap();
         let log = dir.path().join("emulator.jsonl");
+        let camera = camera.then(|| {
+            let c = dir.path().join("camera");
+            std::fs::create_dir(&c).unwrap();
+            c
+        });
+        let camera_args: Vec<&std::ffi::OsStr> = match &camera {
+            Some(c) => vec!["--camera-dir".as_ref(), c.as_os_str()],
+            None => Vec::new(),
+        };
         let mut child = Command::new(bin())
             .args([
                 "--seed",
@@ -51,6 +71,7 @@ impl Emulator {
             ])
             .arg(&log)
             .args(extra)
+            .args(camera_args)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
@@ -65,6 +86,7 @@ impl Emulator {
             child,
             path,
             log,
+            camera,
             _dir: dir,
         }
     }
@@ -406,5 +428,319 @@ fn ports_and_doctor_answer() {
     if nodes == 0 {
         assert_eq!(cam_check["status"], "warn");
         assert!(cam_check["fix"].as_str().unwrap().contains("webcam"));
+    }
+}
+
+/// Run `args`: the exit status, the JSON report (if one was printed) and stderr.
+fn run_status(logs: &Path, args: &[&str]) -> (i32, Value, String) {
+    let out = Command::new(bin())
+        .env("BALLSTRIKER_LOGS", logs)
+        .args(["--seed", SEED, "--world", "perturbed", "--json"])
+        .args(args)
+        .output()
+        .unwrap();
+    let v = serde_json::from_slice(&out.stdout).unwrap_or(Value::Null);
+    (
+        out.status.code().unwrap_or(-1),
+        v,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A host stall tripped the board's watchdog (or lost the link).
+fn stalled(reason: &str) -> bool {
+    reason.contains("watchdog") || reason.contains("link")
+}
+
+#[test]
+fn strike_over_a_pty_plans_from_the_emulators_camera() {
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let logs = tempfile::tempdir().unwrap();
+    const ATTEMPTS: usize = 3;
+    for attempt in 1..=ATTEMPTS {
+        let emu = Emulator::with_camera(&[]);
+        let rig = emu.rig();
+        let cam = emu.camera.clone().unwrap();
+        let corrections = logs.path().join("corrections.json");
+        // The landing is typed on a real rig; the world's own is in the
+        // emulator's log, scored below.
+        let (status, v, err) = run_status(
+            logs.path(),
+            &[
+                "--rig",
+                &rig,
+                "strike",
+                "--target-m",
+                "2.0",
+                "--landing-m",
+                "2.0",
+                "--camera-dir",
+                cam.to_str().unwrap(),
+                "--corrections",
+                corrections.to_str().unwrap(),
+                "--reset-corrections",
+            ],
+        );
+        std::thread::sleep(Duration::from_millis(300));
+        let events = emu.events();
+        let reason = v["abort_reason"].as_str().unwrap_or("");
+        if attempt < ATTEMPTS && status != 0 && stalled(reason) {
+            let stalls: Vec<&Value> = events
+                .iter()
+                .filter(|e| e["event"] == "stall" || e["event"] == "watchdog")
+                .collect();
+            eprintln!("spurious trip (host stall), retrying: {reason}; {stalls:?}");
+            continue;
+        }
+        assert_eq!(status, 0, "strike over serial: {v} {err}");
+        assert!(v["abort_reason"].is_null(), "{v}");
+        let states: Vec<&str> = v["states"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["state"].as_str().unwrap())
+            .collect();
+        let at = |name: &str| {
+            states
+                .iter()
+                .position(|s| *s == name)
+                .unwrap_or_else(|| panic!("no {name} in {states:?}"))
+        };
+        assert!(
+            at("tracking") < at("planned") && at("planned") < at("swinging"),
+            "{states:?}"
+        );
+        assert!(at("swinging") < at("struck") && at("struck") < at("done"));
+        // The plan was made from the emulator's frames: the launch speed
+        // the track fit against the world's.
+        let frames_written = events
+            .iter()
+            .filter(|e| e["event"] == "camera_frame")
+            .count();
+        let handed = v["camera_frames"].as_u64().unwrap();
+        assert!(handed >= 6 && handed as usize <= frames_written, "{v}");
+        assert!(v["detections"].as_u64().unwrap() >= 6, "{v}");
+        let launched = events
+            .iter()
+            .find(|e| e["event"] == "ball_launched")
+            .expect("the world's launch in the emulator's log");
+        let v0_true = launched["speed_mps"].as_f64().unwrap()
+            * launched["tilt_from_vertical_rad"].as_f64().unwrap().cos();
+        let v0_est = v["v0_est_mps"].as_f64().unwrap();
+        eprintln!("launch speed: estimate {v0_est:.3} m/s, world {v0_true:.3} m/s");
+        assert!(
+            (v0_est - v0_true).abs() < 0.03 * v0_true,
+            "{v0_est} vs {v0_true}"
+        );
+        // The predicted contact (device time) against the world's.
+        let struck = events
+            .iter()
+            .find(|e| e["event"] == "ball_struck")
+            .unwrap_or_else(|| panic!("the world's ball was not struck: {v}"));
+        let predicted = v["predicted_strike_time_s"].as_f64().unwrap();
+        let contact = struck["t_s"].as_f64().unwrap();
+        let landed = events
+            .iter()
+            .find(|e| e["event"] == "ball_landed")
+            .expect("the world's landing in the emulator's log");
+        let landing_error = landed["distance_m"].as_f64().unwrap() - 2.0;
+        eprintln!(
+            "contact: predicted {predicted:.4} s, world {contact:.4} s, error {:.1} ms; \
+             landing {:.3} m (error {landing_error:+.3} m); {handed} frames of {frames_written} written",
+            (predicted - contact) * 1e3,
+            landed["distance_m"]
+        );
+        assert!(
+            (predicted - contact).abs() < 0.015,
+            "predicted {predicted} vs contact {contact}"
+        );
+        assert!(landing_error.abs() < 0.5, "landing error {landing_error} m");
+        return;
+    }
+}
+
+#[test]
+fn strike_over_a_pty_needs_a_camera_and_names_a_missing_one() {
+    let _one = serial_lock();
+    let logs = tempfile::tempdir().unwrap();
+    // No emulator needed: the options are checked before the port is opened.
+    let (status, _, err) = run_status(
+        logs.path(),
+        &[
+            "--rig",
+            "serial:/dev/pts/999",
+            "strike",
+            "--target-m",
+            "2.0",
+        ],
+    );
+    assert_eq!(status, 2, "{err}");
+    assert!(
+        err.contains("--camera-dir") && err.contains("--device"),
+        "{err}"
+    );
+    let (status, _, err) = run_status(
+        logs.path(),
+        &[
+            "--rig",
+            "serial:/dev/pts/999",
+            "strike",
+            "--target-m",
+            "2.0",
+            "--device",
+            "/dev/video97",
+        ],
+    );
+    assert_eq!(status, 2, "{err}");
+    assert!(err.contains("/dev/video97"), "{err}");
+    let missing = logs.path().join("no-such-folder");
+    let (status, _, err) = run_status(
+        logs.path(),
+        &[
+            "--rig",
+            "serial:/dev/pts/999",
+            "strike",
+            "--camera-dir",
+            missing.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(status, 2, "{err}");
+    assert!(err.contains("no-such-folder"), "{err}");
+}
+
+/// One strike in this process over a real pty (the emulator a child
+/// process), its camera the live folder `camera_dir`; `estop_in`: press the
+/// e-stop once the sequence reaches that state. The record, and the
+/// samples from 20 ms after it ended (the Disarm's or the e-stop's way to
+/// the board and one loop period) to 0.3 s after.
+fn strike_in_process(
+    emu: &Emulator,
+    camera_dir: &Path,
+    estop_in: Option<ballstriker::strike::sequence::StrikeState>,
+) -> (
+    ballstriker::strike::sequence::StrikeRecord,
+    Vec<ballstriker::rig::Sample>,
+) {
+    use ballstriker::rig::serial::{SerialRig, SerialSpec};
+    use ballstriker::rig::{Rig, Telemetry};
+    use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
+    use ballstriker::strike::run::StrikeDriver;
+    use ballstriker::strike::sequence::{Sequence, SequenceConfig};
+    let p = ballstriker::profile::load("profiles/rpi-2006.toml", &[])
+        .unwrap()
+        .profile;
+    let spec: SerialSpec = emu.path.parse().unwrap();
+    let mut rig = SerialRig::open(&spec, Duration::from_secs(3)).unwrap();
+    rig.load_designs(&p).unwrap();
+    let mut cam = LiveStrikeCamera::open(
+        &p,
+        LiveInput::Folder(camera_dir.to_path_buf()),
+        rig.host_clock(),
+    )
+    .unwrap();
+    let cfg = SequenceConfig {
+        start_lead_s: rig.command_lead_s(),
+        ..SequenceConfig::from_profile(&p)
+    };
+    let seq = Sequence::new(&p, cfg, 2.0, Default::default()).unwrap();
+    let mut d = StrikeDriver::new(seq);
+    let mut pressed = false;
+    loop {
+        if !pressed && estop_in.is_some_and(|s| d.seq.state() == s) {
+            rig.estop_switch().unwrap().press();
+            pressed = true;
+        }
+        match d.step(&mut rig, &mut cam, Some(2.0)) {
+            Ok(true) => break,
+            Ok(false) => {}
+            Err(_) => break,
+        }
+    }
+    let rec = d.seq.into_record();
+    let end_s = rec.states.last().map_or(0.0, |s| s.1);
+    let mut after = Vec::new();
+    for t in rig.run_for(0.3).unwrap() {
+        if let Telemetry::Samples(s) = t {
+            after.extend(s.into_iter().filter(|s| s.t_s >= end_s + 0.020));
+        }
+    }
+    (rec, after)
+}
+
+/// Up to three tries of `run` on a fresh emulator with a camera, passing
+/// over runs a host stall spoiled (a watchdog trip, a lost link).
+fn in_process_with_retries(
+    run: impl Fn(
+        &Emulator,
+    ) -> (
+        ballstriker::strike::sequence::StrikeRecord,
+        Vec<ballstriker::rig::Sample>,
+    ),
+) -> (
+    ballstriker::strike::sequence::StrikeRecord,
+    Vec<ballstriker::rig::Sample>,
+    Emulator,
+) {
+    use ballstriker::strike::sequence::AbortReason;
+    for attempt in 1..=3 {
+        let emu = Emulator::with_camera(&[]);
+        let (rec, after) = run(&emu);
+        let spoiled = matches!(
+            &rec.abort_reason,
+            Some(AbortReason::Trip(r)) if r.contains("watchdog")
+        ) || matches!(rec.abort_reason, Some(AbortReason::LinkLost));
+        if spoiled && attempt < 3 {
+            eprintln!(
+                "spurious trip (host stall), retrying: {:?}",
+                rec.abort_reason
+            );
+            continue;
+        }
+        return (rec, after, emu);
+    }
+    unreachable!()
+}
+
+#[test]
+fn a_camera_folder_that_stays_empty_loses_the_ball_at_zero_torque() {
+    use ballstriker::strike::sequence::{AbortReason, StrikeState};
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let empty = tempfile::tempdir().unwrap();
+    let (rec, after, emu) =
+        in_process_with_retries(|emu| strike_in_process(emu, empty.path(), None));
+    assert_eq!(rec.abort_reason, Some(AbortReason::BallLost), "{rec:?}");
+    assert_eq!(rec.aborted_in, Some(StrikeState::Tracking));
+    assert_eq!(rec.detections, 0);
+    // The emulator's camera did write the launch, elsewhere.
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(emu.events().iter().any(|e| e["event"] == "ball_launched"));
+    assert!(!after.is_empty());
+    for s in &after {
+        assert!(!s.armed, "{s:?}");
+        assert_eq!(s.torque_nm, [0.0, 0.0], "{s:?}");
+    }
+}
+
+#[test]
+fn the_estop_stops_a_swing_over_a_pty() {
+    use ballstriker::strike::sequence::{AbortReason, StrikeState};
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let (rec, after, _emu) = in_process_with_retries(|emu| {
+        strike_in_process(
+            emu,
+            emu.camera.as_deref().unwrap(),
+            Some(StrikeState::Swinging),
+        )
+    });
+    assert_eq!(rec.abort_reason, Some(AbortReason::EStop), "{rec:?}");
+    assert_eq!(rec.aborted_in, Some(StrikeState::Swinging));
+    assert!(rec.plan.is_some());
+    assert!(!after.is_empty());
+    for s in &after {
+        assert!(!s.armed && s.tripped, "{s:?}");
+        assert_eq!(s.torque_nm, [0.0, 0.0], "{s:?}");
     }
 }
