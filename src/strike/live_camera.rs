@@ -7,7 +7,8 @@
 //! onto the rig's clock through the rig's [`HostClock`] (a serial rig's
 //! estimate of its device clock) when the sequence asks for them.
 //!
-//! A live folder: each new complete file is taken in name order. The
+//! A live folder: each new complete file is taken in name order, stamped
+//! at its arrival (the status-change time its rename into place set). The
 //! writer writes each frame under a hidden or non-image name and renames
 //! it into place, so a half-written file is never read; files already in
 //! the folder when it is opened are not frames of this run. A frame's index
@@ -32,8 +33,8 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-/// How often a live folder is listed for new files, s (the arrival stamp
-/// is late by up to this).
+/// How often a live folder is listed for new files, s (a frame reaches the
+/// detector up to this late; its stamp is its file's own arrival).
 pub const FOLDER_POLL_S: f64 = 0.001;
 /// Frames captured this long before the launch are kept (the tracker's
 /// frame clock uses them; the ball is still in the tube).
@@ -77,6 +78,26 @@ fn trailing_number(name: &str) -> Option<u64> {
     (digits > 0 && digits <= 18)
         .then(|| stem[stem.len() - digits..].parse().ok())
         .flatten()
+}
+
+/// CLOCK_REALTIME now, s (the clock file times are kept in).
+fn realtime_now_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// When a file arrived complete in the folder, CLOCK_MONOTONIC s: its
+/// status-change time (set by the rename that put it there, or its last
+/// write), which a host thread held up by a busy machine does not delay;
+/// never later than when it was listed (`listed_s`).
+fn arrival_s(path: &Path, listed_s: f64, realtime_minus_monotonic_s: f64) -> f64 {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata(path)
+        .ok()
+        .map(|m| m.ctime() as f64 + m.ctime_nsec() as f64 * 1e-9 - realtime_minus_monotonic_s)
+        .filter(|t| t.is_finite() && *t <= listed_s)
+        .unwrap_or(listed_s)
 }
 
 /// A directory another process writes frames into, as a [`FrameSource`]:
@@ -139,7 +160,7 @@ impl LiveFolderSource {
     }
 
     /// List the folder once: new files go on the queue in name order,
-    /// stamped now.
+    /// each stamped at its arrival (below).
     fn poll(&mut self) -> Result<(), VisionError> {
         let mut new: Vec<OsString> = self
             .list()?
@@ -149,7 +170,8 @@ impl LiveFolderSource {
         if new.is_empty() {
             return Ok(());
         }
-        let arrival_s = monotonic_now_s();
+        let listed_s = monotonic_now_s();
+        let realtime_minus_monotonic_s = realtime_now_s() - monotonic_now_s();
         new.sort();
         for name in new {
             let index = name
@@ -157,8 +179,10 @@ impl LiveFolderSource {
                 .and_then(trailing_number)
                 .unwrap_or(self.next_index);
             self.next_index = index + 1;
+            let path = self.dir.join(&name);
+            let arrival_s = arrival_s(&path, listed_s, realtime_minus_monotonic_s);
             self.queue
-                .push_back((self.dir.join(&name), index, arrival_s - self.latency_s));
+                .push_back((path, index, arrival_s - self.latency_s));
             self.seen.insert(name);
         }
         Ok(())
@@ -454,5 +478,73 @@ mod tests {
         assert!(src.next_frame().unwrap().is_none());
         let missing = LiveFolderSource::open(&dir.path().join("nope"), 0.0, stop);
         assert!(matches!(missing, Err(VisionError::NotFound { .. })));
+    }
+
+    fn write_frame(dir: &Path, name: &str, p: &Profile) {
+        let img = opencv::core::Mat::new_rows_cols_with_default(
+            p.camera.height_px as i32,
+            p.camera.width_px as i32,
+            opencv::core::CV_8UC3,
+            opencv::core::Scalar::all(60.0),
+        )
+        .unwrap();
+        let tmp = dir.join(format!(".{name}"));
+        opencv::imgcodecs::imwrite(tmp.to_str().unwrap(), &img, &opencv::core::Vector::new())
+            .unwrap();
+        std::fs::rename(tmp, dir.join(name)).unwrap();
+    }
+
+    /// Every observation `cam` hands out by rig time `now_s`, after
+    /// waiting for its thread to detect what was written.
+    fn take(cam: &mut LiveStrikeCamera, now_s: f64) -> Vec<Observation> {
+        std::thread::sleep(Duration::from_millis(400));
+        let mut out = Vec::new();
+        cam.frames_until(now_s, &mut out).unwrap();
+        out
+    }
+
+    #[test]
+    fn frames_reach_the_rig_clock_after_the_launch_only() {
+        let p = crate::profile::load("profiles/rpi-2006.toml", &[])
+            .unwrap()
+            .profile;
+        let dir = tempfile::tempdir().unwrap();
+        // Rig time is the host's less 1000 s, once the rig's clock is known.
+        let offset_s = 1000.0;
+        let rig_now = move || monotonic_now_s() - offset_s;
+        let mut cam = LiveStrikeCamera::open(
+            &p,
+            LiveInput::Folder(dir.path().into()),
+            HostClock::new(|_| None),
+        )
+        .unwrap();
+        write_frame(dir.path(), "f0000000010.ppm", &p);
+        // No clock yet, no launch: nothing is handed out.
+        assert!(take(&mut cam, f64::INFINITY).is_empty());
+        cam.set_clock(HostClock::new(move |h| Some(h - offset_s)));
+        assert!(take(&mut cam, f64::INFINITY).is_empty());
+        // A launch now: the frame before it is not of this launch.
+        let launch_s = rig_now();
+        cam.on_launch(&BallEvent::Launched {
+            t_s: launch_s,
+            speed_mps: f64::NAN,
+            tilt_from_vertical_rad: f64::NAN,
+            azimuth_rad: f64::NAN,
+        })
+        .unwrap();
+        assert!(take(&mut cam, rig_now()).is_empty());
+        write_frame(dir.path(), "f0000000020.ppm", &p);
+        write_frame(dir.path(), "f0000000021.ppm", &p);
+        let written_s = rig_now();
+        // Not before their stamps…
+        assert!(take(&mut cam, launch_s - 1.0).is_empty());
+        // …then in order, stamped at arrival on the rig's clock.
+        let got = take(&mut cam, rig_now());
+        assert_eq!(got.iter().map(|o| o.index).collect::<Vec<_>>(), [20, 21]);
+        for o in &got {
+            assert!(o.t_s >= launch_s && o.t_s <= written_s + 0.1, "{o:?}");
+            assert!(o.ball.is_none());
+        }
+        assert_eq!(cam.frames(), 2);
     }
 }

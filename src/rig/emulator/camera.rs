@@ -88,8 +88,8 @@ impl EmulatorCamera {
         let spawned = std::thread::Builder::new()
             .name("emu-camera".into())
             .spawn(move || {
-                // Not at the board's real-time priority, which it inherits.
-                crate::rig::link::request_background_priority(10);
+                // Not at the board's real-time priority, which it inherits
+                // (`watch` lowers its own and its publisher's).
                 let launch = (t_s, speed_mps, tilt_from_vertical_rad, azimuth_rad);
                 if let Err(e) = watch(&dir, &world, seed, launch, epoch, &log, &st) {
                     let _ = log.send(json!({"event": "camera_error", "detail": e}));
@@ -123,7 +123,23 @@ fn device_us(epoch: Instant, t: Instant) -> u64 {
     t.saturating_duration_since(epoch).as_micros() as u64
 }
 
-/// Render, write and publish one launch's frames.
+/// Frames rendered and written ahead of their publication, at most.
+const RENDER_AHEAD_FRAMES: usize = 8;
+/// Render workers per launch.
+const RENDER_WORKERS: u64 = 2;
+
+/// A frame written under its hidden name, waiting for its time.
+struct Rendered {
+    index: u64,
+    tmp: PathBuf,
+    /// Capture (mid-exposure) and capture + the world's latency, device s.
+    t_mid_s: f64,
+    t_host_s: f64,
+}
+
+/// Render and write one launch's frames on two workers, up to
+/// [`RENDER_AHEAD_FRAMES`] ahead; a publisher thread renames each into
+/// place when it is due, so a slow render does not make a frame late.
 fn watch(
     dir: &Path,
     world: &World,
@@ -131,7 +147,7 @@ fn watch(
     (t_s, speed_mps, tilt_rad, azimuth_rad): (f64, f64, f64, f64),
     epoch: Instant,
     log: &Sender<Value>,
-    stop: &AtomicBool,
+    stop: &Arc<AtomicBool>,
 ) -> Result<(), String> {
     let launch = world
         .launch_in_camera_plane(t_s, speed_mps, tilt_rad, azimuth_rad)
@@ -148,57 +164,148 @@ fn watch(
     );
     let first = ((t_s - BEFORE_LAUNCH_S - first_s) / period).ceil().max(0.0) as u64;
     let last = ((end_s - first_s) / period).floor().max(0.0) as u64;
-    let (mut render_s, mut write_s, mut late, mut written) = (0.0, 0.0, 0u64, 0u64);
-    let mut worst_late_us = 0u64;
-    for index in first..=last {
-        if stop.load(Ordering::Relaxed) {
-            break;
+    let (tx, rx) = crossbeam_channel::bounded::<Result<Rendered, String>>(RENDER_AHEAD_FRAMES);
+    let publisher = {
+        let (dir, log, stop) = (dir.to_path_buf(), log.clone(), stop.clone());
+        std::thread::Builder::new()
+            .name("emu-camera-publish".into())
+            .spawn(move || {
+                crate::rig::link::request_background_priority(0);
+                publish(&dir, rx, first, epoch, &log, &stop)
+            })
+            .map_err(|e| format!("cannot start the publisher: {e}"))?
+    };
+    // Two render workers (every other frame each), at the ordinary
+    // priority: the board's loop and link stay above them.
+    let cam = Arc::new(cam);
+    let workers: Vec<_> = (0..RENDER_WORKERS)
+        .map(|lane| {
+            let (cam, tx, stop, dir) = (cam.clone(), tx.clone(), stop.clone(), dir.to_path_buf());
+            std::thread::Builder::new()
+                .name("emu-camera-render".into())
+                .spawn(move || {
+                    crate::rig::link::request_background_priority(0);
+                    let (mut render_s, mut write_s, mut n) = (0.0, 0.0, 0u64);
+                    let mut index = first + lane;
+                    while index <= last && !stop.load(Ordering::Relaxed) {
+                        let t0 = Instant::now();
+                        let out = cam.render(index).map_err(|e| e.to_string()).and_then(
+                            |(img, t_host_s)| {
+                                use opencv::prelude::MatTraitConstManual;
+                                let data = img.data_bytes().map_err(|e| e.to_string())?;
+                                Ok((encode_ppm(data, w, h), t_host_s))
+                            },
+                        );
+                        let t1 = Instant::now();
+                        let out = out.and_then(|(bytes, t_host_s)| {
+                            let tmp = dir.join(format!(".{}.part", frame_name(index)));
+                            std::fs::write(&tmp, &bytes)
+                                .map_err(|e| format!("{}: {e}", tmp.display()))?;
+                            Ok(Rendered {
+                                index,
+                                tmp,
+                                t_mid_s: cam.view().t_mid_s(index),
+                                t_host_s,
+                            })
+                        });
+                        render_s += (t1 - t0).as_secs_f64();
+                        write_s += t1.elapsed().as_secs_f64();
+                        n += 1;
+                        let failed = out.is_err();
+                        if tx.send(out).is_err() || failed {
+                            break;
+                        }
+                        index += RENDER_WORKERS;
+                    }
+                    (render_s, write_s, n)
+                })
+        })
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("cannot start a render worker: {e}"))?;
+    drop(tx);
+    let (mut render_s, mut write_s, mut rendered) = (0.0, 0.0, 0u64);
+    for w in workers {
+        if let Ok((r, wr, n)) = w.join() {
+            render_s += r;
+            write_s += wr;
+            rendered += n;
         }
-        let t0 = Instant::now();
-        let (img, t_host_s) = cam.render(index).map_err(|e| e.to_string())?;
-        let bytes = {
-            use opencv::prelude::MatTraitConstManual;
-            let data = img.data_bytes().map_err(|e| e.to_string())?;
-            encode_ppm(data, w, h)
-        };
-        let t1 = Instant::now();
-        let name = frame_name(index);
-        let tmp = dir.join(format!(".{name}.part"));
-        std::fs::write(&tmp, &bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
-        let t2 = Instant::now();
-        render_s += (t1 - t0).as_secs_f64();
-        write_s += (t2 - t1).as_secs_f64();
-        // Published no earlier than capture + the world's latency.
-        let due = epoch + Duration::from_secs_f64(t_host_s.max(0.0));
-        while Instant::now() < due {
-            if stop.load(Ordering::Relaxed) {
-                let _ = std::fs::remove_file(&tmp);
-                return Ok(());
+    }
+    let (published, late, worst_late_us, failed) = publisher.join().unwrap_or((0, 0, 0, None));
+    let n = rendered.max(1) as f64;
+    let _ = log.send(json!({
+        "t_us": device_us(epoch, Instant::now()), "event": "camera_done",
+        "frames": published, "render_ms_mean": 1e3 * render_s / n,
+        "write_ms_mean": 1e3 * write_s / n, "late_frames": late,
+        "worst_late_us": worst_late_us,
+    }));
+    failed.map_or(Ok(()), Err)
+}
+
+/// Rename each rendered frame into place once due (capture + the world's
+/// latency, device time), in frame order from `first`. Frames published,
+/// late ones (> 1 ms), the latest (µs), and a worker's error.
+fn publish(
+    dir: &Path,
+    rx: crossbeam_channel::Receiver<Result<Rendered, String>>,
+    first: u64,
+    epoch: Instant,
+    log: &Sender<Value>,
+    stop: &AtomicBool,
+) -> (u64, u64, u64, Option<String>) {
+    let (mut published, mut late, mut worst_late_us) = (0u64, 0u64, 0u64);
+    let mut ready = std::collections::BTreeMap::new();
+    let mut expect = first;
+    let mut failed = None;
+    loop {
+        while failed.is_none() && !ready.contains_key(&expect) {
+            match rx.recv() {
+                Ok(Ok(f)) => {
+                    ready.insert(f.index, f);
+                }
+                Ok(Err(e)) => failed = Some(e),
+                Err(_) => break,
             }
+        }
+        // The expected frame, or (its worker gone) the next one there is.
+        let Some(f) = ready
+            .remove(&expect)
+            .or_else(|| ready.pop_first().map(|(_, f)| f))
+        else {
+            break;
+        };
+        expect = f.index + 1;
+        let due = epoch + Duration::from_secs_f64(f.t_host_s.max(0.0));
+        while !stop.load(Ordering::Relaxed) && Instant::now() < due {
             std::thread::sleep((due - Instant::now()).min(Duration::from_millis(5)));
         }
-        std::fs::rename(&tmp, dir.join(&name)).map_err(|e| format!("{name}: {e}"))?;
+        if stop.load(Ordering::Relaxed) {
+            let _ = std::fs::remove_file(&f.tmp);
+            continue;
+        }
+        let name = frame_name(f.index);
+        if let Err(e) = std::fs::rename(&f.tmp, dir.join(&name)) {
+            let _ = log.send(json!({"event": "camera_error", "detail": format!("{name}: {e}")}));
+            continue;
+        }
         let now = Instant::now();
         let late_us = device_us(due, now);
         if late_us > 1_000 {
             late += 1;
         }
         worst_late_us = worst_late_us.max(late_us);
-        written += 1;
+        published += 1;
         let _ = log.send(json!({
-            "t_us": device_us(epoch, now), "event": "camera_frame", "index": index,
-            "capture_us": (cam.view().t_mid_s(index) * 1e6).round() as u64,
-            "due_us": (t_host_s * 1e6).round() as u64,
+            "t_us": device_us(epoch, now), "event": "camera_frame", "index": f.index,
+            "capture_us": (f.t_mid_s * 1e6).round() as u64,
+            "due_us": (f.t_host_s * 1e6).round() as u64,
         }));
     }
-    let n = written.max(1) as f64;
-    let _ = log.send(json!({
-        "t_us": device_us(epoch, Instant::now()), "event": "camera_done",
-        "frames": written, "render_ms_mean": 1e3 * render_s / n,
-        "write_ms_mean": 1e3 * write_s / n, "late_frames": late,
-        "worst_late_us": worst_late_us,
-    }));
-    Ok(())
+    // Frames a stop left behind.
+    for f in ready.into_values() {
+        let _ = std::fs::remove_file(&f.tmp);
+    }
+    (published, late, worst_late_us, failed)
 }
 
 #[cfg(test)]
