@@ -213,6 +213,16 @@ pub fn trajectory_segments(
             }
         }
     }
+    // Start and duration are rounded to µs each: a piece rounded long
+    // would overlap the next one's start by a microsecond, which the board
+    // refuses (OutOfOrder). Consecutive pieces end where the next starts.
+    for k in 1..out.len() {
+        let (prev_start, next_start) = (out[k - 1].start_time_us, out[k].start_time_us);
+        let prev_end = prev_start.saturating_add(out[k - 1].duration_us as u64);
+        if next_start >= prev_start && prev_end > next_start && prev_end - next_start <= 2 {
+            out[k - 1].duration_us = (next_start - prev_start) as u32;
+        }
+    }
     if let Some(first) = out.first_mut() {
         first.replace = true;
     }
@@ -339,6 +349,41 @@ pub fn tilt_model_from_proto(t: &proto::TiltModel) -> TiltModelConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn piecewise_segments_never_overlap_after_rounding() {
+        // Pieces whose start and length each round up a microsecond.
+        let mut all = [Quintic::default(); MAX_SEGMENTS];
+        all[0] = Quintic {
+            t0_s: 0.0,
+            duration_s: 0.200_000_6,
+            c: [0.0; 6],
+        };
+        all[1] = Quintic {
+            t0_s: 0.200_000_6,
+            duration_s: 0.100_000_6,
+            c: [0.0; 6],
+        };
+        all[2] = Quintic {
+            t0_s: 0.300_001_2,
+            duration_s: 0.0,
+            c: [0.0; 6],
+        };
+        let traj = Trajectory::Piecewise {
+            segments: all,
+            count: 3,
+        };
+        let segs = trajectory_segments(AxisId::Pan, &traj, 5_000_000);
+        assert_eq!(segs.len(), 3);
+        for w in segs.windows(2) {
+            assert_eq!(
+                w[0].start_time_us + w[0].duration_us as u64,
+                w[1].start_time_us,
+                "{w:?}"
+            );
+        }
+        assert_eq!(segs[2].start_time_us, 5_300_001);
+    }
 
     #[test]
     fn sine_pieces_match_the_sine() {
