@@ -327,7 +327,9 @@ mod tests {
             seed,
             launches,
         };
-        let cli = launch_calib::calibrate_latency(&loaded.profile, &src, &mut |_, _| {}).unwrap();
+        let cli =
+            launch_calib::calibrate_latency(&loaded.profile, &src, &mut crate::vision::never_stop)
+                .unwrap();
         assert!(
             (l.fit.latency_s - cli.fit.latency_s).abs() < 2e-3,
             "console {} s, CLI {} s",
