@@ -51,6 +51,14 @@ pub enum IdentCmd {
         /// ("hold"), or let it run free ("free").
         #[arg(long, value_name = "hold|free")]
         pan: Option<PanDuringTilt>,
+        /// Averaging windows per voltage along its spin-up (default: the
+        /// sweep's own, 6 for the tilt, 1 for the pan).
+        #[arg(long, value_name = "N")]
+        windows_per_voltage: Option<usize>,
+        /// End a voltage's windows once the axis is this fast, rad/s
+        /// (default: the sweep's own, 150 for the tilt).
+        #[arg(long, value_name = "RAD_S", allow_hyphen_values = true)]
+        velocity_cap_rad_s: Option<f64>,
     },
     /// Fit friction from a recorded CSV (columns voltage_v, velocity_rad_s).
     Fit {
@@ -92,6 +100,8 @@ pub fn run(ctx: &Ctx, cmd: &IdentCmd) -> CmdResult {
             pan_friction,
             coast_windows,
             pan,
+            windows_per_voltage,
+            velocity_cap_rad_s,
         } => friction(
             ctx,
             *axis,
@@ -99,6 +109,8 @@ pub fn run(ctx: &Ctx, cmd: &IdentCmd) -> CmdResult {
                 voltages: voltages.as_deref(),
                 coast_windows: *coast_windows,
                 pan: *pan,
+                windows_per_voltage: *windows_per_voltage,
+                velocity_cap_rad_s: *velocity_cap_rad_s,
             },
             *save,
             csv.as_deref(),
@@ -201,6 +213,8 @@ struct SweepOverrides<'a> {
     voltages: Option<&'a str>,
     coast_windows: Option<usize>,
     pan: Option<PanDuringTilt>,
+    windows_per_voltage: Option<usize>,
+    velocity_cap_rad_s: Option<f64>,
 }
 
 impl SweepOverrides<'_> {
@@ -222,6 +236,18 @@ impl SweepOverrides<'_> {
                 bail!("--pan: only a tilt sweep leaves the pan to choose (a pan sweep drives it)");
             }
             cfg.hold_other = pan == PanDuringTilt::Hold;
+        }
+        if let Some(n) = self.windows_per_voltage {
+            if n == 0 {
+                bail!("--windows-per-voltage: must be at least 1");
+            }
+            cfg.windows_per_voltage = n;
+        }
+        if let Some(cap) = self.velocity_cap_rad_s {
+            if !(cap.is_finite() && cap > 0.0) {
+                bail!("--velocity-cap-rad-s: {cap} is not a positive speed");
+            }
+            cfg.velocity_cap_rad_s = cap;
         }
         Ok(())
     }
