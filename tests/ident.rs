@@ -29,7 +29,13 @@ fn sweep_recovers_profile_friction_both_axes() {
         let t0 = rig.now_s();
         run_sweep(&mut rig, &mut sweep, |_| true, |_, _| {}).unwrap();
         let span = rig.now_s() - t0;
-        assert!(span < 60.0, "{axis:?} sweep took {span} s of rig time");
+        // The tilt's seven voltages per direction take about twice the
+        // pan's rig time.
+        let most_s = match axis {
+            AxisId::Pan => 60.0,
+            AxisId::Tilt => 120.0,
+        };
+        assert!(span < most_s, "{axis:?} sweep took {span} s of rig time");
         let fit = sweep.fit(false).unwrap();
         let f = match axis {
             AxisId::Pan => &p.pan.friction,
@@ -531,11 +537,12 @@ fn friction_on_the_perturbed_world_is_recovered_beside_its_truth() {
         ("2", "tilt", [0.03; 2], [0.05; 2]),
         ("3", "tilt", [0.03; 2], [0.05; 2]),
         ("5", "pan", [0.03; 2], [0.05; 2]),
-        // Seed 5's tilt: the positive viscous coefficient is still +7.0 %
-        // off (the one coefficient of seeds 1-5 beyond its 5 % bound); this
-        // bound keeps it from getting worse. It is within the sweep's own
-        // scatter: on the exact world the positive viscous spreads by 3.6 %
-        // rms over seeds 1-10 (seed 8: -8.9 %).
+        // Seed 5's tilt: the positive viscous coefficient was +7.0 % off
+        // with three voltages per direction; with seven it is +4.4 %. The
+        // 8 % bound stays while seeds 1-5 do not all meet their bounds (seed
+        // 1's positive Coulomb is at -3.0 %): that is the sweep's own
+        // scatter, on the exact world the positive Coulomb and viscous
+        // spread by 1.2 % and 1.6 % rms over seeds 1-10.
         ("5", "tilt", [0.03; 2], [0.08, 0.05]),
     ] {
         let v = ident_json(&["--seed", seed, "ident", "friction", "--axis", axis]);
@@ -571,5 +578,25 @@ fn friction_on_the_perturbed_world_is_recovered_beside_its_truth() {
                 .unwrap();
             assert!(s.abs() > 1e-4 && s.abs() < 0.2, "sensitivity {s}");
         }
+    }
+}
+
+#[test]
+fn sweep_overrides_that_cannot_run_are_refused_by_name() {
+    for (flag, value) in [
+        ("--windows-per-voltage", "0"),
+        ("--velocity-cap-rad-s", "-5"),
+        ("--velocity-cap-rad-s", "nan"),
+    ] {
+        let logs = tempfile::tempdir().unwrap();
+        let out = Bin::cargo_bin("ballstriker")
+            .unwrap()
+            .env("BALLSTRIKER_LOGS", logs.path())
+            .args(["ident", "friction", "--axis", "tilt", flag, value])
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{flag} {value} was accepted");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(flag), "{flag} {value}: {err}");
     }
 }

@@ -74,7 +74,13 @@ impl SweepConfig {
         let voltages_v = match axis {
             AxisId::Pan => vec![3.0, 4.4, 5.8, 7.2, 8.6, 10.0],
             // The top voltage is the servo's cap (10.397 V for the report's rig).
-            AxisId::Tilt => vec![8.0, 9.2, max],
+            // Seven voltages, not three: each spin-up's windows are noisy
+            // (mostly the window edges' kinetic energy at the highest
+            // speeds), and the scatter of the fitted line averages down
+            // with more spin-ups. On held-out seeds (6-25 perturbed, 1-10
+            // exact) this takes the coefficients beyond 3 % / 5 % from 12
+            // of 120 to 6, for about twice the rig time (100-115 s).
+            AxisId::Tilt => vec![8.0, 8.4, 8.8, 9.2, 9.6, 10.0, max],
         };
         Self {
             axis,
