@@ -771,3 +771,28 @@ fn the_estop_stops_a_swing_over_a_pty() {
         assert_eq!(s.torque_nm, [0.0, 0.0], "{s:?}");
     }
 }
+
+/// `emulate` without `--duration-s` stops on SIGTERM (as a service manager
+/// or a terminal's close sends it), rather than running until killed.
+#[test]
+fn the_emulator_stops_on_sigterm() {
+    let mut emu = Emulator::start(&[]);
+    let pid = emu.child.id().to_string();
+    let ok = Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -TERM {pid}");
+    let started = std::time::Instant::now();
+    loop {
+        if emu.child.try_wait().unwrap().is_some() {
+            break;
+        }
+        assert!(
+            started.elapsed() < std::time::Duration::from_secs(10),
+            "the emulator still runs 10 s after SIGTERM"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}

@@ -106,12 +106,21 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
         )),
         None => None,
     };
+    // Stop at the end of --duration-s, or on SIGINT/SIGTERM/SIGHUP (the
+    // emulator then closes its log and reports its counters).
     let stop = Arc::new(AtomicBool::new(false));
-    if let Some(d) = a.duration_s {
+    {
         let s = stop.clone();
-        std::thread::spawn(move || {
-            std::thread::sleep(Duration::from_secs_f64(d));
-            s.store(true, Ordering::Relaxed);
+        let until = a
+            .duration_s
+            .map(|d| Instant::now() + Duration::from_secs_f64(d));
+        std::thread::spawn(move || loop {
+            std::thread::sleep(Duration::from_millis(20));
+            let due = until.is_some_and(|u| Instant::now() >= u);
+            if due || ballstriker::signals::pending().is_some() {
+                s.store(true, Ordering::Relaxed);
+                return;
+            }
         });
     }
     let stats = emulator::run(
