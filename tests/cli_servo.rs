@@ -462,6 +462,16 @@ fn strike_reports_one_strike_and_learns_from_it() {
     assert_eq!(again["corrections"], saved["corrections"], "{again}");
     let (_, reset, _) = strike(&["--reset-corrections"]);
     assert_eq!(reset["corrections"]["range_m"], 0.0);
+    // One camera cannot read the offset along its line of sight; with the
+    // second the plan uses its reading.
+    assert!(reset["measured_offset_m"].is_null(), "{reset}");
+    let (code, two, err) = strike(&["--cameras", "2", "--reset-corrections"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(two["hit"], Value::Bool(true), "{two}");
+    assert!(two["measured_offset_m"].is_f64(), "{two}");
+    let (code, _, err) = strike(&["--cameras", "3"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--cameras must be 1 or 2"), "{err}");
 }
 
 #[test]

@@ -16,7 +16,7 @@ use super::report_strike::{
     SimStrikeReport, StateEntry, StrikeFailure, StrikeRecordReport, StrikeReport, Strikes,
 };
 use ballstriker::rig::HostClock;
-use ballstriker::strike::camera::{SimStrikeCamera, StrikeCamera};
+use ballstriker::strike::camera::{DualSimStrikeCamera, SimStrikeCamera, StrikeCamera};
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use ballstriker::strike::sequence::{Sequence, SequenceConfig, StrikeRecord};
 use ballstriker::strike::{PlanError, Planner};
@@ -46,6 +46,10 @@ pub struct StrikeArgs {
     /// A rig that is not simulated: the camera is this webcam (/dev/videoN).
     #[arg(long, value_name = "DEVICE")]
     pub device: Option<String>,
+    /// The simulated rig's cameras: 1 (the profile's [camera]) or 2 (also
+    /// [camera2], whose reading of the radial offset the planner uses).
+    #[arg(long, default_value_t = 1)]
+    pub cameras: u32,
 }
 
 #[derive(Subcommand, Debug)]
@@ -184,11 +188,23 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
             );
         }
     }
+    let two = match a.cameras {
+        1 => false,
+        2 if !ctx.is_sim() => bail!(
+            "--cameras 2 is for the simulated rig (its world has the second camera); a rig that is not simulated has one live camera"
+        ),
+        2 if p.camera2.is_none() => bail!("--cameras 2: the profile has no [camera2]"),
+        2 => true,
+        n => bail!("--cameras must be 1 or 2, got {n}"),
+    };
     let path = corrections_path(a);
     let mut fb = load_feedback(&path, p, a.reset_corrections)?;
+    let base_cfg = SequenceConfig {
+        second_camera: two,
+        ..SequenceConfig::from_profile(p)
+    };
     // Refuse an unreachable target before anything opens.
-    Sequence::new(p, SequenceConfig::from_profile(p), target_m, fb.corrections)
-        .map_err(unreachable_error)?;
+    Sequence::new(p, base_cfg, target_m, fb.corrections).map_err(unreachable_error)?;
     let live = match (&a.camera_dir, &a.device) {
         (Some(d), _) => Some(LiveInput::Folder(d.clone())),
         (None, Some(dev)) => Some(LiveInput::Device(dev.clone())),
@@ -207,8 +223,13 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         None => {
             let world: Arc<World> = ctx.world()?;
             let rig = super::make_rig(ctx)?;
-            let cam = SimStrikeCamera::new(p, world, true, ctx.seed())?;
-            (rig, Box::new(cam), "the simulated world's camera".to_string())
+            if two {
+                let cam = DualSimStrikeCamera::new(p, world, true, ctx.seed())?;
+                (rig, Box::new(cam), "the simulated world's two cameras".to_string())
+            } else {
+                let cam = SimStrikeCamera::new(p, world, true, ctx.seed())?;
+                (rig, Box::new(cam), "the simulated world's camera".to_string())
+            }
         }
         Some(input) => {
             let what = match &input {
@@ -225,7 +246,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     };
     let cfg = SequenceConfig {
         start_lead_s: rig.command_lead_s(),
-        ..SequenceConfig::from_profile(p)
+        ..base_cfg
     };
     let seq = Sequence::new(p, cfg, target_m, fb.corrections).map_err(unreachable_error)?;
     let servo_rate_hz = 1.0 / p.servo.period_s;
