@@ -168,8 +168,8 @@ impl Default for ModelTilt {
     }
 }
 
-pub(super) fn default_tilt_controller() -> crate::rig::ControllerKind {
-    crate::rig::ControllerKind::Model
+pub(super) fn default_tilt_controller() -> rigloop::ControllerKind {
+    rigloop::ControllerKind::Model
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -179,7 +179,7 @@ pub struct Control {
     /// The tilt's controller when a rig starts: "model" (`control::tilt`)
     /// or "pid" (the report's PID, `pid_tilt`).
     #[serde(default = "default_tilt_controller")]
-    pub tilt_controller: crate::rig::ControllerKind,
+    pub tilt_controller: rigloop::ControllerKind,
     pub pid_pan: Pid,
     pub pid_tilt: Pid,
     #[serde(default)]

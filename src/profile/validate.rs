@@ -380,7 +380,7 @@ fn check_control(p: &Profile) -> Check {
     )?;
     check_pid("control.pid_pan", &p.control.pid_pan)?;
     check_pid("control.pid_tilt", &p.control.pid_tilt)?;
-    if p.control.tilt_controller == crate::rig::ControllerKind::Lqg {
+    if p.control.tilt_controller == rigloop::ControllerKind::Lqg {
         return Err((
             "control.tilt_controller".into(),
             "the LQG is designed for the pan axis only: use \"model\" or \"pid\"".into(),

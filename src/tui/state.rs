@@ -16,14 +16,9 @@ use crate::profile::{LoadedProfile, Profile};
 use crate::rig::{Health, Sample, Trip};
 use std::path::PathBuf;
 
-/// Everything the status bar shows.
-/// Which run a console session is: its log's id and start time (RFC 3339).
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct RunRef {
-    pub id: String,
-    pub start: String,
-}
+pub use super::feeds::runlog::RunRef;
 
+/// Everything the status bar shows.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct StatusInfo {
     pub rig_name: String,

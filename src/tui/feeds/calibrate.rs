@@ -3,14 +3,12 @@
 //! launches, reporting each launch and then the result as `Update`s. The
 //! e-stop cancels a running job: it stops after the launch in hand.
 
-use super::rig::Update;
 use crate::profile::Profile;
 use crate::rig::world::World;
 use crate::vision::launch_calib::{
     self, LaunchCalibError, LaunchCalibKind, LaunchCalibration, LaunchSource,
 };
 use crate::vision::{Progress, VisionError};
-use crossbeam_channel::Sender;
 use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -48,6 +46,12 @@ pub enum CalibError {
 type RunFn = dyn Fn(LaunchCalibKind, &Profile, Progress<'_>) -> Result<LaunchCalibration, CalibError>
     + Send
     + Sync;
+
+/// Where a calibration job reports its progress and result (the console's
+/// update channel implements it where its `Update` is defined).
+pub trait CalibSink {
+    fn report(&self, update: CalibUpdate);
+}
 
 /// Stops a running calibration job after the launch it is on.
 #[derive(Debug, Clone, Default)]
@@ -123,21 +127,13 @@ impl Calibrator {
         &self,
         kind: LaunchCalibKind,
         profile: &Profile,
-        tx: &Sender<Update>,
+        tx: &dyn CalibSink,
         cancel: &CalibCancel,
     ) {
         let of = self.launches;
-        let _ = tx.send(Update::Calibration(CalibUpdate::Progress {
-            kind,
-            done: 0,
-            of,
-        }));
+        tx.report(CalibUpdate::Progress { kind, done: 0, of });
         let mut progress = |done: u32, of: u32| {
-            let _ = tx.send(Update::Calibration(CalibUpdate::Progress {
-                kind,
-                done,
-                of,
-            }));
+            tx.report(CalibUpdate::Progress { kind, done, of });
             // The run asks after each launch whether to go on.
             if cancel.is_cancelled() {
                 ControlFlow::Break(())
@@ -160,7 +156,7 @@ impl Calibrator {
         } else {
             result
         };
-        let _ = tx.send(Update::Calibration(CalibUpdate::Finished(kind, result)));
+        tx.report(CalibUpdate::Finished(kind, result));
     }
 
     /// Start one calibration on its own thread with a copy of the profile.
@@ -168,7 +164,7 @@ impl Calibrator {
         &self,
         kind: LaunchCalibKind,
         profile: Profile,
-        tx: Sender<Update>,
+        tx: impl CalibSink + Send + 'static,
     ) -> std::io::Result<CalibHandle> {
         let me = self.clone();
         let cancel = CalibCancel::default();
@@ -182,6 +178,7 @@ impl Calibrator {
 
 #[cfg(test)]
 mod tests {
+    use super::super::rig::Update;
     use super::*;
     use crate::profile;
 

@@ -485,3 +485,9 @@ impl Drop for Farewell {
         }
     }
 }
+
+impl super::calibrate::CalibSink for crossbeam_channel::Sender<Update> {
+    fn report(&self, update: super::calibrate::CalibUpdate) {
+        let _ = self.send(Update::Calibration(update));
+    }
+}

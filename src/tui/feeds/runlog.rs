@@ -11,6 +11,13 @@ use crate::rig::{Sample, Telemetry};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 
+/// Which run a console session is: its log's id and start time (RFC 3339).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunRef {
+    pub id: String,
+    pub start: String,
+}
+
 /// The CSV columns (the format replay reads back).
 pub const COLUMNS: [&str; 12] = crate::export::replay::CONSOLE_COLUMNS;
 
@@ -40,8 +47,8 @@ impl ConsoleLog {
     }
 
     /// The session's run: its id and start time.
-    pub fn run(&self) -> Option<crate::tui::state::RunRef> {
-        self.log.as_ref().map(|l| crate::tui::state::RunRef {
+    pub fn run(&self) -> Option<RunRef> {
+        self.log.as_ref().map(|l| RunRef {
             id: l.manifest().id.clone(),
             start: l.manifest().start.clone(),
         })
