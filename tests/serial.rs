@@ -796,3 +796,76 @@ fn the_emulator_stops_on_sigterm() {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
 }
+
+/// The emulator cuts the link for 0.5 s: the host reports the loss, then the
+/// link's return, and the rig, disarmed by the board's watchdog, stays
+/// disarmed (its fault latched) until it is re-armed.
+#[test]
+fn after_a_cut_the_link_returns_and_the_rig_stays_disarmed_until_re_armed() {
+    use ballstriker::rig::serial::{SerialRig, SerialSpec};
+    use ballstriker::rig::{Command, LinkEvent, Rig, Telemetry};
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let emu = Emulator::start(&["--disconnect-after-s", "1", "--disconnect-for-s", "0.5"]);
+    let spec: SerialSpec = emu.path.parse().unwrap();
+    let mut rig = SerialRig::open(&spec, Duration::from_secs(10)).unwrap();
+    rig.send(Command::Arm).unwrap();
+    let (mut lost, mut restored) = (None, None);
+    let mut armed_before_cut = false;
+    let mut after_return = Vec::new();
+    let started = std::time::Instant::now();
+    while started.elapsed() < Duration::from_secs(10) {
+        for t in rig.run_for(0.05).unwrap() {
+            match t {
+                Telemetry::Link(LinkEvent::Lost { silent_s }) => lost = Some(silent_s),
+                Telemetry::Link(LinkEvent::Restored { down_s }) => restored = Some(down_s),
+                Telemetry::Samples(s) if lost.is_none() => {
+                    armed_before_cut |= s.iter().any(|x| x.armed)
+                }
+                Telemetry::Samples(s) if restored.is_some() => after_return.extend(s),
+                _ => {}
+            }
+        }
+        if after_return.len() > 200 {
+            break;
+        }
+    }
+    assert!(armed_before_cut, "the rig never armed before the cut");
+    let silent = lost.expect("no link loss reported");
+    assert!(silent <= 0.050, "loss declared after {silent} s");
+    let down = restored.expect("the link never came back");
+    assert!((0.3..3.0).contains(&down), "down for {down} s");
+    assert!(
+        after_return.len() > 200,
+        "{} samples after the return",
+        after_return.len()
+    );
+    // The host disarms the rig when the link returns (one round trip for
+    // that to reach the board); from then on, disarmed and no torque.
+    let back_s = after_return[0].t_s;
+    let bad: Vec<_> = after_return
+        .iter()
+        .filter(|s| s.t_s > back_s + 0.1 && (s.armed || s.torque_nm != [0.0, 0.0]))
+        .map(|s| (s.t_s, s.armed, s.tripped, s.torque_nm))
+        .collect();
+    assert!(
+        bad.is_empty(),
+        "armed or torque after the return without a re-arm ({} of {}): {:?}",
+        bad.len(),
+        after_return.len(),
+        &bad[..bad.len().min(5)]
+    );
+    // An explicit re-arm clears the latched fault and arms again.
+    rig.send(Command::Rearm).unwrap();
+    rig.send(Command::Arm).unwrap();
+    let mut armed_again = false;
+    let t0 = std::time::Instant::now();
+    while !armed_again && t0.elapsed() < Duration::from_secs(5) {
+        for t in rig.run_for(0.05).unwrap() {
+            if let Telemetry::Samples(s) = t {
+                armed_again |= s.iter().any(|x| x.armed && !x.tripped);
+            }
+        }
+    }
+    assert!(armed_again, "not armed after Rearm + Arm");
+}

@@ -3,7 +3,7 @@
 
 use super::{DeviceInfo, LinkThread};
 use crate::rig::link::{fault_to_trip, mode_from_proto};
-use crate::rig::{BallEvent, LinkEvent, RigRefusal, Sample, Telemetry, Trip};
+use crate::rig::{BallEvent, Command, LinkEvent, RigRefusal, Sample, Telemetry, Trip};
 use rigproto as proto;
 use std::time::Instant;
 
@@ -53,13 +53,16 @@ impl LinkThread {
             self.link.up = true;
             let down_s = at.duration_since(since).as_secs_f64();
             self.emit(Telemetry::Link(LinkEvent::Restored { down_s }));
-            // The session goes on: a device armed through the silence has
+            // The session goes on: a device driven through the silence has
             // tripped its watchdog and says so in every sample (latched until
-            // the user re-arms); one that was not has lost nothing. Commands
-            // queued meanwhile are dropped: they were meant for then.
+            // the user re-arms). Commands queued meanwhile are dropped: they
+            // were meant for then. Whatever the device's state, it is
+            // disarmed now: nothing the host asked for before the loss goes
+            // on until the user arms again.
             self.outstanding = None;
             self.outgoing.clear();
             self.stream.iter_mut().for_each(|s| s.clear());
+            self.queue_command(Command::Disarm);
         }
         match r.message {
             M::HelloAck(a) => {
