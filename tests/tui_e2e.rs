@@ -357,3 +357,60 @@ fn a_signal_to_the_armed_console_e_stops_restores_the_terminal_and_logs_it() {
         assert_eq!(col("tilt_torque_nm"), 0.0);
     }
 }
+
+/// The console on a serial rig: `emulate --pty` as the board, the console
+/// on `--rig serial:PTY`. The status bar shows the link (frames, round
+/// trip), the rig arms over the link, and when the board goes away the
+/// console says the link is lost and still quits cleanly.
+#[test]
+fn the_console_drives_a_serial_rig_over_a_pty() {
+    if !have_tmux() {
+        eprintln!("tui_e2e: tmux is not installed; skipping the serial console test");
+        return;
+    }
+    use std::io::BufRead;
+    let dir = tempfile::tempdir().unwrap();
+    let profile = dir.path().join("rig.toml");
+    std::fs::write(&profile, ballstriker::profile::EMBEDDED_DEFAULT).unwrap();
+    let exe = env!("CARGO_BIN_EXE_ballstriker");
+    let mut emu = Command::new(exe)
+        .args(["--seed", "11", "emulate", "--pty"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(emu.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let pty = line.trim().to_string();
+    assert!(pty.starts_with("/dev/"), "first line {line:?}");
+    let t = Tmux::start(dir.path(), 200, 50);
+    t.wait_for("e2e$", 30);
+    t.text(&format!(
+        "{exe} --profile {} --rig serial:{pty}; echo exit=$?",
+        profile.display()
+    ));
+    t.keys(&["Enter"]);
+    t.wait_for("1 Encoders", 60);
+    // The link's counters in the status bar, frames flowing.
+    let s = t.wait_for_screen(|s| s.contains(" link tx ") && s.contains(" rtt "), 30);
+    assert!(!s.contains("LINK LOST"), "{s}");
+    t.keys(&["A"]);
+    t.wait_for("ARMED", 30);
+    // The board goes away: the console says so.
+    let _ = emu.kill();
+    let _ = emu.wait();
+    t.wait_for("LINK LOST", 30);
+    // It still quits, asking first if it thinks the rig may be armed.
+    t.keys(&["q"]);
+    let s = t.wait_for_screen(
+        |s| s.contains("Disarm and quit?") || s.contains("console closed"),
+        30,
+    );
+    if s.contains("Disarm and quit?") {
+        t.keys(&["y"]);
+    }
+    t.wait_for("console closed", 30);
+    t.wait_for("exit=", 30);
+}
