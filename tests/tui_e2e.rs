@@ -401,7 +401,12 @@ fn the_console_drives_a_serial_rig_over_a_pty() {
     // The board goes away: the console says so.
     let _ = emu.kill();
     let _ = emu.wait();
-    t.wait_for("LINK LOST", 30);
+    let s = t.wait_for("LINK LOST", 30);
+    // Said as news about the link, not as a refused command.
+    assert!(
+        s.contains("link lost") && !s.contains("refused: link"),
+        "{s}"
+    );
     // It still quits, asking first if it thinks the rig may be armed.
     t.keys(&["q"]);
     let s = t.wait_for_screen(

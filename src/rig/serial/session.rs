@@ -161,6 +161,12 @@ impl LinkThread {
                 self.write(&proto::Message::EStop);
             }
             let Some(port) = self.port.as_mut() else {
+                // No port (it failed; reopened every REOPEN_RETRY_S): the
+                // health still goes out, so the link shows as lost.
+                if now.duration_since(self.last_health_push) >= Duration::from_millis(20) {
+                    self.last_health_push = now;
+                    self.publish_health();
+                }
                 std::thread::sleep(Duration::from_millis(5));
                 continue;
             };

@@ -75,7 +75,14 @@ impl App {
                 s.encoders.on_refused(&r);
                 s.say(Level::Error, format!("refused: {r}"));
             }
-            Update::Link(e) => s.say(Level::Error, format!("refused: {}", e.describe())),
+            // A link event is news about the link, not a refused command.
+            Update::Link(e) => s.say(
+                match e {
+                    crate::rig::LinkEvent::Lost { .. } => Level::Error,
+                    _ => Level::Warn,
+                },
+                e.describe(),
+            ),
             Update::SendFailed(r) => s.say(Level::Error, format!("not sent: {r}")),
             Update::Health(h) => {
                 let changed = s.status.health != h;
