@@ -13,6 +13,9 @@ use rigproto as proto;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+/// How often the link thread publishes its health.
+const HEALTH_PERIOD: Duration = Duration::from_millis(20);
+
 impl LinkThread {
     pub(super) fn emit(&mut self, t: Telemetry) {
         match self.tx.try_send(t) {
@@ -101,6 +104,14 @@ impl LinkThread {
         v[v.len() / 2]
     }
 
+    /// Publish the health every 20 ms, port or no port.
+    fn publish_health_if_due(&mut self, now: Instant) {
+        if now.duration_since(self.last_health_push) >= HEALTH_PERIOD {
+            self.last_health_push = now;
+            self.publish_health();
+        }
+    }
+
     fn publish_health(&mut self) {
         let c = *self.decoder.counters();
         self.link.crc_errors = c.crc_errors as u64;
@@ -163,10 +174,7 @@ impl LinkThread {
             let Some(port) = self.port.as_mut() else {
                 // No port (it failed; reopened every REOPEN_RETRY_S): the
                 // health still goes out, so the link shows as lost.
-                if now.duration_since(self.last_health_push) >= Duration::from_millis(20) {
-                    self.last_health_push = now;
-                    self.publish_health();
-                }
+                self.publish_health_if_due(now);
                 std::thread::sleep(Duration::from_millis(5));
                 continue;
             };
@@ -239,10 +247,7 @@ impl LinkThread {
             }
             self.stream_segments();
             self.pump_commands(now);
-            if now.duration_since(self.last_health_push) >= Duration::from_millis(20) {
-                self.last_health_push = now;
-                self.publish_health();
-            }
+            self.publish_health_if_due(now);
         }
         // Leave the rig safe: disarm on the way out.
         self.write(&proto::Message::Disarm);
