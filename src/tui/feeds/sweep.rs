@@ -16,7 +16,10 @@ pub enum SweepError {
     LowestNotPositive { v_min_v: f64 },
     #[error("the highest voltage ({v_max_v} V) is below the lowest ({v_min_v} V)")]
     Inverted { v_min_v: f64, v_max_v: f64 },
-    #[error("{v_max_v} V is above the {axis} amplifier's limit ({limit_v} V)")]
+    #[error(
+        "{v_max_v} V is above what the {axis} servo applies ({limit_v:.3} V: the amplifier's \
+         maximum or the torque limit over the torque constant, whichever is lower)"
+    )]
     AboveAmplifier {
         v_max_v: f64,
         axis: &'static str,
@@ -61,10 +64,6 @@ impl SweepPlan {
 
     /// Why the plan cannot run, if it cannot.
     pub fn check(&self) -> Result<(), SweepError> {
-        let axis = match self.axis {
-            AxisId::Pan => &self.profile.pan,
-            AxisId::Tilt => &self.profile.tilt,
-        };
         if !(self.v_min_v.is_finite() && self.v_max_v.is_finite()) {
             return Err(SweepError::VoltagesNotFinite);
         }
@@ -79,11 +78,12 @@ impl SweepPlan {
                 v_max_v: self.v_max_v,
             });
         }
-        if self.v_max_v > axis.max_voltage_v {
+        let cap_v = crate::ident::sweep::voltage_cap_v(self.axis, &self.profile);
+        if self.v_max_v > cap_v {
             return Err(SweepError::AboveAmplifier {
                 v_max_v: self.v_max_v,
                 axis: self.axis.name(),
-                limit_v: axis.max_voltage_v,
+                limit_v: cap_v,
             });
         }
         if !(3..=50).contains(&self.steps) {

@@ -73,6 +73,12 @@ fn round2(v: f64) -> f64 {
     (v * 100.0).round() / 100.0
 }
 
+/// Rounded down to the hundredth: a voltage shown to two places that the
+/// servo's cap still allows.
+fn floor2(v: f64) -> f64 {
+    (v * 100.0 + 1e-9).floor() / 100.0
+}
+
 const BUILT_IN: &str =
     "the profile is the built-in copy; start with --profile FILE to save into a file";
 
@@ -105,7 +111,9 @@ impl FrictionState {
         let cfg = crate::ident::sweep::SweepConfig::for_axis(axis, p);
         let lo = cfg.voltages_v.first().copied().unwrap_or(1.0);
         let hi = cfg.voltages_v.last().copied().unwrap_or(lo);
-        (round2(lo), round2(hi), cfg.voltages_v.len().max(3))
+        // The top voltage is often the servo's cap (e.g. 10.397 V for the
+        // tilt): rounding it up would ask for more than the loop applies.
+        (round2(lo), floor2(hi), cfg.voltages_v.len().max(3))
     }
 
     /// The break-away voltages the running or last sweep measured.

@@ -16,6 +16,39 @@ fn selection_wraps_and_editing_the_axis_toggles_it_with_its_defaults() {
 }
 
 #[test]
+fn each_axis_default_plan_is_within_the_servo_cap_and_the_sweep_takes_it() {
+    use crate::tui::feeds::sweep::{IdentMachine, SweepError, SweepPlan};
+    let p = testkit::profile();
+    for axis in [AxisId::Pan, AxisId::Tilt] {
+        let (lo, hi, steps) = FrictionState::default_range(&p, axis);
+        let cap_v = crate::ident::sweep::voltage_cap_v(axis, &p);
+        let ident_top_v = *crate::ident::sweep::SweepConfig::for_axis(axis, &p)
+            .voltages_v
+            .last()
+            .unwrap();
+        assert!(
+            hi <= cap_v && hi > ident_top_v - 0.011,
+            "{axis:?}: {hi} V, ident's top {ident_top_v} V, cap {cap_v} V"
+        );
+        let plan = |v_max_v| SweepPlan {
+            axis,
+            v_min_v: lo,
+            v_max_v,
+            steps,
+            profile: Box::new(p.clone()),
+        };
+        plan(hi).check().unwrap();
+        // What the worker builds from it is accepted by the ident module.
+        assert!(IdentMachine::new(&plan(hi)).is_ok(), "{axis:?}");
+        // Above the cap (the amplifier's maximum may be higher) is refused
+        // by the pane, naming the cap.
+        let e = plan(cap_v + 0.01).check().unwrap_err();
+        assert!(matches!(e, SweepError::AboveAmplifier { .. }), "{e}");
+        assert!(e.to_string().contains(&format!("{cap_v:.3} V")), "{e}");
+    }
+}
+
+#[test]
 fn editing_a_voltage_opens_an_entry_and_commits_are_checked() {
     let p = testkit::profile();
     let mut fr = FrictionState::new(&p);
