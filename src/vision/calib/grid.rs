@@ -91,8 +91,6 @@ fn mat3x1(v: &Mat) -> Result<Vector3<f64>, VisionError> {
     Ok(Vector3::new(d[0], d[1], d[2]))
 }
 
-/// Calibrate from named images of a symmetric dot grid. The first image in
-/// which the grid is found defines the launch plane.
 impl GridOptions {
     /// The grid must be 2..=[`MAX_GRID_SIDE`] dots each way with a spacing
     /// within [`GRID_SPACING_RANGE_M`]; checked before anything is allocated.
@@ -145,6 +143,8 @@ impl GridOptions {
     }
 }
 
+/// Calibrate from named images of a symmetric dot grid. The first image in
+/// which the grid is found defines the launch plane.
 pub fn calibrate_grid(
     images: &[(String, Mat)],
     opts: &GridOptions,
