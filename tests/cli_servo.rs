@@ -525,6 +525,9 @@ fn sim_strike_reports_the_monte_carlo() {
         assert!(v.get(k).is_some(), "{k} missing: {v}");
     }
     assert_eq!(v["launches"], 6);
+    // Without rendering no detector runs.
+    assert!(v["detector"].is_null(), "{}", v["detector"]);
+    assert_eq!(v["rendered"], false);
     assert_eq!(v["strikes"].as_array().unwrap().len(), 6);
     assert!(v["plan_latency_ms"]["median"].is_number());
     let g = v["geometric_bound"].as_f64().unwrap();

@@ -600,6 +600,7 @@ mod strike {
             target_m: 2.0,
             seed: 11,
             render: false,
+            detector: Default::default(),
             feedback: true,
             learn_strikes: 1,
             cameras: 1,
@@ -637,6 +638,7 @@ mod strike {
             target_m: 2.0,
             seed,
             render: false,
+            detector: Default::default(),
             feedback: true,
             learn_strikes: 10,
             cameras,
@@ -683,6 +685,51 @@ mod strike {
         };
         assert_eq!(key(&a), key(&b));
         assert!(a.strikes.iter().any(|s| s.measured_offset_m.is_some()));
+    }
+
+    #[test]
+    fn rendered_strikes_run_the_adaptive_detector_which_finds_an_orange_ball() {
+        use ballstriker::strike::camera::StrikeDetector;
+        // An orange ball's blue channel never passes the report's fixed
+        // 150-per-channel threshold: that detector loses every launch.
+        let p = prof(&["camera.ball_color=orange"]);
+        let world = Arc::new(World::exact(&p));
+        let o = |detector| MonteCarloOptions {
+            launches: 2,
+            target_m: 2.0,
+            seed: 5,
+            render: true,
+            detector,
+            feedback: true,
+            learn_strikes: 1,
+            cameras: 1,
+        };
+        let fixed = monte_carlo(&p, world.clone(), &o(StrikeDetector::Fixed), &|| false).unwrap();
+        assert_eq!(
+            fixed.aborts.get("ball_lost"),
+            Some(&2),
+            "{:?}",
+            fixed.aborts
+        );
+        let a = monte_carlo(&p, world.clone(), &o(StrikeDetector::Adaptive), &|| false).unwrap();
+        assert_eq!(a.detector, Some(StrikeDetector::Adaptive));
+        assert!(!a.aborts.contains_key("ball_lost"), "{:?}", a.aborts);
+        assert!(
+            a.strikes.iter().all(|s| s.detections >= 15),
+            "{:?}",
+            a.aborts
+        );
+        assert!(a.hits >= 1, "{:?}", a.aborts);
+        // The detectors kept from launch to launch are restarted on the
+        // learnt background: the same seed gives the same strikes.
+        let b = monte_carlo(&p, world, &o(StrikeDetector::Adaptive), &|| false).unwrap();
+        let key = |r: &ballstriker::strike::run::MonteCarloReport| {
+            r.strikes
+                .iter()
+                .map(|s| (s.hit, s.detections, s.error_m, s.v0_est_mps))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(key(&a), key(&b));
     }
 
     #[test]

@@ -15,8 +15,11 @@ const TELEMETRY_DECIMATION: u64 = 10;
 use super::report_strike::{
     SimStrikeReport, StateEntry, StrikeFailure, StrikeRecordReport, StrikeReport, Strikes,
 };
+use super::vision_adaptive::DetectorKind;
 use ballstriker::rig::HostClock;
-use ballstriker::strike::camera::{DualSimStrikeCamera, SimStrikeCamera, StrikeCamera};
+use ballstriker::strike::camera::{
+    DualSimStrikeCamera, SimStrikeCamera, StrikeCamera, StrikeDetector,
+};
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use ballstriker::strike::sequence::{Sequence, SequenceConfig, StrikeRecord};
 use ballstriker::strike::{PlanError, Planner};
@@ -70,6 +73,9 @@ pub struct SimStrikeArgs {
     /// Skip rendering and detection: the true image centroid plus the detector's measured noise.
     #[arg(long)]
     pub no_render: bool,
+    /// The detector rendered frames go through: `adaptive` (learnt background and colour, noise threshold, a window that follows the ball) or `fixed` (the report's per-channel threshold).
+    #[arg(long, value_enum, default_value_t = DetectorKind::Adaptive)]
+    pub detector: DetectorKind,
     /// Plan every strike without the learned corrections.
     #[arg(long)]
     pub no_feedback: bool,
@@ -363,6 +369,10 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
         target_m,
         seed: ctx.seed(),
         render: !a.no_render,
+        detector: match a.detector {
+            DetectorKind::Adaptive => StrikeDetector::Adaptive,
+            DetectorKind::Fixed => StrikeDetector::Fixed,
+        },
         feedback: !a.no_feedback,
         learn_strikes: a.learn_strikes,
         cameras: a.cameras,

@@ -11,7 +11,7 @@ use crate::profile::Profile;
 use crate::rig::world::World;
 use crate::rig::BallEvent;
 use crate::vision::calib::Calibration;
-use crate::vision::detect::{Detector, DetectorConfig};
+use crate::vision::detect::{AdaptiveConfig, BackgroundModel, Detector, DetectorConfig};
 use crate::vision::sim_camera::{BallTruth, SimCamera};
 use crate::vision::VisionError;
 use rand::SeedableRng;
@@ -54,6 +54,68 @@ pub const NO_RENDER_CENTROID_SIGMA_PX: f64 = 0.15;
 /// launch (the plan is made well before the ball falls back through the zone).
 const RENDER_AHEAD_S: f64 = 2.5;
 
+/// Frames of the empty scene the adaptive detector's background is learnt
+/// from (once per run: the world's scene is the same for every launch; the
+/// detector refreshes it from ball-free frames as it goes), as
+/// `vision --sim` does.
+const BACKGROUND_FRAMES: u64 = 15;
+
+/// What a run's strike cameras keep from one launch to the next: the
+/// adaptive detector's background, learnt once from the empty scene (the
+/// world's scene is the same for every launch), and each render lane's
+/// detector, restarted on that background for every launch — so no
+/// launch's frames change the next one's detection (the run stays
+/// deterministic) and the per-pixel buffers are not allocated anew.
+#[derive(Default)]
+pub struct DetectorCache {
+    background: std::sync::OnceLock<BackgroundModel>,
+    lanes: std::sync::Mutex<Vec<Option<Detector>>>,
+}
+
+/// A [`DetectorCache`] shared by a run's strike cameras.
+pub type BackgroundCell = Arc<DetectorCache>;
+
+impl DetectorCache {
+    /// Lane `lane`'s detector for a new launch.
+    fn take(&self, lane: usize, cfg: &DetectorConfig) -> Result<Detector, VisionError> {
+        let kept = self
+            .lanes
+            .lock()
+            .ok()
+            .and_then(|mut l| l.get_mut(lane).and_then(Option::take));
+        let mut det = match kept {
+            Some(d) => d,
+            None => Detector::new(cfg.clone())?,
+        };
+        if let Some(bg) = self.background.get() {
+            det.restart_on(bg)?;
+        }
+        Ok(det)
+    }
+
+    /// A lane's detector back, for the next launch.
+    fn give_back(&self, lane: usize, det: Detector) {
+        if let Ok(mut l) = self.lanes.lock() {
+            if l.len() <= lane {
+                l.resize_with(lane + 1, || None);
+            }
+            l[lane] = Some(det);
+        }
+    }
+}
+
+/// Which detector a rendered strike runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StrikeDetector {
+    /// The adaptive detector (learnt background, learnt colour, noise
+    /// threshold, a window that follows the ball), as `vision` runs by default.
+    #[default]
+    Adaptive,
+    /// The report's fixed per-channel threshold.
+    Fixed,
+}
+
 /// A launch's frames rendered and detected on two worker threads (each
 /// with its own detector, taking every other frame), ahead of the
 /// sequence, which takes them in order as the rig's clock passes their
@@ -67,9 +129,11 @@ struct RenderPipeline {
 }
 
 impl RenderPipeline {
+    /// `cache`: where each lane's detector goes back when it stops.
     fn start(
         camera: Arc<SimCamera>,
         detectors: Vec<Detector>,
+        cache: Option<BackgroundCell>,
         calib: &Calibration,
         first: u64,
         last: u64,
@@ -83,8 +147,13 @@ impl RenderPipeline {
             .into_iter()
             .enumerate()
             .map(|(lane, mut det)| {
-                let (camera, tx, stop, calib) =
-                    (camera.clone(), tx.clone(), stop.clone(), calib.clone());
+                let (camera, tx, stop, calib, cache) = (
+                    camera.clone(),
+                    tx.clone(),
+                    stop.clone(),
+                    calib.clone(),
+                    cache.clone(),
+                );
                 std::thread::spawn(move || {
                     let mut index = first + lane as u64;
                     while index <= last && !stop.load(Ordering::Relaxed) {
@@ -98,9 +167,12 @@ impl RenderPipeline {
                         });
                         let failed = out.is_err();
                         if tx.send(out).is_err() || failed {
-                            return;
+                            break;
                         }
                         index += lanes;
+                    }
+                    if let Some(cache) = cache {
+                        cache.give_back(lane, det);
                     }
                 })
             })
@@ -148,6 +220,10 @@ pub struct SimStrikeCamera {
     calib: Calibration,
     /// The detector settings (`None`: no rendering).
     detector: Option<DetectorConfig>,
+    /// The adaptive detector's background, learnt from the world camera's
+    /// empty scene on the first launch (shared with the run's other
+    /// launches: [`SimStrikeCamera::sharing_background`]).
+    background: BackgroundCell,
     noise: Normal<f64>,
     rng: ChaCha8Rng,
     seed: u64,
@@ -159,22 +235,41 @@ pub struct SimStrikeCamera {
 }
 
 impl SimStrikeCamera {
-    /// `render`: draw the frames and run the profile's detector on them.
+    /// `render`: draw the frames and run the profile's adaptive detector
+    /// on them.
     pub fn new(
         p: &Profile,
         world: Arc<World>,
         render: bool,
         seed: u64,
     ) -> Result<Self, VisionError> {
+        let detector = render.then_some(StrikeDetector::Adaptive);
+        Self::with_detector(p, world, detector, seed)
+    }
+
+    /// `detector`: render the frames and run this detector on them (`None`:
+    /// no rendering, the true centroid plus the detector's measured noise).
+    pub fn with_detector(
+        p: &Profile,
+        world: Arc<World>,
+        detector: Option<StrikeDetector>,
+        seed: u64,
+    ) -> Result<Self, VisionError> {
         let calib = Calibration::from_profile(&p.camera)?;
-        let detector = if render {
-            let cfg = DetectorConfig::for_rig(
-                p,
-                &calib,
-                p.camera.width_px,
-                p.camera.height_px,
-                DetectorConfig::default_roi_half_width_m(p),
-            )?;
+        let detector = if let Some(kind) = detector {
+            let (w, h) = (p.camera.width_px, p.camera.height_px);
+            let roi = DetectorConfig::default_roi_half_width_m(p);
+            let cfg = match kind {
+                StrikeDetector::Adaptive => DetectorConfig::adaptive_for_rig(
+                    p,
+                    &calib,
+                    w,
+                    h,
+                    roi,
+                    AdaptiveConfig::default(),
+                )?,
+                StrikeDetector::Fixed => DetectorConfig::for_rig(p, &calib, w, h, roi)?,
+            };
             // Refuse a bad configuration now, not on a worker.
             Detector::new(cfg.clone())?;
             Some(cfg)
@@ -185,6 +280,7 @@ impl SimStrikeCamera {
             world,
             calib,
             detector,
+            background: BackgroundCell::default(),
             noise: Normal::new(0.0, NO_RENDER_CENTROID_SIGMA_PX).expect("positive sigma"),
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5354_5249_4b45),
             seed,
@@ -193,6 +289,13 @@ impl SimStrikeCamera {
             next_index: 0,
             frames: 0,
         })
+    }
+
+    /// Learn the background into (or take it from) `cell`: a run's
+    /// launches see the same scene, so it is learnt once.
+    pub fn sharing_background(mut self, cell: &BackgroundCell) -> Self {
+        self.background = cell.clone();
+        self
     }
 
     /// Stop rendering ahead (the sequence has what it needs).
@@ -226,12 +329,29 @@ impl StrikeCamera for SimStrikeCamera {
         let last = ((t_s + RENDER_AHEAD_S - first) / period).ceil().max(0.0) as u64;
         self.pipeline = None;
         if let Some(cfg) = &self.detector {
+            let adaptive = cfg.adaptive.is_some();
+            if adaptive && self.background.background.get().is_none() {
+                let learnt = BackgroundModel::learn(&camera.empty_scene(BACKGROUND_FRAMES)?)?;
+                // Another camera sharing the cache may have set it meanwhile:
+                // the same scene, so either is right.
+                let _ = self.background.background.set(learnt);
+            }
+            // The adaptive detectors are kept from launch to launch (and
+            // restarted on the learnt background); the fixed one has no
+            // per-pixel state worth keeping.
             let detectors = (0..2)
-                .map(|_| Detector::new(cfg.clone()))
-                .collect::<Result<Vec<_>, _>>()?;
+                .map(|lane| {
+                    if adaptive {
+                        self.background.take(lane, cfg)
+                    } else {
+                        Detector::new(cfg.clone())
+                    }
+                })
+                .collect::<Result<Vec<_>, VisionError>>()?;
             self.pipeline = Some(RenderPipeline::start(
                 camera.clone(),
                 detectors,
+                adaptive.then(|| self.background.clone()),
                 &self.calib,
                 self.next_index,
                 last,
@@ -301,6 +421,16 @@ impl DualSimStrikeCamera {
         render: bool,
         seed: u64,
     ) -> Result<Self, VisionError> {
+        Self::with_detector(p, world, render.then_some(StrikeDetector::Adaptive), seed)
+    }
+
+    /// As [`SimStrikeCamera::with_detector`], for both cameras.
+    pub fn with_detector(
+        p: &Profile,
+        world: Arc<World>,
+        detector: Option<StrikeDetector>,
+        seed: u64,
+    ) -> Result<Self, VisionError> {
         let missing = |what: &str| VisionError::Config {
             field: "camera2",
             message: format!("two cameras need a [camera2] section in the {what}"),
@@ -308,9 +438,24 @@ impl DualSimStrikeCamera {
         let p2 = p.second_view().ok_or_else(|| missing("profile"))?;
         let w2 = world.second_view().ok_or_else(|| missing("world"))?;
         Ok(Self {
-            first: SimStrikeCamera::new(p, world, render, seed)?,
-            second: SimStrikeCamera::new(&p2, Arc::new(w2), render, seed ^ 0xC2C2_C2C2_C2C2)?,
+            first: SimStrikeCamera::with_detector(p, world, detector, seed)?,
+            second: SimStrikeCamera::with_detector(
+                &p2,
+                Arc::new(w2),
+                detector,
+                seed ^ 0xC2C2_C2C2_C2C2,
+            )?,
         })
+    }
+}
+
+impl DualSimStrikeCamera {
+    /// As [`SimStrikeCamera::sharing_background`], one cell per camera.
+    pub fn sharing_backgrounds(self, first: &BackgroundCell, second: &BackgroundCell) -> Self {
+        Self {
+            first: self.first.sharing_background(first),
+            second: self.second.sharing_background(second),
+        }
     }
 }
 

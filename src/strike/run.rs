@@ -2,7 +2,9 @@
 //! corrections across strikes, and the Monte-Carlo run on the simulated
 //! world (`sim strike`).
 
-use super::camera::{DualSimStrikeCamera, SimStrikeCamera, StrikeCamera};
+use super::camera::{
+    BackgroundCell, DualSimStrikeCamera, SimStrikeCamera, StrikeCamera, StrikeDetector,
+};
 use super::planner::{Corrections, PlanError, Planner};
 use super::sequence::{AbortReason, Sequence, SequenceConfig, StrikeRecord, StrikeState};
 use crate::profile::Profile;
@@ -283,6 +285,8 @@ pub struct MonteCarloOptions {
     pub target_m: f64,
     pub seed: u64,
     pub render: bool,
+    /// The detector rendered frames go through.
+    pub detector: StrikeDetector,
     pub feedback: bool,
     /// Strikes before this index are the learning phase.
     pub learn_strikes: u32,
@@ -314,6 +318,8 @@ pub struct MonteCarloReport {
     pub target_m: f64,
     pub cameras: u32,
     pub rendered: bool,
+    /// The detector the rendered frames went through (none without rendering).
+    pub detector: Option<StrikeDetector>,
     pub feedback: bool,
     pub hits: u32,
     pub hit_rate: f64,
@@ -383,6 +389,7 @@ pub fn monte_carlo(
     };
     let mut strikes = Vec::with_capacity(o.launches as usize);
     let mut frames = 0;
+    let backgrounds = [BackgroundCell::default(), BackgroundCell::default()];
     for i in 0..o.launches {
         if stop() {
             break;
@@ -393,9 +400,25 @@ pub fn monte_carlo(
             .wrapping_add(u64::from(i) + 1);
         let mut rig = SimRig::with_world(p, &world, SimOptions::simulated(seed))?;
         let mut camera: Box<dyn StrikeCamera> = if two {
-            Box::new(DualSimStrikeCamera::new(p, world.clone(), o.render, seed)?)
+            Box::new(
+                DualSimStrikeCamera::with_detector(
+                    p,
+                    world.clone(),
+                    o.render.then_some(o.detector),
+                    seed,
+                )?
+                .sharing_backgrounds(&backgrounds[0], &backgrounds[1]),
+            )
         } else {
-            Box::new(SimStrikeCamera::new(p, world.clone(), o.render, seed)?)
+            Box::new(
+                SimStrikeCamera::with_detector(
+                    p,
+                    world.clone(),
+                    o.render.then_some(o.detector),
+                    seed,
+                )?
+                .sharing_background(&backgrounds[0]),
+            )
         };
         let corrections = if o.feedback {
             feedback.corrections
@@ -506,6 +529,7 @@ fn summarise(
         target_m: o.target_m,
         cameras: o.cameras,
         rendered: o.render,
+        detector: o.render.then_some(o.detector),
         feedback: o.feedback,
         hits,
         hit_rate: if n > 0 {

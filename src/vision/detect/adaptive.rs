@@ -224,6 +224,16 @@ impl BackgroundModel {
         self.summary
     }
 
+    /// Become a copy of `other`, reusing this model's buffers (the derived
+    /// `clone_from` would allocate anew).
+    pub(crate) fn assign_from(&mut self, other: &Self) {
+        self.width = other.width;
+        self.height = other.height;
+        self.mean.clone_from(&other.mean);
+        self.noise.clone_from(&other.noise);
+        self.summary = other.summary;
+    }
+
     pub fn size(&self) -> (i32, i32) {
         (self.width as i32, self.height as i32)
     }
@@ -341,26 +351,45 @@ impl ColourModel {
 /// Per-pixel threshold for a background: `k_sigma`·max(noise, median noise),
 /// at least `min_contrast`.
 pub(crate) fn thresholds(bg: &BackgroundModel, cfg: &AdaptiveConfig) -> Vec<f32> {
+    let mut out = Vec::new();
+    thresholds_into(bg, cfg, &mut out);
+    out
+}
+
+/// [`thresholds`] into `out`, reusing its allocation.
+pub(crate) fn thresholds_into(bg: &BackgroundModel, cfg: &AdaptiveConfig, out: &mut Vec<f32>) {
     let floor = bg.summary.noise_median;
     let k = cfg.k_sigma as f32;
     let min = cfg.min_contrast as f32;
-    bg.noise
-        .iter()
-        .map(|&n| (k * n.max(floor)).max(min))
-        .collect()
+    out.clear();
+    out.extend(bg.noise.iter().map(|&n| (k * n.max(floor)).max(min)));
 }
 
 /// The background's projection on the colour direction, ĉ·B, and the
 /// level a pixel's ĉ·I must exceed, ĉ·B + threshold: per pixel, so that the
 /// mask costs one dot product and one comparison per pixel.
 pub(crate) fn projection(bg: &BackgroundModel, thr: &[f32], dir: [f32; 3]) -> (Vec<f32>, Vec<f32>) {
-    let base: Vec<f32> = bg
-        .mean
-        .chunks_exact(3)
-        .map(|m| dir[0] * m[0] + dir[1] * m[1] + dir[2] * m[2])
-        .collect();
-    let limit = base.iter().zip(thr).map(|(b, t)| b + t).collect();
+    let (mut base, mut limit) = (Vec::new(), Vec::new());
+    projection_into(bg, thr, dir, &mut base, &mut limit);
     (base, limit)
+}
+
+/// [`projection`] into `base` and `limit`, reusing their allocations.
+pub(crate) fn projection_into(
+    bg: &BackgroundModel,
+    thr: &[f32],
+    dir: [f32; 3],
+    base: &mut Vec<f32>,
+    limit: &mut Vec<f32>,
+) {
+    base.clear();
+    base.extend(
+        bg.mean
+            .chunks_exact(3)
+            .map(|m| dir[0] * m[0] + dir[1] * m[1] + dir[2] * m[2]),
+    );
+    limit.clear();
+    limit.extend(base.iter().zip(thr).map(|(b, t)| b + t));
 }
 
 /// The mask of one region (frame coordinates x0..x0+w, y0..y0+h): writes

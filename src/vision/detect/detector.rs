@@ -155,6 +155,40 @@ impl Detector {
         Ok(())
     }
 
+    /// Start again on `bg` as [`Detector::set_background`] does, reusing
+    /// this detector's per-pixel buffers (no allocation once they are the
+    /// frame's size): a detector kept from one launch to the next, whose
+    /// background refreshes, colour and track from the last launch are
+    /// all forgotten.
+    pub fn restart_on(&mut self, bg: &BackgroundModel) -> Result<(), VisionError> {
+        let Some(a) = self.adaptive.as_mut() else {
+            return Err(VisionError::Config {
+                field: "background",
+                message: "the fixed-threshold detector has no background model".into(),
+            });
+        };
+        adaptive::thresholds_into(bg, &a.cfg, &mut a.thresholds);
+        a.colour = ColourModel::new(a.cfg.colour);
+        match a.background.as_mut() {
+            Some(mine) => mine.assign_from(bg),
+            None => a.background = Some(bg.clone()),
+        }
+        adaptive::projection_into(
+            bg,
+            &a.thresholds,
+            a.colour.direction_bgr,
+            &mut a.proj_base,
+            &mut a.limit,
+        );
+        a.empty_frames = 0;
+        a.follower.reset();
+        a.bootstrap.clear();
+        a.still_at = None;
+        a.still_frames = 0;
+        self.last_roi = None;
+        Ok(())
+    }
+
     /// Forget the background (and the colour and track learnt against it):
     /// the adaptive detector learns a new one from the next frames, as it
     /// did at the start. Nothing on a fixed-threshold detector.

@@ -76,8 +76,13 @@ impl Detector {
                 a.colour.learn(*contrast, a.cfg.learn_colour_after);
                 if a.colour.settled {
                     if let Some(bg) = a.background.as_ref() {
-                        (a.proj_base, a.limit) =
-                            adaptive::projection(bg, &a.thresholds, a.colour.direction_bgr);
+                        adaptive::projection_into(
+                            bg,
+                            &a.thresholds,
+                            a.colour.direction_bgr,
+                            &mut a.proj_base,
+                            &mut a.limit,
+                        );
                     }
                 }
             }
