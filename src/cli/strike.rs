@@ -181,12 +181,8 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     let p = &ctx.profile.profile;
     let target_m = target(ctx, a.target_m)?;
     if let Some(l) = a.landing_m {
-        if !(l.is_finite() && (0.0..=100.0).contains(&l)) {
-            bail!(
-                "--landing-m must be a distance in [0, 100] m, got {}",
-                ballstriker::inputs::Num(l)
-            );
-        }
+        ballstriker::strike::sequence::check_typed_landing(l)
+            .map_err(|e| anyhow::anyhow!("--landing-m {e}"))?;
     }
     let two = match a.cameras {
         1 => false,

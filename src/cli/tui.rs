@@ -8,12 +8,14 @@ use super::{CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
 use ballstriker::export::{default_logs_dir, ManifestInfo};
 use ballstriker::rig::sim::{SimOptions, SimRig};
-use ballstriker::rig::Rig;
+use ballstriker::rig::{HostClock, Rig};
+use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use ballstriker::tui::feeds::camera::{LaunchRelay, Shared, SimVisionFeed};
 use ballstriker::tui::feeds::export::png_exporter;
 use ballstriker::tui::feeds::replay::{Pace, ReplayControl, ReplayRig};
 use ballstriker::tui::feeds::rig::TelemetryTap;
 use ballstriker::tui::feeds::runlog::ConsoleLog;
+use ballstriker::tui::feeds::strike::{live_factory, sim_factory, StrikeCameras, StrikeFactory};
 use ballstriker::tui::feeds::sweep::ident_factory;
 use ballstriker::tui::panes::gains::lqg_designer;
 use ballstriker::tui::state::State;
@@ -45,6 +47,56 @@ pub struct TuiArgs {
     /// Run without the simulated camera (the Vision pane stays empty).
     #[arg(long)]
     pub no_camera: bool,
+    /// The Strike pane's cameras on the simulated rig: 1 (the profile's
+    /// [camera]) or 2 (also [camera2], whose reading of the radial offset
+    /// the planner uses); `c` on the pane switches.
+    #[arg(long, default_value_t = 1)]
+    pub cameras: u32,
+    /// A rig that is not simulated: the strike camera is a folder another
+    /// program writes frames into (each new file in name order; `emulate --camera-dir`).
+    #[arg(long, value_name = "DIR", conflicts_with = "device")]
+    pub camera_dir: Option<PathBuf>,
+    /// A rig that is not simulated: the strike camera is this webcam (/dev/videoN).
+    #[arg(long, value_name = "DEVICE")]
+    pub device: Option<String>,
+}
+
+/// The strike camera the console was given, checked against the rig (as
+/// the CLI's `strike` checks its own): `--camera-dir`/`--device` only on a
+/// rig that is not simulated, `--cameras 2` only on the simulated one with
+/// a `[camera2]`. Returns the live input and whether two cameras are asked.
+fn strike_cameras(
+    a: &TuiArgs,
+    sim: bool,
+    p: &ballstriker::profile::Profile,
+) -> anyhow::Result<(Option<LiveInput>, bool)> {
+    let two = match a.cameras {
+        1 => false,
+        2 if !sim => bail!(
+            "--cameras 2 is for the simulated rig (its world has the second camera); a rig that is not simulated has one live camera"
+        ),
+        2 if p.camera2.is_none() => bail!("--cameras 2: the profile has no [camera2]"),
+        2 => true,
+        n => bail!("--cameras must be 1 or 2, got {n}"),
+    };
+    let live = match (&a.camera_dir, &a.device) {
+        (Some(d), _) => Some(LiveInput::Folder(d.clone())),
+        (None, Some(dev)) => Some(LiveInput::Device(dev.clone())),
+        (None, None) => None,
+    };
+    if live.is_some() && sim {
+        bail!(
+            "--camera-dir and --device are for a rig that is not simulated; the simulated rig's camera is the world's"
+        );
+    }
+    Ok((live, two))
+}
+
+fn describe_input(input: &LiveInput) -> String {
+    match input {
+        LiveInput::Folder(d) => format!("--camera-dir {}", d.display()),
+        LiveInput::Device(d) => format!("--device {d}"),
+    }
 }
 
 /// The default redraw cap.
@@ -87,6 +139,17 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         bail!("the console needs a terminal on stdout (use the other commands for scripts)");
     }
     let p = &ctx.profile.profile;
+    let (live, two_cameras) = strike_cameras(a, serial.is_none(), p)?;
+    // A live camera is opened once now, so a missing one says so before the
+    // rig is opened (each strike opens it afresh).
+    let live_name = match &live {
+        Some(input) => Some(
+            LiveStrikeCamera::open(p, input.clone(), HostClock::new(|_| None))
+                .with_context(|| describe_input(input))?
+                .describe(),
+        ),
+        None => None,
+    };
     // The console runs the simulated rig at wall-clock pace, or the serial one.
     let world = ctx.world()?;
     let rig: Box<dyn Rig> = match &serial {
@@ -97,6 +160,14 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         ),
     };
     let mut state = State::new(&ctx.profile, &rig.name());
+    state.strike.strikes.cameras = match (&serial, &live_name) {
+        (None, _) => StrikeCameras::Simulated {
+            second: p.camera2.is_some(),
+        },
+        (Some(_), Some(name)) => StrikeCameras::Live(name.clone()),
+        (Some(_), None) => StrikeCameras::Missing,
+    };
+    state.strike.strikes.two_cameras = two_cameras;
     let mut taps: Vec<Box<dyn TelemetryTap>> = Vec::new();
     let mut log_dir = None;
     if !a.no_log {
@@ -144,11 +215,18 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
             Err(e) => state.vision.error = Some(format!("no camera: {e}")),
         }
     }
-    // Strikes need a camera on the rig's clock: the simulated world's.
-    let strikes: Option<ballstriker::tui::feeds::strike::StrikeFactory> = (ctx.global.rig == "sim")
-        .then(|| {
-            ballstriker::tui::feeds::strike::sim_factory(p.clone(), world.clone(), ctx.seed())
-        });
+    // Strikes need a camera on the rig's clock: the simulated world's, or
+    // the live one given for a rig that is not simulated.
+    let strikes: Option<StrikeFactory> = match (&serial, live) {
+        (None, _) => Some(sim_factory(p.clone(), world.clone(), ctx.seed())),
+        (Some(_), Some(input)) => Some(live_factory(
+            p.clone(),
+            input,
+            rig.host_clock(),
+            rig.command_lead_s(),
+        )),
+        (Some(_), None) => None,
+    };
     // Calibrations need the rig's launch events with tracked footage: the
     // simulated world's.
     let calibrator = (ctx.global.rig == "sim").then(|| {

@@ -125,6 +125,8 @@ pub enum Action {
     Launch,
     /// The strike sequence at the pane's target.
     Strike,
+    /// Strike with one camera or two (the simulated rig with a `[camera2]`).
+    ToggleCameras,
     /// Forget the learned strike corrections.
     ResetCorrections,
     ClearHistory,
@@ -153,7 +155,9 @@ impl Action {
             }
             StartSweep | CancelSweep | SaveFriction => Some(PaneId::Friction),
             ApplyGains | Undo | ToggleDiff | RevertDraft | SaveGains => Some(PaneId::Gains),
-            Launch | Strike | ResetCorrections | ClearHistory => Some(PaneId::Strike),
+            Launch | Strike | ToggleCameras | ResetCorrections | ClearHistory => {
+                Some(PaneId::Strike)
+            }
             _ => None,
         }
     }

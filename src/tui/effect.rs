@@ -59,6 +59,8 @@ pub enum InputTarget {
     SetPoint(AxisId),
     /// A pane's editable field, by its index in the pane's field list.
     Field(PaneId, usize),
+    /// The Strike pane's landing measured by hand (a rig that cannot see it).
+    Landing,
 }
 
 /// A value being typed.

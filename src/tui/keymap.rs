@@ -259,6 +259,11 @@ impl Default for Keymap {
                 "STRIKE: set the face, launch, track, plan, swing",
             ),
             bind(
+                &[Key::ch('c')],
+                A::ToggleCameras,
+                "strike with one camera / two (simulated rig with [camera2])",
+            ),
+            bind(
                 &[Key::ch('z')],
                 A::ResetCorrections,
                 "reset the learned strike corrections",

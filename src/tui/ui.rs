@@ -99,10 +99,18 @@ fn render_tabs(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
 
 fn render_message(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
     let line = if let Some(inp) = &s.input {
+        let (label, keys, style) = match inp.target {
+            super::effect::InputTarget::Landing => (
+                panes::strike::landing::LANDING_PROMPT,
+                panes::strike::landing::LANDING_KEYS,
+                theme.warn,
+            ),
+            _ => ("value: ", "Enter accepts, Esc cancels", theme.muted),
+        };
         let mut spans = vec![
-            Span::styled("value: ", theme.muted),
+            Span::styled(label, style),
             Span::styled(format!("{}▏", inp.buffer), theme.editing),
-            Span::styled("  Enter accepts, Esc cancels", theme.muted),
+            Span::styled(format!("  {keys}"), theme.muted),
         ];
         if let Some(e) = &inp.error {
             spans.push(Span::styled(format!("  ✗ {e}"), theme.error));

@@ -209,9 +209,7 @@ impl Sequence {
         if !matches!(self.state, StrikeState::Struck | StrikeState::Swinging) {
             return Vec::new();
         }
-        self.record.landing_m = Some(landing_m);
-        self.record.error_m = Some(landing_m - self.target_m);
-        self.record.hit = true;
+        self.record.set_typed_landing(landing_m);
         self.enter(StrikeState::Landed, now_s);
         self.go_home(now_s)
     }

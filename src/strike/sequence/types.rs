@@ -205,8 +205,66 @@ pub struct StrikeRecord {
     pub states: Vec<(StrikeState, f64)>,
 }
 
+/// The farthest landing a hand-measured distance may name, m.
+pub const MAX_TYPED_LANDING_M: f64 = 100.0;
+
+/// Why a hand-measured landing is refused.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum TypedLandingError {
+    #[error("must be a distance in [0, {max_m}] m, got {}", crate::inputs::Num(*value_m))]
+    OutOfRange { value_m: f64, max_m: f64 },
+    #[error("this strike has no unseen landing to score (it aborted, was scored already, or its rig sees its landings)")]
+    NothingToScore,
+}
+
+/// A hand-measured landing distance, checked: finite, within
+/// [0, [`MAX_TYPED_LANDING_M`]] m.
+pub fn check_typed_landing(landing_m: f64) -> Result<f64, TypedLandingError> {
+    if landing_m.is_finite() && (0.0..=MAX_TYPED_LANDING_M).contains(&landing_m) {
+        Ok(landing_m)
+    } else {
+        Err(TypedLandingError::OutOfRange {
+            value_m: landing_m,
+            max_m: MAX_TYPED_LANDING_M,
+        })
+    }
+}
+
 impl StrikeRecord {
     pub fn timing_error_s(&self) -> Option<f64> {
         Some(self.strike_time_s? - self.predicted_strike_time_s?)
+    }
+
+    /// The swing went by on a rig that cannot see the ball (it reported no
+    /// launch speed and no contact), nothing aborted, and no landing came:
+    /// only a landing measured by hand can score this strike.
+    pub fn awaits_typed_landing(&self) -> bool {
+        self.abort_reason.is_none()
+            && self.landing_m.is_none()
+            && self.v0_true_mps.is_none()
+            && self.strike_time_s.is_none()
+            && self.states.iter().any(|(s, _)| *s == StrikeState::Struck)
+    }
+
+    /// Take a landing measured by hand: its distance from the launch point
+    /// (the error is along the target line; a landing means the paddle met
+    /// the ball). What [`Sequence::landing_typed`] does during a strike.
+    pub(super) fn set_typed_landing(&mut self, landing_m: f64) {
+        self.landing_m = Some(landing_m);
+        self.error_m = Some(landing_m - self.target_m);
+        self.hit = true;
+    }
+
+    /// Score a finished strike that [awaits a typed
+    /// landing](Self::awaits_typed_landing) with the distance measured by
+    /// hand, checked as [`check_typed_landing`] does; the record then holds
+    /// what the same landing given during the strike would have put there.
+    pub fn score_typed_landing(&mut self, landing_m: f64) -> Result<(), TypedLandingError> {
+        let landing_m = check_typed_landing(landing_m)?;
+        if !self.awaits_typed_landing() {
+            return Err(TypedLandingError::NothingToScore);
+        }
+        self.set_typed_landing(landing_m);
+        Ok(())
     }
 }

@@ -8,6 +8,7 @@ use crate::tui::effect::{InputTarget, Level};
 use crate::tui::panes::encoders::SetPointError;
 use crate::tui::panes::friction::FrictionInputError;
 use crate::tui::panes::gains::GainInputError;
+use crate::tui::panes::strike::landing::landing_char;
 use crate::tui::panes::strike::StrikeInputError;
 
 /// Why a typed value is refused: it is not a number, or the pane whose
@@ -38,10 +39,14 @@ impl App {
         match action {
             Action::InputChar(c) => {
                 if let Some(i) = &mut s.input {
-                    if i.buffer.len() < MAX_INPUT_CHARS {
-                        i.buffer.push(c);
+                    if i.target == InputTarget::Landing && !landing_char(c) {
+                        i.error = Some(format!("'{c}': the landing takes digits and '.' (metres)"));
+                    } else {
+                        if i.buffer.len() < MAX_INPUT_CHARS {
+                            i.buffer.push(c);
+                        }
+                        i.error = None;
                     }
-                    i.error = None;
                 }
             }
             Action::InputBackspace => {
@@ -50,7 +55,16 @@ impl App {
                     i.error = None;
                 }
             }
-            Action::InputCancel => s.input = None,
+            Action::InputCancel => {
+                // Esc on the landing prompt skips the strike's landing.
+                let landing = s.input.take().map(|i| i.target) == Some(InputTarget::Landing);
+                let effects = if landing {
+                    s.strike.skip_landing()
+                } else {
+                    Vec::new()
+                };
+                self.run(effects);
+            }
             Action::InputCommit => self.commit_input(),
             _ => {}
         }
@@ -81,6 +95,7 @@ impl App {
                     s.strike.commit(i, v, &s.profile).map_err(Into::into)
                 }
                 InputTarget::Field(_, _) => Ok(Vec::new()),
+                InputTarget::Landing => s.strike.commit_landing(v).map_err(Into::into),
             },
         };
         match result {

@@ -20,12 +20,10 @@ pub enum Request {
     Rig(Command),
     StartSweep(SweepPlan),
     CancelSweep,
-    /// Strike at a target with the learned corrections (the sequence arms
-    /// the rig, sets the face, launches, plans and swings).
-    StartStrike {
-        target_m: f64,
-        corrections: crate::strike::Corrections,
-    },
+    /// Strike at a target with the learned corrections and one or two
+    /// cameras (the sequence arms the rig, sets the face, launches, plans
+    /// and swings).
+    StartStrike(super::strike::StrikeOrder),
     CancelStrike,
     /// Replay: after a seek, send the recorded history of the last `span_s`
     /// before the new position (after every sample streamed before it).
@@ -225,10 +223,7 @@ impl RigWorker {
                 }
             }
             Request::CancelSweep => self.abort_sweep("cancelled"),
-            Request::StartStrike {
-                target_m,
-                corrections,
-            } => {
+            Request::StartStrike(order) => {
                 if self.strike.is_some() || self.sweep.is_some() {
                     let _ = self.out.send(Update::StrikeRefused(
                         "a strike or a sweep is already running".into(),
@@ -236,13 +231,17 @@ impl RigWorker {
                     return true;
                 }
                 let built = match &self.strike_factory {
-                    Some(f) => f(target_m, corrections),
+                    Some(f) => f(order),
                     None => Err(super::strike::StrikeSetupError::NoStrikeCamera),
                 };
                 match built {
                     Ok((seq, camera)) => {
-                        let (st, cmds) =
-                            super::strike::ConsoleStrike::start(seq, camera, self.rig.now_s());
+                        let (st, cmds) = super::strike::ConsoleStrike::start(
+                            seq,
+                            camera,
+                            order.two_cameras,
+                            self.rig.now_s(),
+                        );
                         self.strike = Some(st);
                         for c in cmds {
                             self.send_rig(c);

@@ -3,8 +3,9 @@
 //! camera's frames as the rig's clock passes them. The console's pane only
 //! starts, watches and cancels it.
 
-use crate::rig::{Command, Telemetry};
+use crate::rig::{Command, HostClock, Telemetry};
 use crate::strike::camera::StrikeCamera;
+use crate::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use crate::strike::run::{feed_frames, feed_telemetry};
 use crate::strike::sequence::{AbortReason, Sequence, StrikeRecord, StrikeState as SeqState};
 use crate::strike::{Corrections, SwingPlan, TiltChoice};
@@ -13,17 +14,44 @@ use crate::vision::VisionError;
 /// Why no strike could be set up.
 #[derive(Debug, thiserror::Error)]
 pub enum StrikeSetupError {
-    #[error("this rig has no strike camera (the simulated rig's is the one wired so far)")]
+    #[error("this rig has no strike camera: {}", NO_CAMERA_HINT)]
     NoStrikeCamera,
+    #[error("two cameras are for the simulated rig (its world has the second camera); this rig has one live camera")]
+    TwoCamerasNeedSim,
     #[error(transparent)]
     Plan(#[from] crate::strike::PlanError),
     #[error(transparent)]
     Camera(#[from] VisionError),
 }
 
-/// Builds a strike for a target with the learned corrections, or says why not.
+/// How a console on a rig that is not simulated is given its strike camera.
+pub const NO_CAMERA_HINT: &str = "start the console with --camera-dir DIR (a folder another program writes frames into, e.g. `emulate --camera-dir`) or --device /dev/videoN (a webcam)";
+
+/// What the console's strikes see with, as the pane shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StrikeCameras {
+    /// The simulated world's cameras; `second`: the profile has a
+    /// `[camera2]`, so a strike may use both.
+    Simulated { second: bool },
+    /// A live camera on a rig that is not simulated (its description).
+    Live(String),
+    /// A rig that is not simulated and was given no camera.
+    Missing,
+}
+
+/// What one strike is asked for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StrikeOrder {
+    pub target_m: f64,
+    pub corrections: Corrections,
+    /// Both simulated cameras (`[camera]` and `[camera2]`): the planner
+    /// uses the second's reading of the radial offset.
+    pub two_cameras: bool,
+}
+
+/// Builds a strike for an order, or says why not.
 pub type StrikeFactory = Box<
-    dyn Fn(f64, Corrections) -> Result<(Sequence, Box<dyn StrikeCamera + Send>), StrikeSetupError>
+    dyn Fn(StrikeOrder) -> Result<(Sequence, Box<dyn StrikeCamera + Send>), StrikeSetupError>
         + Send,
 >;
 
@@ -35,6 +63,8 @@ pub struct StrikeUpdate {
     pub plan: Option<SwingPlan>,
     pub record: StrikeRecord,
     pub finished: bool,
+    /// The strike used both simulated cameras.
+    pub two_cameras: bool,
 }
 
 /// A strike in progress in the rig worker.
@@ -43,6 +73,7 @@ pub struct ConsoleStrike {
     camera: Box<dyn StrikeCamera + Send>,
     obs: Vec<crate::strike::sequence::Observation>,
     last: Option<(SeqState, bool, bool)>,
+    two_cameras: bool,
 }
 
 impl ConsoleStrike {
@@ -50,6 +81,7 @@ impl ConsoleStrike {
     pub fn start(
         mut seq: Sequence,
         camera: Box<dyn StrikeCamera + Send>,
+        two_cameras: bool,
         now_s: f64,
     ) -> (Self, Vec<Command>) {
         let cmds = seq.start(now_s);
@@ -59,6 +91,7 @@ impl ConsoleStrike {
                 camera,
                 obs: Vec::new(),
                 last: None,
+                two_cameras,
             },
             cmds,
         )
@@ -107,24 +140,61 @@ impl ConsoleStrike {
             plan: r.plan,
             record: r.clone(),
             finished: self.seq.is_finished(),
+            two_cameras: self.two_cameras,
         })
     }
 }
 
-/// Strikes on the simulated rig: each with the world's camera rendering
-/// the launch and the profile's detector finding the ball.
+/// Strikes on the simulated rig: each with the world's camera (or, asked
+/// for two, both of its cameras, as `sim strike --cameras 2`) rendering the
+/// launch and the profile's detector finding the ball.
 pub fn sim_factory(
     p: crate::profile::Profile,
     world: std::sync::Arc<crate::rig::world::World>,
     seed: u64,
 ) -> StrikeFactory {
-    use crate::strike::camera::SimStrikeCamera;
+    use crate::strike::camera::{DualSimStrikeCamera, SimStrikeCamera};
     use crate::strike::sequence::SequenceConfig;
     let count = std::sync::atomic::AtomicU64::new(0);
-    Box::new(move |target_m, corrections| {
+    Box::new(move |order: StrikeOrder| {
         let n = count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let seq = Sequence::new(&p, SequenceConfig::from_profile(&p), target_m, corrections)?;
-        let cam = SimStrikeCamera::new(&p, world.clone(), true, seed.wrapping_add(n))?;
+        let cfg = SequenceConfig {
+            second_camera: order.two_cameras,
+            ..SequenceConfig::from_profile(&p)
+        };
+        let seq = Sequence::new(&p, cfg, order.target_m, order.corrections)?;
+        let seed = seed.wrapping_add(n);
+        let cam: Box<dyn StrikeCamera + Send> = if order.two_cameras {
+            Box::new(DualSimStrikeCamera::new(&p, world.clone(), true, seed)?)
+        } else {
+            Box::new(SimStrikeCamera::new(&p, world.clone(), true, seed)?)
+        };
+        Ok((seq, cam))
+    })
+}
+
+/// Strikes on a rig that is not simulated, with the live camera the CLI's
+/// `strike --camera-dir DIR | --device /dev/videoN` uses, opened afresh for
+/// each strike (a folder's earlier files are not taken) on the rig's clock
+/// (`clock`: `Rig::host_clock`), the swing started `command_lead_s` ahead
+/// (`Rig::command_lead_s`).
+pub fn live_factory(
+    p: crate::profile::Profile,
+    input: LiveInput,
+    clock: HostClock,
+    command_lead_s: f64,
+) -> StrikeFactory {
+    use crate::strike::sequence::SequenceConfig;
+    Box::new(move |order: StrikeOrder| {
+        if order.two_cameras {
+            return Err(StrikeSetupError::TwoCamerasNeedSim);
+        }
+        let cfg = SequenceConfig {
+            start_lead_s: command_lead_s,
+            ..SequenceConfig::from_profile(&p)
+        };
+        let seq = Sequence::new(&p, cfg, order.target_m, order.corrections)?;
+        let cam = LiveStrikeCamera::open(&p, input.clone(), clock.clone())?;
         Ok((seq, Box::new(cam) as Box<dyn StrikeCamera + Send>))
     })
 }

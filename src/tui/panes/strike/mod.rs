@@ -2,6 +2,7 @@
 //! strike-zone height, the current launch with its camera fit and predicted
 //! fall through the zone, what really happened, and the history of tests.
 
+pub mod landing;
 pub mod run;
 pub mod view;
 
@@ -27,6 +28,8 @@ pub enum StrikeInputError {
     TargetDistance { value_m: f64, max_m: f64 },
     #[error("must be within (0, {max_m}] m above the launch point, got {value_m}")]
     ZoneHeight { value_m: f64, max_m: f64 },
+    #[error("the landing {0}")]
+    Landing(#[from] crate::strike::sequence::TypedLandingError),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -131,6 +134,7 @@ impl StrikeState {
                 return self.launch(p, armed);
             }
             Action::Strike => return self.begin_strike(p),
+            Action::ToggleCameras => return self.toggle_cameras(),
             Action::ResetCorrections => return self.reset_corrections(),
             Action::ClearHistory => {
                 self.history.clear();

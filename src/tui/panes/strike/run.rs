@@ -10,7 +10,7 @@ use crate::strike::sequence::StrikeRecord;
 use crate::strike::Planner;
 use crate::tui::effect::{Confirm, Effect, Level};
 use crate::tui::feeds::rig::Request;
-use crate::tui::feeds::strike::StrikeUpdate;
+use crate::tui::feeds::strike::{StrikeCameras, StrikeOrder, StrikeUpdate, NO_CAMERA_HINT};
 
 /// The strikes kept for the history and its plot.
 pub const MAX_STRIKES: usize = 500;
@@ -24,6 +24,13 @@ pub struct Strikes {
     pub feedback: Feedback,
     /// The face's angle now (the encoders' last sample).
     pub tilt_rad: Option<f64>,
+    /// What this rig's strikes see with.
+    pub cameras: StrikeCameras,
+    /// The next strike uses both simulated cameras (`c` switches).
+    pub two_cameras: bool,
+    /// A finished strike waiting for its landing measured by hand (a rig
+    /// that cannot see it); it joins the history once typed or skipped.
+    pub pending_landing: Option<StrikeRecord>,
 }
 
 impl Strikes {
@@ -33,11 +40,42 @@ impl Strikes {
             history: Vec::new(),
             feedback: Feedback::for_profile(p),
             tilt_rad: None,
+            // The console's default rig: the simulated one (the console
+            // says otherwise for another rig).
+            cameras: StrikeCameras::Simulated {
+                second: p.camera2.is_some(),
+            },
+            two_cameras: false,
+            pending_landing: None,
         }
     }
 
+    /// A finished strike: learned from, into the history.
+    pub fn keep(&mut self, r: StrikeRecord) {
+        self.feedback.learn(&r);
+        self.history.push(r);
+        if self.history.len() > MAX_STRIKES {
+            self.history.remove(0);
+        }
+    }
+
+    /// A strike runs (or its landing is still to be typed).
     pub fn running(&self) -> bool {
-        self.live.as_ref().is_some_and(|u| !u.finished)
+        self.live.as_ref().is_some_and(|u| !u.finished) || self.pending_landing.is_some()
+    }
+
+    /// Why this rig's strikes cannot use two cameras, if they cannot.
+    pub fn two_cameras_refused(&self) -> Option<String> {
+        match &self.cameras {
+            StrikeCameras::Simulated { second: true } => None,
+            StrikeCameras::Simulated { second: false } => {
+                Some("two cameras: the profile has no [camera2] section".into())
+            }
+            StrikeCameras::Live(_) | StrikeCameras::Missing => Some(
+                "two cameras are for the simulated rig (its world has the second camera); this rig has one live camera"
+                    .into(),
+            ),
+        }
     }
 }
 
@@ -45,8 +83,20 @@ impl StrikeState {
     /// `S`: strike at the pane's target. Confirmed first while the face is
     /// not at the angle the plan chooses (the rig will move it and fire).
     pub fn begin_strike(&mut self, p: &Profile) -> Vec<Effect> {
+        if self.strikes.pending_landing.is_some() {
+            return vec![Effect::say(
+                Level::Warn,
+                "the last strike's landing is still to be typed (Esc skips it)",
+            )];
+        }
         if self.strikes.running() {
             return vec![Effect::say(Level::Warn, "a strike is already running")];
+        }
+        if self.strikes.cameras == StrikeCameras::Missing {
+            return vec![Effect::say(
+                Level::Error,
+                format!("this rig has no strike camera: {NO_CAMERA_HINT}"),
+            )];
         }
         if self.current.as_ref().is_some_and(|c| !c.finished()) {
             return vec![Effect::say(Level::Warn, "a ball is still in flight")];
@@ -78,11 +128,35 @@ impl StrikeState {
                     self.target_distance_m
                 ),
             ),
-            Effect::Worker(Request::StartStrike {
+            Effect::Worker(Request::StartStrike(StrikeOrder {
                 target_m: self.target_distance_m,
                 corrections: self.strikes.feedback.corrections,
-            }),
+                two_cameras: self.strikes.two_cameras,
+            })),
         ]
+    }
+
+    /// `c`: the next strikes with one camera or two (the simulated rig
+    /// with a `[camera2]` only).
+    pub fn toggle_cameras(&mut self) -> Vec<Effect> {
+        if self.strikes.running() {
+            return vec![Effect::say(
+                Level::Warn,
+                "a strike is running: its cameras stay",
+            )];
+        }
+        if !self.strikes.two_cameras {
+            if let Some(why) = self.strikes.two_cameras_refused() {
+                return vec![Effect::say(Level::Warn, why)];
+            }
+        }
+        self.strikes.two_cameras = !self.strikes.two_cameras;
+        let text = if self.strikes.two_cameras {
+            "strikes use two cameras: [camera] and [camera2] (its radial reading in the plan)"
+        } else {
+            "strikes use one camera: [camera]"
+        };
+        vec![Effect::say(Level::Info, text)]
     }
 
     /// `z`: forget the learned correction.
@@ -94,6 +168,13 @@ impl StrikeState {
     /// The rig worker reports the strike.
     pub fn on_strike(&mut self, u: StrikeUpdate) -> Vec<Effect> {
         let mut out = Vec::new();
+        if u.finished && u.record.awaits_typed_landing() {
+            // A rig that cannot see the landing: asked for before the
+            // strike is learned from and joins the history.
+            let r = u.record.clone();
+            self.strikes.live = Some(u);
+            return self.ask_landing(r);
+        }
         if u.finished {
             let r = &u.record;
             let text = match &r.abort_reason {
@@ -117,11 +198,7 @@ impl StrikeState {
                 None => (Level::Warn, "strike: the paddle missed the ball".into()),
             };
             out.push(Effect::say(text.0, text.1));
-            self.strikes.feedback.learn(r);
-            self.strikes.history.push(r.clone());
-            if self.strikes.history.len() > MAX_STRIKES {
-                self.strikes.history.remove(0);
-            }
+            self.strikes.keep(r.clone());
         }
         self.strikes.live = Some(u);
         out

@@ -6,6 +6,7 @@ use super::super::vision::VisionState;
 use super::super::ViewCtx;
 use super::{LaunchTest, StrikeField, StrikeState};
 use crate::tui::action::PaneId;
+use crate::tui::feeds::strike::StrikeCameras;
 use crate::tui::theme::Theme;
 use crate::tui::widgets::{block, num, opt};
 use ratatui::layout::{Constraint, Layout, Rect};
@@ -97,6 +98,7 @@ fn setup_lines<'a>(s: &StrikeState, cx: &ViewCtx, theme: &Theme) -> Vec<Line<'a>
             theme.muted,
         )
     }));
+    lines.extend(cameras_lines(st, theme));
     if (st.zone_height_m - cx.profile.strike.zone_height_m).abs() > 1e-9 {
         lines.push(Line::from(Span::styled(
             format!(
@@ -107,6 +109,35 @@ fn setup_lines<'a>(s: &StrikeState, cx: &ViewCtx, theme: &Theme) -> Vec<Line<'a>
         )));
     }
     lines
+}
+
+/// Which camera the strikes use, and how to change it.
+fn cameras_lines<'a>(s: &StrikeState, theme: &Theme) -> Vec<Line<'a>> {
+    let line = |text: String, style| {
+        Line::from(vec![
+            Span::styled(format!("{:<24}", "strike cameras"), theme.muted),
+            Span::styled(text, style),
+        ])
+    };
+    match &s.strikes.cameras {
+        StrikeCameras::Simulated { second } => vec![match (s.strikes.two_cameras, second) {
+            (true, _) => line("two, [camera2] too (c)".into(), theme.accent),
+            (false, true) => line("one (c: two)".into(), theme.base),
+            (false, false) => line("one (no [camera2])".into(), theme.base),
+        }],
+        StrikeCameras::Live(name) => vec![
+            line("live".into(), theme.base),
+            Line::from(Span::styled(format!("  {name}"), theme.base)),
+        ],
+        StrikeCameras::Missing => vec![
+            line("none given".into(), theme.warn),
+            Line::from(Span::styled(
+                "  start the console with --camera-dir DIR",
+                theme.warn,
+            )),
+            Line::from(Span::styled("  or --device /dev/videoN", theme.warn)),
+        ],
+    }
 }
 
 fn phase(t: &LaunchTest) -> &'static str {
@@ -231,11 +262,16 @@ fn strike_lines<'a>(s: &StrikeState, theme: &Theme) -> Vec<Line<'a>> {
     let state_style = match (&r.abort_reason, u.finished) {
         (Some(_), _) => theme.error,
         (None, true) if r.hit => theme.ok,
+        (None, true) if r.awaits_typed_landing() => theme.warn,
         (None, true) => theme.warn,
         _ => theme.accent,
     };
     let mut lines = vec![kv(
-        &format!("#{}", s.strikes.history.len() + usize::from(!u.finished)),
+        &format!(
+            "#{}",
+            s.strikes.history.len()
+                + usize::from(!u.finished || s.strikes.pending_landing.is_some())
+        ),
         u.state.name().to_string(),
         state_style,
     )];
@@ -272,8 +308,30 @@ fn strike_lines<'a>(s: &StrikeState, theme: &Theme) -> Vec<Line<'a>> {
         }
         None => lines.push(kv("plan", "—".into(), theme.muted)),
     }
+    if u.two_cameras {
+        lines.push(kv(
+            "radial (cam 2)",
+            match r.measured_offset_m {
+                Some(m) => format!("{} measured by [camera2]", cm(Some(m))),
+                None => "— (no plan yet)".into(),
+            },
+            theme.accent,
+        ));
+    }
     if let Some(a) = &r.abort_reason {
         lines.push(kv("aborted", a.describe(), theme.error));
+    } else if s.strikes.pending_landing.is_some() {
+        lines.push(kv(
+            "landing?",
+            "unseen: type the measured distance (m) below, Esc skips".into(),
+            theme.warn,
+        ));
+    } else if u.finished && r.awaits_typed_landing() {
+        lines.push(kv(
+            "outcome",
+            "no landing typed: teaches nothing".into(),
+            theme.warn,
+        ));
     } else if u.finished {
         lines.push(kv(
             "outcome",
@@ -314,6 +372,9 @@ fn render_strike_history(f: &mut Frame, area: Rect, s: &StrikeState, theme: &The
         .map(|(i, r)| {
             let outcome = match (&r.abort_reason, r.hit) {
                 (Some(a), _) => Cell::from(a.key()).style(theme.error),
+                (None, false) if r.awaits_typed_landing() => {
+                    Cell::from("no landing").style(theme.muted)
+                }
                 (None, true) => Cell::from("hit").style(theme.ok),
                 (None, false) => Cell::from("missed").style(theme.warn),
             };
