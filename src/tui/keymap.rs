@@ -396,17 +396,30 @@ impl Keymap {
         }
     }
 
+    /// Help lines for a pane's own keys (and its prompts').
+    pub fn pane_help(&self, pane: PaneId) -> Vec<(String, &'static str)> {
+        let mut lines: Vec<(String, &'static str)> =
+            self.pane(pane).iter().map(help_line).collect();
+        if pane == PaneId::Strike {
+            lines.push((
+                "0-9 . Enter / Esc".into(),
+                "landing prompt (a rig that cannot see it): metres; Enter accepts, Esc skips",
+            ));
+        }
+        lines
+    }
+
     /// Help lines for a pane: its own keys, then the global ones.
     pub fn help(&self, pane: PaneId) -> Vec<(String, &'static str)> {
-        self.pane(pane)
-            .iter()
-            .chain(self.global.iter())
-            .map(|b| {
-                let keys: Vec<String> = b.keys.iter().map(Key::label).collect();
-                (keys.join(" / "), b.help)
-            })
-            .collect()
+        let mut lines = self.pane_help(pane);
+        lines.extend(self.global.iter().map(help_line));
+        lines
     }
+}
+
+fn help_line(b: &Binding) -> (String, &'static str) {
+    let keys: Vec<String> = b.keys.iter().map(Key::label).collect();
+    (keys.join(" / "), b.help)
 }
 
 #[cfg(test)]

@@ -385,7 +385,7 @@ fn render_help(f: &mut Frame, area: Rect, s: &State, theme: &Theme, keymap: &Key
         format!("{} — keys", s.pane.title()),
         theme.title,
     ))];
-    let n_pane = keymap.pane(s.pane).len();
+    let n_pane = keymap.pane_help(s.pane).len();
     for (i, (k, h)) in entries.iter().enumerate() {
         if i == n_pane {
             lines.push(Line::from(Span::styled("everywhere", theme.title)));
