@@ -1098,6 +1098,34 @@ fn option_cases() -> Vec<Case> {
         case(&["tui", "--theme", "nosuchtheme"], "nosuchtheme"),
         case(&["tui", "--replay", "/no/such/run"], "--replay"),
         case(&["--json", "tui"], "interactive"),
+        // The console's strike cameras, checked as `strike` checks them.
+        case(&["tui", "--cameras", "3"], "--cameras must be 1 or 2"),
+        case(&["tui", "--camera-dir", "/tmp"], "not simulated"),
+        case(&["tui", "--device", "/dev/video97"], "not simulated"),
+        case(
+            &["--rig", "serial:/dev/pts/999", "tui", "--cameras", "2"],
+            "--cameras 2 is for the simulated rig",
+        ),
+        case(
+            &[
+                "--rig",
+                "serial:/dev/pts/999",
+                "tui",
+                "--camera-dir",
+                "/no/such/camera-folder",
+            ],
+            "/no/such/camera-folder",
+        ),
+        case(
+            &[
+                "--rig",
+                "serial:/dev/pts/999",
+                "tui",
+                "--device",
+                "/dev/video97",
+            ],
+            "/dev/video97",
+        ),
         // --set: spelling, type and range.
         case(&["--set", "ball.mass_kg=1e400", "status"], "ball.mass_kg"),
         case(&["--set", "ball.mass_kg=NaN", "status"], "ball.mass_kg"),

@@ -396,6 +396,12 @@ fn the_console_drives_a_serial_rig_over_a_pty() {
     // The link's counters in the status bar, frames flowing.
     let s = t.wait_for_screen(|s| s.contains(" link tx ") && s.contains(" rtt "), 30);
     assert!(!s.contains("LINK LOST"), "{s}");
+    // No strike camera was given: the Strike pane says how to give one.
+    t.keys(&["5"]);
+    t.wait_for("start the console with --camera-dir DIR", 30);
+    t.keys(&["S"]);
+    t.wait_for("no strike camera: start the console with --camera-dir", 30);
+    t.keys(&["1"]);
     t.keys(&["A"]);
     t.wait_for("ARMED", 30);
     // The board goes away: the console says so.
@@ -418,4 +424,120 @@ fn the_console_drives_a_serial_rig_over_a_pty() {
     }
     t.wait_for("console closed", 30);
     t.wait_for("exit=", 30);
+}
+
+/// A strike from the console on a serial rig: `emulate --pty --camera-dir`
+/// as the board and its camera, the console given the same folder
+/// (`tui --camera-dir`). The strike runs on the live camera's frames; the
+/// rig cannot see the landing, so the pane asks for it: a letter and an
+/// out-of-range distance are refused with the prompt kept, a good one is
+/// accepted and scores the strike, which the history and the learned
+/// correction show.
+#[test]
+fn a_console_strike_on_a_serial_rig_asks_for_the_landing() {
+    if !have_tmux() {
+        eprintln!("tui_e2e: tmux is not installed; skipping the serial strike test");
+        return;
+    }
+    use std::io::BufRead;
+    let dir = tempfile::tempdir().unwrap();
+    let profile = dir.path().join("rig.toml");
+    std::fs::write(&profile, ballstriker::profile::EMBEDDED_DEFAULT).unwrap();
+    let camera = dir.path().join("camera");
+    std::fs::create_dir(&camera).unwrap();
+    let exe = env!("CARGO_BIN_EXE_ballstriker");
+    let mut emu = Command::new(exe)
+        .args(["--seed", "11", "emulate", "--pty", "--camera-dir"])
+        .arg(&camera)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(emu.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let pty = line.trim().to_string();
+    assert!(pty.starts_with("/dev/"), "first line {line:?}");
+    let t = Tmux::start(dir.path(), 200, 50);
+    t.wait_for("e2e$", 30);
+    t.text(&format!(
+        "BALLSTRIKER_LOGS={} {exe} --profile {} --rig serial:{pty} tui --camera-dir {}; echo exit=$?",
+        dir.path().join("logs").display(),
+        profile.display(),
+        camera.display()
+    ));
+    t.keys(&["Enter"]);
+    t.wait_for("1 Encoders", 60);
+    t.wait_for_screen(|s| s.contains(" link tx ") && s.contains(" rtt "), 30);
+    t.keys(&["5"]);
+    t.wait_for("live folder", 30);
+    // Two cameras are for the simulated rig.
+    t.keys(&["c"]);
+    t.wait_for("two cameras are for the simulated rig", 30);
+    // A busy machine can stall the host past the board's 20 ms watchdog
+    // (the strike then aborts): clear the latch and strike again.
+    let mut prompted = false;
+    for attempt in 1..=3 {
+        t.keys(&["S"]);
+        let s = t.wait_for_screen(|s| s.contains("Strike?") || s.contains("strike #"), 30);
+        if s.contains("Strike?") {
+            t.keys(&["y"]);
+        }
+        let s = t.wait_for_screen(
+            |s| s.contains("measured landing (m):") || s.contains("strike aborted"),
+            90,
+        );
+        if s.contains("measured landing (m):") {
+            prompted = true;
+            break;
+        }
+        eprintln!("strike {attempt} aborted (a host stall?), retrying:\n{s}");
+        t.keys(&["R"]);
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    assert!(prompted, "no strike reached the landing prompt");
+    let s = t.screen();
+    assert!(s.contains("Esc skips"), "{s}");
+    assert!(s.contains("landing?"), "{s}");
+    // A letter does not go in; an out-of-range distance is refused, the prompt stays.
+    t.text("x");
+    t.wait_for("the landing takes digits and '.'", 30);
+    t.text("250");
+    t.keys(&["Enter"]);
+    let s = t.wait_for("must be a distance in [0, 100] m, got 250", 30);
+    assert!(s.contains("measured landing (m): 250"), "{s}");
+    t.keys(&["BSpace", "BSpace", "BSpace"]);
+    t.text("2.05");
+    t.keys(&["Enter"]);
+    let s = t.wait_for("landed 2.050 m", 30);
+    assert!(
+        !s.contains("measured landing (m):"),
+        "the prompt closed: {s}"
+    );
+    // The strike's record, the history and the learned correction.
+    assert!(s.contains("landed 2.05 m"), "{s}");
+    // Learned from: the range correction moved off zero.
+    assert!(
+        s.lines().any(|l| l.contains("learned")
+            && l.contains("range +")
+            && !l.contains("range +0.0 cm")),
+        "{s}"
+    );
+    assert!(
+        s.lines()
+            .any(|l| l.contains("hit") && l.contains("2.05") && l.contains("+5.0 cm")),
+        "{s}"
+    );
+    t.keys(&["q"]);
+    let s = t.wait_for_screen(
+        |s| s.contains("Disarm and quit?") || s.contains("console closed"),
+        30,
+    );
+    if s.contains("Disarm and quit?") {
+        t.keys(&["y"]);
+    }
+    t.wait_for("exit=0", 30);
+    let _ = emu.kill();
+    let _ = emu.wait();
 }

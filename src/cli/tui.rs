@@ -27,7 +27,7 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-#[derive(Args, Debug, Default)]
+#[derive(Args, Debug)]
 pub struct TuiArgs {
     /// Colour theme: dark (default), light, mono (the default under NO_COLOR), or a path to a .toml file.
     #[arg(long)]
@@ -59,6 +59,23 @@ pub struct TuiArgs {
     /// A rig that is not simulated: the strike camera is this webcam (/dev/videoN).
     #[arg(long, value_name = "DEVICE")]
     pub device: Option<String>,
+}
+
+/// `ballstriker` with no command: the flags' defaults.
+impl Default for TuiArgs {
+    fn default() -> Self {
+        Self {
+            theme: None,
+            replay: None,
+            fps: None,
+            export_dir: None,
+            no_log: false,
+            no_camera: false,
+            cameras: 1,
+            camera_dir: None,
+            device: None,
+        }
+    }
 }
 
 /// The strike camera the console was given, checked against the rig (as
@@ -135,9 +152,6 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         other if other.starts_with("serial:") => Some(other["serial:".len()..].to_string()),
         other => bail!("--rig {other}: expected sim or serial:PATH[@BAUD]"),
     };
-    if !std::io::stdout().is_terminal() {
-        bail!("the console needs a terminal on stdout (use the other commands for scripts)");
-    }
     let p = &ctx.profile.profile;
     let (live, two_cameras) = strike_cameras(a, serial.is_none(), p)?;
     // A live camera is opened once now, so a missing one says so before the
@@ -150,6 +164,9 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         ),
         None => None,
     };
+    if !std::io::stdout().is_terminal() {
+        bail!("the console needs a terminal on stdout (use the other commands for scripts)");
+    }
     // The console runs the simulated rig at wall-clock pace, or the serial one.
     let world = ctx.world()?;
     let rig: Box<dyn Rig> = match &serial {

@@ -7,6 +7,7 @@
 //! nothing).
 
 use super::{StrikeInputError, StrikeState};
+use crate::rig::Command;
 use crate::strike::sequence::StrikeRecord;
 use crate::tui::effect::{Effect, InputTarget, Level, TextInput};
 
@@ -22,14 +23,17 @@ pub fn landing_char(c: char) -> bool {
 
 impl StrikeState {
     /// The finished strike `r` awaits its landing: keep it aside and ask.
+    /// The rig is disarmed first (the operator walks out to measure; the
+    /// CLI's strike disarms at its end too).
     pub(super) fn ask_landing(&mut self, r: StrikeRecord) -> Vec<Effect> {
         let n = self.strikes.history.len() + 1;
         self.strikes.pending_landing = Some(r);
         vec![
+            Effect::Rig(Command::Disarm),
             Effect::say(
                 Level::Warn,
                 format!(
-                    "strike #{n}: the rig cannot see the landing: type the distance measured from the launch point (m)"
+                    "strike #{n}: the rig cannot see the landing (disarmed): type the distance measured from the launch point (m)"
                 ),
             ),
             Effect::Input(TextInput::new(InputTarget::Landing, "")),

@@ -145,6 +145,7 @@ fn an_unseen_landing_is_asked_for_and_scores_the_strike_as_the_cli_does() {
         "{fx:?}"
     );
     assert!(said(&fx, Level::Warn, "cannot see the landing"), "{fx:?}");
+    assert_eq!(fx.first(), Some(&Effect::Rig(Command::Disarm)), "{fx:?}");
     // Not learned from, not in the history, until answered; no new strike.
     assert!(st.strikes.history.is_empty());
     assert_eq!(st.strikes.feedback.strikes_learned, 0);
