@@ -186,6 +186,13 @@ fn console_end_to_end_in_tmux() {
     t.wait_for("gains (Enter edits", 30);
     t.keys(&["5"]);
     t.wait_for("launch test", 30);
+    // One strike camera by default; c switches to both (the default
+    // profile has a [camera2]) and back.
+    t.wait_for("one (c: two)", 30);
+    t.keys(&["c"]);
+    t.wait_for("two, [camera2] too (c)", 30);
+    t.keys(&["c"]);
+    t.wait_for("one (c: two)", 30);
     t.keys(&["BTab"]);
     t.wait_for("gains (Enter edits", 30);
     t.keys(&["?"]);
