@@ -176,6 +176,44 @@ fn signalled() -> bool {
     ballstriker::signals::pending().is_some()
 }
 
+/// `--cameras N` on a rig (`sim`: the simulated one): true for two, which
+/// only the simulated rig with a `[camera2]` has.
+pub(super) fn two_cameras(
+    n: u32,
+    sim: bool,
+    p: &ballstriker::profile::Profile,
+) -> anyhow::Result<bool> {
+    Ok(match n {
+        1 => false,
+        2 if !sim => bail!(
+            "--cameras 2 is for the simulated rig (its world has the second camera); a rig that is not simulated has one live camera"
+        ),
+        2 if p.camera2.is_none() => bail!("--cameras 2: the profile has no [camera2]"),
+        2 => true,
+        n => bail!("--cameras must be 1 or 2, got {n}"),
+    })
+}
+
+/// The live camera `--camera-dir DIR` or `--device DEV` names, if either.
+pub(super) fn live_input(
+    camera_dir: &Option<PathBuf>,
+    device: &Option<String>,
+) -> Option<LiveInput> {
+    match (camera_dir, device) {
+        (Some(d), _) => Some(LiveInput::Folder(d.clone())),
+        (None, Some(dev)) => Some(LiveInput::Device(dev.clone())),
+        (None, None) => None,
+    }
+}
+
+/// The option a live camera was given with, for its errors.
+pub(super) fn describe_input(input: &LiveInput) -> String {
+    match input {
+        LiveInput::Folder(d) => format!("--camera-dir {}", d.display()),
+        LiveInput::Device(d) => format!("--device {d}"),
+    }
+}
+
 /// One strike on the current rig.
 pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     let p = &ctx.profile.profile;
@@ -184,15 +222,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         ballstriker::strike::sequence::check_typed_landing(l)
             .map_err(|e| anyhow::anyhow!("--landing-m {e}"))?;
     }
-    let two = match a.cameras {
-        1 => false,
-        2 if !ctx.is_sim() => bail!(
-            "--cameras 2 is for the simulated rig (its world has the second camera); a rig that is not simulated has one live camera"
-        ),
-        2 if p.camera2.is_none() => bail!("--cameras 2: the profile has no [camera2]"),
-        2 => true,
-        n => bail!("--cameras must be 1 or 2, got {n}"),
-    };
+    let two = two_cameras(a.cameras, ctx.is_sim(), p)?;
     let path = corrections_path(a);
     let mut fb = load_feedback(&path, p, a.reset_corrections)?;
     let base_cfg = SequenceConfig {
@@ -201,11 +231,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     };
     // Refuse an unreachable target before anything opens.
     Sequence::new(p, base_cfg, target_m, fb.corrections).map_err(unreachable_error)?;
-    let live = match (&a.camera_dir, &a.device) {
-        (Some(d), _) => Some(LiveInput::Folder(d.clone())),
-        (None, Some(dev)) => Some(LiveInput::Device(dev.clone())),
-        (None, None) => None,
-    };
+    let live = live_input(&a.camera_dir, &a.device);
     // The camera first (a missing one says so before the rig is opened),
     // on the rig's clock once the rig is.
     let (mut rig, mut camera, camera_name): (_, Box<dyn StrikeCamera>, String) = match live {
@@ -228,10 +254,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
             }
         }
         Some(input) => {
-            let what = match &input {
-                LiveInput::Folder(d) => format!("--camera-dir {}", d.display()),
-                LiveInput::Device(d) => format!("--device {d}"),
-            };
+            let what = describe_input(&input);
             let mut cam = LiveStrikeCamera::open(p, input, HostClock::new(|_| None))
                 .with_context(|| what.clone())?;
             let rig = super::make_rig(ctx)?;

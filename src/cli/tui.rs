@@ -87,33 +87,14 @@ fn strike_cameras(
     sim: bool,
     p: &ballstriker::profile::Profile,
 ) -> anyhow::Result<(Option<LiveInput>, bool)> {
-    let two = match a.cameras {
-        1 => false,
-        2 if !sim => bail!(
-            "--cameras 2 is for the simulated rig (its world has the second camera); a rig that is not simulated has one live camera"
-        ),
-        2 if p.camera2.is_none() => bail!("--cameras 2: the profile has no [camera2]"),
-        2 => true,
-        n => bail!("--cameras must be 1 or 2, got {n}"),
-    };
-    let live = match (&a.camera_dir, &a.device) {
-        (Some(d), _) => Some(LiveInput::Folder(d.clone())),
-        (None, Some(dev)) => Some(LiveInput::Device(dev.clone())),
-        (None, None) => None,
-    };
+    let two = super::strike::two_cameras(a.cameras, sim, p)?;
+    let live = super::strike::live_input(&a.camera_dir, &a.device);
     if live.is_some() && sim {
         bail!(
             "--camera-dir and --device are for a rig that is not simulated; the simulated rig's camera is the world's"
         );
     }
     Ok((live, two))
-}
-
-fn describe_input(input: &LiveInput) -> String {
-    match input {
-        LiveInput::Folder(d) => format!("--camera-dir {}", d.display()),
-        LiveInput::Device(d) => format!("--device {d}"),
-    }
 }
 
 /// The default redraw cap.
@@ -159,7 +140,7 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
     let live_name = match &live {
         Some(input) => Some(
             LiveStrikeCamera::open(p, input.clone(), HostClock::new(|_| None))
-                .with_context(|| describe_input(input))?
+                .with_context(|| super::strike::describe_input(input))?
                 .describe(),
         ),
         None => None,
