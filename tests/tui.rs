@@ -1957,3 +1957,7 @@ fn the_estop_key_latches_the_rig_before_the_worker_serves_anything() {
     assert_eq!(queued.last(), Some(&Request::Rig(Command::EStop)));
     assert!(queued.len() > 50, "{}", queued.len());
 }
+
+// The Strike pane's cameras and landing prompt through the app.
+#[path = "tui/strikes.rs"]
+mod strikes;
