@@ -479,8 +479,25 @@ fn vision_sim_with_two_cameras_reports_the_depth_and_v0() {
     let rel = tv["v0_rel_error"].as_f64().unwrap();
     assert!(rel.abs() <= 0.003, "{tv}");
     assert!(tv["v0_mps"].as_f64().unwrap() > 5.0);
-    // The first camera's report is the one-camera report.
-    let one = bin().args(["vision", "--sim", "--json"]).output().unwrap();
+    // Each camera's launch point was read first, from the resting ball in
+    // every frame, a few mm off where the profile puts it.
+    let lps = tv["launch_points"].as_array().unwrap();
+    assert_eq!(lps.len(), 2);
+    for lp in lps {
+        assert_eq!(lp["detected"], lp["frames"], "{lp}");
+        let h0 = lp["height_offset_m"].as_f64().unwrap();
+        assert!(h0.abs() < 0.03, "{lp}");
+        let c = lp["center_height_m"].as_f64().unwrap();
+        let c0 = lp["profile_center_height_m"].as_f64().unwrap();
+        assert!((c - (c0 - h0)).abs() < 1e-12, "{lp}");
+    }
+    // The first camera's report is the one-camera report, at the centre
+    // height its launch point gave.
+    let set = format!("camera.center_height_m={}", lps[0]["center_height_m"]);
+    let one = bin()
+        .args(["vision", "--sim", "--json", "--set", &set])
+        .output()
+        .unwrap();
     let one = json_of(&one);
     assert_eq!(one["per_launch"], j["per_launch"]);
     assert!(
@@ -489,6 +506,16 @@ fn vision_sim_with_two_cameras_reports_the_depth_and_v0() {
             .unwrap()
             > 0.9
     );
+    // Seed 7 read the launch points 13.6 mm low and 16.3 mm high: taking
+    // them where the profile puts them (and every detection) gave v0 0.63 %
+    // low; 0.07 % with them read.
+    let o = bin()
+        .args(["--seed", "7", "vision", "--sim", "--cameras", "2", "--json"])
+        .output()
+        .unwrap();
+    let tv = &json_of(&o)["two_view"];
+    let rel = tv["v0_rel_error"].as_f64().unwrap();
+    assert!(rel.abs() <= 0.003, "{tv}");
 }
 
 /// Write every frame of a simulated camera as PNGs in `dir`, with its
@@ -524,18 +551,6 @@ fn two_recorded_inputs_fit_together_as_the_simulated_two_camera_run_does() {
     let (csv1, _) = write_clip(&one.camera, &dir1);
     let (csv2, n2) = write_clip(&two.camera, &dir2);
     let seed_arg = seed.to_string();
-    let o = bin()
-        .args(["--json", "--seed", &seed_arg, "vision", "--input"])
-        .arg(&dir1)
-        .arg("--timestamps")
-        .arg(&csv1)
-        .arg("--input2")
-        .arg(&dir2)
-        .arg("--timestamps2")
-        .arg(&csv2)
-        .output()
-        .unwrap();
-    let j = json_of(&o);
     let sim = json_of(
         &bin()
             .args([
@@ -550,6 +565,26 @@ fn two_recorded_inputs_fit_together_as_the_simulated_two_camera_run_does() {
             .output()
             .unwrap(),
     );
+    // The recording is read with the launch points the simulated run read
+    // (on a rig: `calibrate launch-point` for each camera).
+    let lps = &sim["two_view"]["launch_points"];
+    let set1 = format!("camera.center_height_m={}", lps[0]["center_height_m"]);
+    let set2 = format!("camera2.center_height_m={}", lps[1]["center_height_m"]);
+    let o = bin()
+        .args([
+            "--json", "--seed", &seed_arg, "--set", &set1, "--set", &set2,
+        ])
+        .args(["vision", "--input"])
+        .arg(&dir1)
+        .arg("--timestamps")
+        .arg(&csv1)
+        .arg("--input2")
+        .arg(&dir2)
+        .arg("--timestamps2")
+        .arg(&csv2)
+        .output()
+        .unwrap();
+    let j = json_of(&o);
     assert_eq!(j["cameras"], 2);
     assert!(
         j["source"].as_str().unwrap().contains("cam1"),

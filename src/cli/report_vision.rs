@@ -6,6 +6,7 @@ use ballstriker::vision::camera::CameraGrant;
 use ballstriker::vision::detect::RejectCounts;
 use ballstriker::vision::eval::{LaunchScore, SimRunOptions, SimScore};
 use ballstriker::vision::eval_two::{TwoViewLaunch, TwoViewScore};
+use ballstriker::vision::launch_calib::LaunchPointReading;
 use ballstriker::vision::track::{LaunchFit, TimestampModel};
 use ballstriker::vision::two_view::LateralFit;
 use ballstriker::vision::Detection;
@@ -406,6 +407,9 @@ impl From<&TwoViewLaunch> for TwoViewLaunchReport {
 /// The two views fitted together, over the launches.
 #[derive(Debug, Clone, Serialize)]
 pub struct TwoViewSummary {
+    /// Each camera's launch point, read before the launches (the run's
+    /// calibrations use the `center_height_m` they give).
+    pub launch_points: [LaunchPointReading; 2],
     pub v0_mps: Option<f64>,
     pub v0_true_mps: Option<f64>,
     pub v0_rel_error: Option<f64>,
@@ -448,6 +452,7 @@ impl TwoCameraVisionReport {
                 ms_per_frame: second.ms_per_frame,
             },
             two_view: TwoViewSummary {
+                launch_points: s.launch_points,
                 v0_mps: l0.and_then(|l| l.v0_mps),
                 v0_true_mps: l0.map(|l| l.v0_true_mps),
                 v0_rel_error: l0.and_then(|l| l.v0_rel_error),
@@ -466,7 +471,19 @@ impl TwoCameraVisionReport {
 
 impl Report for TwoCameraVisionReport {
     fn text(&self) -> String {
-        let mut t = String::from("camera 1:\n");
+        let mut t = String::new();
+        for (i, lp) in self.two_view.launch_points.iter().enumerate() {
+            t.push_str(&format!(
+                "camera {}: launch point reads {:+.1} mm high ({} of {} frames): center height {:.4} m (profile {:.4} m)\n",
+                i + 1,
+                1e3 * lp.height_offset_m,
+                lp.detected,
+                lp.frames,
+                lp.center_height_m,
+                lp.profile_center_height_m,
+            ));
+        }
+        t.push_str("camera 1:\n");
         t.push_str(&self.first.text());
         t.push_str("camera 2:\n");
         t.push_str(&self.second.text());

@@ -7,11 +7,11 @@ use super::{parse_pair, CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
 use ballstriker::vision::calib::{calibrate_grid_folder, GridOptions, RulerCalibration};
 use ballstriker::vision::detect::DetectorConfig;
-use ballstriker::vision::eval::{median, run_sim, SceneChange, SimRunOptions};
+use ballstriker::vision::eval::{run_sim, SceneChange, SimRunOptions};
 use ballstriker::vision::eval_two::run_sim_two;
 use ballstriker::vision::launch_calib::{self, LaunchCalibError, LaunchSource};
 use ballstriker::vision::worker::WorkerOptions;
-use ballstriker::vision::{Calibration, Detector};
+use ballstriker::vision::Calibration;
 use clap::{Args, Subcommand};
 use serde_json::{json, Value};
 use std::path::PathBuf;
@@ -386,7 +386,6 @@ fn calibrate_latency(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
 }
 
 fn calibrate_launch_point(ctx: &Ctx, frames: u64, save: bool) -> CmdResult {
-    use ballstriker::vision::source::FrameSource;
     if !(3..=10_000).contains(&frames) {
         bail!("--frames must be in 3..=10000, got {frames}");
     }
@@ -397,38 +396,13 @@ fn calibrate_launch_point(ctx: &Ctx, frames: u64, save: bool) -> CmdResult {
         );
     }
     let p = &ctx.profile.profile;
-    let calib = Calibration::from_profile(&p.camera)?;
-    let cfg = DetectorConfig::for_rig(
-        p,
-        &calib,
-        p.camera.width_px,
-        p.camera.height_px,
-        DetectorConfig::default_roi_half_width_m(p),
-    )?;
-    let mut detector = Detector::new(cfg)?;
-    let mut camera = ctx.world()?.resting_ball_camera(frames, ctx.seed())?;
-    let (mut xs, mut hs) = (Vec::new(), Vec::new());
-    while let Some(frame) = camera.next_frame()? {
-        if let Some(d) = detector.detect(&frame.image, &calib)?.detection {
-            xs.push(d.x_m);
-            hs.push(d.y_m);
-        }
-    }
-    if hs.len() * 2 < frames as usize {
-        bail!(
-            "the resting ball was found in only {} of {frames} frames; is it on the tube's mouth and in view?",
-            hs.len()
-        );
-    }
-    // The ball's centre is at the launch point: heights read h0 too high
-    // mean the camera looks h0 lower than the profile says.
-    let h0 = median(&hs);
-    let center_height_m = p.camera.center_height_m - h0;
+    let r = launch_calib::read_launch_point(p, ctx.world()?.as_ref(), frames, ctx.seed())?;
+    let (h0, center_height_m) = (r.height_offset_m, r.center_height_m);
     let mut out = json!({
         "height_offset_m": h0,
-        "lateral_offset_m": median(&xs),
+        "lateral_offset_m": r.lateral_offset_m,
         "frames": frames,
-        "detected": hs.len(),
+        "detected": r.detected,
         "camera_center_height_m": center_height_m,
         "profile_center_height_m": p.camera.center_height_m,
     });
@@ -438,7 +412,7 @@ fn calibrate_launch_point(ctx: &Ctx, frames: u64, save: bool) -> CmdResult {
     let text = format!(
         "launch point reads {:+.1} mm high ({} of {frames} frames): camera.center_height_m {:.4} m (profile {:.4} m){}",
         h0 * 1e3,
-        hs.len(),
+        r.detected,
         center_height_m,
         p.camera.center_height_m,
         if save { "; saved" } else { "" }

@@ -147,8 +147,8 @@ pub fn run_two(ctx: &Ctx, a: &VisionArgs, first: ViewInput, second: ViewInput) -
         ..FitOptions::default()
     };
     let gap_s = WorkerOptions::default().launch_gap_s;
-    let t1 = view_tracks(&res1, sum1.clock, gap_s);
-    let t2 = view_tracks(&res2, sum2.clock, gap_s);
+    let t1 = view_tracks(&res1, sum1.clock, p.camera.exposure_s, gap_s);
+    let t2 = view_tracks(&res2, sum2.clock, p2.camera.exposure_s, gap_s);
     let paired =
         fit_paired_views(&model, &t1, &t2, &fit).with_context(|| format!("{name1} and {name2}"))?;
     Output::report(&TwoInputVisionReport::of(rep1, rep2, &paired))

@@ -1,12 +1,16 @@
 //! Scoring the two-camera pipeline on the simulated world: each camera's
-//! footage of the same launches goes through its own worker (the profile's
-//! detector and calibration for that camera), the two tracks are combined
+//! launch point is read first (a ball resting on the tube's mouth, as
+//! `calibrate launch-point` reads it), then each camera's footage of the
+//! same launches goes through its own worker (the profile's detector and
+//! calibration for that camera, at the centre height that reading gives),
+//! the two tracks are combined
 //! by [`fit_two_views`], and the result is scored against the world's
 //! truth: the launch speed, and the ball's offset along the first camera's
 //! line of sight (its depth, which only the second camera sees) where it
 //! falls through the strike zone and at every frame.
 
 use super::eval::{score_launches, LaunchScore, SimRunOptions, SimScore};
+use super::launch_calib::{read_launch_point, LaunchPointReading};
 use super::sim_camera::BallTruth;
 use super::track::FitOptions;
 use super::two_view::{fit_two_views, TwoViewFit, ViewTrack};
@@ -39,9 +43,15 @@ pub struct TwoViewLaunch {
     pub clock_offset_fit_s: Option<f64>,
 }
 
+/// Frames of the resting ball each camera's launch point is read from.
+pub const LAUNCH_POINT_FRAMES: u64 = 30;
+
 /// The two-camera run.
 #[derive(Debug, Clone, Serialize)]
 pub struct TwoViewScore {
+    /// Each camera's launch point, read before the launches; the run's
+    /// calibrations use the `center_height_m` they give.
+    pub launch_points: [LaunchPointReading; 2],
     /// Each camera's own score, as `vision --sim` gives it for one camera.
     pub first: SimScore,
     pub second: SimScore,
@@ -58,18 +68,19 @@ fn rms(v: &[f64]) -> Option<f64> {
     (!v.is_empty()).then(|| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt())
 }
 
-fn view_track(s: &LaunchScore) -> ViewTrack {
+fn view_track(s: &LaunchScore, exposure_s: f64) -> ViewTrack {
     ViewTrack {
         points: s.track.clone(),
         lateral_m: s.lateral_m.clone(),
         clock: s.clock,
+        exposure_s,
     }
 }
 
 /// Run `opts.launches` launches seen by both cameras of `opts.world` (the
 /// profile's exact world when `None`) and score the two-view fit.
 pub fn run_sim_two(profile: &Profile, opts: &SimRunOptions) -> Result<TwoViewScore, VisionError> {
-    let second_profile = profile.second_view().ok_or_else(|| VisionError::Config {
+    let mut second_profile = profile.second_view().ok_or_else(|| VisionError::Config {
         field: "camera2",
         message: "two cameras need a [camera2] section in the profile".into(),
     })?;
@@ -77,6 +88,27 @@ pub fn run_sim_two(profile: &Profile, opts: &SimRunOptions) -> Result<TwoViewSco
         Some(w) => w.clone(),
         None => Arc::new(World::exact(profile)),
     };
+    let second_world = world.second_view().ok_or_else(|| VisionError::Config {
+        field: "camera2",
+        message: "the simulated world has no second camera".into(),
+    })?;
+    // Each camera's launch point first (a ball resting on the tube's mouth):
+    // the fit takes the ball to leave from height 0, and a camera aimed or
+    // scaled ~1 % off reads the launch point up to ~2 cm away from it,
+    // which the track's shape cannot tell from a different launch speed.
+    let launch_points = [
+        read_launch_point(profile, &world, LAUNCH_POINT_FRAMES, opts.seed)?,
+        read_launch_point(
+            &second_profile,
+            &second_world,
+            LAUNCH_POINT_FRAMES,
+            opts.seed,
+        )?,
+    ];
+    let mut first_profile = profile.clone();
+    first_profile.camera.center_height_m = launch_points[0].center_height_m;
+    second_profile.camera.center_height_m = launch_points[1].center_height_m;
+    let profile = &first_profile;
     let truth = world.truth(profile);
     let latency2 = truth.camera2_latency_s.ok_or_else(|| VisionError::Config {
         field: "camera2",
@@ -121,7 +153,10 @@ pub fn run_sim_two(profile: &Profile, opts: &SimRunOptions) -> Result<TwoViewSco
             clock_offset_true_s: latency2 - truth.camera_latency_s,
             clock_offset_fit_s: None,
         };
-        let (va, vb) = (view_track(a), view_track(b));
+        let (va, vb) = (
+            view_track(a, profile.camera.exposure_s),
+            view_track(b, second_profile.camera.exposure_s),
+        );
         match fit_two_views(&model, &va, &vb, &fit_opts) {
             Ok(f) => {
                 l.v0_rel_error = Some((f.v0_mps - a.v0_true_mps) / a.v0_true_mps);
@@ -164,6 +199,7 @@ pub fn run_sim_two(profile: &Profile, opts: &SimRunOptions) -> Result<TwoViewSco
         .filter_map(|l| l.v0_rel_error.map(f64::abs))
         .collect();
     Ok(TwoViewScore {
+        launch_points,
         first,
         second,
         depth_error_rms_m: rms(&depth),

@@ -13,10 +13,11 @@ use serde::Serialize;
 
 /// One view's detections split into launches: a detection more than
 /// `gap_s` after the previous one starts a new launch. Every launch gets
-/// the view's frame clock.
+/// the view's frame clock and the camera's exposure (`exposure_s`).
 pub fn view_tracks(
     results: &[FrameResult],
     clock: Option<TimestampModel>,
+    exposure_s: f64,
     gap_s: f64,
 ) -> Vec<ViewTrack> {
     let mut tracks: Vec<ViewTrack> = Vec::new();
@@ -31,6 +32,7 @@ pub fn view_tracks(
                 points: Vec::new(),
                 lateral_m: Vec::new(),
                 clock,
+                exposure_s,
             });
         }
         if let Some(tr) = tracks.last_mut() {
