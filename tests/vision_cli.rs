@@ -508,7 +508,8 @@ fn vision_sim_with_two_cameras_reports_the_depth_and_v0() {
     );
     // Seed 7 read the launch points 13.6 mm low and 16.3 mm high: taking
     // them where the profile puts them (and every detection) gave v0 0.63 %
-    // low; 0.07 % with them read.
+    // low and the clock offset 2.3 ms off; 0.07 % and 0.1 ms with them read
+    // and the clock offset from the joint fit's launch times.
     let o = bin()
         .args(["--seed", "7", "vision", "--sim", "--cameras", "2", "--json"])
         .output()
@@ -516,6 +517,10 @@ fn vision_sim_with_two_cameras_reports_the_depth_and_v0() {
     let tv = &json_of(&o)["two_view"];
     let rel = tv["v0_rel_error"].as_f64().unwrap();
     assert!(rel.abs() <= 0.003, "{tv}");
+    let l = &tv["per_launch"][0];
+    let clock_error_s =
+        l["clock_offset_fit_s"].as_f64().unwrap() - l["clock_offset_true_s"].as_f64().unwrap();
+    assert!(clock_error_s.abs() < 1.5e-3, "{l}");
 }
 
 /// Write every frame of a simulated camera as PNGs in `dir`, with its

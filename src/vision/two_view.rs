@@ -65,11 +65,15 @@ pub struct TwoViewFit {
     pub height_scales: [f64; 2],
     /// Each view's points that joint fit used.
     pub joint_points_used: [usize; 2],
+    /// Each view's launch time on its own clock, from the joint fit (the
+    /// sideways fits' τ = 0).
+    pub t_launch_s: [f64; 2],
     /// Each view's own height fit, on its own clock.
     pub first: LaunchFit,
     pub second: LaunchFit,
     /// The second camera's clock less the first's at the launch (their
-    /// latency difference, plus any offset between their clocks), s.
+    /// latency difference, plus any offset between their clocks): the
+    /// difference of the joint fit's launch times, s.
     pub clock_offset_s: f64,
     pub first_lateral: LateralFit,
     pub second_lateral: LateralFit,
@@ -201,15 +205,15 @@ pub fn fit_lateral(
     })
 }
 
-/// One view's times since its own fitted launch.
-fn taus(view: &ViewTrack, fit: &LaunchFit) -> Vec<f64> {
+/// One view's times since its launch at `t_launch_s` on its clock.
+fn taus(view: &ViewTrack, t_launch_s: f64) -> Vec<f64> {
     view.points
         .iter()
         .map(|p| {
             view.clock
                 .as_ref()
                 .map_or(p.t_s, |c| c.time_s(p.index, p.t_s))
-                - fit.t_launch_s
+                - t_launch_s
         })
         .collect()
 }
@@ -227,9 +231,9 @@ pub fn fit_two_views(
         .map_err(|e| VisionError::Fit(format!("second camera: {e}")))?;
     let j = joint_fit(m, first, &f1, second, &f2)?;
     let (v0, v0_sigma) = (j.v0_mps, j.v0_sigma_mps);
-    let l1 = fit_lateral(m, v0, &taus(first, &f1), &first.lateral_m)
+    let l1 = fit_lateral(m, v0, &taus(first, j.t_launch_s[0]), &first.lateral_m)
         .map_err(|e| VisionError::Fit(format!("first camera: {e}")))?;
-    let l2 = fit_lateral(m, v0, &taus(second, &f2), &second.lateral_m)
+    let l2 = fit_lateral(m, v0, &taus(second, j.t_launch_s[1]), &second.lateral_m)
         .map_err(|e| VisionError::Fit(format!("second camera: {e}")))?;
     Ok(TwoViewFit {
         v0_mps: v0,
@@ -237,7 +241,8 @@ pub fn fit_two_views(
         k_per_m: j.k_per_m,
         height_scales: j.height_scales,
         joint_points_used: j.points_used,
-        clock_offset_s: f2.t_launch_s - f1.t_launch_s,
+        clock_offset_s: j.t_launch_s[1] - j.t_launch_s[0],
+        t_launch_s: j.t_launch_s,
         first: f1,
         second: f2,
         first_lateral: l1,
@@ -268,6 +273,7 @@ struct JointFit {
     v0_sigma_mps: f64,
     k_per_m: f64,
     height_scales: [f64; 2],
+    t_launch_s: [f64; 2],
     points_used: [usize; 2],
 }
 
@@ -504,6 +510,7 @@ fn joint_lm(
             v0_sigma_mps: cov[(0, 0)].max(0.0).sqrt(),
             k_per_m: x[1],
             height_scales: [x[3], x[5]],
+            t_launch_s: [x[2], x[4]],
             points_used: [data[0].0.len(), data[1].0.len()],
         },
     ))
