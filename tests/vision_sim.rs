@@ -379,9 +379,13 @@ mod two_cameras {
     #[test]
     fn the_first_camera_is_scored_as_with_one_camera_and_runs_repeat() {
         let (p, o) = perturbed(1, 4);
-        let one = run_sim(&p, &o).unwrap();
         let a = run_sim_two(&p, &o).unwrap();
         let b = run_sim_two(&p, &o).unwrap();
+        // At the centre height its launch point gave.
+        let mut p1 = p.clone();
+        p1.camera.center_height_m = a.launch_points[0].center_height_m;
+        assert_ne!(p1.camera.center_height_m, p.camera.center_height_m);
+        let one = run_sim(&p1, &o).unwrap();
         let fit_of = |s: &ballstriker::vision::eval::SimScore| {
             s.launches[0].fit.as_ref().map(|f| (f.v0_mps, f.t_launch_s))
         };

@@ -298,8 +298,8 @@ const JOINT_SIGMA_FLOOR_M: f64 = 2e-4;
 /// [`JOINT_OUTLIER_SIGMA`] of the fit, refitted until the set settles.
 /// (Measured on the default world's seeds 1-30, one launch each, with the
 /// launch points read: |v0 error| max 0.19 %, against 0.63 % before, which
-/// had the launch point where the profile puts it and took every
-/// detection.)
+/// had the launch point where the profile puts it and took each view's own
+/// fit's inliers, the first frame's partial streak among them.)
 fn joint_fit(
     m: &BallModel,
     first: &ViewTrack,
