@@ -610,7 +610,7 @@ fn two_recorded_inputs_fit_together_as_the_simulated_two_camera_run_does() {
     // The same frames, each view on its own clock: the same joint fit,
     // within what the backgrounds (learnt from the recording here, from the
     // empty scene in the simulated run) move the detections by (seed 7:
-    // 2e-5 of v0, 3 µm of depth, 1.4 µs of clock offset; allowed 2e-4,
+    // 2e-5 of v0, 3 µm of depth, 2.2 µs of clock offset; allowed 2e-4,
     // 0.2 mm, 0.2 ms).
     let (v0, v0_sim) = (f(l, "v0_mps"), f(s, "v0_mps"));
     assert!(((v0 - v0_sim) / v0_sim).abs() < 2e-4, "v0 {v0} vs {v0_sim}");
