@@ -10,6 +10,13 @@ use nalgebra::{Matrix2, Matrix4, Matrix4x2, Vector2, Vector4};
 /// (the loop crate's type: the controllers' feed-forward uses it too).
 pub use rigloop::Friction as JointFriction;
 
+/// How many times [`PanTiltModel::step`] halves a step to locate a joint's
+/// velocity reversal: to 1/256 of a 1 ms servo period.
+pub const ZERO_CROSSING_HALVINGS: u32 = 8;
+/// The most RK4 steps one call of [`PanTiltModel::step`] takes (locating
+/// two reversals to the finest halving takes about 40).
+const MAX_STEPS_PER_PERIOD: u32 = 64;
+
 /// A joint's friction as the profile gives it.
 pub fn joint_friction(a: &Axis) -> JointFriction {
     JointFriction {
@@ -255,8 +262,46 @@ impl PanTiltModel {
 
     /// Advance the state by `dt_s` with joint torques held constant (zero-order
     /// hold, as a servo loop applies them). Classical RK4 on the smooth branch;
-    /// stiction and zero crossings are handled at step boundaries (Karnopp).
+    /// stiction is decided at step boundaries (Karnopp). A step in which a
+    /// moving joint's velocity crosses zero is redone as two half steps, down
+    /// to 1/2^[`ZERO_CROSSING_HALVINGS`] of it, so the reversal is located
+    /// within a small fraction of the step: otherwise the joint would carry
+    /// its old friction branch past zero for up to a whole step and then have
+    /// its overshoot clipped to rest, which adds or removes energy that no
+    /// torque accounts for (a free pan shaken by the spinning tilt reverses
+    /// twice a turn, and the clipped overshoot, through the coupling
+    /// M12·ω1·ω2, was tenths of a joule per reversal at tens of rad/s).
     pub fn step(&self, st: &mut JointState, torque_nm: [f64; 2], dt_s: f64) {
+        let mut budget = MAX_STEPS_PER_PERIOD;
+        self.step_locating_reversals(st, torque_nm, dt_s, ZERO_CROSSING_HALVINGS, &mut budget);
+    }
+
+    fn step_locating_reversals(
+        &self,
+        st: &mut JointState,
+        torque_nm: [f64; 2],
+        dt_s: f64,
+        halvings_left: u32,
+        budget: &mut u32,
+    ) {
+        let before = *st;
+        *budget = budget.saturating_sub(1);
+        let reversed = self.step_once(st, torque_nm, dt_s);
+        // A joint that reverses in every part of the step (chattering at
+        // rest) stops the halving once the budget is spent.
+        if reversed && halvings_left > 0 && *budget >= 2 {
+            *st = before;
+            let half = 0.5 * dt_s;
+            for _ in 0..2 {
+                self.step_locating_reversals(st, torque_nm, half, halvings_left - 1, budget);
+            }
+        }
+    }
+
+    /// One RK4 step on the friction branch the joints start it on; true if a
+    /// moving joint's velocity crossed zero (it was brought to rest).
+    fn step_once(&self, st: &mut JointState, torque_nm: [f64; 2], dt_s: f64) -> bool {
+        let mut reversed = false;
         let tau = Vector2::new(torque_nm[0], torque_nm[1]);
         // Decide which joints are locked by stiction for this step.
         let mut locked = [false; 2];
@@ -301,8 +346,10 @@ impl PanTiltModel {
             if has_friction && (st.velocity_rad_s[i] * dir[i] < 0.0) {
                 st.velocity_rad_s[i] = 0.0;
                 st.stuck[i] = true;
+                reversed = true;
             }
         }
+        reversed
     }
 
     /// Linearisation about rest at tilt `tilt_rad` (report E2–E5), state
@@ -377,6 +424,47 @@ mod tests {
     fn gravity_at_quarter_turn_matches_model_md() {
         let g = model().gravity_nm(std::f64::consts::FRAC_PI_4);
         assert!((g[1] + 0.300).abs() < 0.002, "{}", g[1]);
+    }
+
+    /// The total energy (kinetic and potential) of a tilt spinning freely with
+    /// the pan idle and shaken by it, after `duration_s` in steps of `dt_s`.
+    fn free_spin_energy_j(m: &PanTiltModel, halvings: u32, dt_s: f64, duration_s: f64) -> f64 {
+        let mut st = JointState::at(0.0, 0.3);
+        st.velocity_rad_s = [0.0, 80.0];
+        st.stuck = [false, false];
+        let steps = (duration_s / dt_s).round() as usize;
+        for _ in 0..steps {
+            let mut budget = MAX_STEPS_PER_PERIOD;
+            m.step_locating_reversals(&mut st, [0.0, 0.0], dt_s, halvings, &mut budget);
+        }
+        m.energy_j(&st)
+    }
+
+    /// The pan reverses twice a turn of the tilt; at 1 ms steps the energy
+    /// left after 0.4 s agrees with 10 µs steps once the reversals are
+    /// located (it did not when each reversal was clipped at the step's end).
+    #[test]
+    fn reversals_are_located_so_energy_matches_fine_steps() {
+        let m = model();
+        let fine = free_spin_energy_j(&m, 0, 1e-5, 0.4);
+        let coarse = free_spin_energy_j(&m, ZERO_CROSSING_HALVINGS, 1e-3, 0.4);
+        let unlocated = free_spin_energy_j(&m, 0, 1e-3, 0.4);
+        let start = {
+            let mut st = JointState::at(0.0, 0.3);
+            st.velocity_rad_s = [0.0, 80.0];
+            m.energy_j(&st)
+        };
+        let lost = start - fine;
+        assert!(lost > 0.0);
+        // (Clipped at the step's end: 3.6 % of the energy lost; located: 0.01 %.)
+        assert!(
+            (coarse - fine).abs() < 0.002 * lost,
+            "{coarse} vs {fine} (lost {lost})"
+        );
+        assert!(
+            (unlocated - fine).abs() > 0.01 * lost,
+            "{unlocated} vs {fine}"
+        );
     }
 
     #[test]
