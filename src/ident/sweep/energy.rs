@@ -58,25 +58,56 @@ impl Sweep {
         let potential = |t: &[f64; ENERGY_TERMS]| t[KINETIC_TERMS..].iter().sum::<f64>();
         let (ke_a, pe_a) = (kinetic(&terms_a), potential(&terms_a));
         let (ke_b, pe_b) = (kinetic(&terms_b), potential(&terms_b));
-        let dtheta = w[b][me] - w[a][me];
+        // Every term of the balance is averaged over the same M pairs of
+        // edges (a + j, b + j), |j| ≤ M/2, as the energies are: the balance
+        // holds exactly for each pair, so it holds for their mean. (Summing
+        // work and losses between the centres instead would set them against
+        // energies averaged over other spans: with the pan swinging twice a
+        // turn the energy is far from linear over a block.)
+        let (lo, hi) = (a - M / 2, b + M / 2);
+        let other_axis = &self.other_friction;
+        // Running sums from `lo`: work of this motor, of the other, the other
+        // axis's friction losses, ∫ω²dt of this axis (each period's chord
+        // velocity times its travel), and its travel.
+        let mut running = vec![[0.0; 5]; hi - lo + 1];
+        for k in lo..hi {
+            let d_me = w[k + 1][me] - w[k][me];
+            let d_other = w[k + 1][other] - w[k][other];
+            let dt_s = w[k + 1][0] - w[k][0];
+            let v_other = vel(k.max(2), other);
+            // Below a deadband the other axis is taken to be at rest (encoder
+            // noise must not count as motion). The friction branch follows
+            // the smoothed velocity; the viscous term the period's own chord
+            // (a central difference over ±2 periods shrinks the pan's swing,
+            // twice a turn, by a few per cent at the tilt's top speeds).
+            let loss = if v_other.abs() > 0.5 && dt_s > 0.0 {
+                other_axis.moving_nm(v_other.signum(), d_other / dt_s) * d_other
+            } else {
+                0.0
+            };
+            let r = running[k - lo];
+            running[k + 1 - lo] = [
+                // The applied torque, period by period (telemetry), not k·V asked.
+                r[0] + w[k][2 + me] * d_me,
+                r[1] + w[k][2 + other] * d_other,
+                r[2] + loss,
+                r[3] + if dt_s > 0.0 { d_me * d_me / dt_s } else { 0.0 },
+                r[4] + d_me,
+            ];
+        }
+        let block_mean = |c: usize, i: usize| {
+            running[c - M / 2 - lo..=c + M / 2 - lo]
+                .iter()
+                .map(|r| r[i])
+                .sum::<f64>()
+                / M as f64
+        };
+        let change = |i: usize| block_mean(b, i) - block_mean(a, i);
+        let dtheta = change(4);
         if dtheta.abs() < 1e-6 {
             return None;
         }
-        let other_axis = &self.other_friction;
-        let (mut work_me, mut work_other, mut loss_other, mut s2) = (0.0, 0.0, 0.0, 0.0);
-        for k in a..b {
-            let d_other = w[k + 1][other] - w[k][other];
-            work_other += w[k][2 + other] * d_other;
-            // The applied torque, period by period (telemetry), not k·V asked.
-            work_me += w[k][2 + me] * (w[k + 1][me] - w[k][me]);
-            let v_other = vel(k.max(2), other);
-            // Below a deadband the other axis is taken to be at rest (encoder
-            // noise must not count as motion).
-            if v_other.abs() > 0.5 {
-                loss_other += other_axis.torque_nm(v_other) * d_other;
-            }
-            s2 += vel(k.max(2), me) * (w[k + 1][me] - w[k][me]);
-        }
+        let (work_me, work_other, loss_other, s2) = (change(0), change(1), change(2), change(3));
         let dissipated = work_me + work_other - (ke_b - ke_a) - (pe_b - pe_a) - loss_other;
         Some(EnergyPoint {
             velocity_rad_s: s2 / dtheta,
@@ -96,4 +127,70 @@ pub(super) struct EnergyPoint {
     pub(super) potential_nm: f64,
     pub(super) other_loss_nm: f64,
     pub(super) terms_nm: [f64; ENERGY_TERMS],
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{Sweep, SweepConfig};
+    use crate::model::dynamics::{JointState, PanTiltModel};
+    use crate::profile;
+    use crate::rig::AxisId;
+
+    /// The balance of a window of the model's own motion (exact positions,
+    /// no encoder): the tilt spun up at a constant torque, the pan idle and
+    /// swinging under it. Returns the point's error from the tilt's friction
+    /// line at its velocity, as a fraction of the Coulomb friction.
+    fn window_error(tilt_torque_nm: f64, start_rad_s: f64) -> f64 {
+        let p = profile::parse(profile::EMBEDDED_DEFAULT, "x")
+            .unwrap()
+            .profile;
+        let model = PanTiltModel::from_profile(&p);
+        let mut sweep = Sweep::new(SweepConfig::for_axis(AxisId::Tilt, &p), &p).unwrap();
+        let mut st = JointState::at(0.0, std::f64::consts::PI);
+        st.velocity_rad_s = [0.0, start_rad_s];
+        st.stuck = [false, false];
+        let dt_s = 1e-3;
+        let torque = [0.0, tilt_torque_nm];
+        // Let the pan's swing under the spinning tilt build up first.
+        for _ in 0..300 {
+            model.step(&mut st, torque, dt_s);
+        }
+        for k in 0..450 {
+            let [pan, tilt] = st.position_rad;
+            sweep
+                .window_samples
+                .push([k as f64 * dt_s, pan, tilt, torque[0], torque[1]]);
+            model.step(&mut st, torque, dt_s);
+        }
+        let e = sweep.energy_point().expect("a long enough window");
+        let f = model.friction[1];
+        let line = f.coulomb_positive_nm + f.viscous_positive_nm_s_per_rad * e.velocity_rad_s;
+        (e.torque_nm - line) / f.coulomb_positive_nm
+    }
+
+    /// The pan swings twice a turn, so the energy is far from linear over
+    /// the block each edge is averaged on, and a central difference over
+    /// ±2 periods shrinks the swing's speed. Work and losses averaged over
+    /// the same pairs of edges as the energies, and the pan's viscous loss
+    /// and ∫ω² from each period's own chord, keep windows of spin-ups and
+    /// coasts from 30 to 130 rad/s within 0.47 % rms of Coulomb of the line
+    /// (summed between the block centres with the smoothed velocities: 0.65 %
+    /// rms, up to 1.8 %, the fastest windows the furthest off).
+    #[test]
+    fn windows_of_spin_ups_and_coasts_land_on_the_friction_line() {
+        let mut errors = Vec::new();
+        for torque_nm in [0.0, 0.56, 0.63, 0.7] {
+            for start_rad_s in [30.0, 50.0, 70.0, 90.0, 110.0, 130.0] {
+                errors.push(window_error(torque_nm, start_rad_s));
+            }
+        }
+        let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+        let worst = errors.iter().fold(0.0_f64, |m, e| m.max(e.abs()));
+        assert!(
+            rms < 0.0055,
+            "rms {:.3} % of Coulomb: {errors:?}",
+            100.0 * rms
+        );
+        assert!(worst < 0.012, "worst {:.3} % of Coulomb", 100.0 * worst);
+    }
 }
