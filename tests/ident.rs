@@ -529,55 +529,59 @@ fn ident_json(args: &[&str]) -> Value {
 
 #[test]
 fn friction_on_the_perturbed_world_is_recovered_beside_its_truth() {
-    // Bounds per seed and axis: Coulomb, then viscous, each (positive, negative).
-    for (seed, axis, coulomb_tol, viscous_tol) in [
-        ("1", "pan", [0.03; 2], [0.05; 2]),
-        // Seeds 2 and 3 missed 3 % on the tilt's Coulomb before the
-        // sweep coasted after each spin-up (-6.6 % and -3.1 %).
-        ("2", "tilt", [0.03; 2], [0.05; 2]),
-        ("3", "tilt", [0.03; 2], [0.05; 2]),
-        ("5", "pan", [0.03; 2], [0.05; 2]),
-        // Seed 5's tilt: the positive viscous coefficient was +7.0 % off
-        // with three voltages per direction; with seven it is +4.4 %. The
-        // 8 % bound stays while seeds 1-5 do not all meet their bounds (seed
-        // 1's positive Coulomb is at -3.0 %): that is the sweep's own
-        // scatter, on the exact world the positive Coulomb and viscous
-        // spread by 1.2 % and 1.6 % rms over seeds 1-10.
-        ("5", "tilt", [0.03; 2], [0.08, 0.05]),
-    ] {
-        let v = ident_json(&["--seed", seed, "ident", "friction", "--axis", axis]);
-        for (d, dir) in ["positive", "negative"].into_iter().enumerate() {
-            let (est, truth) = (&v[dir], &v["truth"][dir]);
-            for (key, tol) in [
-                ("coulomb_nm", coulomb_tol[d]),
-                ("viscous_nm_s_per_rad", viscous_tol[d]),
-            ] {
-                let (e, t) = (est[key].as_f64().unwrap(), truth[key].as_f64().unwrap());
-                assert!(within(e, t, tol), "{axis} {dir} {key}: {e} vs truth {t}");
-            }
+    // Seeds 1-5, both axes, both directions: Coulomb within 3 % and viscous
+    // within 5 % of the world's. (Seeds 2 and 3 missed 3 % on the tilt's
+    // Coulomb before the sweep coasted after each spin-up, -6.6 % and -3.1 %;
+    // seed 1's tilt positive Coulomb was at -3.0 % and seed 5's positive
+    // viscous at +4.4 % until the plant located the free pan's reversals and
+    // the energy balance averaged every term over the same pairs of edges.)
+    let (coulomb_tol, viscous_tol) = (0.03, 0.05);
+    for seed in ["1", "2", "3", "4", "5"] {
+        for axis in ["pan", "tilt"] {
+            friction_within(seed, axis, coulomb_tol, viscous_tol);
         }
-        if axis == "tilt" {
-            // The coasting windows (zero voltage, still turning fast), one
-            // per voltage, are among the points in both directions.
-            for dir in ["positive", "negative"] {
-                let coasting = v[dir]["points"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .filter(|p| {
-                        p["voltage_v"].as_f64().unwrap().abs() < 1.0
-                            && p["velocity_rad_s"].as_f64().unwrap().abs() > 30.0
-                    })
-                    .count();
-                assert!(coasting >= 2, "{dir}: {coasting} coasting points");
-            }
-            let pf = &v["pan_friction"];
-            assert!(pf["source"].as_str().unwrap().contains("this run"), "{pf}");
-            let s = pf["sensitivity"]["plus_10_percent"]["positive"]["coulomb_rel_change"]
-                .as_f64()
-                .unwrap();
-            assert!(s.abs() > 1e-4 && s.abs() < 0.2, "sensitivity {s}");
+    }
+}
+
+/// One `ident friction` run on the perturbed world: every coefficient within
+/// its bound of the world's, and for the tilt its coasting windows and the
+/// pan friction it charged reported.
+fn friction_within(seed: &str, axis: &str, coulomb_tol: f64, viscous_tol: f64) {
+    let v = ident_json(&["--seed", seed, "ident", "friction", "--axis", axis]);
+    for dir in ["positive", "negative"] {
+        let (est, truth) = (&v[dir], &v["truth"][dir]);
+        for (key, tol) in [
+            ("coulomb_nm", coulomb_tol),
+            ("viscous_nm_s_per_rad", viscous_tol),
+        ] {
+            let (e, t) = (est[key].as_f64().unwrap(), truth[key].as_f64().unwrap());
+            assert!(
+                within(e, t, tol),
+                "seed {seed} {axis} {dir} {key}: {e} vs truth {t}"
+            );
         }
+    }
+    if axis == "tilt" {
+        // The coasting windows (zero voltage, still turning fast), one
+        // per voltage, are among the points in both directions.
+        for dir in ["positive", "negative"] {
+            let coasting = v[dir]["points"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|p| {
+                    p["voltage_v"].as_f64().unwrap().abs() < 1.0
+                        && p["velocity_rad_s"].as_f64().unwrap().abs() > 30.0
+                })
+                .count();
+            assert!(coasting >= 2, "{dir}: {coasting} coasting points");
+        }
+        let pf = &v["pan_friction"];
+        assert!(pf["source"].as_str().unwrap().contains("this run"), "{pf}");
+        let s = pf["sensitivity"]["plus_10_percent"]["positive"]["coulomb_rel_change"]
+            .as_f64()
+            .unwrap();
+        assert!(s.abs() > 1e-4 && s.abs() < 0.2, "sensitivity {s}");
     }
 }
 
