@@ -1126,6 +1126,22 @@ fn option_cases() -> Vec<Case> {
             ],
             "/dev/video97",
         ),
+        // A live camera's background: only with a live camera, and a
+        // folder `calibrate background` wrote.
+        case(&["strike", "--background", "/tmp"], "--background is for a live camera"),
+        case(&["tui", "--background", "/tmp"], "--background is for a live camera"),
+        case(
+            &[
+                "--rig",
+                "serial:/dev/pts/999",
+                "strike",
+                "--camera-dir",
+                "/tmp",
+                "--background",
+                "/no/such/background",
+            ],
+            "--background /no/such/background",
+        ),
         // --set: spelling, type and range.
         case(&["--set", "ball.mass_kg=1e400", "status"], "ball.mass_kg"),
         case(&["--set", "ball.mass_kg=NaN", "status"], "ball.mass_kg"),

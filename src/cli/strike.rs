@@ -53,6 +53,11 @@ pub struct StrikeArgs {
     /// [camera2], whose reading of the radial offset the planner uses).
     #[arg(long, default_value_t = 1)]
     pub cameras: u32,
+    /// A live camera's background (a folder `calibrate background` wrote
+    /// from its empty scene): the adaptive detector runs on it (any ball
+    /// colour) instead of the report's fixed threshold.
+    #[arg(long, value_name = "DIR")]
+    pub background: Option<PathBuf>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -212,6 +217,24 @@ pub(super) fn live_input(
     }
 }
 
+/// `--background DIR` for a live camera: loaded now, so a bad folder says
+/// so before anything opens.
+pub(super) fn live_background(
+    dir: &Option<PathBuf>,
+    live: bool,
+) -> anyhow::Result<Option<ballstriker::vision::detect::BackgroundModel>> {
+    match dir {
+        None => Ok(None),
+        Some(_) if !live => bail!(
+            "--background is for a live camera (--camera-dir or --device); the simulated rig learns its camera's background from the empty scene"
+        ),
+        Some(d) => Ok(Some(
+            ballstriker::vision::detect::BackgroundModel::load(d)
+                .with_context(|| format!("--background {}", d.display()))?,
+        )),
+    }
+}
+
 /// The option a live camera was given with, for its errors.
 pub(super) fn describe_input(input: &LiveInput) -> String {
     match input {
@@ -238,6 +261,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     // Refuse an unreachable target before anything opens.
     Sequence::new(p, base_cfg, target_m, fb.corrections).map_err(unreachable_error)?;
     let live = live_input(&a.camera_dir, &a.device);
+    let background = live_background(&a.background, live.is_some())?;
     // The camera first (a missing one says so before the rig is opened),
     // on the rig's clock once the rig is.
     let (mut rig, mut camera, camera_name): (_, Box<dyn StrikeCamera>, String) = match live {
@@ -261,8 +285,9 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         }
         Some(input) => {
             let what = describe_input(&input);
-            let mut cam = LiveStrikeCamera::open(p, input, HostClock::new(|_| None))
-                .with_context(|| what.clone())?;
+            let mut cam =
+                LiveStrikeCamera::open_with(p, input, HostClock::new(|_| None), background)
+                    .with_context(|| what.clone())?;
             let rig = super::make_rig(ctx)?;
             cam.set_clock(rig.host_clock());
             let name = cam.describe();

@@ -59,6 +59,10 @@ pub struct TuiArgs {
     /// A rig that is not simulated: the strike camera is this webcam (/dev/videoN).
     #[arg(long, value_name = "DEVICE")]
     pub device: Option<String>,
+    /// The live strike camera's background (a folder `calibrate background`
+    /// wrote from its empty scene): the adaptive detector runs on it.
+    #[arg(long, value_name = "DIR")]
+    pub background: Option<PathBuf>,
 }
 
 /// `ballstriker` with no command: the flags' defaults.
@@ -74,6 +78,7 @@ impl Default for TuiArgs {
             cameras: 1,
             camera_dir: None,
             device: None,
+            background: None,
         }
     }
 }
@@ -135,6 +140,7 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
     };
     let p = &ctx.profile.profile;
     let (live, two_cameras) = strike_cameras(a, serial.is_none(), p)?;
+    let background = super::strike::live_background(&a.background, live.is_some())?;
     // A live camera is opened once now, so a missing one says so before the
     // rig is opened (each strike opens it afresh).
     let live_name = match &live {
@@ -222,6 +228,7 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
             input,
             rig.host_clock(),
             rig.command_lead_s(),
+            background,
         )),
         (Some(_), None) => None,
     };

@@ -21,7 +21,7 @@ use crate::profile::Profile;
 use crate::rig::{BallEvent, HostClock};
 use crate::vision::calib::Calibration;
 use crate::vision::camera::{monotonic_now_s, CameraRequest};
-use crate::vision::detect::{Detector, DetectorConfig};
+use crate::vision::detect::{AdaptiveConfig, BackgroundModel, Detector, DetectorConfig};
 use crate::vision::source::{read_image, CameraSource, FrameSource};
 use crate::vision::{Frame, VisionError};
 use crossbeam_channel::{unbounded, Receiver, Sender};
@@ -251,15 +251,38 @@ impl LiveStrikeCamera {
     /// Open `input` and start detecting on its own thread. `clock`: the
     /// rig's host-to-rig mapping (`Rig::host_clock`).
     pub fn open(p: &Profile, input: LiveInput, clock: HostClock) -> Result<Self, VisionError> {
+        Self::open_with(p, input, clock, None)
+    }
+
+    /// As [`LiveStrikeCamera::open`]; with `background` (from `calibrate
+    /// background` of this camera's empty scene) the adaptive detector runs
+    /// on it (learnt colour, noise threshold, a window that follows the
+    /// ball: any ball colour), else the report's fixed threshold.
+    pub fn open_with(
+        p: &Profile,
+        input: LiveInput,
+        clock: HostClock,
+        background: Option<BackgroundModel>,
+    ) -> Result<Self, VisionError> {
         let calib = Calibration::from_profile(&p.camera)?;
-        let cfg = DetectorConfig::for_rig(
-            p,
-            &calib,
-            p.camera.width_px,
-            p.camera.height_px,
-            DetectorConfig::default_roi_half_width_m(p),
-        )?;
-        let detector = Detector::new(cfg)?;
+        let (w, h) = (p.camera.width_px, p.camera.height_px);
+        let roi = DetectorConfig::default_roi_half_width_m(p);
+        let detector = match background {
+            Some(bg) => {
+                let cfg = DetectorConfig::adaptive_for_rig(
+                    p,
+                    &calib,
+                    w,
+                    h,
+                    roi,
+                    AdaptiveConfig::default(),
+                )?;
+                let mut d = Detector::new(cfg)?;
+                d.set_background(bg)?;
+                d
+            }
+            None => Detector::new(DetectorConfig::for_rig(p, &calib, w, h, roi)?)?,
+        };
         let latency_s = p.camera.latency_s;
         let stop = Arc::new(AtomicBool::new(false));
         let mut unreadable = None;
@@ -546,5 +569,62 @@ mod tests {
             assert!(o.ball.is_none());
         }
         assert_eq!(cam.frames(), 2);
+    }
+
+    /// An orange ball's frames from the world's camera, written into a
+    /// live folder: the fixed threshold finds none of them; with a
+    /// background of the empty scene the adaptive detector finds the ball.
+    #[test]
+    fn with_a_background_the_live_camera_finds_an_orange_ball() {
+        let mut p = crate::profile::load("profiles/rpi-2006.toml", &[])
+            .unwrap()
+            .profile;
+        p.camera.ball_color = crate::profile::BallColor::Orange;
+        let world = crate::rig::world::World::exact(&p);
+        let launch = world.launch_in_camera_plane(0.2, 6.8, 0.0, 0.0).unwrap();
+        let camera = world.sim_camera(Arc::new(launch), 40, 3).unwrap();
+        let background = BackgroundModel::learn(&camera.empty_scene(15).unwrap()).unwrap();
+        let offset_s = 1000.0;
+        let found = |background: Option<BackgroundModel>| {
+            let dir = tempfile::tempdir().unwrap();
+            let mut cam = LiveStrikeCamera::open_with(
+                &p,
+                LiveInput::Folder(dir.path().into()),
+                HostClock::new(move |h| Some(h - offset_s)),
+                background,
+            )
+            .unwrap();
+            cam.on_launch(&BallEvent::Launched {
+                t_s: monotonic_now_s() - offset_s,
+                speed_mps: f64::NAN,
+                tilt_from_vertical_rad: f64::NAN,
+                azimuth_rad: f64::NAN,
+            })
+            .unwrap();
+            // The rising ball's frames (0.25 s to 0.85 s of the flight).
+            for i in 13..31u64 {
+                let (img, _) = camera.render(i).unwrap();
+                let name = format!("f{i:010}.ppm");
+                let tmp = dir.path().join(format!(".{name}"));
+                opencv::imgcodecs::imwrite(
+                    tmp.to_str().unwrap(),
+                    &img,
+                    &opencv::core::Vector::new(),
+                )
+                .unwrap();
+                std::fs::rename(tmp, dir.path().join(name)).unwrap();
+            }
+            // The camera's thread reads and detects them as they come.
+            let deadline = std::time::Instant::now() + Duration::from_secs(20);
+            let mut got = Vec::new();
+            while got.len() < 18 && std::time::Instant::now() < deadline {
+                got.extend(take(&mut cam, monotonic_now_s() - offset_s + 1.0));
+            }
+            assert_eq!(got.len(), 18);
+            got.iter().filter(|o| o.ball.is_some()).count()
+        };
+        assert_eq!(found(None), 0);
+        let adaptive = found(Some(background));
+        assert!(adaptive >= 16, "found in {adaptive} of 18 frames");
     }
 }

@@ -185,12 +185,14 @@ pub fn sim_factory(
 /// `strike --camera-dir DIR | --device /dev/videoN` uses, opened afresh for
 /// each strike (a folder's earlier files are not taken) on the rig's clock
 /// (`clock`: `Rig::host_clock`), the swing started `command_lead_s` ahead
-/// (`Rig::command_lead_s`).
+/// (`Rig::command_lead_s`). With `background` the adaptive detector runs
+/// on it, else the report's fixed threshold.
 pub fn live_factory(
     p: crate::profile::Profile,
     input: LiveInput,
     clock: HostClock,
     command_lead_s: f64,
+    background: Option<crate::vision::detect::BackgroundModel>,
 ) -> StrikeFactory {
     use crate::strike::sequence::SequenceConfig;
     Box::new(move |order: StrikeOrder| {
@@ -202,7 +204,8 @@ pub fn live_factory(
             ..SequenceConfig::from_profile(&p)
         };
         let seq = Sequence::new(&p, cfg, order.target_m, order.corrections)?;
-        let cam = LiveStrikeCamera::open(&p, input.clone(), clock.clone())?;
+        let cam =
+            LiveStrikeCamera::open_with(&p, input.clone(), clock.clone(), background.clone())?;
         Ok((seq, Box::new(cam) as Box<dyn StrikeCamera + Send>))
     })
 }
