@@ -1128,8 +1128,14 @@ fn option_cases() -> Vec<Case> {
         ),
         // A live camera's background: only with a live camera, and a
         // folder `calibrate background` wrote.
-        case(&["strike", "--background", "/tmp"], "--background is for a live camera"),
-        case(&["tui", "--background", "/tmp"], "--background is for a live camera"),
+        case(
+            &["strike", "--background", "/tmp"],
+            "--background is for a live camera",
+        ),
+        case(
+            &["tui", "--background", "/tmp"],
+            "--background is for a live camera",
+        ),
         case(
             &[
                 "--rig",

@@ -73,7 +73,7 @@ pub struct DetectorCache {
 }
 
 /// A [`DetectorCache`] shared by a run's strike cameras.
-pub type BackgroundCell = Arc<DetectorCache>;
+pub type SharedDetectorCache = Arc<DetectorCache>;
 
 impl DetectorCache {
     /// Lane `lane`'s detector for a new launch.
@@ -133,7 +133,7 @@ impl RenderPipeline {
     fn start(
         camera: Arc<SimCamera>,
         detectors: Vec<Detector>,
-        cache: Option<BackgroundCell>,
+        cache: Option<SharedDetectorCache>,
         calib: &Calibration,
         first: u64,
         last: u64,
@@ -220,10 +220,10 @@ pub struct SimStrikeCamera {
     calib: Calibration,
     /// The detector settings (`None`: no rendering).
     detector: Option<DetectorConfig>,
-    /// The adaptive detector's background, learnt from the world camera's
-    /// empty scene on the first launch (shared with the run's other
-    /// launches: [`SimStrikeCamera::sharing_background`]).
-    background: BackgroundCell,
+    /// The adaptive detector's background (learnt from the world camera's
+    /// empty scene on the first launch) and the lanes' detectors, shared
+    /// with the run's other launches ([`SimStrikeCamera::sharing_cache`]).
+    cache: SharedDetectorCache,
     noise: Normal<f64>,
     rng: ChaCha8Rng,
     seed: u64,
@@ -280,7 +280,7 @@ impl SimStrikeCamera {
             world,
             calib,
             detector,
-            background: BackgroundCell::default(),
+            cache: SharedDetectorCache::default(),
             noise: Normal::new(0.0, NO_RENDER_CENTROID_SIGMA_PX).expect("positive sigma"),
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5354_5249_4b45),
             seed,
@@ -291,10 +291,11 @@ impl SimStrikeCamera {
         })
     }
 
-    /// Learn the background into (or take it from) `cell`: a run's
-    /// launches see the same scene, so it is learnt once.
-    pub fn sharing_background(mut self, cell: &BackgroundCell) -> Self {
-        self.background = cell.clone();
+    /// Learn the background into (or take it from) `cache`, and keep the
+    /// lanes' detectors there: a run's launches see the same scene, so it
+    /// is learnt once.
+    pub fn sharing_cache(mut self, cache: &SharedDetectorCache) -> Self {
+        self.cache = cache.clone();
         self
     }
 
@@ -330,11 +331,11 @@ impl StrikeCamera for SimStrikeCamera {
         self.pipeline = None;
         if let Some(cfg) = &self.detector {
             let adaptive = cfg.adaptive.is_some();
-            if adaptive && self.background.background.get().is_none() {
+            if adaptive && self.cache.background.get().is_none() {
                 let learnt = BackgroundModel::learn(&camera.empty_scene(BACKGROUND_FRAMES)?)?;
                 // Another camera sharing the cache may have set it meanwhile:
                 // the same scene, so either is right.
-                let _ = self.background.background.set(learnt);
+                let _ = self.cache.background.set(learnt);
             }
             // The adaptive detectors are kept from launch to launch (and
             // restarted on the learnt background); the fixed one has no
@@ -342,7 +343,7 @@ impl StrikeCamera for SimStrikeCamera {
             let detectors = (0..2)
                 .map(|lane| {
                     if adaptive {
-                        self.background.take(lane, cfg)
+                        self.cache.take(lane, cfg)
                     } else {
                         Detector::new(cfg.clone())
                     }
@@ -351,7 +352,7 @@ impl StrikeCamera for SimStrikeCamera {
             self.pipeline = Some(RenderPipeline::start(
                 camera.clone(),
                 detectors,
-                adaptive.then(|| self.background.clone()),
+                adaptive.then(|| self.cache.clone()),
                 &self.calib,
                 self.next_index,
                 last,
@@ -450,11 +451,11 @@ impl DualSimStrikeCamera {
 }
 
 impl DualSimStrikeCamera {
-    /// As [`SimStrikeCamera::sharing_background`], one cell per camera.
-    pub fn sharing_backgrounds(self, first: &BackgroundCell, second: &BackgroundCell) -> Self {
+    /// As [`SimStrikeCamera::sharing_cache`], one cache per camera.
+    pub fn sharing_caches(self, first: &SharedDetectorCache, second: &SharedDetectorCache) -> Self {
         Self {
-            first: self.first.sharing_background(first),
-            second: self.second.sharing_background(second),
+            first: self.first.sharing_cache(first),
+            second: self.second.sharing_cache(second),
         }
     }
 }

@@ -3,7 +3,7 @@
 //! world (`sim strike`).
 
 use super::camera::{
-    BackgroundCell, DualSimStrikeCamera, SimStrikeCamera, StrikeCamera, StrikeDetector,
+    DualSimStrikeCamera, SharedDetectorCache, SimStrikeCamera, StrikeCamera, StrikeDetector,
 };
 use super::planner::{Corrections, PlanError, Planner};
 use super::sequence::{AbortReason, Sequence, SequenceConfig, StrikeRecord, StrikeState};
@@ -389,7 +389,10 @@ pub fn monte_carlo(
     };
     let mut strikes = Vec::with_capacity(o.launches as usize);
     let mut frames = 0;
-    let backgrounds = [BackgroundCell::default(), BackgroundCell::default()];
+    let caches = [
+        SharedDetectorCache::default(),
+        SharedDetectorCache::default(),
+    ];
     for i in 0..o.launches {
         if stop() {
             break;
@@ -407,7 +410,7 @@ pub fn monte_carlo(
                     o.render.then_some(o.detector),
                     seed,
                 )?
-                .sharing_backgrounds(&backgrounds[0], &backgrounds[1]),
+                .sharing_caches(&caches[0], &caches[1]),
             )
         } else {
             Box::new(
@@ -417,7 +420,7 @@ pub fn monte_carlo(
                     o.render.then_some(o.detector),
                     seed,
                 )?
-                .sharing_background(&backgrounds[0]),
+                .sharing_cache(&caches[0]),
             )
         };
         let corrections = if o.feedback {

@@ -153,12 +153,15 @@ pub fn sim_factory(
     world: std::sync::Arc<crate::rig::world::World>,
     seed: u64,
 ) -> StrikeFactory {
-    use crate::strike::camera::{BackgroundCell, DualSimStrikeCamera, SimStrikeCamera};
+    use crate::strike::camera::{DualSimStrikeCamera, SharedDetectorCache, SimStrikeCamera};
     use crate::strike::sequence::SequenceConfig;
     let count = std::sync::atomic::AtomicU64::new(0);
     // The detectors' background is learnt on the first strike and kept, as
     // `sim strike` keeps it across its launches.
-    let caches = [BackgroundCell::default(), BackgroundCell::default()];
+    let caches = [
+        SharedDetectorCache::default(),
+        SharedDetectorCache::default(),
+    ];
     Box::new(move |order: StrikeOrder| {
         let n = count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let cfg = SequenceConfig {
@@ -170,12 +173,10 @@ pub fn sim_factory(
         let cam: Box<dyn StrikeCamera + Send> = if order.two_cameras {
             Box::new(
                 DualSimStrikeCamera::new(&p, world.clone(), true, seed)?
-                    .sharing_backgrounds(&caches[0], &caches[1]),
+                    .sharing_caches(&caches[0], &caches[1]),
             )
         } else {
-            Box::new(
-                SimStrikeCamera::new(&p, world.clone(), true, seed)?.sharing_background(&caches[0]),
-            )
+            Box::new(SimStrikeCamera::new(&p, world.clone(), true, seed)?.sharing_cache(&caches[0]))
         };
         Ok((seq, cam))
     })
