@@ -1833,15 +1833,24 @@ fn the_busiest_pane_writes_at_most_20_kb_a_second() {
     }
 }
 
-#[test]
-fn strike_from_the_console_runs_the_sequence_and_keeps_its_history() {
+/// A rig worker over the exact world's simulated rig (stepped, `seed`)
+/// with the console's simulated strikes, and the channels the app talks
+/// to it through: (worker, requests in, requests out, updates in, updates out).
+fn sim_strike_worker(
+    loaded: &LoadedProfile,
+    seed: u64,
+) -> (
+    RigWorker,
+    Sender<Request>,
+    Receiver<Request>,
+    Sender<Update>,
+    Receiver<Update>,
+) {
     use ballstriker::rig::sim::{SimOptions, SimRig};
     use ballstriker::rig::world::World;
-    let dir = tempfile::tempdir().unwrap();
-    let loaded = loaded_in(dir.path());
     let p = loaded.profile.clone();
     let world = Arc::new(World::exact(&p));
-    let rig = SimRig::with_world(&p, &world, SimOptions::simulated(2)).unwrap();
+    let rig = SimRig::with_world(&p, &world, SimOptions::simulated(seed)).unwrap();
     let (req_tx, req_rx) = unbounded();
     let (up_tx, up_rx) = unbounded();
     let mut worker = RigWorker::new(
@@ -1849,7 +1858,15 @@ fn strike_from_the_console_runs_the_sequence_and_keeps_its_history() {
         up_tx.clone(),
         ballstriker::tui::feeds::sweep::ident_factory(),
     );
-    worker.strikes(ballstriker::tui::feeds::strike::sim_factory(p, world, 2));
+    worker.strikes(ballstriker::tui::feeds::strike::sim_factory(p, world, seed));
+    (worker, req_tx, req_rx, up_tx, up_rx)
+}
+
+#[test]
+fn strike_from_the_console_runs_the_sequence_and_keeps_its_history() {
+    let dir = tempfile::tempdir().unwrap();
+    let loaded = loaded_in(dir.path());
+    let (mut worker, req_tx, req_rx, up_tx, up_rx) = sim_strike_worker(&loaded, 2);
     let jobs = Arc::new(Mutex::new(Vec::new()));
     let mut app = App::new(
         State::new(&loaded, "sim"),

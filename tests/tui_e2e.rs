@@ -109,6 +109,26 @@ impl Drop for Tmux {
     }
 }
 
+/// `ballstriker --seed 11 emulate --pty EXTRA…`, and the pty it serves on
+/// (the first line it prints).
+fn emulator_on_a_pty(extra: &[&std::ffi::OsStr]) -> (std::process::Child, String) {
+    use std::io::BufRead;
+    let mut emu = Command::new(env!("CARGO_BIN_EXE_ballstriker"))
+        .args(["--seed", "11", "emulate", "--pty"])
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(emu.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let pty = line.trim().to_string();
+    assert!(pty.starts_with("/dev/"), "first line {line:?}");
+    (emu, pty)
+}
+
 fn have_tmux() -> bool {
     Command::new("tmux")
         .arg("-V")
@@ -375,23 +395,11 @@ fn the_console_drives_a_serial_rig_over_a_pty() {
         eprintln!("tui_e2e: tmux is not installed; skipping the serial console test");
         return;
     }
-    use std::io::BufRead;
     let dir = tempfile::tempdir().unwrap();
     let profile = dir.path().join("rig.toml");
     std::fs::write(&profile, ballstriker::profile::EMBEDDED_DEFAULT).unwrap();
     let exe = env!("CARGO_BIN_EXE_ballstriker");
-    let mut emu = Command::new(exe)
-        .args(["--seed", "11", "emulate", "--pty"])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    std::io::BufReader::new(emu.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let pty = line.trim().to_string();
-    assert!(pty.starts_with("/dev/"), "first line {line:?}");
+    let (mut emu, pty) = emulator_on_a_pty(&[]);
     let t = Tmux::start(dir.path(), 200, 50);
     t.wait_for("e2e$", 30);
     t.text(&format!(
@@ -446,26 +454,13 @@ fn a_console_strike_on_a_serial_rig_asks_for_the_landing() {
         eprintln!("tui_e2e: tmux is not installed; skipping the serial strike test");
         return;
     }
-    use std::io::BufRead;
     let dir = tempfile::tempdir().unwrap();
     let profile = dir.path().join("rig.toml");
     std::fs::write(&profile, ballstriker::profile::EMBEDDED_DEFAULT).unwrap();
     let camera = dir.path().join("camera");
     std::fs::create_dir(&camera).unwrap();
     let exe = env!("CARGO_BIN_EXE_ballstriker");
-    let mut emu = Command::new(exe)
-        .args(["--seed", "11", "emulate", "--pty", "--camera-dir"])
-        .arg(&camera)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    std::io::BufReader::new(emu.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let pty = line.trim().to_string();
-    assert!(pty.starts_with("/dev/"), "first line {line:?}");
+    let (mut emu, pty) = emulator_on_a_pty(&["--camera-dir".as_ref(), camera.as_os_str()]);
     let t = Tmux::start(dir.path(), 200, 50);
     t.wait_for("e2e$", 30);
     t.text(&format!(

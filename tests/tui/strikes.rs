@@ -144,21 +144,9 @@ fn message(app: &App) -> String {
 /// radial offset is the second camera's measurement, shown on the pane.
 #[test]
 fn a_console_strike_with_two_cameras_plans_from_the_second_cameras_offset() {
-    use ballstriker::rig::sim::{SimOptions, SimRig};
-    use ballstriker::rig::world::World;
     let dir = tempfile::tempdir().unwrap();
     let loaded = loaded_in(dir.path());
-    let p = loaded.profile.clone();
-    let world = Arc::new(World::exact(&p));
-    let rig = SimRig::with_world(&p, &world, SimOptions::simulated(3)).unwrap();
-    let (req_tx, req_rx) = unbounded();
-    let (up_tx, up_rx) = unbounded();
-    let mut worker = RigWorker::new(
-        Box::new(SteppedSim(rig)),
-        up_tx.clone(),
-        ballstriker::tui::feeds::sweep::ident_factory(),
-    );
-    worker.strikes(ballstriker::tui::feeds::strike::sim_factory(p, world, 3));
+    let (mut worker, req_tx, req_rx, up_tx, up_rx) = sim_strike_worker(&loaded, 3);
     let mut app = App::new(
         State::new(&loaded, "sim"),
         req_tx,
