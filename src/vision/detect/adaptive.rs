@@ -367,14 +367,8 @@ pub(crate) fn thresholds_into(bg: &BackgroundModel, cfg: &AdaptiveConfig, out: &
 
 /// The background's projection on the colour direction, ĉ·B, and the
 /// level a pixel's ĉ·I must exceed, ĉ·B + threshold: per pixel, so that the
-/// mask costs one dot product and one comparison per pixel.
-pub(crate) fn projection(bg: &BackgroundModel, thr: &[f32], dir: [f32; 3]) -> (Vec<f32>, Vec<f32>) {
-    let (mut base, mut limit) = (Vec::new(), Vec::new());
-    projection_into(bg, thr, dir, &mut base, &mut limit);
-    (base, limit)
-}
-
-/// [`projection`] into `base` and `limit`, reusing their allocations.
+/// mask costs one dot product and one comparison per pixel. Written into
+/// `base` and `limit`, reusing their allocations.
 pub(crate) fn projection_into(
     bg: &BackgroundModel,
     thr: &[f32],

@@ -36,6 +36,29 @@ struct AdaptiveState {
     still_frames: u32,
 }
 
+impl AdaptiveState {
+    /// Thresholds and projection from the background now in place (into
+    /// the existing buffers), the colour as configured, no track.
+    fn start_on_background(&mut self) {
+        let Some(bg) = self.background.as_ref() else {
+            return;
+        };
+        adaptive::thresholds_into(bg, &self.cfg, &mut self.thresholds);
+        self.colour = ColourModel::new(self.cfg.colour);
+        adaptive::projection_into(
+            bg,
+            &self.thresholds,
+            self.colour.direction_bgr,
+            &mut self.proj_base,
+            &mut self.limit,
+        );
+        self.follower.reset();
+        self.bootstrap.clear();
+        self.still_at = None;
+        self.still_frames = 0;
+    }
+}
+
 /// The detector with its reusable working images.
 pub struct Detector {
     config: DetectorConfig,
@@ -138,20 +161,9 @@ impl Detector {
     /// background`, or frames known to be empty). Resets the learnt colour
     /// and the followed track. An error on a fixed-threshold detector.
     pub fn set_background(&mut self, bg: BackgroundModel) -> Result<(), VisionError> {
-        let Some(a) = self.adaptive.as_mut() else {
-            return Err(VisionError::Config {
-                field: "background",
-                message: "the fixed-threshold detector has no background model".into(),
-            });
-        };
-        a.thresholds = adaptive::thresholds(&bg, &a.cfg);
-        a.colour = ColourModel::new(a.cfg.colour);
-        (a.proj_base, a.limit) = adaptive::projection(&bg, &a.thresholds, a.colour.direction_bgr);
+        let a = Self::adaptive_state(&mut self.adaptive)?;
         a.background = Some(bg);
-        a.follower.reset();
-        a.bootstrap.clear();
-        a.still_at = None;
-        a.still_frames = 0;
+        a.start_on_background();
         Ok(())
     }
 
@@ -161,32 +173,22 @@ impl Detector {
     /// background refreshes, colour and track from the last launch are
     /// all forgotten.
     pub fn restart_on(&mut self, bg: &BackgroundModel) -> Result<(), VisionError> {
-        let Some(a) = self.adaptive.as_mut() else {
-            return Err(VisionError::Config {
-                field: "background",
-                message: "the fixed-threshold detector has no background model".into(),
-            });
-        };
-        adaptive::thresholds_into(bg, &a.cfg, &mut a.thresholds);
-        a.colour = ColourModel::new(a.cfg.colour);
+        let a = Self::adaptive_state(&mut self.adaptive)?;
         match a.background.as_mut() {
             Some(mine) => mine.assign_from(bg),
             None => a.background = Some(bg.clone()),
         }
-        adaptive::projection_into(
-            bg,
-            &a.thresholds,
-            a.colour.direction_bgr,
-            &mut a.proj_base,
-            &mut a.limit,
-        );
+        a.start_on_background();
         a.empty_frames = 0;
-        a.follower.reset();
-        a.bootstrap.clear();
-        a.still_at = None;
-        a.still_frames = 0;
         self.last_roi = None;
         Ok(())
+    }
+
+    fn adaptive_state(a: &mut Option<AdaptiveState>) -> Result<&mut AdaptiveState, VisionError> {
+        a.as_mut().ok_or_else(|| VisionError::Config {
+            field: "background",
+            message: "the fixed-threshold detector has no background model".into(),
+        })
     }
 
     /// Forget the background (and the colour and track learnt against it):
