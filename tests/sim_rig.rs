@@ -422,6 +422,51 @@ mod strike {
         (p, rig, cam, StrikeDriver::new(seq))
     }
 
+    /// The line-of-sight mean learns from every fitted track, struck or
+    /// not (a mean of the readings, then a moving one), and a reset clears it.
+    #[test]
+    fn the_line_of_sight_mean_is_the_readings_mean_and_resets() {
+        use ballstriker::strike::run::Feedback;
+        use ballstriker::strike::BEYOND_MEAN_WINDOW;
+        let p = prof(&[]);
+        let empty = Sequence::new(
+            &p,
+            SequenceConfig::from_profile(&p),
+            2.0,
+            Corrections::default(),
+        )
+        .unwrap()
+        .into_record();
+        let mut fb = Feedback::for_profile(&p);
+        let readings = [0.12, 0.10, 0.14, 0.11];
+        for b in readings {
+            let r = ballstriker::strike::sequence::StrikeRecord {
+                beyond_speed_fit_mps: Some(b),
+                ..empty.clone()
+            };
+            fb.learn(&r);
+        }
+        let mean = readings.iter().sum::<f64>() / readings.len() as f64;
+        assert!((fb.corrections.beyond_speed_mps - mean).abs() < 1e-12);
+        assert_eq!(fb.corrections.beyond_launches, 4);
+        // Unstruck: the range and timing corrections did not move.
+        assert_eq!(fb.corrections.range_m, 0.0);
+        // Past the window it moves by 1/window of each reading's difference.
+        fb.corrections.beyond_launches = BEYOND_MEAN_WINDOW;
+        let before = fb.corrections.beyond_speed_mps;
+        fb.learn(&ballstriker::strike::sequence::StrikeRecord {
+            beyond_speed_fit_mps: Some(before + 1.0),
+            ..empty.clone()
+        });
+        assert!(
+            (fb.corrections.beyond_speed_mps - before - 1.0 / f64::from(BEYOND_MEAN_WINDOW)).abs()
+                < 1e-12
+        );
+        fb.reset();
+        assert_eq!(fb.corrections.beyond_speed_mps, 0.0);
+        assert_eq!(fb.corrections.beyond_launches, 0);
+    }
+
     /// After the sequence has finished, the rig holds zero torque, disarmed.
     fn assert_zero_torque(rig: &mut SimRig) {
         let tel = rig.run_for(0.05).unwrap();

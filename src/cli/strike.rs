@@ -123,6 +123,7 @@ fn load_feedback(
         ("range_m", c.range_m),
         ("strike_angle_rad", c.strike_angle_rad),
         ("timing_s", c.timing_s),
+        ("beyond_speed_mps", c.beyond_speed_mps),
     ] {
         if !v.is_finite() {
             bail!("{}: corrections.{k} is not a finite number", path.display());

@@ -316,6 +316,10 @@ pub struct Camera {
     pub noise_sigma: f64,
     pub latency_s: f64,
     pub jitter_s: f64,
+    /// How far the camera's true frame rate may be from `frame_rate_hz`
+    /// (relative, one σ): its frame clock comes from its crystal.
+    #[serde(default = "default_frame_rate_tolerance")]
+    pub frame_rate_tolerance: f64,
     pub dirt_specks: u32,
     pub ball_color: BallColor,
     /// Pixel format requested from a webcam: a FOURCC ("MJPG", "YUYV") or "auto".
@@ -327,6 +331,10 @@ pub struct Camera {
     /// Frames a webcam's driver may queue (1: the newest frame is processed).
     #[serde(default = "default_buffer_frames")]
     pub buffer_frames: u32,
+}
+
+fn default_frame_rate_tolerance() -> f64 {
+    1e-4
 }
 
 fn default_pixel_format() -> String {

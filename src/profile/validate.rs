@@ -668,6 +668,18 @@ fn check_camera(name: &str, c: &Camera) -> Check {
     in_range(&k("noise_sigma"), c.noise_sigma, 0.0, 255.0)?;
     in_range_unit(&k("latency_s"), c.latency_s, 0.0, 10.0, "s")?;
     in_range_unit(&k("jitter_s"), c.jitter_s, 0.0, 1.0, "s")?;
+    if !(c.frame_rate_tolerance.is_finite()
+        && c.frame_rate_tolerance > 0.0
+        && c.frame_rate_tolerance <= 0.1)
+    {
+        return Err((
+            k("frame_rate_tolerance"),
+            format!(
+                "must be in (0, 0.1] (relative), got {}",
+                crate::inputs::Num(c.frame_rate_tolerance)
+            ),
+        ));
+    }
     let fmt_ok = c.pixel_format == "auto"
         || (c.pixel_format.len() == 4
             && c.pixel_format

@@ -478,9 +478,11 @@ impl World {
         )
     }
 
-    /// A launch the rig fired (`Launched`'s fields), as the camera's plane
-    /// sees it: its in-plane components, flown by the world's ball.
-    pub fn launch_in_camera_plane(
+    /// A launch the rig fired (`Launched`'s fields), as the world's camera
+    /// sees it: its components across the image and up, flown by the
+    /// world's ball, and its component along the camera's line of sight
+    /// (the ball leaves the launch plane, and is drawn in perspective).
+    pub fn launch_seen_by_camera(
         &self,
         t_launch_s: f64,
         speed_mps: f64,
@@ -488,13 +490,18 @@ impl World {
         azimuth_rad: f64,
     ) -> Result<VerticalLaunch, VisionError> {
         // The image's x axis: the swing direction at the strike angle when
-        // the camera looks along the paddle's radius, else the radius.
+        // the camera looks along the paddle's radius (from outside the
+        // paddle's circle: away from it is in towards the pan axis), else
+        // the radius (looking along the swing from behind the launch
+        // point: away from it is along the swing).
         let a = self.physics.strike.pan_strike_angle_rad;
-        let across = match self.physics.strike.camera_line_of_sight {
-            crate::profile::LineOfSight::Radial => (azimuth_rad - a).sin(),
-            crate::profile::LineOfSight::Swing => (azimuth_rad - a).cos(),
+        let (radial, swing) = ((azimuth_rad - a).cos(), (azimuth_rad - a).sin());
+        let (across, beyond) = match self.physics.strike.camera_line_of_sight {
+            crate::profile::LineOfSight::Radial => (swing, -radial),
+            crate::profile::LineOfSight::Swing => (radial, swing),
         };
-        let vx = speed_mps * tilt_from_vertical_rad.sin() * across;
+        let sideways = speed_mps * tilt_from_vertical_rad.sin();
+        let vx = sideways * across;
         let vz = speed_mps * tilt_from_vertical_rad.cos();
         VerticalLaunch::new(
             BallModel::from_profile(&self.physics),
@@ -502,7 +509,8 @@ impl World {
             vx.atan2(vz).clamp(-0.49, 0.49),
             t_launch_s,
             self.physics.launcher.height_above_floor_m.max(0.0),
-        )
+        )?
+        .with_beyond_speed_mps(sideways * beyond)
     }
 
     /// The world's camera looking at a ball resting on the launch tube's

@@ -316,7 +316,7 @@ impl StrikeCamera for SimStrikeCamera {
         else {
             return Ok(());
         };
-        let launch = self.world.launch_in_camera_plane(
+        let launch = self.world.launch_seen_by_camera(
             t_s,
             speed_mps,
             tilt_from_vertical_rad,

@@ -8,4 +8,6 @@ pub mod planner;
 pub mod run;
 pub mod sequence;
 
-pub use planner::{BallAtZone, Corrections, PlanError, Planner, SwingPlan, TiltChoice};
+pub use planner::{
+    BallAtZone, Corrections, PlanError, Planner, SwingPlan, TiltChoice, BEYOND_MEAN_WINDOW,
+};

@@ -99,7 +99,22 @@ pub struct Corrections {
     pub strike_angle_rad: f64,
     /// Added to the predicted strike time, s (the mean timing error).
     pub timing_s: f64,
+    /// One camera: the mean drift speed along its line of sight its tracks
+    /// read, m/s. The launcher's mean lean that way is not what one camera
+    /// can tell from a calibration error that reads every launch as
+    /// leaning (a height scale ~1 % off reads as ~5 cm at the zone), so the
+    /// mean is taken as the camera's own and each launch's reading is
+    /// taken relative to it.
+    #[serde(default)]
+    pub beyond_speed_mps: f64,
+    /// Launches that mean is over (it becomes a moving mean after
+    /// `BEYOND_MEAN_WINDOW`).
+    #[serde(default)]
+    pub beyond_launches: u32,
 }
+
+/// The learned line-of-sight mean averages the last this many launches.
+pub const BEYOND_MEAN_WINDOW: u32 = 200;
 
 /// The model's outcome of one swing.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

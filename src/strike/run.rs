@@ -5,7 +5,7 @@
 use super::camera::{
     DualSimStrikeCamera, SharedDetectorCache, SimStrikeCamera, StrikeCamera, StrikeDetector,
 };
-use super::planner::{Corrections, PlanError, Planner};
+use super::planner::{Corrections, PlanError, Planner, BEYOND_MEAN_WINDOW};
 use super::sequence::{AbortReason, Sequence, SequenceConfig, StrikeRecord, StrikeState};
 use crate::profile::Profile;
 use crate::rig::sim::{SimOptions, SimRig};
@@ -82,6 +82,13 @@ impl Feedback {
     /// change (a face turned by δ sends the ball δ·D across at D), the
     /// timing error onto the predicted contact.
     pub fn learn(&mut self, r: &StrikeRecord) {
+        // The line-of-sight mean learns from every fitted track, struck or not.
+        if let Some(b) = r.beyond_speed_fit_mps.filter(|b| b.is_finite()) {
+            let c = &mut self.corrections;
+            let n = (c.beyond_launches + 1).min(BEYOND_MEAN_WINDOW);
+            c.beyond_speed_mps += (b - c.beyond_speed_mps) / f64::from(n);
+            c.beyond_launches = c.beyond_launches.saturating_add(1);
+        }
         let Some(e) = r.error_m else {
             return;
         };

@@ -150,7 +150,7 @@ fn watch(
     stop: &Arc<AtomicBool>,
 ) -> Result<(), String> {
     let launch = world
-        .launch_in_camera_plane(t_s, speed_mps, tilt_rad, azimuth_rad)
+        .launch_seen_by_camera(t_s, speed_mps, tilt_rad, azimuth_rad)
         .map_err(|e| e.to_string())?;
     let end_s = (launch.landing_time_s() + 0.1).min(t_s + AFTER_LAUNCH_S);
     let truth: Arc<dyn BallTruth> = Arc::new(launch);

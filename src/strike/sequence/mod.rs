@@ -13,7 +13,8 @@ use crate::profile::{LineOfSight, Profile};
 use crate::rig::{
     AxisId, BallEvent, Command, ControllerKind, LinkEvent, Sample, Telemetry, TripReason,
 };
-use crate::vision::track::{FitOptions, LaunchFit, Tracker};
+use crate::vision::calib::PlaneCamera;
+use crate::vision::track::{FitOptions, LaunchFit, Perspective, Tracker};
 use crate::vision::two_view::fit_lateral;
 use serde::Serialize;
 use std::time::Instant;
@@ -45,6 +46,9 @@ pub struct Sequence {
     tracker2: Option<Tracker>,
     lateral2: Vec<(u64, f64, f64)>,
     launch_cmd_s: f64,
+    /// The camera's nominal frame period and how well it is known, s.
+    frame_period_s: f64,
+    frame_period_sigma_s: f64,
     last_detection_s: Option<f64>,
     contact_s: f64,
     record: StrikeRecord,
@@ -84,6 +88,20 @@ impl Sequence {
             ..FitOptions::default()
         };
         fit_opts.min_points = cfg.min_points.max(3);
+        if !cfg.second_camera {
+            fit_opts.perspective = Some(Perspective {
+                distance_m: p.camera.distance_m,
+                center_height_m: p.camera.center_height_m,
+                // One horizontal axis of a launch σ off vertical: σ/√2.
+                beyond_speed_sigma_mps: p.launcher.speed_mean_mps
+                    * (p.launcher.angle_sigma_rad / std::f64::consts::SQRT_2).sin(),
+                beyond_speed_mean_mps: corrections.beyond_speed_mps,
+                // The detector's centroid noise at the launch plane.
+                point_sigma_m: crate::strike::camera::NO_RENDER_CENTROID_SIGMA_PX
+                    * p.camera.distance_m
+                    / PlaneCamera::from_profile(&p.camera).map_or(f64::NAN, |c| c.intrinsics.fy_px),
+            });
+        }
         Ok(Self {
             cfg,
             planner,
@@ -94,6 +112,8 @@ impl Sequence {
             ball_model: BallModel::from_profile(p),
             fit_opts,
             pan_rest_rad: p.strike.pan_rest_rad,
+            frame_period_s: 1.0 / p.camera.frame_rate_hz,
+            frame_period_sigma_s: p.camera.frame_rate_tolerance / p.camera.frame_rate_hz,
             state: StrikeState::Idle,
             entered_s: 0.0,
             settled_since_s: None,
@@ -126,6 +146,9 @@ impl Sequence {
                 swing_offset_m: None,
                 face_offset_m: None,
                 measured_offset_m: None,
+                estimated_offset_m: None,
+                estimated_offset_sigma_m: None,
+                beyond_speed_fit_mps: None,
                 detections: 0,
                 states: vec![(StrikeState::Idle, 0.0)],
             },
@@ -388,8 +411,11 @@ impl Sequence {
                     if now_s - since >= self.cfg.settle_hold_s {
                         self.enter(StrikeState::Launch, now_s);
                         self.launch_cmd_s = now_s;
-                        self.tracker =
-                            Some(Tracker::new(self.ball_model, self.fit_opts).with_gap_s(10.0));
+                        self.tracker = Some(
+                            Tracker::new(self.ball_model, self.fit_opts)
+                                .with_gap_s(10.0)
+                                .with_period_prior(self.frame_period_s, self.frame_period_sigma_s),
+                        );
                         self.lateral.clear();
                         self.tracker2 = self
                             .cfg

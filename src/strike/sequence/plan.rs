@@ -2,6 +2,7 @@
 //! lateral line and the swing.
 
 use super::*;
+use crate::vision::track::{drift_per_speed, BeyondFit};
 
 impl Sequence {
     /// The second camera's reading τ after the launch: the ball's offset
@@ -64,7 +65,85 @@ impl Sequence {
         }
         let unread = at;
         let tau_zone = fit.strike.map(|s| s.time_s - fit.t_launch_s);
-        if let Some((d, vd)) = tau_zone.and_then(|tau| self.second_reading(fit.v0_mps, tau)) {
+        let second = tau_zone.and_then(|tau| self.second_reading(fit.v0_mps, tau));
+        if let (None, Some(b), Some(tau)) = (second, fit.beyond, tau_zone) {
+            // One camera: the drift along its line of sight, from the
+            // perspective in the track (the fit weighs it against the
+            // launcher's spread about the learned mean), taken relative to
+            // that mean. The mean of n readings is itself uncertain by
+            // σ/√n, so the reading is trusted by n/(n + 1): not at all
+            // before the first (a calibration error can read as a 10 cm
+            // lean), nearly fully after a few.
+            self.record.beyond_speed_fit_mps = Some(b.speed_mps);
+            let n = f64::from(self.corrections.beyond_launches);
+            let trust = n / (n + 1.0);
+            let relative = BeyondFit {
+                speed_mps: trust * (b.speed_mps - self.corrections.beyond_speed_mps),
+                ..b
+            };
+            let (d, vd) = relative.at(&self.ball_model, fit.v0_mps, tau);
+            let (u, _) = drift_per_speed(&self.ball_model, fit.v0_mps, tau);
+            let spread = self
+                .fit_opts
+                .perspective
+                .map_or(0.0, |c| c.beyond_speed_sigma_mps);
+            self.record.estimated_offset_m = Some(d);
+            self.record.estimated_offset_sigma_m = Some(
+                u * (b.speed_sigma_mps.powi(2) + spread.powi(2) / n.max(1e-9))
+                    .sqrt()
+                    .min(spread),
+            );
+            // A ball read just beyond the face's reach may well be within
+            // it (the reading's σ is ~1 cm): it is met as near its reading
+            // as the face reaches.
+            let meets = |w: f64| {
+                let mut a = at;
+                match self.planner.line_of_sight {
+                    LineOfSight::Radial => {
+                        a.radial_offset_m = -w * d;
+                        a.radial_velocity_mps = -w * vd;
+                    }
+                    LineOfSight::Swing => {
+                        a.swing_offset_m = w * d;
+                        a.swing_velocity_mps = w * vd;
+                    }
+                }
+                self.planner
+                    .outcome(
+                        &a,
+                        self.choice.tilt_rad,
+                        self.planner.pan_speed_range_rad_s.0,
+                        self.corrections.strike_angle_rad,
+                    )
+                    .is_some()
+            };
+            let w = if meets(1.0) || !meets(0.0) {
+                1.0
+            } else {
+                let (mut lo, mut hi) = (0.0, 1.0);
+                for _ in 0..12 {
+                    let mid = 0.5 * (lo + hi);
+                    if meets(mid) {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                lo
+            };
+            match self.planner.line_of_sight {
+                // Beyond the plane is in towards the pan axis.
+                LineOfSight::Radial => {
+                    at.radial_offset_m = -w * d;
+                    at.radial_velocity_mps = -w * vd;
+                }
+                LineOfSight::Swing => {
+                    at.swing_offset_m = w * d;
+                    at.swing_velocity_mps = w * vd;
+                }
+            }
+        }
+        if let Some((d, vd)) = second {
             self.record.measured_offset_m = Some(d);
             match self.planner.line_of_sight {
                 LineOfSight::Radial => {

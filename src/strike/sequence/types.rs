@@ -200,6 +200,14 @@ pub struct StrikeRecord {
     /// The second camera's reading of the ball's offset along the first
     /// camera's line of sight at the zone, as the plan used it, m.
     pub measured_offset_m: Option<f64>,
+    /// With one camera: its estimate of the ball's drift along its line of
+    /// sight at the zone, from perspective (beyond its launch plane,
+    /// weighed against the launcher's spread), and its remaining σ, m.
+    pub estimated_offset_m: Option<f64>,
+    pub estimated_offset_sigma_m: Option<f64>,
+    /// The track fit's drift speed along the line of sight, before the
+    /// learned mean is taken off, m/s (what that mean learns from).
+    pub beyond_speed_fit_mps: Option<f64>,
     pub detections: usize,
     /// (state, rig time entered) for every state passed.
     pub states: Vec<(StrikeState, f64)>,

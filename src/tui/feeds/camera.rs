@@ -102,7 +102,7 @@ impl TelemetryTap for LaunchRelay {
             azimuth_rad,
         }) = t
         {
-            let launch = self.world.launch_in_camera_plane(
+            let launch = self.world.launch_seen_by_camera(
                 *t_s,
                 *speed_mps,
                 *tilt_from_vertical_rad,

@@ -179,4 +179,43 @@ impl PlaneCamera {
     pub fn depth_m(&self, x_m: f64, height_m: f64) -> f64 {
         self.camera_point(x_m, height_m).z
     }
+
+    /// The plane's unit normal in camera coordinates, pointing away from
+    /// the camera.
+    fn away_normal(&self) -> Vector3<f64> {
+        let h = self.h();
+        let n = h
+            .column(0)
+            .cross(&h.column(1))
+            .try_normalize(1e-12)
+            .unwrap_or_else(Vector3::z);
+        if n.dot(&h.column(2)) < 0.0 {
+            -n
+        } else {
+            n
+        }
+    }
+
+    /// Camera coordinates (metres) of a point `beyond_m` behind the plane
+    /// point (x_m, height_m), away from the camera (nearer when negative).
+    pub fn camera_point_beyond(&self, x_m: f64, height_m: f64, beyond_m: f64) -> Vector3<f64> {
+        self.camera_point(x_m, height_m) + self.away_normal() * beyond_m
+    }
+
+    /// A point off the plane → pixel, in perspective; `None` behind the camera.
+    pub fn project_beyond(&self, x_m: f64, height_m: f64, beyond_m: f64) -> Option<(f64, f64)> {
+        if beyond_m == 0.0 {
+            return self.project(x_m, height_m);
+        }
+        let p = self.camera_point_beyond(x_m, height_m, beyond_m);
+        if p.z <= 1e-9 {
+            return None;
+        }
+        Some(self.intrinsics.to_pixel(p.x / p.z, p.y / p.z))
+    }
+
+    /// Depth (metres along the optical axis) of a point off the plane.
+    pub fn depth_beyond_m(&self, x_m: f64, height_m: f64, beyond_m: f64) -> f64 {
+        self.camera_point_beyond(x_m, height_m, beyond_m).z
+    }
 }

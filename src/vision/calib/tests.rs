@@ -114,3 +114,22 @@ fn save_and_load_round_trip_toml_and_json() {
         Err(VisionError::CalibrationNotFound { .. })
     ));
 }
+
+#[test]
+fn a_point_beyond_the_plane_is_seen_smaller_and_nearer_the_centre() {
+    let p = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "<embedded>")
+        .unwrap()
+        .profile;
+    let cam = PlaneCamera::from_profile(&p.camera).unwrap();
+    let (x, h) = (0.3, 2.0);
+    let on = cam.project(x, h).unwrap();
+    assert_eq!(cam.project_beyond(x, h, 0.0), Some(on));
+    let centre = cam.project(0.0, 1.1).unwrap();
+    let far = cam.project_beyond(x, h, 0.1).unwrap();
+    let near = cam.project_beyond(x, h, -0.1).unwrap();
+    let dist = |p: (f64, f64)| (p.0 - centre.0).hypot(p.1 - centre.1);
+    // 10 cm beyond a plane 3.5 m away: 3.5/3.6 of the offset from the centre.
+    assert!((dist(far) / dist(on) - 3.5 / 3.6).abs() < 1e-9);
+    assert!((dist(near) / dist(on) - 3.5 / 3.4).abs() < 1e-9);
+    assert!((cam.depth_beyond_m(x, h, 0.1) - 3.6).abs() < 1e-12);
+}

@@ -9,7 +9,10 @@
 //! of the profile's diameter whose disc is integrated over sub-samples of the
 //! exposure (motion blur), and frame timestamps with a steady period plus
 //! latency and jitter. The ball's truth comes from a [`BallTruth`]: anything
-//! giving its position in the launch plane at a time.
+//! giving its position in the launch plane at a time, and (for a launch
+//! that leans towards or away from the camera) how far beyond that plane
+//! it is: the ball is then drawn where it is, in perspective — nearer balls
+//! larger and further from the image centre.
 //!
 //! Randomness is deterministic for a seed: the scene (dirt) from the seed,
 //! each frame's noise and jitter from its own ChaCha stream, so the truth of
@@ -31,6 +34,11 @@ use std::sync::Arc;
 /// `t_s`, or `None` when it is not in the scene (in the tube, or landed).
 pub trait BallTruth: Send + Sync {
     fn position_m(&self, t_s: f64) -> Option<(f64, f64)>;
+    /// How far beyond the launch plane (away from the camera) the ball is
+    /// at `t_s`, metres; negative nearer the camera.
+    fn beyond_plane_m(&self, _t_s: f64) -> f64 {
+        0.0
+    }
 }
 
 impl<F> BallTruth for F
@@ -43,9 +51,10 @@ where
 }
 
 /// A launch close to vertical: height from the drag model's closed forms
-/// (E9/E10) with the vertical part of the launch speed, and a small lateral
-/// drift whose speed decays with drag along the path (dvx/dt = −k·|v|·vx,
-/// so vx = vx0·exp(−k·path length)).
+/// (E9/E10) with the vertical part of the launch speed, and a small
+/// sideways drift whose speed decays with drag along the path
+/// (dvx/dt = −k·|v|·vx, so vx = vx0·exp(−k·path length)): across the image
+/// (`angle_rad`) and, at `beyond_speed_mps`, along the camera's line of sight.
 #[derive(Debug, Clone)]
 pub struct VerticalLaunch {
     pub model: BallModel,
@@ -56,9 +65,13 @@ pub struct VerticalLaunch {
     pub t_launch_s: f64,
     /// How far the floor is below the launch point (the ball leaves the scene there).
     pub floor_below_m: f64,
+    /// The launch's sideways speed away from the camera (beyond the launch
+    /// plane), m/s: 0 for a launch within the plane.
+    pub beyond_speed_mps: f64,
     landing_s: f64,
     dt_s: f64,
-    x_table_m: Vec<f64>,
+    /// The drift per m/s of sideways launch speed, metres, every `dt_s`.
+    drift_table_s: Vec<f64>,
 }
 
 impl VerticalLaunch {
@@ -98,21 +111,21 @@ impl VerticalLaunch {
         let apex_m = model.apex_height_m(v_vert);
         let dt_s = 1e-3;
         let n = (landing_s / dt_s).ceil() as usize + 2;
-        let vx0 = speed_mps * angle_rad.sin();
-        let vx_at = |tau: f64| {
+        // The sideways speed per m/s launched: it decays with the path flown.
+        let decay_at = |tau: f64| {
             let (h, v) = model.vertical_state(v_vert, tau);
             let path = if v >= 0.0 { h } else { 2.0 * apex_m - h };
-            vx0 * (-model.k_per_m * path).exp()
+            (-model.k_per_m * path).exp()
         };
-        let mut x_table_m = Vec::with_capacity(n);
+        let mut drift_table_s = Vec::with_capacity(n);
         let mut x = 0.0;
-        let mut prev = vx_at(0.0);
-        x_table_m.push(0.0);
+        let mut prev = decay_at(0.0);
+        drift_table_s.push(0.0);
         for i in 1..n {
-            let v = vx_at(i as f64 * dt_s);
+            let v = decay_at(i as f64 * dt_s);
             x += 0.5 * (prev + v) * dt_s;
             prev = v;
-            x_table_m.push(x);
+            drift_table_s.push(x);
         }
         Ok(Self {
             model,
@@ -120,10 +133,38 @@ impl VerticalLaunch {
             angle_rad,
             t_launch_s,
             floor_below_m,
+            beyond_speed_mps: 0.0,
             landing_s,
             dt_s,
-            x_table_m,
+            drift_table_s,
         })
+    }
+
+    /// The same launch leaning away from the camera at `v_mps` sideways
+    /// (towards it when negative).
+    pub fn with_beyond_speed_mps(mut self, v_mps: f64) -> Result<Self, VisionError> {
+        if !v_mps.is_finite() || v_mps.abs() > 0.5 * self.speed_mps {
+            return Err(VisionError::Config {
+                field: "launch",
+                message: format!(
+                    "a sideways speed of {v_mps} m/s along the line of sight is not close to vertical"
+                ),
+            });
+        }
+        self.beyond_speed_mps = v_mps;
+        Ok(self)
+    }
+
+    /// The sideways drift per m/s of sideways launch speed `tau_s` after
+    /// the launch, metres (0 outside the flight).
+    fn drift_per_speed_s(&self, tau_s: f64) -> f64 {
+        if !(0.0..=self.landing_s).contains(&tau_s) {
+            return 0.0;
+        }
+        let f = tau_s / self.dt_s;
+        let i = (f.floor() as usize).min(self.drift_table_s.len().saturating_sub(2));
+        let w = (f - i as f64).clamp(0.0, 1.0);
+        self.drift_table_s[i] * (1.0 - w) + self.drift_table_s[i + 1] * w
     }
 
     /// A launch as the profile's launcher makes them: speed from
@@ -175,11 +216,12 @@ impl BallTruth for VerticalLaunch {
             return None;
         }
         let (h, _) = self.model.vertical_state(self.vertical_speed_mps(), tau);
-        let f = tau / self.dt_s;
-        let i = (f.floor() as usize).min(self.x_table_m.len().saturating_sub(2));
-        let w = (f - i as f64).clamp(0.0, 1.0);
-        let x = self.x_table_m[i] * (1.0 - w) + self.x_table_m[i + 1] * w;
+        let x = self.speed_mps * self.angle_rad.sin() * self.drift_per_speed_s(tau);
         Some((x, h))
+    }
+
+    fn beyond_plane_m(&self, t_s: f64) -> f64 {
+        self.beyond_speed_mps * self.drift_per_speed_s(t_s - self.t_launch_s)
     }
 }
 
@@ -375,8 +417,9 @@ impl SimView {
         let fx = self.camera.intrinsics.fx_px;
         let at = |t: f64| -> Option<SubSample> {
             let (x, h) = self.truth.position_m(t)?;
-            let (u, v) = self.camera.project(x, h)?;
-            let depth = self.camera.depth_m(x, h);
+            let beyond = self.truth.beyond_plane_m(t);
+            let (u, v) = self.camera.project_beyond(x, h, beyond)?;
+            let depth = self.camera.depth_beyond_m(x, h, beyond);
             Some(SubSample {
                 u_px: u,
                 v_px: v,

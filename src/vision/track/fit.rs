@@ -4,7 +4,7 @@
 use super::{median, TimestampModel};
 use crate::model::ball::BallModel;
 use crate::vision::VisionError;
-use nalgebra::{Matrix2, Vector2};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use serde::Serialize;
 
 /// One measured ball height.
@@ -27,6 +27,71 @@ pub struct FitOptions {
     pub max_rounds: usize,
     /// The strike zone's height above the launch point, for the prediction.
     pub strike_height_m: Option<f64>,
+    /// Fit the ball's drift along the camera's line of sight from the
+    /// perspective it puts into the track (one camera); `None`: the ball
+    /// is taken to stay in the launch plane.
+    pub perspective: Option<Perspective>,
+}
+
+/// Where the camera is, for the perspective term: a ball `b` metres
+/// beyond the launch plane at height `h` is seen on the plane at
+/// `center_height_m + (h − center_height_m)·D/(D + b)`, D = `distance_m`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Perspective {
+    /// The camera's distance from the launch plane, m.
+    pub distance_m: f64,
+    /// The camera's height above the launch point, m.
+    pub center_height_m: f64,
+    /// The launcher's spread of sideways launch speed along the line of
+    /// sight (one σ), m/s, about `beyond_speed_mean_mps`: the fit's prior
+    /// on the drift, which the track's perspective sharpens.
+    pub beyond_speed_sigma_mps: f64,
+    pub beyond_speed_mean_mps: f64,
+    /// One σ of a detection's height, m: the weight of the points against
+    /// that prior (the detector's noise, not the fit's residual, which
+    /// also holds the calibration's errors: those are the same for every
+    /// launch, and a learned mean takes them out).
+    pub point_sigma_m: f64,
+}
+
+/// The ball's drift along the camera's line of sight, from perspective.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BeyondFit {
+    /// Sideways launch speed away from the camera (towards it when
+    /// negative), m/s; the drift decays with drag as the sideways drift does.
+    pub speed_mps: f64,
+    pub speed_sigma_mps: f64,
+}
+
+impl BeyondFit {
+    /// The drift beyond the launch plane `tau_s` after the launch and its
+    /// rate, (m, m/s), for a launch at `v0_mps`.
+    pub fn at(&self, m: &BallModel, v0_mps: f64, tau_s: f64) -> (f64, f64) {
+        let (u, du) = drift_per_speed(m, v0_mps, tau_s);
+        (self.speed_mps * u, self.speed_mps * du)
+    }
+}
+
+/// A sideways launch speed's drift per m/s `tau_s` after the launch, and
+/// its rate: ∫ exp(−k·path) dτ, the sideways speed decaying with the path
+/// flown (trapezoids of at most 5 ms).
+pub fn drift_per_speed(m: &BallModel, v0_mps: f64, tau_s: f64) -> (f64, f64) {
+    let apex_m = m.apex_height_m(v0_mps);
+    let decay = |tau: f64| {
+        let (h, v) = m.vertical_state(v0_mps, tau);
+        let path = if v >= 0.0 { h } else { 2.0 * apex_m - h };
+        (-m.k_per_m * path).exp()
+    };
+    if !(tau_s.is_finite() && tau_s > 0.0) {
+        return (0.0, 1.0);
+    }
+    let n = (tau_s / 0.005).ceil().max(1.0) as usize;
+    let dt = tau_s / n as f64;
+    let mut sum = 0.5 * (decay(0.0) + decay(tau_s));
+    for i in 1..n {
+        sum += decay(i as f64 * dt);
+    }
+    (sum * dt, decay(tau_s))
 }
 
 impl Default for FitOptions {
@@ -37,6 +102,7 @@ impl Default for FitOptions {
             min_points: 5,
             max_rounds: 10,
             strike_height_m: None,
+            perspective: None,
         }
     }
 }
@@ -71,6 +137,9 @@ pub struct LaunchFit {
     /// Whether the frame times came from the steady clock (true) or the raw stamps.
     pub steady_clock: bool,
     pub iterations: usize,
+    /// The drift along the line of sight, when the fit was asked for it
+    /// ([`FitOptions::perspective`]).
+    pub beyond: Option<BeyondFit>,
 }
 
 pub(super) fn height_at(m: &BallModel, v0: f64, tau: f64) -> f64 {
@@ -296,6 +365,96 @@ pub struct HeightFit {
     pub iterations: usize,
 }
 
+/// The heights the camera sees on the launch plane of a ball launched at
+/// `p = (v0, t_launch, beyond speed)`: perspective about the camera's
+/// height, the drift per m/s `u` precomputed per point.
+fn seen_height(m: &BallModel, c: &Perspective, p: &Vector3<f64>, t: f64, u: f64) -> f64 {
+    let h = height_at(m, p[0], t - p[1]);
+    c.center_height_m + (h - c.center_height_m) * c.distance_m / (c.distance_m + p[2] * u)
+}
+
+/// Refine `(v0, t_launch)` jointly with the drift along the line of sight
+/// (Levenberg–Marquardt on the selected points, from the in-plane fit),
+/// the drift held to the launcher's spread by a prior: one more residual,
+/// the drift speed in units of its σ times the points' own σ
+/// (`point_sigma_m`). Returns the parameters, JᵀJ and the residual sum of
+/// squares of the points alone.
+fn fit_beyond(
+    m: &BallModel,
+    c: &Perspective,
+    t: &[f64],
+    h: &[f64],
+    sel: &[bool],
+    start: Vector2<f64>,
+) -> Option<(Vector3<f64>, Matrix3<f64>, f64)> {
+    let prior_gain = c.point_sigma_m.max(1e-6) / c.beyond_speed_sigma_mps.max(1e-9);
+    let mean = c.beyond_speed_mean_mps;
+    // The drift per m/s hardly depends on v0 within the fit's range: taken
+    // at the in-plane fit's v0.
+    let u: Vec<f64> = t
+        .iter()
+        .map(|ti| drift_per_speed(m, start[0], ti - start[1]).0)
+        .collect();
+    let idx: Vec<usize> = (0..t.len()).filter(|&i| sel[i]).collect();
+    let eval = |p: &Vector3<f64>| -> (f64, Matrix3<f64>, Vector3<f64>) {
+        let steps = [1e-6 * p[0].abs().max(1.0), 1e-7, 1e-5];
+        let mut rss = 0.0;
+        let mut jtj = Matrix3::zeros();
+        let mut jtr = Vector3::zeros();
+        for &i in &idx {
+            let r = h[i] - seen_height(m, c, p, t[i], u[i]);
+            let mut j = Vector3::zeros();
+            for k in 0..3 {
+                let (mut a, mut b) = (*p, *p);
+                a[k] += steps[k];
+                b[k] -= steps[k];
+                j[k] = -(seen_height(m, c, &a, t[i], u[i]) - seen_height(m, c, &b, t[i], u[i]))
+                    / (2.0 * steps[k]);
+            }
+            rss += r * r;
+            jtj += j * j.transpose();
+            jtr += j * r;
+        }
+        // The prior: residual −gain·(b − mean), model derivative gain.
+        let jp = Vector3::new(0.0, 0.0, prior_gain);
+        jtj += jp * jp.transpose();
+        jtr += jp * (-prior_gain * (p[2] - mean));
+        (rss, jtj, jtr)
+    };
+    let objective = |rss: f64, p: &Vector3<f64>| rss + (prior_gain * (p[2] - mean)).powi(2);
+    let mut p = Vector3::new(start[0], start[1], mean);
+    let (mut rss, mut jtj, mut jtr) = eval(&p);
+    let mut lambda = 1e-3;
+    for _ in 0..100 {
+        let mut damped = jtj;
+        for k in 0..3 {
+            damped[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
+        }
+        let Some(step) = damped.lu().solve(&(-jtr)) else {
+            lambda *= 10.0;
+            continue;
+        };
+        let cand = p + step;
+        let (c_rss, c_jtj, c_jtr) = eval(&cand);
+        if c_rss.is_finite() && objective(c_rss, &cand) <= objective(rss, &p) {
+            let done = step[0].abs() < 1e-10 * p[0].abs().max(1.0)
+                && step[1].abs() < 1e-12
+                && step[2].abs() < 1e-9;
+            (p, rss, jtj, jtr) = (cand, c_rss, c_jtj, c_jtr);
+            lambda = (lambda / 3.0).max(1e-12);
+            if done {
+                break;
+            }
+        } else {
+            lambda *= 4.0;
+            if lambda > 1e12 {
+                break;
+            }
+        }
+    }
+    (rss.is_finite() && p.iter().all(|v| v.is_finite())).then_some((p, jtj, rss))
+}
+
 /// Fit a track: frame times through `clock` (when given), outliers
 /// rejected, uncertainties from the covariance, the strike predicted.
 pub fn fit_track(
@@ -316,7 +475,28 @@ pub fn fit_track(
     let cov = sol.jtj.try_inverse().map(|c| c * s2).ok_or_else(|| {
         VisionError::Fit("the track does not determine v0 and t_launch (singular)".into())
     })?;
-    let (v0, tl) = (sol.v0_mps, sol.t_launch_s);
+    let (mut v0, mut tl) = (sol.v0_mps, sol.t_launch_s);
+    let mut cov = cov;
+    let mut rss = sol.rss;
+    let mut beyond = None;
+    // With enough points past the apex for the perspective's signature,
+    // the drift along the line of sight is fitted with v0 and t_launch.
+    if let Some(c) = opts.perspective.filter(|_| used > 3) {
+        if let Some((p, jtj, b_rss)) = fit_beyond(m, &c, &t, &h, &sel, Vector2::new(v0, tl)) {
+            // The covariance from the points' stated σ (the prior is in
+            // JᵀJ in the same units).
+            if let Some(c3) = jtj.try_inverse().map(|j| j * c.point_sigma_m.powi(2)) {
+                v0 = p[0];
+                tl = p[1];
+                rss = b_rss;
+                cov = c3.fixed_view::<2, 2>(0, 0).into_owned();
+                beyond = Some(BeyondFit {
+                    speed_mps: p[2],
+                    speed_sigma_mps: c3[(2, 2)].max(0.0).sqrt(),
+                });
+            }
+        }
+    }
     // On the steady clock, the clock line's own error moves every frame time
     // (an offset error shifts them all; a period error stretches them about
     // the track): propagate both into (v0, t_launch).
@@ -375,7 +555,7 @@ pub fn fit_track(
         t_launch_s: tl,
         t_launch_sigma_s: tl_sigma,
         correlation,
-        residual_rms_m: (sol.rss / used.max(1) as f64).sqrt(),
+        residual_rms_m: (rss / used.max(1) as f64).sqrt(),
         points_used: used,
         outliers: points
             .iter()
@@ -388,5 +568,6 @@ pub fn fit_track(
         strike,
         steady_clock: clock.is_some_and(|c| c.steady),
         iterations: sol.iterations,
+        beyond,
     })
 }

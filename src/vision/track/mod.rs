@@ -20,7 +20,8 @@ mod tests;
 mod tracker;
 
 pub use fit::{
-    fit_heights, fit_track, FitOptions, HeightFit, LaunchFit, StrikePrediction, TrackPoint,
+    drift_per_speed, fit_heights, fit_track, BeyondFit, FitOptions, HeightFit, LaunchFit,
+    Perspective, StrikePrediction, TrackPoint,
 };
 pub use joint::{fit_drag, fit_latency, DragFit, LatencyFit, TimedTrack};
 pub use tracker::{Tracker, CLOCK_WINDOW_FRAMES};
@@ -44,6 +45,9 @@ pub struct TimestampModel {
     /// line's uncertainty).
     pub mean_index: f64,
     pub index_sxx: f64,
+    /// One σ of the camera's nominal period, when the period was weighed
+    /// against it ([`TimestampModel::with_period_prior`]), s.
+    pub period_prior_sigma_s: Option<f64>,
 }
 
 /// Stamps whose RMS residual is under this fraction of the period count as steady.
@@ -121,24 +125,61 @@ impl TimestampModel {
             hiccups,
             frames: pts.len(),
             steady: rms < STEADY_FRACTION * period && hiccups * 10 <= pts.len(),
+            period_prior_sigma_s: None,
         })
+    }
+
+    /// The period weighed against the camera's nominal one (`nominal_s`,
+    /// known to `sigma_s`: a webcam's frame clock comes from its crystal),
+    /// the line kept through its stamps' centroid. A short run of jittery
+    /// stamps fixes its period poorly; the nominal period holds it.
+    pub fn with_period_prior(mut self, nominal_s: f64, sigma_s: f64) -> Self {
+        if !(nominal_s.is_finite() && nominal_s > 0.0 && sigma_s.is_finite() && sigma_s > 0.0) {
+            return self;
+        }
+        let fitted_var = self.fitted_period_variance();
+        let prior_var = sigma_s * sigma_s;
+        let period = if fitted_var.is_finite() && fitted_var > 0.0 {
+            (self.period_s / fitted_var + nominal_s / prior_var)
+                / (1.0 / fitted_var + 1.0 / prior_var)
+        } else {
+            nominal_s
+        };
+        let centre_s = self.offset_s + self.period_s * self.mean_index;
+        self.period_s = period;
+        self.offset_s = centre_s - period * self.mean_index;
+        self.period_prior_sigma_s = Some(sigma_s);
+        self
+    }
+
+    /// σ² of the residuals, corrected for the line's two parameters.
+    fn residual_variance(&self) -> (f64, f64) {
+        let n = (self.frames - self.hiccups).max(3) as f64;
+        (self.residual_rms_s.powi(2) * n / (n - 2.0), n)
+    }
+
+    /// The period's variance from the stamps alone.
+    fn fitted_period_variance(&self) -> f64 {
+        let (s2, _) = self.residual_variance();
+        if self.index_sxx > 0.0 {
+            s2 / self.index_sxx
+        } else {
+            f64::INFINITY
+        }
     }
 
     /// Covariance of (the clock's time at frame `index`, its period), from
     /// the line fit: σ²·[[1/n + (i − ī)²/Sxx, (i − ī)/Sxx], [(i − ī)/Sxx, 1/Sxx]].
     pub fn covariance_at(&self, index: f64) -> Matrix2<f64> {
-        let n = (self.frames - self.hiccups).max(3) as f64;
-        let s2 = self.residual_rms_s.powi(2) * n / (n - 2.0);
-        if self.index_sxx <= 0.0 {
-            return Matrix2::new(s2 / n, 0.0, 0.0, 0.0);
-        }
+        let (s2, n) = self.residual_variance();
+        let fitted = self.fitted_period_variance();
+        let var_p = match self.period_prior_sigma_s {
+            Some(ps) => 1.0 / (1.0 / fitted + 1.0 / (ps * ps)),
+            None if self.index_sxx > 0.0 => fitted,
+            None => return Matrix2::new(s2 / n, 0.0, 0.0, 0.0),
+        };
         let di = index - self.mean_index;
-        s2 * Matrix2::new(
-            1.0 / n + di * di / self.index_sxx,
-            di / self.index_sxx,
-            di / self.index_sxx,
-            1.0 / self.index_sxx,
-        )
+        Matrix2::new(s2 / n + di * di * var_p, di * var_p, di * var_p, var_p)
     }
 
     /// Standard error of the steady clock's time at a frame index.

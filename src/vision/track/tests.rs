@@ -68,3 +68,108 @@ fn too_few_points_is_an_error() {
     )
     .is_err());
 }
+
+#[test]
+fn a_period_prior_holds_a_short_jittery_clock_to_the_nominal_rate() {
+    // 25 stamps with ±3 ms of jitter: alone they fix the period to ~0.25 %.
+    let period = 1.0 / 30.0;
+    let jitter = [2.9e-3, -1.7e-3, 0.4e-3, -3.1e-3, 2.2e-3, -0.6e-3, 1.1e-3];
+    let stamps: Vec<(u64, f64)> = (0..25u64)
+        .map(|i| (i, 0.1 + i as f64 * period + jitter[(i * 3 % 7) as usize]))
+        .collect();
+    let alone = TimestampModel::fit(&stamps).unwrap();
+    let held = alone.with_period_prior(period, 1e-4 * period);
+    assert!((alone.period_s - period).abs() > 1e-3 * period * 0.05);
+    assert!(
+        (held.period_s - period).abs() < 0.2 * (alone.period_s - period).abs(),
+        "{} vs {}",
+        held.period_s,
+        alone.period_s
+    );
+    assert!(held.period_sigma_s() < 0.1 * alone.period_sigma_s());
+    // The line still runs through the stamps' centroid.
+    let mid = held.mean_index;
+    assert!(
+        (held.offset_s + held.period_s * mid - (alone.offset_s + alone.period_s * mid)).abs()
+            < 1e-12
+    );
+    // A prior that is no prior changes nothing.
+    assert_eq!(alone.with_period_prior(period, f64::NAN), alone);
+}
+
+/// Heights a camera `d_m` from the launch plane, level with `hc_m`, sees
+/// on that plane of a ball drifting beyond it at `vb_mps` (exact
+/// perspective, drift decaying with drag).
+fn seen_through_perspective(
+    m: &BallModel,
+    v0: f64,
+    tl: f64,
+    vb_mps: f64,
+    d_m: f64,
+    hc_m: f64,
+    t: &[f64],
+) -> Vec<f64> {
+    t.iter()
+        .map(|&ti| {
+            let h = m.vertical_state(v0, ti - tl).0;
+            let b = vb_mps * drift_per_speed(m, v0, ti - tl).0;
+            hc_m + (h - hc_m) * d_m / (d_m + b)
+        })
+        .collect()
+}
+
+#[test]
+fn the_perspective_fit_reads_the_drift_along_the_line_of_sight() {
+    let m = BallModel::new(0.0027, 0.040, 0.45, 1.2, 9.807);
+    let (v0, tl) = (6.8, 0.213);
+    // Up to 0.85 s: what the strike's plan has seen.
+    let t: Vec<f64> = (7..32).map(|i| f64::from(i) / 30.0).collect();
+    let persp = Perspective {
+        distance_m: 3.5,
+        center_height_m: 1.1,
+        beyond_speed_sigma_mps: 0.048,
+        beyond_speed_mean_mps: 0.0,
+        point_sigma_m: 0.0008,
+    };
+    let opts = FitOptions {
+        perspective: Some(persp),
+        ..FitOptions::default()
+    };
+    for vb in [-0.06, 0.04] {
+        let points: Vec<TrackPoint> = t
+            .iter()
+            .zip(seen_through_perspective(&m, v0, tl, vb, 3.5, 1.1, &t))
+            .enumerate()
+            .map(|(i, (&t_s, height_m))| TrackPoint {
+                index: i as u64,
+                t_s,
+                height_m,
+            })
+            .collect();
+        let f = fit_track(&m, &points, None, &opts).unwrap();
+        let b = f.beyond.unwrap();
+        // Noise-free points: the prior's pull is all that is left (a few %).
+        assert!((b.speed_mps - vb).abs() < 0.1 * vb.abs(), "{b:?} for {vb}");
+        assert!(
+            b.speed_sigma_mps < 0.5 * persp.beyond_speed_sigma_mps,
+            "{b:?}"
+        );
+        assert!((f.v0_mps - v0).abs() < 2e-3, "{}", f.v0_mps);
+        // The in-plane fit, blind to it, reads v0 off.
+        let plain = fit_track(&m, &points, None, &FitOptions::default()).unwrap();
+        assert!(plain.beyond.is_none());
+        assert!((plain.v0_mps - v0).abs() > (f.v0_mps - v0).abs());
+    }
+    // The prior's centre is where a track in the plane reads.
+    let in_plane: Vec<TrackPoint> = t
+        .iter()
+        .enumerate()
+        .map(|(i, &t_s)| TrackPoint {
+            index: i as u64,
+            t_s,
+            height_m: m.vertical_state(v0, t_s - tl).0,
+        })
+        .collect();
+    let f = fit_track(&m, &in_plane, None, &opts).unwrap();
+    assert!(f.beyond.unwrap().speed_mps.abs() < 1e-4);
+}

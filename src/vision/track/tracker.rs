@@ -19,6 +19,8 @@ pub struct Tracker {
     gap_s: f64,
     stamps: Vec<(u64, f64)>,
     tracks: Vec<Vec<TrackPoint>>,
+    /// The camera's nominal frame period and its σ, s.
+    period_prior: Option<(f64, f64)>,
 }
 
 impl Tracker {
@@ -29,7 +31,15 @@ impl Tracker {
             gap_s: 0.8,
             stamps: Vec::new(),
             tracks: Vec::new(),
+            period_prior: None,
         }
+    }
+
+    /// Weigh the frame clock's period against the camera's nominal one
+    /// ([`TimestampModel::with_period_prior`]).
+    pub fn with_period_prior(mut self, nominal_s: f64, sigma_s: f64) -> Self {
+        self.period_prior = Some((nominal_s, sigma_s));
+        self
     }
 
     /// Change the gap that separates launches.
@@ -64,7 +74,11 @@ impl Tracker {
 
     pub fn clock(&self) -> Option<TimestampModel> {
         let from = self.stamps.len().saturating_sub(CLOCK_WINDOW_FRAMES);
-        TimestampModel::fit(&self.stamps[from..])
+        let clock = TimestampModel::fit(&self.stamps[from..])?;
+        Some(match self.period_prior {
+            Some((nominal_s, sigma_s)) => clock.with_period_prior(nominal_s, sigma_s),
+            None => clock,
+        })
     }
 
     pub fn tracks(&self) -> &[Vec<TrackPoint>] {
