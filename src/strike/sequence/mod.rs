@@ -46,6 +46,8 @@ pub struct Sequence {
     tracker2: Option<Tracker>,
     lateral2: Vec<(u64, f64, f64)>,
     launch_cmd_s: f64,
+    /// The paddle has been moved to a rest nearer this ball's strike angle.
+    rest_moved: bool,
     /// The camera's nominal frame period and how well it is known, s.
     frame_period_s: f64,
     frame_period_sigma_s: f64,
@@ -53,6 +55,16 @@ pub struct Sequence {
     contact_s: f64,
     record: StrikeRecord,
 }
+
+/// How much earlier than `plan_lead_s` a swing that needs longer may be
+/// planned, s.
+const EARLY_PLAN_WINDOW_S: f64 = 0.15;
+/// How long the paddle takes to move to a rest nearer a ball far along the
+/// swing, s (done before the swing may be planned).
+const REST_MOVE_S: f64 = 0.25;
+/// The paddle moves to a rest nearer this ball's strike angle when the
+/// swing from its rest would differ from the usual one by more than this, rad.
+const REST_MOVE_MIN_RAD: f64 = 0.15;
 
 impl Sequence {
     /// A strike at `target_m`: the face angle is chosen now, before the
@@ -112,6 +124,7 @@ impl Sequence {
             ball_model: BallModel::from_profile(p),
             fit_opts,
             pan_rest_rad: p.strike.pan_rest_rad,
+            rest_moved: false,
             frame_period_s: 1.0 / p.camera.frame_rate_hz,
             frame_period_sigma_s: p.camera.frame_rate_tolerance / p.camera.frame_rate_hz,
             state: StrikeState::Idle,
@@ -149,6 +162,7 @@ impl Sequence {
                 estimated_offset_m: None,
                 estimated_offset_sigma_m: None,
                 beyond_speed_fit_mps: None,
+                rest_moved_rad: None,
                 detections: 0,
                 states: vec![(StrikeState::Idle, 0.0)],
             },
@@ -368,10 +382,23 @@ impl Sequence {
         // The fit's clock is the camera's stamps: the latency it adds is
         // taken back to get rig time.
         let t_zone = strike.time_s - self.cfg.camera_latency_s;
-        if t_zone - now_s > self.cfg.plan_lead_s {
+        let lead_s = t_zone - now_s;
+        if lead_s > self.cfg.plan_lead_s + EARLY_PLAN_WINDOW_S + REST_MOVE_S
+            && lead_s <= self.cfg.plan_lead_s + EARLY_PLAN_WINDOW_S + REST_MOVE_S + 0.2
+            && !self.rest_moved
+        {
+            return self.move_rest(t_zone, strike.speed_mps, now_s);
+        }
+        if lead_s > self.cfg.plan_lead_s {
+            // Early only if waiting a frame would leave the pan too little
+            // time for this swing.
+            if lead_s <= self.cfg.plan_lead_s + EARLY_PLAN_WINDOW_S {
+                let next_s = now_s + self.frame_period_s;
+                return self.plan(&fit, t_zone, strike.speed_mps, now_s, started, Some(next_s));
+            }
             return Vec::new();
         }
-        self.plan(&fit, t_zone, strike.speed_mps, now_s, started)
+        self.plan(&fit, t_zone, strike.speed_mps, now_s, started, None)
     }
 
     /// One frame of the second camera (on its own clock): its heights

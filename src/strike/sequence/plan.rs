@@ -4,6 +4,10 @@
 use super::*;
 use crate::vision::track::{drift_per_speed, BeyondFit};
 
+/// How far beyond a ball's reach the aim may be and the ball still be
+/// struck, to land as near the aim as it goes, m.
+const NEAREST_AIM_M: f64 = 0.25;
+
 impl Sequence {
     /// The second camera's reading τ after the launch: the ball's offset
     /// across its image and its rate, from its own track's launch time and
@@ -41,6 +45,69 @@ impl Sequence {
         (mx + v * (t_host_s - mt), v)
     }
 
+    /// A ball far along the swing is met at a strike angle turned towards
+    /// it, further from (or nearer to) the paddle's rest than the usual
+    /// swing: the pan, within its acceleration limit, may then not get
+    /// there in time, or not reach the swing's speed in so short a move.
+    /// While the ball is still high, the paddle moves to a rest as far
+    /// behind that angle as the usual rest is behind the strike angle, so
+    /// every swing is the usual one. Once a launch.
+    pub(super) fn move_rest(
+        &mut self,
+        t_zone_s: f64,
+        fall_speed_mps: f64,
+        now_s: f64,
+    ) -> Vec<Command> {
+        self.rest_moved = true;
+        let (x_m, v_mps) = self.lateral_at(t_zone_s + self.cfg.camera_latency_s);
+        let mut at = BallAtZone::vertical(fall_speed_mps);
+        match self.planner.line_of_sight {
+            LineOfSight::Radial => {
+                at.swing_offset_m = x_m;
+                at.swing_velocity_mps = v_mps;
+            }
+            LineOfSight::Swing => {
+                at.radial_offset_m = x_m;
+                at.radial_velocity_mps = v_mps;
+            }
+        }
+        let Some(o) = self.planner.outcome(
+            &at,
+            self.choice.tilt_rad,
+            self.planner.pan_speed_range_rad_s.0,
+            self.corrections.strike_angle_rad,
+        ) else {
+            return Vec::new();
+        };
+        let Some(from_rad) = self.last_sample.map(|s| s.position_rad[0]) else {
+            return Vec::new();
+        };
+        let usual_rad = self.planner.strike_angle_rad - self.pan_rest_rad;
+        if (o.strike_angle_rad - from_rad - usual_rad).abs() <= REST_MOVE_MIN_RAD {
+            return Vec::new();
+        }
+        let to_rad = o.strike_angle_rad - usual_rad;
+        let t0_s = now_s + self.cfg.start_lead_s.max(0.0);
+        match plan_strike(from_rad, to_rad, REST_MOVE_S, 0.0, &self.limits) {
+            Ok(m) => {
+                self.record.rest_moved_rad = Some(to_rad);
+                vec![Command::FollowFrom {
+                    axis: AxisId::Pan,
+                    trajectory: Box::new(m.trajectory),
+                    t0_s,
+                }]
+            }
+            Err(_) => Vec::new(),
+        }
+    }
+
+    /// Plan the swing from this fit and start it, or abort. With
+    /// `unless_feasible_at_s` a look ahead: the swing starts now only if,
+    /// planned then (the next frame), it could no longer be flown within
+    /// the pan's limits (a ball far along the swing turns the strike
+    /// angle, and the pan has further to go); otherwise nothing happens
+    /// and nothing is recorded (no abort either: the plan at the usual
+    /// lead decides).
     pub(super) fn plan(
         &mut self,
         fit: &LaunchFit,
@@ -48,7 +115,9 @@ impl Sequence {
         fall_speed_mps: f64,
         now_s: f64,
         started: Instant,
+        unless_feasible_at_s: Option<f64>,
     ) -> Vec<Command> {
+        let kept = unless_feasible_at_s.map(|_| self.record.clone());
         self.record.v0_est_mps = Some(fit.v0_mps);
 
         let (x_m, v_mps) = self.lateral_at(t_zone_s + self.cfg.camera_latency_s);
@@ -189,6 +258,26 @@ impl Sequence {
                 } else {
                     Err(e)
                 }
+            })
+            .or_else(|e| match e {
+                // A ball whose reach (at this face angle) just misses the
+                // aim is sent as near it as it goes: a landing a few
+                // centimetres off beats a ball let by.
+                PlanError::NoSpeed { min_m, max_m, .. }
+                    if min_m.is_finite()
+                        && max_m.is_finite()
+                        && min_m < max_m
+                        && (aim - aim.clamp(min_m, max_m)).abs() <= NEAREST_AIM_M =>
+                {
+                    let margin = 1e-3 * (max_m - min_m);
+                    self.planner.solve_speed(
+                        &at,
+                        self.choice.tilt_rad,
+                        aim.clamp(min_m + margin, max_m - margin),
+                        self.corrections.strike_angle_rad,
+                    )
+                }
+                other => Err(other),
             });
         let plan = match solved {
             Ok(p) => p,
@@ -207,6 +296,10 @@ impl Sequence {
                 } else {
                     AbortReason::PlanInfeasible(e.to_string())
                 };
+                if let Some(k) = kept {
+                    self.record = k;
+                    return Vec::new();
+                }
                 return self.abort(reason, now_s);
             }
         };
@@ -219,14 +312,22 @@ impl Sequence {
         // The trajectory's time 0 (later than now on a rig whose commands
         // take a while to reach its loop).
         let t0_s = now_s + self.cfg.start_lead_s.max(0.0);
-        let arrive_s = contact_s - t0_s;
-        let traj = match plan_strike(
-            start_rad,
-            plan.strike_angle_rad,
-            arrive_s,
-            plan.pan_speed_rad_s,
-            &self.limits,
-        ) {
+        let fly = |t0: f64| {
+            plan_strike(
+                start_rad,
+                plan.strike_angle_rad,
+                contact_s - t0,
+                plan.pan_speed_rad_s,
+                &self.limits,
+            )
+        };
+        if let (Some(k), Some(next_s)) = (&kept, unless_feasible_at_s) {
+            if fly(next_s + self.cfg.start_lead_s.max(0.0)).is_ok() || fly(t0_s).is_err() {
+                self.record = k.clone();
+                return Vec::new();
+            }
+        }
+        let traj = match fly(t0_s) {
             Ok(t) => t,
             Err(e) => return self.abort(AbortReason::PlanInfeasible(e.to_string()), now_s),
         };

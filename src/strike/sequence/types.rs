@@ -208,6 +208,8 @@ pub struct StrikeRecord {
     /// The track fit's drift speed along the line of sight, before the
     /// learned mean is taken off, m/s (what that mean learns from).
     pub beyond_speed_fit_mps: Option<f64>,
+    /// Where the paddle moved to wait for a ball far along the swing, rad.
+    pub rest_moved_rad: Option<f64>,
     pub detections: usize,
     /// (state, rig time entered) for every state passed.
     pub states: Vec<(StrikeState, f64)>,

@@ -33,6 +33,10 @@ pub struct FitOptions {
     pub perspective: Option<Perspective>,
 }
 
+/// A fitted line-of-sight drift further than this many of the launcher's σ
+/// from the mean is refused (the track is not a launch the model fits).
+pub const BEYOND_PLAUSIBLE_SIGMAS: f64 = 5.0;
+
 /// Where the camera is, for the perspective term: a ball `b` metres
 /// beyond the launch plane at height `h` is seen on the plane at
 /// `center_height_m + (h − center_height_m)·D/(D + b)`, D = `distance_m`.
@@ -481,15 +485,58 @@ pub fn fit_track(
     let mut beyond = None;
     // With enough points past the apex for the perspective's signature,
     // the drift along the line of sight is fitted with v0 and t_launch.
+    let mut sel = sel;
+    let mut used = used;
     if let Some(c) = opts.perspective.filter(|_| used > 3) {
-        if let Some((p, jtj, b_rss)) = fit_beyond(m, &c, &t, &h, &sel, Vector2::new(v0, tl)) {
+        // The in-plane fit's outlier rounds judged the points by a model
+        // blind to perspective (whose signature grows to several mm late
+        // in the track): the points are judged again by this one, from all.
+        let mut sel3 = vec![true; t.len()];
+        let mut found = fit_beyond(m, &c, &t, &h, &sel3, Vector2::new(v0, tl));
+        for _ in 0..opts.max_rounds {
+            let Some((p, _, _)) = found else { break };
+            let res: Vec<f64> = t
+                .iter()
+                .zip(&h)
+                .map(|(&ti, &hi)| {
+                    let u = drift_per_speed(m, v0, ti - tl).0;
+                    hi - seen_height(m, &c, &p, ti, u)
+                })
+                .collect();
+            let mut abs_in: Vec<f64> = (0..t.len())
+                .filter(|&i| sel3[i])
+                .map(|i| res[i].abs())
+                .collect();
+            let sigma = (1.4826 * median(&mut abs_in)).max(opts.sigma_floor_m);
+            let next: Vec<bool> = res
+                .iter()
+                .map(|r| r.abs() <= opts.outlier_sigma * sigma)
+                .collect();
+            if next == sel3 || next.iter().filter(|s| **s).count() < opts.min_points.max(4) {
+                break;
+            }
+            sel3 = next;
+            found = fit_beyond(m, &c, &t, &h, &sel3, Vector2::new(v0, tl));
+        }
+        if let Some((p, jtj, b_rss)) = found {
             // The covariance from the points' stated σ (the prior is in
             // JᵀJ in the same units).
-            if let Some(c3) = jtj.try_inverse().map(|j| j * c.point_sigma_m.powi(2)) {
+            // A drift beyond 5 σ of the launcher's spread is no launch of
+            // this launcher: a track the model does not fit (a lost ball,
+            // a wrong point). The in-plane fit stands.
+            let plausible = (p[2] - c.beyond_speed_mean_mps).abs()
+                <= BEYOND_PLAUSIBLE_SIGMAS * c.beyond_speed_sigma_mps;
+            let c3 = jtj
+                .try_inverse()
+                .map(|j| j * c.point_sigma_m.powi(2))
+                .filter(|_| plausible);
+            if let Some(c3) = c3 {
                 v0 = p[0];
                 tl = p[1];
                 rss = b_rss;
                 cov = c3.fixed_view::<2, 2>(0, 0).into_owned();
+                used = sel3.iter().filter(|s| **s).count();
+                sel = sel3;
                 beyond = Some(BeyondFit {
                     speed_mps: p[2],
                     speed_sigma_mps: c3[(2, 2)].max(0.0).sqrt(),

@@ -173,3 +173,35 @@ fn the_perspective_fit_reads_the_drift_along_the_line_of_sight() {
     let f = fit_track(&m, &in_plane, None, &opts).unwrap();
     assert!(f.beyond.unwrap().speed_mps.abs() < 1e-4);
 }
+
+#[test]
+fn an_implausible_line_of_sight_drift_is_refused() {
+    let m = BallModel::new(0.0027, 0.040, 0.45, 1.2, 9.807);
+    let (v0, tl) = (6.8, 0.213);
+    let t: Vec<f64> = (7..32).map(|i| f64::from(i) / 30.0).collect();
+    // A lean of 1.5 m/s along the line of sight: 30 σ of this launcher.
+    let points: Vec<TrackPoint> = t
+        .iter()
+        .zip(seen_through_perspective(&m, v0, tl, 1.5, 3.5, 1.1, &t))
+        .enumerate()
+        .map(|(i, (&t_s, height_m))| TrackPoint {
+            index: i as u64,
+            t_s,
+            height_m,
+        })
+        .collect();
+    let opts = FitOptions {
+        perspective: Some(Perspective {
+            distance_m: 3.5,
+            center_height_m: 1.1,
+            beyond_speed_sigma_mps: 0.048,
+            beyond_speed_mean_mps: 0.0,
+            point_sigma_m: 1e-5,
+        }),
+        ..FitOptions::default()
+    };
+    let f = fit_track(&m, &points, None, &opts).unwrap();
+    assert!(f.beyond.is_none(), "{:?}", f.beyond);
+    let plain = fit_track(&m, &points, None, &FitOptions::default()).unwrap();
+    assert_eq!(f.v0_mps, plain.v0_mps);
+}

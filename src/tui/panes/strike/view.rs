@@ -317,6 +317,17 @@ fn strike_lines<'a>(s: &StrikeState, theme: &Theme) -> Vec<Line<'a>> {
             },
             theme.accent,
         ));
+    } else if let Some(e) = r.estimated_offset_m {
+        lines.push(kv(
+            "line of sight",
+            format!(
+                "{} ± {} beyond the launch plane (perspective)",
+                cm(Some(e)),
+                r.estimated_offset_sigma_m
+                    .map_or("—".into(), |x| format!("{:.1} cm", x * 100.0))
+            ),
+            theme.accent,
+        ));
     }
     if let Some(a) = &r.abort_reason {
         lines.push(kv("aborted", a.describe(), theme.error));
@@ -352,9 +363,10 @@ fn strike_lines<'a>(s: &StrikeState, theme: &Theme) -> Vec<Line<'a>> {
     lines.push(kv(
         "learned",
         format!(
-            "range {}, timing {:+.1} ms ({} strikes; z resets)",
+            "range {}, timing {:+.1} ms, line of sight {:+.3} m/s ({} strikes; z resets)",
             cm(Some(c.range_m)),
             c.timing_s * 1e3,
+            c.beyond_speed_mps,
             s.strikes.feedback.strikes_learned
         ),
         theme.muted,
