@@ -716,6 +716,59 @@ mod strike {
         assert!(one.strikes.iter().all(|s| s.measured_offset_m.is_none()));
     }
 
+    /// One camera reads the ball's drift along its line of sight from the
+    /// perspective in its track: the readings (relative to their learned
+    /// mean) follow the world's radial offsets (beyond the plane is in
+    /// towards the pan axis), and balls far along the swing are waited
+    /// for from a rest moved behind their turned strike angle.
+    #[test]
+    fn one_camera_reads_the_line_of_sight_from_perspective() {
+        let p = prof(&[]);
+        let r = monte_carlo(&p, perturbed_world(), &mc(1, 60, 1), &|| false).unwrap();
+        let pairs: Vec<(f64, f64)> = r.strikes[20..]
+            .iter()
+            .filter_map(|s| Some((s.estimated_offset_m?, s.radial_offset_m?)))
+            .collect();
+        assert!(pairs.len() >= 35, "{} readings", pairs.len());
+        let rms = |v: &mut dyn Iterator<Item = f64>| {
+            let (n, s) = v.fold((0.0, 0.0), |(n, s), x| (n + 1.0, s + x * x));
+            (s / n).sqrt()
+        };
+        let spread = rms(&mut pairs.iter().map(|p| p.1));
+        let error = rms(&mut pairs.iter().map(|p| p.0 + p.1));
+        assert!(
+            error < 0.5 * spread,
+            "reading error {error} m, spread {spread} m"
+        );
+        assert!(r.strikes.iter().all(|s| s.measured_offset_m.is_none()));
+        // The learned mean holds the world camera's calibration error
+        // (its scale reads every launch as leaning).
+        assert!(
+            r.corrections.beyond_speed_mps.abs() > 0.05,
+            "{:?}",
+            r.corrections
+        );
+        // The rest moves for the balls whose strike angle turns well away
+        // from the usual one: those far along the swing (how far depends
+        // on the swing's speed too), never for a ball near the line.
+        let (moved, stayed): (Vec<_>, Vec<_>) = r
+            .strikes
+            .iter()
+            .filter_map(|s| Some((s.rest_moved_rad.is_some(), s.swing_offset_m?.abs())))
+            .partition(|s| s.0);
+        assert!(!moved.is_empty() && !stayed.is_empty());
+        for (_, o) in &moved {
+            assert!(*o > 0.01, "moved for a ball {o} m along the swing");
+        }
+        let mean = |v: &[(bool, f64)]| v.iter().map(|s| s.1).sum::<f64>() / v.len() as f64;
+        assert!(
+            mean(&moved) > 2.0 * mean(&stayed),
+            "moved {} m, stayed {} m",
+            mean(&moved),
+            mean(&stayed)
+        );
+    }
+
     #[test]
     fn two_camera_monte_carlo_is_deterministic_for_a_seed() {
         let p = prof(&[]);

@@ -75,7 +75,18 @@ fn a_period_prior_holds_a_short_jittery_clock_to_the_nominal_rate() {
     let period = 1.0 / 30.0;
     let jitter = [2.9e-3, -1.7e-3, 0.4e-3, -3.1e-3, 2.2e-3, -0.6e-3, 1.1e-3];
     let stamps: Vec<(u64, f64)> = (0..25u64)
-        .map(|i| (i, 0.1 + i as f64 * period + jitter[(i * 3 % 7) as usize]))
+        .map(|i| {
+            // An unlucky draw: the first few stamps late, the last few early.
+            let lean = match i {
+                0..=4 => 2.5e-3,
+                20.. => -2.5e-3,
+                _ => 0.0,
+            };
+            (
+                i,
+                0.1 + i as f64 * period + jitter[(i * 3 % 7) as usize] + lean,
+            )
+        })
         .collect();
     let alone = TimestampModel::fit(&stamps).unwrap();
     let held = alone.with_period_prior(period, 1e-4 * period);
