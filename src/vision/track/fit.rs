@@ -98,6 +98,38 @@ pub fn drift_per_speed(m: &BallModel, v0_mps: f64, tau_s: f64) -> (f64, f64) {
     (sum * dt, decay(tau_s))
 }
 
+/// [`drift_per_speed`]'s drift for many times after one launch, in one
+/// pass: the integral is carried from one time to the next on the same
+/// 5 ms grid (times at or before the launch drift 0). A track's points
+/// otherwise each integrate from the launch.
+pub fn drifts_per_speed(m: &BallModel, v0_mps: f64, taus_s: &[f64]) -> Vec<f64> {
+    const STEP_S: f64 = 0.005;
+    let apex_m = m.apex_height_m(v0_mps);
+    let decay = |tau: f64| {
+        let (h, v) = m.vertical_state(v0_mps, tau);
+        let path = if v >= 0.0 { h } else { 2.0 * apex_m - h };
+        (-m.k_per_m * path).exp()
+    };
+    let mut order: Vec<usize> = (0..taus_s.len())
+        .filter(|&i| taus_s[i].is_finite() && taus_s[i] > 0.0)
+        .collect();
+    order.sort_by(|&a, &b| taus_s[a].total_cmp(&taus_s[b]));
+    let mut out = vec![0.0; taus_s.len()];
+    // ∫₀^grid decay, and decay at the grid point.
+    let (mut grid_s, mut acc, mut at_grid) = (0.0, 0.0, decay(0.0));
+    for i in order {
+        let tau = taus_s[i];
+        while grid_s + STEP_S <= tau {
+            let next = decay(grid_s + STEP_S);
+            acc += 0.5 * (at_grid + next) * STEP_S;
+            grid_s += STEP_S;
+            at_grid = next;
+        }
+        out[i] = acc + 0.5 * (at_grid + decay(tau)) * (tau - grid_s);
+    }
+    out
+}
+
 impl Default for FitOptions {
     fn default() -> Self {
         Self {
@@ -389,32 +421,31 @@ fn fit_beyond(
     t: &[f64],
     h: &[f64],
     sel: &[bool],
+    u: &[f64],
     start: Vector2<f64>,
 ) -> Option<(Vector3<f64>, Matrix3<f64>, f64)> {
     let prior_gain = c.point_sigma_m.max(1e-6) / c.beyond_speed_sigma_mps.max(1e-9);
     let mean = c.beyond_speed_mean_mps;
-    // The drift per m/s hardly depends on v0 within the fit's range: taken
-    // at the in-plane fit's v0.
-    let u: Vec<f64> = t
-        .iter()
-        .map(|ti| drift_per_speed(m, start[0], ti - start[1]).0)
-        .collect();
     let idx: Vec<usize> = (0..t.len()).filter(|&i| sel[i]).collect();
     let eval = |p: &Vector3<f64>| -> (f64, Matrix3<f64>, Vector3<f64>) {
-        let steps = [1e-6 * p[0].abs().max(1.0), 1e-7, 1e-5];
+        let (dv, dt) = (1e-6 * p[0].abs().max(1.0), 1e-7);
         let mut rss = 0.0;
         let mut jtj = Matrix3::zeros();
         let mut jtr = Vector3::zeros();
         for &i in &idx {
-            let r = h[i] - seen_height(m, c, p, t[i], u[i]);
-            let mut j = Vector3::zeros();
-            for k in 0..3 {
-                let (mut a, mut b) = (*p, *p);
-                a[k] += steps[k];
-                b[k] -= steps[k];
-                j[k] = -(seen_height(m, c, &a, t[i], u[i]) - seen_height(m, c, &b, t[i], u[i]))
-                    / (2.0 * steps[k]);
-            }
+            // seen = hc + (h − hc)·s with s = D / (D + b·u): the height's
+            // derivatives by central differences, the drift's exactly.
+            let scale = c.distance_m / (c.distance_m + p[2] * u[i]);
+            let tau = t[i] - p[1];
+            let h0 = height_at(m, p[0], tau);
+            let r = h[i] - (c.center_height_m + (h0 - c.center_height_m) * scale);
+            let dh_dv0 = (height_at(m, p[0] + dv, tau) - height_at(m, p[0] - dv, tau)) / (2.0 * dv);
+            let dh_dtl = (height_at(m, p[0], tau - dt) - height_at(m, p[0], tau + dt)) / (2.0 * dt);
+            let j = Vector3::new(
+                -dh_dv0 * scale,
+                -dh_dtl * scale,
+                (h0 - c.center_height_m) * scale * scale * u[i] / c.distance_m,
+            );
             rss += r * r;
             jtj += j * j.transpose();
             jtr += j * r;
@@ -492,16 +523,18 @@ pub fn fit_track(
         // blind to perspective (whose signature grows to several mm late
         // in the track): the points are judged again by this one, from all.
         let mut sel3 = vec![true; t.len()];
-        let mut found = fit_beyond(m, &c, &t, &h, &sel3, Vector2::new(v0, tl));
+        // The drift per m/s hardly depends on v0 and t_launch within the
+        // fit's range: taken at the in-plane fit's.
+        let taus: Vec<f64> = t.iter().map(|ti| ti - tl).collect();
+        let u = drifts_per_speed(m, v0, &taus);
+        let mut found = fit_beyond(m, &c, &t, &h, &sel3, &u, Vector2::new(v0, tl));
         for _ in 0..opts.max_rounds {
             let Some((p, _, _)) = found else { break };
             let res: Vec<f64> = t
                 .iter()
                 .zip(&h)
-                .map(|(&ti, &hi)| {
-                    let u = drift_per_speed(m, v0, ti - tl).0;
-                    hi - seen_height(m, &c, &p, ti, u)
-                })
+                .zip(&u)
+                .map(|((&ti, &hi), &ui)| hi - seen_height(m, &c, &p, ti, ui))
                 .collect();
             let mut abs_in: Vec<f64> = (0..t.len())
                 .filter(|&i| sel3[i])
@@ -516,7 +549,7 @@ pub fn fit_track(
                 break;
             }
             sel3 = next;
-            found = fit_beyond(m, &c, &t, &h, &sel3, Vector2::new(v0, tl));
+            found = fit_beyond(m, &c, &t, &h, &sel3, &u, Vector2::new(v0, tl));
         }
         if let Some((p, jtj, b_rss)) = found {
             // The covariance from the points' stated σ (the prior is in

@@ -216,3 +216,34 @@ fn an_implausible_line_of_sight_drift_is_refused() {
     let plain = fit_track(&m, &points, None, &FitOptions::default()).unwrap();
     assert_eq!(f.v0_mps, plain.v0_mps);
 }
+
+#[test]
+fn drifts_in_one_pass_are_each_points_own() {
+    let m = BallModel::new(0.0027, 0.040, 0.45, 1.2, 9.807);
+    // Unsorted, repeated, on and off the 5 ms grid, before the launch.
+    let taus = [
+        1.2345,
+        0.0,
+        0.31,
+        -0.2,
+        0.005,
+        1.2345,
+        0.6666,
+        f64::NAN,
+        0.002,
+    ];
+    let many = drifts_per_speed(&m, 6.8, &taus);
+    for (tau, got) in taus.iter().zip(&many) {
+        let want = if tau.is_finite() {
+            drift_per_speed(&m, 6.8, *tau).0
+        } else {
+            0.0
+        };
+        assert!(
+            (got - want).abs() < 1e-6 * want.abs().max(1.0),
+            "τ {tau}: {got} vs {want}"
+        );
+    }
+    // Drag slows the drift: less than the dragless τ, not by half.
+    assert!(many[0] > 0.5 * 1.2345 && many[0] < 1.2345, "{}", many[0]);
+}
