@@ -1,13 +1,15 @@
 //! Benches for the vision pipeline: the detector on one 640×480 colour frame
 //! (threshold → components → pick) in the flight-path band and over the whole
-//! frame, on one OpenCV thread; and the track fit.
+//! frame, on one OpenCV thread; the track fit; and the simulated camera's
+//! render of a whole frame and of the detector's band.
 use ballstriker::model::ball::BallModel;
 use ballstriker::profile;
 use ballstriker::vision::calib::Calibration;
-use ballstriker::vision::detect::{Detector, DetectorConfig};
+use ballstriker::vision::detect::{Detector, DetectorConfig, RectPx};
 use ballstriker::vision::sim_camera::{BallTruth, SimCamera};
 use ballstriker::vision::track::{fit_track, FitOptions, TrackPoint};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use opencv::core::Mat;
 use std::sync::Arc;
 
 fn benches(c: &mut Criterion) {
@@ -30,6 +32,7 @@ fn benches(c: &mut Criterion) {
         DetectorConfig::default_roi_half_width_m(&p),
     )
     .unwrap();
+    let band_roi = cfg.roi.unwrap();
 
     let mut band = Detector::new(cfg.clone()).unwrap();
     assert!(band.detect(&frame, &cal).unwrap().detection.is_some());
@@ -56,6 +59,30 @@ fn benches(c: &mut Criterion) {
         .collect();
     c.bench_function("fit_track_40_points", |b| {
         b.iter(|| fit_track(&m, black_box(&pts), None, &FitOptions::default()).unwrap())
+    });
+
+    // The simulated camera: a whole frame, and the strike's render of the
+    // detector's band (plus its margin) into a kept frame buffer.
+    let mut i = 0u64;
+    c.bench_function("sim_render_640x480_full_frame", |b| {
+        b.iter(|| {
+            i += 1;
+            cam.render(black_box(i)).unwrap()
+        })
+    });
+    let region = RectPx {
+        x: band_roi.x - 4,
+        y: band_roi.y - 4,
+        width: band_roi.width + 8,
+        height: band_roi.height + 8,
+    };
+    let mut kept = Mat::default();
+    c.bench_function("sim_render_640x480_detector_band_into", |b| {
+        b.iter(|| {
+            i += 1;
+            cam.render_region_into(black_box(i), region, &mut kept)
+                .unwrap()
+        })
     });
 }
 

@@ -11,9 +11,10 @@ use crate::profile::Profile;
 use crate::rig::world::World;
 use crate::rig::BallEvent;
 use crate::vision::calib::Calibration;
-use crate::vision::detect::{AdaptiveConfig, BackgroundModel, Detector, DetectorConfig};
+use crate::vision::detect::{AdaptiveConfig, BackgroundModel, Detector, DetectorConfig, RectPx};
 use crate::vision::sim_camera::{BallTruth, SimCamera};
 use crate::vision::VisionError;
+use opencv::core::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -59,6 +60,28 @@ const RENDER_AHEAD_S: f64 = 2.5;
 /// detector refreshes it from ball-free frames as it goes), as
 /// `vision --sim` does.
 const BACKGROUND_FRAMES: u64 = 15;
+
+/// Pixels rendered beyond the detector's band on each side. The detector
+/// (fixed or adaptive, [`Detector::detect`]) reads the frame only inside
+/// its band: the threshold, the coarse rows, the labelling and the
+/// contrast of a particle, and the background refresh of an empty frame
+/// all stay in the band; a particle fixed in place is taken into the
+/// background over its box grown by 2 px, and a particle's box is at least
+/// 1 px inside the band (one touching the band's edge is refused), so that
+/// reaches at most 1 px beyond it. Frames rendered over the band and this
+/// margin give the detector exactly what full frames give it.
+const RENDER_MARGIN_PX: i32 = 4;
+
+/// The part of the frame the strike's detector reads (with the margin),
+/// `None` for the whole frame.
+fn render_region(cfg: &DetectorConfig) -> Option<RectPx> {
+    cfg.roi.map(|r| RectPx {
+        x: r.x.saturating_sub(RENDER_MARGIN_PX),
+        y: r.y.saturating_sub(RENDER_MARGIN_PX),
+        width: r.width.saturating_add(2 * RENDER_MARGIN_PX),
+        height: r.height.saturating_add(2 * RENDER_MARGIN_PX),
+    })
+}
 
 /// What a run's strike cameras keep from one launch to the next: the
 /// adaptive detector's background, learnt once from the empty scene (the
@@ -119,7 +142,7 @@ pub enum StrikeDetector {
 /// A launch's frames rendered and detected on two worker threads (each
 /// with its own detector, taking every other frame), ahead of the
 /// sequence, which takes them in order as the rig's clock passes their
-/// host stamps.
+/// host stamps. Only the region the detectors read is rendered.
 struct RenderPipeline {
     rx: crossbeam_channel::Receiver<Result<Observation, VisionError>>,
     stop: Arc<AtomicBool>,
@@ -129,14 +152,15 @@ struct RenderPipeline {
 }
 
 impl RenderPipeline {
-    /// `cache`: where each lane's detector goes back when it stops.
+    /// `cache`: where each lane's detector goes back when it stops;
+    /// `region`: the part of each frame rendered (`None`: all of it).
     fn start(
         camera: Arc<SimCamera>,
         detectors: Vec<Detector>,
         cache: Option<SharedDetectorCache>,
         calib: &Calibration,
-        first: u64,
-        last: u64,
+        region: Option<RectPx>,
+        (first, last): (u64, u64),
     ) -> Self {
         // A few frames of look-ahead: the workers wait for the sequence
         // rather than render frames it will never ask for.
@@ -155,9 +179,14 @@ impl RenderPipeline {
                     cache.clone(),
                 );
                 std::thread::spawn(move || {
+                    let region = region.unwrap_or_else(|| camera.full_frame());
+                    // One frame buffer per lane: only the region is drawn
+                    // anew, the rest keeps the background it was filled with.
+                    let mut image = Mat::default();
                     let mut index = first + lane as u64;
                     while index <= last && !stop.load(Ordering::Relaxed) {
-                        let out = camera.render(index).and_then(|(image, t_s)| {
+                        let frame = camera.render_region_into(index, region, &mut image);
+                        let out = frame.and_then(|t_s| {
                             let d = det.detect(&image, &calib)?;
                             Ok(Observation {
                                 index,
@@ -354,8 +383,8 @@ impl StrikeCamera for SimStrikeCamera {
                 detectors,
                 adaptive.then(|| self.cache.clone()),
                 &self.calib,
-                self.next_index,
-                last,
+                render_region(cfg),
+                (self.next_index, last),
             ));
         }
         self.camera = Some(camera);
@@ -481,5 +510,64 @@ impl StrikeCamera for DualSimStrikeCamera {
     }
     fn frames(&self) -> u64 {
         self.first.frames + self.second.frames
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vision::detect::DetectOutcome;
+
+    /// What the detector found and saw in a frame, without the timings.
+    fn found(o: &DetectOutcome) -> impl PartialEq + std::fmt::Debug {
+        (
+            o.detection,
+            o.stats.particles,
+            o.stats.rejected,
+            o.stats.followed,
+            o.stats.learning_background,
+        )
+    }
+
+    #[test]
+    fn the_detector_finds_the_same_in_region_renders_as_in_full_frames() {
+        let loaded = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap();
+        let p = loaded.profile.clone();
+        let world = World::perturbed(&loaded, 3).unwrap();
+        let launches = world.simulate_launches(2, 9).unwrap();
+        for kind in [StrikeDetector::Adaptive, StrikeDetector::Fixed] {
+            let strike =
+                SimStrikeCamera::with_detector(&p, Arc::new(world.clone()), Some(kind), 1).unwrap();
+            let cfg = strike.detector.clone().unwrap();
+            let region = render_region(&cfg).unwrap();
+            let band = cfg.roi.unwrap();
+            // Less than the whole frame, or the test proves nothing.
+            assert!(band.width < p.camera.width_px as i32 / 2, "{band:?}");
+            for launch in &launches {
+                let camera = &launch.camera;
+                let mut full_det = Detector::new(cfg.clone()).unwrap();
+                let mut region_det = Detector::new(cfg.clone()).unwrap();
+                if kind == StrikeDetector::Adaptive {
+                    let bg =
+                        BackgroundModel::learn(&camera.empty_scene(BACKGROUND_FRAMES).unwrap())
+                            .unwrap();
+                    full_det.set_background(bg.clone()).unwrap();
+                    region_det.set_background(bg).unwrap();
+                }
+                let calib = &strike.calib;
+                let mut kept = Mat::default();
+                let mut detected = 0;
+                for index in 0..camera.view().config.frames {
+                    let (full, t_full) = camera.render(index).unwrap();
+                    let t_region = camera.render_region_into(index, region, &mut kept).unwrap();
+                    assert_eq!(t_full, t_region);
+                    let a = full_det.detect(&full, calib).unwrap();
+                    let b = region_det.detect(&kept, calib).unwrap();
+                    assert_eq!(found(&a), found(&b), "{kind:?} frame {index}");
+                    detected += usize::from(a.detection.is_some());
+                }
+                assert!(detected >= 20, "{kind:?}: {detected} detections");
+            }
+        }
     }
 }

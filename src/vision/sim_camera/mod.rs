@@ -12,17 +12,20 @@
 //! giving its position in the launch plane at a time.
 //!
 //! Randomness is deterministic for a seed: the scene (dirt) from the seed,
-//! each frame's noise and jitter from its own ChaCha stream, so the truth of
-//! any frame can be computed without rendering it.
+//! each frame's jitter from its own ChaCha stream, so the truth of any frame
+//! can be computed without rendering it, and each pixel's noise from a
+//! counter-based generator keyed by the seed, the frame and the pixel, so
+//! any region can be rendered on its own ([`SimCamera::render_region`]).
 
 use super::calib::PlaneCamera;
+use super::detect::RectPx;
 use super::source::FrameSource;
 use super::{Frame, VisionError};
 use crate::model::ball::BallModel;
 use crate::profile::{BallColor, Profile};
 use opencv::core::{Mat, Scalar, CV_8UC3};
 use opencv::prelude::*;
-use rand::{Rng, RngCore, SeedableRng};
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, StandardNormal};
 use std::sync::Arc;
@@ -472,6 +475,8 @@ pub struct SimCamera {
     view: SimView,
     /// Background (gradient + dirt) as f32 BGR, row-major.
     background: Vec<f32>,
+    /// The background rounded to bytes: the frame outside a rendered region.
+    background_u8: Vec<u8>,
     /// Quantiles of N(0, noise_sigma): a uniform 16-bit index gives a normal sample.
     noise: Arc<[f32]>,
     next: u64,
@@ -497,9 +502,11 @@ impl SimCamera {
         };
         let background = Self::render_background(&view.config, seed);
         let noise = noise_table(view.config.noise_sigma)?;
+        let background_u8 = background.iter().map(|&v| to_u8(v)).collect();
         Ok(Self {
             view,
             background,
+            background_u8,
             noise,
             next: 0,
         })
@@ -624,50 +631,123 @@ impl SimCamera {
             .collect()
     }
 
+    /// The whole frame, as a region.
+    pub fn full_frame(&self) -> RectPx {
+        RectPx {
+            x: 0,
+            y: 0,
+            width: self.view.config.width_px as i32,
+            height: self.view.config.height_px as i32,
+        }
+    }
+
     /// Render frame `index` (8-bit BGR) and its host timestamp.
     pub fn render(&self, index: u64) -> Result<(Mat, f64), VisionError> {
+        let mut img = Mat::default();
+        let t_host = self.render_region_into(index, self.full_frame(), &mut img)?;
+        Ok((img, t_host))
+    }
+
+    /// Render frame `index` only inside `region` (clipped to the frame),
+    /// and its host timestamp. Inside the region every pixel is exactly what
+    /// [`SimCamera::render`] gives (each pixel's noise is drawn on its own,
+    /// whatever else is rendered); outside it the frame holds the noiseless
+    /// background. For a consumer that reads only that region: the strike's
+    /// detector reads its band.
+    pub fn render_region(&self, index: u64, region: RectPx) -> Result<(Mat, f64), VisionError> {
+        let mut img = self.noiseless_background()?;
+        let t_host = self.render_region_into(index, region, &mut img)?;
+        Ok((img, t_host))
+    }
+
+    /// The background without noise, ball or anything else that changes
+    /// from frame to frame, 8-bit BGR.
+    pub fn noiseless_background(&self) -> Result<Mat, VisionError> {
+        let cfg = &self.view.config;
+        let mut m = Mat::new_rows_cols_with_default(
+            cfg.height_px as i32,
+            cfg.width_px as i32,
+            CV_8UC3,
+            Scalar::all(0.0),
+        )?;
+        m.data_bytes_mut()?.copy_from_slice(&self.background_u8);
+        Ok(m)
+    }
+
+    /// As [`SimCamera::render_region`], into `frame`, returning the host
+    /// timestamp: a frame buffer kept from one render to the next is not
+    /// allocated or filled again. When `frame` is not an 8-bit BGR picture
+    /// of this camera's size it is first made one, holding the noiseless
+    /// background; otherwise only the region is written, and the pixels
+    /// outside it keep what they held (the background, in a buffer only
+    /// ever rendered into by this camera).
+    pub fn render_region_into(
+        &self,
+        index: u64,
+        region: RectPx,
+        frame: &mut Mat,
+    ) -> Result<f64, VisionError> {
         let cfg = &self.view.config;
         let (w, h) = (cfg.width_px as usize, cfg.height_px as usize);
         let mut rng = self.view.frame_rng(index);
         let t_host = self.view.host_stamp(index, &mut rng);
-        let mut img =
-            Mat::new_rows_cols_with_default(h as i32, w as i32, CV_8UC3, Scalar::all(0.0))?;
-        let mask = (1u64 << NOISE_TABLE_BITS) - 1;
-        let noise = &self.noise;
+        let (x0, y0, x1, y1) = clip_region(region, w, h);
+        let usable = frame.typ() == CV_8UC3
+            && frame.is_continuous()
+            && (frame.cols() as usize, frame.rows() as usize) == (w, h);
+        if !usable {
+            *frame = self.noiseless_background()?;
+        }
+        let img = frame;
+        let noise: &[f32; 1 << NOISE_TABLE_BITS] = self
+            .noise
+            .as_ref()
+            .try_into()
+            .map_err(|_| VisionError::Fit("the noise table has the wrong length".into()))?;
+        // One pixel's noise: three 16-bit fields of its own 64 random bits.
+        let key = frame_noise_key(self.view.seed, index);
+        let pixel_noise = |p: usize| -> [f32; 3] {
+            let r = pixel_noise_bits(key, p as u64);
+            [
+                noise[usize::from(r as u16)],
+                noise[usize::from((r >> 16) as u16)],
+                noise[usize::from((r >> 32) as u16)],
+            ]
+        };
         {
             let out = img.data_bytes_mut()?;
-            let mut chunks = out.chunks_exact_mut(4).zip(self.background.chunks_exact(4));
-            for (o, b) in &mut chunks {
-                let r = rng.next_u64();
-                for k in 0..4 {
-                    let n = noise[((r >> (16 * k)) & mask) as usize];
-                    o[k] = to_u8(b[k] + n);
+            for y in y0..y1 {
+                let (p0, p1) = (y * w + x0, y * w + x1);
+                let rows = out[p0 * 3..p1 * 3]
+                    .chunks_exact_mut(3)
+                    .zip(self.background[p0 * 3..p1 * 3].chunks_exact(3));
+                for ((o, b), p) in rows.zip(p0..p1) {
+                    let n = pixel_noise(p);
+                    o[0] = to_u8(b[0] + n[0]);
+                    o[1] = to_u8(b[1] + n[1]);
+                    o[2] = to_u8(b[2] + n[2]);
                 }
-            }
-            let done = (out.len() / 4) * 4;
-            for (o, b) in out[done..].iter_mut().zip(&self.background[done..]) {
-                let n = noise[(rng.next_u64() & mask) as usize];
-                *o = to_u8(b + n);
             }
         }
         // The ball: coverage of the disc averaged over the exposure's sub-samples.
         let (subs, n) = self.view.sub_samples(index);
         let present: Vec<&SubSample> = subs.iter().flatten().collect();
-        if !present.is_empty() {
-            let mut x0 = f64::INFINITY;
-            let mut x1 = f64::NEG_INFINITY;
-            let mut y0 = f64::INFINITY;
-            let mut y1 = f64::NEG_INFINITY;
+        if !present.is_empty() && x1 > x0 && y1 > y0 {
+            let mut bx0 = f64::INFINITY;
+            let mut bx1 = f64::NEG_INFINITY;
+            let mut by0 = f64::INFINITY;
+            let mut by1 = f64::NEG_INFINITY;
             for s in &present {
-                x0 = x0.min(s.u_px - s.r_px - 1.0);
-                x1 = x1.max(s.u_px + s.r_px + 1.0);
-                y0 = y0.min(s.v_px - s.r_px - 1.0);
-                y1 = y1.max(s.v_px + s.r_px + 1.0);
+                bx0 = bx0.min(s.u_px - s.r_px - 1.0);
+                bx1 = bx1.max(s.u_px + s.r_px + 1.0);
+                by0 = by0.min(s.v_px - s.r_px - 1.0);
+                by1 = by1.max(s.v_px + s.r_px + 1.0);
             }
-            let xa = x0.floor().max(0.0) as usize;
-            let ya = y0.floor().max(0.0) as usize;
-            let xb = x1.ceil().min(w as f64 - 1.0);
-            let yb = y1.ceil().min(h as f64 - 1.0);
+            // The ball's box within the rendered region (inclusive).
+            let xa = (bx0.floor().max(x0 as f64)) as usize;
+            let ya = (by0.floor().max(y0 as f64)) as usize;
+            let xb = bx1.ceil().min(x1 as f64 - 1.0);
+            let yb = by1.ceil().min(y1 as f64 - 1.0);
             if xb >= 0.0 && yb >= 0.0 && (xa as f64) <= xb && (ya as f64) <= yb {
                 let (xb, yb) = (xb as usize, yb as usize);
                 let radiance = cfg.ball_radiance_bgr();
@@ -683,19 +763,30 @@ impl SimCamera {
                         if a <= 0.0 {
                             continue;
                         }
-                        let i = (y * w + x) * 3;
-                        let r = rng.next_u64();
+                        let p = y * w + x;
+                        let nz = pixel_noise(p);
                         for c in 0..3 {
-                            let nz = noise[((r >> (16 * c)) & mask) as usize];
-                            let v = self.background[i + c] * (1.0 - a) + radiance[c] * a + nz;
-                            out[i + c] = to_u8(v);
+                            let v =
+                                self.background[p * 3 + c] * (1.0 - a) + radiance[c] * a + nz[c];
+                            out[p * 3 + c] = to_u8(v);
                         }
                     }
                 }
             }
         }
-        Ok((img, t_host))
+        Ok(t_host)
     }
+}
+
+/// `region` clipped to a `w`×`h` frame: columns x0..x1, rows y0..y1
+/// (empty when it lies outside).
+fn clip_region(r: RectPx, w: usize, h: usize) -> (usize, usize, usize, usize) {
+    let clip = |a: i32, len: usize| (a.max(0) as usize).min(len);
+    let x0 = clip(r.x, w);
+    let y0 = clip(r.y, h);
+    let x1 = clip(r.x.saturating_add(r.width.max(0)), w).max(x0);
+    let y1 = clip(r.y.saturating_add(r.height.max(0)), h).max(y0);
+    (x0, y0, x1, y1)
 }
 
 impl FrameSource for SimCamera {
@@ -772,7 +863,7 @@ pub fn simulate_launches_with(
 
 mod noise;
 mod pairs;
-use noise::noise_table;
+use noise::{frame_noise_key, noise_table, pixel_noise_bits};
 pub use pairs::simulate_launch_pairs;
 
 #[cfg(test)]

@@ -46,3 +46,32 @@ pub(super) fn noise_table(sigma: f64) -> Result<Arc<[f32]>, VisionError> {
     t.push((key, table.clone()));
     Ok(table)
 }
+
+/// SplitMix64's increment (2⁶⁴/φ, odd).
+const GAMMA: u64 = 0x9E37_79B9_7F4A_7C15;
+
+/// SplitMix64's output function (Stafford's "mix13"): a bijection of u64
+/// whose every output bit depends on every input bit.
+#[inline(always)]
+fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The key of frame `index`'s sensor noise for a camera seeded `seed`.
+pub(super) fn frame_noise_key(seed: u64, index: u64) -> u64 {
+    // A domain tag so the key is not the seed's other uses.
+    let camera = mix64(seed ^ 0x6E6F_6973_655F_6B65);
+    mix64(camera.wrapping_add(index.wrapping_add(1).wrapping_mul(GAMMA)))
+}
+
+/// 64 random bits for pixel `pixel` (row-major index) of the frame whose
+/// noise key is `key`: the `pixel`-th output of SplitMix64 started at
+/// `key`, a counter-based generator — any pixel's noise is computed on its
+/// own, the same whichever other pixels are rendered. Three 16-bit fields
+/// index the quantile table, one per channel.
+#[inline(always)]
+pub(super) fn pixel_noise_bits(key: u64, pixel: u64) -> u64 {
+    mix64(key.wrapping_add(pixel.wrapping_add(1).wrapping_mul(GAMMA)))
+}

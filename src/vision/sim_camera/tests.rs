@@ -1,4 +1,5 @@
 use super::*;
+use crate::vision::detect::RectPx;
 
 fn profile() -> Profile {
     crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t")
@@ -107,4 +108,169 @@ fn colour_gain_and_glints_are_rendered() {
     assert!(green_max.unwrap() > 200, "{green_max:?}");
     cfg.gain = 0.0;
     assert!(SimCamera::new(cfg, camera, truth, 3).is_err());
+}
+
+/// The residual of a frame against the camera's noiseless background, per
+/// byte (B, G, R interleaved).
+fn residuals(cam: &SimCamera, img: &Mat) -> Vec<f64> {
+    img.data_bytes()
+        .unwrap()
+        .iter()
+        .zip(&cam.background)
+        .map(|(&v, &b)| f64::from(v) - f64::from(b))
+        .collect()
+}
+
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64;
+    (m, var.sqrt())
+}
+
+fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let (ma, sa) = mean_sd(a);
+    let (mb, sb) = mean_sd(b);
+    let c = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - ma) * (y - mb))
+        .sum::<f64>()
+        / a.len() as f64;
+    c / (sa * sb)
+}
+
+#[test]
+fn sensor_noise_is_independent_normal_with_the_profiles_sigma() {
+    let mut p = profile();
+    p.camera.dirt_specks = 0;
+    let sigma = p.camera.noise_sigma;
+    assert!(sigma >= 2.0, "the test needs visible noise, σ = {sigma}");
+    let none: Arc<dyn BallTruth> = Arc::new(|_t: f64| None);
+    let cam = SimCamera::from_profile(&p, none, 2, 5).unwrap();
+    let r0 = residuals(&cam, &cam.render(0).unwrap().0);
+    let r1 = residuals(&cam, &cam.render(1).unwrap().0);
+    // Rounding to bytes adds a uniform ±½ (variance 1/12); the background
+    // (≥ 9.5 grey levels) keeps the clipping at 0 out of the way.
+    let expected_sd = (sigma * sigma + 1.0 / 12.0).sqrt();
+    for r in [&r0, &r1] {
+        let (m, sd) = mean_sd(r);
+        assert!(m.abs() < 0.03, "mean {m}");
+        assert!(
+            (sd / expected_sd - 1.0).abs() < 0.01,
+            "σ {sd}, expected {expected_sd}"
+        );
+        // Normal: about 68.3 % within one σ, 95.4 % within two.
+        let within = |k: f64| r.iter().filter(|x| x.abs() <= k * sigma).count() as f64;
+        let n = r.len() as f64;
+        assert!(
+            (within(1.0) / n - 0.683).abs() < 0.02,
+            "{}",
+            within(1.0) / n
+        );
+        assert!(
+            (within(2.0) / n - 0.954).abs() < 0.01,
+            "{}",
+            within(2.0) / n
+        );
+    }
+    // Independent across channels, neighbouring pixels and frames.
+    let chan = |r: &[f64], c: usize| r.iter().skip(c).step_by(3).copied().collect::<Vec<_>>();
+    let (b, g, red) = (chan(&r0, 0), chan(&r0, 1), chan(&r0, 2));
+    let right: Vec<f64> = g[1..].to_vec();
+    let w = p.camera.width_px as usize;
+    let below: Vec<f64> = g[w..].to_vec();
+    for (what, a, c) in [
+        ("blue-green", &b[..], &g[..]),
+        ("green-red", &g[..], &red[..]),
+        ("pixel to its right", &g[..g.len() - 1], &right[..]),
+        ("pixel below", &g[..g.len() - w], &below[..]),
+        ("next frame", &r0[..], &r1[..]),
+    ] {
+        let rho = correlation(a, c);
+        assert!(rho.abs() < 0.01, "{what}: correlation {rho}");
+    }
+    // No noise configured: the frame is the background, rounded.
+    let quiet = cam.reconfigured(|c| c.noise_sigma = 0.0).unwrap();
+    let (img, _) = quiet.render(0).unwrap();
+    assert_eq!(
+        img.data_bytes().unwrap(),
+        quiet.noiseless_background().unwrap().data_bytes().unwrap()
+    );
+}
+
+#[test]
+fn a_region_render_is_the_full_render_inside_the_region() {
+    let p = profile();
+    // The ball rising fast through the middle: a blurred streak that the
+    // region below cuts in two.
+    let truth: Arc<dyn BallTruth> = Arc::new(|t: f64| Some((0.0, 1.0 + 6.0 * t)));
+    let cam = SimCamera::from_profile(&p, truth, 3, 11).unwrap();
+    let (u, v) = cam.view().truth_at(1).centroid_px.unwrap();
+    let region = RectPx {
+        x: u as i32 - 40,
+        y: v as i32,
+        width: 80,
+        height: 200,
+    };
+    let (w, h) = (p.camera.width_px as usize, p.camera.height_px as usize);
+    let bg = cam.noiseless_background().unwrap();
+    let bg = bg.data_bytes().unwrap();
+    let mut kept = Mat::default();
+    for index in 0..3 {
+        let (full, t_full) = cam.render(index).unwrap();
+        let (part, t_part) = cam.render_region(index, region).unwrap();
+        let t_into = cam.render_region_into(index, region, &mut kept).unwrap();
+        assert_eq!(t_full, t_part);
+        assert_eq!(t_full, t_into);
+        let (f, r, k) = (
+            full.data_bytes().unwrap(),
+            part.data_bytes().unwrap(),
+            kept.data_bytes().unwrap(),
+        );
+        assert_eq!(r, k, "frame {index}: into a kept buffer");
+        let mut inside = 0;
+        let mut ball = 0;
+        for y in 0..h {
+            for x in 0..w {
+                let i = (y * w + x) * 3;
+                let within = (region.x as usize..(region.x + region.width) as usize).contains(&x)
+                    && (region.y as usize..(region.y + region.height) as usize).contains(&y);
+                let want = if within { &f[i..i + 3] } else { &bg[i..i + 3] };
+                assert_eq!(&r[i..i + 3], want, "frame {index} pixel ({x}, {y})");
+                inside += usize::from(within);
+                ball += usize::from(within && r[i + 1] > 150);
+            }
+        }
+        assert_eq!(inside, 80 * 200);
+        if index == 1 {
+            assert!(ball > 10, "the ball's part in the region: {ball} px");
+        }
+    }
+    // A region partly outside the frame is clipped; one wholly outside
+    // leaves the background.
+    let (full, _) = cam.render(0).unwrap();
+    let (all, _) = cam
+        .render_region(
+            0,
+            RectPx {
+                x: -10,
+                y: -10,
+                width: 10_000,
+                height: 10_000,
+            },
+        )
+        .unwrap();
+    assert_eq!(full.data_bytes().unwrap(), all.data_bytes().unwrap());
+    let (none, _) = cam
+        .render_region(
+            0,
+            RectPx {
+                x: 700,
+                y: 0,
+                width: 10,
+                height: 10,
+            },
+        )
+        .unwrap();
+    assert_eq!(none.data_bytes().unwrap(), bg);
 }
