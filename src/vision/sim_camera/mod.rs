@@ -462,21 +462,13 @@ impl SimView {
 
 pub(crate) const NOISE_TABLE_BITS: u32 = 16;
 
-/// A grey level to a pixel byte, rounded to the nearest and clipped at 0
-/// and 255 (NaN reads 0). Adding ½ and truncating, rather than `round()`:
-/// the per-pixel libm call was a fifth of a frame's rendering time.
-#[inline(always)]
-fn to_u8(v: f32) -> u8 {
-    (v.clamp(0.0, 255.0) + 0.5) as u8
-}
-
 /// The simulated camera as a [`FrameSource`].
 pub struct SimCamera {
     view: SimView,
     /// Background (gradient + dirt) as f32 BGR, row-major.
-    background: Vec<f32>,
+    background: Arc<[f32]>,
     /// The background rounded to bytes: the frame outside a rendered region.
-    background_u8: Vec<u8>,
+    background_u8: Arc<[u8]>,
     /// Quantiles of N(0, noise_sigma): a uniform 16-bit index gives a normal sample.
     noise: Arc<[f32]>,
     next: u64,
@@ -500,9 +492,9 @@ impl SimCamera {
             truth,
             seed,
         };
-        let background = Self::render_background(&view.config, seed);
-        let noise = noise_table(view.config.noise_sigma)?;
+        let background: Arc<[f32]> = Self::render_background(&view.config, seed).into();
         let background_u8 = background.iter().map(|&v| to_u8(v)).collect();
+        let noise = noise_table(view.config.noise_sigma)?;
         Ok(Self {
             view,
             background,
@@ -699,34 +691,25 @@ impl SimCamera {
             *frame = self.noiseless_background()?;
         }
         let img = frame;
-        let noise: &[f32; 1 << NOISE_TABLE_BITS] = self
+        let noise: &NoiseTable = self
             .noise
             .as_ref()
             .try_into()
             .map_err(|_| VisionError::Fit("the noise table has the wrong length".into()))?;
-        // One pixel's noise: three 16-bit fields of its own 64 random bits.
+        // Each byte's noise on its own: its index in the frame hashed with
+        // the frame's key (w·h·3 < 2³²: the size is checked).
         let key = frame_noise_key(self.view.seed, index);
-        let pixel_noise = |p: usize| -> [f32; 3] {
-            let r = pixel_noise_bits(key, p as u64);
-            [
-                noise[usize::from(r as u16)],
-                noise[usize::from((r >> 16) as u16)],
-                noise[usize::from((r >> 32) as u16)],
-            ]
-        };
         {
             let out = img.data_bytes_mut()?;
             for y in y0..y1 {
-                let (p0, p1) = (y * w + x0, y * w + x1);
-                let rows = out[p0 * 3..p1 * 3]
-                    .chunks_exact_mut(3)
-                    .zip(self.background[p0 * 3..p1 * 3].chunks_exact(3));
-                for ((o, b), p) in rows.zip(p0..p1) {
-                    let n = pixel_noise(p);
-                    o[0] = to_u8(b[0] + n[0]);
-                    o[1] = to_u8(b[1] + n[1]);
-                    o[2] = to_u8(b[2] + n[2]);
-                }
+                let (q0, q1) = ((y * w + x0) * 3, (y * w + x1) * 3);
+                noisy_bytes(
+                    &mut out[q0..q1],
+                    &self.background[q0..q1],
+                    q0 as u32,
+                    key,
+                    noise,
+                );
             }
         }
         // The ball: coverage of the disc averaged over the exposure's sub-samples.
@@ -763,12 +746,11 @@ impl SimCamera {
                         if a <= 0.0 {
                             continue;
                         }
-                        let p = y * w + x;
-                        let nz = pixel_noise(p);
+                        let q = (y * w + x) * 3;
                         for c in 0..3 {
-                            let v =
-                                self.background[p * 3 + c] * (1.0 - a) + radiance[c] * a + nz[c];
-                            out[p * 3 + c] = to_u8(v);
+                            let nz = noise[noise_index(key, (q + c) as u32)];
+                            let v = self.background[q + c] * (1.0 - a) + radiance[c] * a + nz;
+                            out[q + c] = to_u8(v);
                         }
                     }
                 }
@@ -863,7 +845,7 @@ pub fn simulate_launches_with(
 
 mod noise;
 mod pairs;
-use noise::{frame_noise_key, noise_table, pixel_noise_bits};
+use noise::{frame_noise_key, noise_index, noise_table, noisy_bytes, to_u8, NoiseTable};
 pub use pairs::simulate_launch_pairs;
 
 #[cfg(test)]

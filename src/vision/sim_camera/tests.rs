@@ -116,7 +116,7 @@ fn residuals(cam: &SimCamera, img: &Mat) -> Vec<f64> {
     img.data_bytes()
         .unwrap()
         .iter()
-        .zip(&cam.background)
+        .zip(cam.background.iter())
         .map(|(&v, &b)| f64::from(v) - f64::from(b))
         .collect()
 }
