@@ -171,8 +171,12 @@ mod avx2 {
             let q = _mm256_add_epi32(_mm256_set1_epi32(q0.wrapping_add(k as u32) as i32), lanes);
             let h = lowbias32(_mm256_xor_si256(lowbias32(_mm256_xor_si256(q, k1)), k2));
             let idx = _mm256_srli_epi32(h, 16);
-            // SAFETY: idx < 2¹⁶, the table's length; bg has n ≥ k + 8 values.
-            let noise = _mm256_i32gather_ps::<4>(table.as_ptr(), idx);
+            // Eight scalar loads: faster than a gather on some CPUs.
+            let mut ix = [0u32; 8];
+            _mm256_storeu_si256(ix.as_mut_ptr().cast(), idx);
+            let nz = ix.map(|i| table[(i & 0xFFFF) as usize]);
+            let noise = _mm256_loadu_ps(nz.as_ptr());
+            // SAFETY: k + 8 ≤ n ≤ bg.len().
             let b = _mm256_loadu_ps(bg.as_ptr().add(k));
             // clamp(0, 255) + ½, truncated: to_u8 (max returns 0 for NaN).
             let v = _mm256_add_ps(
