@@ -254,8 +254,16 @@ fn console_end_to_end_in_tmux() {
     // At 80×24 the plan and the fit shrink and the chart keeps the body's
     // larger part.
     t.resize(80, 24);
+    // A capture can land mid-redraw: wait for the whole frame, status
+    // line included.
     let s = t.wait_for_screen(
-        |s| s.lines().count() <= 24 && s.contains("torque (N·m) vs velocity"),
+        |s| {
+            s.lines().count() <= 24
+                && s.contains("torque (N·m) vs velocity")
+                && s.lines()
+                    .rfind(|l| !l.trim().is_empty())
+                    .is_some_and(|l| l.contains("rpi-2006"))
+        },
         30,
     );
     assert!(s.contains("sweep pan") && s.contains("fit + Fc"), "{s}");
