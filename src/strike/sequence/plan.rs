@@ -329,7 +329,22 @@ impl Sequence {
         }
         let traj = match fly(t0_s) {
             Ok(t) => t,
-            Err(e) => return self.abort(AbortReason::PlanInfeasible(e.to_string()), now_s),
+            Err(e) => {
+                // A contact already past: the fit (from few points, a lost
+                // track) put the ball's fall earlier than it is.
+                let left_s = contact_s - t0_s;
+                let why = if left_s <= 0.0 {
+                    format!(
+                        "the fit ({} detections, v0 {:.2} m/s) puts the contact {:.0} ms ago",
+                        self.record.detections,
+                        fit.v0_mps,
+                        -left_s * 1e3
+                    )
+                } else {
+                    e.to_string()
+                };
+                return self.abort(AbortReason::PlanInfeasible(why), now_s);
+            }
         };
         self.record.plan_latency_ms = Some(started.elapsed().as_secs_f64() * 1e3);
         self.record.plan = Some(plan);
