@@ -561,6 +561,48 @@ mod strike {
         }
     }
 
+    /// The simulated camera, with a false detection high in the first
+    /// frame it gives (taken 50 ms before the launch): a glint the
+    /// detector took for the ball.
+    struct Glint(SimStrikeCamera, bool);
+    impl StrikeCamera for Glint {
+        fn on_launch(&mut self, ev: &BallEvent) -> Result<(), VisionError> {
+            self.0.on_launch(ev)
+        }
+        fn frames_until(
+            &mut self,
+            now_s: f64,
+            out: &mut Vec<Observation>,
+        ) -> Result<(), VisionError> {
+            let from = out.len();
+            self.0.frames_until(now_s, out)?;
+            if let Some(first) = out[from..].first_mut().filter(|_| !self.1) {
+                first.ball = Some((0.044, 1.79));
+                self.1 = true;
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_detection_before_the_launch_is_not_the_ball() {
+        for seed in [4, 5] {
+            let (_p, mut rig, cam, mut d) = setup(&[], seed);
+            let mut glint = Glint(cam, false);
+            while !d.step(&mut rig, &mut glint, None).unwrap() {}
+            assert!(glint.1, "no frame was given");
+            let r = d.seq.record();
+            // Taken into the track, the glint's early height pulls the
+            // launch speed 10-40 % low and the plan is refused as too late.
+            let (est, truth) = (r.v0_est_mps.unwrap(), r.v0_true_mps.unwrap());
+            assert!(((est - truth) / truth).abs() < 0.01, "seed {seed}: {r:?}");
+            assert!(
+                !matches!(r.abort_reason, Some(AbortReason::PlanInfeasible(_))),
+                "seed {seed}: {r:?}"
+            );
+        }
+    }
+
     #[test]
     fn a_lost_ball_aborts_with_zero_torque() {
         let (_p, mut rig, _cam, mut d) = setup(&[], 4);

@@ -52,6 +52,8 @@ pub struct Sequence {
     frame_period_s: f64,
     frame_period_sigma_s: f64,
     last_detection_s: Option<f64>,
+    /// When the rig reports the ball launched (rig time), this launch.
+    launched_s: Option<f64>,
     contact_s: f64,
     record: StrikeRecord,
 }
@@ -65,6 +67,11 @@ const REST_MOVE_S: f64 = 0.25;
 /// The paddle moves to a rest nearer this ball's strike angle when the
 /// swing from its rest would differ from the usual one by more than this, rad.
 const REST_MOVE_MIN_RAD: f64 = 0.15;
+
+/// The least slack, s, by which a frame may seem to precede the launch
+/// and its detection still count (the profile's latency may be off by
+/// this much).
+const PRE_LAUNCH_SLACK_S: f64 = 0.03;
 
 impl Sequence {
     /// A strike at `target_m`: the face angle is chosen now, before the
@@ -137,6 +144,7 @@ impl Sequence {
             lateral2: Vec::new(),
             launch_cmd_s: 0.0,
             last_detection_s: None,
+            launched_s: None,
             contact_s: f64::NAN,
             record: StrikeRecord {
                 target_m,
@@ -288,10 +296,12 @@ impl Sequence {
     fn on_ball(&mut self, ev: &BallEvent, now_s: f64) -> Vec<Command> {
         match *ev {
             BallEvent::Launched {
+                t_s,
                 speed_mps,
                 tilt_from_vertical_rad,
                 ..
             } => {
+                self.launched_s = Some(t_s);
                 // A real rig knows only that it fired (its speed reads NaN).
                 let v0 = speed_mps * tilt_from_vertical_rad.cos();
                 self.record.v0_true_mps = v0.is_finite().then_some(v0);
@@ -352,6 +362,7 @@ impl Sequence {
         if self.state != StrikeState::Tracking {
             return Vec::new();
         }
+        let before_launch = self.before_launch(o.t_s);
         let Some(tracker) = self.tracker.as_mut() else {
             return Vec::new();
         };
@@ -360,8 +371,8 @@ impl Sequence {
             return Vec::new();
         };
         // Only the ball above the launch point counts (the tube's mouth
-        // and the floor are not the flight).
-        if h_m < 0.02 {
+        // and the floor are not the flight), and only after the launch.
+        if h_m < 0.02 || before_launch {
             return Vec::new();
         }
         tracker.add_detection(o.index, o.t_s, h_m);
@@ -399,6 +410,18 @@ impl Sequence {
             return Vec::new();
         }
         self.plan(&fit, t_zone, strike.speed_mps, now_s, started, None)
+    }
+
+    /// Whether a frame stamped `t_stamp_s` (the camera's host stamp) was
+    /// taken before the rig fired: its detection is no ball in flight (a
+    /// glint, noise the detector took for the ball) and, early in a track,
+    /// would pull the fit far off. One frame period (at least
+    /// [`PRE_LAUNCH_SLACK_S`]) of slack covers the latency's error. Unknown
+    /// until the rig reports the launch.
+    fn before_launch(&self, t_stamp_s: f64) -> bool {
+        self.launched_s.is_some_and(|l| {
+            t_stamp_s - self.cfg.camera_latency_s < l - self.frame_period_s.max(PRE_LAUNCH_SLACK_S)
+        })
     }
 
     /// One frame of the second camera (on its own clock): its heights
@@ -444,6 +467,7 @@ impl Sequence {
                                 .with_period_prior(self.frame_period_s, self.frame_period_sigma_s),
                         );
                         self.lateral.clear();
+                        self.launched_s = None;
                         self.tracker2 = self
                             .cfg
                             .second_camera
