@@ -676,6 +676,20 @@ mod strike {
             other => panic!("{other:?}"),
         }
         assert!(e.to_string().contains("reaches"), "{e}");
+        // With a learned range correction the refusal still names the
+        // target asked for, not the corrected aim.
+        let learned = Corrections {
+            range_m: -0.06,
+            ..Corrections::default()
+        };
+        let e = Sequence::new(&p, SequenceConfig::from_profile(&p), 3.5, learned)
+            .err()
+            .expect("refused");
+        assert!(
+            matches!(e, PlanError::Unreachable { target_m, .. } if target_m == 3.5),
+            "{e:?}"
+        );
+        assert!(e.to_string().contains("target 3.50 m"), "{e}");
     }
 
     #[test]

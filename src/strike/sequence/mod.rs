@@ -96,6 +96,14 @@ impl Sequence {
                 let margin = 1e-3 * (max_m - min_m);
                 planner.choose_tilt(aim.clamp(min_m + margin, max_m - margin))?
             }
+            // The refusal names the target asked for, not the corrected aim.
+            Err(PlanError::Unreachable { min_m, max_m, .. }) => {
+                return Err(PlanError::Unreachable {
+                    target_m,
+                    min_m,
+                    max_m,
+                })
+            }
             other => other?,
         };
         let limits = Limits {
