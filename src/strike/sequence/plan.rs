@@ -28,6 +28,25 @@ impl Sequence {
         Some(l.at(&self.ball_model, v0_mps, tau_s))
     }
 
+    /// The ball at the zone as the camera sees it: falling at
+    /// `fall_speed_mps`, and where its detections put it across the image
+    /// (the offset along whichever axis is not its line of sight).
+    fn seen_at_zone(&self, t_zone_s: f64, fall_speed_mps: f64) -> BallAtZone {
+        let (x_m, v_mps) = self.lateral_at(t_zone_s + self.cfg.camera_latency_s);
+        let mut at = BallAtZone::vertical(fall_speed_mps);
+        match self.planner.line_of_sight {
+            LineOfSight::Radial => {
+                at.swing_offset_m = x_m;
+                at.swing_velocity_mps = v_mps;
+            }
+            LineOfSight::Swing => {
+                at.radial_offset_m = x_m;
+                at.radial_velocity_mps = v_mps;
+            }
+        }
+        at
+    }
+
     pub(super) fn lateral_at(&self, t_host_s: f64) -> (f64, f64) {
         // Least squares line through the detections' lateral positions.
         let n = self.lateral.len() as f64;
@@ -59,18 +78,7 @@ impl Sequence {
         now_s: f64,
     ) -> Vec<Command> {
         self.rest_moved = true;
-        let (x_m, v_mps) = self.lateral_at(t_zone_s + self.cfg.camera_latency_s);
-        let mut at = BallAtZone::vertical(fall_speed_mps);
-        match self.planner.line_of_sight {
-            LineOfSight::Radial => {
-                at.swing_offset_m = x_m;
-                at.swing_velocity_mps = v_mps;
-            }
-            LineOfSight::Swing => {
-                at.radial_offset_m = x_m;
-                at.radial_velocity_mps = v_mps;
-            }
-        }
+        let at = self.seen_at_zone(t_zone_s, fall_speed_mps);
         let Some(o) = self.planner.outcome(
             &at,
             self.choice.tilt_rad,
@@ -120,18 +128,7 @@ impl Sequence {
         let kept = unless_feasible_at_s.map(|_| self.record.clone());
         self.record.v0_est_mps = Some(fit.v0_mps);
 
-        let (x_m, v_mps) = self.lateral_at(t_zone_s + self.cfg.camera_latency_s);
-        let mut at = BallAtZone::vertical(fall_speed_mps);
-        match self.planner.line_of_sight {
-            LineOfSight::Radial => {
-                at.swing_offset_m = x_m;
-                at.swing_velocity_mps = v_mps;
-            }
-            LineOfSight::Swing => {
-                at.radial_offset_m = x_m;
-                at.radial_velocity_mps = v_mps;
-            }
-        }
+        let mut at = self.seen_at_zone(t_zone_s, fall_speed_mps);
         let unread = at;
         let tau_zone = fit.strike.map(|s| s.time_s - fit.t_launch_s);
         let second = tau_zone.and_then(|tau| self.second_reading(fit.v0_mps, tau));
