@@ -88,6 +88,32 @@ impl BallAtZone {
             radial_velocity_mps: 0.0,
         }
     }
+
+    /// The same ball with its offset and drift along a camera's line of
+    /// sight `los` set (the radius or the swing).
+    pub fn with_along(mut self, los: LineOfSight, offset_m: f64, velocity_mps: f64) -> Self {
+        match los {
+            LineOfSight::Radial => {
+                self.radial_offset_m = offset_m;
+                self.radial_velocity_mps = velocity_mps;
+            }
+            LineOfSight::Swing => {
+                self.swing_offset_m = offset_m;
+                self.swing_velocity_mps = velocity_mps;
+            }
+        }
+        self
+    }
+
+    /// The same ball with its offset and drift across that line of sight
+    /// set: what the camera's image shows sideways.
+    pub fn with_across(self, los: LineOfSight, offset_m: f64, velocity_mps: f64) -> Self {
+        let across = match los {
+            LineOfSight::Radial => LineOfSight::Swing,
+            LineOfSight::Swing => LineOfSight::Radial,
+        };
+        self.with_along(across, offset_m, velocity_mps)
+    }
 }
 
 /// Learned corrections, added to every plan.

@@ -33,18 +33,7 @@ impl Sequence {
     /// (the offset along whichever axis is not its line of sight).
     fn seen_at_zone(&self, t_zone_s: f64, fall_speed_mps: f64) -> BallAtZone {
         let (x_m, v_mps) = self.lateral_at(t_zone_s + self.cfg.camera_latency_s);
-        let mut at = BallAtZone::vertical(fall_speed_mps);
-        match self.planner.line_of_sight {
-            LineOfSight::Radial => {
-                at.swing_offset_m = x_m;
-                at.swing_velocity_mps = v_mps;
-            }
-            LineOfSight::Swing => {
-                at.radial_offset_m = x_m;
-                at.radial_velocity_mps = v_mps;
-            }
-        }
-        at
+        BallAtZone::vertical(fall_speed_mps).with_across(self.planner.line_of_sight, x_m, v_mps)
     }
 
     pub(super) fn lateral_at(&self, t_host_s: f64) -> (f64, f64) {
@@ -162,18 +151,15 @@ impl Sequence {
             // A ball read just beyond the face's reach may well be within
             // it (the reading's σ is ~1 cm): it is met as near its reading
             // as the face reaches.
+            let los = self.planner.line_of_sight;
+            // Beyond the plane is in towards the pan axis.
+            let sign = match los {
+                LineOfSight::Radial => -1.0,
+                LineOfSight::Swing => 1.0,
+            };
+            let read = |w: f64| at.with_along(los, sign * w * d, sign * w * vd);
             let meets = |w: f64| {
-                let mut a = at;
-                match self.planner.line_of_sight {
-                    LineOfSight::Radial => {
-                        a.radial_offset_m = -w * d;
-                        a.radial_velocity_mps = -w * vd;
-                    }
-                    LineOfSight::Swing => {
-                        a.swing_offset_m = w * d;
-                        a.swing_velocity_mps = w * vd;
-                    }
-                }
+                let a = read(w);
                 self.planner
                     .outcome(
                         &a,
@@ -197,30 +183,11 @@ impl Sequence {
                 }
                 lo
             };
-            match self.planner.line_of_sight {
-                // Beyond the plane is in towards the pan axis.
-                LineOfSight::Radial => {
-                    at.radial_offset_m = -w * d;
-                    at.radial_velocity_mps = -w * vd;
-                }
-                LineOfSight::Swing => {
-                    at.swing_offset_m = w * d;
-                    at.swing_velocity_mps = w * vd;
-                }
-            }
+            at = read(w);
         }
         if let Some((d, vd)) = second {
             self.record.measured_offset_m = Some(d);
-            match self.planner.line_of_sight {
-                LineOfSight::Radial => {
-                    at.radial_offset_m = d;
-                    at.radial_velocity_mps = vd;
-                }
-                LineOfSight::Swing => {
-                    at.swing_offset_m = d;
-                    at.swing_velocity_mps = vd;
-                }
-            }
+            at = at.with_along(self.planner.line_of_sight, d, vd);
         }
         let aim = self.target_m - self.corrections.range_m;
         let solved = self
