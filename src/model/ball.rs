@@ -124,6 +124,22 @@ impl BallModel {
         }
     }
 
+    /// [`Self::vertical_state`] and the height's derivative with respect to
+    /// the launch speed, (m, m/s, m per m/s). On either side of the apex
+    /// ∂y/∂v0 = (v0 − v)/(k·(vt² + v0²)) (from y = ln(cos(φ − s·t)/cos φ)/k
+    /// rising and y_apex − ln cosh(s·(t − t_apex))/k falling, φ = atan(v0/vt));
+    /// without drag, t.
+    pub fn vertical_state_dv0(&self, v0_mps: f64, t_s: f64) -> (f64, f64, f64) {
+        let (y, v) = self.vertical_state(v0_mps, t_s);
+        let dy_dv0 = if self.k_per_m == 0.0 {
+            t_s
+        } else {
+            let vt = self.terminal_speed_mps();
+            (v0_mps - v) / (self.k_per_m * (vt * vt + v0_mps * v0_mps))
+        };
+        (y, v, dy_dv0)
+    }
+
     /// E12 and the speed there: when (falling) and how fast the ball passes `height_m`.
     pub fn predict(&self, v0_mps: f64, height_m: f64) -> Result<VerticalPrediction, BallError> {
         if !(v0_mps.is_finite() && v0_mps > 0.0 && v0_mps <= MAX_SPEED_MPS) {
@@ -414,6 +430,28 @@ pub fn vacuum_range_m(speed_mps: f64, elevation_deg: f64, height_m: f64, g: f64)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_heights_launch_speed_derivative_matches_central_differences() {
+        // Without drag and with the report's, on both sides of the apex.
+        for cd in [0.0, 0.5] {
+            let m = BallModel::new(0.0027, 0.040, cd, 1.2, 9.807);
+            for v0 in [2.0, 6.8, 9.0] {
+                for t in [0.01, 0.3, 0.69, 0.7, 1.1, 1.6] {
+                    let (y, v, d) = m.vertical_state_dv0(v0, t);
+                    let (y0, v0s) = m.vertical_state(v0, t);
+                    assert_eq!((y, v), (y0, v0s));
+                    let h = 1e-6;
+                    let num =
+                        (m.vertical_state(v0 + h, t).0 - m.vertical_state(v0 - h, t).0) / (2.0 * h);
+                    assert!(
+                        (d - num).abs() < 1e-6 * num.abs().max(1.0),
+                        "cd {cd} v0 {v0} t {t}: {d} vs {num}"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn model_md_worked_example() {

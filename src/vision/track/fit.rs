@@ -186,11 +186,14 @@ pub(super) fn height_at(m: &BallModel, v0: f64, tau: f64) -> f64 {
     }
 }
 
-fn velocity_at(m: &BallModel, v0: f64, tau: f64) -> f64 {
+/// [`height_at`], its derivative with respect to v0 and the velocity
+/// (its derivative with respect to time), in one evaluation.
+fn height_partials_at(m: &BallModel, v0: f64, tau: f64) -> (f64, f64, f64) {
     if tau < 0.0 {
-        v0
+        (v0 * tau, tau, v0)
     } else {
-        m.vertical_state(v0, tau).1
+        let (h, v, dh_dv0) = m.vertical_state_dv0(v0, tau);
+        (h, dh_dv0, v)
     }
 }
 
@@ -210,7 +213,6 @@ fn residuals(
     p: &Vector2<f64>,
 ) -> (f64, Matrix2<f64>, Vector2<f64>) {
     let (v0, tl) = (p[0], p[1]);
-    let dv = 1e-6 * v0.abs().max(1.0);
     let mut rss = 0.0;
     let mut jtj = Matrix2::zeros();
     let mut jtr = Vector2::zeros();
@@ -218,10 +220,9 @@ fn residuals(
         if !sel[i] {
             continue;
         }
-        let tau = t[i] - tl;
-        let r = h[i] - height_at(m, v0, tau);
-        let dy_dv0 = (height_at(m, v0 + dv, tau) - height_at(m, v0 - dv, tau)) / (2.0 * dv);
-        let j = Vector2::new(-dy_dv0, velocity_at(m, v0, tau));
+        let (y, dy_dv0, v) = height_partials_at(m, v0, t[i] - tl);
+        let r = h[i] - y;
+        let j = Vector2::new(-dy_dv0, v);
         rss += r * r;
         jtj += j * j.transpose();
         jtr += j * r;
@@ -428,22 +429,18 @@ fn fit_beyond(
     let mean = c.beyond_speed_mean_mps;
     let idx: Vec<usize> = (0..t.len()).filter(|&i| sel[i]).collect();
     let eval = |p: &Vector3<f64>| -> (f64, Matrix3<f64>, Vector3<f64>) {
-        let (dv, dt) = (1e-6 * p[0].abs().max(1.0), 1e-7);
         let mut rss = 0.0;
         let mut jtj = Matrix3::zeros();
         let mut jtr = Vector3::zeros();
         for &i in &idx {
-            // seen = hc + (h − hc)·s with s = D / (D + b·u): the height's
-            // derivatives by central differences, the drift's exactly.
+            // seen = hc + (h − hc)·s with s = D / (D + b·u); ∂h/∂t_launch
+            // is −v.
             let scale = c.distance_m / (c.distance_m + p[2] * u[i]);
-            let tau = t[i] - p[1];
-            let h0 = height_at(m, p[0], tau);
+            let (h0, dh_dv0, v) = height_partials_at(m, p[0], t[i] - p[1]);
             let r = h[i] - (c.center_height_m + (h0 - c.center_height_m) * scale);
-            let dh_dv0 = (height_at(m, p[0] + dv, tau) - height_at(m, p[0] - dv, tau)) / (2.0 * dv);
-            let dh_dtl = (height_at(m, p[0], tau - dt) - height_at(m, p[0], tau + dt)) / (2.0 * dt);
             let j = Vector3::new(
                 -dh_dv0 * scale,
-                -dh_dtl * scale,
+                v * scale,
                 (h0 - c.center_height_m) * scale * scale * u[i] / c.distance_m,
             );
             rss += r * r;
