@@ -443,6 +443,27 @@ fn strike_reports_one_strike_and_learns_from_it() {
         "{} telemetry rows",
         raw.lines().count()
     );
+    // The camera's trace: every frame the sequence took, the ball's
+    // detections among them, up to the plan and beyond.
+    let frames = |v: &Value| {
+        let text = std::fs::read_to_string(
+            std::path::Path::new(v["log"].as_str().unwrap()).join("frames.csv"),
+        )
+        .unwrap();
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some("camera,index,t_host_s,x_m,h_m"));
+        lines
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                assert_eq!(f.len(), 5, "{l}");
+                (f[0].to_string(), f[4].parse::<f64>().ok())
+            })
+            .collect::<Vec<_>>()
+    };
+    let seen = frames(&v);
+    let found = seen.iter().filter(|(c, h)| c == "1" && h.is_some()).count();
+    assert!(found >= 6, "{found} detections in {seen:?}");
+    assert!(seen.iter().all(|(c, _)| c == "1"), "{seen:?}");
     // Seed 5's ball falls within the face's reach: it is hit.
     assert_eq!(v["hit"], Value::Bool(true), "{v}");
     assert_eq!(code, Some(0));
@@ -469,6 +490,11 @@ fn strike_reports_one_strike_and_learns_from_it() {
     assert_eq!(code, Some(0), "{err}");
     assert_eq!(two["hit"], Value::Bool(true), "{two}");
     assert!(two["measured_offset_m"].is_f64(), "{two}");
+    let seen = frames(&two);
+    for cam in ["1", "2"] {
+        let found = seen.iter().filter(|(c, h)| c == cam && h.is_some()).count();
+        assert!(found >= 6, "camera {cam}: {found} detections in {seen:?}");
+    }
     let (code, _, err) = strike(&["--cameras", "3"]);
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("--cameras must be 1 or 2"), "{err}");

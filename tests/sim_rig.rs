@@ -603,6 +603,69 @@ mod strike {
         }
     }
 
+    /// Both simulated cameras, with a glint in the second camera's first
+    /// frame (taken before the launch), far across its image.
+    struct SecondGlint(ballstriker::strike::camera::DualSimStrikeCamera, bool);
+    impl StrikeCamera for SecondGlint {
+        fn on_launch(&mut self, ev: &BallEvent) -> Result<(), VisionError> {
+            self.0.on_launch(ev)
+        }
+        fn frames_until(
+            &mut self,
+            now_s: f64,
+            out: &mut Vec<Observation>,
+        ) -> Result<(), VisionError> {
+            self.0.frames_until(now_s, out)
+        }
+        fn second_frames_until(
+            &mut self,
+            now_s: f64,
+            out: &mut Vec<Observation>,
+        ) -> Result<(), VisionError> {
+            let from = out.len();
+            self.0.second_frames_until(now_s, out)?;
+            if let Some(first) = out[from..].first_mut().filter(|_| !self.1) {
+                first.ball = Some((0.12, 1.79));
+                self.1 = true;
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_second_camera_detection_before_the_launch_is_not_the_ball() {
+        use ballstriker::strike::camera::DualSimStrikeCamera;
+        for seed in [4, 5] {
+            let p = prof(&[]);
+            let world = Arc::new(World::exact(&p));
+            let mut rig = SimRig::with_world(&p, &world, SimOptions::simulated(seed)).unwrap();
+            let cam = DualSimStrikeCamera::new(&p, world, false, seed).unwrap();
+            let cfg = SequenceConfig {
+                second_camera: true,
+                ..SequenceConfig::from_profile(&p)
+            };
+            let seq = Sequence::new(&p, cfg, 2.0, Corrections::default()).unwrap();
+            let mut d = StrikeDriver::new(seq);
+            let mut glint = SecondGlint(cam, false);
+            while !d.step(&mut rig, &mut glint, None).unwrap() {}
+            assert!(glint.1, "no second-camera frame was given");
+            let r = d.seq.record();
+            // The second camera's reading of the offset along the first
+            // camera's line of sight: taken into its track, the glint pulls
+            // its launch time and its drift far off.
+            let (read, truth) = (r.measured_offset_m, r.radial_offset_m);
+            match (read, truth) {
+                (Some(read), Some(truth)) => {
+                    assert!(
+                        (read - truth).abs() < 0.01,
+                        "seed {seed}: {read} vs {truth}: {r:?}"
+                    )
+                }
+                _ => panic!("seed {seed}: no reading or no contact: {r:?}"),
+            }
+        }
+    }
+
     #[test]
     fn a_lost_ball_aborts_with_zero_torque() {
         let (_p, mut rig, _cam, mut d) = setup(&[], 4);

@@ -163,7 +163,25 @@ impl Report for SimStrikeReport {
                 .flatten()
                 .map_or("-".into(), |t| format!("{t:.3}"))
         };
-        format!(
+        let detectors: String = r
+            .detector_measured
+            .iter()
+            .map(|(cam, d)| {
+                format!(
+                    "\ndetector ({cam}): the ball found in {} of {} frames with it in view, {} false detections; \
+                     centroid error σ {:.3} / {:.3} px (across / down), bias {:+.3} / {:+.3} px, median {:.3} px",
+                    d.frames_found,
+                    d.frames_ball_in_view,
+                    d.false_detections,
+                    d.centroid_sigma_px.0,
+                    d.centroid_sigma_px.1,
+                    d.centroid_bias_px.0,
+                    d.centroid_bias_px.1,
+                    d.centroid_error_median_px
+                )
+            })
+            .collect();
+        let summary = format!(
             "{} launches at {:.2} m ({}): {} hits ({:.1} %), reachable {} (hit rate {}), geometric bound {:.1} %\n\
              landing error RMS {} (after {} strikes of feedback {}), p95 {}, lateral RMS {}, timing RMS {} ms\n\
              plan latency median {} ms, p99 {} ms; aborts {:?}; tilt {:.3} rad; corrections {:?}; {:.1} s; log {}",
@@ -190,6 +208,7 @@ impl Report for SimStrikeReport {
             r.corrections,
             r.wall_s,
             self.log.as_deref().unwrap_or("-")
-        )
+        );
+        summary + &detectors
     }
 }

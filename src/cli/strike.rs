@@ -3,6 +3,7 @@
 
 use super::{start_log, CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
+use ballstriker::export::frames::{FrameLog, FRAMES_FILE};
 use ballstriker::export::runlog::RunStatus;
 use ballstriker::export::telemetry::{TelemetryLog, TELEMETRY_FILE};
 use ballstriker::rig::world::World;
@@ -18,7 +19,7 @@ use super::report_strike::{
 use super::vision_adaptive::DetectorKind;
 use ballstriker::rig::HostClock;
 use ballstriker::strike::camera::{
-    DualSimStrikeCamera, SimStrikeCamera, StrikeCamera, StrikeDetector,
+    DualSimStrikeCamera, Recorded, SimStrikeCamera, StrikeCamera, StrikeDetector,
 };
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use ballstriker::strike::sequence::{Sequence, SequenceConfig, StrikeRecord};
@@ -308,6 +309,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         json!({
             "target_m": target_m,
             "telemetry": [TelemetryLog::describe(TELEMETRY_FILE, servo_rate_hz, TELEMETRY_DECIMATION)],
+            "frames": FrameLog::describe(FRAMES_FILE),
         }),
     )?;
     // The loop's samples from the first period, written as they come, so a
@@ -325,9 +327,25 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     // The simulated rig sees its own landings; a typed one is for a rig
     // that cannot.
     let landing = if ctx.is_sim() { None } else { a.landing_m };
-    let outcome = run_strike(rig.as_mut(), camera.as_mut(), driver, landing, &signalled);
+    // Every frame the sequence takes, written as it comes.
+    let mut frames_log = FrameLog::create(log.dir(), FRAMES_FILE)?;
+    let mut frames_error = None::<String>;
+    let outcome = {
+        let mut recorded = Recorded::new(
+            camera.as_mut(),
+            Box::new(|cam, frames| {
+                if let Err(e) = frames_log.frames(cam, frames) {
+                    frames_error.get_or_insert(e.to_string());
+                }
+            }),
+        );
+        run_strike(rig.as_mut(), &mut recorded, driver, landing, &signalled)
+    };
     if let Some(e) = raw_error.lock().ok().and_then(|s| s.clone()) {
         log.set_extra("telemetry_error", json!(e));
+    }
+    if let Some(e) = frames_error {
+        log.set_extra("frames_error", json!(e));
     }
     let _ = rig.send(ballstriker::rig::Command::Disarm);
     let rec = match outcome {

@@ -7,6 +7,7 @@
 //! ([`decimate`]).
 
 pub mod decimate;
+pub mod frames;
 pub mod plots;
 pub mod replay;
 pub mod runlog;

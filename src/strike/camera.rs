@@ -18,6 +18,7 @@ use opencv::core::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -45,11 +46,57 @@ pub trait StrikeCamera {
     }
 }
 
-/// The centroid noise `--no-render` adds, px: about the detector's own
-/// (`vision --sim` on the default world measures a median centroid error of
-/// ~0.1 px; a Gaussian with σ = 0.15 px has a median |error| of ~0.14 px
-/// in 2-D).
-pub const NO_RENDER_CENTROID_SIGMA_PX: f64 = 0.15;
+/// A camera whose frames are also handed to a recorder as the sequence
+/// takes them: which camera (1, or 2 for the second), and the frames (the
+/// strike's `frames.csv`).
+pub struct Recorded<'a> {
+    inner: &'a mut dyn StrikeCamera,
+    record: FrameRecorder<'a>,
+}
+
+/// What [`Recorded`] hands each batch of frames to: the camera (1 or 2)
+/// and its frames.
+pub type FrameRecorder<'a> = Box<dyn FnMut(u8, &[Observation]) + 'a>;
+
+impl<'a> Recorded<'a> {
+    pub fn new(inner: &'a mut dyn StrikeCamera, record: FrameRecorder<'a>) -> Self {
+        Self { inner, record }
+    }
+}
+
+impl StrikeCamera for Recorded<'_> {
+    fn on_launch(&mut self, ev: &BallEvent) -> Result<(), VisionError> {
+        self.inner.on_launch(ev)
+    }
+    fn frames_until(&mut self, now_s: f64, out: &mut Vec<Observation>) -> Result<(), VisionError> {
+        let from = out.len();
+        self.inner.frames_until(now_s, out)?;
+        (self.record)(1, &out[from..]);
+        Ok(())
+    }
+    fn done(&mut self) {
+        self.inner.done();
+    }
+    fn second_frames_until(
+        &mut self,
+        now_s: f64,
+        out: &mut Vec<Observation>,
+    ) -> Result<(), VisionError> {
+        let from = out.len();
+        self.inner.second_frames_until(now_s, out)?;
+        (self.record)(2, &out[from..]);
+        Ok(())
+    }
+    fn frames(&self) -> u64 {
+        self.inner.frames()
+    }
+}
+
+/// The centroid noise `--no-render` adds, px, on each axis: the adaptive
+/// detector's own on the world's rendered frames (`sim strike`'s
+/// `detector_measured`: σ 0.017–0.018 px across and down the image, bias
+/// under 0.002 px, over the 4266 frames of seed 1's 200 launches at 2 m).
+pub const NO_RENDER_CENTROID_SIGMA_PX: f64 = 0.018;
 
 /// Frames rendered ahead of the sequence, at most, s of flight after the
 /// launch (the plan is made well before the ball falls back through the zone).
@@ -93,6 +140,90 @@ fn render_region(cfg: &DetectorConfig) -> Option<RectPx> {
 pub struct DetectorCache {
     background: std::sync::OnceLock<BackgroundModel>,
     lanes: std::sync::Mutex<Vec<Option<Detector>>>,
+    /// What the detector found against the world's truth, frame by frame.
+    scores: std::sync::Mutex<DetectorScores>,
+}
+
+/// A detection further than this from the ball's true image centroid is
+/// not the ball, px.
+const NOT_THE_BALL_PX: f64 = 3.0;
+
+/// The rendered detector against the world's truth, over a run's frames.
+#[derive(Debug, Default, Clone)]
+struct DetectorScores {
+    /// Frames with the whole ball in view.
+    in_view: u64,
+    /// Of those, the ball found (within [`NOT_THE_BALL_PX`]): its centroid
+    /// error (detector − truth), px, across and down the image.
+    errors_px: Vec<(f64, f64)>,
+    /// A detection with no part of the ball in the picture, or more than
+    /// [`NOT_THE_BALL_PX`] from it with the whole ball in view.
+    false_detections: u64,
+    /// A detection with the ball partly in the picture (entering or
+    /// leaving it): not scored.
+    partial: u64,
+}
+
+/// The rendered detector's measured figures over a run (`sim strike`'s
+/// `detector_measured`): what `--no-render`'s noise stands for.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DetectorFigures {
+    /// Frames with the whole ball in view, and those the ball was found in.
+    pub frames_ball_in_view: u64,
+    pub frames_found: u64,
+    /// Detections with no part of the ball in the picture, or more than
+    /// 3 px from its true image centroid.
+    pub false_detections: u64,
+    /// Detections of a ball partly in the picture (not scored).
+    pub partial_detections: u64,
+    /// Centroid error (detector − truth) across (u) and down (v) the
+    /// image, px: mean and standard deviation of each, and the median of
+    /// the error's length.
+    pub centroid_bias_px: (f64, f64),
+    pub centroid_sigma_px: (f64, f64),
+    pub centroid_error_median_px: f64,
+}
+
+impl DetectorScores {
+    fn score(&mut self, truth: &crate::vision::sim_camera::FrameTruth, found: Option<(f64, f64)>) {
+        let centroid = truth.centroid_px.filter(|_| truth.fully_in_view);
+        if centroid.is_some() {
+            self.in_view += 1;
+        }
+        if let Some((x, y)) = found {
+            match centroid {
+                Some((u, v)) if (x - u).hypot(y - v) <= NOT_THE_BALL_PX => {
+                    self.errors_px.push((x - u, y - v))
+                }
+                None if !truth.absent => self.partial += 1,
+                _ => self.false_detections += 1,
+            }
+        }
+    }
+
+    /// The figures (the errors sorted first, so the sums do not depend on
+    /// the order the render lanes scored their frames in).
+    fn figures(&self) -> DetectorFigures {
+        let mut e = self.errors_px.clone();
+        e.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        let n = e.len().max(1) as f64;
+        let mean = |f: fn(&(f64, f64)) -> f64| e.iter().map(f).sum::<f64>() / n;
+        let (mu, mv) = (mean(|x| x.0), mean(|x| x.1));
+        let sd = |f: fn(&(f64, f64)) -> f64, m: f64| {
+            (e.iter().map(|x| (f(x) - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt()
+        };
+        let mut len: Vec<f64> = e.iter().map(|x| x.0.hypot(x.1)).collect();
+        len.sort_by(f64::total_cmp);
+        DetectorFigures {
+            frames_ball_in_view: self.in_view,
+            frames_found: e.len() as u64,
+            false_detections: self.false_detections,
+            partial_detections: self.partial,
+            centroid_bias_px: (mu, mv),
+            centroid_sigma_px: (sd(|x| x.0, mu), sd(|x| x.1, mv)),
+            centroid_error_median_px: len.get(len.len() / 2).copied().unwrap_or(f64::NAN),
+        }
+    }
 }
 
 /// A [`DetectorCache`] shared by a run's strike cameras.
@@ -116,6 +247,13 @@ impl DetectorCache {
         Ok(det)
     }
 
+    /// The rendered detector's figures against the world's truth so far
+    /// (`None` before any frame was rendered).
+    pub fn figures(&self) -> Option<DetectorFigures> {
+        let s = self.scores.lock().ok()?;
+        (s.in_view > 0 || s.false_detections > 0).then(|| s.figures())
+    }
+
     /// A lane's detector back, for the next launch.
     fn give_back(&self, lane: usize, det: Detector) {
         if let Ok(mut l) = self.lanes.lock() {
@@ -128,7 +266,7 @@ impl DetectorCache {
 }
 
 /// Which detector a rendered strike runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum StrikeDetector {
     /// The adaptive detector (learnt background, learnt colour, noise
@@ -144,12 +282,16 @@ pub enum StrikeDetector {
 /// sequence, which takes them in order as the rig's clock passes their
 /// host stamps. Only the region the detectors read is rendered.
 struct RenderPipeline {
-    rx: crossbeam_channel::Receiver<Result<Observation, VisionError>>,
+    rx: crossbeam_channel::Receiver<Result<Rendered, VisionError>>,
     stop: Arc<AtomicBool>,
     workers: Vec<std::thread::JoinHandle<()>>,
     /// Frames rendered but not yet handed out, by index.
-    ready: BTreeMap<u64, Observation>,
+    ready: BTreeMap<u64, Rendered>,
 }
+
+/// One rendered frame's observation, and the detection's centroid in
+/// pixels (to score against the truth).
+type Rendered = (Observation, Option<(f64, f64)>);
 
 impl RenderPipeline {
     /// `cache`: where each lane's detector goes back when it stops;
@@ -188,11 +330,12 @@ impl RenderPipeline {
                         let frame = camera.render_region_into(index, region, &mut image);
                         let out = frame.and_then(|t_s| {
                             let d = det.detect(&image, &calib)?;
-                            Ok(Observation {
+                            let obs = Observation {
                                 index,
                                 t_s,
                                 ball: d.detection.map(|d| (d.x_m, d.y_m)),
-                            })
+                            };
+                            Ok((obs, d.detection.map(|d| (d.x_px, d.y_px))))
                         });
                         let failed = out.is_err();
                         if tx.send(out).is_err() || failed {
@@ -215,14 +358,14 @@ impl RenderPipeline {
     }
 
     /// Frame `index`, waiting for the workers to render it.
-    fn take(&mut self, index: u64) -> Result<Option<Observation>, VisionError> {
+    fn take(&mut self, index: u64) -> Result<Option<Rendered>, VisionError> {
         loop {
             if let Some(o) = self.ready.remove(&index) {
                 return Ok(Some(o));
             }
             match self.rx.recv() {
                 Ok(Ok(o)) => {
-                    self.ready.insert(o.index, o);
+                    self.ready.insert(o.0.index, o);
                 }
                 Ok(Err(e)) => return Err(e),
                 // Every worker finished: the frame is past the last one.
@@ -403,7 +546,15 @@ impl StrikeCamera for SimStrikeCamera {
             }
             let obs = match self.pipeline.as_mut() {
                 Some(pipe) => match pipe.take(index)? {
-                    Some(o) => o,
+                    Some((o, found_px)) => {
+                        // Scored as the sequence takes them (not as the
+                        // lanes render them: they render ahead, and how
+                        // far varies), so the figures are the run's.
+                        if let Ok(mut s) = self.cache.scores.lock() {
+                            s.score(&truth, found_px);
+                        }
+                        o
+                    }
                     None => return Ok(()),
                 },
                 None if self.detector.is_some() => return Ok(()),

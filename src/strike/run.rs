@@ -3,7 +3,8 @@
 //! world (`sim strike`).
 
 use super::camera::{
-    DualSimStrikeCamera, SharedDetectorCache, SimStrikeCamera, StrikeCamera, StrikeDetector,
+    DetectorFigures, DualSimStrikeCamera, SharedDetectorCache, SimStrikeCamera, StrikeCamera,
+    StrikeDetector,
 };
 use super::planner::{Corrections, PlanError, Planner, BEYOND_MEAN_WINDOW};
 use super::sequence::{AbortReason, Sequence, SequenceConfig, StrikeRecord, StrikeState};
@@ -348,6 +349,9 @@ pub struct MonteCarloReport {
     pub reachable_range_m: Option<(f64, f64)>,
     pub corrections: Corrections,
     pub frames: u64,
+    /// The rendered detector against the world's truth, per camera
+    /// (`camera`, `camera2`); empty without rendering.
+    pub detector_measured: BTreeMap<&'static str, DetectorFigures>,
     pub wall_s: f64,
     /// Each strike's record (the commands report them one by one).
     #[serde(skip)]
@@ -452,7 +456,7 @@ pub fn monte_carlo(
         }
         strikes.push(rec);
     }
-    Ok(summarise(
+    let mut report = summarise(
         p,
         o,
         &planner,
@@ -461,7 +465,13 @@ pub fn monte_carlo(
         strikes,
         frames,
         started,
-    ))
+    );
+    for (name, cache) in ["camera", "camera2"].into_iter().zip(&caches) {
+        if let Some(f) = cache.figures() {
+            report.detector_measured.insert(name, f);
+        }
+    }
+    Ok(report)
 }
 
 /// Scoring only: a strike aborted before its ball fell through the zone
@@ -562,6 +572,7 @@ fn summarise(
         reachable_range_m: planner.reachable_m(),
         corrections: feedback.corrections,
         frames,
+        detector_measured: BTreeMap::new(),
         wall_s: started.elapsed().as_secs_f64(),
         strikes,
     }

@@ -73,6 +73,14 @@ const REST_MOVE_MIN_RAD: f64 = 0.15;
 /// this much).
 const PRE_LAUNCH_SLACK_S: f64 = 0.03;
 
+/// The noise of a track's heights the one-camera line-of-sight fit
+/// assumes, px of image (it sets the weight of the launcher's spread
+/// against the points, and the reading's σ): well above the detector's
+/// centroid noise (~0.02 px, `sim strike`'s `detector_measured`), as what the
+/// frame clock's line leaves of the stamps' jitter and the drag model's
+/// error move the heights more than the centroid does.
+const LINE_OF_SIGHT_POINT_SIGMA_PX: f64 = 0.15;
+
 impl Sequence {
     /// A strike at `target_m`: the face angle is chosen now, before the
     /// launch. An unreachable target is refused with the reachable range.
@@ -123,9 +131,8 @@ impl Sequence {
                 beyond_speed_sigma_mps: p.launcher.speed_mean_mps
                     * (p.launcher.angle_sigma_rad / std::f64::consts::SQRT_2).sin(),
                 beyond_speed_mean_mps: corrections.beyond_speed_mps,
-                // The detector's centroid noise at the launch plane.
-                point_sigma_m: crate::strike::camera::NO_RENDER_CENTROID_SIGMA_PX
-                    * p.camera.distance_m
+                // The points' noise at the launch plane, as the fit assumes it.
+                point_sigma_m: LINE_OF_SIGHT_POINT_SIGMA_PX * p.camera.distance_m
                     / PlaneCamera::from_profile(&p.camera).map_or(f64::NAN, |c| c.intrinsics.fy_px),
             });
         }
@@ -427,8 +434,13 @@ impl Sequence {
     /// [`PRE_LAUNCH_SLACK_S`]) of slack covers the latency's error. Unknown
     /// until the rig reports the launch.
     fn before_launch(&self, t_stamp_s: f64) -> bool {
+        self.taken_before_launch(t_stamp_s, self.cfg.camera_latency_s)
+    }
+
+    /// [`Self::before_launch`] for a camera with latency `latency_s`.
+    fn taken_before_launch(&self, t_stamp_s: f64, latency_s: f64) -> bool {
         self.launched_s.is_some_and(|l| {
-            t_stamp_s - self.cfg.camera_latency_s < l - self.frame_period_s.max(PRE_LAUNCH_SLACK_S)
+            t_stamp_s - latency_s < l - self.frame_period_s.max(PRE_LAUNCH_SLACK_S)
         })
     }
 
@@ -439,6 +451,7 @@ impl Sequence {
         if self.state != StrikeState::Tracking {
             return;
         }
+        let before_launch = self.taken_before_launch(o.t_s, self.cfg.second_camera_latency_s);
         let Some(tracker) = self.tracker2.as_mut() else {
             return;
         };
@@ -446,7 +459,9 @@ impl Sequence {
         let Some((x_m, h_m)) = o.ball else {
             return;
         };
-        if h_m < 0.02 {
+        // As for the first camera: neither the tube's mouth nor a detection
+        // in a frame taken before the launch is the ball in flight.
+        if h_m < 0.02 || before_launch {
             return;
         }
         tracker.add_detection(o.index, o.t_s, h_m);

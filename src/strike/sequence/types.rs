@@ -125,6 +125,9 @@ pub struct SequenceConfig {
     pub plan_lead_s: f64,
     /// The camera's capture-to-host latency the profile states, s.
     pub camera_latency_s: f64,
+    /// The second camera's (`[camera2] latency_s`; the first camera's
+    /// without one), s.
+    pub second_camera_latency_s: f64,
     /// A second camera (`[camera2]`) reads the offset along the first
     /// camera's line of sight; the plan uses it.
     pub second_camera: bool,
@@ -150,6 +153,10 @@ impl SequenceConfig {
             min_points: 6,
             plan_lead_s: p.strike.plan_lead_s,
             camera_latency_s: p.camera.latency_s,
+            second_camera_latency_s: p
+                .camera2
+                .as_ref()
+                .map_or(p.camera.latency_s, |c| c.latency_s),
             second_camera: false,
             start_lead_s: 0.0,
         }
