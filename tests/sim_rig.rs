@@ -635,7 +635,7 @@ mod strike {
     #[test]
     fn a_second_camera_detection_before_the_launch_is_not_the_ball() {
         use ballstriker::strike::camera::DualSimStrikeCamera;
-        for seed in [4, 5] {
+        let strike = |seed: u64, glint: bool| {
             let p = prof(&[]);
             let world = Arc::new(World::exact(&p));
             let mut rig = SimRig::with_world(&p, &world, SimOptions::simulated(seed)).unwrap();
@@ -646,23 +646,26 @@ mod strike {
             };
             let seq = Sequence::new(&p, cfg, 2.0, Corrections::default()).unwrap();
             let mut d = StrikeDriver::new(seq);
-            let mut glint = SecondGlint(cam, false);
-            while !d.step(&mut rig, &mut glint, None).unwrap() {}
-            assert!(glint.1, "no second-camera frame was given");
-            let r = d.seq.record();
-            // The second camera's reading of the offset along the first
-            // camera's line of sight: taken into its track, the glint pulls
-            // its launch time and its drift far off.
-            let (read, truth) = (r.measured_offset_m, r.radial_offset_m);
-            match (read, truth) {
-                (Some(read), Some(truth)) => {
-                    assert!(
-                        (read - truth).abs() < 0.01,
-                        "seed {seed}: {read} vs {truth}: {r:?}"
-                    )
-                }
-                _ => panic!("seed {seed}: no reading or no contact: {r:?}"),
-            }
+            // Without the glint the wrapper has already "given" it.
+            let mut cam = SecondGlint(cam, !glint);
+            while !d.step(&mut rig, &mut cam, None).unwrap() {}
+            assert!(cam.1, "no second-camera frame was given");
+            d.seq.record().clone()
+        };
+        for seed in [4, 5] {
+            let (clean, glinted) = (strike(seed, false), strike(seed, true));
+            assert!(clean.detections_second >= 6, "{clean:?}");
+            // The glint's frame, taken before the launch, is not in the
+            // second camera's track, and the reading is the same.
+            assert_eq!(
+                clean.detections_second, glinted.detections_second,
+                "seed {seed}"
+            );
+            assert_eq!(
+                clean.measured_offset_m, glinted.measured_offset_m,
+                "seed {seed}"
+            );
+            assert!(clean.measured_offset_m.is_some(), "{clean:?}");
         }
     }
 

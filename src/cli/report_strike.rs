@@ -34,6 +34,7 @@ pub struct StrikeRecordReport {
     pub beyond_speed_fit_mps: Option<f64>,
     pub rest_moved_rad: Option<f64>,
     pub detections: usize,
+    pub detections_second: usize,
     pub corrections: Corrections,
     pub plan: Option<SwingPlan>,
 }
@@ -65,6 +66,7 @@ impl From<&StrikeRecord> for StrikeRecordReport {
             beyond_speed_fit_mps: r.beyond_speed_fit_mps,
             rest_moved_rad: r.rest_moved_rad,
             detections: r.detections,
+            detections_second: r.detections_second,
             corrections: r.corrections,
             plan: r.plan,
         }

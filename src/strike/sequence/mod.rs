@@ -187,6 +187,7 @@ impl Sequence {
                 beyond_speed_fit_mps: None,
                 rest_moved_rad: None,
                 detections: 0,
+                detections_second: 0,
                 states: vec![(StrikeState::Idle, 0.0)],
             },
         })
@@ -466,6 +467,7 @@ impl Sequence {
         }
         tracker.add_detection(o.index, o.t_s, h_m);
         self.lateral2.push((o.index, o.t_s, x_m));
+        self.record.detections_second += 1;
     }
 
     /// The clock: settling, launching, timeouts.

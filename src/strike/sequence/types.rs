@@ -217,7 +217,10 @@ pub struct StrikeRecord {
     pub beyond_speed_fit_mps: Option<f64>,
     /// Where the paddle moved to wait for a ball far along the swing, rad.
     pub rest_moved_rad: Option<f64>,
+    /// Detections the first camera's track took (after the launch, above
+    /// the launch point), and the second camera's.
     pub detections: usize,
+    pub detections_second: usize,
     /// (state, rig time entered) for every state passed.
     pub states: Vec<(StrikeState, f64)>,
 }
