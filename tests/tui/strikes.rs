@@ -147,6 +147,14 @@ fn a_console_strike_with_two_cameras_plans_from_the_second_cameras_offset() {
     let dir = tempfile::tempdir().unwrap();
     let loaded = loaded_in(dir.path());
     let (mut worker, req_tx, req_rx, up_tx, up_rx) = sim_strike_worker(&loaded, 3);
+    // The session's run log, as the console keeps it.
+    let session = ballstriker::tui::feeds::runlog::ConsoleLog::create(
+        &dir.path().join("logs"),
+        ballstriker::export::ManifestInfo::default(),
+    )
+    .unwrap();
+    let session_dir = session.dir().unwrap();
+    worker.tap(Box::new(session));
     let mut app = App::new(
         State::new(&loaded, "sim"),
         req_tx,
@@ -205,6 +213,17 @@ fn a_console_strike_with_two_cameras_plans_from_the_second_cameras_offset() {
         .expect("the simulated rig's truth at the zone");
     eprintln!("radial offset: measured {measured:+.4} m, world {truth:+.4} m");
     assert!((measured - truth).abs() < 0.02, "{measured} vs {truth}");
+    // Every frame the strikes' sequences took, both cameras', is in the
+    // session's log as the strikes went.
+    let frames = std::fs::read_to_string(session_dir.join("frames.csv")).unwrap();
+    for cam in ["1", "2"] {
+        let found = frames
+            .lines()
+            .skip(1)
+            .filter(|l| l.starts_with(&format!("{cam},")) && !l.ends_with(",,"))
+            .count();
+        assert!(found >= 6, "camera {cam}: {found} detections in {frames}");
+    }
     let screen = render_state(&app, &Theme::builtin("dark").unwrap(), 160, 40);
     assert!(screen.contains("radial (cam 2)"), "{screen}");
     assert!(screen.contains("measured by [camera2]"), "{screen}");

@@ -66,6 +66,9 @@ pub enum Update {
 pub trait TelemetryTap: Send {
     fn samples(&mut self, samples: &[Sample]);
     fn event(&mut self, _t: &Telemetry) {}
+    /// A strike's camera frames as its sequence takes them: which camera
+    /// (1, or 2 for the second) and the frames.
+    fn frames(&mut self, _camera: u8, _frames: &[crate::strike::sequence::Observation]) {}
     fn finish(&mut self, _reason: &str) {}
 }
 
@@ -140,8 +143,13 @@ impl RigWorker {
     /// Between telemetry batches: the strike's frames and timeouts.
     fn poll_strike(&mut self) {
         let now = self.rig.now_s();
+        let taps = &mut self.taps;
         let cmds = match &mut self.strike {
-            Some(st) => st.poll(now),
+            Some(st) => st.poll(now, &mut |camera, frames| {
+                for t in taps.iter_mut() {
+                    t.frames(camera, frames);
+                }
+            }),
             None => return,
         };
         for c in cmds {

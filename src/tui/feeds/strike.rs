@@ -4,7 +4,7 @@
 //! starts, watches and cancels it.
 
 use crate::rig::{Command, HostClock, Telemetry};
-use crate::strike::camera::StrikeCamera;
+use crate::strike::camera::{Recorded, StrikeCamera};
 use crate::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use crate::strike::run::{feed_frames, feed_telemetry};
 use crate::strike::sequence::{AbortReason, Sequence, StrikeRecord, StrikeState as SeqState};
@@ -106,10 +106,18 @@ impl ConsoleStrike {
         feed_telemetry(&mut self.seq, self.camera.as_mut(), t, now_s)
     }
 
-    /// The clock moved: new frames, timeouts.
-    pub fn poll(&mut self, now_s: f64) -> Vec<Command> {
-        let mut cmds = match feed_frames(&mut self.seq, self.camera.as_mut(), &mut self.obs, now_s)
-        {
+    /// The clock moved: new frames (each batch also handed to `record`:
+    /// the camera, 1 or 2, and its frames), timeouts.
+    pub fn poll(
+        &mut self,
+        now_s: f64,
+        record: &mut dyn FnMut(u8, &[crate::strike::sequence::Observation]),
+    ) -> Vec<Command> {
+        let mut camera = Recorded::new(
+            self.camera.as_mut(),
+            Box::new(|cam, frames| record(cam, frames)),
+        );
+        let mut cmds = match feed_frames(&mut self.seq, &mut camera, &mut self.obs, now_s) {
             Ok(c) => c,
             Err(e) => {
                 return self
