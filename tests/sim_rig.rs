@@ -561,13 +561,37 @@ mod strike {
         }
     }
 
-    /// The simulated camera, with a false detection high in the first
-    /// frame it gives (taken 50 ms before the launch): a glint the
-    /// detector took for the ball.
-    struct Glint(SimStrikeCamera, bool);
-    impl StrikeCamera for Glint {
+    /// A simulated camera with a false detection at `at` in the first
+    /// frame one of its cameras gives (`which`: 1 the first, 2 the second,
+    /// 0 neither; taken ~50 ms before the launch): a glint the detector
+    /// took for the ball.
+    struct Glint<C> {
+        cam: C,
+        which: u8,
+        at: (f64, f64),
+        given: bool,
+    }
+    impl<C> Glint<C> {
+        fn new(cam: C, which: u8, at: (f64, f64)) -> Self {
+            Self {
+                cam,
+                which,
+                at,
+                given: false,
+            }
+        }
+        fn mark(&mut self, which: u8, frames: &mut [Observation]) {
+            if which == self.which && !self.given {
+                if let Some(first) = frames.first_mut() {
+                    first.ball = Some(self.at);
+                    self.given = true;
+                }
+            }
+        }
+    }
+    impl<C: StrikeCamera> StrikeCamera for Glint<C> {
         fn on_launch(&mut self, ev: &BallEvent) -> Result<(), VisionError> {
-            self.0.on_launch(ev)
+            self.cam.on_launch(ev)
         }
         fn frames_until(
             &mut self,
@@ -575,11 +599,18 @@ mod strike {
             out: &mut Vec<Observation>,
         ) -> Result<(), VisionError> {
             let from = out.len();
-            self.0.frames_until(now_s, out)?;
-            if let Some(first) = out[from..].first_mut().filter(|_| !self.1) {
-                first.ball = Some((0.044, 1.79));
-                self.1 = true;
-            }
+            self.cam.frames_until(now_s, out)?;
+            self.mark(1, &mut out[from..]);
+            Ok(())
+        }
+        fn second_frames_until(
+            &mut self,
+            now_s: f64,
+            out: &mut Vec<Observation>,
+        ) -> Result<(), VisionError> {
+            let from = out.len();
+            self.cam.second_frames_until(now_s, out)?;
+            self.mark(2, &mut out[from..]);
             Ok(())
         }
     }
@@ -588,9 +619,9 @@ mod strike {
     fn a_detection_before_the_launch_is_not_the_ball() {
         for seed in [4, 5] {
             let (_p, mut rig, cam, mut d) = setup(&[], seed);
-            let mut glint = Glint(cam, false);
+            let mut glint = Glint::new(cam, 1, (0.044, 1.79));
             while !d.step(&mut rig, &mut glint, None).unwrap() {}
-            assert!(glint.1, "no frame was given");
+            assert!(glint.given, "no frame was given");
             let r = d.seq.record();
             // Taken into the track, the glint's early height pulls the
             // launch speed 10-40 % low and the plan is refused as too late.
@@ -600,35 +631,6 @@ mod strike {
                 !matches!(r.abort_reason, Some(AbortReason::PlanInfeasible(_))),
                 "seed {seed}: {r:?}"
             );
-        }
-    }
-
-    /// Both simulated cameras, with a glint in the second camera's first
-    /// frame (taken before the launch), far across its image.
-    struct SecondGlint(ballstriker::strike::camera::DualSimStrikeCamera, bool);
-    impl StrikeCamera for SecondGlint {
-        fn on_launch(&mut self, ev: &BallEvent) -> Result<(), VisionError> {
-            self.0.on_launch(ev)
-        }
-        fn frames_until(
-            &mut self,
-            now_s: f64,
-            out: &mut Vec<Observation>,
-        ) -> Result<(), VisionError> {
-            self.0.frames_until(now_s, out)
-        }
-        fn second_frames_until(
-            &mut self,
-            now_s: f64,
-            out: &mut Vec<Observation>,
-        ) -> Result<(), VisionError> {
-            let from = out.len();
-            self.0.second_frames_until(now_s, out)?;
-            if let Some(first) = out[from..].first_mut().filter(|_| !self.1) {
-                first.ball = Some((0.12, 1.79));
-                self.1 = true;
-            }
-            Ok(())
         }
     }
 
@@ -646,10 +648,10 @@ mod strike {
             };
             let seq = Sequence::new(&p, cfg, 2.0, Corrections::default()).unwrap();
             let mut d = StrikeDriver::new(seq);
-            // Without the glint the wrapper has already "given" it.
-            let mut cam = SecondGlint(cam, !glint);
+            // Far across the second camera's image.
+            let mut cam = Glint::new(cam, if glint { 2 } else { 0 }, (0.12, 1.79));
             while !d.step(&mut rig, &mut cam, None).unwrap() {}
-            assert!(cam.1, "no second-camera frame was given");
+            assert_eq!(cam.given, glint, "no second-camera frame was given");
             d.seq.record().clone()
         };
         for seed in [4, 5] {
