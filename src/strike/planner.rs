@@ -569,9 +569,10 @@ impl Planner {
             // launch, or the learned correction, can still be met.
             let (w0, w1) = self.pan_speed_range_rad_s;
             let headroom = ((w - w0).min(w1 - w) / (w1 - w0)).max(0.0);
-            let robust = self.reaches_across_spread(tilt, target_m);
+            // Whether it reaches across the launch spread is asked below,
+            // of the few angles it can decide between (16 flights each).
             let c = TiltChoice {
-                robust,
+                robust: false,
                 tilt_rad: tilt,
                 nominal: plan,
                 range_per_radial_m: slope,
@@ -595,22 +596,30 @@ impl Planner {
                 let near = |c: &&TiltChoice| {
                     c.range_sigma_from_radial_m <= s * (1.0 + NEAR_SIGMA_REL) + NEAR_SIGMA_ABS_M
                 };
-                candidates
+                let mut near: Vec<TiltChoice> = candidates
                     .iter()
                     .filter(with_headroom)
                     .filter(near)
-                    .min_by(|a, b| {
-                        b.robust.cmp(&a.robust).then(
-                            a.range_sigma_from_radial_m
-                                .total_cmp(&b.range_sigma_from_radial_m),
-                        )
-                    })
                     .copied()
+                    .collect();
+                for c in &mut near {
+                    c.robust = self.reaches_across_spread(c.tilt_rad, target_m);
+                }
+                near.into_iter().min_by(|a, b| {
+                    b.robust.cmp(&a.robust).then(
+                        a.range_sigma_from_radial_m
+                            .total_cmp(&b.range_sigma_from_radial_m),
+                    )
+                })
             }
             None => candidates
                 .iter()
                 .max_by(|a, b| a.headroom.total_cmp(&b.headroom))
-                .copied(),
+                .copied()
+                .map(|c| TiltChoice {
+                    robust: self.reaches_across_spread(c.tilt_rad, target_m),
+                    ..c
+                }),
         };
         best.ok_or_else(|| {
             let (min_m, max_m) = self.reachable_m().unwrap_or((f64::NAN, f64::NAN));
