@@ -111,7 +111,31 @@ impl Drop for Tmux {
 
 /// `ballstriker --seed 11 emulate --pty EXTRA…`, and the pty it serves on
 /// (the first line it prints).
-fn emulator_on_a_pty(extra: &[&std::ffi::OsStr]) -> (std::process::Child, String) {
+/// A child process killed when the test ends, passed or not (a failed
+/// assertion would otherwise leave an emulator running).
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl std::ops::Deref for KillOnDrop {
+    type Target = std::process::Child;
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for KillOnDrop {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.0
+    }
+}
+
+fn emulator_on_a_pty(extra: &[&std::ffi::OsStr]) -> (KillOnDrop, String) {
     use std::io::BufRead;
     let mut emu = Command::new(env!("CARGO_BIN_EXE_ballstriker"))
         .args(["--seed", "11", "emulate", "--pty"])
@@ -125,6 +149,7 @@ fn emulator_on_a_pty(extra: &[&std::ffi::OsStr]) -> (std::process::Child, String
         .read_line(&mut line)
         .unwrap();
     let pty = line.trim().to_string();
+    let emu = KillOnDrop(emu);
     assert!(pty.starts_with("/dev/"), "first line {line:?}");
     (emu, pty)
 }
@@ -494,8 +519,16 @@ fn a_console_strike_on_a_serial_rig_asks_for_the_landing() {
         if s.contains("Strike?") {
             t.keys(&["y"]);
         }
+        // An abort shows as the message "strike aborted" (which the next
+        // message replaces) and in the pane's state line ("#N  aborted").
+        let live = format!("#{attempt} ");
         let s = t.wait_for_screen(
-            |s| s.contains("measured landing (m):") || s.contains("strike aborted"),
+            |s| {
+                s.contains("measured landing (m):")
+                    || s.contains("strike aborted")
+                    || s.lines()
+                        .any(|l| l.contains(&live) && l.contains(" aborted"))
+            },
             90,
         );
         if s.contains("measured landing (m):") {

@@ -22,7 +22,9 @@
 use crate::model::ball::BallModel;
 use crate::profile::{self, LoadedProfile, Profile, ProfileError};
 use crate::vision::calib::PlaneCamera;
-use crate::vision::sim_camera::{BallTruth, SimCamera, SimCameraConfig, SimLaunch, VerticalLaunch};
+use crate::vision::sim_camera::{
+    BallTruth, Scene, SimCamera, SimCameraConfig, SimLaunch, VerticalLaunch,
+};
 use crate::vision::VisionError;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -475,6 +477,30 @@ impl World {
             self.plane_camera()?,
             truth,
             seed,
+        )
+    }
+
+    /// The world's camera's scene (its background, dirt and glints), drawn
+    /// for `scene_seed`: the same for every launch it watches.
+    pub fn camera_scene(&self, scene_seed: u64) -> Scene {
+        Scene::render(&SimCameraConfig::from_profile(&self.physics, 1), scene_seed)
+    }
+
+    /// As [`World::sim_camera`], in a scene drawn before
+    /// ([`World::camera_scene`]); `seed` keys the sensor noise and jitter.
+    pub fn sim_camera_in_scene(
+        &self,
+        truth: Arc<dyn BallTruth>,
+        frames: u64,
+        seed: u64,
+        scene: &Scene,
+    ) -> Result<SimCamera, VisionError> {
+        SimCamera::in_scene(
+            SimCameraConfig::from_profile(&self.physics, frames),
+            self.plane_camera()?,
+            truth,
+            seed,
+            scene,
         )
     }
 

@@ -12,7 +12,7 @@ use crate::rig::world::World;
 use crate::rig::BallEvent;
 use crate::vision::calib::Calibration;
 use crate::vision::detect::{AdaptiveConfig, BackgroundModel, Detector, DetectorConfig, RectPx};
-use crate::vision::sim_camera::{BallTruth, SimCamera};
+use crate::vision::sim_camera::{BallTruth, Scene, SimCamera};
 use crate::vision::VisionError;
 use opencv::core::Mat;
 use rand::SeedableRng;
@@ -138,6 +138,9 @@ fn render_region(cfg: &DetectorConfig) -> Option<RectPx> {
 /// deterministic) and the per-pixel buffers are not allocated anew.
 #[derive(Default)]
 pub struct DetectorCache {
+    /// The camera's scene, drawn once: the same background, dirt and
+    /// glints for every launch.
+    scene: std::sync::OnceLock<Scene>,
     background: std::sync::OnceLock<BackgroundModel>,
     lanes: std::sync::Mutex<Vec<Option<Detector>>>,
     /// What the detector found against the world's truth, frame by frame.
@@ -398,7 +401,11 @@ pub struct SimStrikeCamera {
     cache: SharedDetectorCache,
     noise: Normal<f64>,
     rng: ChaCha8Rng,
+    /// Keys the launch's sensor noise and stamps' jitter.
     seed: u64,
+    /// Places the scene's dirt and glints (the world's seed: one scene
+    /// for every launch).
+    scene_seed: u64,
     camera: Option<Arc<SimCamera>>,
     pipeline: Option<RenderPipeline>,
     next_index: u64,
@@ -449,6 +456,7 @@ impl SimStrikeCamera {
             None
         };
         Ok(Self {
+            scene_seed: world.seed(),
             world,
             calib,
             detector,
@@ -495,7 +503,14 @@ impl StrikeCamera for SimStrikeCamera {
             azimuth_rad,
         )?;
         let truth: Arc<dyn BallTruth> = Arc::new(launch);
-        let camera = Arc::new(self.world.sim_camera(truth, u64::MAX, self.seed)?);
+        let scene = self
+            .cache
+            .scene
+            .get_or_init(|| self.world.camera_scene(self.scene_seed));
+        let camera = Arc::new(
+            self.world
+                .sim_camera_in_scene(truth, u64::MAX, self.seed, scene)?,
+        );
         let period = camera.view().period_s();
         let first = camera.view().config.first_frame_s;
         self.next_index = ((t_s - 0.05 - first) / period).floor().max(0.0) as u64;
@@ -586,6 +601,9 @@ impl StrikeCamera for SimStrikeCamera {
     }
 }
 
+/// What tells the second camera's noise and scene from the first's.
+const SECOND_CAMERA_KEY: u64 = 0xC2C2_C2C2_C2C2;
+
 /// Both of the simulated world's cameras: `[camera]` and `[camera2]`, each
 /// rendered (or scored) through its own calibration and detector on its own
 /// clock, each on its own two worker threads.
@@ -618,14 +636,13 @@ impl DualSimStrikeCamera {
         };
         let p2 = p.second_view().ok_or_else(|| missing("profile"))?;
         let w2 = world.second_view().ok_or_else(|| missing("world"))?;
+        let mut second =
+            SimStrikeCamera::with_detector(&p2, Arc::new(w2), detector, seed ^ SECOND_CAMERA_KEY)?;
+        // Its own background, not the first camera's.
+        second.scene_seed ^= SECOND_CAMERA_KEY;
         Ok(Self {
             first: SimStrikeCamera::with_detector(p, world, detector, seed)?,
-            second: SimStrikeCamera::with_detector(
-                &p2,
-                Arc::new(w2),
-                detector,
-                seed ^ 0xC2C2_C2C2_C2C2,
-            )?,
+            second,
         })
     }
 }

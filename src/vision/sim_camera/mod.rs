@@ -506,6 +506,27 @@ impl SimView {
 pub(crate) const NOISE_TABLE_BITS: u32 = 16;
 
 /// The simulated camera as a [`FrameSource`].
+/// What a camera looks at when no ball is in view: the background's
+/// gradient, dirt and glints (as f32 BGR and rounded to bytes), drawn once
+/// for a scene seed and shared by every launch the camera watches.
+#[derive(Clone)]
+pub struct Scene {
+    background: Arc<[f32]>,
+    background_u8: Arc<[u8]>,
+}
+
+impl Scene {
+    /// The scene `config` describes, its dirt and glints placed by `seed`.
+    pub fn render(config: &SimCameraConfig, seed: u64) -> Self {
+        let background: Arc<[f32]> = SimCamera::render_background(config, seed).into();
+        let background_u8 = background.iter().map(|&v| to_u8(v)).collect();
+        Self {
+            background,
+            background_u8,
+        }
+    }
+}
+
 pub struct SimCamera {
     view: SimView,
     /// Background (gradient + dirt) as f32 BGR, row-major.
@@ -529,19 +550,43 @@ impl SimCamera {
         seed: u64,
     ) -> Result<Self, VisionError> {
         config.check()?;
-        let view = SimView {
-            config,
-            camera,
-            truth,
-            seed,
-        };
-        let background: Arc<[f32]> = Self::render_background(&view.config, seed).into();
-        let background_u8 = background.iter().map(|&v| to_u8(v)).collect();
-        let noise = noise_table(view.config.noise_sigma)?;
+        let scene = Scene::render(&config, seed);
+        Self::in_scene(config, camera, truth, seed, &scene)
+    }
+
+    /// As [`SimCamera::new`], in a scene drawn before ([`Scene::render`]:
+    /// the same background, dirt and glints for every launch the camera
+    /// watches); `seed` keys the sensor noise and the stamps' jitter.
+    pub fn in_scene(
+        config: SimCameraConfig,
+        camera: PlaneCamera,
+        truth: Arc<dyn BallTruth>,
+        seed: u64,
+        scene: &Scene,
+    ) -> Result<Self, VisionError> {
+        config.check()?;
+        let n = config.width_px as usize * config.height_px as usize * 3;
+        if scene.background.len() != n {
+            return Err(VisionError::Config {
+                field: "camera",
+                message: format!(
+                    "the scene was drawn for another frame size ({} values, {}x{} needs {n})",
+                    scene.background.len(),
+                    config.width_px,
+                    config.height_px
+                ),
+            });
+        }
+        let noise = noise_table(config.noise_sigma)?;
         Ok(Self {
-            view,
-            background,
-            background_u8,
+            view: SimView {
+                config,
+                camera,
+                truth,
+                seed,
+            },
+            background: scene.background.clone(),
+            background_u8: scene.background_u8.clone(),
             noise,
             next: 0,
         })
