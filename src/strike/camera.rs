@@ -92,11 +92,11 @@ impl StrikeCamera for Recorded<'_> {
     }
 }
 
-/// The centroid noise `--no-render` adds, px, on each axis: the adaptive
-/// detector's own on the world's rendered frames (`sim strike`'s
-/// `detector_measured`: σ 0.017–0.018 px across and down the image, bias
-/// under 0.002 px, over the 4266 frames of seed 1's 200 launches at 2 m).
-pub const NO_RENDER_CENTROID_SIGMA_PX: f64 = 0.018;
+/// The centroid noise `--no-render` adds, px, across and down the image:
+/// the adaptive detector's own on the world's rendered frames (`sim
+/// strike`'s `detector_measured`: σ 0.013 and 0.010 px, bias under
+/// 0.002 px, over the 4266 frames of seed 1's 200 launches at 2 m).
+pub const NO_RENDER_CENTROID_SIGMA_PX: (f64, f64) = (0.013, 0.010);
 
 /// Frames rendered ahead of the sequence, at most, s of flight after the
 /// launch (the plan is made well before the ball falls back through the zone).
@@ -399,7 +399,8 @@ pub struct SimStrikeCamera {
     /// empty scene on the first launch) and the lanes' detectors, shared
     /// with the run's other launches ([`SimStrikeCamera::sharing_cache`]).
     cache: SharedDetectorCache,
-    noise: Normal<f64>,
+    /// `--no-render`'s centroid noise, across and down the image.
+    noise: (Normal<f64>, Normal<f64>),
     rng: ChaCha8Rng,
     /// Keys the launch's sensor noise and stamps' jitter.
     seed: u64,
@@ -461,7 +462,10 @@ impl SimStrikeCamera {
             calib,
             detector,
             cache: SharedDetectorCache::default(),
-            noise: Normal::new(0.0, NO_RENDER_CENTROID_SIGMA_PX).expect("positive sigma"),
+            noise: (
+                Normal::new(0.0, NO_RENDER_CENTROID_SIGMA_PX.0).expect("positive sigma"),
+                Normal::new(0.0, NO_RENDER_CENTROID_SIGMA_PX.1).expect("positive sigma"),
+            ),
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5354_5249_4b45),
             seed,
             camera: None,
@@ -580,8 +584,8 @@ impl StrikeCamera for SimStrikeCamera {
                         .centroid_px
                         .filter(|_| truth.fully_in_view)
                         .and_then(|(u, v)| {
-                            let du = self.noise.sample(&mut self.rng);
-                            let dv = self.noise.sample(&mut self.rng);
+                            let du = self.noise.0.sample(&mut self.rng);
+                            let dv = self.noise.1.sample(&mut self.rng);
                             self.calib.pixel_to_world(u + du, v + dv)
                         }),
                 },

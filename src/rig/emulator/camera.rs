@@ -8,7 +8,7 @@
 
 use crate::rig::world::World;
 use crate::rig::BallEvent;
-use crate::vision::sim_camera::BallTruth;
+use crate::vision::sim_camera::{BallTruth, Scene};
 use crossbeam_channel::Sender;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
@@ -53,6 +53,9 @@ pub(super) struct EmulatorCamera {
     log_tx: Sender<Value>,
     watch: Option<Watch>,
     launches: u64,
+    /// The scene every launch is seen against (the background, dirt and
+    /// glints do not move between launches), drawn with the first.
+    scene: Option<Arc<Scene>>,
 }
 
 impl EmulatorCamera {
@@ -64,6 +67,7 @@ impl EmulatorCamera {
             log_tx,
             watch: None,
             launches: 0,
+            scene: None,
         }
     }
 
@@ -83,6 +87,10 @@ impl EmulatorCamera {
         self.launches += 1;
         let (dir, world, log) = (self.dir.clone(), self.world.clone(), self.log_tx.clone());
         let seed = self.seed ^ self.launches.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let scene = self
+            .scene
+            .get_or_insert_with(|| Arc::new(self.world.camera_scene(self.seed)))
+            .clone();
         let stop = Arc::new(AtomicBool::new(false));
         let st = stop.clone();
         let spawned = std::thread::Builder::new()
@@ -91,7 +99,7 @@ impl EmulatorCamera {
                 // Not at the board's real-time priority, which it inherits
                 // (`watch` lowers its own and its publisher's).
                 let launch = (t_s, speed_mps, tilt_from_vertical_rad, azimuth_rad);
-                if let Err(e) = watch(&dir, &world, seed, launch, epoch, &log, &st) {
+                if let Err(e) = watch(&dir, &world, (seed, &scene), launch, epoch, &log, &st) {
                     let _ = log.send(json!({"event": "camera_error", "detail": e}));
                 }
             });
@@ -143,7 +151,7 @@ struct Rendered {
 fn watch(
     dir: &Path,
     world: &World,
-    seed: u64,
+    (seed, scene): (u64, &Scene),
     (t_s, speed_mps, tilt_rad, azimuth_rad): (f64, f64, f64, f64),
     epoch: Instant,
     log: &Sender<Value>,
@@ -155,7 +163,7 @@ fn watch(
     let end_s = (launch.landing_time_s() + 0.1).min(t_s + AFTER_LAUNCH_S);
     let truth: Arc<dyn BallTruth> = Arc::new(launch);
     let cam = world
-        .sim_camera(truth, u64::MAX, seed)
+        .sim_camera_in_scene(truth, u64::MAX, seed, scene)
         .map_err(|e| e.to_string())?;
     let (period, first_s) = (cam.view().period_s(), cam.view().config.first_frame_s);
     let (w, h) = (

@@ -76,7 +76,7 @@ const PRE_LAUNCH_SLACK_S: f64 = 0.03;
 /// The noise of a track's heights the one-camera line-of-sight fit
 /// assumes, px of image (it sets the weight of the launcher's spread
 /// against the points, and the reading's σ): well above the detector's
-/// centroid noise (~0.02 px, `sim strike`'s `detector_measured`), as what the
+/// centroid noise (~0.01 px, `sim strike`'s `detector_measured`), as what the
 /// frame clock's line leaves of the stamps' jitter and the drag model's
 /// error move the heights more than the centroid does.
 const LINE_OF_SIGHT_POINT_SIGMA_PX: f64 = 0.15;
