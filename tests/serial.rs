@@ -797,6 +797,38 @@ fn the_emulator_stops_on_sigterm() {
     }
 }
 
+/// A host that connects and leaves: the emulator keeps its pty's slave open
+/// for the next host and goes on sending telemetry, which fills the pty;
+/// its writer must drop it rather than block, or SIGTERM never ends the run.
+#[test]
+fn the_emulator_stops_on_sigterm_after_its_host_has_gone() {
+    use ballstriker::rig::serial::{SerialRig, SerialSpec};
+    use ballstriker::rig::Rig;
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let mut emu = Emulator::start(&[]);
+    let spec: SerialSpec = emu.path.parse().unwrap();
+    let mut rig = SerialRig::open(&spec, Duration::from_secs(10)).unwrap();
+    let _ = rig.run_for(0.2).unwrap();
+    drop(rig);
+    // Long enough for the telemetry to fill the pty's buffer.
+    std::thread::sleep(Duration::from_secs(3));
+    let pid = emu.child.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let started = std::time::Instant::now();
+    while emu.child.try_wait().unwrap().is_none() {
+        assert!(
+            started.elapsed() < Duration::from_secs(10),
+            "the emulator still runs 10 s after SIGTERM, its host gone"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// The emulator cuts the link for 0.5 s: the host reports the loss, then the
 /// link's return, and the rig, disarmed by the board's watchdog, stays
 /// disarmed (its fault latched) until it is re-armed.

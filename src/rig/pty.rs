@@ -123,6 +123,9 @@ pub trait BytePort: Send {
     fn try_clone_port(&self) -> io::Result<Box<dyn BytePort>>;
 }
 
+/// How long [`FdPort`]'s writes wait for room before giving up.
+pub const WRITE_WAIT: Duration = Duration::from_millis(200);
+
 /// A raw file descriptor (a pty master, or a tty opened as a file).
 pub struct FdPort {
     fd: OwnedFd,
@@ -184,8 +187,37 @@ impl BytePort for FdPort {
         Ok(n as usize)
     }
 
+    /// Waits at most [`WRITE_WAIT`] for room at each step: a pty whose
+    /// other end is held open but not read (the emulator keeps its slave
+    /// open between host sessions) fills and would block a plain write for
+    /// ever; it times out instead (`TimedOut`), the rest unwritten.
     fn write_all_bytes(&mut self, mut bytes: &[u8]) -> io::Result<()> {
         while !bytes.is_empty() {
+            let mut p = libc::pollfd {
+                fd: self.fd.as_raw_fd(),
+                events: libc::POLLOUT,
+                revents: 0,
+            };
+            let ms = WRITE_WAIT.as_millis() as i32;
+            // SAFETY: one valid pollfd.
+            let r = unsafe { libc::poll(&mut p, 1, ms) };
+            if r < 0 {
+                let e = io::Error::last_os_error();
+                if e.kind() == io::ErrorKind::Interrupted {
+                    continue;
+                }
+                return Err(e);
+            }
+            if r == 0 || p.revents & libc::POLLOUT == 0 {
+                return Err(io::Error::new(
+                    io::ErrorKind::TimedOut,
+                    format!(
+                        "the port took no bytes for {} ms ({} unwritten): the other end is not reading",
+                        ms,
+                        bytes.len()
+                    ),
+                ));
+            }
             // SAFETY: writing from a live slice of its own length.
             let n = unsafe { libc::write(self.fd.as_raw_fd(), bytes.as_ptr().cast(), bytes.len()) };
             if n < 0 {
@@ -241,5 +273,31 @@ impl BytePort for SerialPortIo {
     fn try_clone_port(&self) -> io::Result<Box<dyn BytePort>> {
         let port = self.port.try_clone().map_err(io::Error::other)?;
         Ok(Box::new(SerialPortIo { port }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The emulator holds its pty's slave open between host sessions:
+    /// with no host reading, the pty fills, and a write must give up
+    /// rather than block the emulator's writer (and its shutdown) for ever.
+    #[test]
+    fn a_write_to_a_pty_nobody_reads_times_out_instead_of_blocking() {
+        let pty = Pty::open().unwrap();
+        let mut m = pty.master().unwrap();
+        let chunk = [0x55u8; 1024];
+        let mut written = 0usize;
+        let err = loop {
+            match m.write_all_bytes(&chunk) {
+                Ok(()) => written += chunk.len(),
+                Err(e) => break e,
+            }
+            assert!(written < 64 << 20, "64 MiB went into a pty nobody reads");
+        };
+        assert_eq!(err.kind(), io::ErrorKind::TimedOut, "{err}");
+        assert!(err.to_string().contains("not reading"), "{err}");
+        assert!(written > 0, "not even the first kilobyte went in");
     }
 }

@@ -85,7 +85,11 @@ pub(super) fn writer_thread(
         if o.due > now {
             std::thread::sleep(o.due - now);
         }
-        // A host that is not reading loses bytes, as over a real UART.
-        let _ = port.write_all_bytes(&o.bytes);
+        // A host that is not reading loses bytes, as over a real UART: the
+        // write gives up when the port takes nothing, and what queued
+        // meanwhile is dropped too (it would reach a later host stale).
+        if port.write_all_bytes(&o.bytes).is_err() {
+            while rx.try_recv().is_ok() {}
+        }
     }
 }
