@@ -465,19 +465,15 @@ impl World {
         Ok(cam)
     }
 
-    /// The world's camera watching `truth` for `frames` frames.
+    /// The world's camera watching `truth` for `frames` frames, in a scene
+    /// of its own drawn for `seed`.
     pub fn sim_camera(
         &self,
         truth: Arc<dyn BallTruth>,
         frames: u64,
         seed: u64,
     ) -> Result<SimCamera, VisionError> {
-        SimCamera::new(
-            SimCameraConfig::from_profile(&self.physics, frames),
-            self.plane_camera()?,
-            truth,
-            seed,
-        )
+        self.sim_camera_in_scene(truth, frames, seed, &self.camera_scene(seed))
     }
 
     /// The world's camera's scene (its background, dirt and glints), drawn
