@@ -32,13 +32,7 @@ impl FrameLog {
     /// Create `run_dir/file` (a new file) with its header.
     pub fn create(run_dir: &Path, file: &str) -> Result<Self, ExportError> {
         let path = run_dir.join(file);
-        let mut f = File::options()
-            .write(true)
-            .create_new(true)
-            .open(&path)
-            .map_err(|e| ExportError::io(&path, e))?;
-        f.write_all(format!("{}\n", FRAME_COLUMNS.join(",")).as_bytes())
-            .map_err(|e| ExportError::io(&path, e))?;
+        let f = super::create_csv(&path, &FRAME_COLUMNS)?;
         Ok(Self {
             path,
             file: f,

@@ -89,3 +89,20 @@ impl ExportError {
         }
     }
 }
+
+/// Create `path` as a new CSV file (an existing one is refused, never
+/// overwritten) holding the header row of `columns`.
+pub(crate) fn create_csv(
+    path: &std::path::Path,
+    columns: &[&str],
+) -> Result<std::fs::File, ExportError> {
+    use std::io::Write;
+    let mut file = std::fs::File::options()
+        .write(true)
+        .create_new(true)
+        .open(path)
+        .map_err(|e| ExportError::io(path, e))?;
+    file.write_all(format!("{}\n", columns.join(",")).as_bytes())
+        .map_err(|e| ExportError::io(path, e))?;
+    Ok(file)
+}

@@ -47,13 +47,7 @@ impl TelemetryLog {
     /// `decimation` (1: every sample).
     pub fn create(run_dir: &Path, file: &str, decimation: u64) -> Result<Self, ExportError> {
         let path = run_dir.join(file);
-        let mut file = File::options()
-            .write(true)
-            .create_new(true)
-            .open(&path)
-            .map_err(|e| ExportError::io(&path, e))?;
-        file.write_all(format!("{}\n", TELEMETRY_COLUMNS.join(",")).as_bytes())
-            .map_err(|e| ExportError::io(&path, e))?;
+        let file = super::create_csv(&path, &TELEMETRY_COLUMNS)?;
         Ok(Self {
             path,
             file,

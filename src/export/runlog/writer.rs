@@ -99,14 +99,7 @@ impl RunLog {
             }
         };
         let csv_path = dir.join(DATA_FILE);
-        let mut file = File::options()
-            .write(true)
-            .create_new(true)
-            .open(&csv_path)
-            .map_err(|e| ExportError::io(&csv_path, e))?;
-        let header = format!("{}\n", columns.join(","));
-        file.write_all(header.as_bytes())
-            .map_err(|e| ExportError::io(&csv_path, e))?;
+        let file = crate::export::create_csv(&csv_path, columns)?;
         let manifest = Manifest {
             kind: kind.into(),
             id,
