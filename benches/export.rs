@@ -2,7 +2,7 @@
 //! (target: under 1 s), the same render without PNG encoding, and reading
 //! the run's CSV back.
 
-#[path = "../tests/export_support/mod.rs"]
+#[path = "../tests/support/export.rs"]
 mod export_support;
 
 use ballstriker::export::{export_plot, render_rgb, Caption, RunData};

@@ -4,9 +4,9 @@
 //! render of a whole frame and of the detector's band.
 use ballstriker::model::ball::BallModel;
 use ballstriker::profile;
+use ballstriker::sim::camera::{BallTruth, SimCamera};
 use ballstriker::vision::calib::Calibration;
 use ballstriker::vision::detect::{Detector, DetectorConfig, RectPx};
-use ballstriker::vision::sim_camera::{BallTruth, SimCamera};
 use ballstriker::vision::track::{fit_track, FitOptions, TrackPoint};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use opencv::core::Mat;

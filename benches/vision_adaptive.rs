@@ -9,11 +9,11 @@
 //! each with its own adaptive detector; each iteration is one frame pair
 //! (one frame of each camera, detected one after the other).
 use ballstriker::profile;
-use ballstriker::rig::world::World;
+use ballstriker::sim::camera::simulate_launches;
+use ballstriker::sim::eval::median;
+use ballstriker::sim::world::World;
 use ballstriker::vision::calib::Calibration;
 use ballstriker::vision::detect::{AdaptiveConfig, BackgroundModel, Detector, DetectorConfig};
-use ballstriker::vision::eval::median;
-use ballstriker::vision::sim_camera::simulate_launches;
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use opencv::core::Mat;
 use std::time::{Duration, Instant};

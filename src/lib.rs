@@ -11,6 +11,7 @@ pub mod model; // pan-tilt dynamics, ball flight, paddle impact
 pub mod profile; // rig profiles: load, override, validate
 pub mod rig; // the Rig trait, the simulated rig
 pub mod signals; // SIGINT, SIGTERM, SIGHUP as a flag the run loops poll
+pub mod sim; // the simulated world: its truth, its cameras, the scorers against it
 pub mod strike; // the strike: planner, sequence, feedback
 pub mod tui; // the interactive console
 pub mod vision; // frame sources, ball detector, calibration, tracking

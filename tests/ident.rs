@@ -510,22 +510,7 @@ fn a_sweep_aborts_on_a_tripped_sample_without_a_trip_message() {
     assert!(cmds.contains(&Command::Disarm));
 }
 
-fn ident_json(args: &[&str]) -> Value {
-    let logs = tempfile::tempdir().unwrap();
-    let out = Bin::cargo_bin("ballstriker")
-        .unwrap()
-        .env("BALLSTRIKER_LOGS", logs.path())
-        .args(args)
-        .arg("--json")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
-}
+use crate::support::run_json as ident_json;
 
 #[test]
 fn friction_on_the_perturbed_world_is_recovered_beside_its_truth() {

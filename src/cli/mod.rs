@@ -14,14 +14,10 @@ pub mod servo;
 pub mod strike;
 pub mod tui;
 pub mod vision;
-pub mod vision_adaptive;
-pub mod vision_log;
-pub mod vision_two;
-pub mod vision_view;
 
 use crate::{Cli, Command, GlobalArgs, ProfileCmd};
 use ballstriker::profile::{self, LoadedProfile};
-use ballstriker::rig::world::{World, WorldSpec};
+use ballstriker::sim::world::{World, WorldSpec};
 use serde_json::{json, Value};
 
 /// What a command produced.

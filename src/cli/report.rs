@@ -5,8 +5,8 @@
 
 use ballstriker::ident::fit::{DirectionFit, FittedPoint};
 use ballstriker::profile::Friction;
-use ballstriker::rig::world::AxisFrictionTruth;
 use ballstriker::rig::{ControllerKind, Health, LinkHealth, Trip, TripReason};
+use ballstriker::sim::world::AxisFrictionTruth;
 use serde::Serialize;
 
 /// A command result: its JSON (the struct itself) and its text line.

@@ -2,11 +2,11 @@
 //! JSON is the struct, the text is printed from its fields.
 
 use super::report::Report;
+use ballstriker::sim::eval::{LaunchScore, SimRunOptions, SimScore};
+use ballstriker::sim::eval_two::{TwoViewLaunch, TwoViewScore};
+use ballstriker::sim::launch_calib::LaunchPointReading;
 use ballstriker::vision::camera::CameraGrant;
 use ballstriker::vision::detect::RejectCounts;
-use ballstriker::vision::eval::{LaunchScore, SimRunOptions, SimScore};
-use ballstriker::vision::eval_two::{TwoViewLaunch, TwoViewScore};
-use ballstriker::vision::launch_calib::LaunchPointReading;
 use ballstriker::vision::track::{LaunchFit, TimestampModel};
 use ballstriker::vision::two_view::LateralFit;
 use ballstriker::vision::Detection;

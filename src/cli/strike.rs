@@ -6,7 +6,7 @@ use anyhow::{bail, Context};
 use ballstriker::export::frames::{FrameLog, FRAMES_FILE};
 use ballstriker::export::runlog::RunStatus;
 use ballstriker::export::telemetry::{TelemetryLog, TELEMETRY_FILE};
-use ballstriker::rig::world::World;
+use ballstriker::sim::world::World;
 use ballstriker::strike::run::{
     monte_carlo, run_strike, Feedback, MonteCarloOptions, StrikeDriver,
 };
@@ -16,7 +16,7 @@ const TELEMETRY_DECIMATION: u64 = 10;
 use super::report_strike::{
     SimStrikeReport, StateEntry, StrikeFailure, StrikeRecordReport, StrikeReport, Strikes,
 };
-use super::vision_adaptive::DetectorKind;
+use super::vision::DetectorKind;
 use ballstriker::rig::HostClock;
 use ballstriker::strike::camera::{
     DualSimStrikeCamera, Recorded, SimStrikeCamera, StrikeCamera, StrikeDetector,

@@ -140,7 +140,7 @@ impl PanLqg {
     /// and the console's gains pane use.
     pub fn from_gains(
         model: &PanTiltModel,
-        gains: &crate::rig::GainSet,
+        gains: &crate::control::gains::GainSet,
         tilt_rad: f64,
         period_s: f64,
     ) -> Result<PanLqg, ControlError> {

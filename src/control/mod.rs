@@ -1,4 +1,5 @@
 //! Control: controllers, Riccati design, trajectories, and the servo loop.
+pub mod gains;
 pub mod kalman;
 pub mod lqg;
 pub mod lqr;

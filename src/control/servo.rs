@@ -1,13 +1,13 @@
 //! The servo loop, host side. The per-period step (encoders, estimators,
 //! controllers, safety) is `rigloop::ServoLoop`, the same no_std code a
-//! board runs; this module configures it from a profile and turns the rig's
-//! commands into the loop's.
+//! board runs; this module configures it from a profile (the rig turns its
+//! commands into the loop's).
 
+use crate::control::gains::GainSet;
 use crate::control::lqg::PanLqg;
 use crate::control::safety::safety_config;
 use crate::control::tilt::TiltModelConfig;
 use crate::profile::Profile;
-use crate::rig::{Command, GainSet};
 pub use rigloop::servo::{AlphaBeta, LoopCommand, LoopConfig, ServoStep};
 use rigloop::{PidGains, Refusal, Trip};
 
@@ -48,51 +48,6 @@ pub fn loop_config(p: &Profile) -> LoopConfig {
 /// Both axes' PID gains in the loop's form.
 pub fn pid_gains(g: &GainSet) -> [PidGains; 2] {
     [g.pid[0].gains(), g.pid[1].gains()]
-}
-
-/// The loop's form of a rig command. The launcher is not the loop's (a
-/// launch is only a sign of life to it); `SetGains` swaps the PID gains
-/// (the rig redesigns the LQG around the loop, which allocates).
-pub fn loop_command(cmd: &Command) -> LoopCommand {
-    match cmd {
-        Command::Arm => LoopCommand::Arm,
-        Command::Disarm => LoopCommand::Disarm,
-        Command::EStop => LoopCommand::EStop,
-        Command::Rearm => LoopCommand::Rearm,
-        Command::SetController { axis, kind } => LoopCommand::SetController {
-            axis: *axis,
-            kind: *kind,
-        },
-        Command::SetGains(g) => LoopCommand::SetPidGains(pid_gains(g)),
-        Command::SetPoint { axis, position_rad } => LoopCommand::SetPoint {
-            axis: *axis,
-            position_rad: *position_rad,
-        },
-        Command::Follow { axis, trajectory } => LoopCommand::Follow {
-            axis: *axis,
-            trajectory: **trajectory,
-        },
-        Command::FollowFrom {
-            axis,
-            trajectory,
-            t0_s,
-        } => LoopCommand::FollowFrom {
-            axis: *axis,
-            trajectory: **trajectory,
-            t0_s: *t0_s,
-        },
-        Command::Voltage { axis, program } => LoopCommand::Voltage {
-            axis: *axis,
-            program: *program,
-        },
-        Command::Idle { axis } => LoopCommand::Idle { axis: *axis },
-        Command::Launch { .. } | Command::Heartbeat => LoopCommand::Heartbeat,
-        Command::SetWatchdog { timeout_s } => LoopCommand::SetWatchdog {
-            timeout_s: *timeout_s,
-        },
-        Command::SetLqg(params) => LoopCommand::SetLqg(params.as_deref().copied()),
-        Command::SetTiltModel(cfg) => LoopCommand::SetTiltModel(**cfg),
-    }
 }
 
 /// The loop with the rig's commands: `rigloop::ServoLoop` underneath (its
@@ -143,9 +98,10 @@ impl ServoLoop {
         self.inner.heartbeat();
     }
 
-    /// Apply a rig command at the current loop time.
-    pub fn apply(&mut self, cmd: &Command) -> Result<(), Refusal> {
-        self.inner.apply(&loop_command(cmd))
+    /// Apply a command (the loop's own, or a rig command in the loop's
+    /// form) at the current loop time.
+    pub fn apply(&mut self, cmd: impl Into<LoopCommand>) -> Result<(), Refusal> {
+        self.inner.apply(&cmd.into())
     }
 
     #[inline]

@@ -97,3 +97,130 @@ impl SweepPoint {
         }
     }
 }
+
+/// The largest |voltage| (V) read from a recorded CSV.
+pub const CSV_MAX_VOLTAGE_V: f64 = 1000.0;
+/// The largest |velocity| (rad/s) read from a recorded CSV.
+pub const CSV_MAX_VELOCITY_RAD_S: f64 = 1e5;
+
+/// Why a recorded sweep CSV cannot be read. Each names the file and, past
+/// the header, the line.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error(transparent)]
+    Path(#[from] crate::inputs::PathError),
+    #[error("{path}:1: {message}")]
+    Header { path: String, message: String },
+    #[error("{path}:{line}: {message}")]
+    Row {
+        path: String,
+        line: u64,
+        message: String,
+    },
+}
+
+/// Read (voltage, velocity, torque) points from a CSV with a header: a
+/// sweep's own `data.csv` (columns [`SWEEP_COLUMNS`]) or any CSV with
+/// `voltage_v` and `velocity_rad_s` columns. Without a `torque_nm` column the
+/// torque is `torque_per_volt`·V. The optional `flagged` column is 0 or 1 in
+/// any number form (`1`, `1.0`: the run log writes `1.0`); a flagged point is
+/// [`Flag::Recorded`]. Errors name the line and echo the offending field at a
+/// readable length.
+pub fn read_sweep_csv(
+    path: &std::path::Path,
+    torque_per_volt: f64,
+) -> Result<Vec<(super::fit::FrictionPoint, Vec<Flag>)>, RecordError> {
+    use crate::inputs::{clip, clip_to};
+    let shown = path.display().to_string();
+    crate::inputs::check_input(path)?;
+    let file = std::fs::File::open(path).map_err(|e| crate::inputs::PathError::Io {
+        path: shown.clone(),
+        reason: e.to_string(),
+    })?;
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .trim(csv::Trim::All)
+        .from_reader(std::io::BufReader::new(file));
+    let headers = rdr
+        .headers()
+        .map_err(|e| RecordError::Header {
+            path: shown.clone(),
+            message: format!("cannot read the header: {}", clip_to(&e.to_string(), 200)),
+        })?
+        .clone();
+    let col = |name: &str| headers.iter().position(|h| h == name);
+    let (Some(vi), Some(wi)) = (col("voltage_v"), col("velocity_rad_s")) else {
+        return Err(RecordError::Header {
+            path: shown,
+            message: format!(
+                "the header must have columns voltage_v and velocity_rad_s (found: {})",
+                clip_to(&headers.iter().collect::<Vec<_>>().join(", "), 200)
+            ),
+        });
+    };
+    let ti = col("torque_nm");
+    let fi = col("flagged");
+    let mut out = Vec::new();
+    let mut rec = csv::StringRecord::new();
+    loop {
+        match rdr.read_record(&mut rec) {
+            Ok(true) => {}
+            Ok(false) => break,
+            Err(e) => {
+                return Err(RecordError::Row {
+                    path: shown,
+                    line: e.position().map(|p| p.line()).unwrap_or(0),
+                    message: clip_to(&e.to_string(), 200),
+                })
+            }
+        }
+        let line = rec.position().map(|p| p.line()).unwrap_or(0);
+        let row_err = |message: String| RecordError::Row {
+            path: shown.clone(),
+            line,
+            message,
+        };
+        let get = |i: usize, name: &str, max: f64, unit: &str| -> Result<f64, RecordError> {
+            let cell = rec.get(i).unwrap_or("");
+            let v = cell
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| row_err(format!("{name} '{}' is not a number", clip(cell))))?;
+            if v.abs() > max {
+                return Err(row_err(format!(
+                    "{name} {} is out of range (at most ±{max} {unit})",
+                    clip(cell)
+                )));
+            }
+            Ok(v)
+        };
+        let v = get(vi, "voltage_v", CSV_MAX_VOLTAGE_V, "V")?;
+        let w = get(wi, "velocity_rad_s", CSV_MAX_VELOCITY_RAD_S, "rad/s")?;
+        // A sweep's own CSV records the torque friction balanced (its model
+        // compensation included): fit that, not k·V.
+        let torque_nm = match ti {
+            Some(i) => get(i, "torque_nm", CSV_MAX_VOLTAGE_V, "N.m")?,
+            None => v * torque_per_volt,
+        };
+        let mut flags = Vec::new();
+        if let Some(fi) = fi {
+            let cell = rec.get(fi).unwrap_or("");
+            match cell.parse::<f64>() {
+                _ if cell.is_empty() => {}
+                Ok(f) if f == 0.0 => {}
+                Ok(f) if f == 1.0 => flags.push(Flag::Recorded),
+                _ => return Err(row_err(format!("flagged '{}' must be 0 or 1", clip(cell)))),
+            }
+        }
+        out.push((
+            super::fit::FrictionPoint {
+                voltage_v: v,
+                torque_nm,
+                velocity_rad_s: w,
+            },
+            flags,
+        ));
+    }
+    Ok(out)
+}

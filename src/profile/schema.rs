@@ -352,7 +352,7 @@ pub struct Sim {
     pub seed: u64,
     /// The simulated world's physics that the host's models leave out. The
     /// estimators, controllers and planners never read these; the simulated
-    /// rig and camera do (through `rig::world`).
+    /// rig and camera do (through `sim::world`).
     #[serde(default)]
     pub encoder_offset_pan_rad: f64,
     #[serde(default)]

@@ -8,8 +8,8 @@ pub mod link;
 pub mod pty;
 pub mod serial;
 pub mod sim;
-pub mod world;
 
+use crate::control::servo::LoopCommand;
 use crate::control::trajectory::Trajectory;
 use crossbeam_channel::Receiver;
 use serde::{Deserialize, Serialize};
@@ -21,23 +21,7 @@ pub use rigloop::{
     AxisId, AxisMode, ControllerKind, Refusal, Sample, Trip, TripReason, VoltageProgram,
 };
 
-/// Gains the servo loop can swap in without stopping.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GainSet {
-    pub pid: [crate::profile::Pid; 2],
-    pub lqr_pan: crate::profile::LqrWeights,
-    pub kalman_pan: crate::profile::KalmanWeights,
-}
-
-impl GainSet {
-    pub fn from_profile(p: &crate::profile::Profile) -> Self {
-        Self {
-            pid: [p.control.pid_pan.clone(), p.control.pid_tilt.clone()],
-            lqr_pan: p.control.lqr_pan.clone(),
-            kalman_pan: p.control.kalman_pan.clone(),
-        }
-    }
-}
+pub use crate::control::gains::GainSet;
 
 /// Commands to the rig. Each is applied by the servo loop at the start of a period.
 #[derive(Debug, Clone, PartialEq)]
@@ -98,6 +82,53 @@ pub enum Command {
     SetWatchdog {
         timeout_s: f64,
     },
+}
+
+/// The loop's form of a rig command. The launcher is not the loop's (a
+/// launch is only a sign of life to it); `SetGains` swaps the PID gains
+/// (the rig redesigns the LQG around the loop, which allocates).
+impl From<&Command> for LoopCommand {
+    fn from(cmd: &Command) -> LoopCommand {
+        match cmd {
+            Command::Arm => LoopCommand::Arm,
+            Command::Disarm => LoopCommand::Disarm,
+            Command::EStop => LoopCommand::EStop,
+            Command::Rearm => LoopCommand::Rearm,
+            Command::SetController { axis, kind } => LoopCommand::SetController {
+                axis: *axis,
+                kind: *kind,
+            },
+            Command::SetGains(g) => LoopCommand::SetPidGains(crate::control::servo::pid_gains(g)),
+            Command::SetPoint { axis, position_rad } => LoopCommand::SetPoint {
+                axis: *axis,
+                position_rad: *position_rad,
+            },
+            Command::Follow { axis, trajectory } => LoopCommand::Follow {
+                axis: *axis,
+                trajectory: **trajectory,
+            },
+            Command::FollowFrom {
+                axis,
+                trajectory,
+                t0_s,
+            } => LoopCommand::FollowFrom {
+                axis: *axis,
+                trajectory: **trajectory,
+                t0_s: *t0_s,
+            },
+            Command::Voltage { axis, program } => LoopCommand::Voltage {
+                axis: *axis,
+                program: *program,
+            },
+            Command::Idle { axis } => LoopCommand::Idle { axis: *axis },
+            Command::Launch { .. } | Command::Heartbeat => LoopCommand::Heartbeat,
+            Command::SetWatchdog { timeout_s } => LoopCommand::SetWatchdog {
+                timeout_s: *timeout_s,
+            },
+            Command::SetLqg(params) => LoopCommand::SetLqg(params.as_deref().copied()),
+            Command::SetTiltModel(cfg) => LoopCommand::SetTiltModel(**cfg),
+        }
+    }
 }
 
 /// A simulated ball's life, as the rig knows it (a real rig knows only launches).
@@ -444,12 +475,12 @@ pub trait Rig: Send {
         0.0
     }
     /// The simulated world this rig runs in, for run manifests (a real rig: none).
-    fn world(&self) -> Option<world::WorldReport> {
+    fn world(&self) -> Option<crate::sim::world::WorldReport> {
         None
     }
     /// The simulated world's true values, for scoring estimates beside
     /// them (a real rig: none). Never an input to an estimator.
-    fn truth(&self) -> Option<world::Truth> {
+    fn truth(&self) -> Option<crate::sim::world::Truth> {
         None
     }
 }

@@ -8,11 +8,11 @@
 
 use super::sequence::Observation;
 use crate::profile::Profile;
-use crate::rig::world::World;
 use crate::rig::BallEvent;
+use crate::sim::camera::{BallTruth, Scene, SimCamera};
+use crate::sim::world::World;
 use crate::vision::calib::Calibration;
 use crate::vision::detect::{AdaptiveConfig, BackgroundModel, Detector, DetectorConfig, RectPx};
-use crate::vision::sim_camera::{BallTruth, Scene, SimCamera};
 use crate::vision::VisionError;
 use opencv::core::Mat;
 use rand::SeedableRng;
@@ -188,7 +188,7 @@ pub struct DetectorFigures {
 }
 
 impl DetectorScores {
-    fn score(&mut self, truth: &crate::vision::sim_camera::FrameTruth, found: Option<(f64, f64)>) {
+    fn score(&mut self, truth: &crate::sim::camera::FrameTruth, found: Option<(f64, f64)>) {
         let centroid = truth.centroid_px.filter(|_| truth.fully_in_view);
         if centroid.is_some() {
             self.in_view += 1;

@@ -580,7 +580,7 @@ mod tests {
             .unwrap()
             .profile;
         p.camera.ball_color = crate::profile::BallColor::Orange;
-        let world = crate::rig::world::World::exact(&p);
+        let world = crate::sim::world::World::exact(&p);
         let launch = world.launch_seen_by_camera(0.2, 6.8, 0.0, 0.0).unwrap();
         let camera = world.sim_camera(Arc::new(launch), 40, 3).unwrap();
         let background = BackgroundModel::learn(&camera.empty_scene(15).unwrap()).unwrap();

@@ -269,7 +269,7 @@ impl App {
                     unavailable: self
                         .calibrator
                         .is_none()
-                        .then_some(crate::vision::launch_calib::NEEDS_SIM_RIG),
+                        .then_some(crate::sim::launch_calib::NEEDS_SIM_RIG),
                     armed,
                     latched: s.status.latched.as_ref(),
                 };

@@ -5,7 +5,7 @@
 use super::action::PaneId;
 use super::feeds::rig::Request;
 use crate::rig::{AxisId, Command};
-use crate::vision::launch_calib::LaunchCalibKind;
+use crate::sim::launch_calib::LaunchCalibKind;
 
 /// How serious a status-line message is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -9,11 +9,7 @@
 pub mod calib;
 pub mod camera;
 pub mod detect;
-pub mod eval;
-pub mod eval_two;
-pub mod launch_calib;
 pub mod saver;
-pub mod sim_camera;
 pub mod source;
 pub mod track;
 pub mod two_input;
@@ -106,7 +102,6 @@ impl From<opencv::Error> for VisionError {
 pub use calib::{Calibration, Intrinsics, PlaneCamera};
 pub use detect::{Detection, Detector, DetectorConfig, FrameStats};
 pub use saver::FrameSaver;
-pub use sim_camera::{BallTruth, SimCamera, SimCameraConfig, VerticalLaunch};
 pub use source::FrameSource;
 pub use track::{LaunchFit, TimestampModel, Tracker};
 pub use worker::{VisionWorker, WorkerMessage};

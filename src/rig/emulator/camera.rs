@@ -1,14 +1,14 @@
 //! The emulator's camera (`emulate --camera-dir DIR`): after each launch
 //! the board fires, the world's camera (its pose, scale, latency, noise:
-//! `vision::sim_camera`) watches the world's ball at its frame rate and at
+//! `sim::camera`) watches the world's ball at its frame rate and at
 //! wall-clock pace, and each frame goes into DIR as a binary PPM, written
 //! under a hidden name and renamed into place no earlier than the frame's
 //! capture time + the world's latency (device time). The world stays here:
 //! the host sees only the files.
 
-use crate::rig::world::World;
 use crate::rig::BallEvent;
-use crate::vision::sim_camera::{BallTruth, Scene};
+use crate::sim::camera::{BallTruth, Scene};
+use crate::sim::world::World;
 use crossbeam_channel::Sender;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};

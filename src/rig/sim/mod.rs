@@ -18,12 +18,12 @@ mod state;
 
 use self::pacing::{run_lockstep, run_realtime};
 use self::state::LoopState;
-use super::world::{Truth, World as SimWorld, WorldReport};
 use super::{Command, Health, Rig, RigError, Sample, Telemetry};
 use crate::control::lqg::PanLqg;
 use crate::model::dynamics::PanTiltModel;
 use crate::profile::Profile;
 use crate::rig::GainSet;
+use crate::sim::world::{Truth, World as SimWorld, WorldReport};
 use crossbeam_channel::{bounded, Receiver, Sender, TrySendError};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};

@@ -2,8 +2,8 @@
 //! cancelled by the e-stop (the job fires the launcher on its rig).
 
 use super::App;
+use crate::sim::launch_calib::LaunchCalibKind;
 use crate::tui::effect::Level;
-use crate::vision::launch_calib::LaunchCalibKind;
 
 impl App {
     /// Start a calibration job on its own thread (the pane allowed it).

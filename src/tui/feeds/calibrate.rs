@@ -1,13 +1,13 @@
 //! The Vision pane's launch calibrations (camera latency, drag) on a job
-//! thread: the library's `vision::launch_calib` run against the rig's
+//! thread: the library's `sim::launch_calib` run against the rig's
 //! launches, reporting each launch and then the result as `Update`s. The
 //! e-stop cancels a running job: it stops after the launch in hand.
 
 use crate::profile::Profile;
-use crate::rig::world::World;
-use crate::vision::launch_calib::{
+use crate::sim::launch_calib::{
     self, LaunchCalibError, LaunchCalibKind, LaunchCalibration, LaunchSource,
 };
+use crate::sim::world::World;
 use crate::vision::{Progress, VisionError};
 use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -15,11 +15,11 @@ use super::vision::{
 };
 use crate::model::ball::BallModel;
 use crate::profile::Profile;
-use crate::rig::world::World;
 use crate::rig::{BallEvent, Sample, Telemetry};
+use crate::sim::camera::{BallTruth, SimCamera, VerticalLaunch};
+use crate::sim::world::World;
 use crate::vision::calib::Calibration;
 use crate::vision::detect::{AdaptiveConfig, Detector, DetectorConfig, RectPx};
-use crate::vision::sim_camera::{BallTruth, SimCamera, VerticalLaunch};
 use crate::vision::source::FrameSource;
 use crate::vision::worker::{VisionWorker, WorkerMessage, WorkerOptions};
 use crate::vision::{Frame, VisionError};

@@ -158,7 +158,7 @@ impl ConsoleStrike {
 /// launch and the profile's detector finding the ball.
 pub fn sim_factory(
     p: crate::profile::Profile,
-    world: std::sync::Arc<crate::rig::world::World>,
+    world: std::sync::Arc<crate::sim::world::World>,
     seed: u64,
 ) -> StrikeFactory {
     use crate::strike::camera::{DualSimStrikeCamera, SharedDetectorCache, SimStrikeCamera};

@@ -11,7 +11,7 @@ use super::super::feeds::vision::{
 };
 use crate::profile::Profile;
 use crate::rig::Trip;
-use crate::vision::launch_calib::{LaunchCalibKind, LaunchCalibration};
+use crate::sim::launch_calib::{LaunchCalibKind, LaunchCalibration};
 use std::path::Path;
 
 pub use view::{render, render_track};

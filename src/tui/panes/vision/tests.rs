@@ -164,7 +164,7 @@ fn ready_gate() -> CalibGate<'static> {
 }
 
 fn latency_result() -> LaunchCalibration {
-    use crate::vision::launch_calib::LatencyCalibration;
+    use crate::sim::launch_calib::LatencyCalibration;
     use crate::vision::track::LatencyFit;
     LaunchCalibration::Latency(LatencyCalibration {
         fit: LatencyFit {
@@ -181,7 +181,7 @@ fn latency_result() -> LaunchCalibration {
 }
 
 fn drag_result() -> LaunchCalibration {
-    use crate::vision::launch_calib::DragCalibration;
+    use crate::sim::launch_calib::DragCalibration;
     use crate::vision::track::DragFit;
     LaunchCalibration::Drag(DragCalibration {
         fit: DragFit {
@@ -295,7 +295,7 @@ fn a_calibration_on_a_disarmed_latched_or_unable_rig_says_why() {
     let t = said(v.update(&Action::CalibrateDrag, latched));
     assert!(t.contains("e-stopped") && t.contains("R clears"), "{t}");
     let unable = CalibGate {
-        unavailable: Some(crate::vision::launch_calib::NEEDS_SIM_RIG),
+        unavailable: Some(crate::sim::launch_calib::NEEDS_SIM_RIG),
         ..ready_gate()
     };
     let t = said(v.update(&Action::CalibrateLatency, unable));

@@ -6,10 +6,10 @@
 use super::super::ViewCtx;
 use super::{CalibJob, VisionState};
 use crate::model::ball::BallModel;
+use crate::sim::launch_calib::{LaunchCalibKind, LaunchCalibration};
 use crate::tui::feeds::vision::{Bitmap, DetectorView, PixelRect};
 use crate::tui::theme::Theme;
 use crate::tui::widgets::{block, num, opt, padded, HalfBlocks};
-use crate::vision::launch_calib::{LaunchCalibKind, LaunchCalibration};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Style};
 use ratatui::symbols::Marker;

@@ -1,0 +1,491 @@
+//! `vision` and `calibrate`: the ball detector and camera calibration, headless.
+
+mod adaptive;
+mod args;
+mod log;
+mod two;
+mod view;
+
+pub use args::{DetectorKind, VisionArgs};
+
+use super::report_vision::{SimVisionReport, TwoCameraVisionReport};
+use super::{parse_pair, CmdResult, Ctx, Output};
+use adaptive::{adaptive_of, calibrate_background};
+use anyhow::{bail, Context};
+use args::roi_half_width_m;
+use ballstriker::sim::eval::{run_sim, SceneChange, SimRunOptions};
+use ballstriker::sim::eval_two::run_sim_two;
+use ballstriker::sim::launch_calib::{self, LaunchCalibError, LaunchSource};
+use ballstriker::vision::calib::{calibrate_grid_folder, GridOptions, RulerCalibration};
+use ballstriker::vision::worker::WorkerOptions;
+use ballstriker::vision::Calibration;
+use clap::Subcommand;
+use serde_json::{json, Value};
+use std::path::PathBuf;
+use view::{prepare_view, ViewInput};
+
+#[derive(Subcommand, Debug)]
+pub enum CalibrateCmd {
+    /// Two-point ruler: p1 is the launch point, p2 straight above it at D metres.
+    Ruler {
+        #[arg(long, allow_hyphen_values = true)]
+        p1: String,
+        #[arg(long, allow_hyphen_values = true)]
+        p2: String,
+        #[arg(long, allow_hyphen_values = true)]
+        distance_m: f64,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Dot-grid calibration with lens distortion.
+    Grid {
+        #[arg(long)]
+        images: PathBuf,
+        #[arg(long, allow_negative_numbers = true, value_parser = crate::cli::parse_u32)]
+        cols: u32,
+        #[arg(long, allow_negative_numbers = true, value_parser = crate::cli::parse_u32)]
+        rows: u32,
+        #[arg(long, allow_hyphen_values = true)]
+        spacing_m: f64,
+        #[arg(long)]
+        out: PathBuf,
+        /// The launch point in the first image (X,Y pixels); default: the grid's first dot.
+        #[arg(long, allow_hyphen_values = true)]
+        origin_px: Option<String>,
+    },
+    /// The camera's latency: when each frame was really taken, from the rig's
+    /// launch events against the launch times fitted to the tracks.
+    Latency {
+        #[arg(long, default_value_t = 10)]
+        launches: u32,
+        /// Write camera.latency_s into the profile (atomic, comments kept).
+        #[arg(long)]
+        save: bool,
+    },
+    /// Where the launch point really is in the camera's view: a ball resting
+    /// on the tube's mouth, detected over several frames; corrects
+    /// camera.center_height_m (a height error there shifts every predicted
+    /// crossing by the time the ball takes to fall through it).
+    LaunchPoint {
+        #[arg(long, default_value_t = 30)]
+        frames: u64,
+        /// Write camera.center_height_m into the profile (atomic, comments kept).
+        #[arg(long)]
+        save: bool,
+    },
+    /// A background for the adaptive detector: frames with no ball in view
+    /// (the per-pixel median and each pixel's noise), saved into a folder
+    /// for `vision --background`.
+    Background {
+        /// A video, image folder or camera looking at the empty scene.
+        #[arg(long, conflicts_with = "sim")]
+        input: Option<String>,
+        /// Timestamps CSV for an image folder (unused, accepted for symmetry).
+        #[arg(long)]
+        timestamps: Option<PathBuf>,
+        /// The simulated rig's camera with no ball.
+        #[arg(long)]
+        sim: bool,
+        /// Frames to read (they are spread evenly; at most 31 are kept).
+        #[arg(long, default_value_t = 30, allow_negative_numbers = true, value_parser = crate::cli::parse_u64)]
+        frames: u64,
+        /// Folder to write background.png, noise.png and background.json into.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// The ball's drag coefficient, from whole tracked flights.
+    Drag {
+        #[arg(long, default_value_t = 10)]
+        launches: u32,
+        /// Write ball.drag_coefficient into the profile (atomic, comments kept).
+        #[arg(long)]
+        save: bool,
+    },
+}
+
+fn opt_num(v: f64) -> Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        Value::Null
+    }
+}
+
+/// FFmpeg (inside OpenCV's video reader) prints its own complaints about a
+/// file it cannot parse; the command reports the failure itself, in one
+/// line. Only panics get through (AV_LOG_PANIC = 0) unless the user set the
+/// level. Called before any thread that could read the environment starts.
+fn quiet_ffmpeg() {
+    if std::env::var_os("OPENCV_FFMPEG_LOGLEVEL").is_none() {
+        std::env::set_var("OPENCV_FFMPEG_LOGLEVEL", "0");
+    }
+}
+
+pub fn run(ctx: &Ctx, a: &VisionArgs) -> CmdResult {
+    let roi_half_width_m = roi_half_width_m(ctx, a)?;
+    let max_queue = ballstriker::vision::saver::MAX_SAVE_QUEUE;
+    if !(1..=max_queue).contains(&a.save_queue) {
+        bail!(
+            "--save-queue must be 1..={max_queue} frames (each queued frame is a whole image in memory), got {}",
+            a.save_queue
+        );
+    }
+    quiet_ffmpeg();
+    if a.sim {
+        if a.timestamps.is_some() || a.calib.is_some() {
+            bail!("--sim uses the profile's camera: --timestamps and --calib do not apply");
+        }
+        if a.timestamps2.is_some() || a.calib2.is_some() || a.background2.is_some() {
+            bail!("--sim uses the profile's cameras: --timestamps2, --calib2 and --background2 do not apply");
+        }
+        if a.background.is_some() {
+            bail!("--sim learns its background from the simulated scene with no ball: --background does not apply");
+        }
+        return run_simulated(ctx, a, roi_half_width_m);
+    }
+    let device_input = match a.device.as_deref() {
+        Some(d) => Some(
+            ballstriker::vision::camera::camera_node(d)
+                .map(|(_, node)| node.display().to_string())
+                .with_context(|| {
+                    format!(
+                        "--device '{}' is not a camera index or /dev/videoN",
+                        ballstriker::inputs::clip(d)
+                    )
+                })?,
+        ),
+        None => None,
+    };
+    let Some(input) = a.input.as_deref().or(device_input.as_deref()) else {
+        if a.input2.is_some() {
+            bail!(
+                "--input2 is the second camera: it needs --input PATH or --device N for the first"
+            );
+        }
+        bail!(
+            "vision needs --input PATH (video, image folder or /dev/videoN), --device N or --sim"
+        );
+    };
+    let first = ViewInput {
+        flag: if a.input.is_some() {
+            "--input"
+        } else {
+            "--device"
+        },
+        input: input.to_string(),
+        timestamps: a.timestamps.clone(),
+        calib: a.calib.clone(),
+        background: a.background.clone(),
+        save_frames: a.save_frames.clone(),
+        roi_half_width_m: a.roi_half_width_m,
+    };
+    match (a.cameras, &a.input2) {
+        (1, None) => {}
+        (1 | 2, Some(input2)) => {
+            let second = ViewInput {
+                flag: "--input2",
+                input: input2.clone(),
+                timestamps: a.timestamps2.clone(),
+                calib: a.calib2.clone(),
+                background: a.background2.clone(),
+                save_frames: a.save_frames.as_ref().map(|d| d.join("camera2")),
+                roi_half_width_m: a.roi_half_width_m,
+            };
+            return two::run_two(ctx, a, first, second);
+        }
+        (2, None) => bail!(
+            "--cameras 2 needs the second camera's footage: --input2 PATH|/dev/videoN (or --sim for the simulated rig's two cameras)"
+        ),
+        (n, _) => bail!("--cameras must be 1 or 2, got {n}"),
+    }
+    for (flag, set) in [
+        ("--timestamps2", a.timestamps2.is_some()),
+        ("--calib2", a.calib2.is_some()),
+        ("--background2", a.background2.is_some()),
+    ] {
+        if set {
+            bail!("{flag} is for the second camera: it needs --input2");
+        }
+    }
+    let (report, _, _) = prepare_view(ctx, a, &ctx.profile.profile, &first)?.run()?;
+    Output::report(&report)
+}
+
+/// Frames of the empty simulated scene a background is learnt from.
+const SIM_BACKGROUND_FRAMES: u64 = 15;
+
+fn run_simulated(ctx: &Ctx, a: &VisionArgs, roi_half_width_m: f64) -> CmdResult {
+    if a.launches == 0 || a.launches > 1000 {
+        bail!("--launches must be in 1..=1000, got {}", a.launches);
+    }
+    let p = &ctx.profile.profile;
+    let opts = SimRunOptions {
+        launches: a.launches,
+        seed: ctx.seed(),
+        world: Some(ctx.world()?),
+        roi_half_width_m,
+        threshold_low: a.threshold_low,
+        worker: WorkerOptions {
+            save_frames: a.save_frames.clone(),
+            save_queue: a.save_queue.max(1),
+            ..WorkerOptions::default()
+        },
+        adaptive: adaptive_of(a)?,
+        background_frames: SIM_BACKGROUND_FRAMES,
+        scene: SceneChange::default(),
+    };
+    match a.cameras {
+        1 => {}
+        2 => {
+            let score = run_sim_two(p, &opts)?;
+            return Output::report(&TwoCameraVisionReport::of(&score, &opts));
+        }
+        n => bail!("--cameras must be 1 or 2, got {n}"),
+    }
+    let score = run_sim(p, &opts)?;
+    Output::report(&SimVisionReport::of(&score, &opts))
+}
+
+/// Where the calibration launches come from: the simulated rig's world.
+fn launch_source(ctx: &Ctx, launches: u32) -> anyhow::Result<LaunchSource> {
+    if !launch_calib::LAUNCHES.contains(&launches) {
+        bail!("{}", LaunchCalibError::Launches(launches));
+    }
+    if !ctx.is_sim() {
+        bail!("--rig {}: {}", ctx.global.rig, launch_calib::NEEDS_SIM_RIG);
+    }
+    Ok(LaunchSource {
+        world: ctx.world()?,
+        seed: ctx.seed(),
+        launches,
+    })
+}
+
+/// Write calibrated values into the profile file (validated, atomic,
+/// comments kept); what was saved, for the command's JSON.
+fn save_profile_values(ctx: &Ctx, values: &[(&'static str, f64)]) -> anyhow::Result<Value> {
+    let Some(path) = ctx.profile.path.as_ref() else {
+        bail!(
+            "--save: the profile '{}' has no file to save into; pass --profile PATH",
+            ctx.profile.source
+        );
+    };
+    ballstriker::profile::ProfileEdit::new()
+        .set_all(values.iter().copied())
+        .write(path)?;
+    let saved: serde_json::Map<String, Value> = values
+        .iter()
+        .map(|(k, v)| (k.to_string(), json!(v)))
+        .collect();
+    Ok(json!({"profile": path.display().to_string(), "values": saved}))
+}
+
+fn calibrate_latency(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
+    let src = launch_source(ctx, launches)?;
+    let p = &ctx.profile.profile;
+    let cal = launch_calib::calibrate_latency(p, &src, &mut ballstriker::vision::never_stop)?;
+    let fit = cal.fit;
+    let mut out = json!({
+        "latency_s": fit.latency_s,
+        "latency_sigma_s": fit.latency_sigma_s,
+        "launches": fit.launches_used,
+        "points": fit.points_used,
+        "per_launch_spread_s": fit.per_launch_spread_s,
+        "residual_rms_m": fit.residual_rms_m,
+        "profile_latency_s": cal.profile_latency_s,
+        "truth_latency_s": cal.truth_latency_s,
+    });
+    if save {
+        out["saved"] = save_profile_values(ctx, &cal.values())?;
+    }
+    let text = format!(
+        "camera latency {:.2} ms ± {:.2} ms from {} launches (spread between launches {:.2} ms; profile says {:.2} ms; simulated world's truth {:.2} ms){}",
+        fit.latency_s * 1e3,
+        fit.latency_sigma_s * 1e3,
+        fit.launches_used,
+        fit.per_launch_spread_s * 1e3,
+        cal.profile_latency_s * 1e3,
+        cal.truth_latency_s * 1e3,
+        if save { "; saved camera.latency_s" } else { "" }
+    );
+    Ok(Output::new(out, text))
+}
+
+fn calibrate_launch_point(ctx: &Ctx, frames: u64, save: bool) -> CmdResult {
+    if !(3..=10_000).contains(&frames) {
+        bail!("--frames must be in 3..=10000, got {frames}");
+    }
+    if !ctx.is_sim() {
+        bail!(
+            "--rig {}: on a real rig, rest a ball on the tube's mouth and run `vision --input CAMERA` on it (see the README); this build runs it on the simulated rig",
+            ctx.global.rig
+        );
+    }
+    let p = &ctx.profile.profile;
+    let r = launch_calib::read_launch_point(p, ctx.world()?.as_ref(), frames, ctx.seed())?;
+    let (h0, center_height_m) = (r.height_offset_m, r.center_height_m);
+    let mut out = json!({
+        "height_offset_m": h0,
+        "lateral_offset_m": r.lateral_offset_m,
+        "frames": frames,
+        "detected": r.detected,
+        "camera_center_height_m": center_height_m,
+        "profile_center_height_m": p.camera.center_height_m,
+    });
+    if save {
+        out["saved"] = save_profile_values(ctx, &[("camera.center_height_m", center_height_m)])?;
+    }
+    let text = format!(
+        "launch point reads {:+.1} mm high ({} of {frames} frames): camera.center_height_m {:.4} m (profile {:.4} m){}",
+        h0 * 1e3,
+        r.detected,
+        center_height_m,
+        p.camera.center_height_m,
+        if save { "; saved" } else { "" }
+    );
+    Ok(Output::new(out, text))
+}
+
+fn calibrate_drag(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
+    let src = launch_source(ctx, launches)?;
+    let p = &ctx.profile.profile;
+    let cal = launch_calib::calibrate_drag(p, &src, &mut ballstriker::vision::never_stop)?;
+    let fit = &cal.fit;
+    let (cd, cd_sigma) = (cal.drag_coefficient, cal.drag_coefficient_sigma);
+    let mut out = json!({
+        "drag_coefficient": cd,
+        "drag_coefficient_ci95": [cd - 1.96 * cd_sigma, cd + 1.96 * cd_sigma],
+        "drag_coefficient_sigma": cd_sigma,
+        "k_per_m": fit.k_per_m,
+        "height_scale": fit.height_scale,
+        "height_scale_sigma": fit.height_scale_sigma,
+        "launches": fit.launches_used,
+        "points": fit.points_used,
+        "residual_rms_m": fit.residual_rms_m,
+        "profile_drag_coefficient": p.ball.drag_coefficient,
+    });
+    // Calibration runs are on the simulated rig: its world's truth.
+    out["truth_drag_coefficient"] = json!(cal.truth_drag_coefficient);
+    out["truth_note"] = json!("the world's drag per unit mass, as a coefficient at the profile's ball mass (what a track fit recovers); the world ball's own coefficient is world_drag_coefficient");
+    out["world_drag_coefficient"] = json!(cal.world_drag_coefficient);
+    out["camera_distance_m"] = json!(cal.camera_distance_m);
+    if save {
+        out["saved"] = save_profile_values(ctx, &cal.values())?;
+    }
+    let text = format!(
+        "drag coefficient {cd:.4} (95 % CI {:.4}–{:.4}) and height scale {:.4} ± {:.4} (gravity as the ruler) from {} launches, {} points, residual {:.2} mm; profile says {:.4}; simulated world's truth {:.4}{}",
+        cd - 1.96 * cd_sigma,
+        cd + 1.96 * cd_sigma,
+        fit.height_scale,
+        fit.height_scale_sigma,
+        fit.launches_used,
+        fit.points_used,
+        fit.residual_rms_m * 1e3,
+        p.ball.drag_coefficient,
+        cal.truth_drag_coefficient,
+        if save { "; saved ball.drag_coefficient and camera.distance_m" } else { "" }
+    );
+    Ok(Output::new(out, text))
+}
+
+pub fn calibrate(ctx: &Ctx, c: &CalibrateCmd) -> CmdResult {
+    match c {
+        CalibrateCmd::Latency { launches, save } => calibrate_latency(ctx, *launches, *save),
+        CalibrateCmd::Drag { launches, save } => calibrate_drag(ctx, *launches, *save),
+        CalibrateCmd::Background {
+            input,
+            timestamps,
+            sim,
+            frames,
+            out,
+        } => calibrate_background(
+            ctx,
+            input.as_deref(),
+            timestamps.as_deref(),
+            *sim,
+            *frames,
+            out,
+        ),
+        CalibrateCmd::LaunchPoint { frames, save } => calibrate_launch_point(ctx, *frames, *save),
+        CalibrateCmd::Ruler {
+            p1,
+            p2,
+            distance_m,
+            out,
+        } => {
+            let p1 = parse_pair(p1).map_err(|e| anyhow::anyhow!("--p1: {e}"))?;
+            let p2 = parse_pair(p2).map_err(|e| anyhow::anyhow!("--p2: {e}"))?;
+            let r = RulerCalibration::new(p1, p2, *distance_m)?;
+            let cal = Calibration::Ruler(r);
+            cal.save(out)?;
+            let tilt_deg = r.up[0].atan2(-r.up[1]).to_degrees();
+            Ok(Output::new(
+                json!({
+                    "kind": "ruler",
+                    "out": out.display().to_string(),
+                    "px_per_m": r.px_per_m,
+                    "up": r.up,
+                    "vertical_tilt_deg": tilt_deg,
+                    "origin_px": r.p1_px,
+                }),
+                format!(
+                    "ruler: {:.3} px/m, image vertical tilted {:.2}° ; saved {}",
+                    r.px_per_m,
+                    tilt_deg,
+                    out.display()
+                ),
+            ))
+        }
+        CalibrateCmd::Grid {
+            images,
+            cols,
+            rows,
+            spacing_m,
+            out,
+            origin_px,
+        } => {
+            let origin_px = match origin_px {
+                Some(s) => Some(parse_pair(s).map_err(|e| anyhow::anyhow!("--origin-px: {e}"))?),
+                None => None,
+            };
+            let opts = GridOptions {
+                cols: *cols,
+                rows: *rows,
+                spacing_m: *spacing_m,
+                origin_px,
+            };
+            let rep = calibrate_grid_folder(images, &opts)?;
+            rep.calibration.save(out)?;
+            let Calibration::Camera(cc) = &rep.calibration else {
+                bail!("grid calibration produced no camera model");
+            };
+            let i = cc.camera.intrinsics;
+            Ok(Output::new(
+                json!({
+                    "kind": "grid",
+                    "out": out.display().to_string(),
+                    "rms_reprojection_px": rep.rms_reprojection_px,
+                    "images_used": cc.images_used,
+                    "images_rejected": rep.rejected,
+                    "per_image_rms_px": rep.per_image_rms_px.iter().map(|(n, e)| json!({"image": n, "rms_px": e})).collect::<Vec<_>>(),
+                    "fx_px": i.fx_px, "fy_px": i.fy_px, "cx_px": i.cx_px, "cy_px": i.cy_px,
+                    "distortion": i.distortion,
+                    "px_per_m_at_origin": opt_num(rep.px_per_m_at_origin),
+                    "origin": if origin_px.is_some() { "origin_px" } else { "first grid dot" },
+                }),
+                format!(
+                    "grid: {} images used ({} rejected), RMS reprojection {:.4} px, f = ({:.2}, {:.2}) px, c = ({:.2}, {:.2}) px, distortion {:?} ; saved {}",
+                    cc.images_used,
+                    rep.rejected.len(),
+                    rep.rms_reprojection_px,
+                    i.fx_px,
+                    i.fy_px,
+                    i.cx_px,
+                    i.cy_px,
+                    i.distortion,
+                    out.display()
+                ),
+            ))
+        }
+    }
+}

@@ -1,0 +1,940 @@
+//! The simulated camera: renders the ball as the profile's webcam would see
+//! it, so the whole vision pipeline can be run and scored against known truth.
+//!
+//! Pinhole camera `camera.distance_m` from the launch plane, looking at
+//! `camera.center_height_m` above the launch point (any [`PlaneCamera`],
+//! distortion included, can be used instead). Black background with a
+//! lighting gradient, dirt specks (blue up to about 210, red and green under
+//! 141, as the report measured), Gaussian sensor noise, a white or green ball
+//! of the profile's diameter whose disc is integrated over sub-samples of the
+//! exposure (motion blur), and frame timestamps with a steady period plus
+//! latency and jitter. The ball's truth comes from a [`BallTruth`]: anything
+//! giving its position in the launch plane at a time, and (for a launch
+//! that leans towards or away from the camera) how far beyond that plane
+//! it is: the ball is then drawn where it is, in perspective — nearer balls
+//! larger and further from the image centre.
+//!
+//! Randomness is deterministic for a seed: the scene (dirt) from the seed,
+//! each frame's jitter from its own ChaCha stream, so the truth of any frame
+//! can be computed without rendering it, and each pixel's noise from a
+//! counter-based generator keyed by the seed, the frame and the pixel, so
+//! any region can be rendered on its own ([`SimCamera::render_region`]).
+
+use crate::model::ball::BallModel;
+use crate::profile::{BallColor, Profile};
+use crate::vision::calib::PlaneCamera;
+use crate::vision::detect::RectPx;
+use crate::vision::source::FrameSource;
+use crate::vision::{Frame, VisionError};
+use opencv::core::{Mat, Scalar, CV_8UC3};
+use opencv::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal, StandardNormal};
+use std::sync::Arc;
+
+/// Where the ball is: its centre (x_m, height_m) in the launch plane at time
+/// `t_s`, or `None` when it is not in the scene (in the tube, or landed).
+pub trait BallTruth: Send + Sync {
+    fn position_m(&self, t_s: f64) -> Option<(f64, f64)>;
+    /// How far beyond the launch plane (away from the camera) the ball is
+    /// at `t_s`, metres; negative nearer the camera.
+    fn beyond_plane_m(&self, _t_s: f64) -> f64 {
+        0.0
+    }
+}
+
+impl<F> BallTruth for F
+where
+    F: Fn(f64) -> Option<(f64, f64)> + Send + Sync,
+{
+    fn position_m(&self, t_s: f64) -> Option<(f64, f64)> {
+        self(t_s)
+    }
+}
+
+/// A launch close to vertical: height from the drag model's closed forms
+/// (E9/E10) with the vertical part of the launch speed, and a small
+/// sideways drift whose speed decays with drag along the path
+/// (dvx/dt = −k·|v|·vx, so vx = vx0·exp(−k·path length)): across the image
+/// (`angle_rad`) and, at `beyond_speed_mps`, along the camera's line of sight.
+#[derive(Debug, Clone)]
+pub struct VerticalLaunch {
+    pub model: BallModel,
+    /// Launch speed along the launch direction.
+    pub speed_mps: f64,
+    /// Angle of the launch from vertical (positive to the right).
+    pub angle_rad: f64,
+    pub t_launch_s: f64,
+    /// How far the floor is below the launch point (the ball leaves the scene there).
+    pub floor_below_m: f64,
+    /// The launch's sideways speed away from the camera (beyond the launch
+    /// plane), m/s: 0 for a launch within the plane.
+    pub beyond_speed_mps: f64,
+    landing_s: f64,
+    dt_s: f64,
+    /// The drift per m/s of sideways launch speed, metres, every `dt_s`.
+    drift_table_s: Vec<f64>,
+}
+
+impl VerticalLaunch {
+    pub fn new(
+        model: BallModel,
+        speed_mps: f64,
+        angle_rad: f64,
+        t_launch_s: f64,
+        floor_below_m: f64,
+    ) -> Result<Self, VisionError> {
+        if !(speed_mps.is_finite() && speed_mps > 0.0) {
+            return Err(VisionError::Config {
+                field: "launch speed",
+                message: format!("must be positive, got {speed_mps}"),
+            });
+        }
+        if !(angle_rad.is_finite() && angle_rad.abs() < 0.5) {
+            return Err(VisionError::Config {
+                field: "launch angle",
+                message: format!("must be within ±0.5 rad of vertical, got {angle_rad}"),
+            });
+        }
+        if !(t_launch_s.is_finite() && floor_below_m.is_finite() && floor_below_m >= 0.0) {
+            return Err(VisionError::Config {
+                field: "launch",
+                message: "launch time and floor depth must be finite (floor ≥ 0)".into(),
+            });
+        }
+        let v_vert = speed_mps * angle_rad.cos();
+        let landing_s = model
+            .predict(v_vert, -floor_below_m)
+            .map_err(|e| VisionError::Config {
+                field: "launch",
+                message: e.to_string(),
+            })?
+            .strike_time_s;
+        let apex_m = model.apex_height_m(v_vert);
+        let dt_s = 1e-3;
+        let n = (landing_s / dt_s).ceil() as usize + 2;
+        // The sideways speed per m/s launched: it decays with the path flown.
+        let decay_at = |tau: f64| {
+            let (h, v) = model.vertical_state(v_vert, tau);
+            let path = if v >= 0.0 { h } else { 2.0 * apex_m - h };
+            (-model.k_per_m * path).exp()
+        };
+        let mut drift_table_s = Vec::with_capacity(n);
+        let mut x = 0.0;
+        let mut prev = decay_at(0.0);
+        drift_table_s.push(0.0);
+        for i in 1..n {
+            let v = decay_at(i as f64 * dt_s);
+            x += 0.5 * (prev + v) * dt_s;
+            prev = v;
+            drift_table_s.push(x);
+        }
+        Ok(Self {
+            model,
+            speed_mps,
+            angle_rad,
+            t_launch_s,
+            floor_below_m,
+            beyond_speed_mps: 0.0,
+            landing_s,
+            dt_s,
+            drift_table_s,
+        })
+    }
+
+    /// The same launch leaning away from the camera at `v_mps` sideways
+    /// (towards it when negative).
+    pub fn with_beyond_speed_mps(mut self, v_mps: f64) -> Result<Self, VisionError> {
+        if !v_mps.is_finite() || v_mps.abs() > 0.5 * self.speed_mps {
+            return Err(VisionError::Config {
+                field: "launch",
+                message: format!(
+                    "a sideways speed of {v_mps} m/s along the line of sight is not close to vertical"
+                ),
+            });
+        }
+        self.beyond_speed_mps = v_mps;
+        Ok(self)
+    }
+
+    /// The sideways drift per m/s of sideways launch speed `tau_s` after
+    /// the launch, metres (0 outside the flight).
+    fn drift_per_speed_s(&self, tau_s: f64) -> f64 {
+        if !(0.0..=self.landing_s).contains(&tau_s) {
+            return 0.0;
+        }
+        let f = tau_s / self.dt_s;
+        let i = (f.floor() as usize).min(self.drift_table_s.len().saturating_sub(2));
+        let w = (f - i as f64).clamp(0.0, 1.0);
+        self.drift_table_s[i] * (1.0 - w) + self.drift_table_s[i + 1] * w
+    }
+
+    /// A launch as the profile's launcher makes them: speed from
+    /// `speed_mean_mps ± speed_sigma_mps`, angle from `angle_sigma_rad`.
+    pub fn random(
+        profile: &Profile,
+        rng: &mut impl Rng,
+        t_launch_s: f64,
+    ) -> Result<Self, VisionError> {
+        let l = &profile.launcher;
+        let speed = Normal::new(l.speed_mean_mps, l.speed_sigma_mps.max(0.0))
+            .map_err(|e| VisionError::Config {
+                field: "launcher.speed_sigma_mps",
+                message: e.to_string(),
+            })?
+            .sample(rng)
+            .max(0.5);
+        let angle = Normal::new(0.0, l.angle_sigma_rad.max(0.0))
+            .map_err(|e| VisionError::Config {
+                field: "launcher.angle_sigma_rad",
+                message: e.to_string(),
+            })?
+            .sample(rng)
+            .clamp(-0.3, 0.3);
+        Self::new(
+            BallModel::from_profile(profile),
+            speed,
+            angle,
+            t_launch_s,
+            l.height_above_floor_m.max(0.0),
+        )
+    }
+
+    /// The vertical part of the launch speed: what the track fit estimates.
+    pub fn vertical_speed_mps(&self) -> f64 {
+        self.speed_mps * self.angle_rad.cos()
+    }
+
+    /// Time (simulation clock) when the ball reaches the floor.
+    pub fn landing_time_s(&self) -> f64 {
+        self.t_launch_s + self.landing_s
+    }
+}
+
+impl BallTruth for VerticalLaunch {
+    fn position_m(&self, t_s: f64) -> Option<(f64, f64)> {
+        let tau = t_s - self.t_launch_s;
+        if !(0.0..=self.landing_s).contains(&tau) {
+            return None;
+        }
+        let (h, _) = self.model.vertical_state(self.vertical_speed_mps(), tau);
+        let x = self.speed_mps * self.angle_rad.sin() * self.drift_per_speed_s(tau);
+        Some((x, h))
+    }
+
+    fn beyond_plane_m(&self, t_s: f64) -> f64 {
+        self.beyond_speed_mps * self.drift_per_speed_s(t_s - self.t_launch_s)
+    }
+}
+
+/// Everything the simulated camera needs besides its geometry.
+#[derive(Debug, Clone)]
+pub struct SimCameraConfig {
+    pub width_px: u32,
+    pub height_px: u32,
+    pub frame_rate_hz: f64,
+    pub exposure_s: f64,
+    /// Sensor noise, grey levels (standard deviation, each channel).
+    pub noise_sigma: f64,
+    /// Capture-to-host delay added to every host timestamp.
+    pub latency_s: f64,
+    /// Standard deviation of the host timestamps' jitter.
+    pub jitter_s: f64,
+    pub dirt_specks: u32,
+    pub ball_color: BallColor,
+    pub ball_diameter_m: f64,
+    /// Darkest background level, grey levels.
+    pub background_level: f64,
+    /// Extra brightness across the frame (a ramp towards the bottom right).
+    pub gradient_level: f64,
+    /// Mid-exposure time of frame 0, simulation clock.
+    pub first_frame_s: f64,
+    /// Frames the source delivers before it ends.
+    pub frames: u64,
+    /// Scene brightness (light and sensor gain): scales the background,
+    /// dirt, glints and the ball before the sensor clips at 255. 1 = the
+    /// profile's lab.
+    pub gain: f64,
+    /// Static glints: small bright specular spots on the background, up to
+    /// the ball's size.
+    pub glints: u32,
+}
+
+impl SimCameraConfig {
+    pub fn from_profile(p: &Profile, frames: u64) -> Self {
+        let c = &p.camera;
+        Self {
+            width_px: c.width_px,
+            height_px: c.height_px,
+            frame_rate_hz: c.frame_rate_hz,
+            exposure_s: c.exposure_s,
+            noise_sigma: c.noise_sigma,
+            latency_s: c.latency_s,
+            jitter_s: c.jitter_s,
+            dirt_specks: c.dirt_specks,
+            ball_color: c.ball_color,
+            ball_diameter_m: p.ball.diameter_m,
+            background_level: 10.0,
+            gradient_level: 28.0,
+            first_frame_s: 0.0,
+            frames,
+            gain: 1.0,
+            glints: 0,
+        }
+    }
+
+    fn check(&self) -> Result<(), VisionError> {
+        let bad =
+            |field: &'static str, message: String| Err(VisionError::Config { field, message });
+        if self.width_px == 0
+            || self.height_px == 0
+            || self.width_px > 8192
+            || self.height_px > 8192
+        {
+            return bad(
+                "camera.width_px",
+                format!("{}×{} is not a usable size", self.width_px, self.height_px),
+            );
+        }
+        if !(self.frame_rate_hz.is_finite() && self.frame_rate_hz > 0.0) {
+            return bad(
+                "camera.frame_rate_hz",
+                format!("must be positive, got {}", self.frame_rate_hz),
+            );
+        }
+        if !(self.exposure_s.is_finite()
+            && self.exposure_s >= 0.0
+            && self.exposure_s <= 1.0 / self.frame_rate_hz)
+        {
+            return bad(
+                "camera.exposure_s",
+                format!("must be within [0, frame period], got {}", self.exposure_s),
+            );
+        }
+        if !(self.gain.is_finite() && self.gain > 0.0 && self.gain <= 10.0) {
+            return bad("gain", format!("must be in (0, 10], got {}", self.gain));
+        }
+        if self.glints > 10_000 || self.dirt_specks > 100_000 {
+            return bad(
+                "camera.dirt_specks",
+                format!(
+                    "{} specks and {} glints is not a usable scene",
+                    self.dirt_specks, self.glints
+                ),
+            );
+        }
+        for (f, v) in [
+            ("camera.noise_sigma", self.noise_sigma),
+            ("camera.jitter_s", self.jitter_s),
+            ("ball.diameter_m", self.ball_diameter_m),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(f, format!("must be zero or positive, got {v}"));
+            }
+        }
+        if !(self.latency_s.is_finite() && self.first_frame_s.is_finite()) {
+            return bad("camera.latency_s", "must be finite".into());
+        }
+        Ok(())
+    }
+
+    /// Ball radiance per channel (B, G, R), in grey levels before the sensor
+    /// clips at 255: the ball is brighter than the sensor's range, so most of
+    /// its pixels read 255, as the report's histograms show. The report's
+    /// green ball also has most pixels above 150 in all three channels: a
+    /// light green, saturated in green, a little darker in blue and red.
+    /// An orange ball is bright in red, half that in green, dark in blue.
+    /// All scaled by `gain`.
+    pub fn ball_radiance_bgr(&self) -> [f32; 3] {
+        let r = match self.ball_color {
+            BallColor::White => [300.0, 300.0, 300.0],
+            BallColor::Orange => [40.0, 150.0, 310.0],
+            BallColor::Green => [240.0, 320.0, 250.0],
+        };
+        r.map(|c| (c * self.gain) as f32)
+    }
+}
+
+/// The truth about one simulated frame.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct FrameTruth {
+    pub index: u64,
+    /// Mid-exposure time, simulation clock.
+    pub t_mid_s: f64,
+    /// The host timestamp the frame carries (mid-exposure + latency + jitter).
+    pub t_host_s: f64,
+    /// The ball's world position at mid-exposure, when it is in the scene.
+    pub position_m: Option<(f64, f64)>,
+    /// Centroid of the blurred ball's image (mean of the disc centres over
+    /// the exposure), pixels.
+    pub centroid_px: Option<(f64, f64)>,
+    /// The whole ball is in the picture during the whole exposure, clear of
+    /// the outermost row and column of pixels.
+    pub fully_in_view: bool,
+    /// No part of the ball is in the picture at any time of the exposure.
+    pub absent: bool,
+}
+
+/// The simulated camera's geometry, truth and timing: enough to compute any
+/// frame's truth without rendering it. Cheap to clone.
+#[derive(Clone)]
+pub struct SimView {
+    pub config: SimCameraConfig,
+    pub camera: PlaneCamera,
+    pub truth: Arc<dyn BallTruth>,
+    pub seed: u64,
+}
+
+struct SubSample {
+    u_px: f64,
+    v_px: f64,
+    r_px: f64,
+}
+
+impl SimView {
+    fn frame_rng(&self, index: u64) -> ChaCha8Rng {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(index.wrapping_add(1));
+        rng
+    }
+
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.config.frame_rate_hz
+    }
+
+    /// Mid-exposure time (simulation clock) of a frame.
+    pub fn t_mid_s(&self, index: u64) -> f64 {
+        self.config.first_frame_s + index as f64 * self.period_s()
+    }
+
+    fn host_stamp(&self, index: u64, rng: &mut ChaCha8Rng) -> f64 {
+        let z: f64 = StandardNormal.sample(rng);
+        self.t_mid_s(index) + self.config.latency_s + self.config.jitter_s * z
+    }
+
+    fn sub_samples(&self, index: u64) -> (Vec<Option<SubSample>>, usize) {
+        let t_mid = self.t_mid_s(index);
+        let half = 0.5 * self.config.exposure_s;
+        let radius_m = 0.5 * self.config.ball_diameter_m;
+        let fx = self.camera.intrinsics.fx_px;
+        let at = |t: f64| -> Option<SubSample> {
+            let (x, h) = self.truth.position_m(t)?;
+            let beyond = self.truth.beyond_plane_m(t);
+            let (u, v) = self.camera.project_beyond(x, h, beyond)?;
+            let depth = self.camera.depth_beyond_m(x, h, beyond);
+            Some(SubSample {
+                u_px: u,
+                v_px: v,
+                r_px: fx * radius_m / depth,
+            })
+        };
+        // Enough sub-samples that consecutive discs are ≤ 0.2 px apart.
+        let a = at(t_mid - half);
+        let b = at(t_mid + half);
+        let len = match (&a, &b) {
+            (Some(a), Some(b)) => (a.u_px - b.u_px).hypot(a.v_px - b.v_px),
+            _ => 50.0,
+        };
+        let n = if self.config.exposure_s == 0.0 {
+            1
+        } else {
+            ((len / 0.2).ceil() as usize + 2).clamp(8, 400)
+        };
+        let subs = (0..n)
+            .map(|i| {
+                let t = if n == 1 {
+                    t_mid
+                } else {
+                    t_mid - half + (i as f64 + 0.5) / n as f64 * self.config.exposure_s
+                };
+                at(t)
+            })
+            .collect();
+        (subs, n)
+    }
+
+    /// The truth of one frame.
+    pub fn truth_at(&self, index: u64) -> FrameTruth {
+        let mut rng = self.frame_rng(index);
+        let t_host_s = self.host_stamp(index, &mut rng);
+        let t_mid_s = self.t_mid_s(index);
+        let (subs, n) = self.sub_samples(index);
+        let (w, h) = (
+            f64::from(self.config.width_px),
+            f64::from(self.config.height_px),
+        );
+        let mut sum = (0.0, 0.0);
+        let mut count = 0usize;
+        let mut fully = true;
+        let mut any_overlap = false;
+        for s in &subs {
+            match s {
+                Some(s) => {
+                    sum.0 += s.u_px;
+                    sum.1 += s.v_px;
+                    count += 1;
+                    // Clear of the outermost pixel rows and columns: a
+                    // particle touching the border cannot be told from one
+                    // the border cuts, so the detector refuses those.
+                    let inside = s.u_px - s.r_px >= 0.5
+                        && s.u_px + s.r_px <= w - 1.5
+                        && s.v_px - s.r_px >= 0.5
+                        && s.v_px + s.r_px <= h - 1.5;
+                    fully &= inside;
+                    let overlaps = s.u_px + s.r_px > -0.5
+                        && s.u_px - s.r_px < w - 0.5
+                        && s.v_px + s.r_px > -0.5
+                        && s.v_px - s.r_px < h - 0.5;
+                    any_overlap |= overlaps;
+                }
+                None => fully = false,
+            }
+        }
+        FrameTruth {
+            index,
+            t_mid_s,
+            t_host_s,
+            position_m: self.truth.position_m(t_mid_s),
+            centroid_px: (count > 0).then(|| (sum.0 / count as f64, sum.1 / count as f64)),
+            fully_in_view: fully && count == n,
+            absent: !any_overlap,
+        }
+    }
+}
+
+pub(crate) const NOISE_TABLE_BITS: u32 = 16;
+
+/// The simulated camera as a [`FrameSource`].
+/// What a camera looks at when no ball is in view: the background's
+/// gradient, dirt and glints (as f32 BGR and rounded to bytes), drawn once
+/// for a scene seed and shared by every launch the camera watches.
+#[derive(Clone)]
+pub struct Scene {
+    background: Arc<[f32]>,
+    background_u8: Arc<[u8]>,
+}
+
+impl Scene {
+    /// The scene `config` describes, its dirt and glints placed by `seed`.
+    pub fn render(config: &SimCameraConfig, seed: u64) -> Self {
+        let background: Arc<[f32]> = SimCamera::render_background(config, seed).into();
+        let background_u8 = background.iter().map(|&v| to_u8(v)).collect();
+        Self {
+            background,
+            background_u8,
+        }
+    }
+}
+
+pub struct SimCamera {
+    view: SimView,
+    /// Background (gradient + dirt) as f32 BGR, row-major.
+    background: Arc<[f32]>,
+    /// The background rounded to bytes: the frame outside a rendered region.
+    background_u8: Arc<[u8]>,
+    /// Quantiles of N(0, noise_sigma): a uniform 16-bit index gives a normal sample.
+    noise: Arc<[f32]>,
+    next: u64,
+}
+
+fn disc_coverage(d_px: f64, r_px: f64) -> f64 {
+    (r_px + 0.5 - d_px).clamp(0.0, 1.0)
+}
+
+impl SimCamera {
+    pub fn new(
+        config: SimCameraConfig,
+        camera: PlaneCamera,
+        truth: Arc<dyn BallTruth>,
+        seed: u64,
+    ) -> Result<Self, VisionError> {
+        config.check()?;
+        let scene = Scene::render(&config, seed);
+        Self::in_scene(config, camera, truth, seed, &scene)
+    }
+
+    /// As [`SimCamera::new`], in a scene drawn before ([`Scene::render`]:
+    /// the same background, dirt and glints for every launch the camera
+    /// watches); `seed` keys the sensor noise and the stamps' jitter.
+    pub fn in_scene(
+        config: SimCameraConfig,
+        camera: PlaneCamera,
+        truth: Arc<dyn BallTruth>,
+        seed: u64,
+        scene: &Scene,
+    ) -> Result<Self, VisionError> {
+        config.check()?;
+        let n = config.width_px as usize * config.height_px as usize * 3;
+        if scene.background.len() != n {
+            return Err(VisionError::Config {
+                field: "camera",
+                message: format!(
+                    "the scene was drawn for another frame size ({} values, {}x{} needs {n})",
+                    scene.background.len(),
+                    config.width_px,
+                    config.height_px
+                ),
+            });
+        }
+        let noise = noise_table(config.noise_sigma)?;
+        Ok(Self {
+            view: SimView {
+                config,
+                camera,
+                truth,
+                seed,
+            },
+            background: scene.background.clone(),
+            background_u8: scene.background_u8.clone(),
+            noise,
+            next: 0,
+        })
+    }
+
+    /// The profile's camera watching one launch.
+    pub fn from_profile(
+        profile: &Profile,
+        truth: Arc<dyn BallTruth>,
+        frames: u64,
+        seed: u64,
+    ) -> Result<Self, VisionError> {
+        Self::new(
+            SimCameraConfig::from_profile(profile, frames),
+            PlaneCamera::from_profile(&profile.camera)?,
+            truth,
+            seed,
+        )
+    }
+
+    fn render_background(cfg: &SimCameraConfig, seed: u64) -> Vec<f32> {
+        let (w, h) = (cfg.width_px as usize, cfg.height_px as usize);
+        let mut bg = vec![0f32; w * h * 3];
+        // A lighting ramp, slightly warmer in blue like the report's background.
+        let tint = [1.15f64, 1.0, 0.95];
+        for y in 0..h {
+            for x in 0..w {
+                let ramp = 0.65 * y as f64 / h as f64 + 0.35 * x as f64 / w as f64;
+                let level = (cfg.background_level + cfg.gradient_level * ramp) * cfg.gain;
+                let i = (y * w + x) * 3;
+                for c in 0..3 {
+                    bg[i + c] = (level * tint[c]) as f32;
+                }
+            }
+        }
+        // Dirt: small specks, blue up to ~210, red and green under 141.
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(0);
+        for _ in 0..cfg.dirt_specks {
+            let cx = rng.random_range(0.0..w as f64);
+            let cy = rng.random_range(0.0..h as f64);
+            let r = rng.random_range(0.4..1.6);
+            let colour = [
+                rng.random_range(150.0..210.0) * cfg.gain,
+                rng.random_range(60.0..122.0) * cfg.gain,
+                rng.random_range(60.0..122.0) * cfg.gain,
+            ];
+            Self::splat(&mut bg, w, h, cx, cy, r, colour);
+        }
+        // Glints: near-white spots from sub-pixel up to the ball's size
+        // (radius 0.6–3.5 px), their own stream so adding them leaves the
+        // dirt where it was.
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(u64::MAX);
+        for _ in 0..cfg.glints {
+            let cx = rng.random_range(0.0..w as f64);
+            let cy = rng.random_range(0.0..h as f64);
+            let r = rng.random_range(0.6..3.5);
+            let level = rng.random_range(200.0..420.0) * cfg.gain;
+            let colour = [level * 0.97, level, level * 0.95];
+            Self::splat(&mut bg, w, h, cx, cy, r, colour);
+        }
+        bg
+    }
+
+    /// Paint a disc of `colour` (anti-aliased by coverage) into `bg`.
+    fn splat(bg: &mut [f32], w: usize, h: usize, cx: f64, cy: f64, r: f64, colour: [f64; 3]) {
+        {
+            let (x0, x1) = (
+                (cx - r - 1.0).floor().max(0.0) as usize,
+                ((cx + r + 1.0).ceil() as usize).min(w - 1),
+            );
+            let (y0, y1) = (
+                (cy - r - 1.0).floor().max(0.0) as usize,
+                ((cy + r + 1.0).ceil() as usize).min(h - 1),
+            );
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let d = (x as f64 - cx).hypot(y as f64 - cy);
+                    let a = disc_coverage(d, r) as f32;
+                    if a > 0.0 {
+                        let i = (y * w + x) * 3;
+                        for c in 0..3 {
+                            bg[i + c] = bg[i + c] * (1.0 - a) + colour[c] as f32 * a;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    pub fn view(&self) -> &SimView {
+        &self.view
+    }
+
+    /// The same camera (geometry, truth, seed) with its settings changed.
+    pub fn reconfigured(
+        self,
+        change: impl FnOnce(&mut SimCameraConfig),
+    ) -> Result<Self, VisionError> {
+        let mut config = self.view.config.clone();
+        change(&mut config);
+        Self::new(config, self.view.camera, self.view.truth, self.view.seed)
+    }
+
+    /// `frames` frames of the same scene (background, dirt, glints, light)
+    /// with no ball, their noise independent of this camera's frames: what
+    /// `calibrate background` sees with the ball taken away.
+    pub fn empty_scene(&self, frames: u64) -> Result<Vec<Mat>, VisionError> {
+        let none: Arc<dyn BallTruth> = Arc::new(|_t: f64| None);
+        let cam = Self::new(
+            SimCameraConfig {
+                frames,
+                ..self.view.config.clone()
+            },
+            self.view.camera,
+            none,
+            self.view.seed,
+        )?;
+        (0..frames)
+            .map(|i| cam.render((1 << 40) + i).map(|(m, _)| m))
+            .collect()
+    }
+
+    /// The whole frame, as a region.
+    pub fn full_frame(&self) -> RectPx {
+        RectPx {
+            x: 0,
+            y: 0,
+            width: self.view.config.width_px as i32,
+            height: self.view.config.height_px as i32,
+        }
+    }
+
+    /// Render frame `index` (8-bit BGR) and its host timestamp.
+    pub fn render(&self, index: u64) -> Result<(Mat, f64), VisionError> {
+        let mut img = Mat::default();
+        let t_host = self.render_region_into(index, self.full_frame(), &mut img)?;
+        Ok((img, t_host))
+    }
+
+    /// Render frame `index` only inside `region` (clipped to the frame),
+    /// and its host timestamp. Inside the region every pixel is exactly what
+    /// [`SimCamera::render`] gives (each pixel's noise is drawn on its own,
+    /// whatever else is rendered); outside it the frame holds the noiseless
+    /// background. For a consumer that reads only that region: the strike's
+    /// detector reads its band.
+    pub fn render_region(&self, index: u64, region: RectPx) -> Result<(Mat, f64), VisionError> {
+        let mut img = self.noiseless_background()?;
+        let t_host = self.render_region_into(index, region, &mut img)?;
+        Ok((img, t_host))
+    }
+
+    /// The background without noise, ball or anything else that changes
+    /// from frame to frame, 8-bit BGR.
+    pub fn noiseless_background(&self) -> Result<Mat, VisionError> {
+        let cfg = &self.view.config;
+        let mut m = Mat::new_rows_cols_with_default(
+            cfg.height_px as i32,
+            cfg.width_px as i32,
+            CV_8UC3,
+            Scalar::all(0.0),
+        )?;
+        m.data_bytes_mut()?.copy_from_slice(&self.background_u8);
+        Ok(m)
+    }
+
+    /// As [`SimCamera::render_region`], into `frame`, returning the host
+    /// timestamp: a frame buffer kept from one render to the next is not
+    /// allocated or filled again. When `frame` is not an 8-bit BGR picture
+    /// of this camera's size it is first made one, holding the noiseless
+    /// background; otherwise only the region is written, and the pixels
+    /// outside it keep what they held (the background, in a buffer only
+    /// ever rendered into by this camera).
+    pub fn render_region_into(
+        &self,
+        index: u64,
+        region: RectPx,
+        frame: &mut Mat,
+    ) -> Result<f64, VisionError> {
+        let cfg = &self.view.config;
+        let (w, h) = (cfg.width_px as usize, cfg.height_px as usize);
+        let mut rng = self.view.frame_rng(index);
+        let t_host = self.view.host_stamp(index, &mut rng);
+        let (x0, y0, x1, y1) = clip_region(region, w, h);
+        let usable = frame.typ() == CV_8UC3
+            && frame.is_continuous()
+            && (frame.cols() as usize, frame.rows() as usize) == (w, h);
+        if !usable {
+            *frame = self.noiseless_background()?;
+        }
+        let img = frame;
+        let noise: &NoiseTable = self
+            .noise
+            .as_ref()
+            .try_into()
+            .map_err(|_| VisionError::Fit("the noise table has the wrong length".into()))?;
+        // Each byte's noise on its own: its index in the frame hashed with
+        // the frame's key (w·h·3 < 2³²: the size is checked).
+        let key = frame_noise_key(self.view.seed, index);
+        {
+            let out = img.data_bytes_mut()?;
+            for y in y0..y1 {
+                let (q0, q1) = ((y * w + x0) * 3, (y * w + x1) * 3);
+                noisy_bytes(
+                    &mut out[q0..q1],
+                    &self.background[q0..q1],
+                    q0 as u32,
+                    key,
+                    noise,
+                );
+            }
+        }
+        // The ball: coverage of the disc averaged over the exposure's sub-samples.
+        let (subs, n) = self.view.sub_samples(index);
+        let present: Vec<&SubSample> = subs.iter().flatten().collect();
+        if !present.is_empty() && x1 > x0 && y1 > y0 {
+            let mut bx0 = f64::INFINITY;
+            let mut bx1 = f64::NEG_INFINITY;
+            let mut by0 = f64::INFINITY;
+            let mut by1 = f64::NEG_INFINITY;
+            for s in &present {
+                bx0 = bx0.min(s.u_px - s.r_px - 1.0);
+                bx1 = bx1.max(s.u_px + s.r_px + 1.0);
+                by0 = by0.min(s.v_px - s.r_px - 1.0);
+                by1 = by1.max(s.v_px + s.r_px + 1.0);
+            }
+            // The ball's box within the rendered region (inclusive).
+            let xa = (bx0.floor().max(x0 as f64)) as usize;
+            let ya = (by0.floor().max(y0 as f64)) as usize;
+            let xb = bx1.ceil().min(x1 as f64 - 1.0);
+            let yb = by1.ceil().min(y1 as f64 - 1.0);
+            if xb >= 0.0 && yb >= 0.0 && (xa as f64) <= xb && (ya as f64) <= yb {
+                let (xb, yb) = (xb as usize, yb as usize);
+                let radiance = cfg.ball_radiance_bgr();
+                let out = img.data_bytes_mut()?;
+                for y in ya..=yb {
+                    for x in xa..=xb {
+                        let mut cov = 0.0;
+                        for s in &present {
+                            let d = (x as f64 - s.u_px).hypot(y as f64 - s.v_px);
+                            cov += disc_coverage(d, s.r_px);
+                        }
+                        let a = (cov / n as f64) as f32;
+                        if a <= 0.0 {
+                            continue;
+                        }
+                        let q = (y * w + x) * 3;
+                        for c in 0..3 {
+                            let nz = noise[noise_index(key, (q + c) as u32)];
+                            let v = self.background[q + c] * (1.0 - a) + radiance[c] * a + nz;
+                            out[q + c] = to_u8(v);
+                        }
+                    }
+                }
+            }
+        }
+        Ok(t_host)
+    }
+}
+
+/// `region` clipped to a `w`×`h` frame: columns x0..x1, rows y0..y1
+/// (empty when it lies outside).
+fn clip_region(r: RectPx, w: usize, h: usize) -> (usize, usize, usize, usize) {
+    let clip = |a: i32, len: usize| (a.max(0) as usize).min(len);
+    let x0 = clip(r.x, w);
+    let y0 = clip(r.y, h);
+    let x1 = clip(r.x.saturating_add(r.width.max(0)), w).max(x0);
+    let y1 = clip(r.y.saturating_add(r.height.max(0)), h).max(y0);
+    (x0, y0, x1, y1)
+}
+
+impl FrameSource for SimCamera {
+    fn next_frame(&mut self) -> Result<Option<Frame>, VisionError> {
+        if self.next >= self.view.config.frames {
+            return Ok(None);
+        }
+        let index = self.next;
+        let (image, t_s) = self.render(index)?;
+        self.next += 1;
+        Ok(Some(Frame { image, t_s, index }))
+    }
+    fn nominal_period_s(&self) -> Option<f64> {
+        Some(self.view.period_s())
+    }
+    fn describe(&self) -> String {
+        format!(
+            "simulated camera {}×{} at {} Hz",
+            self.view.config.width_px, self.view.config.height_px, self.view.config.frame_rate_hz
+        )
+    }
+}
+
+/// One simulated launch: its truth and the camera that watches it.
+pub struct SimLaunch {
+    pub launch: Arc<VerticalLaunch>,
+    pub camera: SimCamera,
+}
+
+/// `n` launches as the profile's launcher and camera make them, deterministic
+/// for `seed`. Each runs from a little before the launch until the ball has
+/// left the picture.
+pub fn simulate_launches(
+    profile: &Profile,
+    n: u32,
+    seed: u64,
+) -> Result<Vec<SimLaunch>, VisionError> {
+    simulate_launches_with(
+        profile,
+        PlaneCamera::from_profile(&profile.camera)?,
+        n,
+        seed,
+    )
+}
+
+/// As [`simulate_launches`], seen through `camera` (the simulated world's
+/// camera, whose pose and lens differ from the profile's).
+pub fn simulate_launches_with(
+    profile: &Profile,
+    camera: PlaneCamera,
+    n: u32,
+    seed: u64,
+) -> Result<Vec<SimLaunch>, VisionError> {
+    let plane = camera;
+    let mut out = Vec::with_capacity(n as usize);
+    for i in 0..n {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(1_000_000 + u64::from(i));
+        let t_launch = rng.random_range(0.10..0.30);
+        let launch = Arc::new(VerticalLaunch::random(profile, &mut rng, t_launch)?);
+        let end_s = launch.landing_time_s() + 0.25;
+        let frames = (end_s * profile.camera.frame_rate_hz).ceil().max(1.0) as u64;
+        let cam_seed = seed ^ (u64::from(i) + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let camera = SimCamera::new(
+            SimCameraConfig::from_profile(profile, frames),
+            plane,
+            launch.clone(),
+            cam_seed,
+        )?;
+        out.push(SimLaunch { launch, camera });
+    }
+    Ok(out)
+}
+
+mod noise;
+mod pairs;
+use noise::{frame_noise_key, noise_index, noise_table, noisy_bytes, to_u8, NoiseTable};
+pub use pairs::simulate_launch_pairs;
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,13 @@
+//! The simulated world: what the rig and its cameras really are on a given
+//! seed (the truth a real lab never sees), the cameras that render it, and
+//! the scorers that judge the vision and its calibrations against it. It
+//! stands below the rig (the simulated rig and the emulator run in a world)
+//! and above the vision it renders frames for.
+
+pub mod camera;
+pub mod eval;
+pub mod eval_two;
+pub mod launch_calib;
+pub mod world;
+
+pub use camera::{BallTruth, SimCamera, SimCameraConfig, VerticalLaunch};

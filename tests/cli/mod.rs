@@ -1,0 +1,3 @@
+//! The physics and closed-loop commands through the real binary.
+mod physics;
+mod servo;

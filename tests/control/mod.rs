@@ -1,0 +1,4 @@
+//! Controllers, Riccati design and the servo loop.
+mod design;
+mod loops;
+mod servo;

@@ -1,0 +1,17 @@
+//! The integration suite: one test binary, a module per area. Shared helpers
+//! (run the binary, parse its JSON, tmux, a pty emulator, a kill-on-drop
+//! child) live in `support`.
+
+mod support;
+
+mod bad_inputs;
+mod cli;
+mod control;
+mod export;
+mod ident;
+mod models;
+mod profile;
+mod rig;
+mod roundtrip;
+mod tui;
+mod vision;

@@ -1,0 +1,841 @@
+//! The serial rig end to end over a real pseudo-terminal pair: the emulated
+//! board (`ballstriker emulate --pty`, a child process) on the master end,
+//! the host (`--rig serial:<path>`) on the slave end, no port mocked.
+//! The tests take turns (a lock): each runs wall-clock loops that would
+//! disturb the others' timing on a small machine.
+
+use serde_json::Value;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::Duration;
+
+static TURN: Mutex<()> = Mutex::new(());
+
+const SEED: &str = "11";
+
+/// One wall-clock rig at a time: each test runs an emulator and a host at
+/// 1 kHz in real time, and on a 2-core machine two at once starve each other
+/// into watchdog trips.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial_lock() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+use crate::support::bin;
+
+struct Emulator {
+    child: Child,
+    path: String,
+    log: PathBuf,
+    /// Where its camera writes frames (`--camera-dir`), if it has one.
+    camera: Option<PathBuf>,
+    _dir: tempfile::TempDir,
+}
+
+impl Emulator {
+    fn start(extra: &[&str]) -> Emulator {
+        Self::start_with(extra, false)
+    }
+
+    /// An emulator with the world's camera writing into a fresh folder.
+    fn with_camera(extra: &[&str]) -> Emulator {
+        Self::start_with(extra, true)
+    }
+
+    fn start_with(extra: &[&str], camera: bool) -> Emulator {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("emulator.jsonl");
+        let camera = camera.then(|| {
+            let c = dir.path().join("camera");
+            std::fs::create_dir(&c).unwrap();
+            c
+        });
+        let camera_args: Vec<&std::ffi::OsStr> = match &camera {
+            Some(c) => vec!["--camera-dir".as_ref(), c.as_os_str()],
+            None => Vec::new(),
+        };
+        let mut child = Command::new(bin())
+            .args([
+                "--seed",
+                SEED,
+                "--world",
+                "perturbed",
+                "emulate",
+                "--pty",
+                "--log",
+            ])
+            .arg(&log)
+            .args(extra)
+            .args(camera_args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let path = line.trim().to_string();
+        assert!(path.starts_with("/dev/"), "first line {line:?}");
+        Emulator {
+            child,
+            path,
+            log,
+            camera,
+            _dir: dir,
+        }
+    }
+
+    fn rig(&self) -> String {
+        format!("serial:{}", self.path)
+    }
+
+    fn events(&self) -> Vec<Value> {
+        std::fs::read_to_string(&self.log)
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| serde_json::from_str(l).ok())
+            .collect()
+    }
+}
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn try_json(logs: &Path, args: &[&str]) -> Result<Value, String> {
+    let out = Command::new(bin())
+        .env("BALLSTRIKER_LOGS", logs)
+        .args(["--seed", SEED, "--world", "perturbed", "--json"])
+        .args(args)
+        .output()
+        .unwrap();
+    if !out.status.success() {
+        return Err(format!(
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        ));
+    }
+    Ok(serde_json::from_slice(&out.stdout).unwrap())
+}
+
+fn run_json(logs: &Path, args: &[&str]) -> Value {
+    try_json(logs, args).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Run `args` against a fresh emulator, once. A watchdog trip fails the
+/// test like any other failure: no retry hides one.
+fn over_emulator(
+    logs: &Path,
+    emu_args: &[&str],
+    args: impl Fn(&str) -> Vec<String>,
+) -> (Value, Emulator) {
+    let emu = Emulator::start(emu_args);
+    let a = args(&emu.rig());
+    let a: Vec<&str> = a.iter().map(|s| s.as_str()).collect();
+    match try_json(logs, &a) {
+        Ok(v) => (v, emu),
+        Err(e) => {
+            let stalls: Vec<Value> = emu
+                .events()
+                .into_iter()
+                .filter(|e| e["event"] == "stall" || e["event"] == "watchdog")
+                .collect();
+            panic!("{e}; the emulator's stall and watchdog events: {stalls:?}")
+        }
+    }
+}
+
+const STEP: [&str; 5] = ["step", "--axis", "tilt", "--target-rad", "0.785"];
+const STEP_SIM_TIME: [&str; 7] = [
+    "--rig",
+    "sim",
+    "step",
+    "--axis",
+    "tilt",
+    "--target-rad",
+    "0.785",
+];
+
+/// Every step metric within 5 % (the steady-state error: or two counts).
+fn compare_steps(serial: &Value, sim: &Value) -> Result<(), String> {
+    for key in [
+        "rise_time_s",
+        "settling_time_s",
+        "overshoot_pct",
+        "peak_torque_nm",
+    ] {
+        let (a, b) = match (serial[key].as_f64(), sim[key].as_f64()) {
+            (Some(a), Some(b)) => (a, b),
+            (None, None) => {
+                eprintln!("{key}: none on either rig");
+                continue;
+            }
+            (a, b) => return Err(format!("{key}: serial {a:?} vs sim {b:?}")),
+        };
+        eprintln!("{key}: serial {a} sim {b} ({:.2} %)", 100.0 * rel(a, b));
+        if rel(a, b) > 0.05 {
+            return Err(format!("{key}: serial {a} vs sim {b}"));
+        }
+    }
+    let (a, b) = (
+        serial["steady_state_error_rad"]
+            .as_f64()
+            .unwrap_or(f64::NAN),
+        sim["steady_state_error_rad"].as_f64().unwrap_or(f64::NAN),
+    );
+    eprintln!("steady_state_error_rad: serial {a} sim {b}");
+    // Within 5 %, or within two encoder counts (1.5 mrad each).
+    if !(rel(a, b) <= 0.05 || (a - b).abs() < 3.1e-3) {
+        return Err(format!("steady-state error: serial {a} vs sim {b}"));
+    }
+    Ok(())
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-12)
+}
+
+#[test]
+fn step_over_a_pty_matches_the_simulated_rig() {
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let logs = tempfile::tempdir().unwrap();
+    // One run over the pty, against the same rig in simulated time
+    // (deterministic for the seed). No retry: the emulator's stalls and the
+    // run's trips are printed with a difference.
+    let (serial, emu) = over_emulator(logs.path(), &[], |rig| {
+        let mut a = vec!["--rig".to_string(), rig.to_string()];
+        a.extend(STEP.iter().map(|s| s.to_string()));
+        a
+    });
+    let stalls: Vec<Value> = emu
+        .events()
+        .into_iter()
+        .filter(|e| {
+            (e["event"] == "stall" && e["gap_us"].as_u64().unwrap_or(0) >= 10_000)
+                || e["event"] == "watchdog"
+        })
+        .collect();
+    drop(emu);
+    let lockstep = run_json(logs.path(), &STEP_SIM_TIME);
+    if let Err(e) = compare_steps(&serial, &lockstep) {
+        panic!(
+            "{e} (stalls seen: {stalls:?}; serial trips {})",
+            serial["trips"]
+        );
+    }
+    let link = &serial["link"];
+    eprintln!("link: {link}");
+    assert!(link["round_trips"].as_u64().unwrap() > 5, "{link}");
+    assert!(link["crc_errors"].as_u64().unwrap() == 0, "{link}");
+    assert_eq!(serial["trips"].as_array().unwrap().len(), 0);
+}
+
+#[test]
+fn track_and_friction_ident_run_over_a_pty() {
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let logs = tempfile::tempdir().unwrap();
+    let (t, emu) = over_emulator(logs.path(), &[], |rig| {
+        [
+            "--rig",
+            rig,
+            "track",
+            "--amplitude-rad",
+            "0.3",
+            "--freq-hz",
+            "1",
+            "--duration-s",
+            "2",
+        ]
+        .map(String::from)
+        .to_vec()
+    });
+    eprintln!("track: {t}");
+    assert_eq!(t["trips"].as_array().unwrap().len(), 0, "{t}");
+    let rms = t["rms_error_rad"].as_f64().unwrap();
+    assert!(rms < 0.05, "tracking RMS {rms}");
+    // The clock estimate against the truth: both ends read CLOCK_MONOTONIC.
+    let truth = emu
+        .events()
+        .iter()
+        .rev()
+        .find_map(|e| e["device_epoch_monotonic_us"].as_f64())
+        .unwrap();
+    let est = t["link"]["clock_offset_us"].as_f64().unwrap();
+    eprintln!(
+        "clock offset: estimate {est} µs, truth {truth} µs, error {:.0} µs, 1σ figure {} µs",
+        est - truth,
+        t["link"]["sync_error_us"]
+    );
+    assert!(
+        (est - truth).abs() < 2000.0,
+        "sync error {} µs",
+        est - truth
+    );
+    drop(emu);
+    let (f, _emu) = over_emulator(logs.path(), &[], |rig| {
+        [
+            "--rig",
+            rig,
+            "ident",
+            "friction",
+            "--axis",
+            "pan",
+            "--voltages",
+            "3,4,5",
+        ]
+        .map(String::from)
+        .to_vec()
+    });
+    for dir in ["positive", "negative"] {
+        let c = f[dir]["coulomb_nm"].as_f64().unwrap();
+        eprintln!(
+            "friction {dir}: coulomb {c} N.m, viscous {}",
+            f[dir]["viscous_nm_s_per_rad"]
+        );
+        assert!(c > 0.0 && c < 1.0, "{f}");
+    }
+}
+
+#[test]
+fn lossy_link_step_completes_and_counts_errors() {
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let logs = tempfile::tempdir().unwrap();
+    let (v, _emu) = over_emulator(
+        logs.path(),
+        &["--drop-rate", "0.05", "--corrupt-rate", "0.05"],
+        |rig| {
+            let mut a = vec!["--rig".to_string(), rig.to_string()];
+            a.extend(STEP.iter().map(|s| s.to_string()));
+            a
+        },
+    );
+    let link = &v["link"];
+    eprintln!("lossy step: {v}");
+    assert!(v["rise_time_s"].as_f64().is_some(), "{v}");
+    assert!(link["crc_errors"].as_u64().unwrap() > 0, "{link}");
+    assert!(link["sequence_gaps"].as_u64().unwrap() > 0, "{link}");
+    assert!(link["device_rx_errors"].as_u64().unwrap() > 0, "{link}");
+}
+
+#[test]
+fn disconnect_zeroes_voltage_within_20_ms_and_the_host_sees_it_within_50_ms() {
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let logs = tempfile::tempdir().unwrap();
+    let emu = Emulator::start(&["--disconnect-after-s", "1"]);
+    let rig = emu.rig();
+    let mut args = vec!["--rig", rig.as_str()];
+    args.extend(STEP);
+    let v = run_json(logs.path(), &args);
+    std::thread::sleep(Duration::from_millis(100));
+    let events = emu.events();
+    let wd = events
+        .iter()
+        .find(|e| e["event"] == "watchdog")
+        .unwrap_or_else(|| panic!("no watchdog event in {events:?}"));
+    let last_valid = wd["last_valid_us"].as_u64().unwrap();
+    let zero = events
+        .iter()
+        .find(|e| e["event"] == "voltage_zero" && e["t_us"].as_u64().unwrap() >= last_valid)
+        .unwrap_or_else(|| panic!("no zero voltage after the last valid frame: {events:?}"));
+    let dt_us = zero["t_us"].as_u64().unwrap() - last_valid;
+    eprintln!("watchdog: {wd}; voltage zero {dt_us} µs after the last valid frame");
+    assert!(
+        dt_us <= 20_000,
+        "voltage zero {dt_us} µs after the last valid frame"
+    );
+    let link = &v["link"];
+    eprintln!("host link: {link}");
+    assert!(link["losses"].as_u64().unwrap() >= 1, "{link}");
+    let silent = link["last_loss_silent_s"].as_f64().unwrap();
+    assert!(silent <= 0.050, "loss declared after {silent} s");
+    assert!(!link["up"].as_bool().unwrap());
+}
+
+#[test]
+fn ports_and_doctor_answer() {
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let logs = tempfile::tempdir().unwrap();
+    let p = run_json(logs.path(), &["ports"]);
+    assert!(p["ports"].is_array());
+    let d = run_json(logs.path(), &["doctor", "--timing-s", "0.5"]);
+    eprintln!("doctor: {d}");
+    let checks = d["checks"].as_array().unwrap();
+    for name in ["cameras", "opencv", "1 kHz thread", "terminal colours"] {
+        assert!(checks.iter().any(|c| c["check"] == name), "{name} missing");
+    }
+    assert!(checks
+        .iter()
+        .all(|c| ["pass", "warn", "fail"].contains(&c["status"].as_str().unwrap())));
+    // Every /dev/video* node is listed (with its modes where readable); no
+    // camera at all is a warning with a fix.
+    let cams = d["cameras"].as_array().unwrap();
+    let nodes = std::fs::read_dir("/dev")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with("video"))
+        .count();
+    assert_eq!(cams.len(), nodes, "{cams:?}");
+    let cam_check = checks.iter().find(|c| c["check"] == "cameras").unwrap();
+    if nodes == 0 {
+        assert_eq!(cam_check["status"], "warn");
+        assert!(cam_check["fix"].as_str().unwrap().contains("webcam"));
+    }
+}
+
+/// Run `args`: the exit status, the JSON report (if one was printed) and stderr.
+fn run_status(logs: &Path, args: &[&str]) -> (i32, Value, String) {
+    let out = Command::new(bin())
+        .env("BALLSTRIKER_LOGS", logs)
+        .args(["--seed", SEED, "--world", "perturbed", "--json"])
+        .args(args)
+        .output()
+        .unwrap();
+    let v = serde_json::from_slice(&out.stdout).unwrap_or(Value::Null);
+    (
+        out.status.code().unwrap_or(-1),
+        v,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn strike_over_a_pty_plans_from_the_emulators_camera() {
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let logs = tempfile::tempdir().unwrap();
+    {
+        let emu = Emulator::with_camera(&[]);
+        let rig = emu.rig();
+        let cam = emu.camera.clone().unwrap();
+        let corrections = logs.path().join("corrections.json");
+        // The landing is typed on a real rig; the world's own is in the
+        // emulator's log, scored below.
+        let (status, v, err) = run_status(
+            logs.path(),
+            &[
+                "--rig",
+                &rig,
+                "strike",
+                "--target-m",
+                "2.0",
+                "--landing-m",
+                "2.0",
+                "--camera-dir",
+                cam.to_str().unwrap(),
+                "--corrections",
+                corrections.to_str().unwrap(),
+                "--reset-corrections",
+            ],
+        );
+        std::thread::sleep(Duration::from_millis(300));
+        let events = emu.events();
+        let stalls: Vec<&Value> = events
+            .iter()
+            .filter(|e| e["event"] == "stall" || e["event"] == "watchdog")
+            .collect();
+        assert_eq!(
+            status, 0,
+            "strike over serial: {v} {err}; stalls {stalls:?}"
+        );
+        assert!(v["abort_reason"].is_null(), "{v}");
+        let states: Vec<&str> = v["states"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["state"].as_str().unwrap())
+            .collect();
+        let at = |name: &str| {
+            states
+                .iter()
+                .position(|s| *s == name)
+                .unwrap_or_else(|| panic!("no {name} in {states:?}"))
+        };
+        assert!(
+            at("tracking") < at("planned") && at("planned") < at("swinging"),
+            "{states:?}"
+        );
+        assert!(at("swinging") < at("struck") && at("struck") < at("done"));
+        // The plan was made from the emulator's frames: the launch speed
+        // the track fit against the world's.
+        let frames_written = events
+            .iter()
+            .filter(|e| e["event"] == "camera_frame")
+            .count();
+        let handed = v["camera_frames"].as_u64().unwrap();
+        assert!(handed >= 6 && handed as usize <= frames_written, "{v}");
+        assert!(v["detections"].as_u64().unwrap() >= 6, "{v}");
+        let launched = events
+            .iter()
+            .find(|e| e["event"] == "ball_launched")
+            .expect("the world's launch in the emulator's log");
+        let v0_true = launched["speed_mps"].as_f64().unwrap()
+            * launched["tilt_from_vertical_rad"].as_f64().unwrap().cos();
+        let v0_est = v["v0_est_mps"].as_f64().unwrap();
+        eprintln!("launch speed: estimate {v0_est:.3} m/s, world {v0_true:.3} m/s");
+        assert!(
+            (v0_est - v0_true).abs() < 0.03 * v0_true,
+            "{v0_est} vs {v0_true}"
+        );
+        // The predicted contact (device time) against the world's.
+        let struck = events
+            .iter()
+            .find(|e| e["event"] == "ball_struck")
+            .unwrap_or_else(|| panic!("the world's ball was not struck: {v}"));
+        let predicted = v["predicted_strike_time_s"].as_f64().unwrap();
+        let contact = struck["t_s"].as_f64().unwrap();
+        let landed = events
+            .iter()
+            .find(|e| e["event"] == "ball_landed")
+            .expect("the world's landing in the emulator's log");
+        let landing_error = landed["distance_m"].as_f64().unwrap() - 2.0;
+        eprintln!(
+            "contact: predicted {predicted:.4} s, world {contact:.4} s, error {:.1} ms; \
+             landing {:.3} m (error {landing_error:+.3} m); {handed} frames of {frames_written} written",
+            (predicted - contact) * 1e3,
+            landed["distance_m"]
+        );
+        // The emulator publishes each frame when it is due; on a loaded
+        // machine its render workers fall behind and frames land late,
+        // stamped late by the host as a late webcam frame would be. The
+        // bound allows the latest of the flight's frames before the plan.
+        let planned_us = v["states"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["state"] == "planned")
+            .unwrap()["t_s"]
+            .as_f64()
+            .unwrap()
+            * 1e6;
+        let launch_us = launched["t_us"].as_f64().unwrap();
+        let late_s = events
+            .iter()
+            .filter(|e| e["event"] == "camera_frame")
+            .filter(|e| {
+                let capture = e["capture_us"].as_f64().unwrap();
+                capture >= launch_us && e["t_us"].as_f64().unwrap() <= planned_us
+            })
+            .map(|e| (e["t_us"].as_f64().unwrap() - e["due_us"].as_f64().unwrap()) * 1e-6)
+            .fold(0.0, f64::max);
+        eprintln!(
+            "latest flight frame before the plan: {:.1} ms late",
+            late_s * 1e3
+        );
+        assert!(
+            (predicted - contact).abs() < 0.015 + late_s,
+            "predicted {predicted} vs contact {contact} (frames up to {late_s} s late)"
+        );
+        assert!(landing_error.abs() < 0.5, "landing error {landing_error} m");
+    }
+}
+
+#[test]
+fn strike_over_a_pty_needs_a_camera_and_names_a_missing_one() {
+    let _one = serial_lock();
+    let logs = tempfile::tempdir().unwrap();
+    // No emulator needed: the options are checked before the port is opened.
+    let (status, _, err) = run_status(
+        logs.path(),
+        &[
+            "--rig",
+            "serial:/dev/pts/999",
+            "strike",
+            "--target-m",
+            "2.0",
+        ],
+    );
+    assert_eq!(status, 2, "{err}");
+    assert!(
+        err.contains("--camera-dir") && err.contains("--device"),
+        "{err}"
+    );
+    let (status, _, err) = run_status(
+        logs.path(),
+        &[
+            "--rig",
+            "serial:/dev/pts/999",
+            "strike",
+            "--target-m",
+            "2.0",
+            "--device",
+            "/dev/video97",
+        ],
+    );
+    assert_eq!(status, 2, "{err}");
+    assert!(err.contains("/dev/video97"), "{err}");
+    let missing = logs.path().join("no-such-folder");
+    let (status, _, err) = run_status(
+        logs.path(),
+        &[
+            "--rig",
+            "serial:/dev/pts/999",
+            "strike",
+            "--camera-dir",
+            missing.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(status, 2, "{err}");
+    assert!(err.contains("no-such-folder"), "{err}");
+}
+
+/// One strike in this process over a real pty (the emulator a child
+/// process), its camera the live folder `camera_dir`; `estop_in`: press the
+/// e-stop once the sequence reaches that state. The record, and the
+/// samples from 20 ms after it ended (the Disarm's or the e-stop's way to
+/// the board and one loop period) to 0.3 s after.
+fn strike_in_process(
+    emu: &Emulator,
+    camera_dir: &Path,
+    estop_in: Option<ballstriker::strike::sequence::StrikeState>,
+) -> (
+    ballstriker::strike::sequence::StrikeRecord,
+    Vec<ballstriker::rig::Sample>,
+) {
+    use ballstriker::rig::serial::{SerialRig, SerialSpec};
+    use ballstriker::rig::{Rig, Telemetry};
+    use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
+    use ballstriker::strike::run::StrikeDriver;
+    use ballstriker::strike::sequence::{Sequence, SequenceConfig};
+    let p = ballstriker::profile::load("profiles/rpi-2006.toml", &[])
+        .unwrap()
+        .profile;
+    let spec: SerialSpec = emu.path.parse().unwrap();
+    let mut rig = SerialRig::open(&spec, Duration::from_secs(3)).unwrap();
+    rig.load_designs(&p).unwrap();
+    let mut cam = LiveStrikeCamera::open(
+        &p,
+        LiveInput::Folder(camera_dir.to_path_buf()),
+        rig.host_clock(),
+    )
+    .unwrap();
+    let cfg = SequenceConfig {
+        start_lead_s: rig.command_lead_s(),
+        ..SequenceConfig::from_profile(&p)
+    };
+    let seq = Sequence::new(&p, cfg, 2.0, Default::default()).unwrap();
+    let mut d = StrikeDriver::new(seq);
+    let mut pressed = false;
+    loop {
+        if !pressed && estop_in.is_some_and(|s| d.seq.state() == s) {
+            rig.estop_switch().unwrap().press();
+            pressed = true;
+        }
+        match d.step(&mut rig, &mut cam, Some(2.0)) {
+            Ok(true) => break,
+            Ok(false) => {}
+            Err(_) => break,
+        }
+    }
+    let rec = d.seq.into_record();
+    let end_s = rec.states.last().map_or(0.0, |s| s.1);
+    let mut after = Vec::new();
+    for t in rig.run_for(0.3).unwrap() {
+        if let Telemetry::Samples(s) = t {
+            after.extend(s.into_iter().filter(|s| s.t_s >= end_s + 0.020));
+        }
+    }
+    (rec, after)
+}
+
+/// `run` once on a fresh emulator with a camera (no retry: a trip fails the
+/// test that did not expect one).
+fn in_process(
+    run: impl Fn(
+        &Emulator,
+    ) -> (
+        ballstriker::strike::sequence::StrikeRecord,
+        Vec<ballstriker::rig::Sample>,
+    ),
+) -> (
+    ballstriker::strike::sequence::StrikeRecord,
+    Vec<ballstriker::rig::Sample>,
+    Emulator,
+) {
+    let emu = Emulator::with_camera(&[]);
+    let (rec, after) = run(&emu);
+    (rec, after, emu)
+}
+
+#[test]
+fn a_camera_folder_that_stays_empty_loses_the_ball_at_zero_torque() {
+    use ballstriker::strike::sequence::{AbortReason, StrikeState};
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let empty = tempfile::tempdir().unwrap();
+    let (rec, after, emu) = in_process(|emu| strike_in_process(emu, empty.path(), None));
+    assert_eq!(rec.abort_reason, Some(AbortReason::BallLost), "{rec:?}");
+    assert_eq!(rec.aborted_in, Some(StrikeState::Tracking));
+    assert_eq!(rec.detections, 0);
+    // The emulator's camera did write the launch, elsewhere.
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(emu.events().iter().any(|e| e["event"] == "ball_launched"));
+    assert!(!after.is_empty());
+    for s in &after {
+        assert!(!s.armed, "{s:?}");
+        assert_eq!(s.torque_nm, [0.0, 0.0], "{s:?}");
+    }
+}
+
+#[test]
+fn the_estop_stops_a_swing_over_a_pty() {
+    use ballstriker::strike::sequence::{AbortReason, StrikeState};
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let (rec, after, _emu) = in_process(|emu| {
+        strike_in_process(
+            emu,
+            emu.camera.as_deref().unwrap(),
+            Some(StrikeState::Swinging),
+        )
+    });
+    assert_eq!(rec.abort_reason, Some(AbortReason::EStop), "{rec:?}");
+    assert_eq!(rec.aborted_in, Some(StrikeState::Swinging));
+    assert!(rec.plan.is_some());
+    assert!(!after.is_empty());
+    for s in &after {
+        assert!(!s.armed && s.tripped, "{s:?}");
+        assert_eq!(s.torque_nm, [0.0, 0.0], "{s:?}");
+    }
+}
+
+/// `emulate` without `--duration-s` stops on SIGTERM (as a service manager
+/// or a terminal's close sends it), rather than running until killed.
+#[test]
+fn the_emulator_stops_on_sigterm() {
+    let mut emu = Emulator::start(&[]);
+    let pid = emu.child.id().to_string();
+    let ok = Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -TERM {pid}");
+    let started = std::time::Instant::now();
+    loop {
+        if emu.child.try_wait().unwrap().is_some() {
+            break;
+        }
+        assert!(
+            started.elapsed() < std::time::Duration::from_secs(10),
+            "the emulator still runs 10 s after SIGTERM"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// A host that connects and leaves: the emulator keeps its pty's slave open
+/// for the next host and goes on sending telemetry, which fills the pty;
+/// its writer must drop it rather than block, or SIGTERM never ends the run.
+#[test]
+fn the_emulator_stops_on_sigterm_after_its_host_has_gone() {
+    use ballstriker::rig::serial::{SerialRig, SerialSpec};
+    use ballstriker::rig::Rig;
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let mut emu = Emulator::start(&[]);
+    let spec: SerialSpec = emu.path.parse().unwrap();
+    let mut rig = SerialRig::open(&spec, Duration::from_secs(10)).unwrap();
+    let _ = rig.run_for(0.2).unwrap();
+    drop(rig);
+    // Long enough for the telemetry to fill the pty's buffer.
+    std::thread::sleep(Duration::from_secs(3));
+    let pid = emu.child.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let started = std::time::Instant::now();
+    while emu.child.try_wait().unwrap().is_none() {
+        assert!(
+            started.elapsed() < Duration::from_secs(10),
+            "the emulator still runs 10 s after SIGTERM, its host gone"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The emulator cuts the link for 0.5 s: the host reports the loss, then the
+/// link's return, and the rig, disarmed by the board's watchdog, stays
+/// disarmed (its fault latched) until it is re-armed.
+#[test]
+fn after_a_cut_the_link_returns_and_the_rig_stays_disarmed_until_re_armed() {
+    use ballstriker::rig::serial::{SerialRig, SerialSpec};
+    use ballstriker::rig::{Command, LinkEvent, Rig, Telemetry};
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let emu = Emulator::start(&["--disconnect-after-s", "1", "--disconnect-for-s", "0.5"]);
+    let spec: SerialSpec = emu.path.parse().unwrap();
+    let mut rig = SerialRig::open(&spec, Duration::from_secs(10)).unwrap();
+    rig.send(Command::Arm).unwrap();
+    let (mut lost, mut restored) = (None, None);
+    let mut armed_before_cut = false;
+    let mut after_return = Vec::new();
+    let started = std::time::Instant::now();
+    while started.elapsed() < Duration::from_secs(10) {
+        for t in rig.run_for(0.05).unwrap() {
+            match t {
+                Telemetry::Link(LinkEvent::Lost { silent_s }) => lost = Some(silent_s),
+                Telemetry::Link(LinkEvent::Restored { down_s }) => restored = Some(down_s),
+                Telemetry::Samples(s) if lost.is_none() => {
+                    armed_before_cut |= s.iter().any(|x| x.armed)
+                }
+                Telemetry::Samples(s) if restored.is_some() => after_return.extend(s),
+                _ => {}
+            }
+        }
+        if after_return.len() > 200 {
+            break;
+        }
+    }
+    assert!(armed_before_cut, "the rig never armed before the cut");
+    let silent = lost.expect("no link loss reported");
+    assert!(silent <= 0.050, "loss declared after {silent} s");
+    let down = restored.expect("the link never came back");
+    assert!((0.3..3.0).contains(&down), "down for {down} s");
+    assert!(
+        after_return.len() > 200,
+        "{} samples after the return",
+        after_return.len()
+    );
+    // The host disarms the rig when the link returns (one round trip for
+    // that to reach the board); from then on, disarmed and no torque.
+    let back_s = after_return[0].t_s;
+    let bad: Vec<_> = after_return
+        .iter()
+        .filter(|s| s.t_s > back_s + 0.1 && (s.armed || s.torque_nm != [0.0, 0.0]))
+        .map(|s| (s.t_s, s.armed, s.tripped, s.torque_nm))
+        .collect();
+    assert!(
+        bad.is_empty(),
+        "armed or torque after the return without a re-arm ({} of {}): {:?}",
+        bad.len(),
+        after_return.len(),
+        &bad[..bad.len().min(5)]
+    );
+    // An explicit re-arm clears the latched fault and arms again.
+    rig.send(Command::Rearm).unwrap();
+    rig.send(Command::Arm).unwrap();
+    let mut armed_again = false;
+    let t0 = std::time::Instant::now();
+    while !armed_again && t0.elapsed() < Duration::from_secs(5) {
+        for t in rig.run_for(0.05).unwrap() {
+            if let Telemetry::Samples(s) = t {
+                armed_again |= s.iter().any(|x| x.armed && !x.tripped);
+            }
+        }
+    }
+    assert!(armed_again, "not armed after Rearm + Arm");
+}

@@ -1,0 +1,965 @@
+//! The simulated rig: deterministic for a seed, balls that fly as the model
+//! predicts, and a paddle that really meets the ball.
+use ballstriker::control::trajectory::{plan_strike, Limits};
+use ballstriker::model::ball::BallModel;
+use ballstriker::profile::{self, Profile, EMBEDDED_DEFAULT};
+use ballstriker::rig::sim::{samples, SimOptions, SimRig};
+use ballstriker::rig::{AxisId, BallEvent, Command, ControllerKind, Rig, Telemetry};
+
+fn prof(sets: &[&str]) -> Profile {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    profile::parse_with_overrides(EMBEDDED_DEFAULT, "test", &sets)
+        .unwrap()
+        .profile
+}
+
+fn run(rig: &mut SimRig, cmds: Vec<Command>, secs: f64) -> Vec<Telemetry> {
+    for c in cmds {
+        rig.send(c).unwrap();
+    }
+    let mut out = Vec::new();
+    let mut left = secs;
+    while left > 1e-9 {
+        let d = left.min(0.05);
+        out.extend(rig.run_for(d).unwrap());
+        left -= d;
+    }
+    out
+}
+
+fn balls(t: &[Telemetry]) -> Vec<BallEvent> {
+    t.iter()
+        .filter_map(|x| {
+            if let Telemetry::Ball(b) = x {
+                Some(*b)
+            } else {
+                None
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn same_seed_same_run() {
+    let p = prof(&[]);
+    let script = || {
+        vec![
+            Command::Arm,
+            Command::SetPoint {
+                axis: AxisId::Tilt,
+                position_rad: 0.785,
+            },
+            Command::SetController {
+                axis: AxisId::Pan,
+                kind: ControllerKind::Lqg,
+            },
+            Command::SetPoint {
+                axis: AxisId::Pan,
+                position_rad: 0.4,
+            },
+            Command::Launch { speed_mps: None },
+        ]
+    };
+    let mut a = SimRig::new(&p, SimOptions::simulated(11)).unwrap();
+    let mut b = SimRig::new(&p, SimOptions::simulated(11)).unwrap();
+    let ta = run(&mut a, script(), 2.0);
+    let tb = run(&mut b, script(), 2.0);
+    assert_eq!(ta, tb);
+    let mut c = SimRig::new(&p, SimOptions::simulated(12)).unwrap();
+    let tc = run(&mut c, script(), 2.0);
+    assert_ne!(ta, tc, "a different seed gives different noise");
+    assert_eq!(samples(&ta).count(), 2000);
+}
+
+#[test]
+fn vertical_launch_crosses_the_zone_when_predicted() {
+    let p = prof(&["launcher.angle_sigma_rad=0"]);
+    let mut rig = SimRig::new(&p, SimOptions::simulated(1)).unwrap();
+    let tel = run(
+        &mut rig,
+        vec![Command::Launch {
+            speed_mps: Some(7.0),
+        }],
+        3.0,
+    );
+    let ev = balls(&tel);
+    let launched = ev
+        .iter()
+        .find_map(|e| {
+            if let BallEvent::Launched { t_s, .. } = e {
+                Some(*t_s)
+            } else {
+                None
+            }
+        })
+        .unwrap();
+    let (crossed, speed) = ev
+        .iter()
+        .find_map(|e| {
+            if let BallEvent::CrossedZone { t_s, speed_mps, .. } = e {
+                Some((*t_s, *speed_mps))
+            } else {
+                None
+            }
+        })
+        .unwrap();
+    let pred = BallModel::from_profile(&p)
+        .predict(7.0, p.strike.zone_height_m)
+        .unwrap();
+    assert!(
+        (crossed - launched - pred.strike_time_s).abs() <= 0.0015,
+        "{} vs {}",
+        crossed - launched,
+        pred.strike_time_s
+    );
+    assert!((speed - pred.strike_speed_mps).abs() < 0.02);
+    assert!(ev.iter().any(|e| matches!(e, BallEvent::Landed { .. })));
+}
+
+#[test]
+fn a_planned_swing_strikes_the_ball() {
+    let p = prof(&["launcher.angle_sigma_rad=0"]);
+    let mut rig = SimRig::new(&p, SimOptions::simulated(2)).unwrap();
+    let start = -1.2;
+    let tilt = p.control.tilt_setpoint_rad;
+    run(
+        &mut rig,
+        vec![
+            Command::Arm,
+            Command::SetPoint {
+                axis: AxisId::Tilt,
+                position_rad: tilt,
+            },
+            Command::SetController {
+                axis: AxisId::Pan,
+                kind: ControllerKind::Lqg,
+            },
+            Command::SetPoint {
+                axis: AxisId::Pan,
+                position_rad: start,
+            },
+        ],
+        3.0,
+    );
+    let v0 = 7.0;
+    let pred = BallModel::from_profile(&p)
+        .predict(v0, p.strike.zone_height_m)
+        .unwrap();
+    let lim = Limits {
+        velocity_max_rad_s: p.control.trajectory.pan_velocity_max_rad_s,
+        accel_max_rad_s2: p.control.trajectory.pan_accel_max_rad_s2,
+    };
+    let plan = plan_strike(start, 0.0, pred.strike_time_s, 5.0, &lim).unwrap();
+    let tel = run(
+        &mut rig,
+        vec![
+            Command::Launch {
+                speed_mps: Some(v0),
+            },
+            Command::Follow {
+                axis: AxisId::Pan,
+                trajectory: Box::new(plan.trajectory),
+            },
+        ],
+        4.0,
+    );
+    let ev = balls(&tel);
+    let struck = ev.iter().find_map(|e| {
+        if let BallEvent::Struck {
+            t_s,
+            paddle_speed_mps,
+            ball_speed_mps,
+            ..
+        } = e
+        {
+            Some((*t_s, *paddle_speed_mps, *ball_speed_mps))
+        } else {
+            None
+        }
+    });
+    let (t, paddle, ball) = struck.unwrap_or_else(|| panic!("no strike: {ev:?}"));
+    assert!(paddle > 0.8 && ball > 1.0, "{paddle} {ball}");
+    assert!(t > 0.5);
+    let landed = ev
+        .iter()
+        .find_map(|e| {
+            if let BallEvent::Landed { distance_m, .. } = e {
+                Some(*distance_m)
+            } else {
+                None
+            }
+        })
+        .expect("lands");
+    assert!(landed > 0.3, "{landed}");
+    assert!(
+        !ev.iter()
+            .any(|e| matches!(e, BallEvent::CrossedZone { .. })),
+        "struck before it fell through"
+    );
+}
+
+// ---------------------------------------------------------------- the world ---
+
+fn loaded() -> profile::LoadedProfile {
+    profile::parse(EMBEDDED_DEFAULT, "<embedded>").unwrap()
+}
+
+fn hold_script() -> Vec<Command> {
+    vec![
+        Command::Arm,
+        Command::SetPoint {
+            axis: AxisId::Tilt,
+            position_rad: 0.785,
+        },
+        Command::SetPoint {
+            axis: AxisId::Pan,
+            position_rad: 0.4,
+        },
+    ]
+}
+
+#[test]
+fn an_exact_world_rig_is_the_profile_rig() {
+    use ballstriker::sim::world::World;
+    let l = loaded();
+    let mut a = SimRig::new(&l.profile, SimOptions::simulated(5)).unwrap();
+    let mut b = SimRig::with_world(
+        &l.profile,
+        &World::exact(&l.profile),
+        SimOptions::simulated(5),
+    )
+    .unwrap();
+    let ta = run(&mut a, hold_script(), 1.0);
+    let tb = run(&mut b, hold_script(), 1.0);
+    let sa: Vec<_> = samples(&ta).copied().collect();
+    let sb: Vec<_> = samples(&tb).copied().collect();
+    assert_eq!(sa, sb);
+}
+
+#[test]
+fn a_perturbed_world_moves_differently_from_the_profile() {
+    use ballstriker::sim::world::World;
+    let l = loaded();
+    let world = World::perturbed(&l, 3).unwrap();
+    assert!(world.report().parameters.len() >= 30);
+    let mut exact = SimRig::new(&l.profile, SimOptions::simulated(5)).unwrap();
+    let mut real = SimRig::with_world(&l.profile, &world, SimOptions::simulated(5)).unwrap();
+    let volts = || {
+        vec![
+            Command::Arm,
+            Command::Voltage {
+                axis: AxisId::Pan,
+                program: ballstriker::rig::VoltageProgram {
+                    kick_voltage_v: 6.0,
+                    kick_duration_s: 0.0,
+                    hold_voltage_v: 6.0,
+                },
+            },
+        ]
+    };
+    let te = run(&mut exact, volts(), 2.0);
+    let tr = run(&mut real, volts(), 2.0);
+    let end = |t: &[Telemetry]| samples(t).last().unwrap().position_rad[0];
+    let (pe, pr) = (end(&te), end(&tr));
+    assert!(
+        (pe - pr).abs() > 0.05,
+        "the world's friction and amplifier differ: {pe} vs {pr}"
+    );
+    // The rig reports its world and the truth, for manifests and scoring.
+    assert_eq!(real.world().unwrap(), world.report());
+    let truth = real.truth().unwrap();
+    assert_eq!(truth, world.truth(&l.profile));
+}
+
+#[test]
+fn the_estop_path_is_never_full() {
+    let p = prof(&[]);
+    let mut rig = SimRig::new(&p, SimOptions::simulated(1)).unwrap();
+    for c in hold_script() {
+        rig.send(c).unwrap();
+    }
+    // Fill the command queue until it refuses.
+    let mut full = false;
+    for _ in 0..10_000 {
+        if rig.send(Command::Heartbeat).is_err() {
+            full = true;
+            break;
+        }
+    }
+    assert!(full, "the command queue never filled");
+    rig.send(Command::EStop)
+        .expect("an e-stop is accepted even with the command queue full");
+    let t = rig.run_for(0.05).unwrap();
+    let tripped = t.iter().any(
+        |m| matches!(m, Telemetry::Trip(tr) if tr.reason == ballstriker::rig::TripReason::EStop),
+    );
+    assert!(tripped, "the e-stop's trip is reported");
+    let last = samples(&t).last().unwrap();
+    assert!(last.tripped && !last.armed);
+    assert_eq!(last.torque_nm, [0.0, 0.0]);
+}
+
+#[test]
+fn a_silent_host_trips_the_watchdog_in_simulated_time() {
+    let p = prof(&[]);
+    let mut rig = SimRig::new(&p, SimOptions::simulated(1)).unwrap();
+    run(&mut rig, hold_script(), 0.5);
+    // Grants that the host waits on keep it alive however long they are.
+    let t = rig.run_for(3.0).unwrap();
+    assert!(!t.iter().any(|m| matches!(m, Telemetry::Trip(_))));
+    // A host that hangs: rig time passes with no heartbeat.
+    let t = rig.run_silent_for(1.5).unwrap();
+    let trip = t
+        .iter()
+        .find_map(|m| match m {
+            Telemetry::Trip(tr) => Some(*tr),
+            _ => None,
+        })
+        .expect("the watchdog trips");
+    assert_eq!(trip.reason, ballstriker::rig::TripReason::Watchdog);
+    let last = samples(&t).last().unwrap();
+    assert_eq!(last.torque_nm, [0.0, 0.0]);
+}
+
+#[test]
+fn struck_balls_spin_and_magnus_lift_bends_their_flight() {
+    // The same strike with and without Magnus lift lands elsewhere.
+    let land = |cl: f64| -> f64 {
+        let p = prof(&[&format!("sim.magnus_lift_coefficient={cl}")]);
+        let mut rig = SimRig::new(&p, SimOptions::simulated(4)).unwrap();
+        let mut t = run(
+            &mut rig,
+            vec![
+                Command::Arm,
+                Command::SetPoint {
+                    axis: AxisId::Tilt,
+                    position_rad: 0.6,
+                },
+            ],
+            1.0,
+        );
+        rig.send(Command::Launch {
+            speed_mps: Some(6.8),
+        })
+        .unwrap();
+        t.extend(run(&mut rig, vec![], 4.0));
+        balls(&t)
+            .iter()
+            .find_map(|b| match b {
+                BallEvent::Landed { distance_m, .. } => Some(*distance_m),
+                _ => None,
+            })
+            .unwrap_or(f64::NAN)
+    };
+    let (a, b) = (land(0.0), land(0.3));
+    assert!(a.is_finite() && b.is_finite(), "landed: {a} {b}");
+    assert!(
+        (a - b).abs() > 1e-3,
+        "a spinning ball with lift lands elsewhere than one without: {a} vs {b}"
+    );
+}
+
+#[test]
+fn a_paddle_at_rest_over_the_tube_does_not_catch_the_rising_ball() {
+    // The paddle parks at the strike angle with its face edge-on above the
+    // launch tube; a ball rising into the face's disc from beyond its rim
+    // passes (the rim is not modelled), whichever way it drifts.
+    use ballstriker::sim::world::World;
+    let l = loaded();
+    for seed in 1..=8 {
+        let w = World::perturbed(&l, seed).unwrap();
+        let mut rig = SimRig::with_world(&l.profile, &w, SimOptions::simulated(seed)).unwrap();
+        let _ = run(&mut rig, vec![], 0.3);
+        rig.send(Command::Launch { speed_mps: None }).unwrap();
+        let b = balls(&run(&mut rig, vec![], 3.0));
+        assert!(
+            !b.iter().any(|e| matches!(e, BallEvent::Struck { .. })),
+            "seed {seed}: {b:?}"
+        );
+        assert!(
+            b.iter().any(|e| matches!(e, BallEvent::CrossedZone { .. })),
+            "seed {seed}: {b:?}"
+        );
+    }
+}
+
+// ---------------------------------------------------------------- strike ---
+
+mod strike {
+    use super::prof;
+    use ballstriker::rig::sim::{samples, SimOptions, SimRig};
+    use ballstriker::rig::{BallEvent, Command, LinkEvent, Rig, Telemetry};
+    use ballstriker::sim::world::World;
+    use ballstriker::strike::camera::{SimStrikeCamera, StrikeCamera};
+    use ballstriker::strike::run::{monte_carlo, MonteCarloOptions, StrikeDriver};
+    use ballstriker::strike::sequence::{
+        AbortReason, Observation, Sequence, SequenceConfig, StrikeState,
+    };
+    use ballstriker::strike::{Corrections, PlanError};
+    use ballstriker::vision::VisionError;
+    use std::sync::Arc;
+
+    fn setup(
+        sets: &[&str],
+        seed: u64,
+    ) -> (
+        ballstriker::profile::Profile,
+        SimRig,
+        SimStrikeCamera,
+        StrikeDriver,
+    ) {
+        let p = prof(sets);
+        let world = Arc::new(World::exact(&p));
+        let rig = SimRig::with_world(&p, &world, SimOptions::simulated(seed)).unwrap();
+        let cam = SimStrikeCamera::new(&p, world, false, seed).unwrap();
+        let seq = Sequence::new(
+            &p,
+            SequenceConfig::from_profile(&p),
+            2.0,
+            Corrections::default(),
+        )
+        .unwrap();
+        (p, rig, cam, StrikeDriver::new(seq))
+    }
+
+    /// The line-of-sight mean learns from every fitted track, struck or
+    /// not (a mean of the readings, then a moving one), and a reset clears it.
+    #[test]
+    fn the_line_of_sight_mean_is_the_readings_mean_and_resets() {
+        use ballstriker::strike::run::Feedback;
+        use ballstriker::strike::BEYOND_MEAN_WINDOW;
+        let p = prof(&[]);
+        let empty = Sequence::new(
+            &p,
+            SequenceConfig::from_profile(&p),
+            2.0,
+            Corrections::default(),
+        )
+        .unwrap()
+        .into_record();
+        let mut fb = Feedback::for_profile(&p);
+        let readings = [0.12, 0.10, 0.14, 0.11];
+        for b in readings {
+            let r = ballstriker::strike::sequence::StrikeRecord {
+                beyond_speed_fit_mps: Some(b),
+                ..empty.clone()
+            };
+            fb.learn(&r);
+        }
+        let mean = readings.iter().sum::<f64>() / readings.len() as f64;
+        assert!((fb.corrections.beyond_speed_mps - mean).abs() < 1e-12);
+        assert_eq!(fb.corrections.beyond_launches, 4);
+        // Unstruck: the range and timing corrections did not move.
+        assert_eq!(fb.corrections.range_m, 0.0);
+        // Past the window it moves by 1/window of each reading's difference.
+        fb.corrections.beyond_launches = BEYOND_MEAN_WINDOW;
+        let before = fb.corrections.beyond_speed_mps;
+        fb.learn(&ballstriker::strike::sequence::StrikeRecord {
+            beyond_speed_fit_mps: Some(before + 1.0),
+            ..empty.clone()
+        });
+        assert!(
+            (fb.corrections.beyond_speed_mps - before - 1.0 / f64::from(BEYOND_MEAN_WINDOW)).abs()
+                < 1e-12
+        );
+        fb.reset();
+        assert_eq!(fb.corrections.beyond_speed_mps, 0.0);
+        assert_eq!(fb.corrections.beyond_launches, 0);
+    }
+
+    /// After the sequence has finished, the rig holds zero torque, disarmed.
+    fn assert_zero_torque(rig: &mut SimRig) {
+        let tel = rig.run_for(0.05).unwrap();
+        let s: Vec<_> = samples(&tel).collect();
+        assert!(!s.is_empty());
+        for x in s {
+            assert_eq!(x.torque_nm, [0.0, 0.0], "{x:?}");
+            assert!(!x.armed);
+        }
+    }
+
+    fn run_until(
+        rig: &mut SimRig,
+        cam: &mut dyn StrikeCamera,
+        d: &mut StrikeDriver,
+        state: StrikeState,
+    ) {
+        for _ in 0..20_000 {
+            if d.seq.state() == state || d.step(rig, cam, None).unwrap() {
+                return;
+            }
+        }
+        panic!("never reached {state:?}");
+    }
+
+    #[test]
+    fn strikes_on_the_exact_world_meet_every_ball_within_reach() {
+        let mut reachable = 0;
+        for seed in 1..=6 {
+            let (p, mut rig, mut cam, mut d) = setup(&[], seed);
+            while !d.step(&mut rig, &mut cam, None).unwrap() {}
+            let r = d.seq.record();
+            assert_eq!(r.abort_reason, None, "{r:?}");
+            let radial = r
+                .radial_offset_m
+                .expect("the rig reports the ball's offset");
+            if radial.abs() > p.paddle.face_radius_m {
+                // Beyond the face's radius: no swing can meet it.
+                assert!(!r.hit, "{r:?}");
+                continue;
+            }
+            reachable += 1;
+            assert!(r.hit, "seed {seed}: {r:?}");
+            let names: Vec<_> = r.states.iter().map(|s| s.0).collect();
+            for s in [
+                StrikeState::Armed,
+                StrikeState::TiltSet,
+                StrikeState::Launch,
+                StrikeState::Tracking,
+                StrikeState::Planned,
+                StrikeState::Swinging,
+                StrikeState::Struck,
+                StrikeState::Landed,
+                StrikeState::Returning,
+                StrikeState::Done,
+            ] {
+                assert!(names.contains(&s), "{s:?} missing from {names:?}");
+            }
+            // The one camera cannot see the radial offset, which moves the
+            // contact along the paddle's radius (about 2-3 m of range per
+            // metre); the exact world's Magnus lift, which the planner leaves
+            // out (about -12 cm here), is the feedback's job.
+            let bound = 0.2 + 3.5 * radial.abs();
+            assert!(r.error_m.unwrap().abs() < bound, "{r:?}");
+            assert!(r.plan_latency_ms.unwrap() < 50.0);
+            let t = r.timing_error_s().unwrap();
+            assert!(t.abs() < 0.01, "timing error {t} s");
+        }
+        assert!(reachable >= 3, "only {reachable} of 6 balls within reach");
+    }
+
+    /// A camera that never finds the ball.
+    struct Blind(u64);
+    impl StrikeCamera for Blind {
+        fn on_launch(&mut self, _ev: &BallEvent) -> Result<(), VisionError> {
+            Ok(())
+        }
+        fn frames_until(
+            &mut self,
+            now_s: f64,
+            out: &mut Vec<Observation>,
+        ) -> Result<(), VisionError> {
+            while (self.0 as f64) / 30.0 <= now_s {
+                out.push(Observation {
+                    index: self.0,
+                    t_s: self.0 as f64 / 30.0,
+                    ball: None,
+                });
+                self.0 += 1;
+            }
+            Ok(())
+        }
+    }
+
+    /// A simulated camera with a false detection at `at` in the first
+    /// frame one of its cameras gives (`which`: 1 the first, 2 the second,
+    /// 0 neither; taken ~50 ms before the launch): a glint the detector
+    /// took for the ball.
+    struct Glint<C> {
+        cam: C,
+        which: u8,
+        at: (f64, f64),
+        given: bool,
+    }
+    impl<C> Glint<C> {
+        fn new(cam: C, which: u8, at: (f64, f64)) -> Self {
+            Self {
+                cam,
+                which,
+                at,
+                given: false,
+            }
+        }
+        fn mark(&mut self, which: u8, frames: &mut [Observation]) {
+            if which == self.which && !self.given {
+                if let Some(first) = frames.first_mut() {
+                    first.ball = Some(self.at);
+                    self.given = true;
+                }
+            }
+        }
+    }
+    impl<C: StrikeCamera> StrikeCamera for Glint<C> {
+        fn on_launch(&mut self, ev: &BallEvent) -> Result<(), VisionError> {
+            self.cam.on_launch(ev)
+        }
+        fn frames_until(
+            &mut self,
+            now_s: f64,
+            out: &mut Vec<Observation>,
+        ) -> Result<(), VisionError> {
+            let from = out.len();
+            self.cam.frames_until(now_s, out)?;
+            self.mark(1, &mut out[from..]);
+            Ok(())
+        }
+        fn second_frames_until(
+            &mut self,
+            now_s: f64,
+            out: &mut Vec<Observation>,
+        ) -> Result<(), VisionError> {
+            let from = out.len();
+            self.cam.second_frames_until(now_s, out)?;
+            self.mark(2, &mut out[from..]);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_detection_before_the_launch_is_not_the_ball() {
+        for seed in [4, 5] {
+            let (_p, mut rig, cam, mut d) = setup(&[], seed);
+            let mut glint = Glint::new(cam, 1, (0.044, 1.79));
+            while !d.step(&mut rig, &mut glint, None).unwrap() {}
+            assert!(glint.given, "no frame was given");
+            let r = d.seq.record();
+            // Taken into the track, the glint's early height pulls the
+            // launch speed 10-40 % low and the plan is refused as too late.
+            let (est, truth) = (r.v0_est_mps.unwrap(), r.v0_true_mps.unwrap());
+            assert!(((est - truth) / truth).abs() < 0.01, "seed {seed}: {r:?}");
+            assert!(
+                !matches!(r.abort_reason, Some(AbortReason::PlanInfeasible(_))),
+                "seed {seed}: {r:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_second_camera_detection_before_the_launch_is_not_the_ball() {
+        use ballstriker::strike::camera::DualSimStrikeCamera;
+        let strike = |seed: u64, glint: bool| {
+            let p = prof(&[]);
+            let world = Arc::new(World::exact(&p));
+            let mut rig = SimRig::with_world(&p, &world, SimOptions::simulated(seed)).unwrap();
+            let cam = DualSimStrikeCamera::new(&p, world, false, seed).unwrap();
+            let cfg = SequenceConfig {
+                second_camera: true,
+                ..SequenceConfig::from_profile(&p)
+            };
+            let seq = Sequence::new(&p, cfg, 2.0, Corrections::default()).unwrap();
+            let mut d = StrikeDriver::new(seq);
+            // Far across the second camera's image.
+            let mut cam = Glint::new(cam, if glint { 2 } else { 0 }, (0.12, 1.79));
+            while !d.step(&mut rig, &mut cam, None).unwrap() {}
+            assert_eq!(cam.given, glint, "no second-camera frame was given");
+            d.seq.record().clone()
+        };
+        for seed in [4, 5] {
+            let (clean, glinted) = (strike(seed, false), strike(seed, true));
+            assert!(clean.detections_second >= 6, "{clean:?}");
+            // The glint's frame, taken before the launch, is not in the
+            // second camera's track, and the reading is the same.
+            assert_eq!(
+                clean.detections_second, glinted.detections_second,
+                "seed {seed}"
+            );
+            assert_eq!(
+                clean.measured_offset_m, glinted.measured_offset_m,
+                "seed {seed}"
+            );
+            assert!(clean.measured_offset_m.is_some(), "{clean:?}");
+        }
+    }
+
+    #[test]
+    fn a_lost_ball_aborts_with_zero_torque() {
+        let (_p, mut rig, _cam, mut d) = setup(&[], 4);
+        let mut blind = Blind(0);
+        while !d.step(&mut rig, &mut blind, None).unwrap() {}
+        let r = d.seq.record();
+        assert_eq!(r.abort_reason, Some(AbortReason::BallLost));
+        assert_eq!(r.aborted_in, Some(StrikeState::Tracking));
+        assert_zero_torque(&mut rig);
+    }
+
+    #[test]
+    fn an_estop_mid_swing_aborts_with_zero_torque() {
+        let (_p, mut rig, mut cam, mut d) = setup(&[], 5);
+        run_until(&mut rig, &mut cam, &mut d, StrikeState::Swinging);
+        assert_eq!(d.seq.state(), StrikeState::Swinging);
+        rig.send(Command::EStop).unwrap();
+        while !d.step(&mut rig, &mut cam, None).unwrap() {}
+        let r = d.seq.record();
+        assert_eq!(r.abort_reason, Some(AbortReason::EStop), "{r:?}");
+        assert_eq!(r.aborted_in, Some(StrikeState::Swinging));
+        assert_zero_torque(&mut rig);
+    }
+
+    #[test]
+    fn a_trip_mid_swing_aborts_with_its_reason() {
+        // A following-error limit the swing cannot keep trips it.
+        let (_p, mut rig, mut cam, mut d) = setup(&["pan.following_error_limit_rad=0.002"], 6);
+        while !d.step(&mut rig, &mut cam, None).unwrap() {}
+        let r = d.seq.record();
+        match &r.abort_reason {
+            Some(AbortReason::Trip(why)) => assert!(why.contains("following"), "{why}"),
+            other => panic!("{other:?}"),
+        }
+        assert_zero_torque(&mut rig);
+    }
+
+    #[test]
+    fn a_lost_link_aborts_and_disarms() {
+        let (_p, mut rig, mut cam, mut d) = setup(&[], 7);
+        run_until(&mut rig, &mut cam, &mut d, StrikeState::Tracking);
+        let now = rig.now_s();
+        let cmds = d
+            .seq
+            .on_telemetry(&Telemetry::Link(LinkEvent::Lost { silent_s: 0.05 }), now);
+        assert_eq!(cmds, vec![Command::Disarm]);
+        for c in cmds {
+            rig.send(c).unwrap();
+        }
+        let r = d.seq.record();
+        assert_eq!(r.abort_reason, Some(AbortReason::LinkLost));
+        assert_eq!(r.aborted_in, Some(StrikeState::Tracking));
+        assert_zero_torque(&mut rig);
+    }
+
+    #[test]
+    fn an_unreachable_target_is_refused_with_the_range() {
+        let p = prof(&[]);
+        let e = Sequence::new(
+            &p,
+            SequenceConfig::from_profile(&p),
+            25.0,
+            Corrections::default(),
+        )
+        .err()
+        .expect("refused");
+        match &e {
+            PlanError::Unreachable { min_m, max_m, .. } => {
+                assert!(*min_m > 0.0 && *max_m > *min_m && *max_m < 25.0)
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(e.to_string().contains("reaches"), "{e}");
+        // With a learned range correction the refusal still names the
+        // target asked for, not the corrected aim.
+        let learned = Corrections {
+            range_m: -0.06,
+            ..Corrections::default()
+        };
+        let e = Sequence::new(&p, SequenceConfig::from_profile(&p), 3.5, learned)
+            .err()
+            .expect("refused");
+        assert!(
+            matches!(e, PlanError::Unreachable { target_m, .. } if target_m == 3.5),
+            "{e:?}"
+        );
+        assert!(e.to_string().contains("target 3.50 m"), "{e}");
+    }
+
+    #[test]
+    fn monte_carlo_is_deterministic_for_a_seed() {
+        let p = prof(&[]);
+        let world = Arc::new(World::exact(&p));
+        let o = MonteCarloOptions {
+            launches: 4,
+            target_m: 2.0,
+            seed: 11,
+            render: false,
+            detector: Default::default(),
+            feedback: true,
+            learn_strikes: 1,
+            cameras: 1,
+        };
+        let a = monte_carlo(&p, world.clone(), &o, &|| false).unwrap();
+        let b = monte_carlo(&p, world, &o, &|| false).unwrap();
+        let key = |r: &ballstriker::strike::run::MonteCarloReport| {
+            r.strikes
+                .iter()
+                .map(|s| {
+                    (
+                        s.hit,
+                        s.error_m,
+                        s.lateral_error_m,
+                        s.plan.map(|p| p.pan_speed_rad_s),
+                    )
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(key(&a), key(&b));
+        assert_eq!(a.corrections, b.corrections);
+        assert!(a.hits >= 2, "{:?}", key(&a));
+    }
+
+    /// The default profile's perturbed world (seed 1).
+    fn perturbed_world() -> Arc<World> {
+        let loaded =
+            ballstriker::profile::parse(ballstriker::profile::EMBEDDED_DEFAULT, "test").unwrap();
+        Arc::new(World::perturbed(&loaded, 1).unwrap())
+    }
+
+    fn mc(cameras: u32, launches: u32, seed: u64) -> MonteCarloOptions {
+        MonteCarloOptions {
+            launches,
+            target_m: 2.0,
+            seed,
+            render: false,
+            detector: Default::default(),
+            feedback: true,
+            learn_strikes: 10,
+            cameras,
+        }
+    }
+
+    #[test]
+    fn two_cameras_beat_one_on_the_same_seed() {
+        let p = prof(&[]);
+        let world = perturbed_world();
+        let one = monte_carlo(&p, world.clone(), &mc(1, 40, 3), &|| false).unwrap();
+        let two = monte_carlo(&p, world, &mc(2, 40, 3), &|| false).unwrap();
+        assert_eq!((one.cameras, two.cameras), (1, 2));
+        let (e1, e2) = (
+            one.landing_error_rms_after_feedback_m.unwrap(),
+            two.landing_error_rms_after_feedback_m.unwrap(),
+        );
+        assert!(e2 < 0.6 * e1, "two cameras {e2} m, one {e1} m");
+        assert!(e2 <= 0.04, "{e2}");
+        assert!(two.hit_rate_reachable.unwrap() >= one.hit_rate_reachable.unwrap());
+        // The plan used the second camera's reading, and it was close.
+        let mut n = 0;
+        for s in &two.strikes {
+            if let (Some(m), Some(t)) = (s.measured_offset_m, s.radial_offset_m) {
+                assert!((m - t).abs() < 0.01, "read {m}, true {t}");
+                n += 1;
+            }
+        }
+        assert!(n >= 30, "{n} readings");
+        assert!(one.strikes.iter().all(|s| s.measured_offset_m.is_none()));
+    }
+
+    /// One camera reads the ball's drift along its line of sight from the
+    /// perspective in its track: the readings (relative to their learned
+    /// mean) follow the world's radial offsets (beyond the plane is in
+    /// towards the pan axis), and balls far along the swing are waited
+    /// for from a rest moved behind their turned strike angle.
+    #[test]
+    fn one_camera_reads_the_line_of_sight_from_perspective() {
+        let p = prof(&[]);
+        let r = monte_carlo(&p, perturbed_world(), &mc(1, 60, 1), &|| false).unwrap();
+        let pairs: Vec<(f64, f64)> = r.strikes[20..]
+            .iter()
+            .filter_map(|s| Some((s.estimated_offset_m?, s.radial_offset_m?)))
+            .collect();
+        assert!(pairs.len() >= 35, "{} readings", pairs.len());
+        let rms = |v: &mut dyn Iterator<Item = f64>| {
+            let (n, s) = v.fold((0.0, 0.0), |(n, s), x| (n + 1.0, s + x * x));
+            (s / n).sqrt()
+        };
+        let spread = rms(&mut pairs.iter().map(|p| p.1));
+        let error = rms(&mut pairs.iter().map(|p| p.0 + p.1));
+        assert!(
+            error < 0.5 * spread,
+            "reading error {error} m, spread {spread} m"
+        );
+        assert!(r.strikes.iter().all(|s| s.measured_offset_m.is_none()));
+        // The learned mean holds the world camera's calibration error
+        // (its scale reads every launch as leaning).
+        assert!(
+            r.corrections.beyond_speed_mps.abs() > 0.05,
+            "{:?}",
+            r.corrections
+        );
+        // The rest moves for the balls whose strike angle turns well away
+        // from the usual one: those far along the swing (how far depends
+        // on the swing's speed too), never for a ball near the line.
+        let (moved, stayed): (Vec<_>, Vec<_>) = r
+            .strikes
+            .iter()
+            .filter_map(|s| Some((s.rest_moved_rad.is_some(), s.swing_offset_m?.abs())))
+            .partition(|s| s.0);
+        assert!(!moved.is_empty() && !stayed.is_empty());
+        for (_, o) in &moved {
+            assert!(*o > 0.01, "moved for a ball {o} m along the swing");
+        }
+        let mean = |v: &[(bool, f64)]| v.iter().map(|s| s.1).sum::<f64>() / v.len() as f64;
+        assert!(
+            mean(&moved) > 2.0 * mean(&stayed),
+            "moved {} m, stayed {} m",
+            mean(&moved),
+            mean(&stayed)
+        );
+    }
+
+    #[test]
+    fn two_camera_monte_carlo_is_deterministic_for_a_seed() {
+        let p = prof(&[]);
+        let world = perturbed_world();
+        let a = monte_carlo(&p, world.clone(), &mc(2, 4, 11), &|| false).unwrap();
+        let b = monte_carlo(&p, world, &mc(2, 4, 11), &|| false).unwrap();
+        let key = |r: &ballstriker::strike::run::MonteCarloReport| {
+            r.strikes
+                .iter()
+                .map(|s| (s.hit, s.error_m, s.measured_offset_m))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(key(&a), key(&b));
+        assert!(a.strikes.iter().any(|s| s.measured_offset_m.is_some()));
+    }
+
+    #[test]
+    fn rendered_strikes_run_the_adaptive_detector_which_finds_an_orange_ball() {
+        use ballstriker::strike::camera::StrikeDetector;
+        // An orange ball's blue channel never passes the report's fixed
+        // 150-per-channel threshold: that detector loses every launch.
+        let p = prof(&["camera.ball_color=orange"]);
+        let world = Arc::new(World::exact(&p));
+        let o = |detector| MonteCarloOptions {
+            launches: 2,
+            target_m: 2.0,
+            seed: 5,
+            render: true,
+            detector,
+            feedback: true,
+            learn_strikes: 1,
+            cameras: 1,
+        };
+        let fixed = monte_carlo(&p, world.clone(), &o(StrikeDetector::Fixed), &|| false).unwrap();
+        assert_eq!(
+            fixed.aborts.get("ball_lost"),
+            Some(&2),
+            "{:?}",
+            fixed.aborts
+        );
+        let a = monte_carlo(&p, world.clone(), &o(StrikeDetector::Adaptive), &|| false).unwrap();
+        assert_eq!(a.detector, Some(StrikeDetector::Adaptive));
+        assert!(!a.aborts.contains_key("ball_lost"), "{:?}", a.aborts);
+        assert!(
+            a.strikes.iter().all(|s| s.detections >= 15),
+            "{:?}",
+            a.aborts
+        );
+        assert!(a.hits >= 1, "{:?}", a.aborts);
+        // The detectors kept from launch to launch are restarted on the
+        // learnt background: the same seed gives the same strikes.
+        let b = monte_carlo(&p, world, &o(StrikeDetector::Adaptive), &|| false).unwrap();
+        let key = |r: &ballstriker::strike::run::MonteCarloReport| {
+            r.strikes
+                .iter()
+                .map(|s| (s.hit, s.detections, s.error_m, s.v0_est_mps))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(key(&a), key(&b));
+    }
+
+    #[test]
+    fn two_cameras_without_camera2_are_refused() {
+        let mut p = prof(&[]);
+        p.camera2 = None;
+        let world = Arc::new(World::exact(&p));
+        let e = monte_carlo(&p, world, &mc(2, 1, 1), &|| false).unwrap_err();
+        assert!(e.to_string().contains("[camera2]"), "{e}");
+    }
+}

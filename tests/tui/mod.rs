@@ -1,0 +1,4 @@
+//! The console: on the TestBackend, in replay, and in a real terminal (tmux).
+mod console;
+mod e2e;
+mod replay;
