@@ -16,6 +16,13 @@ import math
 import sys
 
 
+def timing_ms(s):
+    """The contact's timing error (rig's strike time less the plan's), ms."""
+    if s["strike_time_s"] is None or s["predicted_strike_time_s"] is None:
+        return 0.0
+    return 1e3 * (s["strike_time_s"] - s["predicted_strike_time_s"])
+
+
 def solve(a, b):
     """Least squares by the normal equations (a few columns, well scaled)."""
     n = len(a[0])
@@ -57,7 +64,7 @@ def main(path):
         else:
             reading = -s["radial_offset_m"]
         rows.append(
-            (s["error_m"], reading, s["timing_error_ms"] or 0.0, s["v0_est_mps"] - s["v0_true_mps"])
+            (s["error_m"], reading, timing_ms(s), s["v0_est_mps"] - s["v0_true_mps"])
         )
     if len(rows) < 5:
         sys.exit(f"{path}: only {len(rows)} hits after the first {learn} strikes")

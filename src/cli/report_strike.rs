@@ -4,99 +4,24 @@
 use super::report::Report;
 use ballstriker::strike::run::MonteCarloReport;
 use ballstriker::strike::sequence::StrikeRecord;
-use ballstriker::strike::{Corrections, SwingPlan};
+use ballstriker::strike::Corrections;
 use serde::Serialize;
-
-/// One strike's record as the reports list it.
-#[derive(Debug, Clone, Serialize)]
-pub struct StrikeRecordReport {
-    pub hit: bool,
-    pub landing_m: Option<f64>,
-    pub error_m: Option<f64>,
-    pub lateral_error_m: Option<f64>,
-    pub predicted_strike_time_s: Option<f64>,
-    pub strike_time_s: Option<f64>,
-    pub timing_error_ms: Option<f64>,
-    pub v0_est_mps: Option<f64>,
-    pub v0_true_mps: Option<f64>,
-    pub tilt_rad: f64,
-    pub pan_speed_rad_s: Option<f64>,
-    pub plan_latency_ms: Option<f64>,
-    pub abort_reason: Option<String>,
-    pub abort_kind: Option<&'static str>,
-    pub aborted_in: Option<&'static str>,
-    pub radial_offset_m: Option<f64>,
-    pub swing_offset_m: Option<f64>,
-    pub face_offset_m: Option<f64>,
-    pub measured_offset_m: Option<f64>,
-    pub estimated_offset_m: Option<f64>,
-    pub estimated_offset_sigma_m: Option<f64>,
-    pub beyond_speed_fit_mps: Option<f64>,
-    pub rest_moved_rad: Option<f64>,
-    pub detections: usize,
-    pub detections_second: usize,
-    pub corrections: Corrections,
-    pub plan: Option<SwingPlan>,
-}
-
-impl From<&StrikeRecord> for StrikeRecordReport {
-    fn from(r: &StrikeRecord) -> Self {
-        StrikeRecordReport {
-            hit: r.hit,
-            landing_m: r.landing_m,
-            error_m: r.error_m,
-            lateral_error_m: r.lateral_error_m,
-            predicted_strike_time_s: r.predicted_strike_time_s,
-            strike_time_s: r.strike_time_s,
-            timing_error_ms: r.timing_error_s().map(|t| t * 1e3),
-            v0_est_mps: r.v0_est_mps,
-            v0_true_mps: r.v0_true_mps,
-            tilt_rad: r.tilt_rad,
-            pan_speed_rad_s: r.pan_speed_rad_s,
-            plan_latency_ms: r.plan_latency_ms,
-            abort_reason: r.abort_reason.as_ref().map(|a| a.describe()),
-            abort_kind: r.abort_reason.as_ref().map(|a| a.key()),
-            aborted_in: r.aborted_in.map(|s| s.name()),
-            radial_offset_m: r.radial_offset_m,
-            swing_offset_m: r.swing_offset_m,
-            face_offset_m: r.face_offset_m,
-            measured_offset_m: r.measured_offset_m,
-            estimated_offset_m: r.estimated_offset_m,
-            estimated_offset_sigma_m: r.estimated_offset_sigma_m,
-            beyond_speed_fit_mps: r.beyond_speed_fit_mps,
-            rest_moved_rad: r.rest_moved_rad,
-            detections: r.detections,
-            detections_second: r.detections_second,
-            corrections: r.corrections,
-            plan: r.plan,
-        }
-    }
-}
 
 /// `strike`: one strike on the current rig.
 #[derive(Debug, Clone, Serialize)]
 pub struct StrikeReport {
+    /// The strike's own record (its target, states and abort among it).
     #[serde(flatten)]
-    pub record: StrikeRecordReport,
-    pub target_m: f64,
+    pub record: StrikeRecord,
     pub learned_corrections: Corrections,
     pub corrections_file: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub landing_typed_ignored: Option<&'static str>,
-    /// Every state passed, with the rig time it was entered.
-    pub states: Vec<StateEntry>,
     /// The camera the strike saw through, and the frames it handed out.
     pub camera: String,
     pub camera_frames: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub log: Option<String>,
-}
-
-/// One state of a strike and when (rig time, s) it was entered.
-#[derive(Debug, Clone, Serialize)]
-pub struct StateEntry {
-    pub state: &'static str,
-    pub t_s: f64,
 }
 
 fn fmt_m(v: Option<f64>) -> String {
@@ -106,11 +31,12 @@ fn fmt_m(v: Option<f64>) -> String {
 impl Report for StrikeReport {
     fn text(&self) -> String {
         let r = &self.record;
-        let target_m = self.target_m;
+        let target_m = r.target_m;
         match &r.abort_reason {
             Some(reason) => format!(
-                "strike at {target_m:.2} m aborted in {}: {reason}",
-                r.aborted_in.unwrap_or("?"),
+                "strike at {target_m:.2} m aborted in {}: {}",
+                r.aborted_in.map_or("?", |s| s.name()),
+                reason.describe()
             ),
             None => format!(
                 "strike at {target_m:.2} m: {}; landing {} (error {}, lateral {}); tilt {:.3} rad, pan {} rad/s, plan {} ms; log {}",
@@ -139,7 +65,7 @@ pub struct StrikeFailure {
 #[derive(Debug, Clone, Serialize)]
 #[serde(untagged)]
 pub enum Strikes {
-    Records(Vec<StrikeRecordReport>),
+    Records(Vec<StrikeRecord>),
     Count(usize),
 }
 

@@ -8,7 +8,6 @@ use ballstriker::sim::launch_calib::LaunchPointReading;
 use ballstriker::vision::camera::CameraGrant;
 use ballstriker::vision::detect::RejectCounts;
 use ballstriker::vision::track::{LaunchFit, TimestampModel};
-use ballstriker::vision::two_view::LateralFit;
 use ballstriker::vision::Detection;
 use serde::Serialize;
 
@@ -163,60 +162,6 @@ impl Report for VisionReport {
     }
 }
 
-/// One simulated launch of `vision --sim`.
-#[derive(Debug, Clone, Serialize)]
-pub struct SimLaunchReport {
-    pub launch: u32,
-    pub v0_true_mps: f64,
-    pub v0_fit_mps: Option<f64>,
-    pub v0_sigma_mps: Option<f64>,
-    pub v0_rel_error: Option<f64>,
-    pub t_launch_true_host_s: f64,
-    pub t_launch_fit_s: Option<f64>,
-    pub t_launch_error_s: Option<f64>,
-    pub strike_time_true_s: Option<f64>,
-    pub strike_time_predicted_s: Option<f64>,
-    pub strike_time_error_s: Option<f64>,
-    pub latency_estimate_s: Option<f64>,
-    pub fit_error: Option<String>,
-    pub frames: u64,
-    pub frames_in_view: u64,
-    pub detected_in_view: u64,
-    pub detection_rate: f64,
-    pub frames_without_ball: u64,
-    pub false_detections: u64,
-    pub median_centroid_error_px: f64,
-    pub max_centroid_error_px: f64,
-}
-
-impl From<&LaunchScore> for SimLaunchReport {
-    fn from(l: &LaunchScore) -> Self {
-        SimLaunchReport {
-            launch: l.launch,
-            v0_true_mps: l.v0_true_mps,
-            v0_fit_mps: l.fit.as_ref().map(|f| f.v0_mps),
-            v0_sigma_mps: l.fit.as_ref().map(|f| f.v0_sigma_mps),
-            v0_rel_error: l.v0_rel_error,
-            t_launch_true_host_s: l.t_launch_true_host_s,
-            t_launch_fit_s: l.fit.as_ref().map(|f| f.t_launch_s),
-            t_launch_error_s: l.t_launch_error_s,
-            strike_time_true_s: l.strike_time_true_s,
-            strike_time_predicted_s: l.strike_time_predicted_s,
-            strike_time_error_s: l.strike_time_error_s,
-            latency_estimate_s: l.latency_estimate_s,
-            fit_error: l.fit_error.clone(),
-            frames: l.frames,
-            frames_in_view: l.frames_in_view,
-            detected_in_view: l.detected_in_view,
-            detection_rate: l.detection_rate,
-            frames_without_ball: l.frames_without_ball,
-            false_detections: l.false_detections,
-            median_centroid_error_px: l.median_centroid_error_px,
-            max_centroid_error_px: l.max_centroid_error_px,
-        }
-    }
-}
-
 /// `vision --sim`'s totals over the launches.
 #[derive(Debug, Clone, Serialize)]
 pub struct SimOverall {
@@ -241,7 +186,7 @@ pub struct SimVisionReport {
     pub frames: u64,
     pub detections: Vec<DetectionSummary>,
     pub launch: Option<FitSummary>,
-    pub per_launch: Vec<SimLaunchReport>,
+    pub per_launch: Vec<LaunchScore>,
     pub overall: SimOverall,
     pub truth_latency_s: f64,
     pub ms_per_frame: FrameMs,
@@ -281,7 +226,7 @@ impl SimVisionReport {
                 .first()
                 .and_then(|l| l.fit.as_ref())
                 .map(FitSummary::from),
-            per_launch: s.launches.iter().map(SimLaunchReport::from).collect(),
+            per_launch: s.launches.clone(),
             overall: SimOverall {
                 detection_rate: s.detection_rate,
                 frames_in_view: s.frames_in_view,
@@ -315,7 +260,10 @@ impl Report for SimVisionReport {
     fn text(&self) -> String {
         let mut t = String::new();
         for l in &self.per_launch {
-            let fit = match (l.v0_fit_mps, l.v0_sigma_mps) {
+            let fit = match (
+                l.fit.as_ref().map(|f| f.v0_mps),
+                l.fit.as_ref().map(|f| f.v0_sigma_mps),
+            ) {
                 (Some(v0), Some(sigma)) => format!(
                     "{v0:.3} ± {sigma:.3} m/s ({:+.3} %)",
                     100.0 * l.v0_rel_error.unwrap_or(f64::NAN)
@@ -358,50 +306,10 @@ impl Report for SimVisionReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct SecondCameraReport {
     pub launch: Option<FitSummary>,
-    pub per_launch: Vec<SimLaunchReport>,
+    pub per_launch: Vec<LaunchScore>,
     pub overall: SimOverall,
     pub truth_latency_s: f64,
     pub ms_per_frame: FrameMs,
-}
-
-/// One launch seen by both cameras, fitted together.
-#[derive(Debug, Clone, Serialize)]
-pub struct TwoViewLaunchReport {
-    pub launch: u32,
-    pub v0_true_mps: f64,
-    pub v0_mps: Option<f64>,
-    pub v0_sigma_mps: Option<f64>,
-    pub v0_rel_error: Option<f64>,
-    pub depth_true_m: Option<f64>,
-    pub depth_fit_m: Option<f64>,
-    pub depth_error_m: Option<f64>,
-    pub depth_error_rms_frames_m: Option<f64>,
-    pub clock_offset_true_s: f64,
-    pub clock_offset_fit_s: Option<f64>,
-    pub first_lateral: Option<LateralFit>,
-    pub second_lateral: Option<LateralFit>,
-    pub fit_error: Option<String>,
-}
-
-impl From<&TwoViewLaunch> for TwoViewLaunchReport {
-    fn from(l: &TwoViewLaunch) -> Self {
-        TwoViewLaunchReport {
-            launch: l.launch,
-            v0_true_mps: l.v0_true_mps,
-            v0_mps: l.fit.as_ref().map(|f| f.v0_mps),
-            v0_sigma_mps: l.fit.as_ref().map(|f| f.v0_sigma_mps),
-            v0_rel_error: l.v0_rel_error,
-            depth_true_m: l.depth_true_m,
-            depth_fit_m: l.depth_fit_m,
-            depth_error_m: l.depth_error_m,
-            depth_error_rms_frames_m: l.depth_error_rms_frames_m,
-            clock_offset_true_s: l.clock_offset_true_s,
-            clock_offset_fit_s: l.clock_offset_fit_s,
-            first_lateral: l.fit.as_ref().map(|f| f.first_lateral),
-            second_lateral: l.fit.as_ref().map(|f| f.second_lateral),
-            fit_error: l.fit_error.clone(),
-        }
-    }
 }
 
 /// The two views fitted together, over the launches.
@@ -417,7 +325,7 @@ pub struct TwoViewSummary {
     pub mean_abs_v0_rel_error: Option<f64>,
     pub depth_error_rms_m: Option<f64>,
     pub depth_error_rms_frames_m: Option<f64>,
-    pub per_launch: Vec<TwoViewLaunchReport>,
+    pub per_launch: Vec<TwoViewLaunch>,
 }
 
 /// `vision --sim --cameras 2`: the first camera's report as for one
@@ -439,8 +347,7 @@ impl TwoCameraVisionReport {
     pub fn of(s: &TwoViewScore, opts: &SimRunOptions) -> Self {
         let first = SimVisionReport::of(&s.first, opts);
         let second = SimVisionReport::of(&s.second, opts);
-        let per_launch: Vec<TwoViewLaunchReport> =
-            s.launches.iter().map(TwoViewLaunchReport::from).collect();
+        let per_launch: Vec<TwoViewLaunch> = s.launches.clone();
         let l0 = per_launch.first();
         TwoCameraVisionReport {
             cameras: 2,
@@ -453,7 +360,7 @@ impl TwoCameraVisionReport {
             },
             two_view: TwoViewSummary {
                 launch_points: s.launch_points,
-                v0_mps: l0.and_then(|l| l.v0_mps),
+                v0_mps: l0.and_then(|l| l.fit.as_ref().map(|f| f.v0_mps)),
                 v0_true_mps: l0.map(|l| l.v0_true_mps),
                 v0_rel_error: l0.and_then(|l| l.v0_rel_error),
                 max_abs_v0_rel_error: s.max_abs_v0_rel_error,
@@ -488,7 +395,7 @@ impl Report for TwoCameraVisionReport {
         t.push_str("camera 2:\n");
         t.push_str(&self.second.text());
         for l in &self.two_view.per_launch {
-            match (l.v0_mps, l.v0_sigma_mps, l.clock_offset_fit_s) {
+            match (l.fit.as_ref().map(|f| f.v0_mps), l.fit.as_ref().map(|f| f.v0_sigma_mps), l.clock_offset_fit_s) {
                 (Some(v0), Some(sigma), Some(offset_s)) => t.push_str(&format!(
                     "launch {}: two views: v0 {v0:.3} ± {sigma:.3} m/s (true {:.3}, {:+.3} %), depth at the zone {} (error {}), clock offset {:.1} ms (true {:.1} ms)\n",
                     l.launch,

@@ -13,9 +13,7 @@ use ballstriker::strike::run::{
 
 /// One sample in ten of the 1 kHz loop: 100 Hz, as the other runs log.
 const TELEMETRY_DECIMATION: u64 = 10;
-use super::report_strike::{
-    SimStrikeReport, StateEntry, StrikeFailure, StrikeRecordReport, StrikeReport, Strikes,
-};
+use super::report_strike::{SimStrikeReport, StrikeFailure, StrikeReport, Strikes};
 use super::vision::DetectorKind;
 use ballstriker::rig::HostClock;
 use ballstriker::strike::camera::{
@@ -366,21 +364,12 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     fb.learn(&rec);
     save_feedback(&path, &fb)?;
     let mut report = StrikeReport {
-        record: StrikeRecordReport::from(&rec),
-        target_m,
+        record: rec.clone(),
         learned_corrections: fb.corrections,
         corrections_file: path.display().to_string(),
         landing_typed_ignored: (ctx.is_sim() && a.landing_m.is_some()).then_some(
             "the simulated rig measures its own landings; --landing-m is for a real rig",
         ),
-        states: rec
-            .states
-            .iter()
-            .map(|(s, t_s)| StateEntry {
-                state: s.name(),
-                t_s: *t_s,
-            })
-            .collect(),
         camera: camera_name,
         camera_frames: camera.frames(),
         log: None,
@@ -450,11 +439,7 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
     for (i, r) in report.strikes.iter().enumerate() {
         log.row(&strike_row(i, r))?;
     }
-    let records: Vec<StrikeRecordReport> = report
-        .strikes
-        .iter()
-        .map(StrikeRecordReport::from)
-        .collect();
+    let records = report.strikes.clone();
     let mut out = SimStrikeReport {
         run: report,
         strikes: Strikes::Count(records.len()),

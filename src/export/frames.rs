@@ -1,7 +1,8 @@
 //! A strike's camera trace: every frame the strike sequence was handed, in
 //! `frames.csv` beside the run's `data.csv` and `telemetry.csv`, one row per
 //! frame (which camera, its index and host stamp, and where the detector put
-//! the ball, empty when it found none), each written to the OS as it comes,
+//! the ball, `NaN` when it found none, as every run-log file marks a value
+//! it does not have), each written to the OS as it comes,
 //! so a killed strike still shows what the camera saw. The manifest names
 //! the file and its columns ([`FrameLog::describe`]).
 
@@ -57,10 +58,8 @@ impl FrameLog {
         }
         let mut text = String::new();
         for o in frames {
-            let (x, h) = o.ball.map_or((String::new(), String::new()), |(x, h)| {
-                (format!("{x:?}"), format!("{h:?}"))
-            });
-            text.push_str(&format!("{camera},{},{:?},{x},{h}\n", o.index, o.t_s));
+            let (x, h) = o.ball.unwrap_or((f64::NAN, f64::NAN));
+            text.push_str(&format!("{camera},{},{:?},{x:?},{h:?}\n", o.index, o.t_s));
             self.rows += 1;
         }
         self.file
@@ -74,7 +73,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn frames_are_written_as_they_come_with_an_empty_detection_for_no_ball() {
+    fn frames_are_written_as_they_come_with_nan_for_no_ball() {
         let dir = tempfile::tempdir().unwrap();
         let mut log = FrameLog::create(dir.path(), FRAMES_FILE).unwrap();
         let frames = [
@@ -95,7 +94,7 @@ mod tests {
         let text = std::fs::read_to_string(dir.path().join(FRAMES_FILE)).unwrap();
         assert_eq!(
             text,
-            "camera,index,t_host_s,x_m,h_m\n1,7,0.25,0.01,0.5\n1,8,0.2833,,\n2,7,0.25,0.01,0.5\n"
+            "camera,index,t_host_s,x_m,h_m\n1,7,0.25,0.01,0.5\n1,8,0.2833,NaN,NaN\n2,7,0.25,0.01,0.5\n"
         );
         assert_eq!(log.rows(), 3);
         // A second log in the same folder is refused, not overwritten.

@@ -11,21 +11,8 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 /// The columns of a console session's `data.csv` (written by `tui::runlog`,
-/// read back here): one shared definition of the format.
-pub const CONSOLE_COLUMNS: [&str; 12] = [
-    "t_s",
-    "pan_rad",
-    "tilt_rad",
-    "pan_vel_rad_s",
-    "tilt_vel_rad_s",
-    "pan_ref_rad",
-    "tilt_ref_rad",
-    "pan_torque_nm",
-    "tilt_torque_nm",
-    "pan_voltage_v",
-    "tilt_voltage_v",
-    "armed",
-];
+/// read back here): a servo sample's, as `telemetry.csv` has them.
+pub const CONSOLE_COLUMNS: [&str; 12] = super::telemetry::SAMPLE_COLUMNS;
 
 /// The columns replay cannot do without (voltages and armed are optional).
 const NEEDED: [&str; 9] = {

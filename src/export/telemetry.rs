@@ -15,8 +15,10 @@ use std::path::{Path, PathBuf};
 /// The file in a run's folder.
 pub const TELEMETRY_FILE: &str = "telemetry.csv";
 
-/// Its columns (the `encoders` plot's names, so the same figure draws them).
-pub const TELEMETRY_COLUMNS: [&str; 11] = [
+/// One servo sample as a CSV row's columns (the `encoders` plot's names, so
+/// the same figure draws them): `telemetry.csv` and a console session's
+/// `data.csv` both write these, through [`sample_row`].
+pub const SAMPLE_COLUMNS: [&str; 12] = [
     "t_s",
     "pan_rad",
     "tilt_rad",
@@ -28,7 +30,29 @@ pub const TELEMETRY_COLUMNS: [&str; 11] = [
     "tilt_torque_nm",
     "pan_voltage_v",
     "tilt_voltage_v",
+    "armed",
 ];
+
+/// `telemetry.csv`'s columns.
+pub const TELEMETRY_COLUMNS: [&str; 12] = SAMPLE_COLUMNS;
+
+/// One servo sample in [`SAMPLE_COLUMNS`]' order (`armed` is 1 or 0).
+pub fn sample_row(s: &Sample) -> [f64; 12] {
+    [
+        s.t_s,
+        s.position_rad[0],
+        s.position_rad[1],
+        s.velocity_est_rad_s[0],
+        s.velocity_est_rad_s[1],
+        s.reference_rad[0],
+        s.reference_rad[1],
+        s.torque_nm[0],
+        s.torque_nm[1],
+        s.voltage_v[0],
+        s.voltage_v[1],
+        f64::from(u8::from(s.armed)),
+    ]
+}
 
 /// Writes a run's `telemetry.csv`.
 #[derive(Debug)]
@@ -82,19 +106,7 @@ impl TelemetryLog {
         self.line.clear();
         for s in samples {
             if self.seen.is_multiple_of(self.decimation) {
-                let row = [
-                    s.t_s,
-                    s.position_rad[0],
-                    s.position_rad[1],
-                    s.velocity_est_rad_s[0],
-                    s.velocity_est_rad_s[1],
-                    s.reference_rad[0],
-                    s.reference_rad[1],
-                    s.torque_nm[0],
-                    s.torque_nm[1],
-                    s.voltage_v[0],
-                    s.voltage_v[1],
-                ];
+                let row = sample_row(s);
                 for (i, v) in row.iter().enumerate() {
                     if i > 0 {
                         self.line.push(',');

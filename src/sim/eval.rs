@@ -130,6 +130,9 @@ pub struct LaunchScore {
     /// sees it (plus the camera's latency).
     pub t_launch_true_s: f64,
     pub t_launch_true_host_s: f64,
+    /// The track fit; in JSON its `v0_fit_mps`, `v0_sigma_mps` and
+    /// `t_launch_fit_s` (null without a fit).
+    #[serde(flatten, serialize_with = "fit_fields")]
     pub fit: Option<LaunchFit>,
     pub fit_error: Option<String>,
     pub v0_rel_error: Option<f64>,
@@ -160,6 +163,16 @@ pub struct LaunchScore {
     pub lateral_m: Vec<f64>,
     #[serde(skip)]
     pub clock: Option<TimestampModel>,
+}
+
+/// A launch's fit as its score's JSON gives it.
+fn fit_fields<S: serde::Serializer>(f: &Option<LaunchFit>, s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    let mut m = s.serialize_map(Some(3))?;
+    m.serialize_entry("v0_fit_mps", &f.as_ref().map(|f| f.v0_mps))?;
+    m.serialize_entry("v0_sigma_mps", &f.as_ref().map(|f| f.v0_sigma_mps))?;
+    m.serialize_entry("t_launch_fit_s", &f.as_ref().map(|f| f.t_launch_s))?;
+    m.end()
 }
 
 /// The score of a whole simulated run.

@@ -26,6 +26,9 @@ use std::sync::Arc;
 pub struct TwoViewLaunch {
     pub launch: u32,
     pub v0_true_mps: f64,
+    /// The two views' joint fit; in JSON its `v0_mps`, `v0_sigma_mps` and
+    /// each camera's sideways fit (null without a fit).
+    #[serde(flatten, serialize_with = "two_view_fields")]
     pub fit: Option<TwoViewFit>,
     pub fit_error: Option<String>,
     pub v0_rel_error: Option<f64>,
@@ -41,6 +44,17 @@ pub struct TwoViewLaunch {
     /// fits' launch times' difference.
     pub clock_offset_true_s: f64,
     pub clock_offset_fit_s: Option<f64>,
+}
+
+/// A launch's joint fit as its JSON gives it.
+fn two_view_fields<S: serde::Serializer>(f: &Option<TwoViewFit>, s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    let mut m = s.serialize_map(Some(4))?;
+    m.serialize_entry("v0_mps", &f.as_ref().map(|f| f.v0_mps))?;
+    m.serialize_entry("v0_sigma_mps", &f.as_ref().map(|f| f.v0_sigma_mps))?;
+    m.serialize_entry("first_lateral", &f.as_ref().map(|f| f.first_lateral))?;
+    m.serialize_entry("second_lateral", &f.as_ref().map(|f| f.second_lateral))?;
+    m.end()
 }
 
 /// Frames of the resting ball each camera's launch point is read from.

@@ -441,7 +441,7 @@ fn strike_reports_one_strike_and_learns_from_it() {
             .map(|l| {
                 let f: Vec<&str> = l.split(',').collect();
                 assert_eq!(f.len(), 5, "{l}");
-                (f[0].to_string(), f[4].parse::<f64>().ok())
+                (f[0].to_string(), f[4].parse::<f64>().ok().filter(|h| h.is_finite()))
             })
             .collect::<Vec<_>>()
     };

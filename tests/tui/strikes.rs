@@ -220,7 +220,7 @@ fn a_console_strike_with_two_cameras_plans_from_the_second_cameras_offset() {
         let found = frames
             .lines()
             .skip(1)
-            .filter(|l| l.starts_with(&format!("{cam},")) && !l.ends_with(",,"))
+            .filter(|l| l.starts_with(&format!("{cam},")) && !l.ends_with(",NaN,NaN"))
             .count();
         assert!(found >= 6, "camera {cam}: {found} detections in {frames}");
     }

@@ -194,6 +194,9 @@ pub struct StrikeRecord {
     pub plan: Option<SwingPlan>,
     /// Wall time from the frame that completed the fit to the plan, ms.
     pub plan_latency_ms: Option<f64>,
+    /// Why it aborted: in JSON, `abort_reason` (the description) and
+    /// `abort_kind` (the short name aborts are counted by).
+    #[serde(flatten, serialize_with = "abort_fields")]
     pub abort_reason: Option<AbortReason>,
     /// The state the sequence was in when it aborted.
     pub aborted_in: Option<StrikeState>,
@@ -221,8 +224,33 @@ pub struct StrikeRecord {
     /// the launch point), and the second camera's.
     pub detections: usize,
     pub detections_second: usize,
-    /// (state, rig time entered) for every state passed.
+    /// (state, rig time entered) for every state passed; in JSON, a list
+    /// of `{state, t_s}`.
+    #[serde(serialize_with = "state_entries")]
     pub states: Vec<(StrikeState, f64)>,
+}
+
+/// An abort reason as the record's JSON gives it: its description and its
+/// short name (both null without an abort).
+fn abort_fields<S: serde::Serializer>(a: &Option<AbortReason>, s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    let mut m = s.serialize_map(Some(2))?;
+    m.serialize_entry("abort_reason", &a.as_ref().map(AbortReason::describe))?;
+    m.serialize_entry("abort_kind", &a.as_ref().map(AbortReason::key))?;
+    m.end()
+}
+
+/// The states passed as the record's JSON gives them: `{state, t_s}` each.
+fn state_entries<S: serde::Serializer>(
+    states: &[(StrikeState, f64)],
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    #[derive(Serialize)]
+    struct Entry {
+        state: StrikeState,
+        t_s: f64,
+    }
+    s.collect_seq(states.iter().map(|&(state, t_s)| Entry { state, t_s }))
 }
 
 /// The farthest landing a hand-measured distance may name, m.

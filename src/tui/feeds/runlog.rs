@@ -67,23 +67,6 @@ impl ConsoleLog {
     pub fn dir(&self) -> Option<PathBuf> {
         self.log.as_ref().map(|l| l.dir().to_path_buf())
     }
-
-    fn row(s: &Sample) -> [f64; 12] {
-        [
-            s.t_s,
-            s.position_rad[0],
-            s.position_rad[1],
-            s.velocity_est_rad_s[0],
-            s.velocity_est_rad_s[1],
-            s.reference_rad[0],
-            s.reference_rad[1],
-            s.torque_nm[0],
-            s.torque_nm[1],
-            s.voltage_v[0],
-            s.voltage_v[1],
-            f64::from(u8::from(s.armed)),
-        ]
-    }
 }
 
 impl TelemetryTap for ConsoleLog {
@@ -94,7 +77,7 @@ impl TelemetryTap for ConsoleLog {
         }
         for s in samples {
             if self.seen.is_multiple_of(DECIMATION) {
-                if let Err(e) = log.row(&Self::row(s)) {
+                if let Err(e) = log.row(&crate::export::telemetry::sample_row(s)) {
                     // Stop logging rather than fail the console; say why at the end.
                     self.error = Some(e.to_string());
                     self.log = None;
