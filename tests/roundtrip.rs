@@ -1,1 +1,276 @@
 //! Every file the project writes, read back by the project's own reader.
+
+// Console sessions
+//
+// A console session driven headless (the app on the TestBackend's side of
+// the screen, its rig worker stepped over the exact world's simulated rig),
+// its run folder written by the console's run log, then read back by
+// `ballstriker export`.
+mod console_sessions {
+    use crate::support::bs;
+    use ballstriker::export::plots::{render_series, Caption};
+    use ballstriker::export::{ManifestInfo, RunData};
+    use ballstriker::profile::{self, LoadedProfile};
+    use ballstriker::rig::sim::{SimOptions, SimRig};
+    use ballstriker::rig::{Command, Health, Rig, RigError, Telemetry};
+    use ballstriker::sim::world::World;
+    use ballstriker::tui::action::{Action, PaneId};
+    use ballstriker::tui::app::App;
+    use ballstriker::tui::effect::Confirm;
+    use ballstriker::tui::feeds::rig::{Request, RigWorker, Update};
+    use ballstriker::tui::feeds::runlog::ConsoleLog;
+    use ballstriker::tui::panes::gains::lqg_designer;
+    use ballstriker::tui::state::State;
+    use crossbeam_channel::{unbounded, Receiver, Sender};
+    use std::path::{Path, PathBuf};
+    use std::sync::Arc;
+
+    /// The simulated rig in simulated time: 50 ms a `run_for`, whatever the
+    /// worker's non-blocking step asks for.
+    struct SteppedSim(SimRig);
+
+    impl Rig for SteppedSim {
+        fn name(&self) -> String {
+            self.0.name()
+        }
+        fn is_realtime(&self) -> bool {
+            false
+        }
+        fn send(&self, cmd: Command) -> Result<(), RigError> {
+            self.0.send(cmd)
+        }
+        fn telemetry(&self) -> &Receiver<Telemetry> {
+            self.0.telemetry()
+        }
+        fn run_for(&mut self, _dt_s: f64) -> Result<Vec<Telemetry>, RigError> {
+            self.0.run_for(0.05)
+        }
+        fn health(&self) -> Health {
+            self.0.health()
+        }
+        fn now_s(&self) -> f64 {
+            self.0.now_s()
+        }
+    }
+
+    /// The built-in profile, as a file in `dir`.
+    fn loaded_in(dir: &Path) -> LoadedProfile {
+        let path = dir.join("rig.toml");
+        std::fs::write(&path, profile::EMBEDDED_DEFAULT).unwrap();
+        profile::load(path.to_str().unwrap(), &[]).unwrap()
+    }
+
+    /// One console session: the app, its rig worker (sweeps and simulated
+    /// strikes), and the session's run log in `logs`.
+    struct Session {
+        app: App,
+        worker: RigWorker,
+        requests_in: Sender<Request>,
+        requests: Receiver<Request>,
+        updates: Receiver<Update>,
+        dir: PathBuf,
+    }
+
+    impl Session {
+        fn new(loaded: &LoadedProfile, logs: &Path, seed: u64) -> Self {
+            let state = State::new(loaded, "sim");
+            Self::with_state(loaded, state, logs, seed)
+        }
+
+        fn with_state(loaded: &LoadedProfile, mut state: State, logs: &Path, seed: u64) -> Self {
+            let p = loaded.profile.clone();
+            let world = Arc::new(World::exact(&p));
+            let rig = SimRig::with_world(&p, &world, SimOptions::simulated(seed)).unwrap();
+            let (req_tx, req_rx) = unbounded();
+            let (up_tx, up_rx) = unbounded();
+            let mut worker = RigWorker::new(
+                Box::new(SteppedSim(rig)),
+                up_tx.clone(),
+                ballstriker::tui::feeds::sweep::ident_factory(),
+            );
+            worker.strikes(ballstriker::tui::feeds::strike::sim_factory(
+                p.clone(),
+                world,
+                seed,
+            ));
+            let mut info = ManifestInfo::from_profile(loaded, vec!["ballstriker".into()]);
+            info.gains = serde_json::to_value(ballstriker::rig::GainSet::from_profile(&p)).unwrap();
+            let log = ConsoleLog::create(logs, info).unwrap();
+            let dir = log.dir().unwrap();
+            state.status.log_path = Some(dir.clone());
+            state.status.run = log.run();
+            worker.tap(Box::new(log));
+            let app = App::new(
+                state,
+                req_tx.clone(),
+                up_tx,
+                lqg_designer(),
+                ballstriker::tui::feeds::export::png_exporter(),
+                dir.clone(),
+            );
+            let mut s = Self {
+                app,
+                worker,
+                requests_in: req_tx,
+                requests: req_rx,
+                updates: up_rx,
+                dir,
+            };
+            s.pump();
+            s
+        }
+
+        fn pump(&mut self) {
+            assert!(self.worker.step(&self.requests));
+            while let Ok(u) = self.updates.try_recv() {
+                self.app.ingest(u);
+            }
+        }
+
+        /// S on the Strike pane (confirmed), until the strike joins the history.
+        fn strike(&mut self) {
+            let before = self.app.state.strike.strikes.history.len();
+            self.app.apply(Action::FocusPane(PaneId::Strike));
+            self.app.apply(Action::Strike);
+            if self.app.state.confirm == Some(Confirm::Strike) {
+                self.app.apply(Action::Confirm(true));
+            }
+            let mut rig_s = 0.0;
+            while self.app.state.strike.strikes.history.len() == before {
+                self.pump();
+                rig_s += 0.05;
+                assert!(rig_s < 30.0, "no end to the strike");
+            }
+        }
+
+        /// A short sweep of the pan (three voltages each way) on the Friction pane.
+        fn sweep(&mut self) {
+            self.app.apply(Action::Arm);
+            self.pump();
+            assert!(self.app.state.status.armed);
+            self.app.apply(Action::FocusPane(PaneId::Friction));
+            let f = &mut self.app.state.friction;
+            (f.v_min_v, f.v_max_v, f.steps) = (4.0, 8.0, 3);
+            self.app.apply(Action::StartSweep);
+            let mut rig_s = 0.0;
+            while self.app.state.friction.running() {
+                self.pump();
+                rig_s += 0.05;
+                assert!(rig_s < 120.0, "no end to the sweep");
+            }
+        }
+
+        /// Quit: the worker serves what is queued, then shuts down and the
+        /// run log is finished. Returns the app (what the screen held).
+        fn close(mut self) -> App {
+            self.app.apply(Action::Disarm);
+            self.requests_in.send(Request::Shutdown).unwrap();
+            while self.worker.step(&self.requests) {}
+            self.app
+        }
+    }
+
+    /// `ballstriker export --log DIR --plot KIND --out OUT` (800x500).
+    fn export(logs: &Path, dir: &Path, kind: &str, out: &Path) -> std::process::Output {
+        bs().env("BALLSTRIKER_LOGS", logs)
+            .args(["export", "--log"])
+            .arg(dir)
+            .args(["--plot", kind, "--size", "800x500", "--json", "--out"])
+            .arg(out)
+            .output()
+            .unwrap()
+    }
+
+    /// The console's own export of its focused pane, drawn to SVG with the
+    /// session's caption: what `export` must draw from the session's folder.
+    fn console_svg(app: &App, dir: &Path, out: &Path) -> String {
+        let job = ballstriker::tui::app::export::job_for(&app.state, out.into()).unwrap();
+        let cols: Vec<(&str, &[f64])> = job
+            .columns
+            .iter()
+            .map(|(n, v)| (n.as_str(), v.as_slice()))
+            .collect();
+        let caption = Caption::from_manifest(&RunData::load(dir).unwrap().manifest);
+        render_series(&job.kind, &cols, &job.result, &caption, out, (800, 500)).unwrap();
+        std::fs::read_to_string(out).unwrap()
+    }
+
+    fn stderr(o: &std::process::Output) -> String {
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    }
+
+    /// A console session that struck: `export --plot strikes` draws its
+    /// strikes from its folder, the same plot the Strike pane's `e` draws;
+    /// it ran no sweep, and `--plot friction` says so.
+    #[test]
+    fn a_console_sessions_strikes_export_from_its_folder() {
+        let tmp = tempfile::tempdir().unwrap();
+        let logs = tmp.path().join("logs");
+        let loaded = loaded_in(tmp.path());
+        let mut s = Session::new(&loaded, &logs, 2);
+        s.strike();
+        s.strike();
+        let dir = s.dir.clone();
+        let app = s.close();
+        let history = &app.state.strike.strikes.history;
+        assert_eq!(history.len(), 2);
+        assert!(history.iter().any(|r| r.error_m.is_some()), "{history:?}");
+        let out = tmp.path().join("cli.svg");
+        let o = export(&logs, &dir, "strikes", &out);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["kind"], "strikes", "{v}");
+        assert_eq!(v["points"], 2, "{v}");
+        let cli = std::fs::read_to_string(&out).unwrap();
+        let console = console_svg(&app, &dir, &tmp.path().join("console.svg"));
+        assert!(
+            cli == console,
+            "the folder's strikes plot differs from the console's"
+        );
+        // No sweep in this session.
+        let o = export(&logs, &dir, "friction", &tmp.path().join("f.png"));
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains(&dir.display().to_string()) && err.contains("no friction sweep"),
+            "{err}"
+        );
+    }
+
+    /// A console session that swept the pan: `export --plot friction` draws
+    /// the sweep's points and fit from its folder, as the Friction pane's
+    /// `e` draws them; it made no strike, and `--plot strikes` says so,
+    /// naming the folder, with exit status 2.
+    #[test]
+    fn a_console_sessions_sweep_exports_from_its_folder_and_no_strikes_is_said() {
+        let tmp = tempfile::tempdir().unwrap();
+        let logs = tmp.path().join("logs");
+        let loaded = loaded_in(tmp.path());
+        let mut s = Session::new(&loaded, &logs, 3);
+        s.sweep();
+        let dir = s.dir.clone();
+        let app = s.close();
+        assert_eq!(app.state.friction.points.len(), 6);
+        assert!(app.state.friction.fit.is_some());
+        let out = tmp.path().join("cli.svg");
+        let o = export(&logs, &dir, "friction", &out);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["kind"], "friction", "{v}");
+        assert_eq!(v["points"], 6, "{v}");
+        let cli = std::fs::read_to_string(&out).unwrap();
+        let console = console_svg(&app, &dir, &tmp.path().join("console.svg"));
+        assert!(
+            cli == console,
+            "the folder's friction plot differs from the console's"
+        );
+        let o = export(&logs, &dir, "strikes", &tmp.path().join("s.png"));
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains(&dir.display().to_string()) && err.contains("no strikes"),
+            "{err}"
+        );
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    }
+}

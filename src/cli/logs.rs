@@ -27,7 +27,7 @@ pub struct ExportArgs {
     /// The run's folder (a path, or a folder name in the logs folder).
     #[arg(long)]
     pub log: PathBuf,
-    /// The plot kind: encoders, step, track, validation, friction, ball-track
+    /// The plot kind: encoders, step, track, validation, friction, strikes, ball-track
     /// (also accepted as `--plot KIND`; default: the usual plot for the run's kind).
     #[arg(long)]
     pub kind: Option<String>,
@@ -148,7 +148,8 @@ pub fn export(ctx: &Ctx, a: &ExportArgs) -> CmdResult {
         summary.points
     );
     let state = data.state();
-    for n in &data.notes {
+    let notes: Vec<&String> = data.notes.iter().chain(&summary.notes).collect();
+    for n in &notes {
         text.push_str(&format!("note: {n}\n"));
     }
     Ok(Output::new(
@@ -162,7 +163,7 @@ pub fn export(ctx: &Ctx, a: &ExportArgs) -> CmdResult {
             "run": dir,
             "status": state.label(),
             "reason": state.reason(),
-            "notes": data.notes,
+            "notes": notes,
         }),
         text,
     ))

@@ -5,6 +5,7 @@ use super::{start_log, CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
 use ballstriker::export::frames::{FrameLog, FRAMES_FILE};
 use ballstriker::export::runlog::RunStatus;
+use ballstriker::export::session::{strike_row, STRIKE_COLUMNS};
 use ballstriker::export::telemetry::{TelemetryLog, TELEMETRY_FILE};
 use ballstriker::sim::world::World;
 use ballstriker::strike::run::{
@@ -22,7 +23,7 @@ use ballstriker::strike::camera::{
     DualSimStrikeCamera, Recorded, SimStrikeCamera, StrikeCamera, StrikeDetector,
 };
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
-use ballstriker::strike::sequence::{Sequence, SequenceConfig, StrikeRecord};
+use ballstriker::strike::sequence::{Sequence, SequenceConfig};
 use ballstriker::strike::{PlanError, Planner};
 use clap::{Args, Subcommand};
 use serde_json::json;
@@ -150,39 +151,6 @@ fn save_feedback(path: &Path, fb: &Feedback) -> anyhow::Result<()> {
 
 fn unreachable_error(e: PlanError) -> anyhow::Error {
     anyhow::anyhow!("{e}")
-}
-
-const STRIKE_COLUMNS: [&str; 12] = [
-    "strike",
-    "hit",
-    "landing_m",
-    "error_m",
-    "lateral_error_m",
-    "timing_error_ms",
-    "v0_est_mps",
-    "v0_true_mps",
-    "pan_speed_rad_s",
-    "tilt_rad",
-    "plan_latency_ms",
-    "correction_range_m",
-];
-
-fn strike_row(i: usize, r: &StrikeRecord) -> [f64; 12] {
-    let o = |v: Option<f64>| v.unwrap_or(f64::NAN);
-    [
-        i as f64,
-        if r.hit { 1.0 } else { 0.0 },
-        o(r.landing_m),
-        o(r.error_m),
-        o(r.lateral_error_m),
-        o(r.timing_error_s().map(|t| t * 1e3)),
-        o(r.v0_est_mps),
-        o(r.v0_true_mps),
-        o(r.pan_speed_rad_s),
-        r.tilt_rad,
-        o(r.plan_latency_ms),
-        r.corrections.range_m,
-    ]
 }
 
 fn signalled() -> bool {

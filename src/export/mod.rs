@@ -4,7 +4,8 @@
 //! run, with which profile and gains, and how it ended ([`runlog`]). Recorded
 //! runs, or series held in memory by the console, are drawn into report-ready
 //! PNG or SVG plots ([`plots`]); long traces are thinned for drawing only
-//! ([`decimate`]).
+//! ([`decimate`]). A console session keeps its strikes and sweeps beside its
+//! samples ([`session`]).
 
 pub mod decimate;
 pub mod frames;
@@ -12,6 +13,7 @@ pub mod plots;
 pub mod replay;
 pub mod runlog;
 pub mod runs;
+pub mod session;
 pub mod strike_plot;
 pub mod telemetry;
 
@@ -73,6 +75,10 @@ pub enum ExportError {
     },
     #[error("{}: {reason}", path.display())]
     BadOutput { path: PathBuf, reason: String },
+    #[error("{}: the console session has no strikes to plot (its Strike pane made none)", dir.display())]
+    NoStrikes { dir: PathBuf },
+    #[error("{}: the console session ran no friction sweep to plot (r on the Friction pane runs one)", dir.display())]
+    NoSweep { dir: PathBuf },
     #[error("plot '{kind}': no finite samples to draw")]
     NoData { kind: String },
     #[error("cannot load the plot font: {message}")]

@@ -104,6 +104,10 @@ pub struct PlotSummary {
     pub drawn_points: usize,
     /// Where it was written (None for in-memory renders).
     pub out: Option<PathBuf>,
+    /// What is worth telling about the data drawn when it came from
+    /// another of the run's files (which of a session's sweeps, a skipped
+    /// partial line...).
+    pub notes: Vec<String>,
 }
 
 /// Parse "WxH" (also "W×H"), e.g. "1600x1000".
@@ -199,22 +203,30 @@ pub fn export_plot(
     size: (u32, u32),
 ) -> Result<PlotSummary, ExportError> {
     let caption = Caption::from_manifest(&data.manifest);
-    // The raw telemetry lives in its own file beside the run's data.
-    let raw;
-    let data = if find_kind(kind)?.name == "telemetry" {
-        raw = RunData::load_file(&data.dir, crate::export::telemetry::TELEMETRY_FILE)?;
-        &raw
+    let name = find_kind(kind)?.name;
+    // The raw telemetry lives in its own file beside the run's data, and
+    // so do a console session's strikes and sweeps.
+    let other = if name == "telemetry" {
+        Some(RunData::load_file(
+            &data.dir,
+            crate::export::telemetry::TELEMETRY_FILE,
+        )?)
     } else {
-        data
+        crate::export::session::plot_data(data, name)?
     };
-    render_series(
+    let data = other.as_ref().unwrap_or(data);
+    let mut summary = render_series(
         kind,
         &data.series(),
         &data.manifest.result,
         &caption,
         out,
         size,
-    )
+    )?;
+    if other.is_some() {
+        summary.notes = data.notes.clone();
+    }
+    Ok(summary)
 }
 
 /// Export a plot from columns held in memory (the console's live data): the
@@ -283,5 +295,6 @@ fn summary(kind: &str, size: (u32, u32), fig: &Figure, drawn: usize) -> PlotSumm
         points: fig.points,
         drawn_points: drawn,
         out: None,
+        notes: Vec::new(),
     }
 }

@@ -25,6 +25,9 @@ pub enum Request {
     /// and swings).
     StartStrike(super::strike::StrikeOrder),
     CancelStrike,
+    /// What a pane concluded (a strike kept, a sweep ended), for the
+    /// session's log.
+    Record(super::runlog::SessionRecord),
     /// Replay: after a seek, send the recorded history of the last `span_s`
     /// before the new position (after every sample streamed before it).
     ReplayRebuild {
@@ -69,6 +72,8 @@ pub trait TelemetryTap: Send {
     /// A strike's camera frames as its sequence takes them: which camera
     /// (1, or 2 for the second) and the frames.
     fn frames(&mut self, _camera: u8, _frames: &[crate::strike::sequence::Observation]) {}
+    /// What the console's panes concluded (a strike, a sweep).
+    fn record(&mut self, _r: &super::runlog::SessionRecord) {}
     fn finish(&mut self, _reason: &str) {}
 }
 
@@ -264,6 +269,11 @@ impl RigWorker {
             }
             Request::CancelStrike => {
                 self.abort_strike(crate::strike::sequence::AbortReason::Interrupted)
+            }
+            Request::Record(r) => {
+                for t in &mut self.taps {
+                    t.record(&r);
+                }
             }
             Request::ReplayRebuild { span_s } => {
                 if let Some(c) = self.replay.clone() {

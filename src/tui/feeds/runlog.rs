@@ -5,13 +5,20 @@
 //! time), which `ballstriker tui --replay` plays back; and, once the session
 //! strikes, every frame its strikes' sequences took (`frames.csv`, as
 //! `strike` writes it). It is a telemetry tap on the rig worker, so it
-//! records whatever the screen is doing.
+//! records whatever the screen is doing; what the panes conclude comes to
+//! it as [`SessionRecord`]s: each strike as it joins the Strike pane's
+//! history (`strikes.csv`) and each friction sweep that ends (`sweep-N.csv`,
+//! its fit in the manifest's `extra.sweeps`), as `export::session` lays
+//! them out for `export --plot strikes | friction`.
 
 use super::rig::TelemetryTap;
+use super::sweep::SweepPhase;
 use crate::export::frames::{FrameLog, FRAMES_FILE};
+use crate::export::session::{self, TableLog, STRIKES_FILE, STRIKE_COLUMNS, SWEEPS_KEY};
 use crate::export::{ExportError, ManifestInfo, RunLog, RunStatus};
-use crate::rig::{Sample, Telemetry};
-use crate::strike::sequence::Observation;
+use crate::ident::record::SWEEP_COLUMNS;
+use crate::rig::{AxisId, Sample, Telemetry};
+use crate::strike::sequence::{Observation, StrikeRecord};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 
@@ -20,6 +27,28 @@ use std::path::{Path, PathBuf};
 pub struct RunRef {
     pub id: String,
     pub start: String,
+}
+
+/// What the console's panes add to the session's log beyond the rig's
+/// telemetry.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SessionRecord {
+    /// A strike as it joins the Strike pane's history (scored with its
+    /// typed landing, when the rig could not see it).
+    Strike(Box<StrikeRecord>),
+    /// A friction sweep that ended, as the Friction pane holds it.
+    Sweep(Box<SweepRecord>),
+}
+
+/// One friction sweep as the session records it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepRecord {
+    pub axis: AxisId,
+    pub phase: SweepPhase,
+    /// Its points, as rows of `ident::record::SWEEP_COLUMNS`.
+    pub rows: Vec<[f64; 9]>,
+    /// Its fit as the `friction` plot reads it (empty without one).
+    pub result: Value,
 }
 
 /// The CSV columns (the format replay reads back).
@@ -40,6 +69,12 @@ pub struct ConsoleLog {
     last_t_s: f64,
     events: Vec<Value>,
     error: Option<String>,
+    /// The session's strikes (`strikes.csv`, created with the first).
+    strikes: Option<TableLog>,
+    strikes_error: Option<String>,
+    /// The sweeps recorded, as the manifest lists them.
+    sweeps: Vec<Value>,
+    sweeps_error: Option<String>,
 }
 
 impl ConsoleLog {
@@ -53,6 +88,10 @@ impl ConsoleLog {
             last_t_s: 0.0,
             events: Vec::new(),
             error: None,
+            strikes: None,
+            strikes_error: None,
+            sweeps: Vec::new(),
+            sweeps_error: None,
         })
     }
 
@@ -66,6 +105,64 @@ impl ConsoleLog {
 
     pub fn dir(&self) -> Option<PathBuf> {
         self.log.as_ref().map(|l| l.dir().to_path_buf())
+    }
+
+    /// A strike joins the history: its row in `strikes.csv`.
+    fn strike(&mut self, r: &StrikeRecord) {
+        let Some(log) = &mut self.log else { return };
+        if self.strikes_error.is_some() {
+            return;
+        }
+        if self.strikes.is_none() {
+            match TableLog::create(log.dir(), STRIKES_FILE, &STRIKE_COLUMNS) {
+                Ok(t) => self.strikes = Some(t),
+                Err(e) => {
+                    self.strikes_error = Some(e.to_string());
+                    return;
+                }
+            }
+        }
+        let Some(t) = &mut self.strikes else { return };
+        let n = t.rows() as usize;
+        if let Err(e) = t.rows_batch(&[session::strike_row(n, r)]) {
+            // Stop recording strikes, not the session; said at the end.
+            self.strikes_error = Some(e.to_string());
+            self.strikes = None;
+            return;
+        }
+        log.set_extra("strikes", session::describe_strikes(t.rows()));
+        // A session killed later still says what it struck.
+        let _ = log.update_manifest();
+    }
+
+    /// A sweep ended: its points in `sweep-N.csv`, its fit in the manifest.
+    fn sweep(&mut self, s: &SweepRecord) {
+        let Some(log) = &mut self.log else { return };
+        if s.rows.is_empty() {
+            return;
+        }
+        let file = session::sweep_file(self.sweeps.len() + 1);
+        let written = TableLog::create(log.dir(), &file, &SWEEP_COLUMNS)
+            .and_then(|mut t| t.rows_batch(&s.rows));
+        if let Err(e) = written {
+            self.sweeps_error = Some(e.to_string());
+            return;
+        }
+        let ended = match s.phase {
+            SweepPhase::Done => "done",
+            SweepPhase::Cancelled => "cancelled",
+            SweepPhase::Failed => "failed",
+            SweepPhase::Running => "running",
+        };
+        self.sweeps.push(session::describe_sweep(
+            &file,
+            s.axis.name(),
+            ended,
+            s.rows.len(),
+            s.result.clone(),
+        ));
+        log.set_extra(SWEEPS_KEY, Value::Array(self.sweeps.clone()));
+        let _ = log.update_manifest();
     }
 
     fn row(s: &Sample) -> [f64; 12] {
@@ -143,6 +240,13 @@ impl TelemetryTap for ConsoleLog {
         }
     }
 
+    fn record(&mut self, r: &SessionRecord) {
+        match r {
+            SessionRecord::Strike(rec) => self.strike(rec),
+            SessionRecord::Sweep(s) => self.sweep(s),
+        }
+    }
+
     fn finish(&mut self, reason: &str) {
         if let Some(mut log) = self.log.take() {
             log.set_extra("events", Value::Array(std::mem::take(&mut self.events)));
@@ -152,7 +256,21 @@ impl TelemetryTap for ConsoleLog {
             if let Some(e) = &self.frames_error {
                 log.set_extra("frames_error", json!(e));
             }
-            log.set_result(json!({"samples_seen": self.seen, "ended": reason}));
+            for (key, e) in [
+                ("strikes_error", &self.strikes_error),
+                ("sweeps_error", &self.sweeps_error),
+            ] {
+                if let Some(e) = e {
+                    log.set_extra(key, json!(e));
+                }
+            }
+            let strikes = self.strikes.as_ref().map_or(0, |t| t.rows());
+            log.set_result(json!({
+                "samples_seen": self.seen,
+                "ended": reason,
+                "strikes": strikes,
+                "sweeps": self.sweeps.len(),
+            }));
             let status = match (&self.error, crate::signals::pending()) {
                 (Some(e), _) => RunStatus::Failed { reason: e.clone() },
                 (None, Some(sig)) => RunStatus::Interrupted {

@@ -6,6 +6,7 @@ pub mod view;
 use super::super::action::{Action, PaneId};
 use super::super::effect::{Confirm, Effect, InputTarget, Level, TextInput};
 use super::super::feeds::rig::Request;
+use super::super::feeds::runlog::{SessionRecord, SweepRecord};
 use super::super::feeds::sweep::{FrictionFit, SweepPhase, SweepPlan, SweepStatus};
 use super::step_selection;
 use crate::ident::record;
@@ -128,12 +129,7 @@ impl FrictionState {
     /// The points as a run log records them (`ident::record`): the columns
     /// the `friction` plot kind reads, for the pane's chart and its export.
     pub fn plot_columns(&self) -> Vec<(String, Vec<f64>)> {
-        let ba = self.breakaway_v();
-        let rows: Vec<[f64; 9]> = self
-            .points
-            .iter()
-            .map(|p| record::sweep_row(p, ba))
-            .collect();
+        let rows = self.rows(self.breakaway_v());
         record::SWEEP_COLUMNS
             .iter()
             .enumerate()
@@ -141,10 +137,23 @@ impl FrictionState {
             .collect()
     }
 
+    /// The points as rows of `record::SWEEP_COLUMNS`, flagged by `breakaway_v`.
+    fn rows(&self, breakaway_v: [Option<f64>; 2]) -> Vec<[f64; 9]> {
+        self.points
+            .iter()
+            .map(|p| record::sweep_row(p, breakaway_v))
+            .collect()
+    }
+
     /// The fit as the run result the `friction` plot kind reads.
     pub fn plot_result(&self) -> serde_json::Value {
+        self.result_of(self.fit.as_ref())
+    }
+
+    /// `fit` (of these points) as the `friction` plot kind reads it.
+    fn result_of(&self, fit: Option<&FrictionFit>) -> serde_json::Value {
         let mut result = serde_json::json!({});
-        let Some(fit) = &self.fit else {
+        let Some(fit) = fit else {
             return result;
         };
         for (key, d) in [("positive", fit.positive), ("negative", fit.negative)] {
@@ -319,8 +328,23 @@ impl FrictionState {
             )),
             SweepPhase::Running => None,
         };
+        let mut out: Vec<Effect> = said.into_iter().collect();
+        if st.phase != SweepPhase::Running && !self.points.is_empty() {
+            // The sweep as the pane holds it, for the session's log: its
+            // fit only if it finished (a stopped one has none of its own).
+            let fit = st.fit.as_ref().filter(|_| st.phase == SweepPhase::Done);
+            let breakaway_v = fit.map_or(st.breakaway_v, |f| f.breakaway_v);
+            out.push(Effect::Worker(Request::Record(SessionRecord::Sweep(
+                Box::new(SweepRecord {
+                    axis: st.axis.unwrap_or(self.axis),
+                    phase: st.phase,
+                    rows: self.rows(breakaway_v),
+                    result: self.result_of(fit),
+                }),
+            ))));
+        }
         self.status = Some(st);
-        said.into_iter().collect()
+        out
     }
 
     /// Write the fit into the profile file at `path` (the operator said yes)

@@ -57,8 +57,9 @@ impl StrikeState {
         if let Some(u) = &mut self.strikes.live {
             u.record = r.clone();
         }
-        self.strikes.keep(r);
-        Ok(vec![Effect::say(Level::Ok, msg)])
+        let mut out = vec![Effect::say(Level::Ok, msg)];
+        out.extend(self.strikes.keep(r));
+        Ok(out)
     }
 
     /// Esc: no landing for the waiting strike; it joins the history
@@ -68,10 +69,11 @@ impl StrikeState {
             return Vec::new();
         };
         let n = self.strikes.history.len() + 1;
-        self.strikes.keep(r);
-        vec![Effect::say(
+        let mut out = vec![Effect::say(
             Level::Info,
             format!("strike #{n}: no landing typed; it teaches nothing"),
-        )]
+        )];
+        out.extend(self.strikes.keep(r));
+        out
     }
 }

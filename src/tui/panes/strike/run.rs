@@ -10,6 +10,7 @@ use crate::strike::sequence::StrikeRecord;
 use crate::strike::Planner;
 use crate::tui::effect::{Confirm, Effect, Level};
 use crate::tui::feeds::rig::Request;
+use crate::tui::feeds::runlog::SessionRecord;
 use crate::tui::feeds::strike::{StrikeCameras, StrikeOrder, StrikeUpdate, NO_CAMERA_HINT};
 
 /// The strikes kept for the history and its plot.
@@ -50,13 +51,18 @@ impl Strikes {
         }
     }
 
-    /// A finished strike: learned from, into the history.
-    pub fn keep(&mut self, r: StrikeRecord) {
+    /// A finished strike: learned from, into the history (and the
+    /// session's log).
+    pub fn keep(&mut self, r: StrikeRecord) -> Vec<Effect> {
         self.feedback.learn(&r);
+        let out = vec![Effect::Worker(Request::Record(SessionRecord::Strike(
+            Box::new(r.clone()),
+        )))];
         self.history.push(r);
         if self.history.len() > MAX_STRIKES {
             self.history.remove(0);
         }
+        out
     }
 
     /// A strike runs (or its landing is still to be typed).
@@ -198,7 +204,7 @@ impl StrikeState {
                 None => (Level::Warn, "strike: the paddle missed the ball".into()),
             };
             out.push(Effect::say(text.0, text.1));
-            self.strikes.keep(r.clone());
+            out.extend(self.strikes.keep(r.clone()));
         }
         self.strikes.live = Some(u);
         out

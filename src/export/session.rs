@@ -1,0 +1,208 @@
+//! What a console session's folder holds beside its `data.csv` (the encoder
+//! samples): its strikes, in `strikes.csv` (the columns a `strike` run's
+//! `data.csv` has), and each friction sweep it finished, in `sweep-N.csv`
+//! (the columns an `ident friction` run's `data.csv` has) with its fit in
+//! the manifest's `extra.sweeps`. The console's run log writes them with
+//! [`TableLog`]; `export --plot strikes | friction` reads them back
+//! ([`plot_data`]), so a console session plots as the CLI's runs do.
+
+use super::runlog::RunData;
+use super::ExportError;
+use crate::strike::sequence::StrikeRecord;
+use serde_json::{json, Value};
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The run kind of a console session (`RunLog::create`).
+pub const CONSOLE_KIND: &str = "console";
+
+/// A console session's strikes.
+pub const STRIKES_FILE: &str = "strikes.csv";
+
+/// The manifest's `extra` key listing the session's sweeps.
+pub const SWEEPS_KEY: &str = "sweeps";
+
+/// The columns of a strike's row: a `strike` or `sim strike` run's
+/// `data.csv` and a console session's [`STRIKES_FILE`].
+pub const STRIKE_COLUMNS: [&str; 12] = [
+    "strike",
+    "hit",
+    "landing_m",
+    "error_m",
+    "lateral_error_m",
+    "timing_error_ms",
+    "v0_est_mps",
+    "v0_true_mps",
+    "pan_speed_rad_s",
+    "tilt_rad",
+    "plan_latency_ms",
+    "correction_range_m",
+];
+
+/// Strike number `i` (from 0) as a row of [`STRIKE_COLUMNS`]; what was not
+/// measured is NaN.
+pub fn strike_row(i: usize, r: &StrikeRecord) -> [f64; 12] {
+    let o = |v: Option<f64>| v.unwrap_or(f64::NAN);
+    [
+        i as f64,
+        if r.hit { 1.0 } else { 0.0 },
+        o(r.landing_m),
+        o(r.error_m),
+        o(r.lateral_error_m),
+        o(r.timing_error_s().map(|t| t * 1e3)),
+        o(r.v0_est_mps),
+        o(r.v0_true_mps),
+        o(r.pan_speed_rad_s),
+        r.tilt_rad,
+        o(r.plan_latency_ms),
+        r.corrections.range_m,
+    ]
+}
+
+/// The file of the session's `n`th sweep (from 1).
+pub fn sweep_file(n: usize) -> String {
+    format!("sweep-{n}.csv")
+}
+
+/// One CSV table beside a run's `data.csv`: a new file with its header,
+/// each row (or batch) handed to the OS in one write as it comes.
+#[derive(Debug)]
+pub struct TableLog {
+    path: PathBuf,
+    file: File,
+    width: usize,
+    rows: u64,
+}
+
+impl TableLog {
+    /// Create `run_dir/file` (a new file: an existing one is refused).
+    pub fn create(run_dir: &Path, file: &str, columns: &[&str]) -> Result<Self, ExportError> {
+        let path = run_dir.join(file);
+        let f = super::create_csv(&path, columns)?;
+        Ok(Self {
+            path,
+            file: f,
+            width: columns.len(),
+            rows: 0,
+        })
+    }
+
+    /// Rows written so far.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// Append rows (one value per column each), in one write; a row of the
+    /// wrong width writes none of them.
+    pub fn rows_batch<R: AsRef<[f64]>>(&mut self, rows: &[R]) -> Result<(), ExportError> {
+        use std::fmt::Write as _;
+        if let Some(bad) = rows.iter().find(|r| r.as_ref().len() != self.width) {
+            return Err(ExportError::RowWidth {
+                expected: self.width,
+                got: bad.as_ref().len(),
+            });
+        }
+        let mut text = String::new();
+        for r in rows {
+            for (i, v) in r.as_ref().iter().enumerate() {
+                if i > 0 {
+                    text.push(',');
+                }
+                // The run log's form: shortest round-trip, NaN as `NaN`.
+                let _ = write!(text, "{v:?}");
+            }
+            text.push('\n');
+        }
+        if text.is_empty() {
+            return Ok(());
+        }
+        self.file
+            .write_all(text.as_bytes())
+            .map_err(|e| ExportError::io(&self.path, e))?;
+        self.rows += rows.len() as u64;
+        Ok(())
+    }
+}
+
+/// What the manifest says about a session's strikes file.
+pub fn describe_strikes(count: u64) -> Value {
+    json!({ "file": STRIKES_FILE, "columns": STRIKE_COLUMNS, "count": count })
+}
+
+/// What the manifest's `extra.sweeps` says about one sweep: its file, axis,
+/// how it ended (`done`, `cancelled`, `failed`), its points and the fit as
+/// the `friction` plot reads it.
+pub fn describe_sweep(file: &str, axis: &str, ended: &str, points: usize, result: Value) -> Value {
+    json!({ "file": file, "axis": axis, "ended": ended, "points": points, "result": result })
+}
+
+/// The data a plot of a console session is drawn from: for `strikes` its
+/// strikes file, for `friction` its last finished sweep (its last sweep if
+/// none finished) with that sweep's fit as the result; `None` for the other
+/// kinds (the session's own data) and the other runs. A session without
+/// what the plot needs is an error naming its folder.
+pub fn plot_data(data: &RunData, kind: &str) -> Result<Option<RunData>, ExportError> {
+    if data.manifest.kind != CONSOLE_KIND {
+        return Ok(None);
+    }
+    match kind {
+        "strikes" => strikes_data(&data.dir).map(Some),
+        "friction" => sweep_data(data).map(Some),
+        _ => Ok(None),
+    }
+}
+
+fn strikes_data(dir: &Path) -> Result<RunData, ExportError> {
+    // The file, not the manifest, says whether there are strikes: a session
+    // killed mid-way wrote its rows as they came.
+    let path = dir.join(STRIKES_FILE);
+    let has_rows = std::fs::read(&path)
+        .map(|b| b.iter().filter(|&&c| c == b'\n').count() > 1)
+        .unwrap_or(false);
+    if !has_rows {
+        return Err(ExportError::NoStrikes {
+            dir: dir.to_path_buf(),
+        });
+    }
+    RunData::load_file(dir, STRIKES_FILE)
+}
+
+fn sweep_data(data: &RunData) -> Result<RunData, ExportError> {
+    let dir = &data.dir;
+    let bad = |message: String| ExportError::Manifest {
+        file: dir.join(super::runlog::MANIFEST_FILE),
+        message,
+    };
+    let sweeps: &[Value] = match data.manifest.extra.get(SWEEPS_KEY) {
+        None => &[],
+        Some(Value::Array(a)) => a,
+        Some(_) => return Err(bad(format!("extra.{SWEEPS_KEY} is not a list"))),
+    };
+    let chosen = sweeps
+        .iter()
+        .rposition(|s| s.get("ended").and_then(Value::as_str) == Some("done"))
+        .or_else(|| sweeps.len().checked_sub(1));
+    let Some(i) = chosen else {
+        return Err(ExportError::NoSweep { dir: dir.clone() });
+    };
+    let entry = &sweeps[i];
+    let file = entry
+        .get("file")
+        .and_then(Value::as_str)
+        // A plain file name in the folder, nothing else.
+        .filter(|f| !f.is_empty() && Path::new(f).file_name() == Some(std::ffi::OsStr::new(f)))
+        .ok_or_else(|| bad(format!("extra.{SWEEPS_KEY}[{i}].file is not a file name")))?;
+    let mut run = RunData::load_file(dir, file)?;
+    run.manifest.result = entry.get("result").cloned().unwrap_or(json!({}));
+    if sweeps.len() > 1 {
+        let axis = entry.get("axis").and_then(Value::as_str).unwrap_or("?");
+        let ended = entry.get("ended").and_then(Value::as_str).unwrap_or("?");
+        run.notes.push(format!(
+            "the session ran {} sweeps: drawn is sweep {} ({file}, {axis}, {ended})",
+            sweeps.len(),
+            i + 1
+        ));
+    }
+    Ok(run)
+}
