@@ -208,8 +208,8 @@ pub fn read_sweep_csv(
             let cell = rec.get(fi).unwrap_or("");
             match cell.parse::<f64>() {
                 _ if cell.is_empty() => {}
-                Ok(f) if f == 0.0 => {}
-                Ok(f) if f == 1.0 => flags.push(Flag::Recorded),
+                Ok(0.0) => {}
+                Ok(1.0) => flags.push(Flag::Recorded),
                 _ => return Err(row_err(format!("flagged '{}' must be 0 or 1", clip(cell)))),
             }
         }
