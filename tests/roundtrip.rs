@@ -273,4 +273,144 @@ mod console_sessions {
         );
         assert_eq!(err.trim().lines().count(), 1, "{err}");
     }
+
+    fn screen(app: &App, w: u16, h: u16) -> String {
+        use ratatui::{backend::TestBackend, Terminal};
+        let theme = ballstriker::tui::theme::Theme::builtin("dark").unwrap();
+        let mut term = Terminal::new(TestBackend::new(w, h)).unwrap();
+        term.draw(|f| ballstriker::tui::ui::draw(f, &app.state, &theme, &app.keymap))
+            .unwrap();
+        let buf = term.backend().buffer().clone();
+        let mut out = String::new();
+        for y in 0..buf.area.height {
+            for x in 0..buf.area.width {
+                out.push_str(buf[(x, y)].symbol());
+            }
+            out.push('\n');
+        }
+        out
+    }
+
+    /// The corrections a console session learns are kept in the logs
+    /// folder's `strike-corrections.json` (written atomically: no temporary
+    /// is left); the next session starts from them, shows them and strikes
+    /// with them, and the CLI's `strike --corrections FILE` starts from them.
+    #[test]
+    fn a_console_sessions_learned_corrections_carry_to_the_next_session_and_the_cli() {
+        use ballstriker::strike::run::Feedback;
+        let tmp = tempfile::tempdir().unwrap();
+        let logs = tmp.path().join("logs");
+        let loaded = loaded_in(tmp.path());
+        let file = logs.join("strike-corrections.json");
+        let mut state = State::new(&loaded, "sim");
+        state.keep_strike_corrections_in(file.clone());
+        let mut s = Session::with_state(&loaded, state, &logs, 2);
+        s.strike();
+        let app = s.close();
+        let learned = app.state.strike.strikes.feedback;
+        assert_eq!(learned.strikes_learned, 1, "{learned:?}");
+        assert!(learned.corrections.range_m != 0.0, "{learned:?}");
+        let text = std::fs::read_to_string(&file).expect("the corrections file is written");
+        let saved: Feedback = serde_json::from_str(&text).unwrap();
+        assert_eq!(saved, learned);
+        let strays: Vec<_> = std::fs::read_dir(&logs)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.is_file() && *p != file)
+            .collect();
+        assert!(strays.is_empty(), "{strays:?}");
+        // The next session: the pane starts from them and shows them.
+        let mut state = State::new(&loaded, "sim");
+        state.keep_strike_corrections_in(file.clone());
+        assert_eq!(state.strike.strikes.feedback, learned);
+        let (req_tx, req_rx) = unbounded();
+        let (up_tx, _up_rx) = unbounded();
+        let mut app = App::new(
+            state,
+            req_tx,
+            up_tx,
+            lqg_designer(),
+            ballstriker::tui::feeds::export::png_exporter(),
+            tmp.path().to_path_buf(),
+        );
+        app.apply(Action::FocusPane(PaneId::Strike));
+        let shown = format!(
+            "range {:+.1} cm, 1 learned",
+            learned.corrections.range_m * 100.0
+        );
+        let scr = screen(&app, 160, 40);
+        assert!(scr.contains(&shown), "{shown} not on\n{scr}");
+        // ... and its strike is planned with them.
+        app.apply(Action::Strike);
+        if app.state.confirm == Some(Confirm::Strike) {
+            app.apply(Action::Confirm(true));
+        }
+        let order = req_rx
+            .try_iter()
+            .find_map(|r| match r {
+                Request::StartStrike(o) => Some(o),
+                _ => None,
+            })
+            .expect("a strike was asked for");
+        assert_eq!(order.corrections, learned.corrections);
+        // The CLI's strike starts from the same file.
+        let o = bs()
+            .env("BALLSTRIKER_LOGS", &logs)
+            .args([
+                "--world",
+                "exact",
+                "--seed",
+                "5",
+                "strike",
+                "--json",
+                "--corrections",
+            ])
+            .arg(&file)
+            .output()
+            .unwrap();
+        let v: serde_json::Value =
+            serde_json::from_slice(&o.stdout).unwrap_or_else(|_| panic!("{}", stderr(&o)));
+        assert_eq!(v["corrections_file"], file.display().to_string(), "{v}");
+        assert_eq!(
+            v["corrections"],
+            serde_json::to_value(learned.corrections).unwrap(),
+            "{v}"
+        );
+    }
+
+    /// A corrections file the console cannot read does not stop it: the
+    /// pane starts from none, says why on the message line and on the pane,
+    /// and a strike it learns from does not save over the file.
+    #[test]
+    fn an_unreadable_corrections_file_is_said_and_not_saved_over() {
+        let tmp = tempfile::tempdir().unwrap();
+        let logs = tmp.path().join("logs");
+        std::fs::create_dir_all(&logs).unwrap();
+        let loaded = loaded_in(tmp.path());
+        let file = logs.join("strike-corrections.json");
+        let corrupt = "{\"corrections\": {\"range_m\": 0.0";
+        std::fs::write(&file, corrupt).unwrap();
+        let mut state = State::new(&loaded, "sim");
+        state.keep_strike_corrections_in(file.clone());
+        let msg = state.message.clone().unwrap();
+        assert_eq!(msg.level, ballstriker::tui::effect::Level::Error);
+        assert!(
+            msg.text.contains(&file.display().to_string())
+                && msg.text.contains("not a corrections file")
+                && msg.text.contains("not saved over"),
+            "{}",
+            msg.text
+        );
+        let mut s = Session::with_state(&loaded, state, &logs, 2);
+        s.app.apply(Action::FocusPane(PaneId::Strike));
+        let scr = screen(&s.app, 160, 40);
+        assert!(
+            scr.contains("corrections             unreadable: not saved over"),
+            "{scr}"
+        );
+        s.strike();
+        let app = s.close();
+        assert_eq!(app.state.strike.strikes.feedback.strikes_learned, 1);
+        assert_eq!(std::fs::read_to_string(&file).unwrap(), corrupt);
+    }
 }

@@ -22,6 +22,7 @@ use ballstriker::rig::HostClock;
 use ballstriker::strike::camera::{
     DualSimStrikeCamera, Recorded, SimStrikeCamera, StrikeCamera, StrikeDetector,
 };
+use ballstriker::strike::corrections_file;
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use ballstriker::strike::sequence::{Sequence, SequenceConfig};
 use ballstriker::strike::{PlanError, Planner};
@@ -103,9 +104,9 @@ fn target(ctx: &Ctx, t: Option<f64>) -> anyhow::Result<f64> {
 }
 
 fn corrections_path(a: &StrikeArgs) -> PathBuf {
-    a.corrections.clone().unwrap_or_else(|| {
-        ballstriker::export::runlog::default_logs_dir().join("strike-corrections.json")
-    })
+    a.corrections
+        .clone()
+        .unwrap_or_else(corrections_file::default_corrections_path)
 }
 
 fn load_feedback(
@@ -113,40 +114,10 @@ fn load_feedback(
     p: &ballstriker::profile::Profile,
     reset: bool,
 ) -> anyhow::Result<Feedback> {
-    if reset || !path.exists() {
+    if reset {
         return Ok(Feedback::for_profile(p));
     }
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    let mut fb: Feedback = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not a corrections file", path.display()))?;
-    let c = fb.corrections;
-    for (k, v) in [
-        ("range_m", c.range_m),
-        ("strike_angle_rad", c.strike_angle_rad),
-        ("timing_s", c.timing_s),
-        ("beyond_speed_mps", c.beyond_speed_mps),
-    ] {
-        if !v.is_finite() {
-            bail!("{}: corrections.{k} is not a finite number", path.display());
-        }
-    }
-    fb.gain = p.strike.feedback_gain;
-    fb.strike_angle_rad = p.strike.pan_strike_angle_rad;
-    Ok(fb)
-}
-
-fn save_feedback(path: &Path, fb: &Feedback) -> anyhow::Result<()> {
-    if let Some(dir) = path.parent() {
-        if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("{}: cannot create", dir.display()))?;
-        }
-    }
-    let text = serde_json::to_string_pretty(fb)?;
-    ballstriker::profile::write_atomic(path, &text)
-        .with_context(|| format!("{}: cannot write", path.display()))?;
-    Ok(())
+    Ok(corrections_file::load_feedback(path, p)?)
 }
 
 fn unreachable_error(e: PlanError) -> anyhow::Error {
@@ -332,7 +303,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     };
     log.row(&strike_row(0, &rec))?;
     fb.learn(&rec);
-    save_feedback(&path, &fb)?;
+    corrections_file::save_feedback(&path, &fb)?;
     let mut report = StrikeReport {
         record: StrikeRecordReport::from(&rec),
         target_m,

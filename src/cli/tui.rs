@@ -63,6 +63,11 @@ pub struct TuiArgs {
     /// wrote from its empty scene): the adaptive detector runs on it.
     #[arg(long, value_name = "DIR")]
     pub background: Option<PathBuf>,
+    /// The Strike pane's learned corrections, as `strike --corrections`
+    /// keeps them (JSON; default logs/strike-corrections.json): loaded at
+    /// the start, saved after each strike that changes them.
+    #[arg(long, value_name = "FILE")]
+    pub corrections: Option<PathBuf>,
 }
 
 /// `ballstriker` with no command: the flags' defaults.
@@ -79,6 +84,7 @@ impl Default for TuiArgs {
             camera_dir: None,
             device: None,
             background: None,
+            corrections: None,
         }
     }
 }
@@ -172,6 +178,11 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         (Some(_), None) => StrikeCameras::Missing,
     };
     state.strike.strikes.two_cameras = two_cameras;
+    state.keep_strike_corrections_in(
+        a.corrections
+            .clone()
+            .unwrap_or_else(ballstriker::strike::corrections_file::default_corrections_path),
+    );
     let mut taps: Vec<Box<dyn TelemetryTap>> = Vec::new();
     let mut log_dir = None;
     if !a.no_log {

@@ -1,8 +1,10 @@
 //! The strike: the planner (what the camera measured → how to swing), the
 //! sequence (arm, set the face, launch, track, plan, swing, land, return)
-//! and the learned corrections across strikes.
+//! and the learned corrections across strikes (kept in a file between
+//! them: [`corrections_file`]).
 
 pub mod camera;
+pub mod corrections_file;
 pub mod live_camera;
 pub mod planner;
 pub mod run;

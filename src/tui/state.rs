@@ -130,6 +130,14 @@ impl State {
         });
     }
 
+    /// The Strike pane keeps its learned corrections in `path` (the CLI's
+    /// `strike --corrections` file): loaded now, saved after each strike
+    /// that changes them; what came of it on the message line.
+    pub fn keep_strike_corrections_in(&mut self, path: PathBuf) {
+        let said = self.strike.strikes.open_corrections(path, &self.profile);
+        self.message = Some(said);
+    }
+
     /// What the panes' views read beyond their own state.
     pub fn view_ctx(&self) -> ViewCtx<'_> {
         ViewCtx {

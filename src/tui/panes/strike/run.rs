@@ -1,17 +1,20 @@
 //! The STRIKE action of pane 5: one key starts the library's strike
 //! sequence in the rig worker (confirmed first while the face is not yet at
 //! the strike's angle); the pane shows its state, plan and outcome, keeps
-//! the history of strikes and the learned correction, and resets it.
+//! the history of strikes and the learned correction, and resets it; the
+//! correction can be kept in a file between sessions (`open_corrections`).
 
 use super::StrikeState;
 use crate::profile::Profile;
+use crate::strike::corrections_file;
 use crate::strike::run::Feedback;
 use crate::strike::sequence::StrikeRecord;
 use crate::strike::Planner;
-use crate::tui::effect::{Confirm, Effect, Level};
+use crate::tui::effect::{Confirm, Effect, Level, Message};
 use crate::tui::feeds::rig::Request;
 use crate::tui::feeds::runlog::SessionRecord;
 use crate::tui::feeds::strike::{StrikeCameras, StrikeOrder, StrikeUpdate, NO_CAMERA_HINT};
+use std::path::PathBuf;
 
 /// The strikes kept for the history and its plot.
 pub const MAX_STRIKES: usize = 500;
@@ -32,6 +35,20 @@ pub struct Strikes {
     /// A finished strike waiting for its landing measured by hand (a rig
     /// that cannot see it); it joins the history once typed or skipped.
     pub pending_landing: Option<StrikeRecord>,
+    /// Where the learned corrections are kept between sessions (none: not
+    /// kept).
+    pub corrections_file: Option<CorrectionsStore>,
+}
+
+/// The file the learned corrections are kept in, and how it went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CorrectionsStore {
+    pub path: PathBuf,
+    /// Why the file could not be read when the pane started: it is left
+    /// as it is, never saved over.
+    pub unreadable: Option<String>,
+    /// Why the last save failed (the next change tries again).
+    pub save_error: Option<String>,
 }
 
 impl Strikes {
@@ -48,16 +65,84 @@ impl Strikes {
             },
             two_cameras: false,
             pending_landing: None,
+            corrections_file: None,
+        }
+    }
+
+    /// Keep the learned corrections in `path` (the CLI's `strike` keeps
+    /// its own there too): start from the ones it holds (none learned
+    /// without a file yet), save them after each strike that changes them.
+    /// A file that cannot be read is left as it is and never saved over:
+    /// the corrections start from none. Returns what to say about it.
+    pub fn open_corrections(&mut self, path: PathBuf, p: &Profile) -> Message {
+        let said = |level, text| Message { text, level };
+        let (unreadable, msg) = match corrections_file::load_feedback(&path, p) {
+            Ok(fb) => {
+                self.feedback = fb;
+                let msg = match fb.strikes_learned {
+                    0 => said(
+                        Level::Info,
+                        format!("learned strike corrections are kept in {}", path.display()),
+                    ),
+                    n => said(
+                        Level::Info,
+                        format!(
+                            "learned strike corrections from {}: range {:+.1} cm ({n} strikes)",
+                            path.display(),
+                            fb.corrections.range_m * 100.0
+                        ),
+                    ),
+                };
+                (None, msg)
+            }
+            Err(e) => {
+                self.feedback = Feedback::for_profile(p);
+                let msg = said(
+                    Level::Error,
+                    format!("{e}: strike corrections start from none and are not saved over it"),
+                );
+                (Some(e.to_string()), msg)
+            }
+        };
+        self.corrections_file = Some(CorrectionsStore {
+            path,
+            unreadable,
+            save_error: None,
+        });
+        msg
+    }
+
+    /// The corrections changed: into their file, if they are kept in one
+    /// that was read. Says so only when it fails.
+    fn save_corrections(&mut self) -> Option<Effect> {
+        let store = self.corrections_file.as_mut()?;
+        if store.unreadable.is_some() {
+            return None;
+        }
+        match corrections_file::save_feedback(&store.path, &self.feedback) {
+            Ok(()) => {
+                store.save_error = None;
+                None
+            }
+            Err(e) => {
+                let text = format!("learned strike corrections not saved: {e}");
+                store.save_error = Some(e.to_string());
+                Some(Effect::say(Level::Error, text))
+            }
         }
     }
 
     /// A finished strike: learned from, into the history (and the
     /// session's log).
     pub fn keep(&mut self, r: StrikeRecord) -> Vec<Effect> {
+        let before = self.feedback;
         self.feedback.learn(&r);
-        let out = vec![Effect::Worker(Request::Record(SessionRecord::Strike(
+        let mut out = vec![Effect::Worker(Request::Record(SessionRecord::Strike(
             Box::new(r.clone()),
         )))];
+        if self.feedback != before {
+            out.extend(self.save_corrections());
+        }
         self.history.push(r);
         if self.history.len() > MAX_STRIKES {
             self.history.remove(0);
@@ -167,8 +252,13 @@ impl StrikeState {
 
     /// `z`: forget the learned correction.
     pub fn reset_corrections(&mut self) -> Vec<Effect> {
+        let before = self.strikes.feedback;
         self.strikes.feedback.reset();
-        vec![Effect::say(Level::Info, "learned strike corrections reset")]
+        let mut out = vec![Effect::say(Level::Info, "learned strike corrections reset")];
+        if self.strikes.feedback != before {
+            out.extend(self.strikes.save_corrections());
+        }
+        out
     }
 
     /// The rig worker reports the strike.

@@ -99,6 +99,7 @@ fn setup_lines<'a>(s: &StrikeState, cx: &ViewCtx, theme: &Theme) -> Vec<Line<'a>
         )
     }));
     lines.extend(cameras_lines(st, theme));
+    lines.extend(corrections_lines(st, theme));
     if (st.zone_height_m - cx.profile.strike.zone_height_m).abs() > 1e-9 {
         lines.push(Line::from(Span::styled(
             format!(
@@ -109,6 +110,37 @@ fn setup_lines<'a>(s: &StrikeState, cx: &ViewCtx, theme: &Theme) -> Vec<Line<'a>
         )));
     }
     lines
+}
+
+/// The learned corrections the next strike starts from, when they are
+/// kept in a file, and what went wrong with it.
+fn corrections_lines<'a>(s: &StrikeState, theme: &Theme) -> Vec<Line<'a>> {
+    let Some(store) = &s.strikes.corrections_file else {
+        return Vec::new();
+    };
+    let line = |text: String, style| {
+        Line::from(vec![
+            Span::styled(format!("{:<24}", "corrections"), theme.muted),
+            Span::styled(text, style),
+        ])
+    };
+    let fb = &s.strikes.feedback;
+    let learned = format!(
+        "range {}, {} learned",
+        cm(Some(fb.corrections.range_m)),
+        fb.strikes_learned
+    );
+    match (&store.unreadable, &store.save_error) {
+        (Some(e), _) => vec![
+            line("unreadable: not saved over".into(), theme.error),
+            Line::from(Span::styled(format!("  {e}"), theme.error)),
+        ],
+        (None, Some(e)) => vec![
+            line(learned, theme.error),
+            Line::from(Span::styled(format!("  not saved: {e}"), theme.error)),
+        ],
+        (None, None) => vec![line(learned, theme.base)],
+    }
 }
 
 /// Which camera the strikes use, and how to change it.
