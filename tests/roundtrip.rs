@@ -221,6 +221,7 @@ mod console_sessions {
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(v["kind"], "strikes", "{v}");
         assert_eq!(v["points"], 2, "{v}");
+        assert_eq!(v["notes"], serde_json::json!([]), "{v}");
         let cli = std::fs::read_to_string(&out).unwrap();
         let console = console_svg(&app, &dir, &tmp.path().join("console.svg"));
         assert!(

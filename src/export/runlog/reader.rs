@@ -136,7 +136,8 @@ impl RunData {
             }
         }
         let rows = values.first().map(|c| c.len()).unwrap_or(0) as u64;
-        if manifest.status != RunState::Running && rows < manifest.rows {
+        // The manifest counts the rows of `data.csv`, not of the run's other files.
+        if file == DATA_FILE && manifest.status != RunState::Running && rows < manifest.rows {
             notes.push(format!(
                 "{}: {} rows read, the manifest says {}",
                 path.display(),
