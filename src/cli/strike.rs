@@ -5,6 +5,7 @@ use super::{start_log, CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
 use ballstriker::export::frames::{FrameLog, FRAMES_FILE};
 use ballstriker::export::runlog::RunStatus;
+use ballstriker::export::session::{strike_row, STRIKE_COLUMNS};
 use ballstriker::export::telemetry::{TelemetryLog, TELEMETRY_FILE};
 use ballstriker::sim::world::World;
 use ballstriker::strike::run::{
@@ -19,8 +20,9 @@ use ballstriker::rig::HostClock;
 use ballstriker::strike::camera::{
     DualSimStrikeCamera, Recorded, SimStrikeCamera, StrikeCamera, StrikeDetector,
 };
+use ballstriker::strike::corrections_file;
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
-use ballstriker::strike::sequence::{Sequence, SequenceConfig, StrikeRecord};
+use ballstriker::strike::sequence::{Sequence, SequenceConfig};
 use ballstriker::strike::{PlanError, Planner};
 use clap::{Args, Subcommand};
 use serde_json::json;
@@ -100,9 +102,9 @@ fn target(ctx: &Ctx, t: Option<f64>) -> anyhow::Result<f64> {
 }
 
 fn corrections_path(a: &StrikeArgs) -> PathBuf {
-    a.corrections.clone().unwrap_or_else(|| {
-        ballstriker::export::runlog::default_logs_dir().join("strike-corrections.json")
-    })
+    a.corrections
+        .clone()
+        .unwrap_or_else(corrections_file::default_corrections_path)
 }
 
 fn load_feedback(
@@ -110,77 +112,14 @@ fn load_feedback(
     p: &ballstriker::profile::Profile,
     reset: bool,
 ) -> anyhow::Result<Feedback> {
-    if reset || !path.exists() {
+    if reset {
         return Ok(Feedback::for_profile(p));
     }
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    let mut fb: Feedback = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not a corrections file", path.display()))?;
-    let c = fb.corrections;
-    for (k, v) in [
-        ("range_m", c.range_m),
-        ("strike_angle_rad", c.strike_angle_rad),
-        ("timing_s", c.timing_s),
-        ("beyond_speed_mps", c.beyond_speed_mps),
-    ] {
-        if !v.is_finite() {
-            bail!("{}: corrections.{k} is not a finite number", path.display());
-        }
-    }
-    fb.gain = p.strike.feedback_gain;
-    fb.strike_angle_rad = p.strike.pan_strike_angle_rad;
-    Ok(fb)
-}
-
-fn save_feedback(path: &Path, fb: &Feedback) -> anyhow::Result<()> {
-    if let Some(dir) = path.parent() {
-        if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("{}: cannot create", dir.display()))?;
-        }
-    }
-    let text = serde_json::to_string_pretty(fb)?;
-    ballstriker::profile::write_atomic(path, &text)
-        .with_context(|| format!("{}: cannot write", path.display()))?;
-    Ok(())
+    Ok(corrections_file::load_feedback(path, p)?)
 }
 
 fn unreachable_error(e: PlanError) -> anyhow::Error {
     anyhow::anyhow!("{e}")
-}
-
-const STRIKE_COLUMNS: [&str; 12] = [
-    "strike",
-    "hit",
-    "landing_m",
-    "error_m",
-    "lateral_error_m",
-    "timing_error_ms",
-    "v0_est_mps",
-    "v0_true_mps",
-    "pan_speed_rad_s",
-    "tilt_rad",
-    "plan_latency_ms",
-    "correction_range_m",
-];
-
-fn strike_row(i: usize, r: &StrikeRecord) -> [f64; 12] {
-    let o = |v: Option<f64>| v.unwrap_or(f64::NAN);
-    [
-        i as f64,
-        if r.hit { 1.0 } else { 0.0 },
-        o(r.landing_m),
-        o(r.error_m),
-        o(r.lateral_error_m),
-        o(r.timing_error_s().map(|t| t * 1e3)),
-        o(r.v0_est_mps),
-        o(r.v0_true_mps),
-        o(r.pan_speed_rad_s),
-        r.tilt_rad,
-        o(r.plan_latency_ms),
-        r.corrections.range_m,
-    ]
 }
 
 fn signalled() -> bool {
@@ -362,7 +301,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     };
     log.row(&strike_row(0, &rec))?;
     fb.learn(&rec);
-    save_feedback(&path, &fb)?;
+    corrections_file::save_feedback(&path, &fb)?;
     let mut report = StrikeReport {
         record: rec.clone(),
         learned_corrections: fb.corrections,

@@ -59,7 +59,7 @@ pub struct LqgGains {
 
 /// Random walk of the disturbance state: its standard deviation grows by
 /// this many process-torque sigmas per √s. [chosen] by simulation on the full
-/// model (the 1 Hz sine of `tests/control_loops.rs`): 1 gives the lowest error
+/// model (the 1 Hz sine of `tests/control/loops.rs`): 1 gives the lowest error
 /// with the nominal friction (0.19 mrad RMS), 3 costs little there (0.23) and
 /// follows a wrong friction model much better (0.46 instead of 0.76 mrad with
 /// half the friction, 2.9 instead of 3.8 with double); beyond 10 the
