@@ -42,6 +42,16 @@ pub struct EmulateArgs {
     /// ... for this long (default: for good).
     #[arg(long, value_name = "S")]
     pub disconnect_for_s: Option<f64>,
+    /// The watchdog the board promises, ms: the voltage is zero within this
+    /// of the host's last valid frame while armed. A real board's is 20;
+    /// tests of other things on a busy machine give it more room.
+    #[arg(
+        long,
+        value_name = "MS",
+        default_value_t = 20.0,
+        allow_negative_numbers = true
+    )]
+    pub watchdog_ms: f64,
     /// One JSON line per event (watchdog, voltage zeroed, faults, link), device time.
     #[arg(long, value_name = "FILE")]
     pub log: Option<PathBuf>,
@@ -61,6 +71,7 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
         latency_s: a.latency_ms * 1e-3,
         disconnect_after_s: a.disconnect_after_s,
         disconnect_for_s: a.disconnect_for_s,
+        watchdog_s: a.watchdog_ms * 1e-3,
         seed: ctx.seed(),
     };
     opts.check()?;

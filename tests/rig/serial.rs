@@ -15,6 +15,14 @@ static TURN: Mutex<()> = Mutex::new(());
 
 const SEED: &str = "11";
 
+/// The board's watchdog for tests of something else (a plan, an e-stop, a
+/// lost ball): this machine is shared, and a stall of the board's or the
+/// host's thread past a real board's 20 ms would trip it as a stalled host
+/// should, which is not what those tests are about. The watchdog's own
+/// tests keep the real 20 ms; a host stall during a strike is the subject of
+/// the serial campaign (`sim strike --rig emulator --host-stall-ms`).
+const ROOMY_WATCHDOG: [&str; 2] = ["--watchdog-ms", "1000"];
+
 /// One wall-clock rig at a time: each test runs an emulator and a host at
 /// 1 kHz in real time, and on a 2-core machine two at once starve each other
 /// into watchdog trips.
@@ -416,7 +424,7 @@ fn strike_over_a_pty_plans_from_the_emulators_camera() {
     let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
     let logs = tempfile::tempdir().unwrap();
     {
-        let emu = Emulator::with_camera(&[]);
+        let emu = Emulator::with_camera(&ROOMY_WATCHDOG);
         let rig = emu.rig();
         let cam = emu.camera.clone().unwrap();
         let corrections = logs.path().join("corrections.json");
@@ -663,7 +671,7 @@ fn in_process(
     Vec<ballstriker::rig::Sample>,
     Emulator,
 ) {
-    let emu = Emulator::with_camera(&[]);
+    let emu = Emulator::with_camera(&ROOMY_WATCHDOG);
     let (rec, after) = run(&emu);
     (rec, after, emu)
 }

@@ -94,8 +94,12 @@ fn console_end_to_end_in_tmux() {
 
     // Smaller terminals: the console redraws to fit, down to 20×5.
     t.resize(80, 24);
-    let s = t.wait_for_screen(|s| s.lines().count() <= 24 && s.contains("1 Encoders"), 30);
-    assert!(s.contains("E-STOP"), "{s}");
+    // Until the console has redrawn, tmux shows the old frame cut to the new
+    // size: wait for the new frame's bottom line (the e-stop key) as well.
+    t.wait_for_screen(
+        |s| s.lines().count() <= 24 && s.contains("1 Encoders") && s.contains("E-STOP"),
+        30,
+    );
     t.resize(20, 5);
     t.wait_for_screen(|s| s.lines().count() <= 5 && s.contains("disarmed"), 30);
     t.resize(120, 40);
@@ -270,7 +274,10 @@ fn the_console_drives_a_serial_rig_over_a_pty() {
     let profile = dir.path().join("rig.toml");
     std::fs::write(&profile, ballstriker::profile::EMBEDDED_DEFAULT).unwrap();
     let exe = env!("CARGO_BIN_EXE_ballstriker");
-    let (mut emu, pty) = emulator_on_a_pty(&["--seed", "11"], &[]);
+    let (mut emu, pty) = emulator_on_a_pty(
+        &["--seed", "11"],
+        &["--watchdog-ms".as_ref(), "1000".as_ref()],
+    );
     let t = Tmux::start(dir.path(), 200, 50);
     t.wait_for("e2e$", 30);
     t.text(&format!(
@@ -329,7 +336,12 @@ fn a_console_strike_on_a_serial_rig_asks_for_the_landing() {
     let exe = env!("CARGO_BIN_EXE_ballstriker");
     let (mut emu, pty) = emulator_on_a_pty(
         &["--seed", "11"],
-        &["--camera-dir".as_ref(), camera.as_os_str()],
+        &[
+            "--watchdog-ms".as_ref(),
+            "1000".as_ref(),
+            "--camera-dir".as_ref(),
+            camera.as_os_str(),
+        ],
     );
     let t = Tmux::start(dir.path(), 200, 50);
     t.wait_for("e2e$", 30);

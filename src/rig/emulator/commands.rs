@@ -1,7 +1,7 @@
 //! Host messages handled: the Hello negotiation, each command by type,
 //! the e-stop and trajectory segments queued per axis.
 
-use super::{log_event, Device, FIRMWARE_ID, SAMPLES_PER_BATCH, SEGMENT_QUEUE_DEPTH, WATCHDOG_S};
+use super::{log_event, Device, FIRMWARE_ID, SAMPLES_PER_BATCH, SEGMENT_QUEUE_DEPTH};
 use crate::control::trajectory::MAX_SEGMENTS;
 use crate::rig::link::{axis_from_proto, controller_from_proto, trajectory_from_segments};
 use crate::rig::{AxisId, Command, ControllerKind, Rig};
@@ -51,7 +51,7 @@ impl Device {
             servo_period_us: (self.profile.servo.period_s * 1e6).round() as u16,
             samples_per_batch: SAMPLES_PER_BATCH as u8,
             segment_queue_depth: SEGMENT_QUEUE_DEPTH as u8,
-            watchdog_timeout_us: (WATCHDOG_S * 1e6) as u32,
+            watchdog_timeout_us: (self.opts.watchdog_s * 1e6) as u32,
             device_max_frame_len: proto::MAX_FRAME_LEN as u16,
             axes: self.limits(),
         };

@@ -50,8 +50,12 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
-/// The watchdog the board promises (HelloAck): voltage zero within this.
+/// The watchdog the board promises (HelloAck) by default: voltage zero
+/// within this of the host's last valid frame.
 pub const WATCHDOG_S: f64 = 0.020;
+/// How much sooner than its promise the loop's own watchdog trips (see
+/// [`WATCHDOG_TRIP_S`]).
+pub const WATCHDOG_MARGIN_S: f64 = WATCHDOG_S - WATCHDOG_TRIP_S;
 /// The loop's own watchdog, fed with each valid host frame: a frame reaches
 /// the loop at its next period (≤ 1 ms) after this board's tick (≤ 0.5 ms),
 /// and the loop zeroes the voltage in the period it trips, so tripping at
@@ -86,6 +90,10 @@ pub struct EmulatorOptions {
     pub disconnect_after_s: Option<f64>,
     /// ... for this long (None: for good).
     pub disconnect_for_s: Option<f64>,
+    /// The watchdog the board promises, s ([`WATCHDOG_S`] by default). A
+    /// test of something other than the watchdog on a shared, busy host
+    /// gives it more room than a real board's 20 ms.
+    pub watchdog_s: f64,
     pub seed: u64,
 }
 
@@ -97,6 +105,7 @@ impl Default for EmulatorOptions {
             latency_s: 0.0,
             disconnect_after_s: None,
             disconnect_for_s: None,
+            watchdog_s: WATCHDOG_S,
             seed: 1,
         }
     }
@@ -118,6 +127,12 @@ impl EmulatorOptions {
             return Err(EmulatorError::BadOption(format!(
                 "latency must be in [0, 1000] ms, got {} ms",
                 self.latency_s * 1e3
+            )));
+        }
+        if !(self.watchdog_s.is_finite() && (0.005..=10.0).contains(&self.watchdog_s)) {
+            return Err(EmulatorError::BadOption(format!(
+                "the watchdog must be 5 to 10 000 ms, got {} ms",
+                crate::inputs::Num(self.watchdog_s * 1e3)
             )));
         }
         for (name, v) in [
@@ -231,8 +246,9 @@ pub fn run(
             ..SimOptions::realtime(opts.seed)
         },
     )?;
+    let watchdog_trip_s = opts.watchdog_s - WATCHDOG_MARGIN_S;
     rig.send(Command::SetWatchdog {
-        timeout_s: WATCHDOG_TRIP_S,
+        timeout_s: watchdog_trip_s,
     })?;
     // The loop's first period is one period after its thread starts; the
     // first batch's arrival then pins the epoch (`DeviceClock::observe`).
@@ -268,7 +284,7 @@ pub fn run(
         json!({"t_us": 0, "event": "boot", "seed": opts.seed, "drop_rate": opts.drop_rate,
                "corrupt_rate": opts.corrupt_rate, "latency_ms": opts.latency_s * 1e3,
                "realtime_priority": realtime_priority,
-               "watchdog_us": (WATCHDOG_S * 1e6) as u64, "watchdog_trip_us": (WATCHDOG_TRIP_S * 1e6) as u64}),
+               "watchdog_us": (opts.watchdog_s * 1e6) as u64, "watchdog_trip_us": (watchdog_trip_s * 1e6) as u64}),
     );
     let mut d = Device {
         rig,
