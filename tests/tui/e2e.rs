@@ -327,6 +327,9 @@ fn the_console_drives_a_serial_rig_over_a_pty() {
 /// accepted and scores the strike, which the history and the learned
 /// correction show.
 #[test]
+#[ignore = "waits for the observation-contract issue (a swing that outlives a host stall): \
+            a stall of the host's or the board's thread past the link's 40 ms loss timeout \
+            aborts the strike before the prompt; it did in 1 of 3 suite runs with both cores busy"]
 fn a_console_strike_on_a_serial_rig_asks_for_the_landing() {
     let dir = tempfile::tempdir().unwrap();
     let profile = dir.path().join("rig.toml");
@@ -359,36 +362,27 @@ fn a_console_strike_on_a_serial_rig_asks_for_the_landing() {
     // Two cameras are for the simulated rig.
     t.keys(&["c"]);
     t.wait_for("two cameras are for the simulated rig", 30);
-    // A busy machine can stall the host past the board's 20 ms watchdog
-    // (the strike then aborts): clear the latch and strike again.
-    let mut prompted = false;
-    for attempt in 1..=3 {
-        t.keys(&["S"]);
-        let s = t.wait_for_screen(|s| s.contains("Strike?") || s.contains("strike #"), 30);
-        if s.contains("Strike?") {
-            t.keys(&["y"]);
-        }
-        // An abort shows as the message "strike aborted" (which the next
-        // message replaces) and in the pane's state line ("#N  aborted").
-        let live = format!("#{attempt} ");
-        let s = t.wait_for_screen(
-            |s| {
-                s.contains("measured landing (m):")
-                    || s.contains("strike aborted")
-                    || s.lines()
-                        .any(|l| l.contains(&live) && l.contains(" aborted"))
-            },
-            90,
-        );
-        if s.contains("measured landing (m):") {
-            prompted = true;
-            break;
-        }
-        eprintln!("strike {attempt} aborted (a host stall?), retrying:\n{s}");
-        t.keys(&["R"]);
-        std::thread::sleep(Duration::from_millis(500));
+    // One strike, no retry: an abort fails the test, with the screen.
+    t.keys(&["S"]);
+    let s = t.wait_for_screen(|s| s.contains("Strike?") || s.contains("strike #"), 30);
+    if s.contains("Strike?") {
+        t.keys(&["y"]);
     }
-    assert!(prompted, "no strike reached the landing prompt");
+    // An abort shows as the message "strike aborted" (which the next
+    // message replaces) and in the pane's state line ("#1  aborted").
+    let s = t.wait_for_screen(
+        |s| {
+            s.contains("measured landing (m):")
+                || s.contains("strike aborted")
+                || s.lines()
+                    .any(|l| l.contains("#1 ") && l.contains(" aborted"))
+        },
+        90,
+    );
+    assert!(
+        s.contains("measured landing (m):"),
+        "the strike did not reach the landing prompt:\n{s}"
+    );
     let s = t.screen();
     assert!(s.contains("Esc skips"), "{s}");
     assert!(s.contains("landing?"), "{s}");
