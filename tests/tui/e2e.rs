@@ -7,7 +7,6 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::Duration;
 
 use crate::support::emulator_on_a_pty;
 use crate::support::tmux::Tmux;
