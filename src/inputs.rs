@@ -105,20 +105,57 @@ fn kind_of(ft: &std::fs::FileType) -> &'static str {
 /// Read a configuration file as text: it must exist, be a regular file (a
 /// symlink to one is fine) and be at most [`MAX_CONFIG_BYTES`] long.
 pub fn read_config(path: &Path) -> Result<String, PathError> {
+    read_config_file(path, MAX_CONFIG_BYTES)
+}
+
+/// Read an input file whole, as text: it must exist and be a regular file
+/// (a symlink to one is fine; a FIFO, a device or a folder is refused
+/// before it is opened, so nothing blocks or reads without end) of at most
+/// `limit_bytes`. A larger file is refused from its size, unread; one that
+/// grows past the limit while it is read is refused after `limit_bytes + 1`.
+pub fn read_config_file(path: &Path, limit_bytes: u64) -> Result<String, PathError> {
+    let bytes = read_input_bytes(path, limit_bytes)?;
+    String::from_utf8(bytes).map_err(|e| PathError::Io {
+        path: path.display().to_string(),
+        reason: format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to() + 1),
+    })
+}
+
+/// [`read_config_file`] as bytes, for files that are not all text (a run's
+/// CSV cut mid-character by a killed writer).
+pub fn read_input_bytes(path: &Path, limit_bytes: u64) -> Result<Vec<u8>, PathError> {
+    use std::io::Read;
     check_input(path)?;
     let shown = path.display().to_string();
-    let len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-    if len > MAX_CONFIG_BYTES {
-        return Err(PathError::TooLarge {
-            path: shown,
-            bytes: len,
-            limit: MAX_CONFIG_BYTES,
+    let io = |e: std::io::Error| PathError::Io {
+        path: shown.clone(),
+        reason: e.to_string(),
+    };
+    let too_large = |bytes: u64| PathError::TooLarge {
+        path: shown.clone(),
+        bytes,
+        limit: limit_bytes,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    // The file opened, not only the path looked at: still a regular file.
+    let md = file.metadata().map_err(io)?;
+    if !md.is_file() {
+        return Err(PathError::NotRegular {
+            path: shown.clone(),
+            what: kind_of(&md.file_type()),
         });
     }
-    std::fs::read_to_string(path).map_err(|e| PathError::Io {
-        path: shown,
-        reason: e.to_string(),
-    })
+    if md.len() > limit_bytes {
+        return Err(too_large(md.len()));
+    }
+    let mut bytes = Vec::with_capacity(usize::try_from(md.len()).unwrap_or(0));
+    file.take(limit_bytes.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    if bytes.len() as u64 > limit_bytes {
+        return Err(too_large(bytes.len() as u64));
+    }
+    Ok(bytes)
 }
 
 /// Check that `path` is an existing regular file (a symlink to one is fine)
@@ -214,6 +251,41 @@ mod tests {
         let f = dir.path().join("a.toml");
         std::fs::write(&f, "x = 1").unwrap();
         assert_eq!(read_config(&f).unwrap(), "x = 1");
+        // Larger than the limit: refused from its size.
+        assert!(matches!(
+            read_config_file(&f, 4),
+            Err(PathError::TooLarge {
+                bytes: 5,
+                limit: 4,
+                ..
+            })
+        ));
+        assert_eq!(read_input_bytes(&f, 5).unwrap(), b"x = 1");
+        std::fs::write(&f, [b'a', 0xff]).unwrap();
+        assert!(matches!(
+            read_config_file(&f, 10),
+            Err(PathError::Io { .. })
+        ));
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn fifos_and_devices_are_refused_unopened() {
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("fifo");
+        let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+        // SAFETY: mkfifo reads a NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0);
+        let e = read_config_file(&fifo, 10).unwrap_err();
+        assert!(e.to_string().contains("a FIFO"), "{e}");
+        let e = read_input_bytes(Path::new("/dev/zero"), 10).unwrap_err();
+        assert!(e.to_string().contains("character device"), "{e}");
+        let link = dir.path().join("zero");
+        std::os::unix::fs::symlink("/dev/zero", &link).unwrap();
+        assert!(matches!(
+            read_input_bytes(&link, 10),
+            Err(PathError::NotRegular { .. })
+        ));
     }
 
     #[test]

@@ -37,6 +37,8 @@ pub enum ExportError {
         path: PathBuf,
         cause: std::io::Error,
     },
+    #[error(transparent)]
+    Input(#[from] crate::inputs::PathError),
     #[error("{}:{line}: {message}", file.display())]
     Csv {
         file: PathBuf,

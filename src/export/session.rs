@@ -157,9 +157,11 @@ fn strikes_data(dir: &Path) -> Result<RunData, ExportError> {
     // The file, not the manifest, says whether there are strikes: a session
     // killed mid-way wrote its rows as they came.
     let path = dir.join(STRIKES_FILE);
-    let has_rows = std::fs::read(&path)
-        .map(|b| b.iter().filter(|&&c| c == b'\n').count() > 1)
-        .unwrap_or(false);
+    let has_rows = match crate::inputs::read_input_bytes(&path, super::runlog::MAX_RUN_FILE_BYTES) {
+        Ok(b) => b.iter().filter(|&&c| c == b'\n').count() > 1,
+        Err(crate::inputs::PathError::NotFound { .. }) => false,
+        Err(e) => return Err(e.into()),
+    };
     if !has_rows {
         return Err(ExportError::NoStrikes {
             dir: dir.to_path_buf(),

@@ -122,11 +122,23 @@ pub struct TimestampRow {
     pub line: u64,
 }
 
+/// The largest timestamps CSV read, bytes (a few million frames).
+pub const MAX_TIMESTAMPS_BYTES: u64 = 128 << 20;
+
 /// Parse a timestamps CSV: header `frame,t_s`, then one row per frame.
 /// Every error names its line. Frames must be unique and their times
 /// increase with the frame number. Rows come back sorted by frame.
 pub fn read_timestamps(path: &Path) -> Result<Vec<TimestampRow>, VisionError> {
-    let text = std::fs::read_to_string(path).map_err(|e| io_error(path, e))?;
+    let text =
+        crate::inputs::read_config_file(path, MAX_TIMESTAMPS_BYTES).map_err(|e| match e {
+            crate::inputs::PathError::NotFound { .. } => {
+                VisionError::NotFound { path: path.into() }
+            }
+            other => VisionError::Unreadable {
+                path: path.into(),
+                reason: other.reason(),
+            },
+        })?;
     let err = |line: u64, message: String| VisionError::Timestamps {
         path: path.into(),
         line,

@@ -151,7 +151,7 @@ pub struct Manifest {
 /// Read and parse a run's manifest.
 pub fn read_manifest(dir: &Path) -> Result<Manifest, ExportError> {
     let path = dir.join(MANIFEST_FILE);
-    let text = std::fs::read_to_string(&path).map_err(|e| ExportError::io(&path, e))?;
+    let text = crate::inputs::read_config_file(&path, super::MAX_RUN_FILE_BYTES)?;
     serde_json::from_str(&text).map_err(|e| ExportError::Manifest {
         file: path,
         message: e.to_string(),

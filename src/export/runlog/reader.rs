@@ -15,6 +15,9 @@ pub struct RunData {
     pub notes: Vec<String>,
 }
 
+/// The largest run file (manifest or CSV) read back, bytes.
+pub const MAX_RUN_FILE_BYTES: u64 = 1 << 30;
+
 /// Byte length of the complete-lines prefix of `bytes` (everything up to and
 /// including the last newline).
 pub(crate) fn complete_prefix(bytes: &[u8]) -> usize {
@@ -38,7 +41,7 @@ impl RunData {
     pub fn load_file(dir: &Path, file: &str) -> Result<RunData, ExportError> {
         let manifest = read_manifest(dir)?;
         let path = dir.join(file);
-        let bytes = std::fs::read(&path).map_err(|e| ExportError::io(&path, e))?;
+        let bytes = crate::inputs::read_input_bytes(&path, MAX_RUN_FILE_BYTES)?;
         let mut notes = Vec::new();
         let keep = complete_prefix(&bytes);
         let complete = &bytes[..keep];
