@@ -101,10 +101,16 @@ fn target(ctx: &Ctx, t: Option<f64>) -> anyhow::Result<f64> {
     Ok(t)
 }
 
-fn corrections_path(a: &StrikeArgs) -> PathBuf {
-    a.corrections
-        .clone()
-        .unwrap_or_else(corrections_file::default_corrections_path)
+/// The corrections file: `--corrections FILE` (in a folder that exists) or
+/// the default one in the logs folder.
+fn corrections_path(a: &StrikeArgs) -> anyhow::Result<PathBuf> {
+    match &a.corrections {
+        Some(path) => {
+            corrections_file::check_folder(path).context("--corrections")?;
+            Ok(path.clone())
+        }
+        None => Ok(corrections_file::default_corrections_path()),
+    }
 }
 
 fn load_feedback(
@@ -113,6 +119,8 @@ fn load_feedback(
     reset: bool,
 ) -> anyhow::Result<Feedback> {
     if reset {
+        // The file is replaced after the strike: it must be one that can be.
+        ballstriker::inputs::check_output(path).context("--corrections")?;
         return Ok(Feedback::for_profile(p));
     }
     Ok(corrections_file::load_feedback(path, p)?)
@@ -191,7 +199,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
             .map_err(|e| anyhow::anyhow!("--landing-m {e}"))?;
     }
     let two = two_cameras(a.cameras, ctx.is_sim(), p)?;
-    let path = corrections_path(a);
+    let path = corrections_path(a)?;
     let mut fb = load_feedback(&path, p, a.reset_corrections)?;
     let base_cfg = SequenceConfig {
         second_camera: two,

@@ -124,6 +124,9 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         ),
         None => None,
     };
+    if let Some(path) = &a.corrections {
+        ballstriker::strike::corrections_file::check_folder(path).context("--corrections")?;
+    }
     let fps = a.fps.unwrap_or(DEFAULT_FPS);
     if !(fps.is_finite() && (1.0..=60.0).contains(&fps)) {
         bail!(

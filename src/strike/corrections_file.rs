@@ -27,8 +27,26 @@ pub enum CorrectionsFileError {
     },
     #[error("{}: not a corrections file: {message}", path.display())]
     NotCorrections { path: PathBuf, message: String },
+    #[error(transparent)]
+    Input(crate::inputs::PathError),
+    #[error("{}: is a symbolic link to nothing; give the file it points to", path.display())]
+    DanglingLink { path: PathBuf },
+    #[error("{}: no such folder for the corrections file {}", dir.display(), path.display())]
+    NoFolder { path: PathBuf, dir: PathBuf },
     #[error("{}: corrections.{key} is not a finite number", path.display())]
     NotFinite { path: PathBuf, key: &'static str },
+    #[error(
+        "{}: corrections.{key} = {} {unit} is beyond what strikes learn (at most ±{max} {unit}); the file is not used",
+        path.display(),
+        crate::inputs::Num(*value)
+    )]
+    OutOfRange {
+        path: PathBuf,
+        key: &'static str,
+        value: f64,
+        max: f64,
+        unit: &'static str,
+    },
     #[error("{}: cannot create: {cause}", path.display())]
     CreateDir {
         path: PathBuf,
@@ -45,26 +63,30 @@ pub enum CorrectionsFileError {
 pub const MAX_CORRECTIONS_FILE_BYTES: u64 = 1 << 20;
 
 /// The corrections in `path` for profile `p` (its feedback gain and strike
-/// angle, whatever the file says); no file yet: none learned.
+/// angle, whatever the file says); no file yet (nothing at the path, not
+/// even a link): none learned. The file must be a regular file of at most
+/// [`MAX_CORRECTIONS_FILE_BYTES`] holding corrections within what strikes
+/// learn ([`super::run::CORRECTION_BOUNDS`]).
 pub fn load_feedback(path: &Path, p: &Profile) -> Result<Feedback, CorrectionsFileError> {
-    let read_err = |cause| CorrectionsFileError::Read {
-        path: path.to_path_buf(),
-        cause,
-    };
-    let text = match std::fs::metadata(path) {
+    match std::fs::symlink_metadata(path) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Feedback::for_profile(p)),
-        Err(e) => return Err(read_err(e)),
-        Ok(m) if m.len() > MAX_CORRECTIONS_FILE_BYTES => {
-            return Err(CorrectionsFileError::NotCorrections {
+        Err(cause) => {
+            return Err(CorrectionsFileError::Read {
                 path: path.to_path_buf(),
-                message: format!(
-                    "{} bytes, more than a corrections file holds (at most {MAX_CORRECTIONS_FILE_BYTES})",
-                    m.len()
-                ),
+                cause,
             })
         }
-        Ok(_) => std::fs::read_to_string(path).map_err(read_err)?,
-    };
+        Ok(_) => {}
+    }
+    let text = crate::inputs::read_config_file(path, MAX_CORRECTIONS_FILE_BYTES).map_err(|e| {
+        match e {
+            // The path is there (a link) but what it points to is not.
+            crate::inputs::PathError::NotFound { .. } => CorrectionsFileError::DanglingLink {
+                path: path.to_path_buf(),
+            },
+            other => CorrectionsFileError::Input(other),
+        }
+    })?;
     let mut fb: Feedback =
         serde_json::from_str(&text).map_err(|e| CorrectionsFileError::NotCorrections {
             path: path.to_path_buf(),
@@ -84,9 +106,33 @@ pub fn load_feedback(path: &Path, p: &Profile) -> Result<Feedback, CorrectionsFi
             });
         }
     }
+    for b in super::run::CORRECTION_BOUNDS {
+        let value = (b.get)(&c);
+        if value.abs() > b.max {
+            return Err(CorrectionsFileError::OutOfRange {
+                path: path.to_path_buf(),
+                key: b.key,
+                value,
+                max: b.max,
+                unit: b.unit,
+            });
+        }
+    }
     fb.gain = p.strike.feedback_gain;
     fb.strike_angle_rad = p.strike.pan_strike_angle_rad;
     Ok(fb)
+}
+
+/// A corrections file named by the user must be in a folder that exists
+/// (it is not created for it: a typo would otherwise start a new file).
+pub fn check_folder(path: &Path) -> Result<(), CorrectionsFileError> {
+    match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        Some(dir) if !dir.is_dir() => Err(CorrectionsFileError::NoFolder {
+            path: path.to_path_buf(),
+            dir: dir.to_path_buf(),
+        }),
+        _ => Ok(()),
+    }
 }
 
 /// Write `fb` to `path` atomically (its folder created if need be): a
@@ -158,6 +204,33 @@ mod tests {
         let folder = dir.path().join("folder.json");
         std::fs::create_dir(&folder).unwrap();
         let e = load_feedback(&folder, &p).unwrap_err();
-        assert!(matches!(e, CorrectionsFileError::Read { .. }), "{e}");
+        assert!(matches!(e, CorrectionsFileError::Input(_)), "{e}");
+        assert!(e.to_string().contains("folder"), "{e}");
+        // Values no strike learns: refused naming the field.
+        for (field, v) in [
+            ("range_m", "3.0"),
+            ("strike_angle_rad", "0.5"),
+            ("timing_s", "-1"),
+        ] {
+            let mut c = serde_json::json!({"range_m": 0, "strike_angle_rad": 0, "timing_s": 0});
+            c[field] = serde_json::from_str(v).unwrap();
+            let text = serde_json::json!({"corrections": c, "gain": 0.3, "strikes_learned": 1});
+            std::fs::write(&path, text.to_string()).unwrap();
+            let e = load_feedback(&path, &p).unwrap_err();
+            assert!(matches!(e, CorrectionsFileError::OutOfRange { .. }), "{e}");
+            assert!(
+                e.to_string().contains(&format!("corrections.{field}")),
+                "{e}"
+            );
+        }
+        // A folder that is not there.
+        let e = check_folder(&dir.path().join("nope").join(CORRECTIONS_FILE)).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with(&dir.path().join("nope").display().to_string()),
+            "{e}"
+        );
+        assert!(check_folder(&path).is_ok());
+        assert!(check_folder(Path::new(CORRECTIONS_FILE)).is_ok());
     }
 }

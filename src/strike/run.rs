@@ -54,6 +54,54 @@ pub struct Feedback {
 
 /// The learned strike-angle correction stays within this, rad.
 pub const MAX_ANGLE_CORRECTION_RAD: f64 = 0.1;
+/// The learned range correction stays within this, m (it learns only from
+/// landings within the target's distance of it; a metre off is a rig to
+/// recalibrate, not one to correct).
+pub const MAX_RANGE_CORRECTION_M: f64 = 1.0;
+/// The learned timing correction stays within this, s (it learns only
+/// from timing errors under 50 ms).
+pub const MAX_TIMING_CORRECTION_S: f64 = 0.1;
+/// The learned line-of-sight drift speed stays within this, m/s (a ball
+/// drifting sideways as fast as it is launched is no reading).
+pub const MAX_BEYOND_SPEED_MPS: f64 = 5.0;
+
+/// One learned correction's bound: its key in the corrections, the most
+/// either way, its unit.
+pub struct CorrectionBound {
+    pub key: &'static str,
+    pub max: f64,
+    pub unit: &'static str,
+    pub get: fn(&Corrections) -> f64,
+}
+
+/// What the feedback keeps each correction within (a corrections file
+/// beyond them was not learned by a strike, and is refused).
+pub const CORRECTION_BOUNDS: [CorrectionBound; 4] = [
+    CorrectionBound {
+        key: "range_m",
+        max: MAX_RANGE_CORRECTION_M,
+        unit: "m",
+        get: |c| c.range_m,
+    },
+    CorrectionBound {
+        key: "strike_angle_rad",
+        max: MAX_ANGLE_CORRECTION_RAD,
+        unit: "rad",
+        get: |c| c.strike_angle_rad,
+    },
+    CorrectionBound {
+        key: "timing_s",
+        max: MAX_TIMING_CORRECTION_S,
+        unit: "s",
+        get: |c| c.timing_s,
+    },
+    CorrectionBound {
+        key: "beyond_speed_mps",
+        max: MAX_BEYOND_SPEED_MPS,
+        unit: "m/s",
+        get: |c| c.beyond_speed_mps,
+    },
+];
 
 impl Feedback {
     pub fn new(gain: f64) -> Self {
@@ -87,7 +135,8 @@ impl Feedback {
         if let Some(b) = r.beyond_speed_fit_mps.filter(|b| b.is_finite()) {
             let c = &mut self.corrections;
             let n = (c.beyond_launches + 1).min(BEYOND_MEAN_WINDOW);
-            c.beyond_speed_mps += (b - c.beyond_speed_mps) / f64::from(n);
+            c.beyond_speed_mps = (c.beyond_speed_mps + (b - c.beyond_speed_mps) / f64::from(n))
+                .clamp(-MAX_BEYOND_SPEED_MPS, MAX_BEYOND_SPEED_MPS);
             c.beyond_launches = c.beyond_launches.saturating_add(1);
         }
         let Some(e) = r.error_m else {
@@ -98,7 +147,7 @@ impl Feedback {
         }
         let g = self.gain;
         let c = &mut self.corrections;
-        c.range_m += g * e;
+        c.range_m = (c.range_m + g * e).clamp(-MAX_RANGE_CORRECTION_M, MAX_RANGE_CORRECTION_M);
         // The strike-angle correction acts only on balls met square at the
         // strike angle (others are met where the face reaches them), so it
         // learns only from those.
@@ -114,7 +163,8 @@ impl Feedback {
         }
         if let Some(dt) = r.timing_error_s() {
             if dt.is_finite() && dt.abs() < 0.05 {
-                c.timing_s += g * dt;
+                c.timing_s =
+                    (c.timing_s + g * dt).clamp(-MAX_TIMING_CORRECTION_S, MAX_TIMING_CORRECTION_S);
             }
         }
         self.strikes_learned += 1;
