@@ -25,22 +25,27 @@ pub struct EmulateArgs {
     #[arg(long, value_name = "PATH")]
     pub port: Option<String>,
     /// Baud rate for --port.
-    #[arg(long, default_value_t = ballstriker::rig::serial::DEFAULT_BAUD)]
+    #[arg(
+        long,
+        default_value_t = ballstriker::rig::serial::DEFAULT_BAUD,
+        allow_negative_numbers = true,
+        value_parser = super::parse_u32
+    )]
     pub baud: u32,
     /// Probability each frame is lost, each direction.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub drop_rate: f64,
     /// Probability each frame has a byte corrupted, each direction.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub corrupt_rate: f64,
     /// Extra one-way latency, each direction, ms.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub latency_ms: f64,
     /// Cut the link both ways this long after the host's first Hello.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub disconnect_after_s: Option<f64>,
-    /// ... for this long (default: for good).
-    #[arg(long, value_name = "S")]
+    /// ... for this long (default: for good); needs --disconnect-after-s.
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub disconnect_for_s: Option<f64>,
     /// The watchdog the board promises, ms: the voltage is zero within this
     /// of the host's last valid frame while armed. A real board's is 20;
@@ -55,8 +60,8 @@ pub struct EmulateArgs {
     /// One JSON line per event (watchdog, voltage zeroed, faults, link), device time.
     #[arg(long, value_name = "FILE")]
     pub log: Option<PathBuf>,
-    /// Stop after this long (default: until killed).
-    #[arg(long, value_name = "S")]
+    /// Stop after this long (default: until killed), at most a year.
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration_s: Option<f64>,
     /// The world's camera: after each launch, write its frames into this
     /// directory (PPM, renamed into place when due) for `strike --camera-dir`.
@@ -64,7 +69,17 @@ pub struct EmulateArgs {
     pub camera_dir: Option<PathBuf>,
 }
 
+/// The longest `emulate --duration-s`, s: a year.
+pub const MAX_EMULATE_DURATION_S: f64 = 365.0 * 86_400.0;
+
 pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
+    // Every option is checked before the port is opened or its path printed.
+    if a.disconnect_for_s.is_some() && a.disconnect_after_s.is_none() {
+        bail!("--disconnect-for-s needs --disconnect-after-s (when the link is cut)");
+    }
+    if a.baud == 0 {
+        bail!("--baud must be a positive rate in bit/s, got 0");
+    }
     let opts = EmulatorOptions {
         drop_rate: a.drop_rate,
         corrupt_rate: a.corrupt_rate,
@@ -76,8 +91,11 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
     };
     opts.check()?;
     if let Some(d) = a.duration_s {
-        if !(d.is_finite() && d > 0.0) {
-            bail!("--duration-s must be positive, got {d}");
+        if !(d.is_finite() && d > 0.0 && d <= MAX_EMULATE_DURATION_S) {
+            bail!(
+                "--duration-s must be positive and at most a year ({MAX_EMULATE_DURATION_S} s), got {}",
+                ballstriker::inputs::Num(d)
+            );
         }
     }
     if let Some(dir) = &a.camera_dir {
@@ -202,7 +220,7 @@ pub fn ports(_ctx: &Ctx, _a: &PortsArgs) -> CmdResult {
 #[derive(Args, Debug)]
 pub struct DoctorArgs {
     /// How long the 1 kHz timing test runs, seconds.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     pub timing_s: f64,
 }
 
