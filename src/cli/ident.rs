@@ -45,7 +45,7 @@ pub enum IdentCmd {
         /// Energy-balance (tilt) sweeps: coasting windows after each
         /// voltage's spin-up, in equal bands of speed down to the coast's
         /// floor (default: the sweep's own, 1 for the tilt).
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = super::parse_usize)]
         coast_windows: Option<usize>,
         /// Tilt sweeps: hold the pan with its servo while the tilt spins
         /// ("hold"), or let it run free ("free").
@@ -53,7 +53,7 @@ pub enum IdentCmd {
         pan: Option<PanDuringTilt>,
         /// Averaging windows per voltage along its spin-up (default: the
         /// sweep's own, 6 for the tilt, 1 for the pan).
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = super::parse_usize)]
         windows_per_voltage: Option<usize>,
         /// End a voltage's windows once the axis is this fast, rad/s
         /// (default: the sweep's own, 150 for the tilt).

@@ -32,10 +32,10 @@ use std::sync::Arc;
 #[derive(Args, Debug)]
 pub struct StrikeArgs {
     /// Where the ball should land: metres from the launch point along the floor.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub target_m: Option<f64>,
     /// The landing as measured by hand (a rig that cannot see it), metres.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub landing_m: Option<f64>,
     /// The learned corrections to use and update (JSON; default logs/strike-corrections.json).
     #[arg(long)]
@@ -52,7 +52,7 @@ pub struct StrikeArgs {
     pub device: Option<String>,
     /// The simulated rig's cameras: 1 (the profile's [camera]) or 2 (also
     /// [camera2], whose reading of the radial offset the planner uses).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = super::parse_u32)]
     pub cameras: u32,
     /// A live camera's background (a folder `calibrate background` wrote
     /// from its empty scene): the adaptive detector runs on it (any ball
@@ -69,12 +69,12 @@ pub enum SimCmd {
 
 #[derive(Args, Debug)]
 pub struct SimStrikeArgs {
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, allow_negative_numbers = true, value_parser = super::parse_u32)]
     pub launches: u32,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub target_m: Option<f64>,
     /// Cameras: 1 (the profile's [camera]) or 2 (also [camera2], whose reading of the radial offset the planner uses).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = super::parse_u32)]
     pub cameras: u32,
     /// Skip rendering and detection: the true image centroid plus the detector's measured noise.
     #[arg(long)]
@@ -86,7 +86,7 @@ pub struct SimStrikeArgs {
     #[arg(long)]
     pub no_feedback: bool,
     /// Strikes counted as the learning phase (not in the after-feedback RMS).
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, allow_negative_numbers = true, value_parser = super::parse_u32)]
     pub learn_strikes: u32,
 }
 

@@ -50,7 +50,7 @@ pub struct TuiArgs {
     /// The Strike pane's cameras on the simulated rig: 1 (the profile's
     /// [camera]) or 2 (also [camera2], whose reading of the radial offset
     /// the planner uses); `c` on the pane switches.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = super::parse_u32)]
     pub cameras: u32,
     /// A rig that is not simulated: the strike camera is a folder another
     /// program writes frames into (each new file in name order; `emulate --camera-dir`).

@@ -56,7 +56,7 @@ pub enum CalibrateCmd {
     /// The camera's latency: when each frame was really taken, from the rig's
     /// launch events against the launch times fitted to the tracks.
     Latency {
-        #[arg(long, default_value_t = 10)]
+        #[arg(long, default_value_t = 10, allow_negative_numbers = true, value_parser = crate::cli::parse_u32)]
         launches: u32,
         /// Write camera.latency_s into the profile (atomic, comments kept).
         #[arg(long)]
@@ -67,7 +67,7 @@ pub enum CalibrateCmd {
     /// camera.center_height_m (a height error there shifts every predicted
     /// crossing by the time the ball takes to fall through it).
     LaunchPoint {
-        #[arg(long, default_value_t = 30)]
+        #[arg(long, default_value_t = 30, allow_negative_numbers = true, value_parser = crate::cli::parse_u64)]
         frames: u64,
         /// Write camera.center_height_m into the profile (atomic, comments kept).
         #[arg(long)]
@@ -95,7 +95,7 @@ pub enum CalibrateCmd {
     },
     /// The ball's drag coefficient, from whole tracked flights.
     Drag {
-        #[arg(long, default_value_t = 10)]
+        #[arg(long, default_value_t = 10, allow_negative_numbers = true, value_parser = crate::cli::parse_u32)]
         launches: u32,
         /// Write ball.drag_coefficient into the profile (atomic, comments kept).
         #[arg(long)]
