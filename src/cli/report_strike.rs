@@ -22,6 +22,9 @@ pub struct StrikeReport {
     pub camera_frames: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub log: Option<String>,
+    /// The plot `--plot FILE` wrote, of the run's strikes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plot: Option<String>,
 }
 
 fn fmt_m(v: Option<f64>) -> String {
@@ -78,6 +81,9 @@ pub struct SimStrikeReport {
     pub learn_strikes: u32,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub log: Option<String>,
+    /// The plot `--plot FILE` wrote, of the run's strikes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plot: Option<String>,
 }
 
 impl Report for SimStrikeReport {

@@ -1,7 +1,7 @@
 //! `strike` (one strike on the current rig) and `sim strike` (Monte-Carlo
 //! strikes on the simulated world).
 
-use super::{start_log, CmdResult, Ctx, Output};
+use super::{maybe_plot, start_log, CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
 use ballstriker::export::frames::{FrameLog, FRAMES_FILE};
 use ballstriker::export::runlog::RunStatus;
@@ -320,6 +320,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         camera: camera_name,
         camera_frames: camera.frames(),
         log: None,
+        plot: None,
     };
     log.set_result(serde_json::to_value(&report)?);
     let status = match &rec.abort_reason {
@@ -330,6 +331,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     };
     let dir = log.finish(status)?;
     report.log = Some(dir.display().to_string());
+    report.plot = maybe_plot(ctx, &dir, "strikes")?;
     let mut o = Output::report(&report)?;
     if rec.abort_reason.is_some() || !rec.hit {
         o.status = 1;
@@ -392,6 +394,7 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
         strikes: Strikes::Count(records.len()),
         learn_strikes: a.learn_strikes,
         log: None,
+        plot: None,
     };
     log.set_result(serde_json::to_value(&out)?);
     let interrupted = ballstriker::signals::pending();
@@ -403,5 +406,6 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
     })?;
     out.strikes = Strikes::Records(records);
     out.log = Some(dir.display().to_string());
+    out.plot = maybe_plot(ctx, &dir, "strikes")?;
     Output::report(&out)
 }

@@ -584,3 +584,43 @@ fn log_level_traces_to_stderr_and_refuses_unknown_levels() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn strike_runs_write_the_plot_asked_for() {
+    let logs = tempfile::tempdir().unwrap();
+    for (name, args) in [
+        (
+            "one.png",
+            vec![
+                "--world",
+                "exact",
+                "--seed",
+                "5",
+                "strike",
+                "--target-m",
+                "2.0",
+            ],
+        ),
+        (
+            "many.svg",
+            vec!["sim", "strike", "--launches", "2", "--no-render"],
+        ),
+    ] {
+        let plot = logs.path().join(name);
+        let out = Command::cargo_bin("ballstriker")
+            .unwrap()
+            .env("BALLSTRIKER_LOGS", logs.path().join("logs"))
+            .arg("--plot")
+            .arg(&plot)
+            .arg("--json")
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{args:?}: {err}");
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["plot"], plot.display().to_string(), "{args:?}: {v}");
+        let len = std::fs::metadata(&plot).map_or(0, |m| m.len());
+        assert!(len > 0, "{args:?}: no plot written");
+    }
+}
