@@ -49,6 +49,11 @@ struct Run {
 /// Run the binary in `cwd` with its logs in `cwd/logs`, killing it after
 /// [`TIMEOUT`] (a hang is reported as such, not waited out).
 fn run_in(cwd: &Path, args: &[String]) -> Run {
+    run_in_for(cwd, args, TIMEOUT)
+}
+
+/// [`run_in`], killing the child after `timeout` of wall time.
+fn run_in_for(cwd: &Path, args: &[String], timeout: Duration) -> Run {
     use std::io::Read;
     let start = Instant::now();
     let mut child = Command::new(bin())
@@ -83,7 +88,7 @@ fn run_in(cwd: &Path, args: &[String]) -> Run {
         if let Some(st) = child.try_wait().expect("wait") {
             break Some(st);
         }
-        if start.elapsed() > TIMEOUT {
+        if start.elapsed() > timeout {
             let _ = child.kill();
             let _ = child.wait();
             break None;
@@ -264,6 +269,12 @@ fn file_cases() -> Vec<Case> {
         (vec!["tui", "--theme", "/"], "folder"),
         (vec!["ident", "fit", "--csv", "/"], "folder"),
         (vec!["ident", "fit", "--csv", "/dev/null"], "/dev/null"),
+        (vec!["strike", "--corrections", "/dev/zero"], "/dev/zero"),
+        (vec!["strike", "--corrections", "/"], "folder"),
+        (
+            vec!["strike", "--corrections", "/no/such/folder/c.json"],
+            "/no/such/folder",
+        ),
         (vec!["design", "lqr", "--system", "/"], "folder"),
         (vec!["design", "lqr", "--system", "/dev/zero"], "/dev/zero"),
         (
@@ -272,6 +283,18 @@ fn file_cases() -> Vec<Case> {
         ),
     ] {
         cases.push(case(&flag_args, needle));
+    }
+    // Learned corrections no strike could have learned: named by file and field.
+    for (file, field) in [
+        ("range_1e308.json", "corrections.range_m"),
+        ("range_3m.json", "corrections.range_m"),
+        ("angle_1rad.json", "corrections.strike_angle_rad"),
+        ("timing_5s.json", "corrections.timing_s"),
+        ("beyond_1e6.json", "corrections.beyond_speed_mps"),
+    ] {
+        let f = fixture(&format!("bad/corrections/{file}"));
+        cases.push(case(&["strike", "--corrections", &f], field));
+        cases.push(case(&["strike", "--corrections", &f], file));
     }
     cases
 }
@@ -1239,6 +1262,64 @@ fn option_cases() -> Vec<Case> {
             ],
             "distance",
         ),
+        (vec!["strike", "--target-m", "-1"], "--target-m"),
+        (vec!["sim", "strike", "--target-m", "-1"], "--target-m"),
+        (vec!["strike", "--landing-m", "-1"], "--landing-m"),
+        (vec!["strike", "--cameras", "-1"], "--cameras"),
+        (vec!["sim", "strike", "--launches", "-1"], "--launches"),
+        (
+            vec!["sim", "strike", "--learn-strikes", "-1"],
+            "--learn-strikes",
+        ),
+        (vec!["emulate", "--pty", "--drop-rate", "-1"], "drop rate"),
+        (
+            vec!["emulate", "--pty", "--corrupt-rate", "-1"],
+            "corrupt rate",
+        ),
+        (vec!["emulate", "--pty", "--latency-ms", "-1"], "latency"),
+        (
+            vec!["emulate", "--pty", "--duration-s", "-1"],
+            "--duration-s",
+        ),
+        (
+            vec!["emulate", "--pty", "--disconnect-after-s", "-1"],
+            "disconnect-after",
+        ),
+        (vec!["emulate", "--pty", "--baud", "-1"], "--baud"),
+        (vec!["doctor", "--timing-s", "-1"], "--timing-s"),
+        (
+            vec!["calibrate", "latency", "--launches", "-1"],
+            "--launches",
+        ),
+        (
+            vec![
+                "ident",
+                "friction",
+                "--axis",
+                "pan",
+                "--coast-windows",
+                "-1",
+            ],
+            "--coast-windows",
+        ),
+    ] {
+        c.push(case(&args, needle));
+    }
+    // The emulator's options, checked before its port is opened or named.
+    for (args, needle) in [
+        (
+            vec!["emulate", "--pty", "--duration-s", "1e308"],
+            "--duration-s",
+        ),
+        (
+            vec!["emulate", "--pty", "--duration-s", "1e19"],
+            "--duration-s",
+        ),
+        (vec!["emulate", "--pty", "--baud", "0"], "--baud"),
+        (
+            vec!["emulate", "--pty", "--disconnect-for-s", "1"],
+            "--disconnect-after-s",
+        ),
     ] {
         c.push(case(&args, needle));
     }
@@ -1748,4 +1829,125 @@ fn negative_values_that_make_sense_are_taken() {
         let v: serde_json::Value = serde_json::from_str(&r.stdout).unwrap();
         assert!(v.is_object(), "{args:?}");
     }
+}
+
+// ------------------------------------------- files that are not files ---
+
+/// A FIFO at `path` (no writer ever opens it: a reader that opens it blocks).
+fn mkfifo(path: &Path) {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(path.as_os_str().as_bytes()).unwrap();
+    // SAFETY: mkfifo reads a NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0, "mkfifo");
+}
+
+/// The binary refuses `args` with status 2 and one line naming `needle`
+/// within 10 s of wall time (killed and failed otherwise).
+fn assert_refused_promptly(cwd: &Path, args: &[String], needle: &str) {
+    let limit = Duration::from_secs(10);
+    let r = run_in_for(cwd, args, limit);
+    assert!(
+        r.code.is_some() && r.took < limit,
+        "{args:?}: no exit within {limit:?} (killed)"
+    );
+    assert_eq!(r.code, Some(2), "{args:?}: {}{}", r.stdout, r.stderr);
+    assert_eq!(
+        r.stderr.trim_end().lines().count(),
+        1,
+        "{args:?}: {}",
+        r.stderr
+    );
+    assert!(
+        r.stderr.contains(needle),
+        "{args:?}: not naming {needle}: {}",
+        r.stderr
+    );
+    assert!(r.stdout.trim().is_empty(), "{args:?}: {}", r.stdout);
+}
+
+#[test]
+fn fifos_and_devices_as_input_files_are_refused_without_blocking() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fifo = tmp.path().join("fifo.csv");
+    mkfifo(&fifo);
+    let f = fifo.display().to_string();
+    let frames = fixture("bad/frames_1x1");
+    let out = tmp.path().join("bg").display().to_string();
+    for args in [
+        vec!["strike", "--corrections", &f],
+        vec!["vision", "--input", &frames, "--timestamps", &f],
+        vec![
+            "vision",
+            "--input",
+            &frames,
+            "--input2",
+            &frames,
+            "--timestamps2",
+            &f,
+        ],
+        vec![
+            "calibrate",
+            "background",
+            "--input",
+            &frames,
+            "--timestamps",
+            &f,
+            "--out",
+            &out,
+        ],
+    ] {
+        assert_refused_promptly(tmp.path(), &s(&args), "FIFO");
+    }
+    // A recorded session whose data is a FIFO, or a link to /dev/zero.
+    let run = step_run(tmp.path());
+    for (name, make) in [
+        ("fifo-run", (|p: &Path| mkfifo(p)) as fn(&Path)),
+        ("zero-run", |p: &Path| {
+            std::os::unix::fs::symlink("/dev/zero", p).unwrap()
+        }),
+    ] {
+        let dir = tmp.path().join(name);
+        std::fs::create_dir(&dir).unwrap();
+        std::fs::copy(run.join("manifest.json"), dir.join("manifest.json")).unwrap();
+        make(&dir.join("data.csv"));
+        let d = dir.display().to_string();
+        assert_refused_promptly(tmp.path(), &s(&["tui", "--replay", &d]), "data.csv");
+    }
+}
+
+#[test]
+fn corrections_that_cannot_be_read_or_used_are_refused_and_kept() {
+    let tmp = tempfile::tempdir().unwrap();
+    let logs = tmp.path().join("logs");
+    // A symlink loop, and a link to nothing: errors, and the links stay.
+    let a = tmp.path().join("a.json");
+    let b = tmp.path().join("b.json");
+    std::os::unix::fs::symlink(&b, &a).unwrap();
+    std::os::unix::fs::symlink(&a, &b).unwrap();
+    let dangling = tmp.path().join("dangling.json");
+    std::os::unix::fs::symlink(tmp.path().join("nowhere.json"), &dangling).unwrap();
+    for link in [&a, &dangling] {
+        let l = link.display().to_string();
+        assert_refused_promptly(tmp.path(), &s(&["strike", "--corrections", &l]), &l);
+        assert!(std::fs::symlink_metadata(link).unwrap().is_symlink(), "{l}");
+    }
+    // Values no strike learns: the file and the logs untouched.
+    let bad = tmp.path().join("learned.json");
+    let text =
+        std::fs::read_to_string(crate::support::fixture("bad/corrections/range_3m.json")).unwrap();
+    std::fs::write(&bad, &text).unwrap();
+    let l = bad.display().to_string();
+    assert_refused_promptly(tmp.path(), &s(&["strike", "--corrections", &l]), "range_m");
+    assert_eq!(std::fs::read_to_string(&bad).unwrap(), text);
+    // A folder that does not exist is named, and not created.
+    let missing = tmp.path().join("no-such-folder");
+    let m = missing.join("c.json").display().to_string();
+    assert_refused_promptly(
+        tmp.path(),
+        &s(&["strike", "--corrections", &m]),
+        &missing.display().to_string(),
+    );
+    assert!(!missing.exists());
+    let runs = std::fs::read_dir(&logs).map_or(0, |d| d.count());
+    assert_eq!(runs, 0, "no run was logged");
 }
