@@ -1,7 +1,7 @@
 //! `strike` (one strike on the current rig) and `sim strike` (Monte-Carlo
 //! strikes on the simulated world).
 
-use super::{start_log, CmdResult, Ctx, Output};
+use super::{maybe_plot, start_log, CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
 use ballstriker::export::frames::{FrameLog, FRAMES_FILE};
 use ballstriker::export::runlog::RunStatus;
@@ -32,10 +32,10 @@ use std::sync::Arc;
 #[derive(Args, Debug)]
 pub struct StrikeArgs {
     /// Where the ball should land: metres from the launch point along the floor.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub target_m: Option<f64>,
     /// The landing as measured by hand (a rig that cannot see it), metres.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub landing_m: Option<f64>,
     /// The learned corrections to use and update (JSON; default logs/strike-corrections.json).
     #[arg(long)]
@@ -52,7 +52,7 @@ pub struct StrikeArgs {
     pub device: Option<String>,
     /// The simulated rig's cameras: 1 (the profile's [camera]) or 2 (also
     /// [camera2], whose reading of the radial offset the planner uses).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = super::parse_u32)]
     pub cameras: u32,
     /// A live camera's background (a folder `calibrate background` wrote
     /// from its empty scene): the adaptive detector runs on it (any ball
@@ -69,12 +69,12 @@ pub enum SimCmd {
 
 #[derive(Args, Debug)]
 pub struct SimStrikeArgs {
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, allow_negative_numbers = true, value_parser = super::parse_u32)]
     pub launches: u32,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub target_m: Option<f64>,
     /// Cameras: 1 (the profile's [camera]) or 2 (also [camera2], whose reading of the radial offset the planner uses).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = super::parse_u32)]
     pub cameras: u32,
     /// Skip rendering and detection: the true image centroid plus the detector's measured noise.
     #[arg(long)]
@@ -86,7 +86,7 @@ pub struct SimStrikeArgs {
     #[arg(long)]
     pub no_feedback: bool,
     /// Strikes counted as the learning phase (not in the after-feedback RMS).
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, allow_negative_numbers = true, value_parser = super::parse_u32)]
     pub learn_strikes: u32,
 }
 
@@ -101,10 +101,16 @@ fn target(ctx: &Ctx, t: Option<f64>) -> anyhow::Result<f64> {
     Ok(t)
 }
 
-fn corrections_path(a: &StrikeArgs) -> PathBuf {
-    a.corrections
-        .clone()
-        .unwrap_or_else(corrections_file::default_corrections_path)
+/// The corrections file: `--corrections FILE` (in a folder that exists) or
+/// the default one in the logs folder.
+fn corrections_path(a: &StrikeArgs) -> anyhow::Result<PathBuf> {
+    match &a.corrections {
+        Some(path) => {
+            corrections_file::check_folder(path).context("--corrections")?;
+            Ok(path.clone())
+        }
+        None => Ok(corrections_file::default_corrections_path()),
+    }
 }
 
 fn load_feedback(
@@ -113,6 +119,8 @@ fn load_feedback(
     reset: bool,
 ) -> anyhow::Result<Feedback> {
     if reset {
+        // The file is replaced after the strike: it must be one that can be.
+        ballstriker::inputs::check_output(path).context("--corrections")?;
         return Ok(Feedback::for_profile(p));
     }
     Ok(corrections_file::load_feedback(path, p)?)
@@ -191,7 +199,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
             .map_err(|e| anyhow::anyhow!("--landing-m {e}"))?;
     }
     let two = two_cameras(a.cameras, ctx.is_sim(), p)?;
-    let path = corrections_path(a);
+    let path = corrections_path(a)?;
     let mut fb = load_feedback(&path, p, a.reset_corrections)?;
     let base_cfg = SequenceConfig {
         second_camera: two,
@@ -312,6 +320,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         camera: camera_name,
         camera_frames: camera.frames(),
         log: None,
+        plot: None,
     };
     log.set_result(serde_json::to_value(&report)?);
     let status = match &rec.abort_reason {
@@ -322,6 +331,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     };
     let dir = log.finish(status)?;
     report.log = Some(dir.display().to_string());
+    report.plot = maybe_plot(ctx, &dir, "strikes")?;
     let mut o = Output::report(&report)?;
     if rec.abort_reason.is_some() || !rec.hit {
         o.status = 1;
@@ -384,6 +394,7 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
         strikes: Strikes::Count(records.len()),
         learn_strikes: a.learn_strikes,
         log: None,
+        plot: None,
     };
     log.set_result(serde_json::to_value(&out)?);
     let interrupted = ballstriker::signals::pending();
@@ -395,5 +406,6 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
     })?;
     out.strikes = Strikes::Records(records);
     out.log = Some(dir.display().to_string());
+    out.plot = maybe_plot(ctx, &dir, "strikes")?;
     Output::report(&out)
 }

@@ -50,7 +50,7 @@ pub struct TuiArgs {
     /// The Strike pane's cameras on the simulated rig: 1 (the profile's
     /// [camera]) or 2 (also [camera2], whose reading of the radial offset
     /// the planner uses); `c` on the pane switches.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = super::parse_u32)]
     pub cameras: u32,
     /// A rig that is not simulated: the strike camera is a folder another
     /// program writes frames into (each new file in name order; `emulate --camera-dir`).
@@ -124,6 +124,9 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         ),
         None => None,
     };
+    if let Some(path) = &a.corrections {
+        ballstriker::strike::corrections_file::check_folder(path).context("--corrections")?;
+    }
     let fps = a.fps.unwrap_or(DEFAULT_FPS);
     if !(fps.is_finite() && (1.0..=60.0).contains(&fps)) {
         bail!(
