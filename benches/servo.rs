@@ -4,8 +4,8 @@ use ballstriker::control::servo::{ServoConfig, ServoLoop};
 use ballstriker::control::trajectory::{plan_strike, Limits};
 use ballstriker::model::dynamics::PanTiltModel;
 use ballstriker::profile;
-use ballstriker::rig::sim::design_lqg;
 use ballstriker::rig::{AxisId, Command, ControllerKind, GainSet};
+use ballstriker::sim::rig::design_lqg;
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 
 fn benches(c: &mut Criterion) {

@@ -7,8 +7,8 @@ use ballstriker::ident::fit::{fit_direction, FrictionPoint};
 use ballstriker::ident::save::{update_text, FrictionUpdate};
 use ballstriker::ident::sweep::{run_sweep, Sweep, SweepConfig, SweepError};
 use ballstriker::profile::{self, EMBEDDED_DEFAULT};
-use ballstriker::rig::sim::{samples, SimOptions, SimRig};
 use ballstriker::rig::{AxisId, AxisMode, Command, Rig};
+use ballstriker::sim::rig::{samples, SimOptions, SimRig};
 use serde_json::Value;
 use std::io::Write;
 

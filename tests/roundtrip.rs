@@ -220,8 +220,8 @@ mod console_sessions {
     use ballstriker::export::plots::{render_series, Caption};
     use ballstriker::export::{ManifestInfo, RunData};
     use ballstriker::profile::{self, LoadedProfile};
-    use ballstriker::rig::sim::{SimOptions, SimRig};
     use ballstriker::rig::{Command, Health, Rig, RigError, Telemetry};
+    use ballstriker::sim::rig::{SimOptions, SimRig};
     use ballstriker::sim::world::World;
     use ballstriker::tui::action::{Action, PaneId};
     use ballstriker::tui::app::App;

@@ -6,8 +6,8 @@
 
 use super::{CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
-use ballstriker::rig::emulator::{self, EmulatorOptions};
 use ballstriker::rig::pty::{BytePort, Pty, SerialPortIo};
+use ballstriker::sim::emulator::{self, EmulatorOptions};
 use clap::Args;
 use serde_json::{json, Value};
 use std::io::Write;

@@ -309,7 +309,7 @@ pub fn parse_pair(s: &str) -> Result<(f64, f64), String> {
 
 /// Open the rig named by `--rig`: the simulated rig (default), or a serial one.
 pub fn make_rig(ctx: &Ctx) -> anyhow::Result<Box<dyn ballstriker::rig::Rig>> {
-    use ballstriker::rig::sim::{SimOptions, SimRig};
+    use ballstriker::sim::rig::{SimOptions, SimRig};
     let rig = ctx.global.rig.as_str();
     if rig == "sim" || rig == "simulated" {
         let opts = if ctx.global.realtime {

@@ -7,8 +7,8 @@
 use super::{CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
 use ballstriker::export::{default_logs_dir, ManifestInfo};
-use ballstriker::rig::sim::{SimOptions, SimRig};
 use ballstriker::rig::{HostClock, Rig};
+use ballstriker::sim::rig::{SimOptions, SimRig};
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use ballstriker::tui::feeds::camera::{LaunchRelay, Shared, SimVisionFeed};
 use ballstriker::tui::feeds::export::png_exporter;

@@ -3,11 +3,9 @@
 //! rig side (beside the plant in `SimRig`, or on the device behind a serial
 //! link); the host only asks, stamps and reads.
 
-pub mod emulator;
 pub mod link;
 pub mod pty;
 pub mod serial;
-pub mod sim;
 
 use crate::control::servo::LoopCommand;
 use crate::control::trajectory::Trajectory;
@@ -483,6 +481,26 @@ pub trait Rig: Send {
     fn truth(&self) -> Option<crate::sim::world::Truth> {
         None
     }
+}
+
+/// Design the pan LQG at a tilt (allocates; runs between loop steps).
+pub fn design_lqg(
+    model: &crate::model::dynamics::PanTiltModel,
+    p: &crate::profile::Profile,
+    gains: &GainSet,
+    tilt_rad: f64,
+) -> Option<crate::control::lqg::PanLqg> {
+    try_design_lqg(model, p, gains, tilt_rad).ok()
+}
+
+/// As `design_lqg`, keeping the reason a design failed.
+pub fn try_design_lqg(
+    model: &crate::model::dynamics::PanTiltModel,
+    p: &crate::profile::Profile,
+    gains: &GainSet,
+    tilt_rad: f64,
+) -> Result<crate::control::lqg::PanLqg, crate::control::lqg::ControlError> {
+    crate::control::lqg::PanLqg::from_gains(model, gains, tilt_rad, p.servo.period_s)
 }
 
 /// Collect a rig's telemetry for `dt_s` of wall time (then whatever is

@@ -5,9 +5,11 @@
 //! and above the vision it renders frames for.
 
 pub mod camera;
+pub mod emulator;
 pub mod eval;
 pub mod eval_two;
 pub mod launch_calib;
+pub mod rig;
 pub mod world;
 
 pub use camera::{BallTruth, SimCamera, SimCameraConfig, VerticalLaunch};

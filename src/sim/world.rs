@@ -7,7 +7,7 @@
 //!
 //! Keeping the truth out of their reach is structural: the world's physical
 //! values live in a private field that only this module and the simulated
-//! rig (`rig::sim`) can read. Everything else sees the world only through
+//! rig (`sim::rig`) can read. Everything else sees the world only through
 //! what a lab would see of a real rig — a simulated rig ([`super::sim::SimRig`])
 //! or a simulated camera ([`World::sim_camera`], [`World::simulate_launches`]) —
 //! plus a [`WorldReport`] and a [`Truth`], which are records for scoring
@@ -145,7 +145,7 @@ pub struct World {
     seed: u64,
     source: Option<String>,
     /// The world's physics, in the profile's shape. Read only by this module
-    /// and `rig::sim`.
+    /// and `sim::rig`.
     physics: Profile,
     parameters: Vec<WorldParameter>,
 }

@@ -9,8 +9,8 @@ use super::camera::{
 use super::planner::{Corrections, PlanError, Planner, BEYOND_MEAN_WINDOW};
 use super::sequence::{AbortReason, Sequence, SequenceConfig, StrikeRecord, StrikeState};
 use crate::profile::Profile;
-use crate::rig::sim::{SimOptions, SimRig};
 use crate::rig::{BallEvent, Command, Rig, RigError, Telemetry};
+use crate::sim::rig::{SimOptions, SimRig};
 use crate::sim::world::World;
 use crate::vision::VisionError;
 use serde::Serialize;

@@ -4,10 +4,10 @@
 use ballstriker::control::servo::{ServoConfig, ServoLoop};
 use ballstriker::control::trajectory::Trajectory;
 use ballstriker::profile::{self, Profile, EMBEDDED_DEFAULT};
-use ballstriker::rig::sim::{samples, SimOptions, SimRig};
 use ballstriker::rig::{
     AxisId, AxisMode, Command, ControllerKind, GainSet, Rig, Telemetry, TripReason, VoltageProgram,
 };
+use ballstriker::sim::rig::{samples, SimOptions, SimRig};
 use proptest::prelude::*;
 
 fn prof() -> Profile {
@@ -335,7 +335,7 @@ proptest! {
         gains.lqr_pan.q_position = q;
         gains.lqr_pan.r_torque = r;
         let model = ballstriker::model::dynamics::PanTiltModel::from_profile(&p);
-        let lqg = ballstriker::rig::sim::design_lqg(&model, &p, &gains, 0.785);
+        let lqg = ballstriker::sim::rig::design_lqg(&model, &p, &gains, 0.785);
         let mut lp = ServoLoop::new(ServoConfig::from_profile(&p), &gains, lqg);
         lp.step(0.0, [0, 0]);
         lp.apply(&Command::Arm).unwrap();
@@ -568,7 +568,7 @@ fn the_board_loop_fed_over_the_wire_matches_the_simulated_rigs_loop_bit_for_bit(
     let p = prof();
     let gains = GainSet::from_profile(&p);
     let model = PanTiltModel::from_profile(&p);
-    let lqg = ballstriker::rig::sim::design_lqg(&model, &p, &gains, p.control.tilt_setpoint_rad)
+    let lqg = ballstriker::sim::rig::design_lqg(&model, &p, &gains, p.control.tilt_setpoint_rad)
         .expect("the profile's LQG designs");
     let tilt = ballstriker::control::tilt::design(&p);
     let mut sim = ServoLoop::new(ServoConfig::from_profile(&p), &gains, Some(lqg.clone()));

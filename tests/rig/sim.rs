@@ -3,8 +3,8 @@
 use ballstriker::control::trajectory::{plan_strike, Limits};
 use ballstriker::model::ball::BallModel;
 use ballstriker::profile::{self, Profile, EMBEDDED_DEFAULT};
-use ballstriker::rig::sim::{samples, SimOptions, SimRig};
 use ballstriker::rig::{AxisId, BallEvent, Command, ControllerKind, Rig, Telemetry};
+use ballstriker::sim::rig::{samples, SimOptions, SimRig};
 
 fn prof(sets: &[&str]) -> Profile {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
@@ -387,8 +387,8 @@ fn a_paddle_at_rest_over_the_tube_does_not_catch_the_rising_ball() {
 
 mod strike {
     use super::prof;
-    use ballstriker::rig::sim::{samples, SimOptions, SimRig};
     use ballstriker::rig::{BallEvent, Command, LinkEvent, Rig, Telemetry};
+    use ballstriker::sim::rig::{samples, SimOptions, SimRig};
     use ballstriker::sim::world::World;
     use ballstriker::strike::camera::{SimStrikeCamera, StrikeCamera};
     use ballstriker::strike::run::{monte_carlo, MonteCarloOptions, StrikeDriver};

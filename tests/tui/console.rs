@@ -1142,7 +1142,7 @@ fn embedded_profile_cannot_be_saved_into() {
 
 /// The simulated rig in simulated time, advanced a slice per `run_for` call
 /// whatever the caller asks, so the worker's non-blocking `step` drives it.
-struct SteppedSim(ballstriker::rig::sim::SimRig);
+struct SteppedSim(ballstriker::sim::rig::SimRig);
 
 impl Rig for SteppedSim {
     fn name(&self) -> String {
@@ -1170,7 +1170,7 @@ impl Rig for SteppedSim {
 
 #[test]
 fn real_sweep_on_the_simulated_rig_fits_the_profiles_friction() {
-    use ballstriker::rig::sim::{SimOptions, SimRig};
+    use ballstriker::sim::rig::{SimOptions, SimRig};
     let dir = tempfile::tempdir().unwrap();
     let loaded = loaded_in(dir.path());
     let rig = SimRig::new(&loaded.profile, SimOptions::simulated(3)).unwrap();
@@ -1846,7 +1846,7 @@ fn sim_strike_worker(
     Sender<Update>,
     Receiver<Update>,
 ) {
-    use ballstriker::rig::sim::{SimOptions, SimRig};
+    use ballstriker::sim::rig::{SimOptions, SimRig};
     use ballstriker::sim::world::World;
     let p = loaded.profile.clone();
     let world = Arc::new(World::exact(&p));
@@ -1936,7 +1936,7 @@ fn strike_from_the_console_runs_the_sequence_and_keeps_its_history() {
 
 #[test]
 fn the_estop_key_latches_the_rig_before_the_worker_serves_anything() {
-    use ballstriker::rig::sim::{SimOptions, SimRig};
+    use ballstriker::sim::rig::{SimOptions, SimRig};
     let dir = tempfile::tempdir().unwrap();
     let loaded = loaded_in(dir.path());
     let mut rig = SimRig::new(&loaded.profile, SimOptions::simulated(5)).unwrap();

@@ -10,10 +10,10 @@ use super::{make_rig, CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
 use ballstriker::control::metrics::{settling_time_within_s, step_metrics};
 use ballstriker::control::trajectory::{plan_strike, Limits, Trajectory, TrajectoryError};
-use ballstriker::rig::sim::{SimOptions, SimRig};
 use ballstriker::rig::{
     AxisId, AxisMode, Command, ControllerKind, Rig, Sample, Trip, VoltageProgram,
 };
+use ballstriker::sim::rig::{SimOptions, SimRig};
 use clap::Args;
 use serde_json::{json, Value};
 use std::path::PathBuf;

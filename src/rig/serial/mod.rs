@@ -203,7 +203,7 @@ impl SerialRig {
             crate::control::tilt::design(p),
         )))?;
         let gains = super::GainSet::from_profile(p);
-        let lqg = super::sim::try_design_lqg(&model, p, &gains, p.control.tilt_setpoint_rad);
+        let lqg = super::try_design_lqg(&model, p, &gains, p.control.tilt_setpoint_rad);
         self.designer = Some(Designer {
             model,
             profile: p.clone(),
@@ -330,13 +330,10 @@ impl Rig for SerialRig {
         }
         let redesign = match (&cmd, &self.designer) {
             (Command::SetGains(g), Some(d)) => Some(
-                super::sim::try_design_lqg(
-                    &d.model,
-                    &d.profile,
-                    g,
-                    d.profile.control.tilt_setpoint_rad,
-                )
-                .map_err(|e| RigError::Refused(format!("gains refused: LQG design failed: {e}")))?,
+                super::try_design_lqg(&d.model, &d.profile, g, d.profile.control.tilt_setpoint_rad)
+                    .map_err(|e| {
+                        RigError::Refused(format!("gains refused: LQG design failed: {e}"))
+                    })?,
             ),
             _ => None,
         };

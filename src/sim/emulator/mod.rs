@@ -33,10 +33,10 @@ mod wire;
 use self::clock::DeviceClock;
 use self::faults::{Injector, LinkCut};
 use self::wire::{log_event, reader_thread, writer_thread, Incoming, Outgoing};
-use super::pty::BytePort;
-use super::sim::{SimOptions, SimRig};
-use super::{AxisId, Command, ControllerKind, GainSet, Rig};
 use crate::profile::Profile;
+use crate::rig::pty::BytePort;
+use crate::rig::{AxisId, Command, ControllerKind, GainSet, Rig};
+use crate::sim::rig::{SimOptions, SimRig};
 use crate::sim::world::World;
 use crossbeam_channel::{bounded, Sender};
 use rand::SeedableRng;
@@ -70,7 +70,7 @@ const FIRMWARE_ID: u32 = 0xB5E0_0001;
 #[derive(Debug, Error)]
 pub enum EmulatorError {
     #[error("emulator: {0}")]
-    Rig(#[from] super::RigError),
+    Rig(#[from] crate::rig::RigError),
     #[error("emulator port: {0}")]
     Io(#[from] std::io::Error),
     #[error("emulator: bad option: {0}")]
@@ -188,7 +188,7 @@ struct Device {
     /// (seq, type) of the last command forwarded to the loop, for relaying
     /// the loop's own refusals.
     last_forwarded: Option<(u16, u8)>,
-    pending_voltage: Vec<(u64, AxisId, super::VoltageProgram)>,
+    pending_voltage: Vec<(u64, AxisId, crate::rig::VoltageProgram)>,
     pending_launch: Vec<(u64, Option<f64>)>,
     launched_next: bool,
     batch: Vec<proto::TelemetrySample>,
@@ -237,7 +237,7 @@ pub fn run(
     let camera =
         camera_dir.map(|d| camera::EmulatorCamera::new(d, world, opts.seed, camera_log_tx));
     // Before the loop's thread starts, so that it inherits the priority.
-    let realtime_priority = super::link::request_realtime_priority(20);
+    let realtime_priority = crate::rig::link::request_realtime_priority(20);
     let rig = SimRig::with_world(
         profile,
         world,
@@ -437,8 +437,8 @@ pub fn run(
 }
 
 /// The protocol's reason for a refusal of the board's loop.
-fn refusal_to_proto(r: &super::RigRefusal) -> proto::RefusalReason {
-    use super::{Refusal as L, RigRefusal as R};
+fn refusal_to_proto(r: &crate::rig::RigRefusal) -> proto::RefusalReason {
+    use crate::rig::{Refusal as L, RigRefusal as R};
     use proto::RefusalReason as P;
     match r {
         R::Loop(L::ArmWhileLatched(_) | L::Latched(_)) => P::FaultLatched,

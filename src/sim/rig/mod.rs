@@ -18,11 +18,8 @@ mod state;
 
 use self::pacing::{run_lockstep, run_realtime};
 use self::state::LoopState;
-use super::{Command, Health, Rig, RigError, Sample, Telemetry};
-use crate::control::lqg::PanLqg;
-use crate::model::dynamics::PanTiltModel;
 use crate::profile::Profile;
-use crate::rig::GainSet;
+use crate::rig::{Command, Health, Rig, RigError, Sample, Telemetry};
 use crate::sim::world::{Truth, World as SimWorld, WorldReport};
 use crossbeam_channel::{bounded, Receiver, Sender, TrySendError};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -78,25 +75,7 @@ enum Msg {
     Shutdown,
 }
 
-/// Design the pan LQG at a tilt (allocates; runs between loop steps).
-pub fn design_lqg(
-    model: &PanTiltModel,
-    p: &Profile,
-    gains: &GainSet,
-    tilt_rad: f64,
-) -> Option<PanLqg> {
-    try_design_lqg(model, p, gains, tilt_rad).ok()
-}
-
-/// As `design_lqg`, keeping the reason a design failed.
-pub fn try_design_lqg(
-    model: &PanTiltModel,
-    p: &Profile,
-    gains: &GainSet,
-    tilt_rad: f64,
-) -> Result<PanLqg, crate::control::lqg::ControlError> {
-    PanLqg::from_gains(model, gains, tilt_rad, p.servo.period_s)
-}
+pub use crate::rig::{design_lqg, try_design_lqg};
 
 struct Shared {
     health: Health,
@@ -227,8 +206,8 @@ impl Rig for SimRig {
         self.realtime
     }
 
-    fn estop_switch(&self) -> Option<super::EStopSwitch> {
-        Some(super::EStopSwitch::new(self.estop.clone()))
+    fn estop_switch(&self) -> Option<crate::rig::EStopSwitch> {
+        Some(crate::rig::EStopSwitch::new(self.estop.clone()))
     }
 
     fn send(&self, cmd: Command) -> Result<(), RigError> {
@@ -282,7 +261,7 @@ impl SimRig {
         // A heartbeat at once and then every 100 ms, when the wait is one.
         let tx = &self.tx;
         let mut last_beat: Option<Instant> = None;
-        super::collect_wall_clock(&self.rx, dt_s, |now| {
+        crate::rig::collect_wall_clock(&self.rx, dt_s, |now| {
             if beat && last_beat.is_none_or(|t| now.duration_since(t) > Duration::from_millis(100))
             {
                 let _ = tx.try_send(Msg::RunUntil {

@@ -2,11 +2,11 @@
 //! encoders with noise and offsets, the launcher, the ball's flight (drag and
 //! Magnus lift) and its contact with the paddle.
 
-use super::super::BallEvent;
 use crate::model::ball::BallModel;
 use crate::model::dynamics::{JointState, PanTiltModel};
 use crate::model::impact::ImpactModel;
 use crate::profile::Profile;
+use crate::rig::BallEvent;
 use nalgebra::Vector3;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;

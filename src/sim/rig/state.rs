@@ -2,7 +2,6 @@
 //! the profile; one period's step, a missed period, commands between periods
 //! and the e-stop flag.
 
-use super::super::{BallEvent, Command, RigRefusal, Sample, Telemetry, Trip};
 use super::plant::Plant;
 use super::try_design_lqg;
 use super::SimOptions;
@@ -13,6 +12,7 @@ use crate::model::dynamics::{JointState, PanTiltModel};
 use crate::model::impact::ImpactModel;
 use crate::profile::Profile;
 use crate::rig::GainSet;
+use crate::rig::{BallEvent, Command, RigRefusal, Sample, Telemetry, Trip};
 use crate::sim::world::World as SimWorld;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -2,9 +2,9 @@
 //! time) and absolute wall-clock deadlines with period-error statistics,
 //! overrun counting and an outbox that never drops events.
 
-use super::super::{Sample, Telemetry};
 use super::state::{take_estop, LoopState};
 use super::{Msg, Shared, BATCH};
+use crate::rig::{Sample, Telemetry};
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 use std::collections::VecDeque;
 use std::sync::atomic::AtomicBool;
