@@ -413,9 +413,13 @@ fn friction(
         }
         None => None,
     };
-    let truth = rig.truth().map(|t| match axis {
-        AxisId::Pan => t.pan_friction,
-        AxisId::Tilt => t.tilt_friction,
+    // The world's friction, for the report beside the fit (never an input to it).
+    let truth = ctx.is_sim().then(|| ctx.world()).transpose()?.map(|w| {
+        let t = w.truth(&ctx.profile.profile);
+        match axis {
+            AxisId::Pan => t.pan_friction,
+            AxisId::Tilt => t.tilt_friction,
+        }
     });
     let points: Vec<(FrictionPoint, Vec<Flag>)> = sweep
         .points()

@@ -309,9 +309,21 @@ pub fn parse_pair(s: &str) -> Result<(f64, f64), String> {
 
 /// Open the rig named by `--rig`: the simulated rig (default), or a serial one.
 pub fn make_rig(ctx: &Ctx) -> anyhow::Result<Box<dyn ballstriker::rig::Rig>> {
-    use ballstriker::sim::rig::{SimOptions, SimRig};
     let rig = ctx.global.rig.as_str();
     if rig == "sim" || rig == "simulated" {
+        return Ok(Box::new(make_sim_rig(ctx)?));
+    }
+    if let Some(spec) = rig.strip_prefix("serial:") {
+        return Ok(Box::new(open_serial(spec, &ctx.profile.profile)?));
+    }
+    anyhow::bail!("--rig {rig}: expected 'sim' or 'serial:PATH[@BAUD]'")
+}
+
+/// The simulated rig `--rig sim` opens (its truth for scoring and its
+/// cameras are the world's: only the binary's edge wires them).
+pub fn make_sim_rig(ctx: &Ctx) -> anyhow::Result<ballstriker::sim::rig::SimRig> {
+    use ballstriker::sim::rig::{SimOptions, SimRig};
+    {
         let opts = if ctx.global.realtime {
             SimOptions::realtime(ctx.seed())
         } else {
@@ -329,18 +341,10 @@ pub fn make_rig(ctx: &Ctx) -> anyhow::Result<Box<dyn ballstriker::rig::Rig>> {
             })
             .join()
             .map_err(|_| anyhow::anyhow!("starting the simulated rig failed"))??;
-            return Ok(Box::new(rig));
+            return Ok(rig);
         }
-        return Ok(Box::new(SimRig::with_world(
-            &ctx.profile.profile,
-            &world,
-            opts,
-        )?));
+        Ok(SimRig::with_world(&ctx.profile.profile, &world, opts)?)
     }
-    if let Some(spec) = rig.strip_prefix("serial:") {
-        return Ok(Box::new(open_serial(spec, &ctx.profile.profile)?));
-    }
-    anyhow::bail!("--rig {rig}: expected 'sim' or 'serial:PATH[@BAUD]'")
 }
 
 /// Open `--rig serial:PATH[@BAUD]`, wait for the device to answer, and hand

@@ -2,7 +2,7 @@
 //! text is printed from its fields.
 
 use super::report::Report;
-use ballstriker::strike::run::MonteCarloReport;
+use ballstriker::sim::montecarlo::{MonteCarloReport, ScoredStrike};
 use ballstriker::strike::sequence::StrikeRecord;
 use ballstriker::strike::Corrections;
 use serde::Serialize;
@@ -68,7 +68,7 @@ pub struct StrikeFailure {
 #[derive(Debug, Clone, Serialize)]
 #[serde(untagged)]
 pub enum Strikes {
-    Records(Vec<StrikeRecord>),
+    Records(Vec<ScoredStrike>),
     Count(usize),
 }
 

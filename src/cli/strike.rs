@@ -7,19 +7,19 @@ use ballstriker::export::frames::{FrameLog, FRAMES_FILE};
 use ballstriker::export::runlog::RunStatus;
 use ballstriker::export::session::{strike_row, STRIKE_COLUMNS};
 use ballstriker::export::telemetry::{TelemetryLog, TELEMETRY_FILE};
+use ballstriker::sim::montecarlo::{monte_carlo, MonteCarloOptions};
+use ballstriker::sim::score::{StrikeTruth, TapeMeasure};
+use ballstriker::sim::strike_camera::{DualSimStrikeCamera, SimStrikeCamera, StrikeDetector};
 use ballstriker::sim::world::World;
-use ballstriker::strike::run::{
-    monte_carlo, run_strike, Feedback, MonteCarloOptions, StrikeDriver,
-};
+use ballstriker::strike::run::{run_strike, Feedback, StrikeDriver};
+use ballstriker::strike::sequence::TypedLanding;
 
 /// One sample in ten of the 1 kHz loop: 100 Hz, as the other runs log.
 const TELEMETRY_DECIMATION: u64 = 10;
 use super::report_strike::{SimStrikeReport, StrikeFailure, StrikeReport, Strikes};
 use super::vision::DetectorKind;
 use ballstriker::rig::HostClock;
-use ballstriker::strike::camera::{
-    DualSimStrikeCamera, Recorded, SimStrikeCamera, StrikeCamera, StrikeDetector,
-};
+use ballstriker::strike::camera::{Recorded, StrikeCamera};
 use ballstriker::strike::corrections_file;
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use ballstriker::strike::sequence::{Sequence, SequenceConfig};
@@ -34,9 +34,14 @@ pub struct StrikeArgs {
     /// Where the ball should land: metres from the launch point along the floor.
     #[arg(long, allow_negative_numbers = true)]
     pub target_m: Option<f64>,
-    /// The landing as measured by hand (a rig that cannot see it), metres.
+    /// The landing as measured by hand: its range from the launch point
+    /// along the target line, metres.
     #[arg(long, allow_negative_numbers = true)]
     pub landing_m: Option<f64>,
+    /// The landing's offset across the target line as measured by hand
+    /// (positive away from the pan axis), metres (with --landing-m).
+    #[arg(long, allow_negative_numbers = true, requires = "landing_m")]
+    pub lateral_m: Option<f64>,
     /// The learned corrections to use and update (JSON; default logs/strike-corrections.json).
     #[arg(long)]
     pub corrections: Option<PathBuf>,
@@ -198,6 +203,10 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         ballstriker::strike::sequence::check_typed_landing(l)
             .map_err(|e| anyhow::anyhow!("--landing-m {e}"))?;
     }
+    if let Some(l) = a.lateral_m {
+        ballstriker::strike::sequence::check_typed_lateral(l)
+            .map_err(|e| anyhow::anyhow!("--lateral-m: {e}"))?;
+    }
     let two = two_cameras(a.cameras, ctx.is_sim(), p)?;
     let path = corrections_path(a)?;
     let mut fb = load_feedback(&path, p, a.reset_corrections)?;
@@ -211,6 +220,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     let background = live_background(&a.background, live.is_some())?;
     // The camera first (a missing one says so before the rig is opened),
     // on the rig's clock once the rig is.
+    let mut sim_truth = None;
     let (mut rig, mut camera, camera_name): (_, Box<dyn StrikeCamera>, String) = match live {
         Some(_) if ctx.is_sim() => bail!(
             "--camera-dir and --device are for a rig that is not simulated; the simulated rig's camera is the world's"
@@ -221,12 +231,15 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         ),
         None => {
             let world: Arc<World> = ctx.world()?;
-            let rig = super::make_rig(ctx)?;
+            let sim = super::make_sim_rig(ctx)?;
+            let flights = sim.flights();
+            sim_truth = Some(sim.truth_events());
+            let rig: Box<dyn ballstriker::rig::Rig> = Box::new(sim);
             if two {
-                let cam = DualSimStrikeCamera::new(p, world, true, ctx.seed())?;
+                let cam = DualSimStrikeCamera::new(p, world, true, ctx.seed(), flights)?;
                 (rig, Box::new(cam), "the simulated world's two cameras".to_string())
             } else {
-                let cam = SimStrikeCamera::new(p, world, true, ctx.seed())?;
+                let cam = SimStrikeCamera::new(p, world, true, ctx.seed(), flights)?;
                 (rig, Box::new(cam), "the simulated world's camera".to_string())
             }
         }
@@ -269,9 +282,24 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
             }
         }
     }));
-    // The simulated rig sees its own landings; a typed one is for a rig
-    // that cannot.
-    let landing = if ctx.is_sim() { None } else { a.landing_m };
+    // The landing as measured by hand: on the simulated rig the lab's
+    // technician measures it (the world's landing and the tape's error);
+    // on another, it is what --landing-m and --lateral-m say.
+    let typed = a.landing_m.map(|range_m| TypedLanding {
+        range_m,
+        lateral_m: a.lateral_m,
+    });
+    let mut tape = TapeMeasure::new(p.strike.landing_tape_sigma_m, ctx.seed());
+    let mut seen = StrikeTruth::default();
+    let mut landing = move || match &sim_truth {
+        Some(rx) => {
+            while let Ok(ev) = rx.try_recv() {
+                seen.take(&ev);
+            }
+            tape.measure(&seen)
+        }
+        None => typed,
+    };
     // Every frame the sequence takes, written as it comes.
     let mut frames_log = FrameLog::create(log.dir(), FRAMES_FILE)?;
     let mut frames_error = None::<String>;
@@ -284,7 +312,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
                 }
             }),
         );
-        run_strike(rig.as_mut(), &mut recorded, driver, landing, &signalled)
+        run_strike(rig.as_mut(), &mut recorded, driver, &mut landing, &signalled)
     };
     if let Some(e) = raw_error.lock().ok().and_then(|s| s.clone()) {
         log.set_extra("telemetry_error", json!(e));
@@ -315,7 +343,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         learned_corrections: fb.corrections,
         corrections_file: path.display().to_string(),
         landing_typed_ignored: (ctx.is_sim() && a.landing_m.is_some()).then_some(
-            "the simulated rig measures its own landings; --landing-m is for a real rig",
+            "on the simulated rig the lab's technician measures the landing; --landing-m is for a real rig",
         ),
         camera: camera_name,
         camera_frames: camera.frames(),
@@ -386,7 +414,7 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
         json!({"target_m": target_m, "launches": a.launches, "rendered": opts.render, "cameras": a.cameras}),
     )?;
     for (i, r) in report.strikes.iter().enumerate() {
-        log.row(&strike_row(i, r))?;
+        log.row(&strike_row(i, &r.record))?;
     }
     let records = report.strikes.clone();
     let mut out = SimStrikeReport {

@@ -10,12 +10,12 @@ use ballstriker::export::{default_logs_dir, ManifestInfo};
 use ballstriker::rig::{HostClock, Rig};
 use ballstriker::sim::rig::{SimOptions, SimRig};
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
-use ballstriker::tui::feeds::camera::{LaunchRelay, Shared, SimVisionFeed};
+use ballstriker::sim::console::{sim_factory, LaunchRelay, Shared, SimVisionFeed};
 use ballstriker::tui::feeds::export::png_exporter;
 use ballstriker::tui::feeds::replay::{Pace, ReplayControl, ReplayRig};
 use ballstriker::tui::feeds::rig::TelemetryTap;
 use ballstriker::tui::feeds::runlog::ConsoleLog;
-use ballstriker::tui::feeds::strike::{live_factory, sim_factory, StrikeCameras, StrikeFactory};
+use ballstriker::tui::feeds::strike::{live_factory, StrikeCameras, StrikeFactory};
 use ballstriker::tui::feeds::sweep::ident_factory;
 use ballstriker::tui::panes::gains::lqg_designer;
 use ballstriker::tui::state::State;
@@ -165,12 +165,17 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
     }
     // The console runs the simulated rig at wall-clock pace, or the serial one.
     let world = ctx.world()?;
+    let mut sim_wiring = None;
     let rig: Box<dyn Rig> = match &serial {
         Some(spec) => Box::new(super::open_serial(spec, p)?),
-        None => Box::new(
-            SimRig::with_world(p, &world, SimOptions::realtime(ctx.seed()))
-                .context("starting the simulated rig")?,
-        ),
+        None => {
+            let sim = SimRig::with_world(p, &world, SimOptions::realtime(ctx.seed()))
+                .context("starting the simulated rig")?;
+            // The world's side of the simulated rig: the ball its cameras
+            // draw, and its truth for the technician who measures landings.
+            sim_wiring = Some((sim.flights(), sim.truth_events()));
+            Box::new(sim)
+        }
     };
     let mut state = State::new(&ctx.profile, &rig.name());
     state.strike.strikes.cameras = match (&serial, &live_name) {
@@ -222,9 +227,9 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         tracing::info!(rig = %rig.name(), seed = ctx.seed(), "console session started");
     }
     let mut vision: Option<Box<dyn VisionFeed>> = None;
-    if ctx.global.rig == "sim" && !a.no_camera {
-        let shared = Arc::new(Shared::default());
-        taps.push(Box::new(LaunchRelay::new(shared.clone(), world.clone())));
+    if let (Some((flights, _)), false) = (&sim_wiring, a.no_camera) {
+        let shared = Arc::new(Shared::new(&world, flights.clone()));
+        taps.push(Box::new(LaunchRelay::new(shared.clone())));
         match SimVisionFeed::new(p, &world, shared, ctx.seed()) {
             Ok(v) => {
                 state.vision.control = Some(v.control());
@@ -236,7 +241,15 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
     // Strikes need a camera on the rig's clock: the simulated world's, or
     // the live one given for a rig that is not simulated.
     let strikes: Option<StrikeFactory> = match (&serial, live) {
-        (None, _) => Some(sim_factory(p.clone(), world.clone(), ctx.seed())),
+        (None, _) => sim_wiring.as_ref().map(|(flights, truth)| {
+            sim_factory(
+                p.clone(),
+                world.clone(),
+                ctx.seed(),
+                flights.clone(),
+                truth.clone(),
+            )
+        }),
         (Some(_), Some(input)) => Some(live_factory(
             p.clone(),
             input,

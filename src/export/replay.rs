@@ -339,12 +339,7 @@ fn parse_event(v: &Value) -> Result<ReplayEvent, EventError> {
     }
     if let Some(ball) = v.get("ball") {
         let ball: BallEvent = serde_json::from_value(ball.clone()).map_err(EventError::Ball)?;
-        let t = match ball {
-            BallEvent::Launched { t_s, .. }
-            | BallEvent::CrossedZone { t_s, .. }
-            | BallEvent::Struck { t_s, .. }
-            | BallEvent::Landed { t_s, .. } => t_s,
-        };
+        let t = ball.t_s();
         return Ok(ReplayEvent {
             t_s: finite(t)?,
             telemetry: Telemetry::Ball(ball),

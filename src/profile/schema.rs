@@ -255,6 +255,14 @@ pub struct Strike {
     /// The face angle counts as set within this of the chosen tilt, rad.
     #[serde(default = "default_tilt_ready_tolerance_rad")]
     pub tilt_ready_tolerance_rad: f64,
+    /// How well a landing is measured by hand (a tape from the launch
+    /// point): its error's standard deviation in range and across, m.
+    #[serde(default = "default_landing_tape_sigma_m")]
+    pub landing_tape_sigma_m: f64,
+}
+
+pub(super) fn default_landing_tape_sigma_m() -> f64 {
+    0.01
 }
 
 pub(super) fn default_face_square_fraction() -> f64 {

@@ -577,6 +577,13 @@ fn check_strike(p: &Profile) -> Check {
     positive_up_to("strike.plan_lead_s", st.plan_lead_s, 0.05, 5.0, "s")?;
     in_range_unit("strike.feedback_gain", st.feedback_gain, 0.0, 1.0, "")?;
     in_range_unit(
+        "strike.landing_tape_sigma_m",
+        st.landing_tape_sigma_m,
+        0.0,
+        0.5,
+        "m",
+    )?;
+    in_range_unit(
         "strike.face_square_fraction",
         st.face_square_fraction,
         0.0,

@@ -129,54 +129,23 @@ impl From<&Command> for LoopCommand {
     }
 }
 
-/// A simulated ball's life, as the rig knows it (a real rig knows only launches).
+/// What a rig reports of its balls: only that its launcher fired, in rig
+/// (device) time. A real rig sees nothing else of a ball; the camera
+/// tracks it, and a technician measures where it landed. (The simulated
+/// world's truth about each ball goes to its scorer, `sim::score`.)
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum BallEvent {
-    /// Fired at `speed_mps`, `tilt_from_vertical_rad` off vertical towards
-    /// `azimuth_rad` (from the pan frame's x axis), from the launch point.
-    Launched {
-        t_s: f64,
-        speed_mps: f64,
-        tilt_from_vertical_rad: f64,
-        azimuth_rad: f64,
-    },
-    /// The ball passed down through the strike-zone height, this far from
-    /// the launch point along the paddle's radius and its swing (at the
-    /// strike angle): the simulated world's truth, for scoring only.
-    CrossedZone {
-        t_s: f64,
-        speed_mps: f64,
-        #[serde(default)]
-        radial_offset_m: f64,
-        #[serde(default)]
-        swing_offset_m: f64,
-    },
-    /// The paddle met the ball.
-    Struck {
-        t_s: f64,
-        paddle_speed_mps: f64,
-        ball_speed_mps: f64,
-        /// How far from the face's centre the ball touched it, m.
-        #[serde(default)]
-        face_offset_m: f64,
-        /// The ball's offsets from the launch point at contact, along the
-        /// paddle's radius and its swing at the strike angle, m.
-        #[serde(default)]
-        radial_offset_m: f64,
-        #[serde(default)]
-        swing_offset_m: f64,
-    },
-    /// On the floor, `distance_m` from the launch point: `range_m` of it
-    /// along the swing direction at the strike angle, `lateral_m` along the
-    /// paddle's radius there.
-    Landed {
-        t_s: f64,
-        distance_m: f64,
-        #[serde(default)]
-        range_m: f64,
-        #[serde(default)]
-        lateral_m: f64,
-    },
+    /// The launcher fired at rig time `t_s`.
+    Launched { t_s: f64 },
+}
+
+impl BallEvent {
+    /// When it happened, rig time.
+    pub fn t_s(&self) -> f64 {
+        match *self {
+            BallEvent::Launched { t_s } => t_s,
+        }
+    }
 }
 
 /// What the rig streams back.
@@ -471,15 +440,6 @@ pub trait Rig: Send {
     /// one-at-a-time acknowledged commands need tens of milliseconds.
     fn command_lead_s(&self) -> f64 {
         0.0
-    }
-    /// The simulated world this rig runs in, for run manifests (a real rig: none).
-    fn world(&self) -> Option<crate::sim::world::WorldReport> {
-        None
-    }
-    /// The simulated world's true values, for scoring estimates beside
-    /// them (a real rig: none). Never an input to an estimator.
-    fn truth(&self) -> Option<crate::sim::world::Truth> {
-        None
     }
 }
 

@@ -5,11 +5,16 @@
 //! and above the vision it renders frames for.
 
 pub mod camera;
+pub mod console;
 pub mod emulator;
 pub mod eval;
 pub mod eval_two;
+pub mod flight;
 pub mod launch_calib;
+pub mod montecarlo;
 pub mod rig;
+pub mod score;
+pub mod strike_camera;
 pub mod world;
 
 pub use camera::{BallTruth, SimCamera, SimCameraConfig, VerticalLaunch};

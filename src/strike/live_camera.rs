@@ -381,10 +381,9 @@ fn detect_loop(
 
 impl StrikeCamera for LiveStrikeCamera {
     fn on_launch(&mut self, ev: &BallEvent) -> Result<(), VisionError> {
-        if let BallEvent::Launched { t_s, .. } = *ev {
-            self.launch_s = Some(t_s);
-            self.done = false;
-        }
+        let BallEvent::Launched { t_s } = *ev;
+        self.launch_s = Some(t_s);
+        self.done = false;
         Ok(())
     }
 

@@ -4,6 +4,7 @@
 //! them: [`corrections_file`]).
 
 pub mod camera;
+pub mod contact;
 pub mod corrections_file;
 pub mod live_camera;
 pub mod planner;

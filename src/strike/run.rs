@@ -1,22 +1,13 @@
-//! Driving the sequence: one strike on any rig with a camera, the learned
-//! corrections across strikes, and the Monte-Carlo run on the simulated
-//! world (`sim strike`).
+//! Driving the sequence: one strike on any rig with a camera, and the
+//! learned corrections across strikes. (The Monte-Carlo run on the
+//! simulated world, `sim strike`, is `sim::montecarlo`.)
 
-use super::camera::{
-    DetectorFigures, DualSimStrikeCamera, SharedDetectorCache, SimStrikeCamera, StrikeCamera,
-    StrikeDetector,
-};
-use super::planner::{Corrections, PlanError, Planner, BEYOND_MEAN_WINDOW};
-use super::sequence::{AbortReason, Sequence, SequenceConfig, StrikeRecord, StrikeState};
-use crate::profile::Profile;
+use super::camera::StrikeCamera;
+use super::planner::{Corrections, PlanError, BEYOND_MEAN_WINDOW};
+use super::sequence::{AbortReason, Sequence, StrikeRecord, StrikeState, TypedLanding};
 use crate::rig::{BallEvent, Command, Rig, RigError, Telemetry};
-use crate::sim::rig::{SimOptions, SimRig};
-use crate::sim::world::World;
 use crate::vision::VisionError;
 use serde::Serialize;
-use std::collections::BTreeMap;
-use std::sync::Arc;
-use std::time::Instant;
 use thiserror::Error;
 
 /// Rig time advanced between the sequence's looks at the world while it
@@ -194,7 +185,7 @@ pub fn feed_frames(
     now_s: f64,
 ) -> Result<Vec<Command>, VisionError> {
     let mut cmds = Vec::new();
-    if seq.state() != StrikeState::Tracking {
+    if !seq.wants_frames() {
         return Ok(cmds);
     }
     // The second camera's frames first: a plan made on the first
@@ -209,7 +200,7 @@ pub fn feed_frames(
     for o in obs.iter() {
         cmds.extend(seq.on_observation(o, now_s));
     }
-    if seq.state() != StrikeState::Tracking {
+    if !seq.wants_frames() {
         camera.done();
     }
     Ok(cmds)
@@ -250,12 +241,12 @@ impl StrikeDriver {
 
     /// One step: send what the sequence asked for, advance the rig, feed
     /// the sequence its telemetry and frames. Returns true once finished.
-    /// `landing_m`: the distance typed in for a rig that cannot see it.
+    /// `landing`: the landing as measured by hand, once it is.
     pub fn step(
         &mut self,
         rig: &mut dyn Rig,
         camera: &mut dyn StrikeCamera,
-        landing_m: Option<f64>,
+        landing: Option<TypedLanding>,
     ) -> Result<bool, StrikeError> {
         let seq = &mut self.seq;
         if !self.started {
@@ -292,7 +283,7 @@ impl StrikeDriver {
         self.cmds
             .extend(feed_frames(seq, camera, &mut self.obs, now)?);
         if seq.awaits_landing() {
-            if let Some(l) = landing_m {
+            if let Some(l) = landing {
                 self.cmds.extend(seq.landing_typed(l, now));
             }
         }
@@ -316,314 +307,27 @@ impl StrikeDriver {
     }
 }
 
-/// Run one strike to its end on `rig` with `camera`. `landing_m`: the
-/// distance typed in for a rig that cannot see the landing. `stop`: asked
-/// every step; true (a signal, the operator) aborts the strike.
+/// Run one strike to its end on `rig` with `camera`. `landing`: asked
+/// every step for the landing as measured by hand (none until it is).
+/// `stop`: asked every step; true (a signal, the operator) aborts the strike.
 pub fn run_strike(
     rig: &mut dyn Rig,
     camera: &mut dyn StrikeCamera,
     mut d: StrikeDriver,
-    landing_m: Option<f64>,
+    landing: &mut dyn FnMut() -> Option<TypedLanding>,
     stop: &dyn Fn() -> bool,
 ) -> Result<StrikeRecord, StrikeError> {
     loop {
         if stop() {
             d.abort(rig, AbortReason::Interrupted)?;
         }
-        if d.step(rig, camera, landing_m)? {
+        let typed = if d.seq.awaits_landing() {
+            landing()
+        } else {
+            None
+        };
+        if d.step(rig, camera, typed)? {
             return Ok(d.seq.into_record());
         }
-    }
-}
-
-/// `sim strike` settings.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct MonteCarloOptions {
-    pub launches: u32,
-    pub target_m: f64,
-    pub seed: u64,
-    pub render: bool,
-    /// The detector rendered frames go through.
-    pub detector: StrikeDetector,
-    pub feedback: bool,
-    /// Strikes before this index are the learning phase.
-    pub learn_strikes: u32,
-    /// 1: the profile's camera; 2: also `[camera2]`, whose radial reading
-    /// the planner uses.
-    pub cameras: u32,
-}
-
-fn rms(v: &[f64]) -> Option<f64> {
-    (!v.is_empty()).then(|| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt())
-}
-
-/// The value at rank round((n − 1)·q) of the sorted values (`q` in 0..=1;
-/// the figures the README quotes); None when empty.
-fn percentile(v: &[f64], q: f64) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let k = ((s.len() - 1) as f64 * q).round() as usize;
-    Some(s[k.min(s.len() - 1)])
-}
-
-/// The Monte-Carlo's figures.
-#[derive(Debug, Clone, Serialize)]
-pub struct MonteCarloReport {
-    pub launches: u32,
-    pub target_m: f64,
-    pub cameras: u32,
-    pub rendered: bool,
-    /// The detector the rendered frames went through (none without rendering).
-    pub detector: Option<StrikeDetector>,
-    pub feedback: bool,
-    pub hits: u32,
-    pub hit_rate: f64,
-    /// Launches whose ball passed within the face's reach (its distance
-    /// from the pan axis at the zone within the face's radius of the
-    /// paddle's circle): the world's truth.
-    pub reachable: u32,
-    pub hit_rate_reachable: Option<f64>,
-    /// The planner's geometric bound from the profile's launch spread.
-    pub geometric_bound: f64,
-    pub landing_error_rms_m: Option<f64>,
-    pub landing_error_rms_after_feedback_m: Option<f64>,
-    pub landing_error_p95_m: Option<f64>,
-    pub lateral_error_rms_m: Option<f64>,
-    pub timing_error_rms_ms: Option<f64>,
-    pub plan_latency_ms: BTreeMap<&'static str, Option<f64>>,
-    pub aborts: BTreeMap<&'static str, u32>,
-    pub tilt_rad: f64,
-    pub reachable_range_m: Option<(f64, f64)>,
-    pub corrections: Corrections,
-    pub frames: u64,
-    /// The rendered detector against the world's truth, per camera
-    /// (`camera`, `camera2`); empty without rendering.
-    pub detector_measured: BTreeMap<&'static str, DetectorFigures>,
-    pub wall_s: f64,
-    /// Each strike's record (the commands report them one by one).
-    #[serde(skip)]
-    pub strikes: Vec<StrikeRecord>,
-}
-
-/// One strike per launch on a fresh simulated rig of `world` (each with
-/// its own seed, so each launch is its own draw of the launcher), in
-/// sequence so that each plan uses what the strikes before it taught.
-pub fn monte_carlo(
-    p: &Profile,
-    world: Arc<World>,
-    o: &MonteCarloOptions,
-    stop: &dyn Fn() -> bool,
-) -> Result<MonteCarloReport, StrikeError> {
-    if o.launches == 0 {
-        return Err(StrikeError::BadInput(
-            "--launches must be at least 1".into(),
-        ));
-    }
-    let two = match o.cameras {
-        1 => false,
-        2 if p.camera2.is_some() => true,
-        2 => {
-            return Err(StrikeError::BadInput(
-                "--cameras 2: the profile has no [camera2]".into(),
-            ))
-        }
-        n => {
-            return Err(StrikeError::BadInput(format!(
-                "--cameras must be 1 or 2, got {n}"
-            )))
-        }
-    };
-    let started = Instant::now();
-    let mut planner = Planner::from_profile(p)?;
-    if two {
-        planner = planner.with_radial_measured();
-    }
-    // Refuse an unreachable target before any launch.
-    let choice = planner.choose_tilt(o.target_m)?;
-    let mut feedback = Feedback::for_profile(p);
-    let cfg = SequenceConfig {
-        second_camera: two,
-        ..SequenceConfig::from_profile(p)
-    };
-    let mut strikes = Vec::with_capacity(o.launches as usize);
-    let mut frames = 0;
-    let caches = [
-        SharedDetectorCache::default(),
-        SharedDetectorCache::default(),
-    ];
-    for i in 0..o.launches {
-        if stop() {
-            break;
-        }
-        let seed = o
-            .seed
-            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-            .wrapping_add(u64::from(i) + 1);
-        let mut rig = SimRig::with_world(p, &world, SimOptions::simulated(seed))?;
-        let mut camera: Box<dyn StrikeCamera> = if two {
-            Box::new(
-                DualSimStrikeCamera::with_detector(
-                    p,
-                    world.clone(),
-                    o.render.then_some(o.detector),
-                    seed,
-                )?
-                .sharing_caches(&caches[0], &caches[1]),
-            )
-        } else {
-            Box::new(
-                SimStrikeCamera::with_detector(
-                    p,
-                    world.clone(),
-                    o.render.then_some(o.detector),
-                    seed,
-                )?
-                .sharing_cache(&caches[0]),
-            )
-        };
-        let corrections = if o.feedback {
-            feedback.corrections
-        } else {
-            Corrections::default()
-        };
-        let seq = Sequence::new(p, cfg, o.target_m, corrections)?;
-        let mut rec = run_strike(
-            &mut rig,
-            camera.as_mut(),
-            StrikeDriver::new(seq),
-            None,
-            stop,
-        )?;
-        if rec.radial_offset_m.is_none() && rec.abort_reason.is_some() {
-            zone_truth(&mut rig, &mut rec)?;
-        }
-        frames += camera.frames();
-        if o.feedback {
-            feedback.learn(&rec);
-        }
-        strikes.push(rec);
-    }
-    let mut report = summarise(
-        p,
-        o,
-        &planner,
-        choice.tilt_rad,
-        feedback,
-        strikes,
-        frames,
-        started,
-    );
-    for (name, cache) in ["camera", "camera2"].into_iter().zip(&caches) {
-        if let Some(f) = cache.figures() {
-            report.detector_measured.insert(name, f);
-        }
-    }
-    Ok(report)
-}
-
-/// Scoring only: a strike aborted before its ball fell through the zone
-/// (a ball read as beyond the face, a swing that could not be planned)
-/// still counts against the hit rate if the ball was within reach, so the
-/// disarmed rig is run on until the world's ball crosses the zone (or 5 s
-/// of rig time pass) and its offsets there are recorded.
-fn zone_truth(rig: &mut SimRig, rec: &mut StrikeRecord) -> Result<(), StrikeError> {
-    for _ in 0..250 {
-        for t in rig.run_for(WAIT_STEP_S)? {
-            if let Telemetry::Ball(BallEvent::CrossedZone {
-                radial_offset_m,
-                swing_offset_m,
-                ..
-            }) = t
-            {
-                rec.radial_offset_m = Some(radial_offset_m);
-                rec.swing_offset_m = Some(swing_offset_m);
-                return Ok(());
-            }
-        }
-    }
-    Ok(())
-}
-
-#[allow(clippy::too_many_arguments)]
-fn summarise(
-    p: &Profile,
-    o: &MonteCarloOptions,
-    planner: &Planner,
-    tilt_rad: f64,
-    feedback: Feedback,
-    strikes: Vec<StrikeRecord>,
-    frames: u64,
-    started: Instant,
-) -> MonteCarloReport {
-    let n = strikes.len() as u32;
-    let hits = strikes.iter().filter(|s| s.hit).count() as u32;
-    // The face sweeps an annulus of its radius about the paddle's circle:
-    // a ball is within reach when its distance from the pan axis is.
-    let (reach, r) = (p.paddle.face_radius_m, p.paddle.radius_from_pan_axis_m);
-    let reachable_of = |s: &StrikeRecord| match (s.radial_offset_m, s.swing_offset_m) {
-        (Some(dr), Some(ds)) => ((r + dr).hypot(ds) - r).abs() <= reach,
-        _ => false,
-    };
-    let reachable = strikes.iter().filter(|s| reachable_of(s)).count() as u32;
-    let hits_reachable = strikes.iter().filter(|s| s.hit && reachable_of(s)).count() as u32;
-    let errors: Vec<f64> = strikes.iter().filter_map(|s| s.error_m).collect();
-    let after: Vec<f64> = strikes
-        .iter()
-        .skip(o.learn_strikes as usize)
-        .filter_map(|s| s.error_m)
-        .collect();
-    let abs: Vec<f64> = errors.iter().map(|e| e.abs()).collect();
-    let lateral: Vec<f64> = strikes.iter().filter_map(|s| s.lateral_error_m).collect();
-    let timing: Vec<f64> = strikes
-        .iter()
-        .filter_map(|s| s.timing_error_s().map(|t| t * 1e3))
-        .collect();
-    let latency: Vec<f64> = strikes.iter().filter_map(|s| s.plan_latency_ms).collect();
-    let mut aborts = BTreeMap::new();
-    for s in &strikes {
-        if let Some(r) = &s.abort_reason {
-            *aborts.entry(r.key()).or_insert(0) += 1;
-        }
-        if s.abort_reason.is_none() && !s.hit {
-            *aborts.entry("missed").or_insert(0) += 1;
-        }
-    }
-    let mut plan_latency_ms = BTreeMap::new();
-    plan_latency_ms.insert("median", percentile(&latency, 0.5));
-    plan_latency_ms.insert("p99", percentile(&latency, 0.99));
-    MonteCarloReport {
-        launches: n,
-        target_m: o.target_m,
-        cameras: o.cameras,
-        rendered: o.render,
-        detector: o.render.then_some(o.detector),
-        feedback: o.feedback,
-        hits,
-        hit_rate: if n > 0 {
-            f64::from(hits) / f64::from(n)
-        } else {
-            0.0
-        },
-        reachable,
-        hit_rate_reachable: (reachable > 0)
-            .then(|| f64::from(hits_reachable) / f64::from(reachable)),
-        geometric_bound: planner.geometric_bound(),
-        landing_error_rms_m: rms(&errors),
-        landing_error_rms_after_feedback_m: rms(&after),
-        landing_error_p95_m: percentile(&abs, 0.95),
-        lateral_error_rms_m: rms(&lateral),
-        timing_error_rms_ms: rms(&timing),
-        plan_latency_ms,
-        aborts,
-        tilt_rad,
-        reachable_range_m: planner.reachable_m(),
-        corrections: feedback.corrections,
-        frames,
-        detector_measured: BTreeMap::new(),
-        wall_s: started.elapsed().as_secs_f64(),
-        strikes,
     }
 }

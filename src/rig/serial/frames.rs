@@ -199,9 +199,6 @@ impl LinkThread {
                 for t_s in launches {
                     self.emit(Telemetry::Ball(BallEvent::Launched {
                         t_s,
-                        speed_mps: f64::NAN,
-                        tilt_from_vertical_rad: f64::NAN,
-                        azimuth_rad: f64::NAN,
                     }));
                 }
             }

@@ -42,6 +42,15 @@ pub trait BallTruth: Send + Sync {
     fn beyond_plane_m(&self, _t_s: f64) -> f64 {
         0.0
     }
+    /// Rig time up to which the ball's path is known (a path the simulated
+    /// rig is still flying is known only as far as rig time has passed).
+    fn known_until_s(&self) -> f64 {
+        f64::INFINITY
+    }
+    /// Wait at most `timeout` for the path to be known up to `t_s`; true once it is.
+    fn wait_known(&self, _t_s: f64, _timeout: std::time::Duration) -> bool {
+        true
+    }
 }
 
 impl<F> BallTruth for F
@@ -680,6 +689,16 @@ impl SimCamera {
 
     pub fn view(&self) -> &SimView {
         &self.view
+    }
+
+    /// The ball this camera draws.
+    pub fn truth(&self) -> &Arc<dyn BallTruth> {
+        &self.view.truth
+    }
+
+    /// When frame `index`'s exposure ends, simulation clock.
+    pub fn exposure_end_s(&self, index: u64) -> f64 {
+        self.view.t_mid_s(index) + 0.5 * self.view.config.exposure_s
     }
 
     /// The same camera (geometry, truth, seed) with its settings changed.

@@ -154,6 +154,10 @@ impl Device {
 
     /// Everything the loop streamed since the last tick.
     pub(super) fn drain_loop(&mut self) {
+        let truth = self.rig.truth_events();
+        while let Ok(ev) = truth.try_recv() {
+            self.on_truth(&ev);
+        }
         let rx = self.rig.telemetry().clone();
         while let Ok(t) = rx.try_recv() {
             match t {
@@ -214,7 +218,10 @@ impl Device {
                     );
                     self.send_fault(fault);
                 }
-                Telemetry::Ball(ev) => self.on_ball(&ev),
+                // All the host learns of a ball: the launch flag in the next sample.
+                Telemetry::Ball(crate::rig::BallEvent::Launched { .. }) => {
+                    self.launched_next = true
+                }
                 Telemetry::Reached { .. } | Telemetry::Link(_) => {}
                 Telemetry::Refused { reason } => {
                     log_event(
@@ -236,11 +243,11 @@ impl Device {
         }
     }
 
-    /// The world's ball: a launch is flagged in the next sample (all the
-    /// host learns) and shown to the camera; the rest is the world's truth,
-    /// logged for scoring only.
-    fn on_ball(&mut self, ev: &crate::rig::BallEvent) {
-        use crate::rig::BallEvent as B;
+    /// The world's ball: a launch is shown to the camera; all of it is the
+    /// world's truth, logged for scoring only (the host learns only of the
+    /// launch, from the sample's flag).
+    fn on_truth(&mut self, ev: &crate::sim::score::TruthEvent) {
+        use crate::sim::score::TruthEvent as B;
         let us = crate::rig::link::us_from_s;
         let e = match *ev {
             B::Launched {
@@ -249,7 +256,6 @@ impl Device {
                 tilt_from_vertical_rad,
                 azimuth_rad,
             } => {
-                self.launched_next = true;
                 let epoch = self.clock.epoch;
                 if let Some(c) = self.camera.as_mut() {
                     c.on_launch(ev, epoch);

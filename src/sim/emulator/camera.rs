@@ -6,7 +6,7 @@
 //! capture time + the world's latency (device time). The world stays here:
 //! the host sees only the files.
 
-use crate::rig::BallEvent;
+use crate::sim::score::TruthEvent;
 use crate::sim::camera::{BallTruth, Scene};
 use crate::sim::world::World;
 use crossbeam_channel::Sender;
@@ -73,8 +73,8 @@ impl EmulatorCamera {
 
     /// The world's rig fired a ball at device time `ev.t_s`; `epoch` is
     /// the instant of device time 0.
-    pub(super) fn on_launch(&mut self, ev: &BallEvent, epoch: Instant) {
-        let BallEvent::Launched {
+    pub(super) fn on_launch(&mut self, ev: &TruthEvent, epoch: Instant) {
+        let TruthEvent::Launched {
             t_s,
             speed_mps,
             tilt_from_vertical_rad,

@@ -20,6 +20,8 @@ use self::pacing::{run_lockstep, run_realtime};
 use self::state::LoopState;
 use crate::profile::Profile;
 use crate::rig::{Command, Health, Rig, RigError, Sample, Telemetry};
+use crate::sim::flight::{FlightLog, SharedFlightLog};
+use crate::sim::score::TruthEvent;
 use crate::sim::world::{Truth, World as SimWorld, WorldReport};
 use crossbeam_channel::{bounded, Receiver, Sender, TrySendError};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -89,6 +91,9 @@ pub struct SimRig {
     estop: Arc<AtomicBool>,
     world: WorldReport,
     truth: Truth,
+    /// The world's facts about each ball, for the scorer.
+    truth_rx: Receiver<TruthEvent>,
+    flights: SharedFlightLog,
     realtime: bool,
     granted_s: f64,
     period_s: f64,
@@ -110,7 +115,9 @@ impl SimRig {
             health: Health::default(),
         }));
         let estop = Arc::new(AtomicBool::new(false));
-        let state = LoopState::new(p, world, &opts);
+        let (truth_tx, truth_rx) = crossbeam_channel::unbounded();
+        let flights = FlightLog::shared();
+        let state = LoopState::new(p, world, &opts, truth_tx, flights.clone());
         let sh = shared.clone();
         let flag = estop.clone();
         let realtime = opts.realtime;
@@ -131,11 +138,36 @@ impl SimRig {
             estop,
             world: world.report(),
             truth: world.truth(p),
+            truth_rx,
+            flights,
             realtime,
             granted_s: 0.0,
             period_s: p.servo.period_s,
             thread: Some(thread),
         })
+    }
+
+    /// The simulated world this rig runs in, for run manifests.
+    pub fn world(&self) -> WorldReport {
+        self.world.clone()
+    }
+
+    /// The world's true values, for scoring estimates beside them (never
+    /// an input to an estimator).
+    pub fn truth(&self) -> Truth {
+        self.truth
+    }
+
+    /// The world's facts about each ball as they happen (true launch, zone
+    /// crossing, contact, landing): the scorer's channel, apart from the
+    /// telemetry a real rig would send.
+    pub fn truth_events(&self) -> Receiver<TruthEvent> {
+        self.truth_rx.clone()
+    }
+
+    /// The plant's ball flights, which the world's cameras draw.
+    pub fn flights(&self) -> SharedFlightLog {
+        self.flights.clone()
     }
 
     /// Lock-step only: let rig time pass with no heartbeat from the host, as
@@ -179,6 +211,7 @@ impl SimRig {
 
 impl Drop for SimRig {
     fn drop(&mut self) {
+        self.flights.close();
         let _ = self.tx.try_send(Msg::Shutdown);
         // Unblock a lock-step thread waiting to send telemetry.
         while self.rx.try_recv().is_ok() {}
@@ -221,14 +254,6 @@ impl Rig for SimRig {
             Err(TrySendError::Full(_)) => Err(RigError::QueueFull),
             Err(TrySendError::Disconnected(_)) => Err(RigError::Disconnected),
         }
-    }
-
-    fn world(&self) -> Option<WorldReport> {
-        Some(self.world.clone())
-    }
-
-    fn truth(&self) -> Option<Truth> {
-        Some(self.truth)
     }
 
     fn telemetry(&self) -> &Receiver<Telemetry> {

@@ -179,11 +179,6 @@ pub(super) fn run_lockstep(
                 return;
             }
         }
-        if let Some(b) = out.ball {
-            if tx.send(Telemetry::Ball(b)).is_err() {
-                return;
-            }
-        }
         if batch.len() >= BATCH
             && tx
                 .send(Telemetry::Samples(std::mem::replace(
@@ -299,14 +294,8 @@ pub(super) fn run_realtime(
                 stats.skipped += missed as u64;
             }
             for _ in 0..missed {
-                let (trip, ball) = w.step_missed();
-                if let Some(t) = trip {
+                if let Some(t) = w.step_missed() {
                     if !out_box.event(Telemetry::Trip(t), &tx) {
-                        return;
-                    }
-                }
-                if let Some(b) = ball {
-                    if !out_box.event(Telemetry::Ball(b), &tx) {
                         return;
                     }
                 }
@@ -339,11 +328,6 @@ pub(super) fn run_realtime(
         batch.push(out.sample);
         if let Some(t) = out.trip {
             if !out_box.event(Telemetry::Trip(t), &tx) {
-                return;
-            }
-        }
-        if let Some(b) = out.ball {
-            if !out_box.event(Telemetry::Ball(b), &tx) {
                 return;
             }
         }

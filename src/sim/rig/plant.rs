@@ -6,7 +6,8 @@ use crate::model::ball::BallModel;
 use crate::model::dynamics::{JointState, PanTiltModel};
 use crate::model::impact::ImpactModel;
 use crate::profile::Profile;
-use crate::rig::BallEvent;
+use crate::sim::flight::SharedFlightLog;
+use crate::sim::score::TruthEvent;
 use nalgebra::Vector3;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -45,6 +46,9 @@ pub(super) struct Plant {
     pub(super) magnus_per_m: f64,
     pub(super) lift_coefficient: f64,
     pub(super) spin_decay_per_s: f64,
+    /// The ball's flight, for the world's cameras.
+    pub(super) flights: SharedFlightLog,
+    pub(super) period_s: f64,
 }
 
 impl Plant {
@@ -61,7 +65,7 @@ impl Plant {
         c
     }
 
-    pub(super) fn launch(&mut self, t_s: f64, speed: Option<f64>) -> BallEvent {
+    pub(super) fn launch(&mut self, t_s: f64, speed: Option<f64>) -> TruthEvent {
         let l = &self.p.launcher;
         let speed_mps = speed.unwrap_or_else(|| {
             let n = Normal::new(l.speed_mean_mps, l.speed_sigma_mps.max(1e-12))
@@ -84,15 +88,17 @@ impl Plant {
             tilt.sin() * azimuth.sin(),
             tilt.cos(),
         );
+        let at = Vector3::new(r * a.cos(), r * a.sin(), 0.0);
+        self.flights.launch(t_s, self.period_s, at);
         self.ball = Some(BallSim {
-            position_m: Vector3::new(r * a.cos(), r * a.sin(), 0.0),
+            position_m: at,
             velocity_mps: dir * speed_mps,
             spin_rad_s: Vector3::zeros(),
             struck: false,
             crossed_zone: false,
             last_face_distance_m: f64::INFINITY,
         });
-        BallEvent::Launched {
+        TruthEvent::Launched {
             t_s,
             speed_mps,
             tilt_from_vertical_rad: tilt,
@@ -131,7 +137,7 @@ impl Plant {
     }
 
     /// Advance the ball one step; report what happened to it.
-    pub(super) fn step_ball(&mut self, t_s: f64, dt: f64) -> Option<BallEvent> {
+    pub(super) fn step_ball(&mut self, t_s: f64, dt: f64) -> Option<TruthEvent> {
         let mut b = self.ball?;
         // RK4 on (position, velocity).
         let (p0, v0) = (b.position_m, b.velocity_mps);
@@ -156,7 +162,7 @@ impl Plant {
         {
             b.crossed_zone = true;
             let (radial_offset_m, swing_offset_m) = self.offsets(&b.position_m);
-            event = Some(BallEvent::CrossedZone {
+            event = Some(TruthEvent::CrossedZone {
                 t_s,
                 speed_mps: b.velocity_mps.norm(),
                 radial_offset_m,
@@ -208,8 +214,9 @@ impl Plant {
                     b.struck = true;
                     let on_face = contact - centre;
                     let (radial_offset_m, swing_offset_m) = self.offsets(&b.position_m);
-                    event = Some(BallEvent::Struck {
+                    event = Some(TruthEvent::Struck {
                         t_s,
+                        height_m: b.position_m.z,
                         paddle_speed_mps: paddle_v.norm(),
                         ball_speed_mps: v_out.norm(),
                         face_offset_m: (on_face - normal * on_face.dot(&normal)).norm(),
@@ -228,13 +235,15 @@ impl Plant {
             let dxy = (b.position_m - launch).xy();
             let (lateral_m, range_m) = self.offsets(&b.position_m);
             self.ball = None;
-            return Some(BallEvent::Landed {
+            self.flights.record(t_s + dt, None);
+            return Some(TruthEvent::Landed {
                 t_s,
                 distance_m: dxy.norm(),
                 range_m,
                 lateral_m,
             });
         }
+        self.flights.record(t_s + dt, Some(b.position_m));
         self.ball = Some(b);
         event
     }

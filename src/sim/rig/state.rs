@@ -13,6 +13,9 @@ use crate::model::impact::ImpactModel;
 use crate::profile::Profile;
 use crate::rig::GainSet;
 use crate::rig::{BallEvent, Command, RigRefusal, Sample, Telemetry, Trip};
+use crate::sim::flight::SharedFlightLog;
+use crate::sim::score::TruthEvent;
+use crossbeam_channel::Sender;
 use crate::sim::world::World as SimWorld;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -37,17 +40,25 @@ pub(super) struct LoopState {
     pub(super) steps: u64,
     /// The amplifier commands held between loop updates, V.
     voltage_v: [f64; 2],
+    /// The world's truth about each ball, for the scorer (never telemetry).
+    truth_tx: Sender<TruthEvent>,
+    flights: SharedFlightLog,
 }
 
 /// The result of one period.
 pub(super) struct StepOut {
     pub(super) sample: Sample,
     pub(super) trip: Option<Trip>,
-    pub(super) ball: Option<BallEvent>,
 }
 
 impl LoopState {
-    pub(super) fn new(p: &Profile, world: &SimWorld, opts: &SimOptions) -> Self {
+    pub(super) fn new(
+        p: &Profile,
+        world: &SimWorld,
+        opts: &SimOptions,
+        truth_tx: Sender<TruthEvent>,
+        flights: SharedFlightLog,
+    ) -> Self {
         let wp = world.physics();
         let profile_model = PanTiltModel::from_profile(p);
         let gains = GainSet::from_profile(p);
@@ -89,6 +100,8 @@ impl LoopState {
                 magnus_per_m: wp.ball.air_density_kg_m3 * area_m2 / (2.0 * wp.ball.mass_kg),
                 lift_coefficient: wp.sim.magnus_lift_coefficient,
                 spin_decay_per_s: wp.sim.spin_decay_per_s,
+                flights: flights.clone(),
+                period_s: p.servo.period_s,
                 p: wp.clone(),
             },
             servo,
@@ -101,6 +114,8 @@ impl LoopState {
             t_s: 0.0,
             steps: 0,
             voltage_v: [0.0; 2],
+            truth_tx,
+            flights,
         }
     }
 
@@ -115,8 +130,10 @@ impl LoopState {
                         });
                     }
                 }
-                let ev = self.plant.launch(self.t_s, *speed_mps);
-                return Some(Telemetry::Ball(ev));
+                let truth = self.plant.launch(self.t_s, *speed_mps);
+                let _ = self.truth_tx.send(truth);
+                // All a rig reports of it: it fired, and when.
+                return Some(Telemetry::Ball(BallEvent::Launched { t_s: self.t_s }));
             }
             Command::SetGains(g) if !self.designs_from_host => {
                 match PanLqg::from_gains(
@@ -159,17 +176,19 @@ impl LoopState {
     }
 
     /// The world's amplifiers turn the loop's voltage commands into torque.
-    fn step_plant(&mut self) -> Option<BallEvent> {
+    fn step_plant(&mut self) {
         let dt = self.period_s;
         let torque_nm = [
             self.plant.model.voltage_to_torque_nm(0, self.voltage_v[0]),
             self.plant.model.voltage_to_torque_nm(1, self.voltage_v[1]),
         ];
         self.plant.model.step(&mut self.plant.state, torque_nm, dt);
-        let ball = self.plant.step_ball(self.t_s, dt);
+        if let Some(truth) = self.plant.step_ball(self.t_s, dt) {
+            let _ = self.truth_tx.send(truth);
+        }
         self.steps += 1;
         self.t_s = self.steps as f64 * dt;
-        ball
+        self.flights.advance(self.t_s);
     }
 
     /// One servo period: sample the encoders, run the loop, step the plant.
@@ -178,25 +197,24 @@ impl LoopState {
         let counts = self.plant.encoder();
         let out = self.servo.step(self.t_s, counts);
         self.voltage_v = out.sample.voltage_v;
-        let ball = self.step_plant();
+        self.step_plant();
         StepOut {
             sample: out.sample,
             trip: out.new_trip,
-            ball,
         }
     }
 
     /// A period whose control update was missed (real-time overrun): the plant
     /// runs on with the voltage held, as an amplifier would, and the safety
     /// layer still checks it; a trip zeroes the voltage at once.
-    pub(super) fn step_missed(&mut self) -> (Option<Trip>, Option<BallEvent>) {
+    pub(super) fn step_missed(&mut self) -> Option<Trip> {
         let counts = self.plant.encoder();
         let trip = self.servo.check_only(self.t_s, counts);
         if trip.is_some() || !self.servo.armed() {
             self.voltage_v = [0.0; 2];
         }
-        let ball = self.step_plant();
-        (trip, ball)
+        self.step_plant();
+        trip
     }
 }
 

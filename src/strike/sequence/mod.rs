@@ -6,6 +6,7 @@
 //! has a timeout, and every abort carries its reason and disarms the rig
 //! (zero torque).
 
+use super::contact::{observe_contact, IncomingTrack, Point};
 use super::planner::{BallAtZone, Corrections, PlanError, Planner, SwingPlan, TiltChoice};
 use crate::control::trajectory::{plan_strike, Limits};
 use crate::model::ball::BallModel;
@@ -55,6 +56,15 @@ pub struct Sequence {
     /// When the rig reports the ball launched (rig time), this launch.
     launched_s: Option<f64>,
     contact_s: f64,
+    /// Every detection of this launch that counts (frame index, camera
+    /// stamp, across, up): the incoming track, and after the swing the
+    /// outgoing one.
+    points: Vec<(u64, Point)>,
+    /// Detections the plan was made on (the incoming track's surely).
+    points_at_plan: usize,
+    /// The strike zone's height above the launch point, m.
+    zone_height_m: f64,
+    gravity_mps2: f64,
     record: StrikeRecord,
 }
 
@@ -161,6 +171,10 @@ impl Sequence {
             last_detection_s: None,
             launched_s: None,
             contact_s: f64::NAN,
+            points: Vec::new(),
+            points_at_plan: 0,
+            zone_height_m: p.strike.zone_height_m,
+            gravity_mps2: p.world.gravity_mps2,
             record: StrikeRecord {
                 target_m,
                 hit: false,
@@ -168,9 +182,10 @@ impl Sequence {
                 error_m: None,
                 lateral_error_m: None,
                 predicted_strike_time_s: None,
-                strike_time_s: None,
+                planned_contact_height_m: None,
+                contact: None,
+                contact_time_s: None,
                 v0_est_mps: None,
-                v0_true_mps: None,
                 tilt_rad: choice.tilt_rad,
                 pan_speed_rad_s: None,
                 plan: None,
@@ -178,9 +193,6 @@ impl Sequence {
                 abort_reason: None,
                 aborted_in: None,
                 corrections,
-                radial_offset_m: None,
-                swing_offset_m: None,
-                face_offset_m: None,
                 measured_offset_m: None,
                 estimated_offset_m: None,
                 estimated_offset_sigma_m: None,
@@ -208,9 +220,18 @@ impl Sequence {
     pub fn is_finished(&self) -> bool {
         matches!(self.state, StrikeState::Done | StrikeState::Aborted)
     }
-    /// Waiting for the landing to be typed in (a rig that cannot see it).
+    /// Waiting for the landing to be typed in (no rig sees its landings).
     pub fn awaits_landing(&self) -> bool {
         self.state == StrikeState::Struck
+    }
+
+    /// The sequence still takes camera frames: while it tracks, and after
+    /// the plan until the swing's contact has been looked for.
+    pub fn wants_frames(&self) -> bool {
+        matches!(
+            self.state,
+            StrikeState::Tracking | StrikeState::Planned | StrikeState::Swinging
+        )
     }
 
     fn enter(&mut self, s: StrikeState, now_s: f64) {
@@ -264,13 +285,13 @@ impl Sequence {
         cmds
     }
 
-    /// The landing as measured by hand on a rig that cannot see it: its
-    /// distance from the launch point (the error is along the target line).
-    pub fn landing_typed(&mut self, landing_m: f64, now_s: f64) -> Vec<Command> {
+    /// The landing as measured by hand: its range along the target line
+    /// from the launch point, and (when measured) its offset across it.
+    pub fn landing_typed(&mut self, landing: TypedLanding, now_s: f64) -> Vec<Command> {
         if !matches!(self.state, StrikeState::Struck | StrikeState::Swinging) {
             return Vec::new();
         }
-        self.record.set_typed_landing(landing_m);
+        self.record.set_typed_landing(landing);
         self.enter(StrikeState::Landed, now_s);
         self.go_home(now_s)
     }
@@ -309,72 +330,23 @@ impl Sequence {
         }
     }
 
-    fn on_ball(&mut self, ev: &BallEvent, now_s: f64) -> Vec<Command> {
-        match *ev {
-            BallEvent::Launched {
-                t_s,
-                speed_mps,
-                tilt_from_vertical_rad,
-                ..
-            } => {
-                self.launched_s = Some(t_s);
-                // A real rig knows only that it fired (its speed reads NaN).
-                let v0 = speed_mps * tilt_from_vertical_rad.cos();
-                self.record.v0_true_mps = v0.is_finite().then_some(v0);
-                Vec::new()
-            }
-            BallEvent::CrossedZone {
-                radial_offset_m,
-                swing_offset_m,
-                ..
-            } => {
-                self.record.radial_offset_m = Some(radial_offset_m);
-                self.record.swing_offset_m = Some(swing_offset_m);
-                Vec::new()
-            }
-            BallEvent::Struck {
-                t_s,
-                face_offset_m,
-                radial_offset_m,
-                swing_offset_m,
-                ..
-            } => {
-                self.record.radial_offset_m = Some(radial_offset_m);
-                self.record.swing_offset_m = Some(swing_offset_m);
-                self.record.strike_time_s = Some(t_s);
-                self.record.face_offset_m = Some(face_offset_m);
-                self.record.hit = true;
-                if self.state == StrikeState::Swinging {
-                    self.enter(StrikeState::Struck, now_s);
-                }
-                Vec::new()
-            }
-            BallEvent::Landed {
-                distance_m,
-                lateral_m,
-                ..
-            } => {
-                if !matches!(
-                    self.state,
-                    StrikeState::Struck | StrikeState::Swinging | StrikeState::Planned
-                ) {
-                    return Vec::new();
-                }
-                if self.record.hit {
-                    self.record.landing_m = Some(distance_m);
-                    self.record.error_m = Some(distance_m - self.target_m);
-                    self.record.lateral_error_m = Some(lateral_m);
-                    self.enter(StrikeState::Landed, now_s);
-                } else {
-                    self.enter(StrikeState::Missed, now_s);
-                }
-                self.go_home(now_s)
-            }
-        }
+    fn on_ball(&mut self, ev: &BallEvent, _now_s: f64) -> Vec<Command> {
+        let BallEvent::Launched { t_s } = *ev;
+        self.launched_s = Some(t_s);
+        Vec::new()
     }
 
     /// One camera frame.
     pub fn on_observation(&mut self, o: &Observation, now_s: f64) -> Vec<Command> {
+        if matches!(self.state, StrikeState::Planned | StrikeState::Swinging) {
+            // After the plan: the rest of the fall, and the ball leaving the face.
+            if let Some((x_m, h_m)) = o.ball {
+                if h_m >= 0.02 && !self.before_launch(o.t_s) {
+                    self.points.push((o.index, (o.t_s, x_m, h_m)));
+                }
+            }
+            return Vec::new();
+        }
         if self.state != StrikeState::Tracking {
             return Vec::new();
         }
@@ -393,6 +365,7 @@ impl Sequence {
         }
         tracker.add_detection(o.index, o.t_s, h_m);
         self.lateral.push((o.t_s, x_m));
+        self.points.push((o.index, (o.t_s, x_m, h_m)));
         self.last_detection_s = Some(now_s);
         self.record.detections += 1;
         if self.record.detections < self.cfg.min_points {
@@ -492,6 +465,8 @@ impl Sequence {
                                 .with_period_prior(self.frame_period_s, self.frame_period_sigma_s),
                         );
                         self.lateral.clear();
+                        self.points.clear();
+                        self.points_at_plan = 0;
                         self.launched_s = None;
                         self.tracker2 = self
                             .cfg
@@ -537,14 +512,10 @@ impl Sequence {
                 Vec::new()
             }
             StrikeState::Swinging => {
-                if now_s > self.contact_s + self.cfg.strike_window_s {
-                    // The simulated rig reports a strike; a real one cannot
-                    // see it: the swing went by, the landing is typed in.
-                    if self.record.v0_true_mps.is_some() {
-                        self.enter(StrikeState::Missed, now_s);
-                        return self.go_home(now_s);
-                    }
-                    self.enter(StrikeState::Struck, now_s);
+                // The frames of the contact and after it reach the host a
+                // camera latency late.
+                if now_s > self.contact_s + self.cfg.strike_window_s + self.cfg.camera_latency_s {
+                    return self.resolve_contact(now_s);
                 }
                 Vec::new()
             }
@@ -566,5 +537,90 @@ impl Sequence {
             }
             _ => Vec::new(),
         }
+    }
+}
+
+/// A ball seen this far below the face's planned contact height, still on
+/// its incoming track, went past the face, m.
+const PASSED_BELOW_M: f64 = 0.05;
+
+impl Sequence {
+    /// After the swing: what the camera saw of the contact. The ball left
+    /// its incoming track (struck: where and when the tracks meet), or it
+    /// fell on past the face (missed), or the camera could not tell (the
+    /// landing, typed in, decides).
+    fn resolve_contact(&mut self, now_s: f64) -> Vec<Command> {
+        let points = self.frame_clock_points();
+        let (incoming, outgoing) = self.split_tracks(&points);
+        let planned = self.record.planned_contact_height_m;
+        if let Some(track) = incoming.as_ref() {
+            if outgoing.len() >= 2 {
+                let contact = observe_contact(
+                    track,
+                    &outgoing,
+                    self.gravity_mps2,
+                    self.ball_model.k_per_m,
+                );
+                if let Some(c) = contact {
+                    self.record.hit = true;
+                    self.record.contact = Some(c);
+                    self.record.contact_time_s = Some(c.t_camera_s - self.cfg.camera_latency_s);
+                    self.enter(StrikeState::Struck, now_s);
+                    return Vec::new();
+                }
+            }
+            let lowest = points.iter().map(|p| p.2).fold(f64::INFINITY, f64::min);
+            if outgoing.is_empty() && planned.is_some_and(|h| lowest < h - PASSED_BELOW_M) {
+                self.enter(StrikeState::Missed, now_s);
+                return self.go_home(now_s);
+            }
+        }
+        self.enter(StrikeState::Struck, now_s);
+        Vec::new()
+    }
+
+    /// The detections split at the first that leaves the incoming track:
+    /// the incoming track fitted to those before it, and those after it
+    /// that are past the incoming track's last point (the outgoing track).
+    fn split_tracks(&self, points: &[Point]) -> (Option<IncomingTrack>, Vec<Point>) {
+        let sure = self.points_at_plan.min(points.len());
+        let mut n_in = sure;
+        let mut track = IncomingTrack::fit(&points[..n_in]);
+        while n_in < points.len() {
+            let Some(t) = track.as_ref() else { break };
+            if t.holds(&points[n_in]) != Some(true) {
+                break;
+            }
+            n_in += 1;
+            track = IncomingTrack::fit(&points[..n_in]).or(track);
+        }
+        (track, points[n_in..].to_vec())
+    }
+
+    /// The detections on the camera's frame clock: each stamp replaced by
+    /// the straight line through (frame index, stamp) of all of them (a
+    /// camera's frames are evenly spaced; its host stamps jitter by
+    /// milliseconds, which at the ball's speed is centimetres).
+    fn frame_clock_points(&self) -> Vec<Point> {
+        let n = self.points.len() as f64;
+        if self.points.len() < 3 {
+            return self.points.iter().map(|(_, p)| *p).collect();
+        }
+        let i0 = self.points[0].0;
+        let xs: Vec<f64> = self.points.iter().map(|(i, _)| (i - i0) as f64).collect();
+        let mx = xs.iter().sum::<f64>() / n;
+        let my = self.points.iter().map(|(_, p)| p.0).sum::<f64>() / n;
+        let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+        let sxy: f64 = xs
+            .iter()
+            .zip(&self.points)
+            .map(|(x, (_, p))| (x - mx) * (p.0 - my))
+            .sum();
+        let slope = if sxx > 0.0 { sxy / sxx } else { self.frame_period_s };
+        self.points
+            .iter()
+            .zip(&xs)
+            .map(|((_, p), x)| (my + slope * (x - mx), p.1, p.2))
+            .collect()
     }
 }

@@ -314,7 +314,11 @@ impl Sequence {
         self.record.plan = Some(plan);
         self.record.pan_speed_rad_s = Some(plan.pan_speed_rad_s);
         self.record.predicted_strike_time_s = Some(contact_s);
+        // Where the face is to meet the ball, in the camera's plane (the
+        // zone is the track fit's strike height there).
+        self.record.planned_contact_height_m = Some(self.zone_height_m + plan.contact_height_m);
         self.contact_s = contact_s;
+        self.points_at_plan = self.points.len();
         self.enter(StrikeState::Planned, now_s);
         self.enter(StrikeState::Swinging, now_s);
         vec![Command::FollowFrom {

@@ -176,19 +176,28 @@ pub struct Observation {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StrikeRecord {
     pub target_m: f64,
+    /// The rig saw the ball struck: the camera saw it leave the face, or
+    /// a landing was typed in.
     pub hit: bool,
-    /// Distance from the launch point, m (typed in on a real rig).
+    /// How far from the launch point the ball landed, m, as measured by
+    /// hand: the straight distance from the typed range along the target
+    /// line and offset across it (the range alone when no offset was typed).
     pub landing_m: Option<f64>,
-    /// Range error along the target line and lateral error across it, m.
+    /// Distance error (the landing's distance less the target's) and the
+    /// lateral error across the target line (when it was measured), m.
     pub error_m: Option<f64>,
     pub lateral_error_m: Option<f64>,
     /// When the plan said the face would meet the ball, rig time.
     pub predicted_strike_time_s: Option<f64>,
-    /// When the rig says it did (the simulated rig), rig time.
-    pub strike_time_s: Option<f64>,
+    /// Where the plan meant the face to meet the ball: its height above
+    /// the launch point in the camera's plane, m.
+    pub planned_contact_height_m: Option<f64>,
+    /// The contact as the camera saw it (the incoming and outgoing tracks).
+    pub contact: Option<crate::strike::contact::ObservedContact>,
+    /// The observed contact in rig time (its camera stamp less the
+    /// profile's camera latency), s.
+    pub contact_time_s: Option<f64>,
     pub v0_est_mps: Option<f64>,
-    /// The simulated rig's launch speed (its vertical part), for scoring.
-    pub v0_true_mps: Option<f64>,
     pub tilt_rad: f64,
     pub pan_speed_rad_s: Option<f64>,
     pub plan: Option<SwingPlan>,
@@ -202,11 +211,6 @@ pub struct StrikeRecord {
     pub aborted_in: Option<StrikeState>,
     /// The corrections the plan used.
     pub corrections: Corrections,
-    /// Truth from the simulated rig: the ball's offsets at the zone, and
-    /// where on the face it was met.
-    pub radial_offset_m: Option<f64>,
-    pub swing_offset_m: Option<f64>,
-    pub face_offset_m: Option<f64>,
     /// The second camera's reading of the ball's offset along the first
     /// camera's line of sight at the zone, as the plan used it, m.
     pub measured_offset_m: Option<f64>,
@@ -261,6 +265,8 @@ pub const MAX_TYPED_LANDING_M: f64 = 100.0;
 pub enum TypedLandingError {
     #[error("must be a distance in [0, {max_m}] m, got {}", crate::inputs::Num(*value_m))]
     OutOfRange { value_m: f64, max_m: f64 },
+    #[error("the lateral offset must be within ±{max_m} m, got {}", crate::inputs::Num(*value_m))]
+    LateralOutOfRange { value_m: f64, max_m: f64 },
     #[error("this strike has no unseen landing to score (it aborted, was scored already, or its rig sees its landings)")]
     NothingToScore,
 }
@@ -278,41 +284,84 @@ pub fn check_typed_landing(landing_m: f64) -> Result<f64, TypedLandingError> {
     }
 }
 
+/// A landing as a technician measures it with a tape: the range along
+/// the target line from the launch point, and optionally the offset across
+/// that line (positive along the paddle's radius at the strike angle), m.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TypedLanding {
+    pub range_m: f64,
+    pub lateral_m: Option<f64>,
+}
+
+impl TypedLanding {
+    pub fn range(range_m: f64) -> Self {
+        Self {
+            range_m,
+            lateral_m: None,
+        }
+    }
+}
+
+/// The farthest a hand-measured lateral offset may be, m.
+pub const MAX_TYPED_LATERAL_M: f64 = 10.0;
+
+/// A hand-measured lateral offset, checked: finite, within ±[`MAX_TYPED_LATERAL_M`].
+pub fn check_typed_lateral(lateral_m: f64) -> Result<f64, TypedLandingError> {
+    if lateral_m.is_finite() && lateral_m.abs() <= MAX_TYPED_LATERAL_M {
+        Ok(lateral_m)
+    } else {
+        Err(TypedLandingError::LateralOutOfRange {
+            value_m: lateral_m,
+            max_m: MAX_TYPED_LATERAL_M,
+        })
+    }
+}
+
 impl StrikeRecord {
+    /// How late the face met the ball, from what the camera saw: the ball's
+    /// height at the observed contact against the height the plan meant to
+    /// meet it at, over its fall speed there (negative: the ball was met
+    /// below the plan, so the face came late and the next plan is earlier).
     pub fn timing_error_s(&self) -> Option<f64> {
-        Some(self.strike_time_s? - self.predicted_strike_time_s?)
+        let c = self.contact?;
+        let planned = self.planned_contact_height_m?;
+        (c.fall_speed_mps > 0.1).then(|| (c.height_m - planned) / c.fall_speed_mps)
     }
 
-    /// The swing went by on a rig that cannot see the ball (it reported no
-    /// launch speed and no contact), nothing aborted, and no landing came:
-    /// only a landing measured by hand can score this strike.
+    /// The swing went by and the ball was not seen to pass the face (a
+    /// ball the camera saw fall past it never enters `Struck`), nothing
+    /// aborted, and no landing was typed: only a landing measured by hand
+    /// can score this strike.
     pub fn awaits_typed_landing(&self) -> bool {
         self.abort_reason.is_none()
             && self.landing_m.is_none()
-            && self.v0_true_mps.is_none()
-            && self.strike_time_s.is_none()
             && self.states.iter().any(|(s, _)| *s == StrikeState::Struck)
     }
 
-    /// Take a landing measured by hand: its distance from the launch point
-    /// (the error is along the target line; a landing means the paddle met
-    /// the ball). What [`Sequence::landing_typed`] does during a strike.
-    pub(super) fn set_typed_landing(&mut self, landing_m: f64) {
-        self.landing_m = Some(landing_m);
-        self.error_m = Some(landing_m - self.target_m);
+    /// Take a landing measured by hand (a landing means the paddle met the
+    /// ball). What [`Sequence::landing_typed`] does during a strike.
+    pub(super) fn set_typed_landing(&mut self, landing: TypedLanding) {
+        let distance_m = landing
+            .lateral_m
+            .map_or(landing.range_m, |l| landing.range_m.hypot(l));
+        self.landing_m = Some(distance_m);
+        self.error_m = Some(distance_m - self.target_m);
+        self.lateral_error_m = landing.lateral_m;
         self.hit = true;
     }
 
     /// Score a finished strike that [awaits a typed
-    /// landing](Self::awaits_typed_landing) with the distance measured by
-    /// hand, checked as [`check_typed_landing`] does; the record then holds
-    /// what the same landing given during the strike would have put there.
-    pub fn score_typed_landing(&mut self, landing_m: f64) -> Result<(), TypedLandingError> {
-        let landing_m = check_typed_landing(landing_m)?;
+    /// landing](Self::awaits_typed_landing) with the landing measured by
+    /// hand, checked as [`check_typed_landing`] and [`check_typed_lateral`]
+    /// do; the record then holds what the same landing given during the
+    /// strike would have put there.
+    pub fn score_typed_landing(&mut self, landing: TypedLanding) -> Result<(), TypedLandingError> {
+        let range_m = check_typed_landing(landing.range_m)?;
+        let lateral_m = landing.lateral_m.map(check_typed_lateral).transpose()?;
         if !self.awaits_typed_landing() {
             return Err(TypedLandingError::NothingToScore);
         }
-        self.set_typed_landing(landing_m);
+        self.set_typed_landing(TypedLanding { range_m, lateral_m });
         Ok(())
     }
 }

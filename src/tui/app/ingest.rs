@@ -101,8 +101,18 @@ impl App {
             Update::SweepPoints(p) => s.friction.points.extend(p),
             Update::Vision(v) => {
                 let shown = matches!(s.pane, PaneId::Vision | PaneId::Strike);
-                if let Some(fit) = s.vision.ingest(v) {
+                let seen = match &v {
+                    crate::tui::feeds::vision::VisionUpdate::Detection(p) => {
+                        s.strike.on_detection(*p)
+                    }
+                    _ => Vec::new(),
+                };
+                let fit = s.vision.ingest(v);
+                if let Some(fit) = fit {
                     s.strike.on_fit(fit, &s.profile);
+                }
+                if !seen.is_empty() {
+                    self.run(seen);
                 }
                 if !shown {
                     return;

@@ -76,7 +76,10 @@ impl App {
         };
         let text = input.buffer.trim();
         let s = &mut self.state;
-        let result: Result<_, InputError> = match text.parse::<f64>() {
+        let result: Result<_, InputError> = if input.target == InputTarget::Landing {
+            parse_landing(text).and_then(|l| s.strike.commit_landing(l).map_err(Into::into))
+        } else {
+            match text.parse::<f64>() {
             Ok(v) if !v.is_finite() => Err(InputError::NotFinite { value: v }),
             Err(_) => Err(InputError::NotANumber { text: text.into() }),
             Ok(v) => match input.target {
@@ -95,8 +98,9 @@ impl App {
                     s.strike.commit(i, v, &s.profile).map_err(Into::into)
                 }
                 InputTarget::Field(_, _) => Ok(Vec::new()),
-                InputTarget::Landing => s.strike.commit_landing(v).map_err(Into::into),
+                InputTarget::Landing => Ok(Vec::new()),
             },
+            }
         };
         match result {
             Ok(effects) => {
@@ -114,4 +118,24 @@ impl App {
             }
         }
     }
+}
+
+/// The landing prompt's text: the range, and optionally `,` and the
+/// lateral offset (`1.87` or `1.87,-0.12`), m.
+fn parse_landing(text: &str) -> Result<crate::strike::sequence::TypedLanding, InputError> {
+    let num = |t: &str| -> Result<f64, InputError> {
+        match t.trim().parse::<f64>() {
+            Ok(v) if !v.is_finite() => Err(InputError::NotFinite { value: v }),
+            Ok(v) => Ok(v),
+            Err(_) => Err(InputError::NotANumber { text: t.into() }),
+        }
+    };
+    let (range, lateral) = match text.split_once(',') {
+        Some((r, l)) => (num(r)?, Some(num(l)?)),
+        None => (num(text)?, None),
+    };
+    Ok(crate::strike::sequence::TypedLanding {
+        range_m: range,
+        lateral_m: lateral,
+    })
 }

@@ -248,10 +248,9 @@ impl RigWorker {
                     None => Err(super::strike::StrikeSetupError::NoStrikeCamera),
                 };
                 match built {
-                    Ok((seq, camera)) => {
+                    Ok(setup) => {
                         let (st, cmds) = super::strike::ConsoleStrike::start(
-                            seq,
-                            camera,
+                            setup,
                             order.two_cameras,
                             self.rig.now_s(),
                         );

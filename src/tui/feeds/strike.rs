@@ -7,7 +7,9 @@ use crate::rig::{Command, HostClock, Telemetry};
 use crate::strike::camera::{Recorded, StrikeCamera};
 use crate::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use crate::strike::run::{feed_frames, feed_telemetry};
-use crate::strike::sequence::{AbortReason, Sequence, StrikeRecord, StrikeState as SeqState};
+use crate::strike::sequence::{
+    AbortReason, Sequence, StrikeRecord, StrikeState as SeqState, TypedLanding,
+};
 use crate::strike::{Corrections, SwingPlan, TiltChoice};
 use crate::vision::VisionError;
 
@@ -49,11 +51,20 @@ pub struct StrikeOrder {
     pub two_cameras: bool,
 }
 
+/// Where a strike's landing comes from besides the technician's prompt:
+/// asked while the strike awaits its landing (none: the prompt asks).
+pub type LandingSource = Box<dyn FnMut() -> Option<TypedLanding> + Send>;
+
+/// A strike set up: its sequence, its camera, and where its landing comes from.
+pub struct StrikeSetup {
+    pub seq: Sequence,
+    pub camera: Box<dyn StrikeCamera + Send>,
+    pub landing: Option<LandingSource>,
+}
+
 /// Builds a strike for an order, or says why not.
-pub type StrikeFactory = Box<
-    dyn Fn(StrikeOrder) -> Result<(Sequence, Box<dyn StrikeCamera + Send>), StrikeSetupError>
-        + Send,
->;
+pub type StrikeFactory =
+    Box<dyn Fn(StrikeOrder) -> Result<StrikeSetup, StrikeSetupError> + Send>;
 
 /// What the pane is told as the strike goes.
 #[derive(Debug, Clone, PartialEq)]
@@ -71,6 +82,7 @@ pub struct StrikeUpdate {
 pub struct ConsoleStrike {
     seq: Sequence,
     camera: Box<dyn StrikeCamera + Send>,
+    landing: Option<LandingSource>,
     obs: Vec<crate::strike::sequence::Observation>,
     last: Option<(SeqState, bool, bool)>,
     two_cameras: bool,
@@ -78,17 +90,18 @@ pub struct ConsoleStrike {
 
 impl ConsoleStrike {
     /// Start: the commands that arm the rig and set the face.
-    pub fn start(
-        mut seq: Sequence,
-        camera: Box<dyn StrikeCamera + Send>,
-        two_cameras: bool,
-        now_s: f64,
-    ) -> (Self, Vec<Command>) {
+    pub fn start(setup: StrikeSetup, two_cameras: bool, now_s: f64) -> (Self, Vec<Command>) {
+        let StrikeSetup {
+            mut seq,
+            camera,
+            landing,
+        } = setup;
         let cmds = seq.start(now_s);
         (
             Self {
                 seq,
                 camera,
+                landing,
                 obs: Vec::new(),
                 last: None,
                 two_cameras,
@@ -125,8 +138,18 @@ impl ConsoleStrike {
                     .abort(AbortReason::NoFit(format!("the camera failed: {e}")), now_s)
             }
         };
+        if self.seq.awaits_landing() {
+            if let Some(l) = self.landing.as_mut().and_then(|src| src()) {
+                cmds.extend(self.seq.landing_typed(l, now_s));
+            }
+        }
         cmds.extend(self.seq.tick(now_s));
         cmds
+    }
+
+    /// The landing typed at the console's prompt for this strike.
+    pub fn landing_typed(&mut self, landing: TypedLanding, now_s: f64) -> Vec<Command> {
+        self.seq.landing_typed(landing, now_s)
     }
 
     /// Stop it (the operator, an e-stop, the console closing).
@@ -151,43 +174,6 @@ impl ConsoleStrike {
             two_cameras: self.two_cameras,
         })
     }
-}
-
-/// Strikes on the simulated rig: each with the world's camera (or, asked
-/// for two, both of its cameras, as `sim strike --cameras 2`) rendering the
-/// launch and the profile's detector finding the ball.
-pub fn sim_factory(
-    p: crate::profile::Profile,
-    world: std::sync::Arc<crate::sim::world::World>,
-    seed: u64,
-) -> StrikeFactory {
-    use crate::strike::camera::{DualSimStrikeCamera, SharedDetectorCache, SimStrikeCamera};
-    use crate::strike::sequence::SequenceConfig;
-    let count = std::sync::atomic::AtomicU64::new(0);
-    // The detectors' background is learnt on the first strike and kept, as
-    // `sim strike` keeps it across its launches.
-    let caches = [
-        SharedDetectorCache::default(),
-        SharedDetectorCache::default(),
-    ];
-    Box::new(move |order: StrikeOrder| {
-        let n = count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let cfg = SequenceConfig {
-            second_camera: order.two_cameras,
-            ..SequenceConfig::from_profile(&p)
-        };
-        let seq = Sequence::new(&p, cfg, order.target_m, order.corrections)?;
-        let seed = seed.wrapping_add(n);
-        let cam: Box<dyn StrikeCamera + Send> = if order.two_cameras {
-            Box::new(
-                DualSimStrikeCamera::new(&p, world.clone(), true, seed)?
-                    .sharing_caches(&caches[0], &caches[1]),
-            )
-        } else {
-            Box::new(SimStrikeCamera::new(&p, world.clone(), true, seed)?.sharing_cache(&caches[0]))
-        };
-        Ok((seq, cam))
-    })
 }
 
 /// Strikes on a rig that is not simulated, with the live camera the CLI's
@@ -215,6 +201,10 @@ pub fn live_factory(
         let seq = Sequence::new(&p, cfg, order.target_m, order.corrections)?;
         let cam =
             LiveStrikeCamera::open_with(&p, input.clone(), clock.clone(), background.clone())?;
-        Ok((seq, Box::new(cam) as Box<dyn StrikeCamera + Send>))
+        Ok(StrikeSetup {
+            seq,
+            camera: Box::new(cam),
+            landing: None,
+        })
     })
 }

@@ -12,13 +12,13 @@ use crate::strike::sequence::StrikeRecord;
 use crate::tui::effect::{Effect, InputTarget, Level, TextInput};
 
 /// What the prompt's entry box says it is for, and its keys.
-pub const LANDING_PROMPT: &str = "measured landing (m): ";
+pub const LANDING_PROMPT: &str = "landing range[,lateral] (m): ";
 pub const LANDING_KEYS: &str =
-    "digits and '.', Enter accepts, Esc skips (the strike then teaches nothing)";
+    "range along the target line from the launch point, then optionally ',' and the offset across it (+ away from the pan axis); Enter accepts, Esc skips (the strike then teaches nothing)";
 
 /// May `c` be typed into the landing prompt?
 pub fn landing_char(c: char) -> bool {
-    c.is_ascii_digit() || c == '.'
+    c.is_ascii_digit() || matches!(c, '.' | ',' | '-')
 }
 
 impl StrikeState {
@@ -33,7 +33,7 @@ impl StrikeState {
             Effect::say(
                 Level::Warn,
                 format!(
-                    "strike #{n}: the rig cannot see the landing (disarmed): type the distance measured from the launch point (m)"
+                    "strike #{n}: measure the landing (disarmed): its range from the launch point along the target line, m, and optionally ',' and its offset across that line"
                 ),
             ),
             Effect::Input(TextInput::new(InputTarget::Landing, "")),
@@ -43,11 +43,15 @@ impl StrikeState {
     /// The landing typed for the strike waiting for one. Refused (the
     /// prompt stays) when out of range; accepted, it scores the strike,
     /// which is learned from and joins the history.
-    pub fn commit_landing(&mut self, landing_m: f64) -> Result<Vec<Effect>, StrikeInputError> {
+    pub fn commit_landing(
+        &mut self,
+        landing: crate::strike::sequence::TypedLanding,
+    ) -> Result<Vec<Effect>, StrikeInputError> {
+        let landing_m = landing.range_m;
         let Some(mut r) = self.strikes.pending_landing.clone() else {
             return Ok(vec![Effect::say(Level::Warn, "no strike awaits a landing")]);
         };
-        r.score_typed_landing(landing_m)?;
+        r.score_typed_landing(landing)?;
         self.strikes.pending_landing = None;
         let n = self.strikes.history.len() + 1;
         let msg = format!(

@@ -8,7 +8,7 @@ pub mod view;
 
 use super::super::action::{Action, PaneId};
 use super::super::effect::{Effect, InputTarget, Level, TextInput};
-use super::super::feeds::vision::LaunchFit;
+use super::super::feeds::vision::{LaunchFit, TrackPoint};
 use super::step_selection;
 use crate::model::ball::BallModel;
 use crate::profile::Profile;
@@ -63,13 +63,23 @@ pub struct LaunchTest {
     pub predicted_speed_mps: Option<f64>,
     /// Where the prediction could not be made (e.g. the apex is below the zone).
     pub prediction_error: Option<String>,
-    /// When the ball really crossed (rig time since launch) and how fast.
+    /// When the camera saw the ball pass down through the zone (seconds
+    /// after the fit's launch, the camera's clock) and how fast.
     pub crossed_t_s: Option<f64>,
     pub crossed_speed_mps: Option<f64>,
-    /// The height the rig reports crossings at, when it differs from ours.
+    /// The height crossings are measured at (the profile's zone).
     pub rig_zone_height_m: f64,
+    /// The test ended with no crossing seen (the ball lost, or a new test asked for).
     pub landed: bool,
+    /// The last detection taken.
+    pub last_point: Option<TrackPoint>,
+    /// When the test began (wall clock), for ending one the camera lost.
+    pub started: Option<std::time::Instant>,
 }
+
+/// A launch test whose crossing the camera has not seen after this long
+/// has ended (lost), s of wall time.
+pub const LAUNCH_TEST_LOST_S: f64 = 8.0;
 
 impl LaunchTest {
     /// Predicted minus actual crossing time, ms.
@@ -189,6 +199,7 @@ impl StrikeState {
             zone_height_m: self.zone_height_m,
             target_distance_m: self.target_distance_m,
             rig_zone_height_m: p.strike.zone_height_m,
+            started: Some(std::time::Instant::now()),
             ..Default::default()
         });
     }
@@ -197,8 +208,19 @@ impl StrikeState {
         if !armed {
             return vec![Effect::say(Level::Warn, "arm the rig first (A)")];
         }
-        if self.current.as_ref().is_some_and(|c| !c.finished()) {
-            return vec![Effect::say(Level::Warn, "a ball is still in flight")];
+        if let Some(c) = self.current.as_mut().filter(|c| !c.finished()) {
+            let lost = c
+                .started
+                .is_none_or(|t| t.elapsed().as_secs_f64() > LAUNCH_TEST_LOST_S);
+            if !lost {
+                return vec![Effect::say(Level::Warn, "a ball is still in flight")];
+            }
+            // Ended without a crossing seen: kept in the history as such.
+            c.landed = true;
+            let done = c.clone();
+            if !self.history.iter().any(|h| h.number == done.number) {
+                self.history.push(done);
+            }
         }
         self.new_test(p);
         vec![
@@ -248,20 +270,41 @@ impl StrikeState {
         let Some(cur) = &mut self.current else {
             return Vec::new();
         };
-        match b {
-            BallEvent::Launched { t_s, speed_mps, .. } => {
-                cur.launched_t_s = Some(t_s);
-                cur.rig_speed_mps = Some(speed_mps);
-            }
-            BallEvent::CrossedZone { t_s, speed_mps, .. } => {
-                if let Some(t0) = cur.launched_t_s {
-                    cur.crossed_t_s = Some(t_s - t0);
-                    cur.crossed_speed_mps = Some(speed_mps);
-                }
-            }
-            BallEvent::Landed { .. } => cur.landed = true,
-            BallEvent::Struck { .. } => {}
+        let BallEvent::Launched { t_s } = b;
+        cur.launched_t_s = Some(t_s);
+        self.finish_if_done()
+    }
+
+    /// A detection of the current launch (the camera's clock): the ball
+    /// seen passing down through the zone ends the test, with the crossing
+    /// the camera saw against the one its fit predicted.
+    pub fn on_detection(&mut self, point: TrackPoint) -> Vec<Effect> {
+        let Some(cur) = &mut self.current else {
+            return Vec::new();
+        };
+        if cur.finished() {
+            return Vec::new();
         }
+        let zone = cur.rig_zone_height_m;
+        if let (Some(prev), Some(fit)) = (cur.last_point, cur.fit) {
+            let falling = point.height_m < prev.height_m;
+            if falling && prev.height_m >= zone && point.height_m < zone && point.t_s > prev.t_s {
+                let w = (prev.height_m - zone) / (prev.height_m - point.height_m);
+                let t = prev.t_s + w * (point.t_s - prev.t_s);
+                cur.crossed_t_s = Some(t - fit.launch_t_s);
+                cur.crossed_speed_mps =
+                    Some((prev.height_m - point.height_m) / (point.t_s - prev.t_s));
+            }
+        }
+        cur.last_point = Some(point);
+        self.finish_if_done()
+    }
+
+    /// Report the current test once it has ended (and only once).
+    fn finish_if_done(&mut self) -> Vec<Effect> {
+        let Some(cur) = &self.current else {
+            return Vec::new();
+        };
         if !cur.finished() || self.history.iter().any(|h| h.number == cur.number) {
             return Vec::new();
         }

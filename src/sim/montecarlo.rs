@@ -1,0 +1,410 @@
+//! `sim strike`: strikes on the simulated world, one per launch, carrying
+//! the learned corrections from strike to strike, and scored against the
+//! world's truth. The strikes themselves see only what a real rig reports
+//! (telemetry, the camera's frames, the landing as a technician measures
+//! it); the truth reaches only the scoring here.
+
+use crate::profile::Profile;
+use crate::sim::rig::{SimOptions, SimRig};
+use crate::sim::score::{StrikeTruth, TapeMeasure};
+use crate::sim::strike_camera::{
+    DetectorFigures, DualSimStrikeCamera, SharedDetectorCache, SimStrikeCamera, StrikeDetector,
+};
+use crate::sim::world::World;
+use crate::strike::camera::StrikeCamera;
+use crate::strike::planner::{Corrections, Planner};
+use crate::strike::run::{Feedback, StrikeDriver, StrikeError, WAIT_STEP_S};
+use crate::strike::sequence::{AbortReason, Sequence, SequenceConfig, StrikeRecord};
+use crate::rig::Rig;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// `sim strike` settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MonteCarloOptions {
+    pub launches: u32,
+    pub target_m: f64,
+    pub seed: u64,
+    pub render: bool,
+    /// The detector rendered frames go through.
+    pub detector: StrikeDetector,
+    pub feedback: bool,
+    /// Strikes before this index are the learning phase.
+    pub learn_strikes: u32,
+    /// 1: the profile's camera; 2: also `[camera2]`, whose radial reading
+    /// the planner uses.
+    pub cameras: u32,
+}
+
+fn rms(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt())
+}
+
+/// The value at rank round((n − 1)·q) of the sorted values (`q` in 0..=1;
+/// the figures the README quotes); None when empty.
+fn percentile(v: &[f64], q: f64) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let k = ((s.len() - 1) as f64 * q).round() as usize;
+    Some(s[k.min(s.len() - 1)])
+}
+
+/// The Monte-Carlo's figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct MonteCarloReport {
+    pub launches: u32,
+    pub target_m: f64,
+    pub cameras: u32,
+    pub rendered: bool,
+    /// The detector the rendered frames went through (none without rendering).
+    pub detector: Option<StrikeDetector>,
+    pub feedback: bool,
+    pub hits: u32,
+    pub hit_rate: f64,
+    /// Launches whose ball passed within the face's reach (its distance
+    /// from the pan axis at the zone within the face's radius of the
+    /// paddle's circle): the world's truth.
+    pub reachable: u32,
+    pub hit_rate_reachable: Option<f64>,
+    /// The planner's geometric bound from the profile's launch spread.
+    pub geometric_bound: f64,
+    pub landing_error_rms_m: Option<f64>,
+    pub landing_error_rms_after_feedback_m: Option<f64>,
+    pub landing_error_p95_m: Option<f64>,
+    pub lateral_error_rms_m: Option<f64>,
+    /// The true contact against the plan's, RMS, ms.
+    pub timing_error_rms_ms: Option<f64>,
+    /// Strikes whose contact the camera saw (the ball leaving the face).
+    pub contacts_observed: u32,
+    /// The camera's contact (its stamp less the profile's latency) against
+    /// the world's, ms: mean and standard deviation.
+    pub contact_estimate_error_ms: Option<MeanSigma>,
+    pub plan_latency_ms: BTreeMap<&'static str, Option<f64>>,
+    pub aborts: BTreeMap<&'static str, u32>,
+    pub tilt_rad: f64,
+    pub reachable_range_m: Option<(f64, f64)>,
+    pub corrections: Corrections,
+    pub frames: u64,
+    /// The rendered detector against the world's truth, per camera
+    /// (`camera`, `camera2`); empty without rendering.
+    pub detector_measured: BTreeMap<&'static str, DetectorFigures>,
+    pub wall_s: f64,
+    /// Each strike's record and its truth (the commands report them one by one).
+    #[serde(skip)]
+    pub strikes: Vec<ScoredStrike>,
+}
+
+/// One strike as the rig saw it, beside what the world knows of it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScoredStrike {
+    #[serde(flatten)]
+    pub record: StrikeRecord,
+    pub truth: StrikeTruth,
+}
+
+impl ScoredStrike {
+    /// The world's landing distance less the target, m (struck balls).
+    pub fn error_m(&self) -> Option<f64> {
+        self.truth
+            .landing_distance_m
+            .filter(|_| self.truth.struck)
+            .map(|r| r - self.record.target_m)
+    }
+    /// The true contact against the plan's, s.
+    pub fn timing_error_s(&self) -> Option<f64> {
+        Some(self.truth.contact_time_s? - self.record.predicted_strike_time_s?)
+    }
+    /// The observed contact against the true one (rig time), s.
+    pub fn contact_estimate_error_s(&self) -> Option<f64> {
+        Some(self.record.contact_time_s? - self.truth.contact_time_s?)
+    }
+}
+
+/// One strike per launch on a fresh simulated rig of `world` (each with
+/// its own seed, so each launch is its own draw of the launcher), in
+/// sequence so that each plan uses what the strikes before it taught.
+pub fn monte_carlo(
+    p: &Profile,
+    world: Arc<World>,
+    o: &MonteCarloOptions,
+    stop: &dyn Fn() -> bool,
+) -> Result<MonteCarloReport, StrikeError> {
+    if o.launches == 0 {
+        return Err(StrikeError::BadInput(
+            "--launches must be at least 1".into(),
+        ));
+    }
+    let two = match o.cameras {
+        1 => false,
+        2 if p.camera2.is_some() => true,
+        2 => {
+            return Err(StrikeError::BadInput(
+                "--cameras 2: the profile has no [camera2]".into(),
+            ))
+        }
+        n => {
+            return Err(StrikeError::BadInput(format!(
+                "--cameras must be 1 or 2, got {n}"
+            )))
+        }
+    };
+    let started = Instant::now();
+    let mut planner = Planner::from_profile(p)?;
+    if two {
+        planner = planner.with_radial_measured();
+    }
+    // Refuse an unreachable target before any launch.
+    let choice = planner.choose_tilt(o.target_m)?;
+    let mut feedback = Feedback::for_profile(p);
+    let cfg = SequenceConfig {
+        second_camera: two,
+        ..SequenceConfig::from_profile(p)
+    };
+    let mut strikes = Vec::with_capacity(o.launches as usize);
+    let mut frames = 0;
+    let caches = [
+        SharedDetectorCache::default(),
+        SharedDetectorCache::default(),
+    ];
+    for i in 0..o.launches {
+        if stop() {
+            break;
+        }
+        let seed = o
+            .seed
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(u64::from(i) + 1);
+        let mut rig = SimRig::with_world(p, &world, SimOptions::simulated(seed))?;
+        let flights = rig.flights();
+        let mut camera: Box<dyn StrikeCamera> = if two {
+            Box::new(
+                DualSimStrikeCamera::with_detector(
+                    p,
+                    world.clone(),
+                    o.render.then_some(o.detector),
+                    seed,
+                    flights,
+                )?
+                .sharing_caches(&caches[0], &caches[1]),
+            )
+        } else {
+            Box::new(
+                SimStrikeCamera::with_detector(
+                    p,
+                    world.clone(),
+                    o.render.then_some(o.detector),
+                    seed,
+                    flights,
+                )?
+                .sharing_cache(&caches[0]),
+            )
+        };
+        let corrections = if o.feedback {
+            feedback.corrections
+        } else {
+            Corrections::default()
+        };
+        let seq = Sequence::new(p, cfg, o.target_m, corrections)?;
+        let mut tape = TapeMeasure::new(p.strike.landing_tape_sigma_m, seed);
+        let (rec, truth) = strike_scored(&mut rig, camera.as_mut(), seq, &mut tape, stop)?;
+        frames += camera.frames();
+        if o.feedback {
+            feedback.learn(&rec);
+        }
+        strikes.push(ScoredStrike { record: rec, truth });
+    }
+    let mut report = summarise(
+        p,
+        o,
+        &planner,
+        choice.tilt_rad,
+        feedback,
+        strikes,
+        frames,
+        started,
+    );
+    for (name, cache) in ["camera", "camera2"].into_iter().zip(&caches) {
+        if let Some(f) = cache.figures() {
+            report.detector_measured.insert(name, f);
+        }
+    }
+    Ok(report)
+}
+
+/// One strike on a simulated rig, scored: the sequence runs on the rig's
+/// telemetry and the camera's frames; the world's truth is collected
+/// beside it, and once a struck ball is down the technician's tape
+/// measures the landing, which is typed in as on a real rig. A strike
+/// aborted before its ball fell through the zone (a ball read as beyond
+/// the face, a swing that could not be planned) still counts against the
+/// hit rate if the ball was within reach, so the disarmed rig is run on
+/// until the world's ball crosses the zone (or 5 s of rig time pass).
+pub fn strike_scored(
+    rig: &mut SimRig,
+    camera: &mut dyn StrikeCamera,
+    seq: Sequence,
+    tape: &mut TapeMeasure,
+    stop: &dyn Fn() -> bool,
+) -> Result<(StrikeRecord, StrikeTruth), StrikeError> {
+    let truth_rx = rig.truth_events();
+    let mut truth = StrikeTruth::default();
+    let mut d = StrikeDriver::new(seq);
+    let mut typed = None;
+    loop {
+        if stop() {
+            d.abort(rig, AbortReason::Interrupted)?;
+        }
+        let landing = if d.seq.awaits_landing() { typed } else { None };
+        let done = d.step(rig, camera, landing)?;
+        while let Ok(ev) = truth_rx.try_recv() {
+            truth.take(&ev);
+        }
+        if typed.is_none() {
+            typed = tape.measure(&truth);
+        }
+        if done {
+            break;
+        }
+    }
+    let rec = d.seq.into_record();
+    if truth.radial_offset_m.is_none() && rec.abort_reason.is_some() {
+        for _ in 0..250 {
+            rig.run_for(WAIT_STEP_S)?;
+            while let Ok(ev) = truth_rx.try_recv() {
+                truth.take(&ev);
+            }
+            if truth.radial_offset_m.is_some() {
+                break;
+            }
+        }
+    }
+    Ok((rec, truth))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summarise(
+    p: &Profile,
+    o: &MonteCarloOptions,
+    planner: &Planner,
+    tilt_rad: f64,
+    feedback: Feedback,
+    strikes: Vec<ScoredStrike>,
+    frames: u64,
+    started: Instant,
+) -> MonteCarloReport {
+    let n = strikes.len() as u32;
+    // Scored against the world: the paddle met the ball.
+    let hits = strikes.iter().filter(|s| s.truth.struck).count() as u32;
+    // The face sweeps an annulus of its radius about the paddle's circle:
+    // a ball is within reach when its distance from the pan axis is.
+    let (reach, r) = (p.paddle.face_radius_m, p.paddle.radius_from_pan_axis_m);
+    let reachable_of = |s: &ScoredStrike| match (s.truth.radial_offset_m, s.truth.swing_offset_m) {
+        (Some(dr), Some(ds)) => ((r + dr).hypot(ds) - r).abs() <= reach,
+        _ => false,
+    };
+    let reachable = strikes.iter().filter(|s| reachable_of(s)).count() as u32;
+    let hits_reachable = strikes
+        .iter()
+        .filter(|s| s.truth.struck && reachable_of(s))
+        .count() as u32;
+    let errors: Vec<f64> = strikes.iter().filter_map(|s| s.error_m()).collect();
+    let after: Vec<f64> = strikes
+        .iter()
+        .skip(o.learn_strikes as usize)
+        .filter_map(|s| s.error_m())
+        .collect();
+    let abs: Vec<f64> = errors.iter().map(|e| e.abs()).collect();
+    let lateral: Vec<f64> = strikes
+        .iter()
+        .filter(|s| s.truth.struck)
+        .filter_map(|s| s.truth.landing_lateral_m)
+        .collect();
+    let timing: Vec<f64> = strikes
+        .iter()
+        .filter_map(|s| s.timing_error_s().map(|t| t * 1e3))
+        .collect();
+    let contact_errors: Vec<f64> = strikes
+        .iter()
+        .filter_map(|s| s.contact_estimate_error_s().map(|t| t * 1e3))
+        .collect();
+    let seen = strikes.iter().filter(|s| s.record.contact.is_some()).count() as u32;
+    let latency: Vec<f64> = strikes
+        .iter()
+        .filter_map(|s| s.record.plan_latency_ms)
+        .collect();
+    let mut aborts = BTreeMap::new();
+    for s in &strikes {
+        if let Some(r) = &s.record.abort_reason {
+            *aborts.entry(r.key()).or_insert(0) += 1;
+        }
+        if s.record.abort_reason.is_none() && !s.truth.struck {
+            *aborts.entry("missed").or_insert(0) += 1;
+        }
+    }
+    let mut plan_latency_ms = BTreeMap::new();
+    plan_latency_ms.insert("median", percentile(&latency, 0.5));
+    plan_latency_ms.insert("p99", percentile(&latency, 0.99));
+    MonteCarloReport {
+        launches: n,
+        target_m: o.target_m,
+        cameras: o.cameras,
+        rendered: o.render,
+        detector: o.render.then_some(o.detector),
+        feedback: o.feedback,
+        hits,
+        hit_rate: if n > 0 {
+            f64::from(hits) / f64::from(n)
+        } else {
+            0.0
+        },
+        reachable,
+        hit_rate_reachable: (reachable > 0)
+            .then(|| f64::from(hits_reachable) / f64::from(reachable)),
+        geometric_bound: planner.geometric_bound(),
+        landing_error_rms_m: rms(&errors),
+        landing_error_rms_after_feedback_m: rms(&after),
+        landing_error_p95_m: percentile(&abs, 0.95),
+        lateral_error_rms_m: rms(&lateral),
+        timing_error_rms_ms: rms(&timing),
+        contacts_observed: seen,
+        contact_estimate_error_ms: MeanSigma::of(&contact_errors),
+        plan_latency_ms,
+        aborts,
+        tilt_rad,
+        reachable_range_m: planner.reachable_m(),
+        corrections: feedback.corrections,
+        frames,
+        detector_measured: BTreeMap::new(),
+        wall_s: started.elapsed().as_secs_f64(),
+        strikes,
+    }
+}
+
+/// A mean and a standard deviation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MeanSigma {
+    pub mean: f64,
+    pub sigma: f64,
+    pub n: usize,
+}
+
+impl MeanSigma {
+    pub fn of(v: &[f64]) -> Option<Self> {
+        if v.is_empty() {
+            return None;
+        }
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+        Some(Self {
+            mean,
+            sigma: var.sqrt(),
+            n: v.len(),
+        })
+    }
+}

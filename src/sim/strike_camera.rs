@@ -1,0 +1,711 @@
+//! The strike's eyes on the simulated rig: the world's camera watching the
+//! ball the rig flies (`sim::flight`), in the rig's simulated time.
+//! Rendered frames go through the profile's detector and calibration (the
+//! default), or — with `render` off — the true image centroid plus the
+//! detector's measured noise goes through the same calibration (fast
+//! Monte-Carlo). Only the camera reads the world; what leaves here is what
+//! a camera and detector would give the host.
+
+use crate::profile::Profile;
+use crate::rig::BallEvent;
+use crate::sim::camera::{BallTruth, Scene, SimCamera};
+use crate::sim::flight::{FlightSeen, SharedFlightLog};
+use crate::sim::world::World;
+use crate::strike::camera::StrikeCamera;
+use crate::strike::sequence::Observation;
+use crate::vision::calib::Calibration;
+use crate::vision::detect::{AdaptiveConfig, BackgroundModel, Detector, DetectorConfig, RectPx};
+use crate::vision::VisionError;
+use opencv::core::Mat;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// The centroid noise `--no-render` adds, px, across and down the image:
+/// the adaptive detector's own on the world's rendered frames (`sim
+/// strike`'s `detector_measured`: σ 0.013 and 0.010 px, bias under
+/// 0.002 px, over the 4266 frames of seed 1's 200 launches at 2 m).
+pub const NO_RENDER_CENTROID_SIGMA_PX: (f64, f64) = (0.013, 0.010);
+
+/// Frames rendered ahead of the sequence, at most, s of flight after the
+/// launch (the plan is made well before the ball falls back through the zone).
+const RENDER_AHEAD_S: f64 = 2.5;
+
+/// Frames of the empty scene the adaptive detector's background is learnt
+/// from (once per run: the world's scene is the same for every launch; the
+/// detector refreshes it from ball-free frames as it goes), as
+/// `vision --sim` does.
+const BACKGROUND_FRAMES: u64 = 15;
+
+/// Pixels rendered beyond the detector's band on each side. The detector
+/// (fixed or adaptive, [`Detector::detect`]) reads the frame only inside
+/// its band: the threshold, the coarse rows, the labelling and the
+/// contrast of a particle, and the background refresh of an empty frame
+/// all stay in the band; a particle fixed in place is taken into the
+/// background over its box grown by 2 px, and a particle's box is at least
+/// 1 px inside the band (one touching the band's edge is refused), so that
+/// reaches at most 1 px beyond it. Frames rendered over the band and this
+/// margin give the detector exactly what full frames give it.
+const RENDER_MARGIN_PX: i32 = 4;
+
+/// The part of the frame the strike's detector reads (with the margin),
+/// `None` for the whole frame.
+fn render_region(cfg: &DetectorConfig) -> Option<RectPx> {
+    cfg.roi.map(|r| RectPx {
+        x: r.x.saturating_sub(RENDER_MARGIN_PX),
+        y: r.y.saturating_sub(RENDER_MARGIN_PX),
+        width: r.width.saturating_add(2 * RENDER_MARGIN_PX),
+        height: r.height.saturating_add(2 * RENDER_MARGIN_PX),
+    })
+}
+
+/// What a run's strike cameras keep from one launch to the next: the
+/// adaptive detector's background, learnt once from the empty scene (the
+/// world's scene is the same for every launch), and each render lane's
+/// detector, restarted on that background for every launch — so no
+/// launch's frames change the next one's detection (the run stays
+/// deterministic) and the per-pixel buffers are not allocated anew.
+#[derive(Default)]
+pub struct DetectorCache {
+    /// The camera's scene, drawn once: the same background, dirt and
+    /// glints for every launch.
+    scene: std::sync::OnceLock<Scene>,
+    background: std::sync::OnceLock<BackgroundModel>,
+    lanes: std::sync::Mutex<Vec<Option<Detector>>>,
+    /// What the detector found against the world's truth, frame by frame.
+    scores: std::sync::Mutex<DetectorScores>,
+}
+
+/// A detection further than this from the ball's true image centroid is
+/// not the ball, px.
+const NOT_THE_BALL_PX: f64 = 3.0;
+
+/// The rendered detector against the world's truth, over a run's frames.
+#[derive(Debug, Default, Clone)]
+struct DetectorScores {
+    /// Frames with the whole ball in view.
+    in_view: u64,
+    /// Of those, the ball found (within [`NOT_THE_BALL_PX`]): its centroid
+    /// error (detector − truth), px, across and down the image.
+    errors_px: Vec<(f64, f64)>,
+    /// A detection with no part of the ball in the picture, or more than
+    /// [`NOT_THE_BALL_PX`] from it with the whole ball in view.
+    false_detections: u64,
+    /// A detection with the ball partly in the picture (entering or
+    /// leaving it): not scored.
+    partial: u64,
+}
+
+/// The rendered detector's measured figures over a run (`sim strike`'s
+/// `detector_measured`): what `--no-render`'s noise stands for.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DetectorFigures {
+    /// Frames with the whole ball in view, and those the ball was found in.
+    pub frames_ball_in_view: u64,
+    pub frames_found: u64,
+    /// Detections with no part of the ball in the picture, or more than
+    /// 3 px from its true image centroid.
+    pub false_detections: u64,
+    /// Detections of a ball partly in the picture (not scored).
+    pub partial_detections: u64,
+    /// Centroid error (detector − truth) across (u) and down (v) the
+    /// image, px: mean and standard deviation of each, and the median of
+    /// the error's length.
+    pub centroid_bias_px: (f64, f64),
+    pub centroid_sigma_px: (f64, f64),
+    pub centroid_error_median_px: f64,
+}
+
+impl DetectorScores {
+    fn score(&mut self, truth: &crate::sim::camera::FrameTruth, found: Option<(f64, f64)>) {
+        let centroid = truth.centroid_px.filter(|_| truth.fully_in_view);
+        if centroid.is_some() {
+            self.in_view += 1;
+        }
+        if let Some((x, y)) = found {
+            match centroid {
+                Some((u, v)) if (x - u).hypot(y - v) <= NOT_THE_BALL_PX => {
+                    self.errors_px.push((x - u, y - v))
+                }
+                None if !truth.absent => self.partial += 1,
+                _ => self.false_detections += 1,
+            }
+        }
+    }
+
+    /// The figures (the errors sorted first, so the sums do not depend on
+    /// the order the render lanes scored their frames in).
+    fn figures(&self) -> DetectorFigures {
+        let mut e = self.errors_px.clone();
+        e.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        let n = e.len().max(1) as f64;
+        let mean = |f: fn(&(f64, f64)) -> f64| e.iter().map(f).sum::<f64>() / n;
+        let (mu, mv) = (mean(|x| x.0), mean(|x| x.1));
+        let sd = |f: fn(&(f64, f64)) -> f64, m: f64| {
+            (e.iter().map(|x| (f(x) - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt()
+        };
+        let mut len: Vec<f64> = e.iter().map(|x| x.0.hypot(x.1)).collect();
+        len.sort_by(f64::total_cmp);
+        DetectorFigures {
+            frames_ball_in_view: self.in_view,
+            frames_found: e.len() as u64,
+            false_detections: self.false_detections,
+            partial_detections: self.partial,
+            centroid_bias_px: (mu, mv),
+            centroid_sigma_px: (sd(|x| x.0, mu), sd(|x| x.1, mv)),
+            centroid_error_median_px: len.get(len.len() / 2).copied().unwrap_or(f64::NAN),
+        }
+    }
+}
+
+/// A [`DetectorCache`] shared by a run's strike cameras.
+pub type SharedDetectorCache = Arc<DetectorCache>;
+
+impl DetectorCache {
+    /// Lane `lane`'s detector for a new launch.
+    fn take(&self, lane: usize, cfg: &DetectorConfig) -> Result<Detector, VisionError> {
+        let kept = self
+            .lanes
+            .lock()
+            .ok()
+            .and_then(|mut l| l.get_mut(lane).and_then(Option::take));
+        let mut det = match kept {
+            Some(d) => d,
+            None => Detector::new(cfg.clone())?,
+        };
+        if let Some(bg) = self.background.get() {
+            det.restart_on(bg)?;
+        }
+        Ok(det)
+    }
+
+    /// The rendered detector's figures against the world's truth so far
+    /// (`None` before any frame was rendered).
+    pub fn figures(&self) -> Option<DetectorFigures> {
+        let s = self.scores.lock().ok()?;
+        (s.in_view > 0 || s.false_detections > 0).then(|| s.figures())
+    }
+
+    /// A lane's detector back, for the next launch.
+    fn give_back(&self, lane: usize, det: Detector) {
+        if let Ok(mut l) = self.lanes.lock() {
+            if l.len() <= lane {
+                l.resize_with(lane + 1, || None);
+            }
+            l[lane] = Some(det);
+        }
+    }
+}
+
+/// Which detector a rendered strike runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StrikeDetector {
+    /// The adaptive detector (learnt background, learnt colour, noise
+    /// threshold, a window that follows the ball), as `vision` runs by default.
+    #[default]
+    Adaptive,
+    /// The report's fixed per-channel threshold.
+    Fixed,
+}
+
+/// A launch's frames rendered and detected on two worker threads (each
+/// with its own detector, taking every other frame), ahead of the
+/// sequence, which takes them in order as the rig's clock passes their
+/// host stamps. Only the region the detectors read is rendered.
+struct RenderPipeline {
+    rx: crossbeam_channel::Receiver<Result<Rendered, VisionError>>,
+    stop: Arc<AtomicBool>,
+    workers: Vec<std::thread::JoinHandle<()>>,
+    /// Frames rendered but not yet handed out, by index.
+    ready: BTreeMap<u64, Rendered>,
+}
+
+/// One rendered frame's observation, and the detection's centroid in
+/// pixels (to score against the truth).
+type Rendered = (Observation, Option<(f64, f64)>);
+
+impl RenderPipeline {
+    /// `cache`: where each lane's detector goes back when it stops;
+    /// `region`: the part of each frame rendered (`None`: all of it).
+    fn start(
+        camera: Arc<SimCamera>,
+        detectors: Vec<Detector>,
+        cache: Option<SharedDetectorCache>,
+        calib: &Calibration,
+        region: Option<RectPx>,
+        (first, last): (u64, u64),
+    ) -> Self {
+        // A few frames of look-ahead: the workers wait for the sequence
+        // rather than render frames it will never ask for.
+        let (tx, rx) = crossbeam_channel::bounded(2);
+        let stop = Arc::new(AtomicBool::new(false));
+        let lanes = detectors.len() as u64;
+        let workers = detectors
+            .into_iter()
+            .enumerate()
+            .map(|(lane, mut det)| {
+                let (camera, tx, stop, calib, cache) = (
+                    camera.clone(),
+                    tx.clone(),
+                    stop.clone(),
+                    calib.clone(),
+                    cache.clone(),
+                );
+                std::thread::spawn(move || {
+                    let region = region.unwrap_or_else(|| camera.full_frame());
+                    // One frame buffer per lane: only the region is drawn
+                    // anew, the rest keeps the background it was filled with.
+                    let mut image = Mat::default();
+                    let mut index = first + lane as u64;
+                    while index <= last && !stop.load(Ordering::Relaxed) {
+                        // The rig must have flown the ball past this
+                        // frame's exposure before it can be drawn.
+                        let end_s = camera.exposure_end_s(index);
+                        if !camera.truth().wait_known(end_s, Duration::from_millis(20)) {
+                            continue;
+                        }
+                        let frame = camera.render_region_into(index, region, &mut image);
+                        let out = frame.and_then(|t_s| {
+                            let d = det.detect(&image, &calib)?;
+                            let obs = Observation {
+                                index,
+                                t_s,
+                                ball: d.detection.map(|d| (d.x_m, d.y_m)),
+                            };
+                            Ok((obs, d.detection.map(|d| (d.x_px, d.y_px))))
+                        });
+                        let failed = out.is_err();
+                        if tx.send(out).is_err() || failed {
+                            break;
+                        }
+                        index += lanes;
+                    }
+                    if let Some(cache) = cache {
+                        cache.give_back(lane, det);
+                    }
+                })
+            })
+            .collect();
+        Self {
+            rx,
+            stop,
+            workers,
+            ready: BTreeMap::new(),
+        }
+    }
+
+    /// Frame `index`, waiting for the workers to render it.
+    fn take(&mut self, index: u64) -> Result<Option<Rendered>, VisionError> {
+        loop {
+            if let Some(o) = self.ready.remove(&index) {
+                return Ok(Some(o));
+            }
+            match self.rx.recv() {
+                Ok(Ok(o)) => {
+                    self.ready.insert(o.0.index, o);
+                }
+                Ok(Err(e)) => return Err(e),
+                // Every worker finished: the frame is past the last one.
+                Err(_) => return Ok(None),
+            }
+        }
+    }
+}
+
+impl Drop for RenderPipeline {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        // Take what the workers still send until every one has stopped.
+        while self.rx.recv().is_ok() {}
+        for w in self.workers.drain(..) {
+            let _ = w.join();
+        }
+    }
+}
+
+/// The simulated world's camera in lock-step with a simulated rig.
+pub struct SimStrikeCamera {
+    world: Arc<World>,
+    calib: Calibration,
+    /// The detector settings (`None`: no rendering).
+    detector: Option<DetectorConfig>,
+    /// The adaptive detector's background (learnt from the world camera's
+    /// empty scene on the first launch) and the lanes' detectors, shared
+    /// with the run's other launches ([`SimStrikeCamera::sharing_cache`]).
+    cache: SharedDetectorCache,
+    /// `--no-render`'s centroid noise, across and down the image.
+    noise: (Normal<f64>, Normal<f64>),
+    rng: ChaCha8Rng,
+    /// Keys the launch's sensor noise and stamps' jitter.
+    seed: u64,
+    /// Places the scene's dirt and glints (the world's seed: one scene
+    /// for every launch).
+    scene_seed: u64,
+    camera: Option<Arc<SimCamera>>,
+    /// The rig's ball flights, which the camera draws.
+    flights: SharedFlightLog,
+    pipeline: Option<RenderPipeline>,
+    next_index: u64,
+    /// Frames rendered (or scored, without rendering) and handed out.
+    pub frames: u64,
+}
+
+impl SimStrikeCamera {
+    /// `render`: draw the frames and run the profile's adaptive detector
+    /// on them.
+    pub fn new(
+        p: &Profile,
+        world: Arc<World>,
+        render: bool,
+        seed: u64,
+        flights: SharedFlightLog,
+    ) -> Result<Self, VisionError> {
+        let detector = render.then_some(StrikeDetector::Adaptive);
+        Self::with_detector(p, world, detector, seed, flights)
+    }
+
+    /// `detector`: render the frames and run this detector on them (`None`:
+    /// no rendering, the true centroid plus the detector's measured noise);
+    /// `flights`: the simulated rig's ([`crate::sim::rig::SimRig::flights`]).
+    pub fn with_detector(
+        p: &Profile,
+        world: Arc<World>,
+        detector: Option<StrikeDetector>,
+        seed: u64,
+        flights: SharedFlightLog,
+    ) -> Result<Self, VisionError> {
+        let calib = Calibration::from_profile(&p.camera)?;
+        let detector = if let Some(kind) = detector {
+            let (w, h) = (p.camera.width_px, p.camera.height_px);
+            let roi = DetectorConfig::default_roi_half_width_m(p);
+            let cfg = match kind {
+                StrikeDetector::Adaptive => DetectorConfig::adaptive_for_rig(
+                    p,
+                    &calib,
+                    w,
+                    h,
+                    roi,
+                    AdaptiveConfig::default(),
+                )?,
+                StrikeDetector::Fixed => DetectorConfig::for_rig(p, &calib, w, h, roi)?,
+            };
+            // Refuse a bad configuration now, not on a worker.
+            Detector::new(cfg.clone())?;
+            Some(cfg)
+        } else {
+            None
+        };
+        Ok(Self {
+            scene_seed: world.seed(),
+            world,
+            calib,
+            detector,
+            cache: SharedDetectorCache::default(),
+            noise: (
+                Normal::new(0.0, NO_RENDER_CENTROID_SIGMA_PX.0).expect("positive sigma"),
+                Normal::new(0.0, NO_RENDER_CENTROID_SIGMA_PX.1).expect("positive sigma"),
+            ),
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5354_5249_4b45),
+            seed,
+            camera: None,
+            flights,
+            pipeline: None,
+            next_index: 0,
+            frames: 0,
+        })
+    }
+
+    /// Learn the background into (or take it from) `cache`, and keep the
+    /// lanes' detectors there: a run's launches see the same scene, so it
+    /// is learnt once.
+    pub fn sharing_cache(mut self, cache: &SharedDetectorCache) -> Self {
+        self.cache = cache.clone();
+        self
+    }
+
+    /// Stop rendering ahead (the sequence has what it needs).
+    pub fn stop(&mut self) {
+        self.pipeline = None;
+    }
+}
+
+impl StrikeCamera for SimStrikeCamera {
+    fn on_launch(&mut self, ev: &BallEvent) -> Result<(), VisionError> {
+        let BallEvent::Launched { t_s } = *ev;
+        let Some(id) = self.flights.flight_at(t_s) else {
+            return Err(VisionError::Config {
+                field: "camera",
+                message: format!("the simulated rig flew no ball at {t_s:.3} s"),
+            });
+        };
+        let truth: Arc<dyn BallTruth> = Arc::new(FlightSeen::new(
+            self.flights.clone(),
+            id,
+            self.world.physics(),
+        ));
+        let scene = self
+            .cache
+            .scene
+            .get_or_init(|| self.world.camera_scene(self.scene_seed));
+        let camera = Arc::new(
+            self.world
+                .sim_camera_in_scene(truth, u64::MAX, self.seed, scene)?,
+        );
+        let period = camera.view().period_s();
+        let first = camera.view().config.first_frame_s;
+        self.next_index = ((t_s - 0.05 - first) / period).floor().max(0.0) as u64;
+        let last = ((t_s + RENDER_AHEAD_S - first) / period).ceil().max(0.0) as u64;
+        self.pipeline = None;
+        if let Some(cfg) = &self.detector {
+            let adaptive = cfg.adaptive.is_some();
+            if adaptive && self.cache.background.get().is_none() {
+                let learnt = BackgroundModel::learn(&camera.empty_scene(BACKGROUND_FRAMES)?)?;
+                // Another camera sharing the cache may have set it meanwhile:
+                // the same scene, so either is right.
+                let _ = self.cache.background.set(learnt);
+            }
+            // The adaptive detectors are kept from launch to launch (and
+            // restarted on the learnt background); the fixed one has no
+            // per-pixel state worth keeping.
+            let detectors = (0..2)
+                .map(|lane| {
+                    if adaptive {
+                        self.cache.take(lane, cfg)
+                    } else {
+                        Detector::new(cfg.clone())
+                    }
+                })
+                .collect::<Result<Vec<_>, VisionError>>()?;
+            self.pipeline = Some(RenderPipeline::start(
+                camera.clone(),
+                detectors,
+                adaptive.then(|| self.cache.clone()),
+                &self.calib,
+                render_region(cfg),
+                (self.next_index, last),
+            ));
+        }
+        self.camera = Some(camera);
+        Ok(())
+    }
+
+    fn frames_until(&mut self, now_s: f64, out: &mut Vec<Observation>) -> Result<(), VisionError> {
+        let Some(camera) = self.camera.clone() else {
+            return Ok(());
+        };
+        loop {
+            let index = self.next_index;
+            // Not before its stamp, nor before the rig has flown the ball
+            // past its exposure (a stamp early by its jitter).
+            if camera.exposure_end_s(index) > camera.truth().known_until_s() {
+                return Ok(());
+            }
+            let truth = camera.view().truth_at(index);
+            if truth.t_host_s > now_s {
+                return Ok(());
+            }
+            let obs = match self.pipeline.as_mut() {
+                Some(pipe) => match pipe.take(index)? {
+                    Some((o, found_px)) => {
+                        // Scored as the sequence takes them (not as the
+                        // lanes render them: they render ahead, and how
+                        // far varies), so the figures are the run's.
+                        if let Ok(mut s) = self.cache.scores.lock() {
+                            s.score(&truth, found_px);
+                        }
+                        o
+                    }
+                    None => return Ok(()),
+                },
+                None if self.detector.is_some() => return Ok(()),
+                None => Observation {
+                    index,
+                    t_s: truth.t_host_s,
+                    ball: truth
+                        .centroid_px
+                        .filter(|_| truth.fully_in_view)
+                        .and_then(|(u, v)| {
+                            let du = self.noise.0.sample(&mut self.rng);
+                            let dv = self.noise.1.sample(&mut self.rng);
+                            self.calib.pixel_to_world(u + du, v + dv)
+                        }),
+                },
+            };
+            self.next_index += 1;
+            self.frames += 1;
+            out.push(obs);
+        }
+    }
+
+    fn done(&mut self) {
+        self.stop();
+    }
+
+    fn frames(&self) -> u64 {
+        self.frames
+    }
+}
+
+/// What tells the second camera's noise and scene from the first's.
+const SECOND_CAMERA_KEY: u64 = 0xC2C2_C2C2_C2C2;
+
+/// Both of the simulated world's cameras: `[camera]` and `[camera2]`, each
+/// rendered (or scored) through its own calibration and detector on its own
+/// clock, each on its own two worker threads.
+pub struct DualSimStrikeCamera {
+    pub first: SimStrikeCamera,
+    pub second: SimStrikeCamera,
+}
+
+impl DualSimStrikeCamera {
+    /// The profile and world must both have a second camera.
+    pub fn new(
+        p: &Profile,
+        world: Arc<World>,
+        render: bool,
+        seed: u64,
+        flights: SharedFlightLog,
+    ) -> Result<Self, VisionError> {
+        Self::with_detector(
+            p,
+            world,
+            render.then_some(StrikeDetector::Adaptive),
+            seed,
+            flights,
+        )
+    }
+
+    /// As [`SimStrikeCamera::with_detector`], for both cameras.
+    pub fn with_detector(
+        p: &Profile,
+        world: Arc<World>,
+        detector: Option<StrikeDetector>,
+        seed: u64,
+        flights: SharedFlightLog,
+    ) -> Result<Self, VisionError> {
+        let missing = |what: &str| VisionError::Config {
+            field: "camera2",
+            message: format!("two cameras need a [camera2] section in the {what}"),
+        };
+        let p2 = p.second_view().ok_or_else(|| missing("profile"))?;
+        let w2 = world.second_view().ok_or_else(|| missing("world"))?;
+        let mut second = SimStrikeCamera::with_detector(
+            &p2,
+            Arc::new(w2),
+            detector,
+            seed ^ SECOND_CAMERA_KEY,
+            flights.clone(),
+        )?;
+        // Its own background, not the first camera's.
+        second.scene_seed ^= SECOND_CAMERA_KEY;
+        Ok(Self {
+            first: SimStrikeCamera::with_detector(p, world, detector, seed, flights)?,
+            second,
+        })
+    }
+}
+
+impl DualSimStrikeCamera {
+    /// As [`SimStrikeCamera::sharing_cache`], one cache per camera.
+    pub fn sharing_caches(self, first: &SharedDetectorCache, second: &SharedDetectorCache) -> Self {
+        Self {
+            first: self.first.sharing_cache(first),
+            second: self.second.sharing_cache(second),
+        }
+    }
+}
+
+impl StrikeCamera for DualSimStrikeCamera {
+    fn on_launch(&mut self, ev: &BallEvent) -> Result<(), VisionError> {
+        self.first.on_launch(ev)?;
+        self.second.on_launch(ev)
+    }
+    fn frames_until(&mut self, now_s: f64, out: &mut Vec<Observation>) -> Result<(), VisionError> {
+        self.first.frames_until(now_s, out)
+    }
+    fn second_frames_until(
+        &mut self,
+        now_s: f64,
+        out: &mut Vec<Observation>,
+    ) -> Result<(), VisionError> {
+        self.second.frames_until(now_s, out)
+    }
+    fn done(&mut self) {
+        self.first.stop();
+        self.second.stop();
+    }
+    fn frames(&self) -> u64 {
+        self.first.frames + self.second.frames
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vision::detect::DetectOutcome;
+
+    /// What the detector found and saw in a frame, without the timings.
+    fn found(o: &DetectOutcome) -> impl PartialEq + std::fmt::Debug {
+        (
+            o.detection,
+            o.stats.particles,
+            o.stats.rejected,
+            o.stats.followed,
+            o.stats.learning_background,
+        )
+    }
+
+    #[test]
+    fn the_detector_finds_the_same_in_region_renders_as_in_full_frames() {
+        let loaded = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap();
+        let p = loaded.profile.clone();
+        let world = World::perturbed(&loaded, 3).unwrap();
+        let launches = world.simulate_launches(2, 9).unwrap();
+        for kind in [StrikeDetector::Adaptive, StrikeDetector::Fixed] {
+            let strike = SimStrikeCamera::with_detector(
+                &p,
+                Arc::new(world.clone()),
+                Some(kind),
+                1,
+                crate::sim::flight::FlightLog::shared(),
+            )
+            .unwrap();
+            let cfg = strike.detector.clone().unwrap();
+            let region = render_region(&cfg).unwrap();
+            let band = cfg.roi.unwrap();
+            // Less than the whole frame, or the test proves nothing.
+            assert!(band.width < p.camera.width_px as i32 / 2, "{band:?}");
+            for launch in &launches {
+                let camera = &launch.camera;
+                let mut full_det = Detector::new(cfg.clone()).unwrap();
+                let mut region_det = Detector::new(cfg.clone()).unwrap();
+                if kind == StrikeDetector::Adaptive {
+                    let bg =
+                        BackgroundModel::learn(&camera.empty_scene(BACKGROUND_FRAMES).unwrap())
+                            .unwrap();
+                    full_det.set_background(bg.clone()).unwrap();
+                    region_det.set_background(bg).unwrap();
+                }
+                let calib = &strike.calib;
+                let mut kept = Mat::default();
+                let mut detected = 0;
+                for index in 0..camera.view().config.frames {
+                    let (full, t_full) = camera.render(index).unwrap();
+                    let t_region = camera.render_region_into(index, region, &mut kept).unwrap();
+                    assert_eq!(t_full, t_region);
+                    let a = full_det.detect(&full, calib).unwrap();
+                    let b = region_det.detect(&kept, calib).unwrap();
+                    assert_eq!(found(&a), found(&b), "{kind:?} frame {index}");
+                    detected += usize::from(a.detection.is_some());
+                }
+                assert!(detected >= 20, "{kind:?}: {detected} detections");
+            }
+        }
+    }
+}
