@@ -290,6 +290,7 @@ mod console_sessions {
             let p = loaded.profile.clone();
             let world = Arc::new(World::exact(&p));
             let rig = SimRig::with_world(&p, &world, SimOptions::simulated(seed)).unwrap();
+            let (flights, truth) = (rig.flights(), rig.truth_events());
             let (req_tx, req_rx) = unbounded();
             let (up_tx, up_rx) = unbounded();
             let mut worker = RigWorker::new(
@@ -297,10 +298,12 @@ mod console_sessions {
                 up_tx.clone(),
                 ballstriker::tui::feeds::sweep::ident_factory(),
             );
-            worker.strikes(ballstriker::tui::feeds::strike::sim_factory(
+            worker.strikes(ballstriker::sim::console::sim_factory(
                 p.clone(),
                 world,
                 seed,
+                flights,
+                truth,
             ));
             let mut info = ManifestInfo::from_profile(loaded, vec!["ballstriker".into()]);
             info.gains = serde_json::to_value(ballstriker::rig::GainSet::from_profile(&p)).unwrap();

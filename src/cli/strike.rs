@@ -312,7 +312,13 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
                 }
             }),
         );
-        run_strike(rig.as_mut(), &mut recorded, driver, &mut landing, &signalled)
+        run_strike(
+            rig.as_mut(),
+            &mut recorded,
+            driver,
+            &mut landing,
+            &signalled,
+        )
     };
     if let Some(e) = raw_error.lock().ok().and_then(|s| s.clone()) {
         log.set_extra("telemetry_error", json!(e));

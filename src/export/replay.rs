@@ -471,12 +471,7 @@ mod tests {
             t_s: 12.5,
             value: 31.0,
         };
-        let ball = BallEvent::Launched {
-            t_s: 11.0,
-            speed_mps: 4.0,
-            tilt_from_vertical_rad: 0.1,
-            azimuth_rad: 0.0,
-        };
+        let ball = BallEvent::Launched { t_s: 11.0 };
         log.set_extra(
             "events",
             serde_json::json!([

@@ -14,14 +14,14 @@ use crate::profile::Profile;
 use crate::rig::{BallEvent, Sample, Telemetry};
 use crate::sim::camera::{BallTruth, SimCamera};
 use crate::sim::flight::{FlightSeen, SharedFlightLog};
+use crate::sim::score::{StrikeTruth, TapeMeasure};
 use crate::sim::world::World;
+use crate::strike::camera::StrikeCamera;
+use crate::strike::sequence::Sequence;
 use crate::tui::feeds::camera::{FrameAdapter, VisionFeed};
 use crate::tui::feeds::rig::{TelemetryTap, Update};
 use crate::tui::feeds::strike::{LandingSource, StrikeFactory, StrikeOrder, StrikeSetup};
 use crate::tui::feeds::vision::{VisionControl, VisionUpdate};
-use crate::sim::score::{StrikeTruth, TapeMeasure};
-use crate::strike::camera::StrikeCamera;
-use crate::strike::sequence::Sequence;
 use crate::vision::calib::Calibration;
 use crate::vision::detect::{AdaptiveConfig, Detector, DetectorConfig};
 use crate::vision::source::FrameSource;
@@ -312,7 +312,6 @@ impl VisionFeed for SimVisionFeed {
     }
 }
 
-
 /// Strikes on the simulated rig: each with the world's camera (or, asked
 /// for two, both of its cameras, as `sim strike --cameras 2`) rendering the
 /// launch and the profile's detector finding the ball.
@@ -371,4 +370,3 @@ pub fn sim_factory(
         })
     })
 }
-

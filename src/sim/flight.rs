@@ -191,9 +191,7 @@ impl FlightSeen {
     }
 
     fn relative_m(&self, t_s: f64) -> Option<Vector3<f64>> {
-        self.log
-            .position_m(self.id, t_s)
-            .map(|p| p - self.launch_m)
+        self.log.position_m(self.id, t_s).map(|p| p - self.launch_m)
     }
 }
 
@@ -225,7 +223,10 @@ mod tests {
         let log = FlightLog::shared();
         log.launch(1.0, 0.001, Vector3::new(0.2, 0.0, 0.0));
         for i in 1..=10 {
-            log.record(1.0 + i as f64 * 1e-3, Some(Vector3::new(0.2, 0.0, i as f64 * 0.01)));
+            log.record(
+                1.0 + i as f64 * 1e-3,
+                Some(Vector3::new(0.2, 0.0, i as f64 * 0.01)),
+            );
         }
         log.record(1.011, None);
         let id = log.flight_at(1.005).unwrap();

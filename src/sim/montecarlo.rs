@@ -5,6 +5,7 @@
 //! it); the truth reaches only the scoring here.
 
 use crate::profile::Profile;
+use crate::rig::Rig;
 use crate::sim::rig::{SimOptions, SimRig};
 use crate::sim::score::{StrikeTruth, TapeMeasure};
 use crate::sim::strike_camera::{
@@ -15,7 +16,6 @@ use crate::strike::camera::StrikeCamera;
 use crate::strike::planner::{Corrections, Planner};
 use crate::strike::run::{Feedback, StrikeDriver, StrikeError, WAIT_STEP_S};
 use crate::strike::sequence::{AbortReason, Sequence, SequenceConfig, StrikeRecord};
-use crate::rig::Rig;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -332,7 +332,10 @@ fn summarise(
         .iter()
         .filter_map(|s| s.contact_estimate_error_s().map(|t| t * 1e3))
         .collect();
-    let seen = strikes.iter().filter(|s| s.record.contact.is_some()).count() as u32;
+    let seen = strikes
+        .iter()
+        .filter(|s| s.record.contact.is_some())
+        .count() as u32;
     let latency: Vec<f64> = strikes
         .iter()
         .filter_map(|s| s.record.plan_latency_ms)

@@ -75,4 +75,3 @@ impl StrikeCamera for Recorded<'_> {
         self.inner.frames()
     }
 }
-

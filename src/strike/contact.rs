@@ -135,7 +135,11 @@ impl IncomingTrack {
             .into_iter()
             .map(|tau| self.up.t0 + tau)
             .filter(|t| self.up.rate(*t) < 0.0)
-            .min_by(|a, b| (a - self.last_t_s).abs().total_cmp(&(b - self.last_t_s).abs()))
+            .min_by(|a, b| {
+                (a - self.last_t_s)
+                    .abs()
+                    .total_cmp(&(b - self.last_t_s).abs())
+            })
     }
 }
 
@@ -239,7 +243,9 @@ mod tests {
         let tc = 1.0;
         let mut rng = 12345u64;
         let mut n = || {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * noise_m
         };
         let (mut inc, mut out) = (Vec::new(), Vec::new());

@@ -547,13 +547,8 @@ mod tests {
         assert!(take(&mut cam, f64::INFINITY).is_empty());
         // A launch now: the frame before it is not of this launch.
         let launch_s = rig_now();
-        cam.on_launch(&BallEvent::Launched {
-            t_s: launch_s,
-            speed_mps: f64::NAN,
-            tilt_from_vertical_rad: f64::NAN,
-            azimuth_rad: f64::NAN,
-        })
-        .unwrap();
+        cam.on_launch(&BallEvent::Launched { t_s: launch_s })
+            .unwrap();
         assert!(take(&mut cam, rig_now()).is_empty());
         write_frame(dir.path(), "f0000000020.ppm", &p);
         write_frame(dir.path(), "f0000000021.ppm", &p);
@@ -595,9 +590,6 @@ mod tests {
             .unwrap();
             cam.on_launch(&BallEvent::Launched {
                 t_s: monotonic_now_s() - offset_s,
-                speed_mps: f64::NAN,
-                tilt_from_vertical_rad: f64::NAN,
-                azimuth_rad: f64::NAN,
             })
             .unwrap();
             // The rising ball's frames (0.25 s to 0.85 s of the flight).

@@ -640,7 +640,11 @@ fn strike_in_process(
             rig.estop_switch().unwrap().press();
             pressed = true;
         }
-        match d.step(&mut rig, &mut cam, Some(2.0)) {
+        match d.step(
+            &mut rig,
+            &mut cam,
+            Some(ballstriker::strike::sequence::TypedLanding::range(2.0)),
+        ) {
             Ok(true) => break,
             Ok(false) => {}
             Err(_) => break,

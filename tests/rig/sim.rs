@@ -3,8 +3,9 @@
 use ballstriker::control::trajectory::{plan_strike, Limits};
 use ballstriker::model::ball::BallModel;
 use ballstriker::profile::{self, Profile, EMBEDDED_DEFAULT};
-use ballstriker::rig::{AxisId, BallEvent, Command, ControllerKind, Rig, Telemetry};
+use ballstriker::rig::{AxisId, Command, ControllerKind, Rig, Telemetry};
 use ballstriker::sim::rig::{samples, SimOptions, SimRig};
+use ballstriker::sim::score::TruthEvent;
 
 fn prof(sets: &[&str]) -> Profile {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
@@ -27,16 +28,10 @@ fn run(rig: &mut SimRig, cmds: Vec<Command>, secs: f64) -> Vec<Telemetry> {
     out
 }
 
-fn balls(t: &[Telemetry]) -> Vec<BallEvent> {
-    t.iter()
-        .filter_map(|x| {
-            if let Telemetry::Ball(b) = x {
-                Some(*b)
-            } else {
-                None
-            }
-        })
-        .collect()
+/// The world's facts about the balls so far (the scorer's channel: the
+/// telemetry carries only the launches).
+fn truths(rig: &SimRig) -> Vec<TruthEvent> {
+    rig.truth_events().try_iter().collect()
 }
 
 #[test]
@@ -75,18 +70,18 @@ fn same_seed_same_run() {
 fn vertical_launch_crosses_the_zone_when_predicted() {
     let p = prof(&["launcher.angle_sigma_rad=0"]);
     let mut rig = SimRig::new(&p, SimOptions::simulated(1)).unwrap();
-    let tel = run(
+    let _ = run(
         &mut rig,
         vec![Command::Launch {
             speed_mps: Some(7.0),
         }],
         3.0,
     );
-    let ev = balls(&tel);
+    let ev = truths(&rig);
     let launched = ev
         .iter()
         .find_map(|e| {
-            if let BallEvent::Launched { t_s, .. } = e {
+            if let TruthEvent::Launched { t_s, .. } = e {
                 Some(*t_s)
             } else {
                 None
@@ -96,7 +91,7 @@ fn vertical_launch_crosses_the_zone_when_predicted() {
     let (crossed, speed) = ev
         .iter()
         .find_map(|e| {
-            if let BallEvent::CrossedZone { t_s, speed_mps, .. } = e {
+            if let TruthEvent::CrossedZone { t_s, speed_mps, .. } = e {
                 Some((*t_s, *speed_mps))
             } else {
                 None
@@ -113,7 +108,7 @@ fn vertical_launch_crosses_the_zone_when_predicted() {
         pred.strike_time_s
     );
     assert!((speed - pred.strike_speed_mps).abs() < 0.02);
-    assert!(ev.iter().any(|e| matches!(e, BallEvent::Landed { .. })));
+    assert!(ev.iter().any(|e| matches!(e, TruthEvent::Landed { .. })));
 }
 
 #[test]
@@ -150,7 +145,7 @@ fn a_planned_swing_strikes_the_ball() {
         accel_max_rad_s2: p.control.trajectory.pan_accel_max_rad_s2,
     };
     let plan = plan_strike(start, 0.0, pred.strike_time_s, 5.0, &lim).unwrap();
-    let tel = run(
+    let _ = run(
         &mut rig,
         vec![
             Command::Launch {
@@ -163,9 +158,9 @@ fn a_planned_swing_strikes_the_ball() {
         ],
         4.0,
     );
-    let ev = balls(&tel);
+    let ev = truths(&rig);
     let struck = ev.iter().find_map(|e| {
-        if let BallEvent::Struck {
+        if let TruthEvent::Struck {
             t_s,
             paddle_speed_mps,
             ball_speed_mps,
@@ -183,7 +178,7 @@ fn a_planned_swing_strikes_the_ball() {
     let landed = ev
         .iter()
         .find_map(|e| {
-            if let BallEvent::Landed { distance_m, .. } = e {
+            if let TruthEvent::Landed { distance_m, .. } = e {
                 Some(*distance_m)
             } else {
                 None
@@ -193,7 +188,7 @@ fn a_planned_swing_strikes_the_ball() {
     assert!(landed > 0.3, "{landed}");
     assert!(
         !ev.iter()
-            .any(|e| matches!(e, BallEvent::CrossedZone { .. })),
+            .any(|e| matches!(e, TruthEvent::CrossedZone { .. })),
         "struck before it fell through"
     );
 }
@@ -266,8 +261,8 @@ fn a_perturbed_world_moves_differently_from_the_profile() {
         "the world's friction and amplifier differ: {pe} vs {pr}"
     );
     // The rig reports its world and the truth, for manifests and scoring.
-    assert_eq!(real.world().unwrap(), world.report());
-    let truth = real.truth().unwrap();
+    assert_eq!(real.world(), world.report());
+    let truth = real.truth();
     assert_eq!(truth, world.truth(&l.profile));
 }
 
@@ -343,10 +338,10 @@ fn struck_balls_spin_and_magnus_lift_bends_their_flight() {
         })
         .unwrap();
         t.extend(run(&mut rig, vec![], 4.0));
-        balls(&t)
+        truths(&rig)
             .iter()
             .find_map(|b| match b {
-                BallEvent::Landed { distance_m, .. } => Some(*distance_m),
+                TruthEvent::Landed { distance_m, .. } => Some(*distance_m),
                 _ => None,
             })
             .unwrap_or(f64::NAN)
@@ -371,13 +366,15 @@ fn a_paddle_at_rest_over_the_tube_does_not_catch_the_rising_ball() {
         let mut rig = SimRig::with_world(&l.profile, &w, SimOptions::simulated(seed)).unwrap();
         let _ = run(&mut rig, vec![], 0.3);
         rig.send(Command::Launch { speed_mps: None }).unwrap();
-        let b = balls(&run(&mut rig, vec![], 3.0));
+        let _ = run(&mut rig, vec![], 3.0);
+        let b = truths(&rig);
         assert!(
-            !b.iter().any(|e| matches!(e, BallEvent::Struck { .. })),
+            !b.iter().any(|e| matches!(e, TruthEvent::Struck { .. })),
             "seed {seed}: {b:?}"
         );
         assert!(
-            b.iter().any(|e| matches!(e, BallEvent::CrossedZone { .. })),
+            b.iter()
+                .any(|e| matches!(e, TruthEvent::CrossedZone { .. })),
             "seed {seed}: {b:?}"
         );
     }
@@ -388,10 +385,13 @@ fn a_paddle_at_rest_over_the_tube_does_not_catch_the_rising_ball() {
 mod strike {
     use super::prof;
     use ballstriker::rig::{BallEvent, Command, LinkEvent, Rig, Telemetry};
+    use ballstriker::sim::montecarlo::{monte_carlo, MonteCarloOptions};
     use ballstriker::sim::rig::{samples, SimOptions, SimRig};
+    use ballstriker::sim::score::{StrikeTruth, TapeMeasure};
+    use ballstriker::sim::strike_camera::SimStrikeCamera;
     use ballstriker::sim::world::World;
-    use ballstriker::strike::camera::{SimStrikeCamera, StrikeCamera};
-    use ballstriker::strike::run::{monte_carlo, MonteCarloOptions, StrikeDriver};
+    use ballstriker::strike::camera::StrikeCamera;
+    use ballstriker::strike::run::StrikeDriver;
     use ballstriker::strike::sequence::{
         AbortReason, Observation, Sequence, SequenceConfig, StrikeState,
     };
@@ -411,7 +411,7 @@ mod strike {
         let p = prof(sets);
         let world = Arc::new(World::exact(&p));
         let rig = SimRig::with_world(&p, &world, SimOptions::simulated(seed)).unwrap();
-        let cam = SimStrikeCamera::new(&p, world, false, seed).unwrap();
+        let cam = SimStrikeCamera::new(&p, world, false, seed, rig.flights()).unwrap();
         let seq = Sequence::new(
             &p,
             SequenceConfig::from_profile(&p),
@@ -467,6 +467,24 @@ mod strike {
         assert_eq!(fb.corrections.beyond_launches, 0);
     }
 
+    /// Step the strike to its end, the landing measured by an exact tape
+    /// once the world has it; what the world knew of the strike.
+    fn drive(rig: &mut SimRig, cam: &mut dyn StrikeCamera, d: &mut StrikeDriver) -> StrikeTruth {
+        let rx = rig.truth_events();
+        let mut truth = StrikeTruth::default();
+        let mut tape = TapeMeasure::new(0.0, 0);
+        loop {
+            let landing = tape.measure(&truth);
+            let done = d.step(rig, cam, landing).unwrap();
+            for ev in rx.try_iter() {
+                truth.take(&ev);
+            }
+            if done {
+                return truth;
+            }
+        }
+    }
+
     /// After the sequence has finished, the rig holds zero torque, disarmed.
     fn assert_zero_torque(rig: &mut SimRig) {
         let tel = rig.run_for(0.05).unwrap();
@@ -497,10 +515,10 @@ mod strike {
         let mut reachable = 0;
         for seed in 1..=6 {
             let (p, mut rig, mut cam, mut d) = setup(&[], seed);
-            while !d.step(&mut rig, &mut cam, None).unwrap() {}
+            let truth = drive(&mut rig, &mut cam, &mut d);
             let r = d.seq.record();
             assert_eq!(r.abort_reason, None, "{r:?}");
-            let radial = r
+            let radial = truth
                 .radial_offset_m
                 .expect("the rig reports the ball's offset");
             if radial.abs() > p.paddle.face_radius_m {
@@ -620,12 +638,12 @@ mod strike {
         for seed in [4, 5] {
             let (_p, mut rig, cam, mut d) = setup(&[], seed);
             let mut glint = Glint::new(cam, 1, (0.044, 1.79));
-            while !d.step(&mut rig, &mut glint, None).unwrap() {}
+            let truth = drive(&mut rig, &mut glint, &mut d);
             assert!(glint.given, "no frame was given");
             let r = d.seq.record();
             // Taken into the track, the glint's early height pulls the
             // launch speed 10-40 % low and the plan is refused as too late.
-            let (est, truth) = (r.v0_est_mps.unwrap(), r.v0_true_mps.unwrap());
+            let (est, truth) = (r.v0_est_mps.unwrap(), truth.v0_true_mps.unwrap());
             assert!(((est - truth) / truth).abs() < 0.01, "seed {seed}: {r:?}");
             assert!(
                 !matches!(r.abort_reason, Some(AbortReason::PlanInfeasible(_))),
@@ -636,12 +654,12 @@ mod strike {
 
     #[test]
     fn a_second_camera_detection_before_the_launch_is_not_the_ball() {
-        use ballstriker::strike::camera::DualSimStrikeCamera;
+        use ballstriker::sim::strike_camera::DualSimStrikeCamera;
         let strike = |seed: u64, glint: bool| {
             let p = prof(&[]);
             let world = Arc::new(World::exact(&p));
             let mut rig = SimRig::with_world(&p, &world, SimOptions::simulated(seed)).unwrap();
-            let cam = DualSimStrikeCamera::new(&p, world, false, seed).unwrap();
+            let cam = DualSimStrikeCamera::new(&p, world, false, seed, rig.flights()).unwrap();
             let cfg = SequenceConfig {
                 second_camera: true,
                 ..SequenceConfig::from_profile(&p)
@@ -650,7 +668,7 @@ mod strike {
             let mut d = StrikeDriver::new(seq);
             // Far across the second camera's image.
             let mut cam = Glint::new(cam, if glint { 2 } else { 0 }, (0.12, 1.79));
-            while !d.step(&mut rig, &mut cam, None).unwrap() {}
+            drive(&mut rig, &mut cam, &mut d);
             assert_eq!(cam.given, glint, "no second-camera frame was given");
             d.seq.record().clone()
         };
@@ -675,7 +693,7 @@ mod strike {
     fn a_lost_ball_aborts_with_zero_torque() {
         let (_p, mut rig, _cam, mut d) = setup(&[], 4);
         let mut blind = Blind(0);
-        while !d.step(&mut rig, &mut blind, None).unwrap() {}
+        drive(&mut rig, &mut blind, &mut d);
         let r = d.seq.record();
         assert_eq!(r.abort_reason, Some(AbortReason::BallLost));
         assert_eq!(r.aborted_in, Some(StrikeState::Tracking));
@@ -688,7 +706,7 @@ mod strike {
         run_until(&mut rig, &mut cam, &mut d, StrikeState::Swinging);
         assert_eq!(d.seq.state(), StrikeState::Swinging);
         rig.send(Command::EStop).unwrap();
-        while !d.step(&mut rig, &mut cam, None).unwrap() {}
+        drive(&mut rig, &mut cam, &mut d);
         let r = d.seq.record();
         assert_eq!(r.abort_reason, Some(AbortReason::EStop), "{r:?}");
         assert_eq!(r.aborted_in, Some(StrikeState::Swinging));
@@ -699,7 +717,7 @@ mod strike {
     fn a_trip_mid_swing_aborts_with_its_reason() {
         // A following-error limit the swing cannot keep trips it.
         let (_p, mut rig, mut cam, mut d) = setup(&["pan.following_error_limit_rad=0.002"], 6);
-        while !d.step(&mut rig, &mut cam, None).unwrap() {}
+        drive(&mut rig, &mut cam, &mut d);
         let r = d.seq.record();
         match &r.abort_reason {
             Some(AbortReason::Trip(why)) => assert!(why.contains("following"), "{why}"),
@@ -776,15 +794,15 @@ mod strike {
         };
         let a = monte_carlo(&p, world.clone(), &o, &|| false).unwrap();
         let b = monte_carlo(&p, world, &o, &|| false).unwrap();
-        let key = |r: &ballstriker::strike::run::MonteCarloReport| {
+        let key = |r: &ballstriker::sim::montecarlo::MonteCarloReport| {
             r.strikes
                 .iter()
                 .map(|s| {
                     (
-                        s.hit,
-                        s.error_m,
-                        s.lateral_error_m,
-                        s.plan.map(|p| p.pan_speed_rad_s),
+                        s.record.hit,
+                        s.record.error_m,
+                        s.record.lateral_error_m,
+                        s.record.plan.map(|p| p.pan_speed_rad_s),
                     )
                 })
                 .collect::<Vec<_>>()
@@ -831,13 +849,16 @@ mod strike {
         // The plan used the second camera's reading, and it was close.
         let mut n = 0;
         for s in &two.strikes {
-            if let (Some(m), Some(t)) = (s.measured_offset_m, s.radial_offset_m) {
+            if let (Some(m), Some(t)) = (s.record.measured_offset_m, s.truth.radial_offset_m) {
                 assert!((m - t).abs() < 0.01, "read {m}, true {t}");
                 n += 1;
             }
         }
         assert!(n >= 30, "{n} readings");
-        assert!(one.strikes.iter().all(|s| s.measured_offset_m.is_none()));
+        assert!(one
+            .strikes
+            .iter()
+            .all(|s| s.record.measured_offset_m.is_none()));
     }
 
     /// One camera reads the ball's drift along its line of sight from the
@@ -851,7 +872,7 @@ mod strike {
         let r = monte_carlo(&p, perturbed_world(), &mc(1, 60, 1), &|| false).unwrap();
         let pairs: Vec<(f64, f64)> = r.strikes[20..]
             .iter()
-            .filter_map(|s| Some((s.estimated_offset_m?, s.radial_offset_m?)))
+            .filter_map(|s| Some((s.record.estimated_offset_m?, s.truth.radial_offset_m?)))
             .collect();
         assert!(pairs.len() >= 35, "{} readings", pairs.len());
         let rms = |v: &mut dyn Iterator<Item = f64>| {
@@ -864,7 +885,10 @@ mod strike {
             error < 0.5 * spread,
             "reading error {error} m, spread {spread} m"
         );
-        assert!(r.strikes.iter().all(|s| s.measured_offset_m.is_none()));
+        assert!(r
+            .strikes
+            .iter()
+            .all(|s| s.record.measured_offset_m.is_none()));
         // The learned mean holds the world camera's calibration error
         // (its scale reads every launch as leaning).
         assert!(
@@ -878,7 +902,12 @@ mod strike {
         let (moved, stayed): (Vec<_>, Vec<_>) = r
             .strikes
             .iter()
-            .filter_map(|s| Some((s.rest_moved_rad.is_some(), s.swing_offset_m?.abs())))
+            .filter_map(|s| {
+                Some((
+                    s.record.rest_moved_rad.is_some(),
+                    s.truth.swing_offset_m?.abs(),
+                ))
+            })
             .partition(|s| s.0);
         assert!(!moved.is_empty() && !stayed.is_empty());
         for (_, o) in &moved {
@@ -899,19 +928,22 @@ mod strike {
         let world = perturbed_world();
         let a = monte_carlo(&p, world.clone(), &mc(2, 4, 11), &|| false).unwrap();
         let b = monte_carlo(&p, world, &mc(2, 4, 11), &|| false).unwrap();
-        let key = |r: &ballstriker::strike::run::MonteCarloReport| {
+        let key = |r: &ballstriker::sim::montecarlo::MonteCarloReport| {
             r.strikes
                 .iter()
-                .map(|s| (s.hit, s.error_m, s.measured_offset_m))
+                .map(|s| (s.record.hit, s.record.error_m, s.record.measured_offset_m))
                 .collect::<Vec<_>>()
         };
         assert_eq!(key(&a), key(&b));
-        assert!(a.strikes.iter().any(|s| s.measured_offset_m.is_some()));
+        assert!(a
+            .strikes
+            .iter()
+            .any(|s| s.record.measured_offset_m.is_some()));
     }
 
     #[test]
     fn rendered_strikes_run_the_adaptive_detector_which_finds_an_orange_ball() {
-        use ballstriker::strike::camera::StrikeDetector;
+        use ballstriker::sim::strike_camera::StrikeDetector;
         // An orange ball's blue channel never passes the report's fixed
         // 150-per-channel threshold: that detector loses every launch.
         let p = prof(&["camera.ball_color=orange"]);
@@ -937,7 +969,7 @@ mod strike {
         assert_eq!(a.detector, Some(StrikeDetector::Adaptive));
         assert!(!a.aborts.contains_key("ball_lost"), "{:?}", a.aborts);
         assert!(
-            a.strikes.iter().all(|s| s.detections >= 15),
+            a.strikes.iter().all(|s| s.record.detections >= 15),
             "{:?}",
             a.aborts
         );
@@ -945,10 +977,17 @@ mod strike {
         // The detectors kept from launch to launch are restarted on the
         // learnt background: the same seed gives the same strikes.
         let b = monte_carlo(&p, world, &o(StrikeDetector::Adaptive), &|| false).unwrap();
-        let key = |r: &ballstriker::strike::run::MonteCarloReport| {
+        let key = |r: &ballstriker::sim::montecarlo::MonteCarloReport| {
             r.strikes
                 .iter()
-                .map(|s| (s.hit, s.detections, s.error_m, s.v0_est_mps))
+                .map(|s| {
+                    (
+                        s.record.hit,
+                        s.record.detections,
+                        s.record.error_m,
+                        s.record.v0_est_mps,
+                    )
+                })
                 .collect::<Vec<_>>()
         };
         assert_eq!(key(&a), key(&b));

@@ -931,24 +931,24 @@ fn launch_test_compares_prediction_with_the_crossing() {
     h.keys("l");
     h.pump();
     assert!(h.sent().contains(&Command::Launch { speed_mps: None }));
-    h.app.ingest(Update::Ball(BallEvent::Launched {
-        t_s: 10.0,
-        speed_mps: 6.8,
-        tilt_from_vertical_rad: 0.0,
-        azimuth_rad: 0.0,
-    }));
+    h.app
+        .ingest(Update::Ball(BallEvent::Launched { t_s: 10.0 }));
     feed_vision(&mut h);
     let model = ballstriker::model::ball::BallModel::from_profile(&h.app.state.profile);
     let truth = model.predict(6.8, 0.5).unwrap();
     let cur = h.app.state.strike.current.clone().unwrap();
     assert!((cur.predicted_t_s.unwrap() - truth.strike_time_s).abs() < 1e-9);
-    // The rig says it crossed 3 ms later than predicted.
-    h.app.ingest(Update::Ball(BallEvent::CrossedZone {
-        t_s: 10.0 + truth.strike_time_s + 0.003,
-        speed_mps: truth.strike_speed_mps,
-        radial_offset_m: 0.0,
-        swing_offset_m: 0.0,
-    }));
+    // The camera sees it cross 3 ms later than predicted (two detections
+    // 10 ms either side of the crossing, on the camera's clock).
+    let launch_t = cur.fit.unwrap().launch_t_s;
+    let crossing = launch_t + truth.strike_time_s + 0.003;
+    for (dt, dh) in [(-0.01, 0.01), (0.01, -0.01)] {
+        h.app
+            .ingest(Update::Vision(VisionUpdate::Detection(TrackPoint {
+                t_s: crossing + dt,
+                height_m: 0.5 + dh * truth.strike_speed_mps / 0.01 * 0.01,
+            })));
+    }
     let last = h.app.state.strike.history.last().unwrap().clone();
     assert!((last.time_error_ms().unwrap() + 3.0).abs() < 1e-6);
     assert_eq!(last.target_distance_m, 2.5);
@@ -1851,6 +1851,7 @@ fn sim_strike_worker(
     let p = loaded.profile.clone();
     let world = Arc::new(World::exact(&p));
     let rig = SimRig::with_world(&p, &world, SimOptions::simulated(seed)).unwrap();
+    let (flights, truth) = (rig.flights(), rig.truth_events());
     let (req_tx, req_rx) = unbounded();
     let (up_tx, up_rx) = unbounded();
     let mut worker = RigWorker::new(
@@ -1858,7 +1859,9 @@ fn sim_strike_worker(
         up_tx.clone(),
         ballstriker::tui::feeds::sweep::ident_factory(),
     );
-    worker.strikes(ballstriker::tui::feeds::strike::sim_factory(p, world, seed));
+    worker.strikes(ballstriker::sim::console::sim_factory(
+        p, world, seed, flights, truth,
+    ));
     (worker, req_tx, req_rx, up_tx, up_rx)
 }
 

@@ -62,23 +62,11 @@ fn record_session(logs: &Path) -> PathBuf {
         t_s: T0 + 10.0,
         value: 31.0,
     };
-    let launched = BallEvent::Launched {
-        t_s: T0 + 3.0,
-        speed_mps: 4.2,
-        tilt_from_vertical_rad: 0.1,
-        azimuth_rad: 0.0,
-    };
-    let crossed = BallEvent::CrossedZone {
-        t_s: T0 + 3.6,
-        speed_mps: 2.0,
-        radial_offset_m: 0.0,
-        swing_offset_m: 0.0,
-    };
+    let launched = BallEvent::Launched { t_s: T0 + 3.0 };
     log.set_extra(
         "events",
         serde_json::json!([
             {"ball": launched},
-            {"ball": crossed},
             {"refused": "arming while an e-stop is latched", "t_s": T0 + 4.0},
             {"trip": trip},
         ]),

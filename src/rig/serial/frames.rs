@@ -197,9 +197,7 @@ impl LinkThread {
                 }
                 self.emit(Telemetry::Samples(samples));
                 for t_s in launches {
-                    self.emit(Telemetry::Ball(BallEvent::Launched {
-                        t_s,
-                    }));
+                    self.emit(Telemetry::Ball(BallEvent::Launched { t_s }));
                 }
             }
             M::Hello(_)

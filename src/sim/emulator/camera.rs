@@ -6,8 +6,8 @@
 //! capture time + the world's latency (device time). The world stays here:
 //! the host sees only the files.
 
-use crate::sim::score::TruthEvent;
 use crate::sim::camera::{BallTruth, Scene};
+use crate::sim::score::TruthEvent;
 use crate::sim::world::World;
 use crossbeam_channel::Sender;
 use serde_json::{json, Value};

@@ -555,12 +555,8 @@ impl Sequence {
         let planned = self.record.planned_contact_height_m;
         if let Some(track) = incoming.as_ref() {
             if outgoing.len() >= 2 {
-                let contact = observe_contact(
-                    track,
-                    &outgoing,
-                    self.gravity_mps2,
-                    self.ball_model.k_per_m,
-                );
+                let contact =
+                    observe_contact(track, &outgoing, self.gravity_mps2, self.ball_model.k_per_m);
                 if let Some(c) = contact {
                     self.record.hit = true;
                     self.record.contact = Some(c);
@@ -616,7 +612,11 @@ impl Sequence {
             .zip(&self.points)
             .map(|(x, (_, p))| (x - mx) * (p.0 - my))
             .sum();
-        let slope = if sxx > 0.0 { sxy / sxx } else { self.frame_period_s };
+        let slope = if sxx > 0.0 {
+            sxy / sxx
+        } else {
+            self.frame_period_s
+        };
         self.points
             .iter()
             .zip(&xs)

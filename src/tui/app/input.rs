@@ -80,26 +80,26 @@ impl App {
             parse_landing(text).and_then(|l| s.strike.commit_landing(l).map_err(Into::into))
         } else {
             match text.parse::<f64>() {
-            Ok(v) if !v.is_finite() => Err(InputError::NotFinite { value: v }),
-            Err(_) => Err(InputError::NotANumber { text: text.into() }),
-            Ok(v) => match input.target {
-                InputTarget::SetPoint(axis) => s
-                    .encoders
-                    .commit_set_point(axis, v, &s.profile, s.status.armed)
-                    .map_err(Into::into),
-                InputTarget::Field(PaneId::Friction, i) => {
-                    s.friction.commit(i, v).map_err(Into::into)
-                }
-                InputTarget::Field(PaneId::Gains, i) => s
-                    .gains
-                    .commit(i, v, &s.profile, &self.designer)
-                    .map_err(Into::into),
-                InputTarget::Field(PaneId::Strike, i) => {
-                    s.strike.commit(i, v, &s.profile).map_err(Into::into)
-                }
-                InputTarget::Field(_, _) => Ok(Vec::new()),
-                InputTarget::Landing => Ok(Vec::new()),
-            },
+                Ok(v) if !v.is_finite() => Err(InputError::NotFinite { value: v }),
+                Err(_) => Err(InputError::NotANumber { text: text.into() }),
+                Ok(v) => match input.target {
+                    InputTarget::SetPoint(axis) => s
+                        .encoders
+                        .commit_set_point(axis, v, &s.profile, s.status.armed)
+                        .map_err(Into::into),
+                    InputTarget::Field(PaneId::Friction, i) => {
+                        s.friction.commit(i, v).map_err(Into::into)
+                    }
+                    InputTarget::Field(PaneId::Gains, i) => s
+                        .gains
+                        .commit(i, v, &s.profile, &self.designer)
+                        .map_err(Into::into),
+                    InputTarget::Field(PaneId::Strike, i) => {
+                        s.strike.commit(i, v, &s.profile).map_err(Into::into)
+                    }
+                    InputTarget::Field(_, _) => Ok(Vec::new()),
+                    InputTarget::Landing => Ok(Vec::new()),
+                },
             }
         };
         match result {

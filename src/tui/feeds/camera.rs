@@ -3,24 +3,14 @@
 //! updates. The simulated rig's camera feed is the world's
 //! (`sim::console`); the console sees only the feed.
 
-use super::rig::{TelemetryTap, Update};
+use super::rig::Update;
 use super::vision::{
-    Bitmap, DetectorView, LaunchFit, PixelRect, TrackPoint, VisionControl, VisionStats,
-    VisionUpdate,
+    Bitmap, DetectorView, LaunchFit, PixelRect, TrackPoint, VisionStats, VisionUpdate,
 };
-use crate::model::ball::BallModel;
-use crate::profile::Profile;
-use crate::rig::{BallEvent, Sample, Telemetry};
-use crate::sim::camera::{BallTruth, SimCamera, VerticalLaunch};
-use crate::sim::world::World;
-use crate::vision::calib::Calibration;
-use crate::vision::detect::{AdaptiveConfig, Detector, DetectorConfig, RectPx};
-use crate::vision::source::FrameSource;
-use crate::vision::worker::{VisionWorker, WorkerMessage, WorkerOptions};
-use crate::vision::{Frame, VisionError};
-use crossbeam_channel::{RecvTimeoutError, Sender};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use crate::vision::detect::RectPx;
+use crossbeam_channel::Sender;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// A source of vision updates (the vision worker, adapted), started with the console.

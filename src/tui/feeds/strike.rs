@@ -63,8 +63,7 @@ pub struct StrikeSetup {
 }
 
 /// Builds a strike for an order, or says why not.
-pub type StrikeFactory =
-    Box<dyn Fn(StrikeOrder) -> Result<StrikeSetup, StrikeSetupError> + Send>;
+pub type StrikeFactory = Box<dyn Fn(StrikeOrder) -> Result<StrikeSetup, StrikeSetupError> + Send>;
 
 /// What the pane is told as the strike goes.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,5 +1,7 @@
 use super::*;
+use crate::strike::sequence::TypedLanding;
 use crate::strike::sequence::TypedLandingError;
+use crate::tui::feeds::vision::TrackPoint;
 use crate::tui::panes::testkit;
 use crate::tui::panes::vision::VisionState;
 
@@ -37,27 +39,30 @@ fn a_fit_predicts_and_the_crossing_closes_the_test() {
     st.on_fit(fit(8.0), &p);
     let cur = st.current.as_ref().unwrap();
     assert!(cur.predicted_t_s.is_some(), "{:?}", cur.prediction_error);
-    st.on_ball(
-        BallEvent::Launched {
-            t_s: 1.0,
-            speed_mps: 8.0,
-            tilt_from_vertical_rad: 0.0,
-            azimuth_rad: 0.0,
-        },
-        false,
-        &p,
+    st.on_ball(BallEvent::Launched { t_s: 1.0 }, false, &p);
+    // The camera sees the ball fall through the zone: the test ends with
+    // the crossing it saw against the one its fit predicted.
+    let launch_t = fit(8.0).launch_t_s;
+    let zone = p.strike.zone_height_m;
+    let mut fx = st.on_detection(TrackPoint {
+        t_s: launch_t + 1.5,
+        height_m: zone + 0.05,
+    });
+    assert!(fx.is_empty(), "{fx:?}");
+    fx = st.on_detection(TrackPoint {
+        t_s: launch_t + 1.52,
+        height_m: zone - 0.05,
+    });
+    assert!(
+        matches!(fx.as_slice(), [Effect::Say(Level::Info, _)]),
+        "{fx:?}"
     );
-    let fx = st.on_ball(
-        BallEvent::Landed {
-            t_s: 3.0,
-            distance_m: 5.0,
-            range_m: 5.0,
-            lateral_m: 0.0,
-        },
-        false,
-        &p,
+    let done = &st.history[0];
+    assert!((done.crossed_t_s.unwrap() - 1.51).abs() < 1e-9, "{done:?}");
+    assert!(
+        (done.crossed_speed_mps.unwrap() - 5.0).abs() < 1e-9,
+        "{done:?}"
     );
-    assert!(matches!(fx.as_slice(), [Effect::Say(Level::Info, _)]));
     assert_eq!(st.history.len(), 1);
     st.update(&Action::ClearHistory, &p, true);
     assert!(st.history.is_empty());
@@ -158,7 +163,7 @@ fn an_unseen_landing_is_asked_for_and_scores_the_strike_as_the_cli_does() {
     assert!(screen.contains("#1"), "{screen}");
     // Out of range: refused, the strike still waits.
     for bad in [-0.5, 100.5, f64::NAN] {
-        let e = st.commit_landing(bad).unwrap_err();
+        let e = st.commit_landing(TypedLanding::range(bad)).unwrap_err();
         assert!(
             matches!(
                 e,
@@ -169,11 +174,15 @@ fn an_unseen_landing_is_asked_for_and_scores_the_strike_as_the_cli_does() {
         assert!(st.strikes.pending_landing.is_some());
     }
     assert_eq!(
-        st.commit_landing(150.0).unwrap_err().to_string(),
+        st.commit_landing(TypedLanding::range(150.0))
+            .unwrap_err()
+            .to_string(),
         "the landing must be a distance in [0, 100] m, got 150"
     );
     // Accepted: the record, its error, the history and the corrections.
-    let fx = st.commit_landing(target_m + 0.12).unwrap();
+    let fx = st
+        .commit_landing(TypedLanding::range(target_m + 0.12))
+        .unwrap();
     assert!(said(&fx, Level::Ok, "+12.0 cm"), "{fx:?}");
     assert!(st.strikes.pending_landing.is_none());
     let r = &st.strikes.history[0];
@@ -192,7 +201,9 @@ fn an_unseen_landing_is_asked_for_and_scores_the_strike_as_the_cli_does() {
     );
     // Nothing waits now.
     assert!(matches!(
-        st.commit_landing(2.0).unwrap().as_slice(),
+        st.commit_landing(TypedLanding::range(2.0))
+            .unwrap()
+            .as_slice(),
         [Effect::Say(Level::Warn, _)]
     ));
     assert_eq!(st.strikes.history.len(), 1);
@@ -215,9 +226,12 @@ fn a_skipped_landing_teaches_nothing() {
     let cx = testkit::ctx(&p);
     let screen = testkit::draw(160, 40, |f, a, t| render(f, a, &st, &v, &cx, t));
     assert!(screen.contains("no landing"), "{screen}");
-    // A seen strike (the simulated rig) is never asked about.
+    // A strike whose ball the camera saw fall past the face (it never
+    // entered `struck`) is never asked about.
     let mut seen = unseen_strike(&p);
-    seen.record.v0_true_mps = Some(8.0);
+    seen.record
+        .states
+        .retain(|(s, _)| *s != crate::strike::sequence::StrikeState::Struck);
     assert!(!seen.record.awaits_typed_landing());
     let fx = st.on_strike(seen);
     assert!(!fx.iter().any(|e| matches!(e, Effect::Input(_))), "{fx:?}");
