@@ -15,6 +15,10 @@ pub struct StrikeReport {
     pub record: StrikeRecord,
     pub learned_corrections: Corrections,
     pub corrections_file: String,
+    /// The simulated world's truth about the strike, for the report only
+    /// (nothing above learned from it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truth: Option<ballstriker::sim::score::StrikeTruth>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub landing_typed_ignored: Option<&'static str>,
     /// The camera the strike saw through, and the frames it handed out.

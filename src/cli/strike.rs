@@ -290,13 +290,18 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         lateral_m: a.lateral_m,
     });
     let mut tape = TapeMeasure::new(p.strike.landing_tape_sigma_m, ctx.seed());
-    let mut seen = StrikeTruth::default();
-    let mut landing = move || match &sim_truth {
-        Some(rx) => {
-            while let Ok(ev) = rx.try_recv() {
-                seen.take(&ev);
+    let seen = std::cell::RefCell::new(StrikeTruth::default());
+    let drain = || {
+        if let Some(rx) = &sim_truth {
+            for ev in rx.try_iter() {
+                seen.borrow_mut().take(&ev);
             }
-            tape.measure(&seen)
+        }
+    };
+    let mut landing = || match &sim_truth {
+        Some(_) => {
+            drain();
+            tape.measure(&seen.borrow())
         }
         None => typed,
     };
@@ -327,6 +332,8 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         log.set_extra("frames_error", json!(e));
     }
     let _ = rig.send(ballstriker::rig::Command::Disarm);
+    drain();
+    let world_truth = sim_truth.is_some().then(|| *seen.borrow());
     let rec = match outcome {
         Ok(r) => r,
         Err(e) => {
@@ -353,6 +360,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         ),
         camera: camera_name,
         camera_frames: camera.frames(),
+        truth: world_truth,
         log: None,
         plot: None,
     };

@@ -407,9 +407,10 @@ fn strike_reports_one_strike_and_learns_from_it() {
         "error_m",
         "lateral_error_m",
         "predicted_strike_time_s",
-        "strike_time_s",
+        "planned_contact_height_m",
+        "contact",
+        "contact_time_s",
         "v0_est_mps",
-        "v0_true_mps",
         "tilt_rad",
         "pan_speed_rad_s",
         "plan_latency_ms",
@@ -456,7 +457,9 @@ fn strike_reports_one_strike_and_learns_from_it() {
     assert_eq!(v["hit"], Value::Bool(true), "{v}");
     assert_eq!(code, Some(0));
     let v0 = v["v0_est_mps"].as_f64().unwrap();
-    let truth = v["v0_true_mps"].as_f64().unwrap();
+    // The world's truth is in the report beside the record (not in it).
+    assert!(v.get("v0_true_mps").is_none(), "{v}");
+    let truth = v["truth"]["v0_true_mps"].as_f64().unwrap();
     assert!((v0 - truth).abs() < 0.01 * truth, "{v0} vs {truth}");
     // The corrections were saved; the next strike starts from them.
     let saved: Value = serde_json::from_str(

@@ -340,10 +340,11 @@ fn plays_pauses_changes_speed_and_seeks_through_the_panes() {
 fn recorded_events_show_and_the_rig_keys_say_read_only() {
     let mut r = Replayer::new();
     r.keys("]]]"); // ×8: 0.8 s a pump
-    r.pump_n(5); // 4 s: the launch and its crossing
+    r.pump_n(5); // 4 s: the launch (a replay has no camera: it ends there)
     let strike = &r.app.state.strike;
     assert_eq!(strike.history.len(), 1, "{strike:?}");
-    assert!(close(strike.history[0].crossed_t_s.unwrap(), 0.6, 1e-9));
+    assert!(strike.history[0].crossed_t_s.is_none(), "{strike:?}");
+    assert!(strike.history[0].launched_t_s.is_some(), "{strike:?}");
     r.pump(); // 4.8 s: the recorded refusal
     assert!(
         r.message().contains("recorded refusal: arming while"),

@@ -64,13 +64,13 @@ fn the_console_asks_for_a_landing_the_rig_cannot_see() {
     let input = app.state.input.clone().expect("the landing prompt opened");
     assert_eq!(input.target, InputTarget::Landing);
     let screen = render_state(&app, &theme, 160, 40);
-    assert!(screen.contains("measured landing (m):"), "{screen}");
+    assert!(screen.contains("landing range[,lateral] (m):"), "{screen}");
     assert!(screen.contains("Esc skips"), "{screen}");
     // Letters and signs do not go in.
-    typed(&mut app, "2a-");
+    typed(&mut app, "2a");
     let input = app.state.input.clone().unwrap();
     assert_eq!(input.buffer, "2");
-    assert!(input.error.unwrap().contains("digits and '.'"));
+    assert!(input.error.unwrap().contains("optionally ','"));
     // Malformed: refused, the prompt stays.
     typed(&mut app, ".1.5");
     key(&mut app, KeyCode::Enter);

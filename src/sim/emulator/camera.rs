@@ -7,6 +7,7 @@
 //! the host sees only the files.
 
 use crate::sim::camera::{BallTruth, Scene};
+use crate::sim::flight::{FlightSeen, SharedFlightLog};
 use crate::sim::score::TruthEvent;
 use crate::sim::world::World;
 use crossbeam_channel::Sender;
@@ -56,10 +57,18 @@ pub(super) struct EmulatorCamera {
     /// The scene every launch is seen against (the background, dirt and
     /// glints do not move between launches), drawn with the first.
     scene: Option<Arc<Scene>>,
+    /// The rig's ball flights, which the camera draws.
+    flights: SharedFlightLog,
 }
 
 impl EmulatorCamera {
-    pub(super) fn new(dir: &Path, world: &World, seed: u64, log_tx: Sender<Value>) -> Self {
+    pub(super) fn new(
+        dir: &Path,
+        world: &World,
+        seed: u64,
+        log_tx: Sender<Value>,
+        flights: SharedFlightLog,
+    ) -> Self {
         Self {
             dir: dir.into(),
             world: Arc::new(world.clone()),
@@ -68,24 +77,20 @@ impl EmulatorCamera {
             watch: None,
             launches: 0,
             scene: None,
+            flights,
         }
     }
 
     /// The world's rig fired a ball at device time `ev.t_s`; `epoch` is
     /// the instant of device time 0.
     pub(super) fn on_launch(&mut self, ev: &TruthEvent, epoch: Instant) {
-        let TruthEvent::Launched {
-            t_s,
-            speed_mps,
-            tilt_from_vertical_rad,
-            azimuth_rad,
-        } = *ev
-        else {
+        let TruthEvent::Launched { t_s, .. } = *ev else {
             return;
         };
         self.stop_watch();
         self.launches += 1;
         let (dir, world, log) = (self.dir.clone(), self.world.clone(), self.log_tx.clone());
+        let flights = self.flights.clone();
         let seed = self.seed ^ self.launches.wrapping_mul(0x9E37_79B9_7F4A_7C15);
         let scene = self
             .scene
@@ -98,8 +103,7 @@ impl EmulatorCamera {
             .spawn(move || {
                 // Not at the board's real-time priority, which it inherits
                 // (`watch` lowers its own and its publisher's).
-                let launch = (t_s, speed_mps, tilt_from_vertical_rad, azimuth_rad);
-                if let Err(e) = watch(&dir, &world, (seed, &scene), launch, epoch, &log, &st) {
+                if let Err(e) = watch(&dir, &world, (seed, &scene), (t_s, &flights), epoch, &log, &st) {
                     let _ = log.send(json!({"event": "camera_error", "detail": e}));
                 }
             });
@@ -152,16 +156,17 @@ fn watch(
     dir: &Path,
     world: &World,
     (seed, scene): (u64, &Scene),
-    (t_s, speed_mps, tilt_rad, azimuth_rad): (f64, f64, f64, f64),
+    (t_s, flights): (f64, &SharedFlightLog),
     epoch: Instant,
     log: &Sender<Value>,
     stop: &Arc<AtomicBool>,
 ) -> Result<(), String> {
-    let launch = world
-        .launch_seen_by_camera(t_s, speed_mps, tilt_rad, azimuth_rad)
-        .map_err(|e| e.to_string())?;
-    let end_s = (launch.landing_time_s() + 0.1).min(t_s + AFTER_LAUNCH_S);
-    let truth: Arc<dyn BallTruth> = Arc::new(launch);
+    let id = flights
+        .flight_at(t_s)
+        .ok_or_else(|| format!("the rig flew no ball at {t_s:.3} s"))?;
+    let end_s = t_s + AFTER_LAUNCH_S;
+    let truth: Arc<dyn BallTruth> =
+        Arc::new(FlightSeen::new(flights.clone(), id, world.physics()));
     let cam = world
         .sim_camera_in_scene(truth, u64::MAX, seed, scene)
         .map_err(|e| e.to_string())?;
@@ -196,6 +201,14 @@ fn watch(
                     let (mut render_s, mut write_s, mut n) = (0.0, 0.0, 0u64);
                     let mut index = first + lane;
                     while index <= last && !stop.load(Ordering::Relaxed) {
+                        // Not before the rig has flown the ball past the
+                        // frame's exposure (it is published a latency later).
+                        if !cam
+                            .truth()
+                            .wait_known(cam.exposure_end_s(index), Duration::from_millis(20))
+                        {
+                            continue;
+                        }
                         let t0 = Instant::now();
                         let out = cam.render(index).map_err(|e| e.to_string()).and_then(
                             |(img, t_host_s)| {

@@ -234,8 +234,6 @@ pub fn run(
         }
     }
     let (camera_log_tx, camera_log_rx) = crossbeam_channel::unbounded::<serde_json::Value>();
-    let camera =
-        camera_dir.map(|d| camera::EmulatorCamera::new(d, world, opts.seed, camera_log_tx));
     // Before the loop's thread starts, so that it inherits the priority.
     let realtime_priority = crate::rig::link::request_realtime_priority(20);
     let rig = SimRig::with_world(
@@ -246,6 +244,9 @@ pub fn run(
             ..SimOptions::realtime(opts.seed)
         },
     )?;
+    // The camera draws the ball the rig flies.
+    let camera = camera_dir
+        .map(|d| camera::EmulatorCamera::new(d, world, opts.seed, camera_log_tx, rig.flights()));
     let watchdog_trip_s = opts.watchdog_s - WATCHDOG_MARGIN_S;
     rig.send(Command::SetWatchdog {
         timeout_s: watchdog_trip_s,

@@ -40,7 +40,7 @@ impl App {
             Action::InputChar(c) => {
                 if let Some(i) = &mut s.input {
                     if i.target == InputTarget::Landing && !landing_char(c) {
-                        i.error = Some(format!("'{c}': the landing takes digits and '.' (metres)"));
+                        i.error = Some(format!("'{c}': the landing takes the range in metres, then optionally ',' and the lateral offset"));
                     } else {
                         if i.buffer.len() < MAX_INPUT_CHARS {
                             i.buffer.push(c);

@@ -14,7 +14,7 @@ use crate::tui::effect::{Effect, InputTarget, Level, TextInput};
 /// What the prompt's entry box says it is for, and its keys.
 pub const LANDING_PROMPT: &str = "landing range[,lateral] (m): ";
 pub const LANDING_KEYS: &str =
-    "range along the target line from the launch point, then optionally ',' and the offset across it (+ away from the pan axis); Enter accepts, Esc skips (the strike then teaches nothing)";
+    "Enter accepts, Esc skips (the strike then teaches nothing); the range from the launch point along the target line, then optionally ',' and the offset across it (+ away from the pan axis)";
 
 /// May `c` be typed into the landing prompt?
 pub fn landing_char(c: char) -> bool {

@@ -272,6 +272,10 @@ impl StrikeState {
         };
         let BallEvent::Launched { t_s } = b;
         cur.launched_t_s = Some(t_s);
+        if recorded {
+            // A replay has no camera: the recorded launch is all there is.
+            cur.landed = true;
+        }
         self.finish_if_done()
     }
 

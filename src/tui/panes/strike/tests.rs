@@ -149,7 +149,7 @@ fn an_unseen_landing_is_asked_for_and_scores_the_strike_as_the_cli_does() {
             if i.target == InputTarget::Landing && i.buffer.is_empty())),
         "{fx:?}"
     );
-    assert!(said(&fx, Level::Warn, "cannot see the landing"), "{fx:?}");
+    assert!(said(&fx, Level::Warn, "measure the landing"), "{fx:?}");
     assert_eq!(fx.first(), Some(&Effect::Rig(Command::Disarm)), "{fx:?}");
     // Not learned from, not in the history, until answered; no new strike.
     assert!(st.strikes.history.is_empty());
