@@ -6,6 +6,7 @@ mod support;
 
 mod bad_inputs;
 mod cli;
+mod contract;
 mod control;
 mod export;
 mod ident;

@@ -419,6 +419,7 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
         feedback: !a.no_feedback,
         learn_strikes: a.learn_strikes,
         cameras: a.cameras,
+        poison_truth: false,
     };
     let report = monte_carlo(p, ctx.world()?, &opts, &signalled)?;
     let mut log = start_log(

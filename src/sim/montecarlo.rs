@@ -7,7 +7,7 @@
 use crate::profile::Profile;
 use crate::rig::Rig;
 use crate::sim::rig::{SimOptions, SimRig};
-use crate::sim::score::{StrikeTruth, TapeMeasure};
+use crate::sim::score::{StrikeTruth, TapeMeasure, TruthEvent};
 use crate::sim::strike_camera::{
     DetectorFigures, DualSimStrikeCamera, SharedDetectorCache, SimStrikeCamera, StrikeDetector,
 };
@@ -36,6 +36,11 @@ pub struct MonteCarloOptions {
     /// 1: the profile's camera; 2: also `[camera2]`, whose radial reading
     /// the planner uses.
     pub cameras: u32,
+    /// A check of the observation contract (tests): every fact of the
+    /// world's truth channel is replaced by NaN before the scorer takes it,
+    /// but for the landing the technician measures (a lab's own reading).
+    /// Nothing a strike plans or learns may change.
+    pub poison_truth: bool,
 }
 
 fn rms(v: &[f64]) -> Option<f64> {
@@ -211,7 +216,14 @@ pub fn monte_carlo(
         };
         let seq = Sequence::new(p, cfg, o.target_m, corrections)?;
         let mut tape = TapeMeasure::new(p.strike.landing_tape_sigma_m, seed);
-        let (rec, truth) = strike_scored(&mut rig, camera.as_mut(), seq, &mut tape, stop)?;
+        let (rec, truth) = strike_scored(
+            &mut rig,
+            camera.as_mut(),
+            seq,
+            &mut tape,
+            o.poison_truth,
+            stop,
+        )?;
         frames += camera.frames();
         if o.feedback {
             feedback.learn(&rec);
@@ -249,8 +261,12 @@ pub fn strike_scored(
     camera: &mut dyn StrikeCamera,
     seq: Sequence,
     tape: &mut TapeMeasure,
+    poison: bool,
     stop: &dyn Fn() -> bool,
 ) -> Result<(StrikeRecord, StrikeTruth), StrikeError> {
+    let take = |truth: &mut StrikeTruth, ev: TruthEvent| {
+        truth.take(&if poison { ev.poisoned() } else { ev })
+    };
     let truth_rx = rig.truth_events();
     let mut truth = StrikeTruth::default();
     let mut d = StrikeDriver::new(seq);
@@ -262,7 +278,7 @@ pub fn strike_scored(
         let landing = if d.seq.awaits_landing() { typed } else { None };
         let done = d.step(rig, camera, landing)?;
         while let Ok(ev) = truth_rx.try_recv() {
-            truth.take(&ev);
+            take(&mut truth, ev);
         }
         if typed.is_none() {
             typed = tape.measure(&truth);
@@ -276,7 +292,7 @@ pub fn strike_scored(
         for _ in 0..250 {
             rig.run_for(WAIT_STEP_S)?;
             while let Ok(ev) = truth_rx.try_recv() {
-                truth.take(&ev);
+                take(&mut truth, ev);
             }
             if truth.radial_offset_m.is_some() {
                 break;

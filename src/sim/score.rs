@@ -53,6 +53,44 @@ pub enum TruthEvent {
 }
 
 impl TruthEvent {
+    /// The same fact with every value NaN but for a landing's range and
+    /// offset (what a technician measures), and its kind: for checking
+    /// that nothing but the measured landing reaches a plan.
+    pub fn poisoned(self) -> Self {
+        let n = f64::NAN;
+        match self {
+            TruthEvent::Launched { .. } => TruthEvent::Launched {
+                t_s: n,
+                speed_mps: n,
+                tilt_from_vertical_rad: n,
+                azimuth_rad: n,
+            },
+            TruthEvent::CrossedZone { .. } => TruthEvent::CrossedZone {
+                t_s: n,
+                speed_mps: n,
+                radial_offset_m: n,
+                swing_offset_m: n,
+            },
+            TruthEvent::Struck { .. } => TruthEvent::Struck {
+                t_s: n,
+                paddle_speed_mps: n,
+                ball_speed_mps: n,
+                face_offset_m: n,
+                height_m: n,
+                radial_offset_m: n,
+                swing_offset_m: n,
+            },
+            TruthEvent::Landed {
+                range_m, lateral_m, ..
+            } => TruthEvent::Landed {
+                t_s: n,
+                distance_m: n,
+                range_m,
+                lateral_m,
+            },
+        }
+    }
+
     pub fn t_s(&self) -> f64 {
         match *self {
             TruthEvent::Launched { t_s, .. }

@@ -791,6 +791,7 @@ mod strike {
             feedback: true,
             learn_strikes: 1,
             cameras: 1,
+            poison_truth: false,
         };
         let a = monte_carlo(&p, world.clone(), &o, &|| false).unwrap();
         let b = monte_carlo(&p, world, &o, &|| false).unwrap();
@@ -829,7 +830,139 @@ mod strike {
             feedback: true,
             learn_strikes: 10,
             cameras,
+            poison_truth: false,
         }
+    }
+
+    /// The observation contract: with every fact of the world's truth
+    /// poisoned (NaN) but the landings the technician measures, every
+    /// plan, observed contact and learned correction of a run is
+    /// bit-identical, rendered or not, one camera or two. Only the scores change.
+    #[test]
+    fn poisoned_truth_changes_no_plan_and_no_correction() {
+        let p = prof(&[]);
+        let world = perturbed_world();
+        for (cameras, render) in [(1, false), (2, false), (1, true)] {
+            let o = MonteCarloOptions {
+                render,
+                ..mc(cameras, if render { 6 } else { 16 }, 4)
+            };
+            let clean = monte_carlo(&p, world.clone(), &o, &|| false).unwrap();
+            let poisoned = monte_carlo(
+                &p,
+                world.clone(),
+                &MonteCarloOptions {
+                    poison_truth: true,
+                    ..o
+                },
+                &|| false,
+            )
+            .unwrap();
+            let seen = |r: &ballstriker::sim::montecarlo::MonteCarloReport| {
+                r.strikes
+                    .iter()
+                    .map(|s| {
+                        // Every field the strike itself wrote, as JSON
+                        // (NaN-safe: a bit-identical run prints the same),
+                        // but the wall time its plan took.
+                        let mut r = s.record.clone();
+                        r.plan_latency_ms = None;
+                        serde_json::to_string(&r).unwrap()
+                    })
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(seen(&clean), seen(&poisoned), "cameras {cameras}");
+            assert_eq!(
+                serde_json::to_string(&clean.corrections).unwrap(),
+                serde_json::to_string(&poisoned.corrections).unwrap()
+            );
+            // The poison did reach the scores (or the test proves nothing).
+            assert!(clean.timing_error_rms_ms.is_some_and(f64::is_finite));
+            assert!(
+                poisoned.timing_error_rms_ms.is_none_or(f64::is_nan),
+                "{:?}",
+                poisoned.timing_error_rms_ms
+            );
+        }
+    }
+
+    /// The contact the camera sees (the outgoing track meeting the incoming
+    /// one) against the world's: on the exact world the profile's camera
+    /// latency is the world's, so the estimate is unbiased to a millisecond.
+    #[test]
+    fn the_observed_contact_matches_the_worlds() {
+        let p = prof(&[]);
+        let world = Arc::new(World::exact(&p));
+        let r = monte_carlo(&p, world, &mc(1, 30, 6), &|| false).unwrap();
+        let struck = r.strikes.iter().filter(|s| s.truth.struck).count() as u32;
+        assert!(struck >= 20, "{struck} struck");
+        assert!(
+            r.contacts_observed + 1 >= struck,
+            "{} of {struck} contacts seen",
+            r.contacts_observed
+        );
+        let e = r.contact_estimate_error_ms.unwrap();
+        eprintln!("contact estimate against the world's: {e:?}");
+        assert!(e.mean.abs() < 1.0 && e.sigma < 2.0, "{e:?}");
+        for s in &r.strikes {
+            if let (Some(c), Some(h)) = (s.record.contact, s.truth.contact_height_m) {
+                // Within what a millisecond's timing and the ball's
+                // distance off the camera's plane leave.
+                assert!((c.height_m - h).abs() < 0.02, "{c:?} vs {h}");
+                // A struck ball leaves the face: away along the swing, upwards.
+                assert!(
+                    c.exit_up_mps > 0.5 && c.exit_across_mps.abs() > 0.5,
+                    "{c:?}"
+                );
+            }
+        }
+        // A ball the paddle missed is never seen leaving a face.
+        for s in r.strikes.iter().filter(|s| !s.truth.struck) {
+            assert!(s.record.contact.is_none(), "{:?}", s.record);
+        }
+    }
+
+    /// A landing typed with its lateral offset reaches the record and the
+    /// feedback: the distance error is the straight distance's, and a
+    /// square strike's lateral error turns the learned strike angle.
+    #[test]
+    fn a_typed_lateral_value_reaches_the_feedback() {
+        use ballstriker::strike::run::Feedback;
+        use ballstriker::strike::sequence::TypedLanding;
+        let (p, mut rig, mut cam, mut d) = setup(&[], 1);
+        let typed = TypedLanding {
+            range_m: 1.9,
+            lateral_m: Some(0.3),
+        };
+        let mut given = false;
+        while !d
+            .step(&mut rig, &mut cam, d.seq.awaits_landing().then_some(typed))
+            .unwrap()
+        {
+            given |= d.seq.awaits_landing();
+        }
+        assert!(
+            given,
+            "the strike never awaited its landing: {:?}",
+            d.seq.record()
+        );
+        let mut r = d.seq.record().clone();
+        assert_eq!(r.lateral_error_m, Some(0.3), "{r:?}");
+        let distance = 1.9f64.hypot(0.3);
+        assert!((r.landing_m.unwrap() - distance).abs() < 1e-12, "{r:?}");
+        assert!((r.error_m.unwrap() - (distance - 2.0)).abs() < 1e-12);
+        // Met square at the strike angle: the lateral error is learned.
+        if let Some(plan) = r.plan.as_mut() {
+            plan.strike_angle_rad = p.strike.pan_strike_angle_rad;
+        }
+        let mut fb = Feedback::for_profile(&p);
+        fb.learn(&r);
+        let want = p.strike.feedback_gain * 0.3 / 2.0;
+        assert!(
+            (fb.corrections.strike_angle_rad - want).abs() < 1e-12,
+            "{:?}",
+            fb.corrections
+        );
     }
 
     #[test]
@@ -957,6 +1090,7 @@ mod strike {
             feedback: true,
             learn_strikes: 1,
             cameras: 1,
+            poison_truth: false,
         };
         let fixed = monte_carlo(&p, world.clone(), &o(StrikeDetector::Fixed), &|| false).unwrap();
         assert_eq!(

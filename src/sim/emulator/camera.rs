@@ -103,7 +103,15 @@ impl EmulatorCamera {
             .spawn(move || {
                 // Not at the board's real-time priority, which it inherits
                 // (`watch` lowers its own and its publisher's).
-                if let Err(e) = watch(&dir, &world, (seed, &scene), (t_s, &flights), epoch, &log, &st) {
+                if let Err(e) = watch(
+                    &dir,
+                    &world,
+                    (seed, &scene),
+                    (t_s, &flights),
+                    epoch,
+                    &log,
+                    &st,
+                ) {
                     let _ = log.send(json!({"event": "camera_error", "detail": e}));
                 }
             });
@@ -165,8 +173,7 @@ fn watch(
         .flight_at(t_s)
         .ok_or_else(|| format!("the rig flew no ball at {t_s:.3} s"))?;
     let end_s = t_s + AFTER_LAUNCH_S;
-    let truth: Arc<dyn BallTruth> =
-        Arc::new(FlightSeen::new(flights.clone(), id, world.physics()));
+    let truth: Arc<dyn BallTruth> = Arc::new(FlightSeen::new(flights.clone(), id, world.physics()));
     let cam = world
         .sim_camera_in_scene(truth, u64::MAX, seed, scene)
         .map_err(|e| e.to_string())?;

@@ -137,6 +137,31 @@ fn said(fx: &[Effect], level: Level, part: &str) -> bool {
 }
 
 #[test]
+fn a_launch_test_the_camera_lost_ends_and_the_next_one_starts() {
+    let p = testkit::profile();
+    let mut st = StrikeState::new(&p);
+    st.update(&Action::Launch, &p, true);
+    st.on_ball(BallEvent::Launched { t_s: 1.0 }, false, &p);
+    // No crossing seen: a second launch at once is refused…
+    let fx = st.update(&Action::Launch, &p, true);
+    assert!(said(&fx, Level::Warn, "still in flight"), "{fx:?}");
+    // …but once the first is older than the camera could take, it ended.
+    let cur = st.current.as_mut().unwrap();
+    cur.started = Some(
+        std::time::Instant::now() - std::time::Duration::from_secs_f64(LAUNCH_TEST_LOST_S + 1.0),
+    );
+    let fx = st.update(&Action::Launch, &p, true);
+    assert!(
+        fx.iter()
+            .any(|e| matches!(e, Effect::Rig(Command::Launch { .. }))),
+        "{fx:?}"
+    );
+    assert_eq!(st.history.len(), 1);
+    assert!(st.history[0].landed && st.history[0].crossed_t_s.is_none());
+    assert_eq!(st.current.as_ref().unwrap().number, 2);
+}
+
+#[test]
 fn an_unseen_landing_is_asked_for_and_scores_the_strike_as_the_cli_does() {
     let p = testkit::profile();
     let mut st = StrikeState::new(&p);
