@@ -339,6 +339,15 @@ pub struct Camera {
     /// Frames a webcam's driver may queue (1: the newest frame is processed).
     #[serde(default = "default_buffer_frames")]
     pub buffer_frames: u32,
+    /// A live camera folder (`--camera-dir`) is held to this many of the
+    /// frames taken from it: older taken frames are removed (0: each one
+    /// as soon as it is read). Files there before it opened are left.
+    #[serde(default = "default_folder_keep_frames")]
+    pub folder_keep_frames: u32,
+}
+
+fn default_folder_keep_frames() -> u32 {
+    300
 }
 
 fn default_frame_rate_tolerance() -> f64 {

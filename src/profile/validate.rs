@@ -707,6 +707,12 @@ fn check_camera(name: &str, c: &Camera) -> Check {
             format!("must be 1..32, got {}", c.buffer_frames),
         ));
     }
+    if c.folder_keep_frames > 1_000_000 {
+        return Err((
+            k("folder_keep_frames"),
+            format!("must be 0..1000000, got {}", c.folder_keep_frames),
+        ));
+    }
     if c.dirt_specks > 100_000 {
         return Err((
             k("dirt_specks"),

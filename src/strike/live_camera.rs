@@ -114,6 +114,10 @@ pub struct LiveFolderSource {
     stop: Arc<AtomicBool>,
     /// Files listed that could not be read as an image (skipped).
     pub unreadable: Arc<AtomicU64>,
+    /// Frames taken (read or skipped), oldest first, and how many of them
+    /// stay in the folder (None: all).
+    taken: VecDeque<PathBuf>,
+    keep: Option<usize>,
 }
 
 impl LiveFolderSource {
@@ -140,11 +144,42 @@ impl LiveFolderSource {
             latency_s,
             stop,
             unreadable: Arc::new(AtomicU64::new(0)),
+            taken: VecDeque::new(),
+            keep: None,
         };
         for name in s.list()? {
             s.seen.insert(name);
         }
         Ok(s)
+    }
+
+    /// Hold the folder to the last `frames` taken from it: older ones are
+    /// removed once read (0: each as soon as it is read).
+    pub fn keeping(mut self, frames: usize) -> Self {
+        self.keep = Some(frames);
+        self
+    }
+
+    /// A frame was taken: remove those past the ones to keep.
+    fn took(&mut self, path: PathBuf) {
+        let Some(keep) = self.keep else { return };
+        self.taken.push_back(path);
+        while self.taken.len() > keep {
+            let Some(old) = self.taken.pop_front() else {
+                break;
+            };
+            match std::fs::remove_file(&old) {
+                Ok(()) => {
+                    if let Some(name) = old.file_name() {
+                        self.seen.remove(name);
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => {
+                    tracing::warn!("live camera folder: cannot remove {}: {e}", old.display())
+                }
+            }
+        }
     }
 
     fn list(&self) -> Result<Vec<OsString>, VisionError> {
@@ -196,7 +231,9 @@ impl FrameSource for LiveFolderSource {
                 return Ok(None);
             }
             while let Some((path, index, t_s)) = self.queue.pop_front() {
-                match read_image(&path) {
+                let read = read_image(&path);
+                self.took(path.clone());
+                match read {
                     Ok(image) => return Ok(Some(Frame { image, t_s, index })),
                     // Removed or not an image: a lost frame, not the end.
                     Err(e) => {
@@ -289,7 +326,8 @@ impl LiveStrikeCamera {
         // Each source's stamps as CLOCK_MONOTONIC seconds of the capture.
         let (source, epoch_s): (Box<dyn FrameSource>, f64) = match &input {
             LiveInput::Folder(dir) => {
-                let s = LiveFolderSource::open(dir, latency_s, stop.clone())?;
+                let s = LiveFolderSource::open(dir, latency_s, stop.clone())?
+                    .keeping(p.camera.folder_keep_frames as usize);
                 unreadable = Some(s.unreadable.clone());
                 (Box::new(s), 0.0)
             }
@@ -454,6 +492,41 @@ mod tests {
         assert_eq!(trailing_number("f0000123.ppm"), Some(123));
         assert_eq!(trailing_number("frame.png"), None);
         assert_eq!(trailing_number("cam2-7.pgm"), Some(7));
+    }
+
+    #[test]
+    fn a_live_folder_is_held_to_the_frames_it_keeps() {
+        let dir = tempfile::tempdir().unwrap();
+        let img = opencv::core::Mat::new_rows_cols_with_default(
+            4,
+            6,
+            opencv::core::CV_8UC3,
+            opencv::core::Scalar::all(90.0),
+        )
+        .unwrap();
+        let write = |name: &str| {
+            let path = dir.path().join(name);
+            opencv::imgcodecs::imwrite(path.to_str().unwrap(), &img, &opencv::core::Vector::new())
+                .unwrap();
+        };
+        // There before it opened: never taken, never removed.
+        write("f0000000.ppm");
+        let stop = Arc::new(AtomicBool::new(false));
+        let mut src = LiveFolderSource::open(dir.path(), 0.0, stop)
+            .unwrap()
+            .keeping(2);
+        for i in 1..=5 {
+            write(&format!("f{i:07}.ppm"));
+        }
+        for want in 1..=5 {
+            assert_eq!(src.next_frame().unwrap().unwrap().index, want);
+        }
+        let mut left: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, ["f0000000.ppm", "f0000004.ppm", "f0000005.ppm"]);
     }
 
     #[test]
