@@ -93,6 +93,12 @@ pub struct SimStrikeArgs {
     /// Strikes counted as the learning phase (not in the after-feedback RMS).
     #[arg(long, default_value_t = 20, allow_negative_numbers = true, value_parser = super::parse_u32)]
     pub learn_strikes: u32,
+    /// Stall the host's strike thread this long (ms) at a random moment of
+    /// each strike, with the board's 20 ms watchdog set: a swing committed
+    /// to the rig runs to its end; a stall before the commit aborts the
+    /// strike at zero torque.
+    #[arg(long, value_name = "MS", allow_negative_numbers = true)]
+    pub host_stall_ms: Option<f64>,
 }
 
 fn target(ctx: &Ctx, t: Option<f64>) -> anyhow::Result<f64> {
@@ -402,6 +408,11 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
     if !ctx.is_sim() {
         bail!("sim strike runs on the simulated rig only (--rig sim)");
     }
+    if let Some(ms) = a.host_stall_ms {
+        if !(ms.is_finite() && (0.0..=10_000.0).contains(&ms)) {
+            bail!("--host-stall-ms must be within [0, 10000] ms, got {ms}");
+        }
+    }
     let mut planner = Planner::from_profile(p).map_err(unreachable_error)?;
     if a.cameras == 2 {
         planner = planner.with_radial_measured();
@@ -420,6 +431,7 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
         learn_strikes: a.learn_strikes,
         cameras: a.cameras,
         poison_truth: false,
+        host_stall_ms: a.host_stall_ms,
     };
     let report = monte_carlo(p, ctx.world()?, &opts, &signalled)?;
     let mut log = start_log(

@@ -57,6 +57,45 @@ pub struct StrikePlan {
     pub rest_position_rad: f64,
 }
 
+impl StrikePlan {
+    /// The same swing with the way back to `home_rad` after it: a
+    /// minimum-jerk segment from where the swing stops, as fast as the
+    /// limits allow (with a fifth to spare). The loop then runs the whole
+    /// motion to its end on its own: a host that stalls after committing a
+    /// swing still finds the paddle back at rest. Unchanged when the
+    /// trajectory has no segment left.
+    pub fn returning_to(mut self, home_rad: f64, lim: &Limits) -> Self {
+        let Trajectory::Piecewise { segments, count } = &mut self.trajectory else {
+            return self;
+        };
+        // A last segment of no length only holds its point (as the end of
+        // any trajectory is held): the way back takes its place.
+        if *count > 1 && segments[*count - 1].duration_s == 0.0 {
+            *count -= 1;
+        }
+        if *count >= MAX_SEGMENTS || !home_rad.is_finite() {
+            return self;
+        }
+        let d = (home_rad - self.rest_position_rad).abs();
+        // A quintic rest-to-rest move peaks at 1.875·d/T in velocity and
+        // 5.774·d/T² in acceleration.
+        let t = (1.875 * d / lim.velocity_max_rad_s)
+            .max((5.774 * d / lim.accel_max_rad_s2).sqrt())
+            .max(0.05)
+            * 1.2;
+        segments[*count] = Quintic::join(
+            self.rest_s,
+            t,
+            [self.rest_position_rad, 0.0, 0.0],
+            [home_rad, 0.0, 0.0],
+        );
+        *count += 1;
+        self.rest_s += t;
+        self.rest_position_rad = home_rad;
+        self
+    }
+}
+
 fn peaks(segs: &[Quintic]) -> (f64, f64) {
     let mut vmax: f64 = 0.0;
     let mut amax: f64 = 0.0;
@@ -235,6 +274,30 @@ mod tests {
         let end = p.trajectory.sample(p.rest_s + 1.0);
         assert!(end.velocity_rad_s.abs() < 1e-9);
         assert!(p.peak_velocity_rad_s <= LIM.velocity_max_rad_s);
+    }
+
+    #[test]
+    fn a_swing_returning_home_ends_at_rest_there_within_the_limits() {
+        let p = plan_strike(-1.0, 0.0, 0.6, 5.0, &LIM).unwrap();
+        let stop = p.rest_position_rad;
+        let r = p.clone().returning_to(-1.0, &LIM);
+        // The swing itself is unchanged.
+        for t in [0.0, 0.3, 0.6, p.rest_s - 1e-6] {
+            assert_eq!(r.trajectory.sample(t), p.trajectory.sample(t));
+        }
+        assert!(r.rest_s > p.rest_s);
+        let end = r.trajectory.sample(r.rest_s + 0.5);
+        assert!((end.position_rad + 1.0).abs() < 1e-9 && end.velocity_rad_s.abs() < 1e-9);
+        let mut t = p.rest_s;
+        while t < r.rest_s {
+            let s = r.trajectory.sample(t);
+            assert!(s.velocity_rad_s.abs() <= LIM.velocity_max_rad_s);
+            assert!(
+                s.accel_rad_s2.abs() <= LIM.accel_max_rad_s2 + 1e-9,
+                "{s:?} from {stop}"
+            );
+            t += 1e-3;
+        }
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! it); the truth reaches only the scoring here.
 
 use crate::profile::Profile;
-use crate::rig::Rig;
+use crate::rig::{Rig, Telemetry};
 use crate::sim::rig::{SimOptions, SimRig};
 use crate::sim::score::{StrikeTruth, TapeMeasure, TruthEvent};
 use crate::sim::strike_camera::{
@@ -41,6 +41,46 @@ pub struct MonteCarloOptions {
     /// but for the landing the technician measures (a lab's own reading).
     /// Nothing a strike plans or learns may change.
     pub poison_truth: bool,
+    /// Stall the host this long at a random moment of each strike (its
+    /// strike thread grants the rig time with no heartbeat), with the
+    /// board's 20 ms watchdog set, ms.
+    pub host_stall_ms: Option<f64>,
+}
+
+/// The watchdog a board keeps (the emulator's default), set for strikes
+/// with injected host stalls, s.
+pub const BOARD_WATCHDOG_S: f64 = 0.02;
+
+/// Where in a strike an injected stall may fall: this long after its
+/// start, at most (the face set, the launch, the tracking and the swing
+/// all lie within it), s.
+const STALL_WINDOW_S: f64 = 2.0;
+
+/// One injected host stall and what it did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HostStall {
+    /// Strike number (from 0), and when in it the stall began (rig time
+    /// since the strike's start), s; how long it lasted, ms.
+    pub strike: usize,
+    pub at_s: f64,
+    pub duration_ms: f64,
+    /// The sequence's state when it began.
+    pub state: &'static str,
+    /// After the swing was committed to the rig (planned, swinging or later).
+    pub after_commit: bool,
+    /// The rig's watchdog tripped on it.
+    pub watchdog_tripped: bool,
+    /// How the strike ended: "struck", "aborted: REASON", "missed", ….
+    pub outcome: String,
+}
+
+/// How [`strike_scored`] scores a strike.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ScoreOptions {
+    /// See [`MonteCarloOptions::poison_truth`].
+    pub poison_truth: bool,
+    /// A host stall: when after the strike's start, and how long, s.
+    pub stall: Option<(f64, f64)>,
 }
 
 fn rms(v: &[f64]) -> Option<f64> {
@@ -99,6 +139,10 @@ pub struct MonteCarloReport {
     /// (`camera`, `camera2`); empty without rendering.
     pub detector_measured: BTreeMap<&'static str, DetectorFigures>,
     pub wall_s: f64,
+    /// Strikes the rig's watchdog aborted.
+    pub watchdog_trips: u32,
+    /// Each injected host stall (`--host-stall-ms`), and what it did.
+    pub host_stalls: Vec<HostStall>,
     /// Each strike's record and its truth (the commands report them one by one).
     #[serde(skip)]
     pub strikes: Vec<ScoredStrike>,
@@ -171,6 +215,7 @@ pub fn monte_carlo(
         ..SequenceConfig::from_profile(p)
     };
     let mut strikes = Vec::with_capacity(o.launches as usize);
+    let mut stalls = Vec::new();
     let mut frames = 0;
     let caches = [
         SharedDetectorCache::default(),
@@ -216,14 +261,26 @@ pub fn monte_carlo(
         };
         let seq = Sequence::new(p, cfg, o.target_m, corrections)?;
         let mut tape = TapeMeasure::new(p.strike.landing_tape_sigma_m, seed);
-        let (rec, truth) = strike_scored(
-            &mut rig,
-            camera.as_mut(),
-            seq,
-            &mut tape,
-            o.poison_truth,
-            stop,
-        )?;
+        let stall = o.host_stall_ms.map(|ms| {
+            // Its own stream: the strikes' other draws do not move.
+            let u = (seed.wrapping_mul(0xD1B5_4A32_D192_ED03) >> 11) as f64 / (1u64 << 53) as f64;
+            (u * STALL_WINDOW_S, ms * 1e-3)
+        });
+        if stall.is_some() {
+            rig.send(crate::rig::Command::SetWatchdog {
+                timeout_s: BOARD_WATCHDOG_S,
+            })?;
+        }
+        let so = ScoreOptions {
+            poison_truth: o.poison_truth,
+            stall,
+        };
+        let (rec, truth, stalled) =
+            strike_scored(&mut rig, camera.as_mut(), seq, &mut tape, so, stop)?;
+        if let Some(mut h) = stalled {
+            h.strike = strikes.len();
+            stalls.push(h);
+        }
         frames += camera.frames();
         if o.feedback {
             feedback.learn(&rec);
@@ -245,6 +302,14 @@ pub fn monte_carlo(
             report.detector_measured.insert(name, f);
         }
     }
+    report.watchdog_trips = report
+        .strikes
+        .iter()
+        .filter(|s| {
+            matches!(&s.record.abort_reason, Some(AbortReason::Trip(t)) if t.contains("watchdog"))
+        })
+        .count() as u32;
+    report.host_stalls = stalls;
     Ok(report)
 }
 
@@ -256,14 +321,21 @@ pub fn monte_carlo(
 /// the face, a swing that could not be planned) still counts against the
 /// hit rate if the ball was within reach, so the disarmed rig is run on
 /// until the world's ball crosses the zone (or 5 s of rig time pass).
+///
+/// With a stall in `so`, the host's strike thread stops that far into
+/// the strike for that long: rig time passes with no heartbeat.
 pub fn strike_scored(
     rig: &mut SimRig,
     camera: &mut dyn StrikeCamera,
     seq: Sequence,
     tape: &mut TapeMeasure,
-    poison: bool,
+    so: ScoreOptions,
     stop: &dyn Fn() -> bool,
-) -> Result<(StrikeRecord, StrikeTruth), StrikeError> {
+) -> Result<(StrikeRecord, StrikeTruth, Option<HostStall>), StrikeError> {
+    let poison = so.poison_truth;
+    let start_s = rig.now_s();
+    let mut stall = so.stall;
+    let mut stalled: Option<HostStall> = None;
     let take = |truth: &mut StrikeTruth, ev: TruthEvent| {
         truth.take(&if poison { ev.poisoned() } else { ev })
     };
@@ -276,6 +348,37 @@ pub fn strike_scored(
             d.abort(rig, AbortReason::Interrupted)?;
         }
         let landing = if d.seq.awaits_landing() { typed } else { None };
+        if let Some((at_s, dur_s)) = stall.filter(|(at, _)| rig.now_s() - start_s >= *at) {
+            stall = None;
+            let state = d.seq.state();
+            let after_commit = matches!(
+                state,
+                crate::strike::sequence::StrikeState::Planned
+                    | crate::strike::sequence::StrikeState::Swinging
+                    | crate::strike::sequence::StrikeState::Struck
+            );
+            // The host hangs: its telemetry waits for it (handed to the
+            // sequence when it wakes, as a serial link's buffer would).
+            let mut tel = rig.run_silent_for(dur_s)?;
+            let tripped = tel.iter().any(|t| {
+                matches!(t, Telemetry::Trip(tr) if tr.reason == crate::rig::TripReason::Watchdog)
+            });
+            let now = rig.now_s();
+            for t in tel.drain(..) {
+                for c in crate::strike::run::feed_telemetry(&mut d.seq, camera, &t, now)? {
+                    rig.send(c)?;
+                }
+            }
+            stalled = Some(HostStall {
+                strike: 0,
+                at_s,
+                duration_ms: dur_s * 1e3,
+                state: state.name(),
+                after_commit,
+                watchdog_tripped: tripped,
+                outcome: String::new(),
+            });
+        }
         let done = d.step(rig, camera, landing)?;
         while let Ok(ev) = truth_rx.try_recv() {
             take(&mut truth, ev);
@@ -288,6 +391,13 @@ pub fn strike_scored(
         }
     }
     let rec = d.seq.into_record();
+    if let Some(h) = stalled.as_mut() {
+        h.outcome = match (&rec.abort_reason, truth.struck) {
+            (Some(r), _) => format!("aborted: {}", r.describe()),
+            (None, true) => "struck".into(),
+            (None, false) => "missed".into(),
+        };
+    }
     if truth.radial_offset_m.is_none() && rec.abort_reason.is_some() {
         for _ in 0..250 {
             rig.run_for(WAIT_STEP_S)?;
@@ -299,7 +409,7 @@ pub fn strike_scored(
             }
         }
     }
-    Ok((rec, truth))
+    Ok((rec, truth, stalled))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -400,6 +510,8 @@ fn summarise(
         frames,
         detector_measured: BTreeMap::new(),
         wall_s: started.elapsed().as_secs_f64(),
+        watchdog_trips: 0,
+        host_stalls: Vec::new(),
         strikes,
     }
 }

@@ -316,6 +316,67 @@ fn a_silent_host_trips_the_watchdog_in_simulated_time() {
     assert_eq!(last.torque_nm, [0.0, 0.0]);
 }
 
+/// A committed motion outlives a silent host: with the board's 20 ms
+/// watchdog, a trajectory the loop follows runs to its end however long
+/// the host is silent; the watchdog counts again from the motion's end.
+#[test]
+fn a_committed_motion_outlives_a_silent_host_and_the_watchdog_counts_from_its_end() {
+    use ballstriker::control::trajectory::{plan_strike, Limits};
+    let p = prof(&[]);
+    let mut rig = SimRig::new(&p, SimOptions::simulated(1)).unwrap();
+    let mut script = hold_script();
+    // The pan on its LQG, as a strike swings it.
+    script.push(Command::SetController {
+        axis: AxisId::Pan,
+        kind: ControllerKind::Lqg,
+    });
+    script.push(Command::SetWatchdog { timeout_s: 0.02 });
+    run(&mut rig, script, 0.5);
+    let lim = Limits {
+        velocity_max_rad_s: p.control.trajectory.pan_velocity_max_rad_s,
+        accel_max_rad_s2: p.control.trajectory.pan_accel_max_rad_s2,
+    };
+    // From the pan's hold at 0.4 rad through 1.0 rad and back.
+    let plan = plan_strike(0.4, 1.0, 0.6, 1.5, &lim)
+        .unwrap()
+        .returning_to(0.4, &lim);
+    let end_s = plan.rest_s;
+    rig.send(Command::Follow {
+        axis: AxisId::Pan,
+        trajectory: Box::new(plan.trajectory),
+    })
+    .unwrap();
+    // Silent for the whole motion but 10 ms: no trip, and the paddle is home.
+    let t = rig.run_silent_for(end_s + 0.01).unwrap();
+    let trips: Vec<_> = t
+        .iter()
+        .filter(|m| matches!(m, Telemetry::Trip(_)))
+        .collect();
+    assert!(trips.is_empty(), "tripped during the motion: {trips:?}");
+    let last = *samples(&t).last().unwrap();
+    assert!(
+        last.armed && (last.reference_rad[0] - 0.4).abs() < 1e-9,
+        "{last:?}"
+    );
+    // Home.
+    assert!((last.position_rad[0] - 0.4).abs() < 0.02, "{last:?}");
+    assert!(
+        samples(&t).any(|s| s.position_rad[0] > 0.9),
+        "the swing ran"
+    );
+    // Silent on past the motion's end: the watchdog trips 20 ms after it.
+    let t = rig.run_silent_for(0.05).unwrap();
+    let trip = t
+        .iter()
+        .find_map(|m| match m {
+            Telemetry::Trip(tr) => Some(*tr),
+            _ => None,
+        })
+        .expect("the watchdog trips once the motion has ended");
+    assert_eq!(trip.reason, ballstriker::rig::TripReason::Watchdog);
+    assert_eq!(samples(&t).last().unwrap().torque_nm, [0.0, 0.0]);
+}
+
 #[test]
 fn struck_balls_spin_and_magnus_lift_bends_their_flight() {
     // The same strike with and without Magnus lift lands elsewhere.
@@ -792,6 +853,7 @@ mod strike {
             learn_strikes: 1,
             cameras: 1,
             poison_truth: false,
+            host_stall_ms: None,
         };
         let a = monte_carlo(&p, world.clone(), &o, &|| false).unwrap();
         let b = monte_carlo(&p, world, &o, &|| false).unwrap();
@@ -831,6 +893,7 @@ mod strike {
             learn_strikes: 10,
             cameras,
             poison_truth: false,
+            host_stall_ms: None,
         }
     }
 
@@ -884,6 +947,37 @@ mod strike {
                 poisoned.timing_error_rms_ms
             );
         }
+    }
+
+    /// Host stalls of 150 ms at random moments of each strike, with the
+    /// board's 20 ms watchdog: a stall after the swing is committed never
+    /// trips it (the swing and the way home run on), and every stall
+    /// before the commit that trips it aborts its strike with the reason,
+    /// at zero torque.
+    #[test]
+    fn host_stalls_abort_cleanly_before_the_commit_and_not_after() {
+        let p = prof(&[]);
+        let world = perturbed_world();
+        let o = MonteCarloOptions {
+            host_stall_ms: Some(150.0),
+            ..mc(1, 30, 3)
+        };
+        let r = monte_carlo(&p, world, &o, &|| false).unwrap();
+        assert_eq!(r.host_stalls.len(), 30);
+        let after: Vec<_> = r.host_stalls.iter().filter(|h| h.after_commit).collect();
+        let before: Vec<_> = r.host_stalls.iter().filter(|h| !h.after_commit).collect();
+        assert!(after.len() >= 5 && before.len() >= 5, "{:?}", r.host_stalls);
+        for h in &after {
+            assert!(!h.watchdog_tripped, "{h:?}");
+            assert!(!h.outcome.starts_with("aborted"), "{h:?}");
+        }
+        assert!(after.iter().filter(|h| h.outcome == "struck").count() * 2 >= after.len());
+        let tripped: Vec<_> = before.iter().filter(|h| h.watchdog_tripped).collect();
+        assert!(!tripped.is_empty());
+        for h in &tripped {
+            assert_eq!(h.outcome, "aborted: trip: watchdog", "{h:?}");
+        }
+        assert_eq!(r.watchdog_trips as usize, tripped.len());
     }
 
     /// The contact the camera sees (the outgoing track meeting the incoming
@@ -1091,6 +1185,7 @@ mod strike {
             learn_strikes: 1,
             cameras: 1,
             poison_truth: false,
+            host_stall_ms: None,
         };
         let fixed = monte_carlo(&p, world.clone(), &o(StrikeDetector::Fixed), &|| false).unwrap();
         assert_eq!(

@@ -31,6 +31,9 @@ pub struct AxisObservation {
     pub position_rad: f64,
     pub velocity_rad_s: f64,
     pub reference_rad: f64,
+    /// Loop time a committed motion of this axis runs to (a trajectory the
+    /// board follows to its end on its own), or minus infinity: none.
+    pub committed_until_s: f64,
 }
 
 /// The latch: once tripped, stays tripped until `rearm`.
@@ -80,9 +83,22 @@ impl Safety {
         }
         let mut trip = None;
         let any_driven = axes.iter().any(|a| a.mode != AxisMode::Idle);
+        // A committed motion runs to its end whatever the host does; the
+        // host's silence counts again from its end (or the last heartbeat,
+        // if later).
+        let committed_s = axes
+            .iter()
+            .filter(|a| a.mode != AxisMode::Idle)
+            .map(|a| a.committed_until_s)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let silent_since_s = if committed_s > self.last_heartbeat_s {
+            committed_s
+        } else {
+            self.last_heartbeat_s
+        };
         if cfg.watchdog_timeout_s > 0.0
             && any_driven
-            && t_s - self.last_heartbeat_s > cfg.watchdog_timeout_s
+            && t_s - silent_since_s > cfg.watchdog_timeout_s
         {
             trip = Some(Trip {
                 reason: TripReason::Watchdog,

@@ -236,6 +236,18 @@ impl ServoLoop {
         }
     }
 
+    /// Loop time axis `i`'s committed motion runs to: the end of the
+    /// trajectory it follows (minus infinity when it follows none). Once a
+    /// trajectory is on the loop it runs to its end on its own, so a host
+    /// that stalls after committing a swing does not cut it short.
+    pub fn committed_until_s(&self, i: usize) -> f64 {
+        if self.mode[i] == AxisMode::Track {
+            self.trajectory_t0_s[i] + self.trajectory[i].duration_s()
+        } else {
+            f64::NEG_INFINITY
+        }
+    }
+
     /// The host heard from: feeds the watchdog.
     pub fn heartbeat(&mut self) {
         self.safety.heartbeat(self.t_s);
@@ -457,6 +469,7 @@ impl ServoLoop {
             position_rad: 0.0,
             velocity_rad_s: 0.0,
             reference_rad: 0.0,
+            committed_until_s: f64::NEG_INFINITY,
         }; 2];
         let active = self.armed && self.safety.latched.is_none();
         for i in 0..2 {
@@ -483,6 +496,7 @@ impl ServoLoop {
                 position_rad: position,
                 velocity_rad_s: self.tracker[i].velocity_rad_s,
                 reference_rad: reference,
+                committed_until_s: self.committed_until_s(i),
             };
         }
         // The host's commands of these periods are still queued (the loop
@@ -586,6 +600,7 @@ impl ServoLoop {
             position_rad: position[i],
             velocity_rad_s: velocity_est[i],
             reference_rad: reference[i].position_rad,
+            committed_until_s: self.committed_until_s(i),
         });
         let new_trip = self.safety.check(&self.cfg.safety, t_s, &obs);
         if new_trip.is_some() {

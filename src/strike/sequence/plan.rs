@@ -292,7 +292,9 @@ impl Sequence {
             }
         }
         let traj = match fly(t0_s) {
-            Ok(t) => t,
+            // The way back to rest goes with the swing: once committed, the
+            // rig runs both to the end on its own.
+            Ok(t) => t.returning_to(self.pan_rest_rad, &self.limits),
             Err(e) => {
                 // A contact already past: the fit (from few points, a lost
                 // track) put the ball's fall earlier than it is.
