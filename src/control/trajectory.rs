@@ -280,7 +280,7 @@ mod tests {
     fn a_swing_returning_home_ends_at_rest_there_within_the_limits() {
         let p = plan_strike(-1.0, 0.0, 0.6, 5.0, &LIM).unwrap();
         let stop = p.rest_position_rad;
-        let r = p.clone().returning_to(-1.0, &LIM);
+        let r = p.returning_to(-1.0, &LIM);
         // The swing itself is unchanged.
         for t in [0.0, 0.3, 0.6, p.rest_s - 1e-6] {
             assert_eq!(r.trajectory.sample(t), p.trajectory.sample(t));
