@@ -12,6 +12,7 @@ pub mod report_strike;
 pub mod report_vision;
 pub mod servo;
 pub mod strike;
+pub mod strike_emulator;
 pub mod tui;
 pub mod vision;
 

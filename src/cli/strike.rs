@@ -99,6 +99,26 @@ pub struct SimStrikeArgs {
     /// strike at zero torque.
     #[arg(long, value_name = "MS", allow_negative_numbers = true)]
     pub host_stall_ms: Option<f64>,
+    /// With `--rig emulator`: the share of frames the emulator drops.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub drop_rate: f64,
+    /// With `--rig emulator`: the share of frames the emulator corrupts.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub corrupt_rate: f64,
+    /// With `--rig emulator`: the emulator's added link latency, ms.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub latency_ms: f64,
+    /// Calibrate over the link first (latency, launch point, drag).
+    #[arg(long)]
+    pub calibrate: bool,
+    /// With `--rig emulator`: the board's host watchdog, ms (a board's is 20).
+    #[arg(
+        long,
+        value_name = "MS",
+        default_value_t = 20.0,
+        allow_negative_numbers = true
+    )]
+    pub watchdog_ms: f64,
 }
 
 fn target(ctx: &Ctx, t: Option<f64>) -> anyhow::Result<f64> {
@@ -405,13 +425,22 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
         2 => bail!("--cameras 2: the profile has no [camera2] section (the second camera's pose, scale and latency)"),
         n => bail!("--cameras must be 1 or 2, got {n}"),
     }
-    if !ctx.is_sim() {
-        bail!("sim strike runs on the simulated rig only (--rig sim)");
-    }
     if let Some(ms) = a.host_stall_ms {
         if !(ms.is_finite() && (0.0..=10_000.0).contains(&ms)) {
             bail!("--host-stall-ms must be within [0, 10000] ms, got {ms}");
         }
+    }
+    if ctx.global.rig == "emulator" {
+        return super::strike_emulator::campaign(ctx, a, target_m);
+    }
+    if a.drop_rate != 0.0 || a.corrupt_rate != 0.0 || a.latency_ms != 0.0 {
+        bail!("--drop-rate, --corrupt-rate and --latency-ms are the emulator's link faults (--rig emulator)");
+    }
+    if a.calibrate {
+        bail!("--calibrate is for --rig emulator (the simulated rig's calibrations are `calibrate ...`)");
+    }
+    if !ctx.is_sim() {
+        bail!("sim strike runs on the simulated rig (--rig sim) or an emulator it starts (--rig emulator)");
     }
     let mut planner = Planner::from_profile(p).map_err(unreachable_error)?;
     if a.cameras == 2 {

@@ -102,6 +102,8 @@ fn percentile(v: &[f64], q: f64) -> Option<f64> {
 /// The Monte-Carlo's figures.
 #[derive(Debug, Clone, Serialize)]
 pub struct MonteCarloReport {
+    /// Where the strikes ran: "simulated" (in process) or "emulator".
+    pub rig: String,
     pub launches: u32,
     pub target_m: f64,
     pub cameras: u32,
@@ -412,8 +414,10 @@ pub fn strike_scored(
     Ok((rec, truth, stalled))
 }
 
+/// The figures of a run's scored strikes (`sim strike`'s, in process or
+/// over the emulator).
 #[allow(clippy::too_many_arguments)]
-fn summarise(
+pub fn summarise(
     p: &Profile,
     o: &MonteCarloOptions,
     planner: &Planner,
@@ -479,6 +483,7 @@ fn summarise(
     plan_latency_ms.insert("median", percentile(&latency, 0.5));
     plan_latency_ms.insert("p99", percentile(&latency, 0.99));
     MonteCarloReport {
+        rig: "simulated".into(),
         launches: n,
         target_m: o.target_m,
         cameras: o.cameras,

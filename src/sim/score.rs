@@ -213,3 +213,43 @@ impl TapeMeasure {
         Some(crate::strike::sequence::TypedLanding { range_m, lateral_m })
     }
 }
+
+impl TruthEvent {
+    /// A fact from the emulator's event log (its JSON line), if the line
+    /// is one (`ball_launched`, `ball_crossed_zone`, `ball_struck`,
+    /// `ball_landed`).
+    pub fn from_log(v: &serde_json::Value) -> Option<Self> {
+        let f = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+        let t_s = f("t_s")?;
+        Some(match v.get("event")?.as_str()? {
+            "ball_launched" => TruthEvent::Launched {
+                t_s,
+                speed_mps: f("speed_mps")?,
+                tilt_from_vertical_rad: f("tilt_from_vertical_rad")?,
+                azimuth_rad: f("azimuth_rad")?,
+            },
+            "ball_crossed_zone" => TruthEvent::CrossedZone {
+                t_s,
+                speed_mps: f("speed_mps")?,
+                radial_offset_m: f("radial_offset_m")?,
+                swing_offset_m: f("swing_offset_m")?,
+            },
+            "ball_struck" => TruthEvent::Struck {
+                t_s,
+                paddle_speed_mps: f("paddle_speed_mps")?,
+                ball_speed_mps: f("ball_speed_mps")?,
+                face_offset_m: f("face_offset_m")?,
+                height_m: f("height_m")?,
+                radial_offset_m: f("radial_offset_m")?,
+                swing_offset_m: f("swing_offset_m")?,
+            },
+            "ball_landed" => TruthEvent::Landed {
+                t_s,
+                distance_m: f("distance_m")?,
+                range_m: f("range_m")?,
+                lateral_m: f("lateral_m")?,
+            },
+            _ => return None,
+        })
+    }
+}

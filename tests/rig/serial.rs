@@ -851,3 +851,63 @@ fn after_a_cut_the_link_returns_and_the_rig_stays_disarmed_until_re_armed() {
     }
     assert!(armed_again, "not armed after Rearm + Arm");
 }
+
+/// `sim strike --rig emulator`: the Monte-Carlo over the serial path. It
+/// starts its own emulator on a pty with a camera folder, strikes through
+/// it carrying the feedback, types each landing from the emulator's log
+/// (plus the tape's error) and scores every strike from that log.
+#[test]
+fn sim_strike_over_the_emulator_scores_each_strike_from_its_log() {
+    let logs = tempfile::tempdir().unwrap();
+    let out = std::process::Command::new(bin())
+        .current_dir(logs.path())
+        .args([
+            "--json",
+            "--rig",
+            "emulator",
+            "--seed",
+            "2",
+            "sim",
+            "strike",
+            "--launches",
+            "2",
+            "--target-m",
+            "2.0",
+            "--watchdog-ms",
+            "1000",
+        ])
+        .output()
+        .unwrap();
+    let v: Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
+    assert_eq!(v["rig"], "emulator", "{v}");
+    assert_eq!(v["launches"], 2, "{v}");
+    let strikes = v["strikes"].as_array().unwrap();
+    assert_eq!(strikes.len(), 2);
+    // Scored from the emulator's log: its truth beside each record.
+    let struck: Vec<&Value> = strikes
+        .iter()
+        .filter(|s| s["truth"]["struck"] == Value::Bool(true))
+        .collect();
+    assert!(!struck.is_empty(), "{v}");
+    for s in &struck {
+        // The landing was typed (the world's, with the tape's error) and
+        // the camera saw the contact.
+        let typed = s["landing_m"].as_f64().unwrap();
+        let world = s["truth"]["landing_distance_m"].as_f64().unwrap();
+        assert!((typed - world).abs() < 0.06, "{s}");
+        assert!(s["contact"].is_object(), "{s}");
+    }
+    assert!(v["hits"].as_u64().unwrap() >= 1, "{v}");
+    assert_eq!(v["watchdog_trips"], 0, "{v}");
+    let dir = logs.path().join(v["log"].as_str().unwrap());
+    assert!(
+        dir.join("emulator-events.jsonl").is_file(),
+        "{}",
+        dir.display()
+    );
+    assert!(
+        !dir.join("camera").exists(),
+        "the emulator's frames are removed"
+    );
+}

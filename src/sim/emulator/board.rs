@@ -277,10 +277,13 @@ impl Device {
                 paddle_speed_mps,
                 ball_speed_mps,
                 face_offset_m,
-                ..
+                height_m,
+                radial_offset_m,
+                swing_offset_m,
             } => json!({"t_us": us(t_s), "event": "ball_struck", "t_s": t_s,
                         "paddle_speed_mps": paddle_speed_mps, "ball_speed_mps": ball_speed_mps,
-                        "face_offset_m": face_offset_m}),
+                        "face_offset_m": face_offset_m, "height_m": height_m,
+                        "radial_offset_m": radial_offset_m, "swing_offset_m": swing_offset_m}),
             B::Landed {
                 t_s,
                 distance_m,

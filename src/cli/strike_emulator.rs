@@ -1,0 +1,329 @@
+//! `sim strike --rig emulator`: the Monte-Carlo over the serial path. An
+//! emulator process (`emulate --pty --camera-dir DIR --log EVENTS`) is the
+//! rig and its world; the host opens its pty as a serial rig, watches its
+//! camera folder as a live camera, and strikes N times, carrying the
+//! feedback from strike to strike. Each landing is typed as a technician
+//! would measure it (the emulator's logged landing plus the tape's error);
+//! each strike is scored from the emulator's event log. The world lives
+//! only in the emulator's process.
+
+use super::report_strike::{SimStrikeReport, Strikes};
+use super::strike::SimStrikeArgs;
+use super::{maybe_plot, open_serial, start_log, CmdResult, Ctx, Output};
+use anyhow::{bail, Context};
+use ballstriker::export::runlog::RunStatus;
+use ballstriker::export::session::{strike_row, STRIKE_COLUMNS};
+use ballstriker::rig::Rig;
+use ballstriker::sim::montecarlo::{summarise, HostStall, MonteCarloOptions, ScoredStrike};
+use ballstriker::sim::score::{StrikeTruth, TapeMeasure, TruthEvent};
+use ballstriker::strike::camera::StrikeCamera;
+use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
+use ballstriker::strike::run::{run_strike, Feedback, StrikeDriver};
+use ballstriker::strike::sequence::{Sequence, SequenceConfig, StrikeState};
+use ballstriker::strike::Planner;
+use serde_json::{json, Value};
+use std::io::{BufRead, BufReader, Read, Seek};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The emulator process; killed when dropped.
+struct Emulator {
+    child: Child,
+}
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The emulator's event log, read as it grows (whole lines only).
+struct EventLog {
+    path: PathBuf,
+    offset: u64,
+    partial: String,
+}
+
+impl EventLog {
+    fn new(path: PathBuf) -> Self {
+        Self {
+            path,
+            offset: 0,
+            partial: String::new(),
+        }
+    }
+
+    /// The lines written since the last read.
+    fn read_new(&mut self) -> Vec<Value> {
+        let Ok(mut f) = std::fs::File::open(&self.path) else {
+            return Vec::new();
+        };
+        if f.seek(std::io::SeekFrom::Start(self.offset)).is_err() {
+            return Vec::new();
+        }
+        let mut buf = String::new();
+        let Ok(n) = f.read_to_string(&mut buf) else {
+            return Vec::new();
+        };
+        self.offset += n as u64;
+        self.partial.push_str(&buf);
+        let mut out = Vec::new();
+        while let Some(i) = self.partial.find('\n') {
+            let line: String = self.partial.drain(..=i).collect();
+            if let Ok(v) = serde_json::from_str::<Value>(line.trim()) {
+                out.push(v);
+            }
+        }
+        out
+    }
+}
+
+/// Start `emulate --pty` on the run's world and seed, its camera writing
+/// into `camera_dir` and its events into `events`; its pty's path.
+fn spawn(
+    ctx: &Ctx,
+    a: &SimStrikeArgs,
+    camera_dir: &Path,
+    events: &Path,
+) -> anyhow::Result<(Emulator, String)> {
+    let exe = std::env::current_exe().context("finding this program to run the emulator")?;
+    let mut cmd = Command::new(exe);
+    cmd.args([
+        "--profile",
+        &ctx.global.profile,
+        "--world",
+        &ctx.global.world,
+    ]);
+    for s in &ctx.global.set {
+        cmd.args(["--set", s]);
+    }
+    cmd.args(["--seed", &ctx.seed().to_string(), "emulate", "--pty"])
+        .arg("--camera-dir")
+        .arg(camera_dir)
+        .arg("--log")
+        .arg(events)
+        .args(["--watchdog-ms", &a.watchdog_ms.to_string()])
+        .args(["--drop-rate", &a.drop_rate.to_string()])
+        .args(["--corrupt-rate", &a.corrupt_rate.to_string()])
+        .args(["--latency-ms", &a.latency_ms.to_string()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit());
+    let mut child = cmd.spawn().context("starting the emulator")?;
+    let stdout = child.stdout.take().context("the emulator's output")?;
+    let emu = Emulator { child };
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .context("reading the emulator's pty")?;
+    let pty = line.trim().to_string();
+    if !pty.starts_with('/') {
+        bail!("the emulator did not print its pty (it said {line:?})");
+    }
+    Ok((emu, pty))
+}
+
+/// `sim strike --rig emulator`.
+pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
+    let p = &ctx.profile.profile;
+    if a.cameras != 1 {
+        bail!("--rig emulator: the emulator has one camera (--cameras 1)");
+    }
+    if a.calibrate {
+        bail!("--calibrate over the emulator is not built yet: calibrate latency, launch-point and drag run on the simulated rig only");
+    }
+    let started = Instant::now();
+    let planner = Planner::from_profile(p).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let choice = planner
+        .choose_tilt(target_m)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut log = start_log(
+        ctx,
+        "strike",
+        &STRIKE_COLUMNS,
+        json!({"target_m": target_m, "launches": a.launches, "rig": "emulator"}),
+    )?;
+    let camera_dir = log.dir().join("camera");
+    std::fs::create_dir_all(&camera_dir)
+        .with_context(|| format!("creating {}", camera_dir.display()))?;
+    let events_path = log.dir().join("emulator-events.jsonl");
+    let (emu, pty) = spawn(ctx, a, &camera_dir, &events_path)?;
+    let mut rig: Box<dyn Rig> = Box::new(open_serial(&pty, p)?);
+    let mut events = EventLog::new(events_path);
+    let mut feedback = Feedback::for_profile(p);
+    let mut strikes = Vec::new();
+    let mut stalls = Vec::new();
+    let mut frames = 0;
+    let mut watchdog_trips = 0u32;
+    let cfg = SequenceConfig {
+        start_lead_s: rig.command_lead_s(),
+        ..SequenceConfig::from_profile(p)
+    };
+    for i in 0..a.launches {
+        if ballstriker::signals::pending().is_some() {
+            break;
+        }
+        let seed = ctx.seed().wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ u64::from(i);
+        let mut camera = LiveStrikeCamera::open_with(
+            p,
+            LiveInput::Folder(camera_dir.clone()),
+            rig.host_clock(),
+            None,
+        )?;
+        let corrections = if a.no_feedback {
+            Default::default()
+        } else {
+            feedback.corrections
+        };
+        let seq =
+            Sequence::new(p, cfg, target_m, corrections).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let start_dev_s = rig.now_s();
+        let mut truth = StrikeTruth::default();
+        let mut tape = TapeMeasure::new(p.strike.landing_tape_sigma_m, seed);
+        let mut watchdog = false;
+        let mut take_events = |truth: &mut StrikeTruth, watchdog: &mut bool| {
+            for v in events.read_new() {
+                if v["event"] == "watchdog" {
+                    *watchdog = true;
+                }
+                if let Some(ev) = TruthEvent::from_log(&v) {
+                    if ev.t_s() >= start_dev_s - 0.01 {
+                        truth.take(&ev);
+                    }
+                }
+            }
+        };
+        // The host's strike thread stalls once, at a random moment.
+        let stall_at = a.host_stall_ms.map(|ms| {
+            let u = (seed.wrapping_mul(0xD1B5_4A32_D192_ED03) >> 11) as f64 / (1u64 << 53) as f64;
+            (u * 2.0, ms * 1e-3)
+        });
+        let wall0 = Instant::now();
+        let stalled_at = std::cell::Cell::new(None::<f64>);
+        let stop = || {
+            if let Some((at_s, dur_s)) = stall_at {
+                let t = wall0.elapsed().as_secs_f64();
+                if stalled_at.get().is_none() && t >= at_s {
+                    stalled_at.set(Some(t));
+                    std::thread::sleep(Duration::from_secs_f64(dur_s));
+                }
+            }
+            ballstriker::signals::pending().is_some()
+        };
+        let rec = {
+            let mut landing = || {
+                take_events(&mut truth, &mut watchdog);
+                tape.measure(&truth)
+            };
+            run_strike(
+                rig.as_mut(),
+                &mut camera,
+                StrikeDriver::new(seq),
+                &mut landing,
+                &stop,
+            )?
+        };
+        frames += camera.frames();
+        // The rest of the ball's flight (a strike that aborted early still
+        // counts against the balls within reach).
+        let until = Instant::now() + Duration::from_secs(3);
+        loop {
+            take_events(&mut truth, &mut watchdog);
+            if truth.landing_range_m.is_some() || Instant::now() > until {
+                break;
+            }
+            let _ = rig.run_for(0.05)?;
+        }
+        watchdog_trips += u32::from(watchdog);
+        if let (Some(t), Some((_, dur_s))) = (stalled_at.get(), stall_at) {
+            // The state the strike was in at the stall (rig time runs at
+            // wall pace on a real rig).
+            let at_dev_s = start_dev_s + t;
+            let state = rec
+                .states
+                .iter()
+                .rev()
+                .find(|(_, s)| *s <= at_dev_s)
+                .map_or(StrikeState::Idle, |(s, _)| *s);
+            stalls.push(HostStall {
+                strike: strikes.len(),
+                at_s: t,
+                duration_ms: dur_s * 1e3,
+                state: state.name(),
+                after_commit: matches!(
+                    state,
+                    StrikeState::Planned | StrikeState::Swinging | StrikeState::Struck
+                ),
+                watchdog_tripped: watchdog,
+                outcome: match (&rec.abort_reason, truth.struck) {
+                    (Some(r), _) => format!("aborted: {}", r.describe()),
+                    (None, true) => "struck".into(),
+                    (None, false) => "missed".into(),
+                },
+            });
+        }
+        if !a.no_feedback {
+            feedback.learn(&rec);
+        }
+        // Re-arm after a trip, for the next strike.
+        if rec.abort_reason.is_some() {
+            let _ = rig.send(ballstriker::rig::Command::Rearm);
+        }
+        strikes.push(ScoredStrike { record: rec, truth });
+    }
+    let _ = rig.send(ballstriker::rig::Command::Disarm);
+    drop(rig);
+    drop(emu);
+    // The camera folder was the emulator's scratch (its frames are
+    // hundreds of kilobytes each); the run keeps the event log.
+    let _ = std::fs::remove_dir_all(&camera_dir);
+    let opts = MonteCarloOptions {
+        launches: a.launches,
+        target_m,
+        seed: ctx.seed(),
+        render: true,
+        detector: Default::default(),
+        feedback: !a.no_feedback,
+        learn_strikes: a.learn_strikes,
+        cameras: 1,
+        poison_truth: false,
+        host_stall_ms: a.host_stall_ms,
+    };
+    let mut report = summarise(
+        p,
+        &opts,
+        &planner,
+        choice.tilt_rad,
+        feedback,
+        strikes,
+        frames,
+        started,
+    );
+    report.rig = "emulator".into();
+    report.watchdog_trips = watchdog_trips;
+    report.host_stalls = stalls;
+    for (i, r) in report.strikes.iter().enumerate() {
+        log.row(&strike_row(i, &r.record))?;
+    }
+    let records = report.strikes.clone();
+    let mut out = SimStrikeReport {
+        run: report,
+        strikes: Strikes::Count(records.len()),
+        learn_strikes: a.learn_strikes,
+        log: None,
+        plot: None,
+    };
+    log.set_result(serde_json::to_value(&out)?);
+    let dir = log.finish(match ballstriker::signals::pending() {
+        Some(sig) => RunStatus::Interrupted {
+            reason: format!("interrupted by {}", ballstriker::signals::name(sig)),
+        },
+        None => RunStatus::Completed,
+    })?;
+    out.strikes = Strikes::Records(records);
+    out.log = Some(dir.display().to_string());
+    out.plot = maybe_plot(ctx, &dir, "strikes")?;
+    Output::report(&out)
+}
