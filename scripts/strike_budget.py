@@ -8,7 +8,8 @@ Over the hits after the run's learning strikes, a linear regression of the
 range error on the line-of-sight reading's error (the reading, one camera's
 `estimated_offset_m` or two cameras' `measured_offset_m`, against the
 world's `radial_offset_m`), the timing error and the fitted launch speed's
-error; prints each source's size, the range's slope on it and its part of
+error, all scored against the world's truth (each strike's `truth`: what
+the strike itself never saw); prints each source's size, the range's slope on it and its part of
 the error, and what none of them explains. Standard library only.
 """
 import json
@@ -17,10 +18,11 @@ import sys
 
 
 def timing_ms(s):
-    """The contact's timing error (rig's strike time less the plan's), ms."""
-    if s["strike_time_s"] is None or s["predicted_strike_time_s"] is None:
+    """The contact's timing error (the world's contact less the plan's), ms."""
+    t = s["truth"]["contact_time_s"]
+    if t is None or s["predicted_strike_time_s"] is None:
         return 0.0
-    return 1e3 * (s["strike_time_s"] - s["predicted_strike_time_s"])
+    return 1e3 * (t - s["predicted_strike_time_s"])
 
 
 def solve(a, b):
@@ -53,19 +55,20 @@ def main(path):
     learn = run.get("learn_strikes", 20)
     rows = []
     for s in run["strikes"][learn:]:
-        if not s["hit"] or s["error_m"] is None or s["radial_offset_m"] is None:
+        t = s["truth"]
+        radial = t["radial_offset_m"]
+        if not t["struck"] or t["landing_distance_m"] is None or radial is None:
             continue
+        error = t["landing_distance_m"] - s["target_m"]
         if s["measured_offset_m"] is not None:
-            reading = s["measured_offset_m"] - s["radial_offset_m"]
+            reading = s["measured_offset_m"] - radial
         elif s["estimated_offset_m"] is not None:
             # One camera reads the drift beyond its plane: away from it,
             # which is in towards the pan axis.
-            reading = s["estimated_offset_m"] + s["radial_offset_m"]
+            reading = s["estimated_offset_m"] + radial
         else:
-            reading = -s["radial_offset_m"]
-        rows.append(
-            (s["error_m"], reading, timing_ms(s), s["v0_est_mps"] - s["v0_true_mps"])
-        )
+            reading = -radial
+        rows.append((error, reading, timing_ms(s), s["v0_est_mps"] - t["v0_true_mps"]))
     if len(rows) < 5:
         sys.exit(f"{path}: only {len(rows)} hits after the first {learn} strikes")
     e = [r[0] for r in rows]
