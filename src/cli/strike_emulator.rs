@@ -267,7 +267,11 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
         if !a.no_feedback {
             feedback.learn(&rec);
         }
-        // Re-arm after a trip, for the next strike.
+        // Disarmed between strikes, as `strike` leaves the rig: the next
+        // strike's set-up (its camera, its face angle) takes the host
+        // longer than the board's watchdog allows an armed rig. A trip is
+        // cleared for the next strike, which arms again.
+        let _ = rig.send(ballstriker::rig::Command::Disarm);
         if rec.abort_reason.is_some() {
             let _ = rig.send(ballstriker::rig::Command::Rearm);
         }

@@ -238,6 +238,17 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
             Err(e) => state.vision.error = Some(format!("no camera: {e}")),
         }
     }
+    // A rig that is not simulated, with a camera folder: the Vision pane
+    // shows that live camera.
+    if let (Some(_), Some(LiveInput::Folder(dir)), false) = (&serial, &live, a.no_camera) {
+        match ballstriker::tui::feeds::camera::WorkerFeed::live_folder(p, dir) {
+            Ok(v) => {
+                state.vision.control = Some(v.control());
+                vision = Some(Box::new(v));
+            }
+            Err(e) => state.vision.error = Some(format!("no camera: {e}")),
+        }
+    }
     // Strikes need a camera on the rig's clock: the simulated world's, or
     // the live one given for a rig that is not simulated.
     let strikes: Option<StrikeFactory> = match (&serial, live) {

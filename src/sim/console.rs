@@ -9,7 +9,6 @@
 //! that flight). With no ball in flight the camera idles at a few frames a
 //! second to keep an idle console cheap.
 
-use crate::model::ball::BallModel;
 use crate::profile::Profile;
 use crate::rig::{BallEvent, Sample, Telemetry};
 use crate::sim::camera::{BallTruth, SimCamera};
@@ -18,19 +17,14 @@ use crate::sim::score::{StrikeTruth, TapeMeasure};
 use crate::sim::world::World;
 use crate::strike::camera::StrikeCamera;
 use crate::strike::sequence::Sequence;
-use crate::tui::feeds::camera::{FrameAdapter, VisionFeed};
-use crate::tui::feeds::rig::{TelemetryTap, Update};
+use crate::tui::feeds::camera::WorkerFeed;
+use crate::tui::feeds::rig::TelemetryTap;
 use crate::tui::feeds::strike::{LandingSource, StrikeFactory, StrikeOrder, StrikeSetup};
-use crate::tui::feeds::vision::{VisionControl, VisionUpdate};
-use crate::vision::calib::Calibration;
-use crate::vision::detect::{AdaptiveConfig, Detector, DetectorConfig};
 use crate::vision::source::FrameSource;
-use crate::vision::worker::{VisionWorker, WorkerMessage, WorkerOptions};
 use crate::vision::{Frame, VisionError};
-use crossbeam_channel::{RecvTimeoutError, Sender};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Frames per second while no ball is in flight: enough to show the camera
 /// is alive; each rendered frame costs a few milliseconds of CPU, so an idle
@@ -215,100 +209,21 @@ impl FrameSource for LiveSimCamera {
 }
 
 /// The vision pipeline on the simulated camera, as the console's vision feed.
-pub struct SimVisionFeed {
-    worker: VisionWorker,
-    source_name: String,
-    camera_stop: Arc<AtomicBool>,
-    launch_gap_s: f64,
-}
+pub struct SimVisionFeed;
 
 impl SimVisionFeed {
-    /// Build the pipeline for the profile's camera; `shared` comes from the
+    /// The vision pipeline on the world's camera; `shared` comes from the
     /// rig worker's `LaunchRelay`.
+    #[allow(clippy::new_ret_no_self)]
     pub fn new(
         p: &Profile,
         world: &World,
         shared: Arc<Shared>,
         seed: u64,
-    ) -> Result<Self, VisionError> {
+    ) -> Result<WorkerFeed, VisionError> {
         let camera_stop = Arc::new(AtomicBool::new(false));
         let source = LiveSimCamera::new(world, shared, camera_stop.clone(), seed)?;
-        let source_name = source.describe();
-        let calib = Calibration::from_profile(&p.camera)?;
-        // The adaptive detector, as `vision` uses by default: it learns the
-        // background from the first frames (and again on request), the
-        // ball's colour from its first detections, and thresholds each pixel
-        // at k times its own noise.
-        let cfg = DetectorConfig::adaptive_for_rig(
-            p,
-            &calib,
-            p.camera.width_px,
-            p.camera.height_px,
-            0.3,
-            AdaptiveConfig::default(),
-        )?;
-        let detector = Detector::new(cfg)?;
-        let opts = WorkerOptions {
-            preview_width: 64,
-            ..WorkerOptions::default()
-        };
-        let launch_gap_s = opts.launch_gap_s;
-        let worker = VisionWorker::spawn_with(
-            Box::new(source),
-            detector,
-            calib,
-            BallModel::from_profile(p),
-            opts,
-        )?;
-        Ok(Self {
-            worker,
-            source_name,
-            camera_stop,
-            launch_gap_s,
-        })
-    }
-}
-
-impl SimVisionFeed {
-    /// The console's handle on the pipeline (re-learn the background).
-    pub fn control(&self) -> VisionControl {
-        VisionControl::new(self.worker.relearn_flag())
-    }
-}
-
-impl VisionFeed for SimVisionFeed {
-    fn run(self: Box<Self>, out: Sender<Update>, stop: Arc<AtomicBool>) {
-        let _ = out.send(Update::Vision(VisionUpdate::Source(
-            self.source_name.clone(),
-        )));
-        let mut adapter = FrameAdapter::new(self.launch_gap_s);
-        loop {
-            if stop.load(Ordering::Relaxed) {
-                break;
-            }
-            match self
-                .worker
-                .receiver()
-                .recv_timeout(Duration::from_millis(100))
-            {
-                Ok(WorkerMessage::Frame(f)) => {
-                    for u in adapter.frame(&f, Instant::now()) {
-                        if out.send(Update::Vision(u)).is_err() {
-                            break;
-                        }
-                    }
-                }
-                Ok(WorkerMessage::Finished(_)) => break,
-                Ok(WorkerMessage::Failed(e)) => {
-                    let _ = out.send(Update::Vision(VisionUpdate::Error(e.to_string())));
-                    break;
-                }
-                Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => break,
-            }
-        }
-        self.camera_stop.store(true, Ordering::Relaxed);
-        self.worker.join();
+        WorkerFeed::adaptive(p, Box::new(source), camera_stop)
     }
 }
 

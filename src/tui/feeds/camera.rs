@@ -13,6 +13,120 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+/// The vision pipeline over a frame source (the world's camera, a live
+/// camera folder), as the console's vision feed.
+pub struct WorkerFeed {
+    worker: crate::vision::worker::VisionWorker,
+    source_name: String,
+    camera_stop: Arc<AtomicBool>,
+    launch_gap_s: f64,
+}
+
+impl WorkerFeed {
+    /// The profile's camera through the adaptive detector, as `vision`
+    /// uses by default: it learns the background from the first frames
+    /// (and again on request), the ball's colour from its first
+    /// detections, and thresholds each pixel at k times its own noise.
+    /// `camera_stop` stops the source.
+    pub fn adaptive(
+        p: &crate::profile::Profile,
+        source: Box<dyn crate::vision::source::FrameSource + Send>,
+        camera_stop: Arc<AtomicBool>,
+    ) -> Result<Self, crate::vision::VisionError> {
+        use crate::vision::detect::{AdaptiveConfig, Detector, DetectorConfig};
+        let source_name = source.describe();
+        let calib = crate::vision::calib::Calibration::from_profile(&p.camera)?;
+        let cfg = DetectorConfig::adaptive_for_rig(
+            p,
+            &calib,
+            p.camera.width_px,
+            p.camera.height_px,
+            0.3,
+            AdaptiveConfig::default(),
+        )?;
+        let detector = Detector::new(cfg)?;
+        let opts = crate::vision::worker::WorkerOptions {
+            preview_width: 64,
+            ..Default::default()
+        };
+        let launch_gap_s = opts.launch_gap_s;
+        let worker = crate::vision::worker::VisionWorker::spawn_with(
+            source,
+            detector,
+            calib,
+            crate::model::ball::BallModel::from_profile(p),
+            opts,
+        )?;
+        Ok(Self {
+            worker,
+            source_name,
+            camera_stop,
+            launch_gap_s,
+        })
+    }
+
+    /// A live camera folder (`--camera-dir`, a rig that is not simulated):
+    /// its new frames, stamped at arrival less the camera's latency, the
+    /// folder held to `camera.folder_keep_frames` of the frames taken.
+    pub fn live_folder(
+        p: &crate::profile::Profile,
+        dir: &std::path::Path,
+    ) -> Result<Self, crate::vision::VisionError> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let source = crate::strike::live_camera::LiveFolderSource::open(
+            dir,
+            p.camera.latency_s,
+            stop.clone(),
+        )?
+        .keeping(p.camera.folder_keep_frames as usize);
+        Self::adaptive(p, Box::new(source), stop)
+    }
+
+    /// The console's handle on the pipeline (re-learn the background).
+    pub fn control(&self) -> super::vision::VisionControl {
+        super::vision::VisionControl::new(self.worker.relearn_flag())
+    }
+}
+
+impl VisionFeed for WorkerFeed {
+    fn run(self: Box<Self>, out: Sender<Update>, stop: Arc<AtomicBool>) {
+        use crate::vision::worker::WorkerMessage;
+        use crossbeam_channel::RecvTimeoutError;
+        use std::sync::atomic::Ordering;
+        let _ = out.send(Update::Vision(VisionUpdate::Source(
+            self.source_name.clone(),
+        )));
+        let mut adapter = FrameAdapter::new(self.launch_gap_s);
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                break;
+            }
+            match self
+                .worker
+                .receiver()
+                .recv_timeout(Duration::from_millis(100))
+            {
+                Ok(WorkerMessage::Frame(f)) => {
+                    for u in adapter.frame(&f, Instant::now()) {
+                        if out.send(Update::Vision(u)).is_err() {
+                            break;
+                        }
+                    }
+                }
+                Ok(WorkerMessage::Finished(_)) => break,
+                Ok(WorkerMessage::Failed(e)) => {
+                    let _ = out.send(Update::Vision(VisionUpdate::Error(e.to_string())));
+                    break;
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
+        }
+        self.camera_stop.store(true, Ordering::Relaxed);
+        self.worker.join();
+    }
+}
+
 /// A source of vision updates (the vision worker, adapted), started with the console.
 pub trait VisionFeed: Send {
     /// Run until `stop` is set, sending updates on `out`. Runs on its own thread.
