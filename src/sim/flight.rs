@@ -55,32 +55,40 @@ impl FlightLog {
     /// The plant fired a ball from `at_m` at rig time `t_s`.
     pub fn launch(&self, t_s: f64, dt_s: f64, at_m: Vector3<f64>) {
         if let Ok(mut g) = self.inner.lock() {
-            let id = g.next_id;
-            g.next_id += 1;
-            if let Some(last) = g.flights.back_mut() {
-                last.ended_s.get_or_insert(t_s);
-            }
-            g.flights.push_back(FlightSamples {
-                id,
-                t_launch_s: t_s,
-                dt_s,
-                positions_m: vec![at_m],
-                ended_s: None,
-            });
-            while g.flights.len() > FLIGHTS_KEPT {
-                g.flights.pop_front();
-            }
+            Self::launch_in(&mut g, t_s, dt_s, at_m);
+        }
+    }
+
+    fn launch_in(g: &mut LogInner, t_s: f64, dt_s: f64, at_m: Vector3<f64>) {
+        let id = g.next_id;
+        g.next_id += 1;
+        if let Some(last) = g.flights.back_mut() {
+            last.ended_s.get_or_insert(t_s);
+        }
+        g.flights.push_back(FlightSamples {
+            id,
+            t_launch_s: t_s,
+            dt_s,
+            positions_m: vec![at_m],
+            ended_s: None,
+        });
+        while g.flights.len() > FLIGHTS_KEPT {
+            g.flights.pop_front();
         }
     }
 
     /// The ball's position one period on (none: it left the scene at `t_s`).
     pub fn record(&self, t_s: f64, at_m: Option<Vector3<f64>>) {
         if let Ok(mut g) = self.inner.lock() {
-            if let Some(f) = g.flights.back_mut().filter(|f| f.ended_s.is_none()) {
-                match at_m {
-                    Some(p) => f.positions_m.push(p),
-                    None => f.ended_s = Some(t_s),
-                }
+            Self::record_in(&mut g, t_s, at_m);
+        }
+    }
+
+    fn record_in(g: &mut LogInner, t_s: f64, at_m: Option<Vector3<f64>>) {
+        if let Some(f) = g.flights.back_mut().filter(|f| f.ended_s.is_none()) {
+            match at_m {
+                Some(p) => f.positions_m.push(p),
+                None => f.ended_s = Some(t_s),
             }
         }
     }
@@ -138,6 +146,12 @@ impl FlightLog {
             .map(|f| f.id)
     }
 
+    /// When flight `id` came down (none while it flies, or unknown).
+    pub fn ended_s(&self, id: u64) -> Option<f64> {
+        let g = self.inner.lock().ok()?;
+        g.flights.iter().find(|f| f.id == id)?.ended_s
+    }
+
     /// Flight `id`'s position at `t_s`, pan frame (linear between samples).
     pub fn position_m(&self, id: u64, t_s: f64) -> Option<Vector3<f64>> {
         let g = self.inner.lock().ok()?;
@@ -153,6 +167,75 @@ impl FlightLog {
             // Past the last sample (rig time not there yet): the last one.
             None => Some(*a),
         }
+    }
+}
+
+/// One change to the log, queued by a writer that must not block.
+#[derive(Debug, Clone, Copy)]
+enum Op {
+    Launch(f64, f64, Vector3<f64>),
+    Record(f64, Option<Vector3<f64>>),
+    Advance(f64),
+}
+
+/// The simulated rig's side of the log. In simulated time every change is
+/// published at once (the log is then the same, run after run); at
+/// wall-clock pace the servo loop never waits on a camera reading the log:
+/// changes queue while the log is busy and go in with the next period's.
+#[derive(Debug)]
+pub struct FlightWriter {
+    log: SharedFlightLog,
+    blocking: bool,
+    pending: Vec<Op>,
+}
+
+impl FlightWriter {
+    pub fn new(log: SharedFlightLog, blocking: bool) -> Self {
+        Self {
+            log,
+            blocking,
+            pending: Vec::with_capacity(64),
+        }
+    }
+
+    pub fn launch(&mut self, t_s: f64, dt_s: f64, at_m: Vector3<f64>) {
+        self.pending.push(Op::Launch(t_s, dt_s, at_m));
+    }
+
+    pub fn record(&mut self, t_s: f64, at_m: Option<Vector3<f64>>) {
+        self.pending.push(Op::Record(t_s, at_m));
+    }
+
+    /// Rig time has reached `t_s`: publish what is queued (at wall-clock
+    /// pace, only if the log is free now).
+    pub fn advance(&mut self, t_s: f64) {
+        self.pending.push(Op::Advance(t_s));
+        let guard = if self.blocking {
+            self.log.inner.lock().ok()
+        } else {
+            self.log.inner.try_lock().ok()
+        };
+        let Some(mut g) = guard else {
+            // A camera holds it: next period. (Bounded: a stuck reader
+            // leaves the oldest changes queued, never the loop waiting.)
+            if self.pending.len() > 100_000 {
+                self.pending.drain(..50_000);
+            }
+            return;
+        };
+        for op in self.pending.drain(..) {
+            match op {
+                Op::Launch(t, dt, at) => FlightLog::launch_in(&mut g, t, dt, at),
+                Op::Record(t, at) => FlightLog::record_in(&mut g, t, at),
+                Op::Advance(t) => {
+                    if t > g.simulated_s {
+                        g.simulated_s = t;
+                    }
+                }
+            }
+        }
+        drop(g);
+        self.log.advanced.notify_all();
     }
 }
 

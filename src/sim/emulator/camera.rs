@@ -53,6 +53,8 @@ pub(super) struct EmulatorCamera {
     seed: u64,
     log_tx: Sender<Value>,
     watch: Option<Watch>,
+    /// Cameras of earlier launches told to stop, not yet joined.
+    stopped: Vec<Watch>,
     launches: u64,
     /// The scene every launch is seen against (the background, dirt and
     /// glints do not move between launches), drawn with the first.
@@ -75,6 +77,7 @@ impl EmulatorCamera {
             seed,
             log_tx,
             watch: None,
+            stopped: Vec::new(),
             launches: 0,
             scene: None,
             flights,
@@ -125,9 +128,18 @@ impl EmulatorCamera {
         }
     }
 
+    /// Stop the last launch's camera without waiting for it: this runs on
+    /// the board's thread, which must not block (its watchdog and link
+    /// would starve); the stopped threads are joined later, once finished.
     fn stop_watch(&mut self) {
         if let Some(w) = self.watch.take() {
             w.stop.store(true, Ordering::Relaxed);
+            self.stopped.push(w);
+        }
+        let (done, running): (Vec<_>, Vec<_>) =
+            self.stopped.drain(..).partition(|w| w.thread.is_finished());
+        self.stopped = running;
+        for w in done {
             let _ = w.thread.join();
         }
     }
@@ -136,6 +148,9 @@ impl EmulatorCamera {
 impl Drop for EmulatorCamera {
     fn drop(&mut self) {
         self.stop_watch();
+        for w in self.stopped.drain(..) {
+            let _ = w.thread.join();
+        }
     }
 }
 
@@ -201,6 +216,7 @@ fn watch(
     let workers: Vec<_> = (0..RENDER_WORKERS)
         .map(|lane| {
             let (cam, tx, stop, dir) = (cam.clone(), tx.clone(), stop.clone(), dir.to_path_buf());
+            let flights = flights.clone();
             std::thread::Builder::new()
                 .name("emu-camera-render".into())
                 .spawn(move || {
@@ -212,9 +228,13 @@ fn watch(
                         // frame's exposure (it is published a latency later).
                         if !cam
                             .truth()
-                            .wait_known(cam.exposure_end_s(index), Duration::from_millis(20))
+                            .wait_known(cam.exposure_end_s(index), Duration::from_millis(5))
                         {
                             continue;
+                        }
+                        // The ball is down: a frame past its landing shows nothing.
+                        if flights.ended_s(id).is_some_and(|e| cam.view().t_mid_s(index) > e + 0.1) {
+                            break;
                         }
                         let t0 = Instant::now();
                         let out = cam.render(index).map_err(|e| e.to_string()).and_then(

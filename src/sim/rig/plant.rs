@@ -6,7 +6,7 @@ use crate::model::ball::BallModel;
 use crate::model::dynamics::{JointState, PanTiltModel};
 use crate::model::impact::ImpactModel;
 use crate::profile::Profile;
-use crate::sim::flight::SharedFlightLog;
+use crate::sim::flight::FlightWriter;
 use crate::sim::score::TruthEvent;
 use nalgebra::Vector3;
 use rand::Rng;
@@ -47,7 +47,7 @@ pub(super) struct Plant {
     pub(super) lift_coefficient: f64,
     pub(super) spin_decay_per_s: f64,
     /// The ball's flight, for the world's cameras.
-    pub(super) flights: SharedFlightLog,
+    pub(super) flights: FlightWriter,
     pub(super) period_s: f64,
 }
 

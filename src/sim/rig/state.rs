@@ -42,7 +42,6 @@ pub(super) struct LoopState {
     voltage_v: [f64; 2],
     /// The world's truth about each ball, for the scorer (never telemetry).
     truth_tx: Sender<TruthEvent>,
-    flights: SharedFlightLog,
 }
 
 /// The result of one period.
@@ -100,7 +99,7 @@ impl LoopState {
                 magnus_per_m: wp.ball.air_density_kg_m3 * area_m2 / (2.0 * wp.ball.mass_kg),
                 lift_coefficient: wp.sim.magnus_lift_coefficient,
                 spin_decay_per_s: wp.sim.spin_decay_per_s,
-                flights: flights.clone(),
+                flights: crate::sim::flight::FlightWriter::new(flights, !opts.realtime),
                 period_s: p.servo.period_s,
                 p: wp.clone(),
             },
@@ -115,7 +114,6 @@ impl LoopState {
             steps: 0,
             voltage_v: [0.0; 2],
             truth_tx,
-            flights,
         }
     }
 
@@ -188,7 +186,7 @@ impl LoopState {
         }
         self.steps += 1;
         self.t_s = self.steps as f64 * dt;
-        self.flights.advance(self.t_s);
+        self.plant.flights.advance(self.t_s);
     }
 
     /// One servo period: sample the encoders, run the loop, step the plant.

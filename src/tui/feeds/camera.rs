@@ -267,3 +267,53 @@ pub fn detector_view(f: &crate::vision::worker::FrameResult) -> Option<DetectorV
         preview_cell_px: f.preview.cell_px.max(1),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A live camera folder as the console's vision feed: it names the
+    /// folder, takes the frames written into it after it opened, and stops
+    /// when asked.
+    #[test]
+    fn a_live_folder_feeds_the_vision_pane() {
+        let loaded =
+            crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "<embedded>").unwrap();
+        let p = loaded.profile;
+        let dir = tempfile::tempdir().unwrap();
+        let feed = WorkerFeed::live_folder(&p, dir.path()).unwrap();
+        let (tx, rx) = crossbeam_channel::unbounded();
+        let stop = Arc::new(AtomicBool::new(false));
+        let st = stop.clone();
+        let runner = std::thread::spawn(move || Box::new(feed).run(tx, st));
+        let img = opencv::core::Mat::new_rows_cols_with_default(
+            p.camera.height_px as i32,
+            p.camera.width_px as i32,
+            opencv::core::CV_8UC3,
+            opencv::core::Scalar::all(10.0),
+        )
+        .unwrap();
+        for i in 0..5 {
+            let path = dir.path().join(format!("f{i:07}.ppm"));
+            opencv::imgcodecs::imwrite(path.to_str().unwrap(), &img, &opencv::core::Vector::new())
+                .unwrap();
+        }
+        let mut source = None;
+        let mut stats = false;
+        let until = Instant::now() + Duration::from_secs(20);
+        while Instant::now() < until && !(source.is_some() && stats) {
+            if let Ok(Update::Vision(u)) = rx.recv_timeout(Duration::from_millis(100)) {
+                match u {
+                    VisionUpdate::Source(s) => source = Some(s),
+                    VisionUpdate::Stats(_) | VisionUpdate::Preview(_) => stats = true,
+                    _ => {}
+                }
+            }
+        }
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        runner.join().unwrap();
+        let source = source.expect("the feed names its source");
+        assert!(source.contains("live folder"), "{source}");
+        assert!(stats, "no frame reached the pane");
+    }
+}
