@@ -18,6 +18,8 @@ pub struct ServoConfig {
     pub loop_cfg: LoopConfig,
     /// The tilt's model-based controller, designed from the profile.
     pub tilt_model: TiltModelConfig,
+    /// The pan's model-based controller, designed from the profile.
+    pub pan_model: TiltModelConfig,
 }
 
 impl ServoConfig {
@@ -25,6 +27,7 @@ impl ServoConfig {
         Self {
             loop_cfg: loop_config(p),
             tilt_model: crate::control::tilt::design(p),
+            pan_model: crate::control::tilt::design_pan(p),
         }
     }
 }
@@ -41,6 +44,7 @@ pub fn loop_config(p: &Profile) -> LoopConfig {
         max_voltage_v: [p.pan.max_voltage_v, p.tilt.max_voltage_v],
         rad_per_count: [p.pan.rad_per_count(), p.tilt.rad_per_count()],
         safety: safety_config(p),
+        pan_controller: p.control.pan_controller,
         tilt_controller: p.control.tilt_controller,
     }
 }
@@ -66,14 +70,14 @@ impl std::ops::Deref for ServoLoop {
 
 impl ServoLoop {
     /// The loop as a profile configures it: its PIDs, the pan LQG if one was
-    /// designed, the tilt's model-based controller.
+    /// designed, both axes' model-based controllers.
     pub fn new(cfg: ServoConfig, gains: &GainSet, lqg: Option<PanLqg>) -> Self {
         Self {
-            inner: rigloop::ServoLoop::new(
+            inner: rigloop::ServoLoop::with_models(
                 cfg.loop_cfg,
                 &pid_gains(gains),
                 lqg.map(|l| *l.params()),
-                Some(cfg.tilt_model),
+                [Some(cfg.pan_model), Some(cfg.tilt_model)],
             ),
         }
     }

@@ -10,8 +10,31 @@ use crate::profile::Profile;
 /// Design from the profile: its model and `[control.model_tilt]`.
 pub fn design(p: &Profile) -> TiltModelConfig {
     let m = PanTiltModel::from_profile(p);
-    let d = &p.control.model_tilt;
-    let j = m.m22;
+    design_for(
+        p,
+        &p.control.model_tilt,
+        m.m22,
+        (m.g_s, m.g_c),
+        m.friction[1],
+    )
+}
+
+/// The same controller on the pan, from `[control.model_pan]`: no gravity
+/// (the pan axis is vertical), the pan's inertia M11 at the tilt set point
+/// (where the pan moves while the tilt holds), the pan's friction.
+pub fn design_pan(p: &Profile) -> TiltModelConfig {
+    let m = PanTiltModel::from_profile(p);
+    let j = m.mass_matrix(p.control.tilt_setpoint_rad)[(0, 0)];
+    design_for(p, &p.control.model_pan, j, (0.0, 0.0), m.friction[0])
+}
+
+fn design_for(
+    p: &Profile,
+    d: &crate::profile::ModelTilt,
+    j: f64,
+    (gravity_sin_nm, gravity_cos_nm): (f64, f64),
+    friction: rigloop::Friction,
+) -> TiltModelConfig {
     let wn = d.natural_frequency_rad_s;
     let z = d.damping_ratio;
     let wi = 1.0 / d.integral_time_s;
@@ -20,9 +43,9 @@ pub fn design(p: &Profile) -> TiltModelConfig {
     TiltModelConfig {
         period_s: t,
         inertia_kg_m2: j,
-        gravity_sin_nm: m.g_s,
-        gravity_cos_nm: m.g_c,
-        friction: m.friction[1],
+        gravity_sin_nm,
+        gravity_cos_nm,
+        friction,
         friction_smoothing_rad_s: d.friction_smoothing_rad_s,
         kp_nm_per_rad: j * (wn * wn + 2.0 * z * wn * wi),
         kd_nm_s_per_rad: j * (2.0 * z * wn + wi),

@@ -172,10 +172,18 @@ pub(super) fn default_tilt_controller() -> rigloop::ControllerKind {
     rigloop::ControllerKind::Model
 }
 
+pub(super) fn default_pan_controller() -> rigloop::ControllerKind {
+    rigloop::ControllerKind::Model
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Control {
     pub tilt_setpoint_rad: f64,
+    /// The pan's controller when a rig starts: "model" (`control::tilt`'s
+    /// controller on the pan), "lqg" or "pid" (the report's PID, `pid_pan`).
+    #[serde(default = "default_pan_controller")]
+    pub pan_controller: rigloop::ControllerKind,
     /// The tilt's controller when a rig starts: "model" (`control::tilt`)
     /// or "pid" (the report's PID, `pid_tilt`).
     #[serde(default = "default_tilt_controller")]
@@ -184,6 +192,10 @@ pub struct Control {
     pub pid_tilt: Pid,
     #[serde(default)]
     pub model_tilt: ModelTilt,
+    /// The pan's model-based controller: the tilt's design with no gravity
+    /// and the pan's inertia M11 at the tilt set point.
+    #[serde(default)]
+    pub model_pan: ModelTilt,
     pub lqr_pan: LqrWeights,
     pub kalman_pan: KalmanWeights,
     pub trajectory: TrajectoryLimits,
@@ -255,10 +267,17 @@ pub struct Strike {
     /// The face angle counts as set within this of the chosen tilt, rad.
     #[serde(default = "default_tilt_ready_tolerance_rad")]
     pub tilt_ready_tolerance_rad: f64,
+    /// The pan's controller for the swing: "lqg" or "model" (or "pid").
+    #[serde(default = "default_swing_controller")]
+    pub swing_controller: rigloop::ControllerKind,
 }
 
 pub(super) fn default_face_square_fraction() -> f64 {
     0.0
+}
+
+pub(super) fn default_swing_controller() -> rigloop::ControllerKind {
+    rigloop::ControllerKind::Lqg
 }
 
 pub(super) fn default_tilt_ready_tolerance_rad() -> f64 {

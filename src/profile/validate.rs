@@ -248,8 +248,12 @@ pub(super) fn check_pid(name: &str, p: &Pid) -> Check {
 }
 
 pub(super) fn check_model_tilt(p: &Profile) -> Check {
-    let m = &p.control.model_tilt;
-    let k = |f: &str| format!("control.model_tilt.{f}");
+    check_model("model_tilt", &p.control.model_tilt, p)?;
+    check_model("model_pan", &p.control.model_pan, p)
+}
+
+fn check_model(section: &str, m: &super::schema::ModelTilt, p: &Profile) -> Check {
+    let k = |f: &str| format!("control.{section}.{f}");
     let nyquist = std::f64::consts::PI / p.servo.period_s;
     positive_up_to(
         &k("natural_frequency_rad_s"),

@@ -43,6 +43,8 @@ pub enum Command {
     SetLqg(Option<Box<crate::control::lqg::LqgParams>>),
     /// Load the tilt's model-based controller's parameters.
     SetTiltModel(Box<crate::control::tilt::TiltModelConfig>),
+    /// Load the pan's model-based controller's parameters.
+    SetPanModel(Box<crate::control::tilt::TiltModelConfig>),
     /// Hold the axis at a position, closed loop.
     SetPoint {
         axis: AxisId,
@@ -127,6 +129,7 @@ impl From<&Command> for LoopCommand {
             },
             Command::SetLqg(params) => LoopCommand::SetLqg(params.as_deref().copied()),
             Command::SetTiltModel(cfg) => LoopCommand::SetTiltModel(**cfg),
+            Command::SetPanModel(cfg) => LoopCommand::SetPanModel(**cfg),
         }
     }
 }

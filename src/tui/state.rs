@@ -91,7 +91,7 @@ impl State {
             },
             profile_path: loaded.path.clone(),
             encoders: EncodersState {
-                controller: [crate::rig::ControllerKind::Pid, p.control.tilt_controller],
+                controller: [p.control.pan_controller, p.control.tilt_controller],
                 ..EncodersState::default()
             },
             vision: VisionState::default(),

@@ -36,6 +36,52 @@ fn step_reports_its_metrics() {
     );
 }
 
+/// Issue #27, item 0: the pan's default controller (the model-based one)
+/// settles a 0.5 rad step within ±2 mrad in at most 1 s with at most 5 %
+/// overshoot on the perturbed world, seeds 1-5; the report's PID, kept as
+/// the `pid` preset, sticks short and never comes within the band.
+#[test]
+fn pan_default_settles_a_half_radian_step_and_the_report_pid_does_not() {
+    for seed in 1..=5 {
+        let seed = seed.to_string();
+        let v = run_json(&[
+            "step",
+            "--axis",
+            "pan",
+            "--target-rad",
+            "0.5",
+            "--seed",
+            &seed,
+        ]);
+        assert_eq!(v["controller"], "model", "{v}");
+        let settle = v["settling_2mrad_s"].as_f64();
+        assert!(settle.is_some_and(|t| t <= 1.0), "seed {seed}: {v}");
+        assert!(
+            v["overshoot_pct"].as_f64().unwrap() <= 5.0,
+            "seed {seed}: {v}"
+        );
+        assert!(v["peak_torque_nm"].as_f64().unwrap() <= 0.72 + 1e-9);
+        assert_eq!(v["trips"].as_array().unwrap().len(), 0, "{v}");
+    }
+    let pid = run_json(&[
+        "step",
+        "--axis",
+        "pan",
+        "--target-rad",
+        "0.5",
+        "--seed",
+        "2",
+        "--controller",
+        "pid",
+    ]);
+    assert_eq!(pid["controller"], "pid");
+    assert!(pid["settling_2mrad_s"].is_null(), "{pid}");
+    assert!(
+        pid["steady_state_error_rad"].as_f64().unwrap() > 0.01,
+        "{pid}"
+    );
+}
+
 #[test]
 fn lqg_tracks_the_sine_and_pid_does_not() {
     let lqg = run_json(&[

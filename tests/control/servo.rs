@@ -557,7 +557,7 @@ fn tilt_default_settles_within_2_mrad_in_1_s_and_the_report_pid_does_not() {
 }
 
 /// The board's loop (bare, its LQG and tilt model sent over the wire as
-/// SetLqg and SetTiltModel frames, encoded and decoded) and the simulated
+/// SetLqg, SetTiltModel and SetPanModel frames, encoded and decoded) and the simulated
 /// rig's loop (built from the profile) are the same `rigloop::ServoLoop`:
 /// for the same commands and plant they give bit-identical samples.
 #[test]
@@ -571,6 +571,7 @@ fn the_board_loop_fed_over_the_wire_matches_the_simulated_rigs_loop_bit_for_bit(
     let lqg = ballstriker::rig::sim::design_lqg(&model, &p, &gains, p.control.tilt_setpoint_rad)
         .expect("the profile's LQG designs");
     let tilt = ballstriker::control::tilt::design(&p);
+    let pan = ballstriker::control::tilt::design_pan(&p);
     let mut sim = ServoLoop::new(ServoConfig::from_profile(&p), &gains, Some(lqg.clone()));
     let mut board = ServoLoop::bare(loop_config(&p), &gains);
     // Across the wire and back.
@@ -592,16 +593,27 @@ fn the_board_loop_fed_over_the_wire_matches_the_simulated_rigs_loop_bit_for_bit(
     )) else {
         panic!("not SetTiltModel")
     };
+    let rigproto::Message::SetPanModel(pm) = through_wire(rigproto::Message::SetPanModel(
+        link::tilt_model_to_proto(&pan),
+    )) else {
+        panic!("not SetPanModel")
+    };
     board
         .apply(&Command::SetTiltModel(Box::new(
             link::tilt_model_from_proto(&t),
         )))
         .unwrap();
     board
+        .apply(&Command::SetPanModel(Box::new(
+            link::tilt_model_from_proto(&pm),
+        )))
+        .unwrap();
+    assert_eq!(board.controller(AxisId::Pan), ControllerKind::Model);
+    board
         .apply(&Command::SetLqg(Some(Box::new(link::lqg_from_proto(&d)))))
         .unwrap();
     assert_eq!(board.controller(AxisId::Tilt), sim.controller(AxisId::Tilt));
-    let script = [
+    let mut script = vec![
         (0, Command::Arm),
         (
             1,
@@ -624,7 +636,24 @@ fn the_board_loop_fed_over_the_wire_matches_the_simulated_rigs_loop_bit_for_bit(
                 position_rad: 0.5,
             },
         ),
+        // The pan's model-based controller, planning from where the LQG left it.
+        (
+            1200,
+            Command::SetController {
+                axis: AxisId::Pan,
+                kind: ControllerKind::Model,
+            },
+        ),
+        (
+            1300,
+            Command::SetPoint {
+                axis: AxisId::Pan,
+                position_rad: -0.3,
+            },
+        ),
     ];
+    // The host stays alive (the loop's watchdog).
+    script.extend((1..5).map(|i| (i * 500, Command::Heartbeat)));
     let mut plants = [JointState::at(0.0, 0.0); 2];
     let dt = p.servo.period_s;
     let mut driven = 0;
@@ -651,4 +680,10 @@ fn the_board_loop_fed_over_the_wire_matches_the_simulated_rigs_loop_bit_for_bit(
     // Both controllers really drove the model.
     assert!(driven > 100, "{driven} driven periods");
     assert_eq!(plants[0], plants[1]);
+    // The pan's model-based controller took it to its second set point.
+    assert!(
+        (plants[0].position_rad[0] + 0.3).abs() < 5e-3,
+        "{:?}",
+        plants[0]
+    );
 }

@@ -19,6 +19,9 @@ pub struct LoopConfig {
     pub max_voltage_v: [f64; 2],
     pub rad_per_count: [f64; 2],
     pub safety: SafetyConfig,
+    /// The pan's controller when the loop starts (the model-based one only
+    /// once its parameters are loaded).
+    pub pan_controller: ControllerKind,
     /// The tilt's controller when the loop starts (the model-based one only
     /// once its parameters are loaded).
     pub tilt_controller: ControllerKind,
@@ -45,6 +48,8 @@ pub enum LoopCommand {
     SetLqg(Option<LqgParams>),
     /// The tilt's model-based controller's parameters.
     SetTiltModel(TiltModelConfig),
+    /// The pan's model-based controller's parameters (no gravity term).
+    SetPanModel(TiltModelConfig),
     /// Hold the axis at a position, closed loop.
     SetPoint {
         axis: AxisId,
@@ -123,7 +128,8 @@ pub struct ServoLoop {
     safety: Safety,
     pid: [Pid; 2],
     lqg: Option<PanLqg>,
-    tilt: Option<TiltController>,
+    /// Each axis's model-based controller, once loaded (pan, tilt).
+    model: [Option<TiltController>; 2],
     controller: [ControllerKind; 2],
     mode: [AxisMode; 2],
     hold_rad: [f64; 2],
@@ -144,7 +150,27 @@ impl ServoLoop {
         lqg: Option<LqgParams>,
         tilt_model: Option<TiltModelConfig>,
     ) -> Self {
-        let tilt_on_model = cfg.tilt_controller == ControllerKind::Model && tilt_model.is_some();
+        Self::with_models(cfg, pid, lqg, [None, tilt_model])
+    }
+
+    /// The loop with both axes' model-based controllers (pan, tilt) as given.
+    pub fn with_models(
+        cfg: LoopConfig,
+        pid: &[PidGains; 2],
+        lqg: Option<LqgParams>,
+        models: [Option<TiltModelConfig>; 2],
+    ) -> Self {
+        let start = |configured: ControllerKind, loaded: bool| {
+            if configured == ControllerKind::Model && loaded {
+                ControllerKind::Model
+            } else {
+                ControllerKind::Pid
+            }
+        };
+        let controller = [
+            start(cfg.pan_controller, models[0].is_some()),
+            start(cfg.tilt_controller, models[1].is_some()),
+        ];
         Self {
             cfg,
             safety: Safety::new(),
@@ -153,15 +179,8 @@ impl ServoLoop {
                 Pid::new(&pid[1], cfg.period_s),
             ],
             lqg: lqg.map(PanLqg::new),
-            tilt: tilt_model.map(TiltController::new),
-            controller: [
-                ControllerKind::Pid,
-                if tilt_on_model {
-                    ControllerKind::Model
-                } else {
-                    ControllerKind::Pid
-                },
-            ],
+            model: models.map(|m| m.map(TiltController::new)),
+            controller,
             mode: [AxisMode::Idle; 2],
             hold_rad: [0.0; 2],
             trajectory: [Trajectory::hold(0.0); 2],
@@ -196,7 +215,11 @@ impl ServoLoop {
     /// The tilt's model-based controller, once loaded (its observer runs
     /// every period).
     pub fn tilt_model(&self) -> Option<&TiltController> {
-        self.tilt.as_ref()
+        self.model[1].as_ref()
+    }
+    /// The pan's model-based controller, once loaded.
+    pub fn pan_model(&self) -> Option<&TiltController> {
+        self.model[0].as_ref()
     }
 
     /// Swap PID gains without stopping (the PID keeps its state: bumpless).
@@ -220,17 +243,34 @@ impl ServoLoop {
     /// Load the tilt's model-based controller's parameters. A controller
     /// already running keeps its estimate, integral and plan.
     pub fn set_tilt_model(&mut self, cfg: TiltModelConfig) {
-        match self.tilt.as_mut() {
+        self.set_model(AxisId::Tilt, cfg);
+    }
+
+    /// Load the pan's model-based controller's parameters, as
+    /// [`Self::set_tilt_model`] does the tilt's.
+    pub fn set_pan_model(&mut self, cfg: TiltModelConfig) {
+        self.set_model(AxisId::Pan, cfg);
+    }
+
+    fn set_model(&mut self, axis: AxisId, cfg: TiltModelConfig) {
+        let i = axis.index();
+        match self.model[i].as_mut() {
             Some(t) => t.set_config(cfg),
             None => {
-                self.tilt = Some(TiltController::new(cfg));
-                // The first parameters put an idle tilt on the configured
+                let mut m = TiltController::new(cfg);
+                m.observe(self.last_position_rad[i]);
+                self.model[i] = Some(m);
+                // The first parameters put an idle axis on the configured
                 // start controller (the host loads them before driving it).
-                if self.cfg.tilt_controller == ControllerKind::Model
-                    && self.controller[1] == ControllerKind::Pid
-                    && self.mode[1] == AxisMode::Idle
+                let configured = match axis {
+                    AxisId::Pan => self.cfg.pan_controller,
+                    AxisId::Tilt => self.cfg.tilt_controller,
+                };
+                if configured == ControllerKind::Model
+                    && self.controller[i] == ControllerKind::Pid
+                    && self.mode[i] == AxisMode::Idle
                 {
-                    self.controller[1] = ControllerKind::Model;
+                    self.controller[i] = ControllerKind::Model;
                 }
             }
         }
@@ -249,16 +289,16 @@ impl ServoLoop {
                 if let Some(l) = self.lqg.as_mut() {
                     l.reset(measured);
                 }
-            } else if let Some(t) = self.tilt.as_mut() {
+            }
+            if let Some(t) = self.model[i].as_mut() {
                 t.reset_integral();
             }
         }
     }
 
-    /// Where the tilt's reference is now: on its plan or trajectory while the
+    /// Where an axis's reference is now: on its plan or trajectory while the
     /// model controller drives it closed loop, else the estimated state.
-    fn tilt_reference_now(&self, tilt: &TiltController) -> TrajectoryPoint {
-        let i = AxisId::Tilt.index();
+    fn model_reference_now(&self, i: usize, tilt: &TiltController) -> TrajectoryPoint {
         let live = self.armed && self.safety.latched.is_none();
         match (live, self.controller[i], self.mode[i]) {
             (true, ControllerKind::Model, AxisMode::Hold) => tilt.plan_point(self.t_s),
@@ -269,11 +309,11 @@ impl ServoLoop {
         }
     }
 
-    /// Plan the tilt's move to `target_rad` from `from`.
-    fn plan_tilt(&mut self, from: TrajectoryPoint, target_rad: f64) {
-        let limit = self.cfg.safety.axes[AxisId::Tilt.index()].torque_limit_nm;
+    /// Plan axis `i`'s model-controller move to `target_rad` from `from`.
+    fn plan_model(&mut self, i: usize, from: TrajectoryPoint, target_rad: f64) {
+        let limit = self.cfg.safety.axes[i].torque_limit_nm;
         let t_s = self.t_s;
-        if let Some(t) = self.tilt.as_mut() {
+        if let Some(t) = self.model[i].as_mut() {
             t.plan_move(t_s, from, target_rad, limit);
         }
     }
@@ -319,13 +359,11 @@ impl ServoLoop {
                         return Err(Refusal::NoLqgDesign);
                     }
                 }
-                if *kind == ControllerKind::Model {
-                    if *axis != AxisId::Tilt {
-                        return Err(Refusal::ModelTiltOnly);
-                    }
-                    if self.tilt.is_none() {
-                        return Err(Refusal::NoTiltModel);
-                    }
+                if *kind == ControllerKind::Model && self.model[i].is_none() {
+                    return Err(match axis {
+                        AxisId::Pan => Refusal::NoPanModel,
+                        AxisId::Tilt => Refusal::NoTiltModel,
+                    });
                 }
                 if self.controller[i] != *kind {
                     self.controller[i] = *kind;
@@ -336,14 +374,15 @@ impl ServoLoop {
                         if let Some(l) = self.lqg.as_mut() {
                             l.reset(measured);
                         }
-                    } else if let Some(t) = self.tilt.as_mut() {
+                    }
+                    if let Some(t) = self.model[i].as_mut() {
                         t.reset_integral();
                         if *kind == ControllerKind::Model {
                             // A hold in progress continues as a planned move
                             // from the estimated state.
                             let from = t.estimated_point();
                             let target_rad = self.hold_rad[i];
-                            self.plan_tilt(from, target_rad);
+                            self.plan_model(i, from, target_rad);
                         }
                     }
                 }
@@ -358,6 +397,10 @@ impl ServoLoop {
             LoopCommand::SetTiltModel(cfg) => {
                 cfg.check()?;
                 self.set_tilt_model(*cfg);
+            }
+            LoopCommand::SetPanModel(cfg) => {
+                cfg.check()?;
+                self.set_pan_model(*cfg);
             }
             LoopCommand::SetPoint { axis, position_rad } => {
                 let i = axis.index();
@@ -374,9 +417,12 @@ impl ServoLoop {
                         max_rad: lim.position_max_rad,
                     });
                 }
-                if *axis == AxisId::Tilt && self.controller[i] == ControllerKind::Model {
-                    if let Some(from) = self.tilt.as_ref().map(|t| self.tilt_reference_now(t)) {
-                        self.plan_tilt(from, *position_rad);
+                if self.controller[i] == ControllerKind::Model {
+                    if let Some(from) = self.model[i]
+                        .as_ref()
+                        .map(|t| self.model_reference_now(i, t))
+                    {
+                        self.plan_model(i, from, *position_rad);
                     }
                 }
                 self.enter_closed_loop(i);
@@ -463,11 +509,9 @@ impl ServoLoop {
             let position = counts[i] as f64 * self.cfg.rad_per_count[i];
             self.tracker[i].update(position, dt);
             self.last_position_rad[i] = position;
-            if i == 1 {
-                // The amplifier holds the last torque: the observer runs on.
-                if let Some(t) = self.tilt.as_mut() {
-                    t.observe(position);
-                }
+            // The amplifier holds the last torque: the observer runs on.
+            if let Some(t) = self.model[i].as_mut() {
+                t.observe(position);
             }
             let reference = match self.mode[i] {
                 AxisMode::Hold => self.hold_rad[i],
@@ -494,7 +538,7 @@ impl ServoLoop {
         if trip.is_some() {
             self.armed = false;
             self.mode = [AxisMode::Idle; 2];
-            if let Some(t) = self.tilt.as_mut() {
+            for t in self.model.iter_mut().flatten() {
                 t.set_applied(0.0);
             }
         }
@@ -512,21 +556,21 @@ impl ServoLoop {
             position[i] = counts[i] as f64 * self.cfg.rad_per_count[i];
             self.tracker[i].update(position[i], dt);
         }
-        if let Some(t) = self.tilt.as_mut() {
-            t.observe(position[1]);
+        for (m, p) in self.model.iter_mut().zip(position) {
+            if let Some(t) = m.as_mut() {
+                t.observe(p);
+            }
         }
         self.last_position_rad = position;
         let mut torque = [0.0; 2];
         let mut voltage_cmd: [Option<f64>; 2] = [None, None];
         let mut reference = [TrajectoryPoint::default(); 2];
-        let tilt_on_model = self.controller[1] == ControllerKind::Model && self.tilt.is_some();
-        let mut velocity_est = [
-            self.tracker[0].velocity_rad_s,
-            match (&self.tilt, tilt_on_model) {
-                (Some(t), true) => t.estimate().1,
-                _ => self.tracker[1].velocity_rad_s,
-            },
-        ];
+        let on_model =
+            [0, 1].map(|i| self.controller[i] == ControllerKind::Model && self.model[i].is_some());
+        let mut velocity_est = [0, 1].map(|i| match (&self.model[i], on_model[i]) {
+            (Some(t), true) => t.estimate().1,
+            _ => self.tracker[i].velocity_rad_s,
+        });
         let active = self.armed && self.safety.latched.is_none();
         for i in 0..2 {
             let limit = self.cfg.safety.axes[i].torque_limit_nm;
@@ -548,9 +592,14 @@ impl ServoLoop {
                 AxisMode::Idle => {}
                 AxisMode::Hold | AxisMode::Track => {
                     let use_lqg = i == 0 && self.controller[0] == ControllerKind::Lqg;
-                    let use_model = i == 1 && tilt_on_model;
+                    let use_model = on_model[i];
                     let hold = self.mode[i] == AxisMode::Hold;
-                    torque[i] = match (use_lqg, self.lqg.as_mut(), use_model, self.tilt.as_mut()) {
+                    torque[i] = match (
+                        use_lqg,
+                        self.lqg.as_mut(),
+                        use_model,
+                        self.model[i].as_mut(),
+                    ) {
                         (true, Some(l), _, _) => {
                             let u = l.update(position[i], reference[i], limit);
                             velocity_est[i] = l.estimate().1;
@@ -615,8 +664,10 @@ impl ServoLoop {
             voltage[i] = v;
             torque[i] = v * k;
         }
-        if let Some(t) = self.tilt.as_mut() {
-            t.set_applied(torque[1]);
+        for (m, u) in self.model.iter_mut().zip(torque) {
+            if let Some(t) = m.as_mut() {
+                t.set_applied(u);
+            }
         }
         ServoStep {
             sample: Sample {

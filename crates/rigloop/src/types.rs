@@ -183,11 +183,12 @@ pub enum Refusal {
     LqgPanOnly,
     /// The pan's LQG was selected before any design was loaded.
     NoLqgDesign,
-    /// The model-based controller was asked for on the pan.
-    ModelTiltOnly,
     /// The tilt's model-based controller was selected before its
     /// parameters were loaded.
     NoTiltModel,
+    /// The pan's model-based controller was selected before its parameters
+    /// were loaded.
+    NoPanModel,
     /// A set point outside the axis's position limits (or not finite).
     SetPointOutOfRange {
         axis: AxisId,
@@ -221,11 +222,11 @@ impl fmt::Display for Refusal {
             Refusal::NotArmed => f.write_str("the rig is not armed"),
             Refusal::LqgPanOnly => f.write_str("LQG is designed for the pan axis only"),
             Refusal::NoLqgDesign => f.write_str("no pan LQG design is available"),
-            Refusal::ModelTiltOnly => {
-                f.write_str("the model-based controller is designed for the tilt axis only")
-            }
             Refusal::NoTiltModel => {
                 f.write_str("no tilt model-based controller parameters are loaded")
+            }
+            Refusal::NoPanModel => {
+                f.write_str("no pan model-based controller parameters are loaded")
             }
             Refusal::SetPointOutOfRange {
                 axis,

@@ -26,6 +26,7 @@ fn config() -> LoopConfig {
             axes: [limits(0.72), limits(0.5)],
             watchdog_timeout_s: 1.0,
         },
+        pan_controller: ControllerKind::Pid,
         tilt_controller: ControllerKind::Model,
     }
 }
@@ -249,11 +250,27 @@ fn refusals_name_their_cause() {
         kind: ControllerKind::Model,
     };
     assert_eq!(lp.apply(&model_on), Err(Refusal::NoTiltModel));
+    let pan_model_on = LoopCommand::SetController {
+        axis: AxisId::Pan,
+        kind: ControllerKind::Model,
+    };
+    assert_eq!(lp.apply(&pan_model_on), Err(Refusal::NoPanModel));
     // Loaded over the "wire", both are accepted; the tilt moves to the
     // configured start controller.
     assert!(lp.apply(&LoopCommand::SetLqg(Some(lqg()))).is_ok());
     assert!(lp.apply(&LoopCommand::SetTiltModel(tilt_model())).is_ok());
     assert_eq!(lp.controller(AxisId::Tilt), ControllerKind::Model);
+    assert!(lp.apply(&lqg_on).is_ok());
+    // The pan's model (this loop starts the pan on PID: it stays there).
+    let pan_model = TiltModelConfig {
+        gravity_sin_nm: 0.0,
+        gravity_cos_nm: 0.0,
+        ..tilt_model()
+    };
+    assert!(lp.apply(&LoopCommand::SetPanModel(pan_model)).is_ok());
+    assert_eq!(lp.controller(AxisId::Pan), ControllerKind::Lqg);
+    assert!(lp.apply(&pan_model_on).is_ok());
+    assert_eq!(lp.controller(AxisId::Pan), ControllerKind::Model);
     assert!(lp.apply(&lqg_on).is_ok());
     let mut bad = tilt_model();
     bad.inertia_kg_m2 = f64::NAN;

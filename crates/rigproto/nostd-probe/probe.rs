@@ -51,6 +51,7 @@ pub extern "C" fn rigloop_probe(counts_pan: i64, counts_tilt: i64) -> u32 {
             axes: [axis; 2],
             watchdog_timeout_s: 1.0,
         },
+        pan_controller: ControllerKind::Pid,
         tilt_controller: ControllerKind::Model,
     };
     let gains = PidGains {

@@ -155,6 +155,12 @@ fn every_message() -> Vec<Message> {
             echo: true,
         }),
         Message::SetTiltModel(tilt_model()),
+        Message::SetPanModel(TiltModel {
+            gravity_sin_nm: 0.0,
+            gravity_cos_nm: 0.0,
+            inertia_kg_m2: 0.0105,
+            ..tilt_model()
+        }),
         Message::HelloAck(HelloAck {
             version: 1,
             device_min_version: 1,

@@ -25,8 +25,8 @@ pub struct StepArgs {
     pub axis: AxisId,
     #[arg(long, allow_hyphen_values = true)]
     pub target_rad: f64,
-    /// pid, lqg (pan) or model (tilt); default: the pan's PID, the tilt's
-    /// `control.tilt_controller`.
+    /// pid, lqg (pan) or model; default: the profile's
+    /// `control.pan_controller` or `control.tilt_controller`.
     #[arg(long)]
     pub controller: Option<ControllerKind>,
     #[arg(long, default_value_t = 3.0, allow_hyphen_values = true)]
@@ -169,14 +169,11 @@ pub fn step(ctx: &Ctx, a: &StepArgs) -> CmdResult {
         bail!("--target-rad must be finite");
     }
     let controller = a.controller.unwrap_or(match a.axis {
-        AxisId::Pan => ControllerKind::Pid,
+        AxisId::Pan => ctx.profile.profile.control.pan_controller,
         AxisId::Tilt => ctx.profile.profile.control.tilt_controller,
     });
     if controller == ControllerKind::Lqg && a.axis != AxisId::Pan {
         bail!("--controller lqg: the LQG is designed for the pan axis only");
-    }
-    if controller == ControllerKind::Model && a.axis != AxisId::Tilt {
-        bail!("--controller model: the model-based controller is designed for the tilt axis only");
     }
     let mut rig = make_rig(ctx)?;
     let mut run = RunStream::start(

@@ -109,9 +109,7 @@ impl Device {
             M::SetController { axis, kind } => {
                 let axis = axis_from_proto(axis);
                 let kind = controller_from_proto(kind);
-                if (kind == ControllerKind::Lqg && axis != AxisId::Pan)
-                    || (kind == ControllerKind::Model && axis != AxisId::Tilt)
-                {
+                if kind == ControllerKind::Lqg && axis != AxisId::Pan {
                     self.refuse(&h, proto::RefusalReason::Unsupported, f32::NAN);
                     return;
                 }
@@ -119,9 +117,15 @@ impl Device {
                     self.refuse(&h, proto::RefusalReason::NoLqgDesign, f32::NAN);
                     return;
                 }
-                if kind == ControllerKind::Model && !self.tilt_model_loaded {
-                    self.refuse(&h, proto::RefusalReason::NoTiltModel, f32::NAN);
-                    return;
+                if kind == ControllerKind::Model {
+                    let (loaded, reason) = match axis {
+                        AxisId::Pan => (self.pan_model_loaded, proto::RefusalReason::NoPanModel),
+                        AxisId::Tilt => (self.tilt_model_loaded, proto::RefusalReason::NoTiltModel),
+                    };
+                    if !loaded {
+                        self.refuse(&h, reason, f32::NAN);
+                        return;
+                    }
                 }
                 self.axes[axis.index()].controller = kind;
                 self.forward(&h, Command::SetController { axis, kind });
@@ -169,7 +173,8 @@ impl Device {
                 self.forward(&h, Command::SetLqg(Some(Box::new(params))));
                 self.ack(&h, at);
             }
-            M::SetTiltModel(t) => {
+            M::SetTiltModel(t) | M::SetPanModel(t) => {
+                let pan = matches!(r.message, M::SetPanModel(_));
                 let cfg = crate::rig::link::tilt_model_from_proto(&t);
                 if let Err(r) = cfg.check() {
                     let v = match r {
@@ -184,15 +189,23 @@ impl Device {
                     self.refuse(&h, reason, v);
                     return;
                 }
-                if !self.tilt_model_loaded
-                    && self.tilt_starts_on_model
-                    && self.axes[1].controller == ControllerKind::Pid
-                {
+                let (i, loaded, starts) = if pan {
+                    (0, self.pan_model_loaded, self.pan_starts_on_model)
+                } else {
+                    (1, self.tilt_model_loaded, self.tilt_starts_on_model)
+                };
+                if !loaded && starts && self.axes[i].controller == ControllerKind::Pid {
                     // As the loop does (`rigloop::ServoLoop::set_tilt_model`).
-                    self.axes[1].controller = ControllerKind::Model;
+                    self.axes[i].controller = ControllerKind::Model;
                 }
-                self.tilt_model_loaded = true;
-                self.forward(&h, Command::SetTiltModel(Box::new(cfg)));
+                let cfg = Box::new(cfg);
+                if pan {
+                    self.pan_model_loaded = true;
+                    self.forward(&h, Command::SetPanModel(cfg));
+                } else {
+                    self.tilt_model_loaded = true;
+                    self.forward(&h, Command::SetTiltModel(cfg));
+                }
                 self.ack(&h, at);
             }
             M::SetPoint { axis, position_rad } => {

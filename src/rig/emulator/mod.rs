@@ -209,6 +209,8 @@ struct Device {
     lqg_loaded: bool,
     tilt_model_loaded: bool,
     tilt_starts_on_model: bool,
+    pan_model_loaded: bool,
+    pan_starts_on_model: bool,
     /// `--camera-dir`: the world's camera writing each launch's frames.
     camera: Option<camera::EmulatorCamera>,
 }
@@ -306,6 +308,8 @@ pub fn run(
         // board's configured start controller).
         axes: Default::default(),
         tilt_starts_on_model: profile.control.tilt_controller == ControllerKind::Model,
+        pan_model_loaded: false,
+        pan_starts_on_model: profile.control.pan_controller == ControllerKind::Model,
         last_forwarded: None,
         pending_voltage: Vec::new(),
         pending_launch: Vec::new(),
@@ -445,7 +449,8 @@ fn refusal_to_proto(r: &super::RigRefusal) -> proto::RefusalReason {
         R::Loop(L::NotArmed) => P::NotArmed,
         R::Loop(L::NoLqgDesign) | R::LqgDesignFailed(_) => P::NoLqgDesign,
         R::Loop(L::NoTiltModel) => P::NoTiltModel,
-        R::Loop(L::LqgPanOnly | L::ModelTiltOnly) => P::Unsupported,
+        R::Loop(L::NoPanModel) => P::NoPanModel,
+        R::Loop(L::LqgPanOnly) => P::Unsupported,
         R::Loop(L::StartTimeNotFinite | L::VoltageNotFinite) => P::NotFinite,
         _ => P::OutOfRange,
     }

@@ -129,6 +129,10 @@ impl LinkThread {
                 M::SetTiltModel(crate::rig::link::tilt_model_to_proto(&cfg)),
                 "tilt model",
             )),
+            Command::SetPanModel(cfg) => self.outgoing.push_back((
+                M::SetPanModel(crate::rig::link::tilt_model_to_proto(&cfg)),
+                "pan model",
+            )),
         }
     }
 

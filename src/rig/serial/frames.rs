@@ -214,6 +214,7 @@ impl LinkThread {
             | M::SetGains { .. }
             | M::SetLqg(_)
             | M::SetTiltModel(_)
+            | M::SetPanModel(_)
             | M::SetPoint { .. }
             | M::TrajectorySegment(_)
             | M::VoltageProgram(_)

@@ -193,14 +193,18 @@ impl SerialRig {
     }
 
     /// Hand the board everything its loop needs to run the model-based tilt
-    /// controller and the pan LQG, designed here from the profile: the
-    /// board designs nothing and reads no profile. Sends SetTiltModel and
+    /// controllers and the pan LQG, designed here from the profile: the
+    /// board designs nothing and reads no profile. Sends SetTiltModel,
+    /// SetPanModel and
     /// (if the LQG can be designed) SetLqg; a later `SetGains` redesigns the
     /// LQG with the new weights and sends it too.
     pub fn load_designs(&mut self, p: &crate::profile::Profile) -> Result<(), RigError> {
         let model = crate::model::dynamics::PanTiltModel::from_profile(p);
         self.send(Command::SetTiltModel(Box::new(
             crate::control::tilt::design(p),
+        )))?;
+        self.send(Command::SetPanModel(Box::new(
+            crate::control::tilt::design_pan(p),
         )))?;
         let gains = super::GainSet::from_profile(p);
         let lqg = super::sim::try_design_lqg(&model, p, &gains, p.control.tilt_setpoint_rad);

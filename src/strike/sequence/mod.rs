@@ -34,6 +34,8 @@ pub struct Sequence {
     ball_model: BallModel,
     fit_opts: FitOptions,
     pan_rest_rad: f64,
+    /// The pan's controller for the swing: the profile's `strike.swing_controller`.
+    pan_controller: ControllerKind,
     state: StrikeState,
     entered_s: f64,
     settled_since_s: Option<f64>,
@@ -146,6 +148,7 @@ impl Sequence {
             ball_model: BallModel::from_profile(p),
             fit_opts,
             pan_rest_rad: p.strike.pan_rest_rad,
+            pan_controller: p.strike.swing_controller,
             rest_moved: false,
             frame_period_s: 1.0 / p.camera.frame_rate_hz,
             frame_period_sigma_s: p.camera.frame_rate_tolerance / p.camera.frame_rate_hz,
@@ -246,10 +249,10 @@ impl Sequence {
         self.enter(StrikeState::Armed, now_s);
         let cmds = vec![
             Command::Arm,
-            // The pan follows the swing on its LQG (the report's design).
+            // The pan follows the swing on `strike.swing_controller`.
             Command::SetController {
                 axis: AxisId::Pan,
-                kind: ControllerKind::Lqg,
+                kind: self.pan_controller,
             },
             Command::SetPoint {
                 axis: AxisId::Pan,

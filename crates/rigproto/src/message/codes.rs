@@ -156,6 +156,8 @@ pub enum RefusalReason {
     UnknownType = 13,
     /// 14: the model-based tilt controller selected before any SetTiltModel.
     NoTiltModel = 14,
+    /// 15: the model-based pan controller selected before any SetPanModel.
+    NoPanModel = 15,
 }
 
 impl RefusalReason {
@@ -175,6 +177,7 @@ impl RefusalReason {
             12 => RefusalReason::Malformed,
             13 => RefusalReason::UnknownType,
             14 => RefusalReason::NoTiltModel,
+            15 => RefusalReason::NoPanModel,
             _ => return None,
         })
     }
@@ -199,6 +202,7 @@ pub enum MessageKind {
     Launch = 0x1B,
     Heartbeat = 0x1C,
     SetTiltModel = 0x1D,
+    SetPanModel = 0x1E,
     HelloAck = 0x81,
     Ack = 0x82,
     Refusal = 0x83,
@@ -207,7 +211,7 @@ pub enum MessageKind {
 }
 
 impl MessageKind {
-    pub const ALL: [MessageKind; 20] = [
+    pub const ALL: [MessageKind; 21] = [
         MessageKind::Hello,
         MessageKind::Arm,
         MessageKind::Disarm,
@@ -223,6 +227,7 @@ impl MessageKind {
         MessageKind::Launch,
         MessageKind::Heartbeat,
         MessageKind::SetTiltModel,
+        MessageKind::SetPanModel,
         MessageKind::HelloAck,
         MessageKind::Ack,
         MessageKind::Refusal,
@@ -260,7 +265,7 @@ impl MessageKind {
             MessageKind::Idle => 1,
             MessageKind::Launch => 12,
             MessageKind::Heartbeat => 12,
-            MessageKind::SetTiltModel => TILT_MODEL_LEN,
+            MessageKind::SetTiltModel | MessageKind::SetPanModel => TILT_MODEL_LEN,
             MessageKind::HelloAck => HELLO_ACK_LEN,
             MessageKind::Ack => 16,
             MessageKind::Refusal => 16,

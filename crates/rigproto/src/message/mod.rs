@@ -61,6 +61,9 @@ pub enum Message {
     },
     SetLqg(LqgDesign),
     SetTiltModel(TiltModel),
+    /// The pan's model-based controller: the tilt's layout, its gravity
+    /// terms zero.
+    SetPanModel(TiltModel),
     SetPoint {
         axis: Axis,
         position_rad: f32,
@@ -101,6 +104,7 @@ impl Message {
             Message::SetGains { .. } => MessageKind::SetGains,
             Message::SetLqg(_) => MessageKind::SetLqg,
             Message::SetTiltModel(_) => MessageKind::SetTiltModel,
+            Message::SetPanModel(_) => MessageKind::SetPanModel,
             Message::SetPoint { .. } => MessageKind::SetPoint,
             Message::TrajectorySegment(_) => MessageKind::TrajectorySegment,
             Message::VoltageProgram(_) => MessageKind::VoltageProgram,
@@ -187,7 +191,7 @@ impl Message {
                 w.f64(d.kick_margin)?;
                 w.u32(d.kick_periods)?;
             }
-            Message::SetTiltModel(t) => {
+            Message::SetTiltModel(t) | Message::SetPanModel(t) => {
                 for v in t.to_array() {
                     w.f64(v)?;
                 }
@@ -383,6 +387,13 @@ impl Message {
                     *x = r.f64().map_err(short)?;
                 }
                 Message::SetTiltModel(TiltModel::from_array(v))
+            }
+            MessageKind::SetPanModel => {
+                let mut v = [0.0; 19];
+                for x in v.iter_mut() {
+                    *x = r.f64().map_err(short)?;
+                }
+                Message::SetPanModel(TiltModel::from_array(v))
             }
             MessageKind::SetPoint => {
                 let a = axis(r.u8().map_err(short)?)?;
