@@ -82,6 +82,38 @@ pub fn settling_time_within_s(t_s: &[f64], y: &[f64], target: f64, band: f64) ->
     }
 }
 
+/// The absolute settling band `step` reports beside the 2 % one, rad: the
+/// tilt's requirement, ±2 mrad (1.3 counts).
+pub const SETTLE_BAND_RAD: f64 = 2e-3;
+
+/// Everything `step` reports of a step response: the [`StepMetrics`] and
+/// the time within ±[`SETTLE_BAND_RAD`]. The console's live step figures
+/// and `step --json` are this one function.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StepFigures {
+    pub rise_time_s: Option<f64>,
+    pub settling_time_s: Option<f64>,
+    pub settling_2mrad_s: Option<f64>,
+    pub overshoot_pct: f64,
+    pub steady_state_error_rad: f64,
+    pub peak_torque_nm: f64,
+}
+
+/// The figures of a step from `y[0]` to `target`: `t_s` from the step's
+/// start, `y` the measured position, `u` the torque.
+pub fn step_figures(t_s: &[f64], y: &[f64], u: &[f64], target: f64) -> StepFigures {
+    let y0 = y.first().copied().unwrap_or(0.0);
+    let m = step_metrics(t_s, y, u, y0, target);
+    StepFigures {
+        rise_time_s: m.rise_time_s,
+        settling_time_s: m.settling_time_s,
+        settling_2mrad_s: settling_time_within_s(t_s, y, target, SETTLE_BAND_RAD),
+        overshoot_pct: m.overshoot_pct,
+        steady_state_error_rad: m.steady_state_error_rad,
+        peak_torque_nm: m.peak_torque_nm,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -97,6 +129,21 @@ mod tests {
         assert!((m.settling_time_s.unwrap() - tau * 50f64.ln()).abs() < 2e-3);
         assert_eq!(m.overshoot_pct, 0.0);
         assert_eq!(m.peak_torque_nm, 0.7);
+    }
+
+    #[test]
+    fn figures_are_the_metrics_and_the_absolute_band() {
+        let t: Vec<f64> = (0..2000).map(|k| k as f64 * 0.001).collect();
+        let y: Vec<f64> = t.iter().map(|t| 0.5 * (1.0 - (-t / 0.1).exp())).collect();
+        let f = step_figures(&t, &y, &[0.3], 0.5);
+        let m = step_metrics(&t, &y, &[0.3], 0.0, 0.5);
+        assert_eq!(f.rise_time_s, m.rise_time_s);
+        assert_eq!(f.settling_time_s, m.settling_time_s);
+        assert_eq!(f.overshoot_pct, m.overshoot_pct);
+        assert_eq!(f.peak_torque_nm, 0.3);
+        // 0.5·e^(−t/0.1) ≤ 2e-3 from t = 0.1·ln 250.
+        let expect = 0.1 * 250f64.ln();
+        assert!((f.settling_2mrad_s.unwrap() - expect).abs() < 2e-3, "{f:?}");
     }
 
     #[test]

@@ -251,7 +251,28 @@ impl App {
             | Action::ReplayRestart => self.apply_replay(action),
             _ => {
                 let effects = self.route(&action);
+                if action.owner().unwrap_or(self.state.pane) == PaneId::Encoders {
+                    self.watch_steps(&effects);
+                }
                 self.run(effects);
+            }
+        }
+    }
+
+    /// Set points the Encoders pane sends are watched as steps, each with
+    /// the controller and the live gains that make it.
+    fn watch_steps(&mut self, effects: &[Effect]) {
+        let s = &mut self.state;
+        for e in effects {
+            if let Effect::Rig(Command::SetPoint { axis, position_rad }) = e {
+                let kind = s.encoders.controller[axis.index()];
+                let gains = crate::tui::panes::encoders::step_watch::gains_label(
+                    *axis,
+                    kind,
+                    &s.gains.applied,
+                    &s.profile,
+                );
+                s.encoders.steps.begin(*axis, kind, *position_rad, gains);
             }
         }
     }

@@ -1978,3 +1978,110 @@ fn the_estop_key_latches_the_rig_before_the_worker_serves_anything() {
 // The Strike pane's cameras and landing prompt through the app.
 #[path = "strikes.rs"]
 mod strikes;
+
+/// Issue #27, item 1: a step from Encoders (`t`) on the simulated rig shows
+/// its figures in the pane, the previous step's beside it with the gains of
+/// each, and they are `step --json`'s on the same rig, profile and seed (the
+/// CLI's own run, through the binary) within the encoder's resolution.
+#[test]
+fn a_step_from_encoders_shows_the_figures_step_json_reports() {
+    use ballstriker::rig::sim::{SimOptions, SimRig};
+    use ballstriker::sim::world::World;
+    let seed = 2u64;
+    let dir = tempfile::tempdir().unwrap();
+    let loaded = loaded_in(dir.path());
+    let world = World::perturbed(&loaded, seed).unwrap();
+    let rig = SimRig::with_world(&loaded.profile, &world, SimOptions::simulated(seed)).unwrap();
+    let (req_tx, req_rx) = unbounded();
+    let (up_tx, up_rx) = unbounded();
+    let mut worker = RigWorker::new(
+        Box::new(SteppedSim(rig)),
+        up_tx.clone(),
+        ballstriker::tui::feeds::sweep::ident_factory(),
+    );
+    let mut app = App::new(
+        State::new(&loaded, "sim"),
+        req_tx.clone(),
+        up_tx,
+        lqg_designer(),
+        recording_exporter(Arc::default()),
+        dir.path().to_path_buf(),
+    );
+    let pump = |app: &mut App, worker: &mut RigWorker, s: f64| {
+        for _ in 0..(s / 0.05).round() as usize {
+            assert!(worker.step(&req_rx));
+            while let Ok(u) = up_rx.try_recv() {
+                app.ingest(u);
+            }
+        }
+    };
+    app.apply(Action::Arm);
+    pump(&mut app, &mut worker, 0.05);
+    assert!(app.state.status.armed);
+    // As `step` prepares: the tilt at its set point, the pan held at 0.
+    for (axis, position_rad) in [
+        (AxisId::Tilt, loaded.profile.control.tilt_setpoint_rad),
+        (AxisId::Pan, 0.0),
+    ] {
+        req_tx
+            .send(Request::Rig(Command::SetPoint { axis, position_rad }))
+            .unwrap();
+    }
+    pump(&mut app, &mut worker, 2.5);
+    // 0.1 → 0.2 → 0.5 rad steps, then `t`.
+    app.apply(Action::StepSizeUp);
+    app.apply(Action::StepSizeUp);
+    app.apply(Action::Step(1.0));
+    pump(&mut app, &mut worker, 3.2);
+    let rec = app.state.encoders.steps.current.clone().expect("a step");
+    assert!(rec.complete, "{rec:?}");
+    assert_eq!(rec.target_rad, 0.5);
+    let f = rec.figures.unwrap();
+    let screen = render_state(&app, &Theme::builtin("dark").unwrap(), 200, 60);
+    assert!(screen.contains("step pan"), "{screen}");
+    assert!(screen.contains("MODEL kp"), "{screen}");
+    assert!(
+        screen.contains(&format!("overshoot {:.2} %", f.overshoot_pct)),
+        "{screen}"
+    );
+    // The CLI's step on the same rig, profile and seed.
+    let v = crate::support::run_json(&[
+        "step",
+        "--axis",
+        "pan",
+        "--target-rad",
+        "0.5",
+        "--seed",
+        &seed.to_string(),
+    ]);
+    let count = std::f64::consts::TAU / 4096.0;
+    let close = |a: Option<f64>, key: &str, tol: f64| {
+        let b = v[key].as_f64();
+        assert!(
+            matches!((a, b), (Some(a), Some(b)) if (a - b).abs() <= tol),
+            "{key}: console {a:?}, step --json {b:?}"
+        );
+    };
+    // Times: within the time the axis takes to move a count near there.
+    close(f.rise_time_s, "rise_time_s", 0.005);
+    close(f.settling_time_s, "settling_time_s", 0.01);
+    close(f.settling_2mrad_s, "settling_2mrad_s", 0.02);
+    close(Some(f.overshoot_pct), "overshoot_pct", 100.0 * count / 0.5);
+    close(
+        Some(f.steady_state_error_rad),
+        "steady_state_error_rad",
+        count,
+    );
+    close(Some(f.peak_torque_nm), "peak_torque_nm", 0.01);
+    // A second step, back: the first stays beside it, with its gains.
+    app.apply(Action::Step(-1.0));
+    pump(&mut app, &mut worker, 1.0);
+    let prev = app.state.encoders.steps.previous.clone().expect("previous");
+    assert_eq!(prev.target_rad, 0.5);
+    for (w, h) in [(80, 24), (120, 40), (200, 60)] {
+        let screen = render_state(&app, &Theme::builtin("dark").unwrap(), w, h);
+        assert!(screen.contains("prev pan"), "{w}x{h}: {screen}");
+        assert!(screen.contains("→0.000 rad"), "{w}x{h}: {screen}");
+        assert!(screen.contains("→0.500 rad"), "{w}x{h}: {screen}");
+    }
+}

@@ -8,7 +8,7 @@ use super::report::{
 };
 use super::{make_rig, CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
-use ballstriker::control::metrics::{settling_time_within_s, step_metrics};
+use ballstriker::control::metrics::step_figures;
 use ballstriker::control::trajectory::{plan_strike, Limits, Trajectory, TrajectoryError};
 use ballstriker::rig::sim::{SimOptions, SimRig};
 use ballstriker::rig::{
@@ -208,8 +208,7 @@ pub fn step(ctx: &Ctx, a: &StepArgs) -> CmdResult {
     let t: Vec<f64> = samples.iter().map(|s| s.t_s - start).collect();
     let y: Vec<f64> = samples.iter().map(|s| s.position_rad[i]).collect();
     let u: Vec<f64> = samples.iter().map(|s| s.torque_nm[i]).collect();
-    let y0 = y.first().copied().unwrap_or(0.0);
-    let m = step_metrics(&t, &y, &u, y0, a.target_rad);
+    let m = step_figures(&t, &y, &u, a.target_rad);
     let health = rig.health();
     let mut report = StepReport {
         axis: a.axis.name(),
@@ -218,7 +217,7 @@ pub fn step(ctx: &Ctx, a: &StepArgs) -> CmdResult {
         rise_time_s: m.rise_time_s,
         settling_time_s: m.settling_time_s,
         // The tilt's requirement: within ±2 mrad (1.3 counts) of the target.
-        settling_2mrad_s: settling_time_within_s(&t, &y, a.target_rad, SETTLE_BAND_RAD),
+        settling_2mrad_s: m.settling_2mrad_s,
         overshoot_pct: m.overshoot_pct,
         steady_state_error_rad: m.steady_state_error_rad,
         peak_torque_nm: m.peak_torque_nm,
@@ -230,9 +229,6 @@ pub fn step(ctx: &Ctx, a: &StepArgs) -> CmdResult {
     report.files = Some(run.complete_report(ctx, "step", &report)?);
     Output::report(&report)
 }
-
-/// The absolute settling band `step` reports beside the 2 % one, rad.
-const SETTLE_BAND_RAD: f64 = 2e-3;
 
 pub fn track(ctx: &Ctx, a: &TrackArgs) -> CmdResult {
     check_duration(a.duration_s)?;

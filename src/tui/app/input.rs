@@ -101,6 +101,9 @@ impl App {
         match result {
             Ok(effects) => {
                 s.input = None;
+                if matches!(input.target, InputTarget::SetPoint(_)) {
+                    self.watch_steps(&effects);
+                }
                 self.run(effects);
             }
             Err(why) => {

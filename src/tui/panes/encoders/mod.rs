@@ -1,6 +1,7 @@
 //! Pane 1, Encoders: the live charts' state (series, pause, zoom, autoscale),
 //! the axis the keys drive, and the set-point, step and controller keys.
 
+pub mod step_watch;
 pub mod view;
 
 use super::super::action::Action;
@@ -31,6 +32,8 @@ pub struct EncodersState {
     pub axis: AxisId,
     pub step_index: usize,
     pub controller: [ControllerKind; 2],
+    /// The last step sent from this pane and the one before, with figures.
+    pub steps: step_watch::StepWatch,
 }
 
 impl Default for EncodersState {
@@ -44,7 +47,8 @@ impl Default for EncodersState {
             fixed_ranges: [[None; 3]; 2],
             axis: AxisId::Pan,
             step_index: 2,
-            controller: [ControllerKind::Pid, ControllerKind::Model],
+            controller: [ControllerKind::Model, ControllerKind::Model],
+            steps: Default::default(),
         }
     }
 }
@@ -127,12 +131,14 @@ impl EncodersState {
             Action::StepSizeDown => self.step_index = self.step_index.saturating_sub(1),
             Action::ToggleController => {
                 let axis = self.axis;
-                // The pan switches between PID and LQG, the tilt between its
+                // The pan goes round its model-based controller, the
+                // report's PID and the LQG; the tilt switches between its
                 // model-based controller and the report's PID.
                 let k = &mut self.controller[axis.index()];
                 *k = match (axis, *k) {
+                    (AxisId::Pan, ControllerKind::Model) => ControllerKind::Pid,
                     (AxisId::Pan, ControllerKind::Pid) => ControllerKind::Lqg,
-                    (AxisId::Pan, _) => ControllerKind::Pid,
+                    (AxisId::Pan, ControllerKind::Lqg) => ControllerKind::Model,
                     (AxisId::Tilt, ControllerKind::Model) => ControllerKind::Pid,
                     (AxisId::Tilt, _) => ControllerKind::Model,
                 };
@@ -180,8 +186,13 @@ impl EncodersState {
         Ok(set_point(axis, v))
     }
 
-    /// New samples; true when the charts changed (not paused).
+    /// New samples; true when the charts or the step figures changed.
     pub fn push_samples(&mut self, batch: &[Sample]) -> bool {
+        let stepped = self.steps.push(batch);
+        stepped | self.push_to_charts(batch)
+    }
+
+    fn push_to_charts(&mut self, batch: &[Sample]) -> bool {
         if self.paused {
             self.skipped += batch.len() as u64;
             false

@@ -76,6 +76,13 @@ fn set_points_outside_the_limits_are_refused() {
 #[test]
 fn the_tilt_toggles_model_and_pid_and_a_refused_lqg_falls_back_to_pid() {
     let mut e = EncodersState::default();
+    // The pan: model-based, then the report's PID, then the LQG.
+    assert_eq!(e.controller[0], ControllerKind::Model);
+    let fx = e.update(&Action::ToggleController, true);
+    assert!(fx.contains(&Effect::Rig(Command::SetController {
+        axis: AxisId::Pan,
+        kind: ControllerKind::Pid
+    })));
     let fx = e.update(&Action::ToggleController, true);
     assert!(fx.contains(&Effect::Rig(Command::SetController {
         axis: AxisId::Pan,

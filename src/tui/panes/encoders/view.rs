@@ -139,6 +139,27 @@ pub fn render(f: &mut Frame, area: Rect, s: &EncodersState, cx: &ViewCtx, theme:
         ));
     }
     f.render_widget(Paragraph::new(Line::from(spans)), head);
+    // The last step's figures and the previous step's, packed to the width.
+    let width = body.width as usize;
+    let mut step_rows: Vec<(String, Style)> = Vec::new();
+    if let Some(c) = &e.steps.current {
+        for r in super::step_watch::pack(&super::step_watch::record_chunks(c, "step"), width) {
+            step_rows.push((r, theme.base));
+        }
+    }
+    if let Some(p) = &e.steps.previous {
+        for r in super::step_watch::pack(&super::step_watch::record_chunks(p, "prev"), width) {
+            step_rows.push((r, theme.muted));
+        }
+    }
+    let n = (step_rows.len() as u16).min(body.height / 2);
+    let [steps_area, body] =
+        Layout::vertical([Constraint::Length(n), Constraint::Min(0)]).areas(body);
+    let lines: Vec<Line> = step_rows
+        .into_iter()
+        .map(|(r, st)| Line::from(Span::styled(r, st)))
+        .collect();
+    f.render_widget(Paragraph::new(lines), steps_area);
     if body.height == 0 {
         return;
     }
