@@ -453,7 +453,8 @@ fn encoder_keys_zoom_pause_autoscale_and_set_points() {
         .sent()
         .iter()
         .any(|c| matches!(c, Command::SetPoint { position_rad, .. } if *position_rad == -0.5)));
-    h.keys("c");
+    // The pan's model-based default, then the PID, then the LQG.
+    h.keys("cc");
     h.pump();
     assert!(h.sent().iter().any(|c| matches!(
         c,
