@@ -1,5 +1,6 @@
-//! `logs list` and `export`: list the recorded runs in the logs folder, and
-//! export a recorded run's plot to PNG or SVG.
+//! `logs list`, `logs stats` and `export`: list the recorded runs in the
+//! logs folder, a run's statistics over a time window, and export a recorded
+//! run's plot (of a window, with its rows as CSV) to PNG or SVG.
 
 use super::{CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
@@ -15,6 +16,19 @@ pub enum LogsCmd {
         /// Show at most this many runs.
         #[arg(long, allow_negative_numbers = true, value_parser = super::parse_usize)]
         limit: Option<usize>,
+    },
+    /// Statistics of a run's series over a time window: mean, σ, RMS, min,
+    /// max and peak-to-peak per column, and of the tracking error.
+    Stats {
+        /// The run's folder (a path, or a folder name in the logs folder).
+        #[arg(long)]
+        log: PathBuf,
+        /// The window's start, s of run time (default: the first row).
+        #[arg(long, allow_hyphen_values = true)]
+        from_s: Option<f64>,
+        /// The window's end, s of run time (default: the last row).
+        #[arg(long, allow_hyphen_values = true)]
+        to_s: Option<f64>,
     },
 }
 
@@ -37,12 +51,74 @@ pub struct ExportArgs {
     /// Size in pixels, WxH.
     #[arg(long, default_value = "1600x1000", allow_hyphen_values = true)]
     pub size: String,
+    /// Export only the rows from this run time, s.
+    #[arg(long, allow_hyphen_values = true)]
+    pub from_s: Option<f64>,
+    /// Export only the rows up to this run time, s.
+    #[arg(long, allow_hyphen_values = true)]
+    pub to_s: Option<f64>,
+    /// Also write the exported rows (exactly those plotted) to this new CSV.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
 }
 
 pub fn run(_ctx: &Ctx, c: &LogsCmd) -> CmdResult {
     match c {
         LogsCmd::List { limit } => list(&export::default_logs_dir(), *limit),
+        LogsCmd::Stats { log, from_s, to_s } => stats(log, *from_s, *to_s),
     }
+}
+
+fn stats(log: &Path, from_s: Option<f64>, to_s: Option<f64>) -> CmdResult {
+    use export::window::{columns_stats, slice, Window};
+    let w = Window::new(from_s, to_s)?;
+    let dir = resolve_run_dir(log, &export::default_logs_dir())?;
+    let data = RunData::load(&dir)?;
+    let part = slice(&data, &w)?;
+    let stats = columns_stats(&part.series());
+    let t = part.column(export::window::TIME_COLUMN).unwrap_or(&[]);
+    let (t0, t1) = (
+        t.first().copied().unwrap_or(f64::NAN),
+        t.last().copied().unwrap_or(f64::NAN),
+    );
+    let mut text = format!(
+        "{} ({}): {} rows, t {} to {} s\n{:<26} {:>7} {:>12} {:>12} {:>12} {:>12} {:>12} {:>12}\n",
+        dir.display(),
+        data.manifest.kind,
+        part.rows(),
+        t0,
+        t1,
+        "SERIES",
+        "N",
+        "MEAN",
+        "SIGMA",
+        "RMS",
+        "MIN",
+        "MAX",
+        "P-P"
+    );
+    for s in &stats {
+        text.push_str(&format!(
+            "{:<26} {:>7} {:>12.6e} {:>12.6e} {:>12.6e} {:>12.6e} {:>12.6e} {:>12.6e}\n",
+            s.name, s.n, s.mean, s.std, s.rms, s.min, s.max, s.peak_to_peak
+        ));
+    }
+    for n in &data.notes {
+        text.push_str(&format!("note: {n}\n"));
+    }
+    Ok(Output::new(
+        json!({
+            "run": dir,
+            "kind": data.manifest.kind,
+            "window": w,
+            "rows": part.rows(),
+            "first_t_s": t0,
+            "last_t_s": t1,
+            "series": stats,
+            "notes": data.notes,
+        }),
+        text,
+    ))
 }
 
 fn list(logs_dir: &Path, limit: Option<usize>) -> CmdResult {
@@ -126,8 +202,23 @@ pub fn export(ctx: &Ctx, a: &ExportArgs) -> CmdResult {
         (Some(k), _) => Some(k.clone()),
         (None, p) => p,
     };
+    let window = export::window::Window::new(a.from_s, a.to_s)?;
+    if let Some(csv) = &a.csv {
+        if csv.exists() {
+            bail!(
+                "--csv {}: the file exists (exports never overwrite)",
+                csv.display()
+            );
+        }
+    }
     let dir = resolve_run_dir(&a.log, &export::default_logs_dir())?;
-    let data = RunData::load(&dir)?;
+    let full = RunData::load(&dir)?;
+    let windowed = a.from_s.is_some() || a.to_s.is_some() || a.csv.is_some();
+    let data = if windowed {
+        export::window::slice(&full, &window)?
+    } else {
+        full
+    };
     let kind = match &asked {
         Some(k) => plots::find_kind(k)?.name,
         None => plots::default_plot_for(&data.manifest.kind).with_context(|| {
@@ -139,6 +230,9 @@ pub fn export(ctx: &Ctx, a: &ExportArgs) -> CmdResult {
         })?,
     };
     let summary = export::export_plot(&data, kind, &a.out, size)?;
+    if let Some(csv) = &a.csv {
+        export::window::write_csv(csv, &data.columns, &data.values)?;
+    }
     let mut text = format!(
         "wrote {} ({}x{}, {} plot, {} points)\n",
         a.out.display(),
@@ -161,6 +255,8 @@ pub fn export(ctx: &Ctx, a: &ExportArgs) -> CmdResult {
             "points": summary.points,
             "drawn_points": summary.drawn_points,
             "run": dir,
+            "rows": data.rows(),
+            "csv": a.csv,
             "status": state.label(),
             "reason": state.reason(),
             "notes": notes,

@@ -16,6 +16,7 @@ pub mod runs;
 pub mod session;
 pub mod strike_plot;
 pub mod telemetry;
+pub mod window;
 
 pub use plots::{
     export_plot, parse_size, plot_kinds, render_rgb, render_series, Caption, PlotSummary,
@@ -81,6 +82,8 @@ pub enum ExportError {
     NoStrikes { dir: PathBuf },
     #[error("{}: the console session ran no friction sweep to plot (r on the Friction pane runs one)", dir.display())]
     NoSweep { dir: PathBuf },
+    #[error("window: {reason}")]
+    BadWindow { reason: String },
     #[error("plot '{kind}': no finite samples to draw")]
     NoData { kind: String },
     #[error("cannot load the plot font: {message}")]

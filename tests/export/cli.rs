@@ -234,3 +234,226 @@ fn export_errors_exit_2_with_one_line() {
     );
     assert!(!out.exists());
 }
+
+/// The run's CSV read by hand (not with the project's reader): header and
+/// rows of numbers.
+fn csv_by_hand(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(|s| s.trim().to_string())
+        .collect();
+    let rows = lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| l.split(',').map(|v| v.trim().parse().unwrap()).collect())
+        .collect();
+    (header, rows)
+}
+
+/// mean, σ (population), RMS, min, max, peak-to-peak, computed plainly.
+fn plain_stats(v: &[f64]) -> [f64; 6] {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let rms = (v.iter().map(|x| x * x).sum::<f64>() / n).sqrt();
+    let min = v.iter().cloned().fold(f64::INFINITY, f64::min);
+    let max = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    [mean, sd, rms, min, max, max - min]
+}
+
+/// Issue #27, item 7: `logs stats` over a window of a step run agrees to
+/// 1e-9 with the statistics computed here from the run's CSV, for every
+/// column and the tracking error; `export --from-s/--to-s --csv` writes
+/// exactly the window's rows (read back with the project's reader) beside
+/// the PNG; bad windows are refused with the reason.
+#[test]
+fn logs_stats_and_windowed_export_agree_with_the_runs_csv() {
+    let tmp = tempfile::tempdir().unwrap();
+    let logs = tmp.path().join("logs");
+    let run = json_out(bs(&logs).args([
+        "step",
+        "--axis",
+        "pan",
+        "--target-rad",
+        "0.5",
+        "--duration-s",
+        "1",
+        "--json",
+    ]));
+    let dir = std::path::PathBuf::from(run["log"].as_str().unwrap());
+    let (header, rows) = csv_by_hand(&dir.join("data.csv"));
+    let (a, b) = (0.1, 0.4);
+    let ti = header.iter().position(|h| h == "t_s").unwrap();
+    let inside: Vec<&Vec<f64>> = rows.iter().filter(|r| r[ti] >= a && r[ti] <= b).collect();
+    assert!(inside.len() > 100 && inside.len() < rows.len());
+    let v = json_out(bs(&logs).args([
+        "logs",
+        "stats",
+        "--log",
+        dir.to_str().unwrap(),
+        "--from-s",
+        "0.1",
+        "--to-s",
+        "0.4",
+        "--json",
+    ]));
+    assert_eq!(v["rows"].as_u64().unwrap() as usize, inside.len());
+    let series = v["series"].as_array().unwrap();
+    let col = |name: &str| -> Vec<f64> {
+        let i = header.iter().position(|h| h == name).unwrap();
+        inside.iter().map(|r| r[i]).collect()
+    };
+    let mut expected: Vec<(String, Vec<f64>)> = header
+        .iter()
+        .filter(|h| *h != "t_s")
+        .map(|h| (h.clone(), col(h)))
+        .collect();
+    let err: Vec<f64> = col("ref_rad")
+        .iter()
+        .zip(col("pos_rad"))
+        .map(|(r, y)| r - y)
+        .collect();
+    expected.push(("tracking_error_rad".into(), err));
+    assert_eq!(series.len(), expected.len(), "{v}");
+    for (name, vals) in &expected {
+        let s = series
+            .iter()
+            .find(|s| s["name"] == name.as_str())
+            .unwrap_or_else(|| panic!("{name} missing: {v}"));
+        let want = plain_stats(vals);
+        for (k, w) in ["mean", "std", "rms", "min", "max", "peak_to_peak"]
+            .iter()
+            .zip(want)
+        {
+            let got = s[*k].as_f64().unwrap();
+            assert!((got - w).abs() <= 1e-9, "{name}.{k}: {got} vs {w}");
+        }
+        assert_eq!(s["n"].as_u64().unwrap() as usize, vals.len());
+    }
+    // The text table names every series.
+    bs(&logs)
+        .args(["logs", "stats", "--log", dir.to_str().unwrap()])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("tracking_error_rad"));
+    // The windowed export: a PNG and exactly the window's rows as CSV.
+    let png = tmp.path().join("w.png");
+    let csv = tmp.path().join("w.csv");
+    let e = json_out(bs(&logs).args([
+        "export",
+        "--log",
+        dir.to_str().unwrap(),
+        "--plot",
+        "step",
+        "--from-s",
+        "0.1",
+        "--to-s",
+        "0.4",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(e["rows"].as_u64().unwrap() as usize, inside.len());
+    assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+    let back = ballstriker::export::runlog::read_csv(&csv).unwrap();
+    assert_eq!(back.columns, header);
+    let got_rows: Vec<Vec<f64>> = (0..back.values[0].len())
+        .map(|k| back.values.iter().map(|c| c[k]).collect())
+        .collect();
+    let want_rows: Vec<Vec<f64>> = inside.iter().map(|r| (*r).clone()).collect();
+    assert_eq!(got_rows, want_rows);
+    // Never overwritten; bad windows say why.
+    bs(&logs)
+        .args([
+            "export",
+            "--log",
+            dir.to_str().unwrap(),
+            "--plot",
+            "step",
+            "--csv",
+            csv.to_str().unwrap(),
+            "--out",
+            tmp.path().join("x.png").to_str().unwrap(),
+        ])
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("exists"));
+    bs(&logs)
+        .args([
+            "logs",
+            "stats",
+            "--log",
+            dir.to_str().unwrap(),
+            "--from-s",
+            "0.5",
+            "--to-s",
+            "0.2",
+        ])
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("--from-s 0.5 is after --to-s 0.2"));
+    bs(&logs)
+        .args([
+            "logs",
+            "stats",
+            "--log",
+            dir.to_str().unwrap(),
+            "--from-s",
+            "50",
+        ])
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("no row in the window"));
+}
+
+/// `logs stats` on a console session's log: the per-axis tracking errors.
+#[test]
+fn logs_stats_reads_a_console_session() {
+    use ballstriker::export::runlog::{ManifestInfo, RunLog, RunStatus};
+    let tmp = tempfile::tempdir().unwrap();
+    let logs = tmp.path().join("logs");
+    let cols = ballstriker::tui::feeds::runlog::COLUMNS;
+    let mut log = RunLog::create(&logs, "console", &cols, ManifestInfo::default()).unwrap();
+    for k in 0..100 {
+        let t = 10.0 + k as f64 * 0.01;
+        let mut row = vec![0.0; cols.len()];
+        row[0] = t;
+        for (i, c) in cols.iter().enumerate() {
+            match *c {
+                "pan_rad" => row[i] = 0.001 * k as f64,
+                "pan_ref_rad" => row[i] = 0.1,
+                _ => {}
+            }
+        }
+        log.row(&row).unwrap();
+    }
+    let dir = log.finish(RunStatus::Completed).unwrap();
+    let v = json_out(bs(&logs).args([
+        "logs",
+        "stats",
+        "--log",
+        dir.to_str().unwrap(),
+        "--from-s",
+        "10.5",
+        "--json",
+    ]));
+    assert_eq!(v["rows"], 50);
+    let e = v["series"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "pan_tracking_error_rad")
+        .unwrap()
+        .clone();
+    // 0.1 − 0.001·k for k = 50..99.
+    assert!(
+        (e["mean"].as_f64().unwrap() - (0.1 - 0.0745)).abs() < 1e-12,
+        "{e}"
+    );
+    assert!((e["max"].as_f64().unwrap() - 0.05).abs() < 1e-12, "{e}");
+}
