@@ -102,6 +102,17 @@ pub enum Action {
     ToggleController,
     /// Stop driving the shown axis (zero torque, stays armed).
     IdleAxis,
+    /// Move the time cursor by this many samples (paused or replay).
+    CursorStep(i32),
+    /// Move the time cursor by this fraction of the window.
+    CursorJump(f64),
+    /// Put mark A (or B) at the cursor.
+    MarkA,
+    MarkB,
+    /// Drop the cursor and its marks.
+    ClearMarks,
+    /// Show / hide the window statistics.
+    ToggleStats,
     // ---- vision
     /// The adaptive detector learns a new background from the next frames.
     RelearnBackground,
@@ -147,9 +158,8 @@ impl Action {
         use Action::*;
         match self {
             TogglePause | ZoomIn | ZoomOut | ToggleAutoscale | ToggleAxis | BeginSetPoint
-            | Step(_) | StepSizeUp | StepSizeDown | ToggleController | IdleAxis => {
-                Some(PaneId::Encoders)
-            }
+            | Step(_) | StepSizeUp | StepSizeDown | ToggleController | IdleAxis | CursorStep(_)
+            | CursorJump(_) | MarkA | MarkB | ClearMarks | ToggleStats => Some(PaneId::Encoders),
             RelearnBackground | CalibrateLatency | CalibrateDrag | SaveCalibration => {
                 Some(PaneId::Vision)
             }

@@ -181,9 +181,43 @@ impl Default for Keymap {
             bind(
                 &[Key::ch('c')],
                 A::ToggleController,
-                "controller: PID / LQG",
+                "controller: pan model / PID / LQG, tilt model / PID",
             ),
             bind(&[Key::ch('i')], A::IdleAxis, "idle the axis (zero torque)"),
+            bind(
+                &[Key::code(KeyCode::Left)],
+                A::CursorStep(-1),
+                "paused or replay: time cursor back one sample",
+            ),
+            bind(
+                &[Key::code(KeyCode::Right)],
+                A::CursorStep(1),
+                "paused or replay: time cursor on one sample",
+            ),
+            bind(
+                &[Key {
+                    code: KeyCode::Left,
+                    ctrl: true,
+                }],
+                A::CursorJump(-0.1),
+                "time cursor back a tenth of the window",
+            ),
+            bind(
+                &[Key {
+                    code: KeyCode::Right,
+                    ctrl: true,
+                }],
+                A::CursorJump(0.1),
+                "time cursor on a tenth of the window",
+            ),
+            bind(&[Key::ch('a')], A::MarkA, "mark A at the cursor"),
+            bind(&[Key::ch('b')], A::MarkB, "mark B at the cursor"),
+            bind(&[Key::ch('m')], A::ClearMarks, "drop the cursor and marks"),
+            bind(
+                &[Key::ch('w')],
+                A::ToggleStats,
+                "window statistics (A–B, else the window)",
+            ),
         ];
         let vision = vec![
             bind(
@@ -308,12 +342,12 @@ impl Keymap {
             bind(
                 &[Key::ch(','), Key::code(KeyCode::Left)],
                 A::ReplaySeek(-REPLAY_SEEK_S),
-                "replay: back 5 s",
+                "replay: back 5 s (on Encoders ← moves the time cursor)",
             ),
             bind(
                 &[Key::ch('.'), Key::code(KeyCode::Right)],
                 A::ReplaySeek(REPLAY_SEEK_S),
-                "replay: forward 5 s",
+                "replay: forward 5 s (on Encoders → moves the time cursor)",
             ),
             bind(
                 &[Key::code(KeyCode::Home), Key::ch('0')],
@@ -508,7 +542,14 @@ mod tests {
             assert_eq!(r(KeyCode::Char('[')), Some(Action::ReplaySlower));
             assert_eq!(r(KeyCode::Char(']')), Some(Action::ReplayFaster));
             assert_eq!(r(KeyCode::Char(',')), Some(Action::ReplaySeek(-5.0)));
-            assert_eq!(r(KeyCode::Right), Some(Action::ReplaySeek(5.0)));
+            // On Encoders the arrows move the time cursor (`,` `.` seek).
+            let right = if pane == PaneId::Encoders {
+                Action::CursorStep(1)
+            } else {
+                Action::ReplaySeek(5.0)
+            };
+            assert_eq!(r(KeyCode::Right), Some(right));
+            assert_eq!(r(KeyCode::Char('.')), Some(Action::ReplaySeek(5.0)));
             assert_eq!(r(KeyCode::Home), Some(Action::ReplayRestart));
             assert_eq!(r(KeyCode::Char('0')), Some(Action::ReplayRestart));
             // The e-stop keys still resolve (the console answers "read-only").

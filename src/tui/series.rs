@@ -242,6 +242,21 @@ impl AxisSeries {
         self.last_position_rad = [None, None];
     }
 
+    /// The last record at or before `t_s` (a zero-order hold's sample).
+    pub fn index_at_or_before(&self, t_s: f64) -> Option<usize> {
+        self.t_s.partition_point(|t| *t <= t_s).checked_sub(1)
+    }
+
+    /// The time of record `i`.
+    pub fn time(&self, i: usize) -> Option<f64> {
+        self.t_s.get(i).copied()
+    }
+
+    /// The value of `ch` on `axis` at record `i`.
+    pub fn value(&self, axis: usize, ch: Channel, i: usize) -> Option<f64> {
+        self.data.get(axis)?[ch.index()].get(i).map(|v| *v as f64)
+    }
+
     /// Index range of records with `t0_s <= t <= t1_s`.
     fn range(&self, t0_s: f64, t1_s: f64) -> std::ops::Range<usize> {
         let a = self.t_s.partition_point(|t| *t < t0_s);

@@ -19,6 +19,7 @@ use ballstriker::tui::feeds::sweep::{
 };
 use ballstriker::tui::feeds::vision::{Bitmap, LaunchFit, TrackPoint, VisionStats, VisionUpdate};
 use ballstriker::tui::panes::gains::lqg_designer;
+use ballstriker::tui::series::Channel;
 use ballstriker::tui::state::State;
 use ballstriker::tui::theme::Theme;
 use ballstriker::tui::ui;
@@ -2085,4 +2086,78 @@ fn a_step_from_encoders_shows_the_figures_step_json_reports() {
         assert!(screen.contains("→0.000 rad"), "{w}x{h}: {screen}");
         assert!(screen.contains("→0.500 rad"), "{w}x{h}: {screen}");
     }
+}
+
+fn ctrl_press(h: &mut Harness, code: KeyCode) {
+    h.app
+        .handle_key(&KeyEvent::new(code, KeyModifiers::CONTROL));
+}
+
+/// Issue #27, items 2 and 3: paused, the arrows move a time cursor by a
+/// sample (Ctrl by a tenth of the window); it reads every series holding
+/// the previous sample; `a`/`b` mark A and B with the deltas; `w` shows the
+/// window's statistics (A–B once both are set), the library's; all of it at
+/// 80×24 and 200×60, and the keys are in `?`.
+#[test]
+fn cursor_marks_and_window_statistics_on_a_paused_chart() {
+    let mut h = Harness::new();
+    h.arm();
+    h.pump_n(20);
+    h.keys("t");
+    h.pump_n(30);
+    // Live: the cursor asks for a pause.
+    h.press(KeyCode::Left);
+    assert!(h.message().contains("pause"), "{}", h.message());
+    assert!(h.app.state.encoders.cursor.is_none());
+    h.keys("p");
+    let e = &h.app.state.encoders;
+    let latest = e.series.latest_t_s().unwrap();
+    h.press(KeyCode::Left);
+    h.press(KeyCode::Left);
+    let c = h.app.state.encoders.cursor.unwrap();
+    assert!((c.t_s - (latest - 0.02)).abs() < 1e-9, "{c:?} {latest}");
+    // A zero-order hold: between samples the reading is the earlier one's.
+    let e = &h.app.state.encoders;
+    let (ts, v) = e.read_at(0, c.t_s + 0.004).unwrap();
+    assert_eq!(ts, c.t_s);
+    assert!((v[0] - 0.1).abs() < 1e-6, "{v:?}");
+    h.keys("b");
+    // Back across the step (at 0.1 s the window is 5 s: a tenth is 0.5 s).
+    ctrl_press(&mut h, KeyCode::Left);
+    let c = h.app.state.encoders.cursor.unwrap();
+    assert!(c.t_s < latest - 0.3, "{c:?}");
+    h.keys("a");
+    let c = h.app.state.encoders.cursor.unwrap();
+    let (a, b) = (c.a_s.unwrap(), c.b_s.unwrap());
+    assert!(a < b);
+    h.keys("w");
+    let e = &h.app.state.encoders;
+    assert_eq!(e.stats_span(), (a, b));
+    let st = e.window_stats(0);
+    // The same as the library on the same rows.
+    let (_, cols) = e.series.columns(a, b);
+    let pos = &cols[0][Channel::Position.index()];
+    let lib = ballstriker::export::window::series_stats("pos", pos.iter().copied());
+    assert_eq!(st[0], lib);
+    assert!(
+        st[0].peak_to_peak > 0.09,
+        "the step is inside A–B: {:?}",
+        st[0]
+    );
+    for (w, hh) in [(80, 24), (200, 60)] {
+        let screen = h.render(w, hh);
+        assert!(screen.contains("cursor "), "{w}x{hh}: {screen}");
+        assert!(screen.contains("Δt "), "{w}x{hh}: {screen}");
+        assert!(screen.contains("stats A–B"), "{w}x{hh}: {screen}");
+        assert!(screen.contains("track err"), "{w}x{hh}: {screen}");
+        assert!(screen.contains("p-p"), "{w}x{hh}: {screen}");
+    }
+    h.keys("?");
+    let help = h.render(200, 60);
+    assert!(help.contains("mark A at the cursor"), "{help}");
+    assert!(help.contains("time cursor back one sample"), "{help}");
+    h.keys("?");
+    // Live again: the cursor goes.
+    h.keys("p");
+    assert!(h.app.state.encoders.cursor.is_none());
 }

@@ -295,11 +295,11 @@ fn plays_pauses_changes_speed_and_seeks_through_the_panes() {
     assert!(screen.contains(&readout), "{screen}");
     assert!(screen.contains("REPLAY 8.2/30.0 s ×2"), "{screen}");
 
-    // Right twice, then , back while samples from before the seek are still
+    // . twice (on Encoders the arrows move the time cursor), then , back while samples from before the seek are still
     // on their way: the charts end at the new position, nothing left over
     // from later on.
-    r.press(KeyCode::Right);
-    r.press(KeyCode::Right);
+    r.keys(".");
+    r.keys(".");
     assert!(close(r.position(), 18.2, 1e-9), "{}", r.position());
     r.step_worker(); // plays to 18.4; the console has not read it yet
     r.keys(",");
@@ -511,4 +511,38 @@ fn cli_refuses_what_cannot_be_played_with_one_line() {
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("needs a terminal"), "{err}");
     assert!(!cwd.join("logs").exists(), "a replay writes no run log");
+}
+
+/// Issue #27, item 2 in a replay: on Encoders the arrows move the time
+/// cursor over the replayed charts (no pause needed), A and B mark, the
+/// reading holds the previous sample, and it all shows at 80×24 and 200×60.
+#[test]
+fn the_time_cursor_and_marks_work_in_a_replay() {
+    let mut r = Replayer::new();
+    r.pump_n(20);
+    r.keys("P");
+    let latest = r.app.state.encoders.series.latest_t_s().unwrap();
+    r.press(KeyCode::Left);
+    let c = r.app.state.encoders.cursor.expect("a cursor in a replay");
+    assert!(close(c.t_s, latest - 0.01, 1e-9), "{c:?} {latest}");
+    r.keys("b");
+    for _ in 0..50 {
+        r.press(KeyCode::Left);
+    }
+    r.keys("a");
+    let c = r.app.state.encoders.cursor.unwrap();
+    let (a, b) = (c.a_s.unwrap(), c.b_s.unwrap());
+    assert!(close(b - a, 0.5, 1e-6), "{c:?}");
+    // The pan ramps at 0.1 rad/s: B − A reads 0.05 rad.
+    let e = &r.app.state.encoders;
+    let (_, va) = e.read_at(0, a).unwrap();
+    let (_, vb) = e.read_at(0, b).unwrap();
+    assert!(close(vb[0] - va[0], 0.05, 1e-5), "{va:?} {vb:?}");
+    r.keys("w");
+    for (w, h) in [(80, 24), (200, 60)] {
+        let screen = r.render(w, h);
+        assert!(screen.contains("Δt 0.500 s"), "{w}x{h}: {screen}");
+        assert!(screen.contains("Δpos 0.05 rad"), "{w}x{h}: {screen}");
+        assert!(screen.contains("stats A–B"), "{w}x{h}: {screen}");
+    }
 }

@@ -34,6 +34,7 @@ impl App {
             ),
         }
         s.replay = Some(st);
+        s.encoders.in_replay = true;
         self.replay = Some(control);
         self.dirty = true;
         self

@@ -34,7 +34,30 @@ pub struct EncodersState {
     pub controller: [ControllerKind; 2],
     /// The last step sent from this pane and the one before, with figures.
     pub steps: step_watch::StepWatch,
+    /// The time cursor and its A/B marks (paused, or in a replay).
+    pub cursor: Option<Cursor>,
+    /// The console plays a recorded session (the cursor works unpaused).
+    pub in_replay: bool,
+    /// The window statistics are shown.
+    pub stats_shown: bool,
 }
+
+/// The time cursor: where it reads, and the two marks.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Cursor {
+    pub t_s: f64,
+    pub a_s: Option<f64>,
+    pub b_s: Option<f64>,
+}
+
+/// The series the cursor reads and the statistics cover, per axis, with
+/// their names and units.
+pub const READ_SERIES: [(Channel, &str, &str); 4] = [
+    (Channel::Position, "pos", "rad"),
+    (Channel::ReferencePosition, "ref", "rad"),
+    (Channel::VelocityEstimated, "vel", "rad/s"),
+    (Channel::Torque, "torque", "N·m"),
+];
 
 impl Default for EncodersState {
     fn default() -> Self {
@@ -49,6 +72,9 @@ impl Default for EncodersState {
             step_index: 2,
             controller: [ControllerKind::Model, ControllerKind::Model],
             steps: Default::default(),
+            cursor: None,
+            in_replay: false,
+            stats_shown: false,
         }
     }
 }
@@ -73,6 +99,88 @@ impl EncodersState {
         (t1 - self.window_s(), t1)
     }
 
+    /// The cursor works on a still chart: paused, or a replay's.
+    pub fn cursor_active(&self) -> bool {
+        self.paused || self.in_replay
+    }
+
+    /// The span the statistics cover: A to B when both are set, else the
+    /// visible window.
+    pub fn stats_span(&self) -> (f64, f64) {
+        match self.cursor {
+            Some(Cursor {
+                a_s: Some(a),
+                b_s: Some(b),
+                ..
+            }) => (a.min(b), a.max(b)),
+            _ => view::stepped_span(self.view_span()),
+        }
+    }
+
+    /// Each series' reading at `t_s`, holding the previous sample (a
+    /// zero-order hold): the sample's time and the values, per
+    /// [`READ_SERIES`], then the tracking error (reference − measured).
+    pub fn read_at(&self, axis: usize, t_s: f64) -> Option<(f64, [f64; 5])> {
+        let i = self.series.index_at_or_before(t_s)?;
+        let v = READ_SERIES.map(|(ch, _, _)| self.series.value(axis, ch, i).unwrap_or(f64::NAN));
+        Some((self.series.time(i)?, [v[0], v[1], v[2], v[3], v[1] - v[0]]))
+    }
+
+    /// The window statistics of `axis` over [`Self::stats_span`]: the
+    /// [`READ_SERIES`] and the tracking error, by the library's
+    /// `export::window::series_stats`.
+    pub fn window_stats(&self, axis: usize) -> Vec<crate::export::window::SeriesStats> {
+        use crate::export::window::series_stats;
+        let (t0, t1) = self.stats_span();
+        let (_, v) = self.series.columns(t0, t1);
+        let col = |ch: Channel| &v[axis][ch.index()];
+        let mut out: Vec<_> = READ_SERIES
+            .iter()
+            .map(|(ch, name, _)| series_stats(name, col(*ch).iter().copied()))
+            .collect();
+        let err = col(Channel::ReferencePosition)
+            .iter()
+            .zip(col(Channel::Position))
+            .map(|(r, y)| r - y);
+        out.push(series_stats("track err", err));
+        out
+    }
+
+    fn move_cursor(&mut self, by: impl Fn(&Self, f64) -> f64) -> Vec<Effect> {
+        if !self.cursor_active() {
+            return vec![Effect::say(
+                Level::Warn,
+                "pause the charts first (p): the cursor reads a still chart",
+            )];
+        }
+        let Some(latest) = self.series.latest_t_s() else {
+            return vec![Effect::say(Level::Warn, "no samples to read yet")];
+        };
+        let (t0, _) = self.view_span();
+        let first = self.series.time(0).unwrap_or(latest);
+        let mut c = self.cursor.unwrap_or(Cursor {
+            t_s: latest,
+            ..Default::default()
+        });
+        let t = by(self, c.t_s).clamp(t0.max(first), latest);
+        // On a sample: the one at or before the asked time.
+        c.t_s = self
+            .series
+            .index_at_or_before(t)
+            .and_then(|i| self.series.time(i))
+            .unwrap_or(t);
+        self.cursor = Some(c);
+        Vec::new()
+    }
+
+    fn step_cursor(&mut self, n: i32) -> Vec<Effect> {
+        self.move_cursor(|s, t| {
+            let i = s.series.index_at_or_before(t).unwrap_or(0) as i64 + n as i64;
+            let last = s.series.len().saturating_sub(1) as i64;
+            s.series.time(i.clamp(0, last) as usize).unwrap_or(t)
+        })
+    }
+
     /// Apply one of this pane's actions; `armed` is the rig's state now.
     pub fn update(&mut self, action: &Action, armed: bool) -> Vec<Effect> {
         match *action {
@@ -80,8 +188,30 @@ impl EncodersState {
                 self.paused = !self.paused;
                 if !self.paused {
                     self.skipped = 0;
+                    if !self.in_replay {
+                        // Live again: the cursor has nothing still to read.
+                        self.cursor = None;
+                    }
                 }
             }
+            Action::CursorStep(n) => return self.step_cursor(n),
+            Action::CursorJump(f) => {
+                let w = self.window_s();
+                return self.move_cursor(|_, t| t + f * w);
+            }
+            Action::MarkA | Action::MarkB => {
+                let fx = self.move_cursor(|_, t| t);
+                if let Some(c) = self.cursor.as_mut() {
+                    if *action == Action::MarkA {
+                        c.a_s = Some(c.t_s);
+                    } else {
+                        c.b_s = Some(c.t_s);
+                    }
+                }
+                return fx;
+            }
+            Action::ClearMarks => self.cursor = None,
+            Action::ToggleStats => self.stats_shown = !self.stats_shown,
             Action::ZoomIn => self.window_index = self.window_index.saturating_sub(1),
             Action::ZoomOut => self.window_index = (self.window_index + 1).min(WINDOWS_S.len() - 1),
             Action::ToggleAutoscale => {

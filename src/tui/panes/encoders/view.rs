@@ -4,7 +4,8 @@
 //! by side; narrow ones show one (x switches) and drop charts that do not fit.
 
 use super::super::ViewCtx;
-use super::EncodersState;
+use super::step_watch::pack;
+use super::{EncodersState, READ_SERIES};
 use crate::rig::{AxisId, AxisMode};
 use crate::tui::series::{AxisSeries, Channel};
 use crate::tui::theme::Theme;
@@ -201,8 +202,26 @@ fn render_axis(
         ),
         Span::styled(format!(" {}", mode_name(cx.modes[a])), theme.muted),
     ]);
-    let [line, charts] = Layout::vertical([Constraint::Length(1), Constraint::Min(0)]).areas(area);
+    let width = area.width as usize;
+    let mut extra: Vec<Line> = Vec::new();
+    for (row, style) in cursor_rows(e, a, width) {
+        extra.push(Line::from(Span::styled(row, style(theme))));
+    }
+    if e.stats_shown {
+        for row in stats_rows(e, a, width) {
+            extra.push(Line::from(Span::styled(row, theme.base)));
+        }
+    }
+    // The readings and statistics first; the charts get what is left.
+    let n_extra = (extra.len() as u16).min(area.height.saturating_sub(1));
+    let [line, extra_area, charts] = Layout::vertical([
+        Constraint::Length(1),
+        Constraint::Length(n_extra),
+        Constraint::Min(0),
+    ])
+    .areas(area);
     f.render_widget(Paragraph::new(readout), line);
+    f.render_widget(Paragraph::new(extra), extra_area);
     // Each chart needs about 5 rows to say anything; drop the lower ones first.
     let n = match charts.height {
         h if h >= 24 => 3,
@@ -264,7 +283,7 @@ fn render_chart(
             (l, h)
         }
     });
-    let series = chans
+    let mut series: Vec<Series> = chans
         .iter()
         .zip(data.iter())
         .map(|((ch, label), pts)| Series {
@@ -273,6 +292,19 @@ fn render_chart(
             points: pts,
         })
         .collect();
+    // The cursor and the marks: vertical lines across the chart.
+    let marks = cursor_lines(e, lo, hi, t0, t1);
+    for (name, pts) in &marks {
+        series.push(Series {
+            name,
+            style: if *name == "cursor" {
+                theme.warn
+            } else {
+                theme.accent
+            },
+            points: pts,
+        });
+    }
     let title = format!("{name} ({unit})");
     // The cells of ratatui's `Chart` with Braille line datasets, drawn in
     // one pass (see `widgets::line_chart`).
@@ -303,4 +335,105 @@ fn render_chart(
 thread_local! {
     /// Draw the charts with ratatui's own `Chart` (the tests compare).
     pub(super) static RATATUI_CHART: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Vertical lines at the cursor and the marks within the chart's span.
+fn cursor_lines(
+    e: &EncodersState,
+    lo: f64,
+    hi: f64,
+    t0: f64,
+    t1: f64,
+) -> Vec<(&'static str, Vec<(f64, f64)>)> {
+    let Some(c) = e.cursor else {
+        return Vec::new();
+    };
+    [("cursor", Some(c.t_s)), ("A", c.a_s), ("B", c.b_s)]
+        .into_iter()
+        .filter_map(|(n, t)| {
+            t.filter(|t| (t0..=t1).contains(t))
+                .map(|t| (n, vec![(t, lo), (t, hi)]))
+        })
+        .collect()
+}
+
+type RowStyle = fn(&Theme) -> Style;
+
+/// The cursor's reading of every series (the sample at or before it), and
+/// with both marks set, A, B and the deltas B − A: rows packed to `width`.
+pub fn cursor_rows(e: &EncodersState, axis: usize, width: usize) -> Vec<(String, RowStyle)> {
+    let Some(c) = e.cursor else {
+        return Vec::new();
+    };
+    let mut out: Vec<(String, RowStyle)> = Vec::new();
+    let names = READ_SERIES
+        .iter()
+        .map(|(_, n, u)| (*n, *u))
+        .chain([("err", "rad")]);
+    let reading = |label: &str, t: f64| -> Vec<String> {
+        match e.read_at(axis, t) {
+            None => vec![format!("{label} {t:.3} s: no sample")],
+            Some((ts, v)) => {
+                let mut chunks = vec![format!("{label} {ts:.3} s")];
+                chunks.extend(
+                    names
+                        .clone()
+                        .zip(v)
+                        .map(|((n, u), x)| format!("{n} {} {u}", num(x, 4))),
+                );
+                chunks
+            }
+        }
+    };
+    for r in pack(&reading("cursor", c.t_s), width) {
+        out.push((r, |t: &Theme| t.warn));
+    }
+    if let (Some(a), Some(b)) = (c.a_s, c.b_s) {
+        if let (Some((ta, va)), Some((tb, vb))) = (e.read_at(axis, a), e.read_at(axis, b)) {
+            let mut chunks = vec![format!("A {ta:.3} s · B {tb:.3} s · Δt {:.3} s", tb - ta)];
+            chunks.extend(
+                names
+                    .clone()
+                    .zip(va.iter().zip(vb))
+                    .map(|((n, u), (x, y))| format!("Δ{n} {} {u}", num(y - x, 4))),
+            );
+            for r in pack(&chunks, width) {
+                out.push((r, |t: &Theme| t.accent));
+            }
+        }
+    } else {
+        let set = |m: Option<f64>| m.map_or("—".to_string(), |t| format!("{t:.3} s"));
+        out.push((
+            format!("A {} · B {} (a, b set them)", set(c.a_s), set(c.b_s)),
+            |t: &Theme| t.muted,
+        ));
+    }
+    out
+}
+
+/// The window statistics of `axis` (A–B, else the visible window), one
+/// series a row (packed to `width`).
+pub fn stats_rows(e: &EncodersState, axis: usize, width: usize) -> Vec<String> {
+    let (t0, t1) = e.stats_span();
+    let span = if matches!(e.cursor, Some(c) if c.a_s.is_some() && c.b_s.is_some()) {
+        "A–B"
+    } else {
+        "window"
+    };
+    let mut out = vec![format!(
+        "stats {span} {t0:.3}–{t1:.3} s (μ σ rms min max p-p)"
+    )];
+    for st in e.window_stats(axis) {
+        let chunks = vec![
+            format!("{} n {}", st.name, st.n),
+            format!("μ {}", num(st.mean, 4)),
+            format!("σ {}", num(st.std, 4)),
+            format!("rms {}", num(st.rms, 4)),
+            format!("min {}", num(st.min, 4)),
+            format!("max {}", num(st.max, 4)),
+            format!("p-p {}", num(st.peak_to_peak, 4)),
+        ];
+        out.extend(pack(&chunks, width));
+    }
+    out
 }
