@@ -2161,3 +2161,69 @@ fn cursor_marks_and_window_statistics_on_a_paused_chart() {
     h.keys("p");
     assert!(h.app.state.encoders.cursor.is_none());
 }
+
+/// Issue #27, item 4: `e` on Encoders exports the visible window, or A–B
+/// once both marks are set: a PNG with the cursor and marks and the
+/// window's statistics in its caption, and a CSV beside it of exactly the
+/// rows plotted (read back with the project's CSV reader). The file names
+/// say the kind and the local date and time.
+#[test]
+fn encoders_export_writes_the_window_or_a_to_b_as_png_and_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = Harness::with(
+        fake_factory(3),
+        Some(ballstriker::tui::feeds::export::png_exporter()),
+    );
+    h.arm();
+    h.pump_n(30);
+    h.keys("t");
+    h.pump_n(30);
+    h.keys("p");
+    for _ in 0..5 {
+        h.press(KeyCode::Left);
+    }
+    h.keys("b");
+    for _ in 0..30 {
+        h.press(KeyCode::Left);
+    }
+    h.keys("a");
+    let c = h.app.state.encoders.cursor.unwrap();
+    let (a, b) = (c.a_s.unwrap(), c.b_s.unwrap());
+    let path = dir.path().join("enc.png");
+    let job = ballstriker::tui::app::export::job_for(&h.app.state, path.clone()).unwrap();
+    assert!(job.title.contains("A–B"), "{}", job.title);
+    assert_eq!(job.result["marks"].as_array().unwrap().len(), 3);
+    assert!(
+        job.caption
+            .lines
+            .iter()
+            .any(|l| l.starts_with("pan track err: n 31")),
+        "{:?}",
+        job.caption.lines
+    );
+    (ballstriker::tui::feeds::export::png_exporter())(&job).unwrap();
+    assert_eq!(&std::fs::read(&path).unwrap()[1..4], b"PNG");
+    let csv = job.csv.clone().unwrap();
+    assert_eq!(csv, dir.path().join("enc.csv"));
+    let back = ballstriker::export::runlog::read_csv(&csv).unwrap();
+    let (t, _) = h.app.state.encoders.series.columns(a, b);
+    assert_eq!(back.values[0], t, "exactly the rows from A to B");
+    assert_eq!(back.values[0].len(), 31);
+    assert!(back.columns.contains(&"pan_ref_rad".to_string()));
+    // Without both marks: the visible window.
+    h.keys("m");
+    let job =
+        ballstriker::tui::app::export::job_for(&h.app.state, dir.path().join("w.png")).unwrap();
+    let (t0, t1) = h.app.state.encoders.stats_span();
+    let (t, _) = h.app.state.encoders.series.columns(t0, t1);
+    assert_eq!(job.columns[0].1, t);
+    // The key: a readable name, the PNG and its CSV in the export folder.
+    h.keys("e");
+    let name = h.message();
+    assert!(name.contains("encoders-20"), "{name}");
+    let stamp = ballstriker::tui::feeds::export::export_stamp();
+    assert!(
+        stamp.len() >= 19 && stamp.as_bytes()[4] == b'-' && stamp.as_bytes()[10] == b'_',
+        "{stamp}"
+    );
+}

@@ -14,6 +14,8 @@ pub struct Caption {
     pub run_id: String,
     /// Replaces the kind's title when set.
     pub title: Option<String>,
+    /// Lines drawn under the caption line (e.g. a window's statistics).
+    pub lines: Vec<String>,
 }
 
 impl Caption {
@@ -27,6 +29,7 @@ impl Caption {
             date: human_date(start_rfc3339),
             run_id: run_id.into(),
             title: None,
+            lines: Vec::new(),
         }
     }
 

@@ -124,7 +124,8 @@ pub(super) fn draw_figure<DB: DrawingBackend>(
 
     // Title band, body, caption band.
     let title_h = (m.title_px * 1.9) as u32;
-    let caption_h = (m.caption_px * 2.4) as u32;
+    let line_h = m.caption_px * 1.3;
+    let caption_h = (m.caption_px * 2.4 + line_h * caption.lines.len() as f64) as u32;
     let (title_area, rest) = root.split_vertically(title_h);
     let rest_h = rest.dim_in_pixel().1;
     let (body, caption_area) = rest.split_vertically(rest_h.saturating_sub(caption_h));
@@ -157,13 +158,26 @@ pub(super) fn draw_figure<DB: DrawingBackend>(
             GRID_BOLD,
         ))
         .map_err(draw_err)?;
+    let first_y = (m.caption_px * 1.2) as i32 + 1;
     caption_area
         .draw(&Text::new(
             cap_text,
-            (margin as i32, caption_h as i32 / 2 + 1),
-            cap_style,
+            (margin as i32, first_y),
+            cap_style.clone(),
         ))
         .map_err(draw_err)?;
+    for (k, line) in caption.lines.iter().enumerate() {
+        let text = truncate_to_width(
+            &caption_area,
+            line,
+            &cap_style,
+            w.saturating_sub(2 * margin),
+        );
+        let y = first_y + (line_h * (k + 1) as f64) as i32;
+        caption_area
+            .draw(&Text::new(text, (margin as i32, y), cap_style.clone()))
+            .map_err(draw_err)?;
+    }
 
     // Panels stacked by weight.
     let body_h = body.dim_in_pixel().1;

@@ -22,6 +22,7 @@ pub(super) fn build_encoders<'a>(
         .line("pan ω1", BLUE, t, c.req("pan_vel_rad_s")?)
         .line("tilt ω2", ORANGE, t, c.req("tilt_vel_rad_s")?);
     let mut panels = vec![pos, vel];
+    marks(&mut panels, _result);
     let pan_tq = c.get("pan_torque_nm");
     let tilt_tq = c.get("tilt_torque_nm");
     if pan_tq.is_some() || tilt_tq.is_some() {
@@ -33,6 +34,7 @@ pub(super) fn build_encoders<'a>(
             tq = tq.line("tilt τ2", ORANGE, t, v);
         }
         panels.push(tq);
+        marks(&mut panels[2..], _result);
     }
     Ok(Figure {
         title: "Encoders: pan and tilt".into(),
@@ -40,6 +42,29 @@ pub(super) fn build_encoders<'a>(
         shared_x: true,
         points: 0,
     })
+}
+
+/// The result's `marks` (`[{"name": "A", "t_s": 1.5}, ...]`: the console's
+/// time cursor and A/B marks) as labelled vertical lines on every panel.
+fn marks(panels: &mut [Panel<'_>], result: &Value) {
+    let Some(list) = result.get("marks").and_then(|m| m.as_array()) else {
+        return;
+    };
+    for m in list {
+        let (Some(name), Some(t)) = (
+            m.get("name").and_then(|v| v.as_str()),
+            m.get("t_s").and_then(|v| v.as_f64()),
+        ) else {
+            continue;
+        };
+        for p in panels.iter_mut() {
+            p.vlines.push(VLine {
+                x: t,
+                label: format!("{name} {t:.3} s"),
+                color: if name == "cursor" { RED } else { GRAY },
+            });
+        }
+    }
 }
 
 /// A run's raw telemetry (`telemetry.csv`): the encoders' figure, titled so.

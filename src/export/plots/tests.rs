@@ -52,6 +52,7 @@ fn caption_has_profile_date_and_run() {
         date: human_date("2025-03-01T14:02:11.123Z"),
         run_id: "ab12cd34".into(),
         title: None,
+        lines: Vec::new(),
     };
     assert_eq!(
         c.text(),

@@ -34,6 +34,9 @@ pub fn job_for(s: &State, path: PathBuf) -> Result<ExportJob, NothingToExport> {
         PaneId::Friction => friction_job(s, path),
     }?;
     job.caption = caption(s);
+    if s.pane == PaneId::Encoders {
+        job.caption.lines = stats_lines(s);
+    }
     Ok(job)
 }
 
@@ -76,20 +79,39 @@ fn strikes_job(s: &State, path: PathBuf) -> Result<ExportJob, NothingToExport> {
         result: json!({}),
         caption: Default::default(),
         path,
+        csv: None,
     })
 }
 
+/// The visible window, or A to B when both marks are set: the encoders'
+/// plot with the cursor and marks, the window's statistics in the caption,
+/// and the same rows as a CSV beside the PNG.
 fn encoders_job(s: &State, path: PathBuf) -> Result<ExportJob, NothingToExport> {
     let e = &s.encoders;
-    let (t0, t1) = e.view_span();
+    let (t0, t1) = e.stats_span();
     let (t, v) = e.series.columns(t0, t1);
     if t.is_empty() {
         return Err(NothingToExport::NoEncoderSamples);
     }
     let col = |axis: usize, ch: Channel| v[axis][ch.index()].clone();
+    let ab = matches!(e.cursor, Some(c) if c.a_s.is_some() && c.b_s.is_some());
+    let marks: Vec<serde_json::Value> = e
+        .cursor
+        .map(|c| {
+            [("cursor", Some(c.t_s)), ("A", c.a_s), ("B", c.b_s)]
+                .into_iter()
+                .filter_map(|(n, t)| t.map(|t| json!({"name": n, "t_s": t})))
+                .collect()
+        })
+        .unwrap_or_default();
+    let csv = path.with_extension("csv");
     Ok(ExportJob {
         kind: "encoders".into(),
-        title: format!("encoders, last {} s", e.window_s()),
+        title: if ab {
+            format!("encoders, A–B {t0:.3}–{t1:.3} s")
+        } else {
+            format!("encoders, {t0:.3}–{t1:.3} s (window {} s)", e.window_s())
+        },
         columns: vec![
             ("t_s".into(), t),
             ("pan_rad".into(), col(0, Channel::Position)),
@@ -101,10 +123,35 @@ fn encoders_job(s: &State, path: PathBuf) -> Result<ExportJob, NothingToExport> 
             ("pan_torque_nm".into(), col(0, Channel::Torque)),
             ("tilt_torque_nm".into(), col(1, Channel::Torque)),
         ],
-        result: json!({}),
+        result: json!({ "marks": marks }),
         caption: Default::default(),
         path,
+        csv: Some(csv),
     })
+}
+
+/// The window's statistics as caption lines: one per axis and series.
+pub fn stats_lines(s: &State) -> Vec<String> {
+    use crate::tui::widgets::num;
+    let e = &s.encoders;
+    let mut out = Vec::new();
+    for axis in AxisId::ALL {
+        for st in e.window_stats(axis.index()) {
+            out.push(format!(
+                "{} {}: n {}  mean {}  σ {}  rms {}  min {}  max {}  p-p {}",
+                axis.name(),
+                st.name,
+                st.n,
+                num(st.mean, 4),
+                num(st.std, 4),
+                num(st.rms, 4),
+                num(st.min, 4),
+                num(st.max, 4),
+                num(st.peak_to_peak, 4)
+            ));
+        }
+    }
+    out
 }
 
 fn step_job(s: &State, axis: AxisId, path: PathBuf) -> Result<ExportJob, NothingToExport> {
@@ -134,6 +181,7 @@ fn step_job(s: &State, axis: AxisId, path: PathBuf) -> Result<ExportJob, Nothing
         result: json!({ "axis": axis.name() }),
         caption: Default::default(),
         path,
+        csv: None,
     })
 }
 
@@ -166,6 +214,7 @@ fn ball_track_job(s: &State, path: PathBuf) -> Result<ExportJob, NothingToExport
         result,
         caption: Default::default(),
         path,
+        csv: None,
     })
 }
 
@@ -188,6 +237,7 @@ fn friction_job(s: &State, path: PathBuf) -> Result<ExportJob, NothingToExport> 
         result: fr.plot_result(),
         caption: Default::default(),
         path,
+        csv: None,
     })
 }
 

@@ -18,6 +18,8 @@ pub struct ExportJob {
     /// The caption under the plot (`app::export::job_for` fills it in).
     pub caption: crate::export::Caption,
     pub path: PathBuf,
+    /// Also write the columns, exactly the plotted rows, to this new CSV.
+    pub csv: Option<PathBuf>,
 }
 
 /// Why an export job wrote no file (messages kept as text: the failure is
@@ -34,15 +36,26 @@ pub enum ExportFailure {
 /// Writes an export job's PNG (run on a job thread; returns the file written).
 pub type Exporter = Arc<dyn Fn(&ExportJob) -> Result<PathBuf, ExportFailure> + Send + Sync>;
 
-/// A file-name stamp: seconds since the epoch and a counter within the second.
+/// A file-name stamp a person can read: the local date and time
+/// (`2026-12-24_11-26-15`, UTC when the local offset is unknown) and, after
+/// the first export of a second, a counter.
 pub fn export_stamp() -> String {
     use std::sync::atomic::{AtomicU32, Ordering};
+    use std::sync::Mutex;
+    static LAST: Mutex<String> = Mutex::new(String::new());
     static COUNTER: AtomicU32 = AtomicU32::new(0);
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    format!("{secs}-{}", COUNTER.fetch_add(1, Ordering::Relaxed))
+    let now = time::OffsetDateTime::now_local().unwrap_or_else(|_| time::OffsetDateTime::now_utc());
+    let fmt = time::macros::format_description!("[year]-[month]-[day]_[hour]-[minute]-[second]");
+    let stamp = now.format(&fmt).unwrap_or_else(|_| "export".into());
+    let mut last = LAST.lock().unwrap_or_else(|e| e.into_inner());
+    if *last == stamp {
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed) + 1;
+        format!("{stamp}-{n}")
+    } else {
+        COUNTER.store(0, Ordering::Relaxed);
+        last.clone_from(&stamp);
+        stamp
+    }
 }
 
 /// Size of exported plots, px.
@@ -73,6 +86,12 @@ pub fn png_exporter() -> Exporter {
             EXPORT_SIZE,
         )
         .map_err(|e| ExportFailure::Render(e.to_string()))?;
+        if let Some(csv) = &job.csv {
+            let names: Vec<String> = job.columns.iter().map(|(n, _)| n.clone()).collect();
+            let values: Vec<Vec<f64>> = job.columns.iter().map(|(_, v)| v.clone()).collect();
+            crate::export::window::write_csv(csv, &names, &values)
+                .map_err(|e| ExportFailure::Render(e.to_string()))?;
+        }
         Ok(job.path.clone())
     })
 }
