@@ -65,6 +65,8 @@ pub enum Action {
     NextPane,
     PrevPane,
     ToggleHelp,
+    /// Scroll the help overlay by this many lines.
+    HelpScroll(i32),
     /// Ask the servo loop to latch an e-stop.
     EStop,
     Arm,

@@ -206,7 +206,13 @@ impl App {
             }
             Action::NextPane => s.pane = s.pane.next(),
             Action::PrevPane => s.pane = s.pane.prev(),
-            Action::ToggleHelp => s.help = !s.help,
+            Action::ToggleHelp => {
+                s.help = !s.help;
+                s.help_scroll = 0;
+            }
+            Action::HelpScroll(n) => {
+                s.help_scroll = (s.help_scroll as i64 + n as i64).max(0) as usize;
+            }
             Action::EStop => {
                 // The latch lives in the servo loop; the console only asks.
                 s.say(

@@ -424,6 +424,10 @@ impl Keymap {
                 KeyCode::Char('?') | KeyCode::Esc | KeyCode::Enter | KeyCode::Char('q') => {
                     Some(Action::ToggleHelp)
                 }
+                KeyCode::Up | KeyCode::Char('k') => Some(Action::HelpScroll(-1)),
+                KeyCode::Down | KeyCode::Char('j') => Some(Action::HelpScroll(1)),
+                KeyCode::PageUp => Some(Action::HelpScroll(-10)),
+                KeyCode::PageDown | KeyCode::Char(' ') => Some(Action::HelpScroll(10)),
                 _ => None,
             },
             Mode::Normal(pane) => find(self.pane(pane)).or_else(|| find(&self.global)),

@@ -57,6 +57,8 @@ impl StatusInfo {
 pub struct State {
     pub pane: PaneId,
     pub help: bool,
+    /// The help overlay's first line shown (it scrolls on short terminals).
+    pub help_scroll: usize,
     pub confirm: Option<Confirm>,
     pub input: Option<TextInput>,
     pub message: Option<Message>,
@@ -81,6 +83,7 @@ impl State {
         Self {
             pane: PaneId::Encoders,
             help: false,
+            help_scroll: 0,
             confirm: None,
             input: None,
             message: None,

@@ -107,13 +107,19 @@ fn render_message(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
             ),
             _ => ("value: ", "Enter accepts, Esc cancels", theme.muted),
         };
+        // The refusal before the keys' hint, and the hint dropped when the
+        // line would not hold both: a refusal is never cut for a hint.
         let mut spans = vec![
             Span::styled(label, style),
             Span::styled(format!("{}▏", inp.buffer), theme.editing),
-            Span::styled(format!("  {keys}"), theme.muted),
         ];
         if let Some(e) = &inp.error {
             spans.push(Span::styled(format!("  ✗ {e}"), theme.error));
+        }
+        let hint = Span::styled(format!("  {keys}"), theme.muted);
+        let used: usize = spans.iter().map(|sp| sp.width()).sum();
+        if inp.error.is_none() || used + hint.width() <= area.width as usize {
+            spans.push(hint);
         }
         Line::from(spans)
     } else if let Some(m) = &s.message {
@@ -395,13 +401,36 @@ fn render_help(f: &mut Frame, area: Rect, s: &State, theme: &Theme, keymap: &Key
             Span::styled(*h, theme.base),
         ]));
     }
-    lines.push(Line::from(Span::styled("? or Esc closes", theme.muted)));
     let w = lines
         .iter()
         .map(|l| l.width() as u16)
         .max()
         .unwrap_or(20)
+        .max(36)
         .saturating_add(4);
+    // A terminal too short for every line shows a window of them, with
+    // where it is and how to scroll in the last line.
+    let room = (area.height as usize).saturating_sub(2).max(3);
+    let total = lines.len();
+    if total + 1 > room {
+        let body = room - 2;
+        let max_first = total.saturating_sub(body + 1);
+        let first = 1 + s.help_scroll.min(max_first);
+        let last = (first + body).min(total);
+        let mut shown = vec![lines[0].clone()];
+        shown.extend(lines[first..last].iter().cloned());
+        shown.push(Line::from(Span::styled(
+            format!(
+                "↑↓ PgUp PgDn scroll: {first}–{} of {} · ? closes",
+                last - 1,
+                total - 1
+            ),
+            theme.key_hint,
+        )));
+        lines = shown;
+    } else {
+        lines.push(Line::from(Span::styled("? or Esc closes", theme.muted)));
+    }
     let r = centered(area, w, lines.len() as u16 + 2);
     f.render_widget(Clear, r);
     f.render_widget(

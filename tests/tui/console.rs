@@ -1919,6 +1919,28 @@ fn strike_from_the_console_runs_the_sequence_and_keeps_its_history() {
     let screen = render_state(&app, &Theme::builtin("dark").unwrap(), 120, 40);
     assert!(screen.contains("learned"), "{screen}");
     assert!(screen.contains("strikes (e exports"), "{screen}");
+    // Issue #27, item 6: no line of the pane is cut at any of the sizes;
+    // the table has the target; the contact time has its milliseconds.
+    for (w, hh) in [(80, 24), (120, 40), (200, 60)] {
+        let screen = render_state(&app, &Theme::builtin("dark").unwrap(), w, hh);
+        let flat: String = screen
+            .lines()
+            .map(|l| l.trim_matches(|c: char| c == '│' || c.is_whitespace()))
+            .collect::<Vec<_>>()
+            .join(" ");
+        for needle in ["per cm unseen)", "z resets)", "target"] {
+            assert!(
+                flat.contains(needle),
+                "{w}x{hh}: {needle} missing in\n{screen}"
+            );
+        }
+        assert!(!flat.contains("±+"), "{w}x{hh}: {screen}");
+        let t = r.predicted_strike_time_s.unwrap();
+        assert!(
+            flat.contains(&format!("contact at {t:.3} s")),
+            "{w}x{hh}: {screen}"
+        );
+    }
     // e exports the strike history.
     app.apply(Action::Export);
     for _ in 0..50 {
@@ -2226,4 +2248,36 @@ fn encoders_export_writes_the_window_or_a_to_b_as_png_and_csv() {
         stamp.len() >= 19 && stamp.as_bytes()[4] == b'-' && stamp.as_bytes()[10] == b'_',
         "{stamp}"
     );
+}
+
+/// Issue #27, item 6: at 80×24 the `?` overlay cannot show every key: it
+/// says where it is and scrolls with ↓ to the last global keys (A, D, R, e, q).
+#[test]
+fn help_scrolls_on_a_short_terminal() {
+    let mut h = Harness::new();
+    h.keys("?");
+    let screen = h.render(80, 24);
+    assert!(screen.contains("scroll"), "{screen}");
+    assert!(screen.contains("Encoders — keys"), "{screen}");
+    for _ in 0..40 {
+        h.press(KeyCode::Down);
+    }
+    let screen = h.render(80, 24);
+    for needle in [
+        "arm the rig",
+        "disarm the rig",
+        "re-arm",
+        "export this pane",
+        "quit",
+    ] {
+        assert!(screen.contains(needle), "missing {needle} in\n{screen}");
+    }
+    // Every line of the overlay fits the width.
+    assert!(!screen.contains("…"), "{screen}");
+    // A tall terminal needs no scrolling.
+    h.press(KeyCode::Esc);
+    h.keys("?");
+    let tall = h.render(200, 60);
+    assert!(!tall.contains("PgDn scroll"), "{tall}");
+    assert!(tall.contains("quit"), "{tall}");
 }

@@ -75,7 +75,14 @@ fn the_console_asks_for_a_landing_the_rig_cannot_see() {
     typed(&mut app, ".1.5");
     key(&mut app, KeyCode::Enter);
     let input = app.state.input.clone().expect("the prompt stays");
-    assert!(input.error.unwrap().contains("not a number"));
+    let why = input.error.unwrap();
+    assert!(why.contains("not a number"));
+    // Issue #27, item 6: the refusal is never cut on the message line
+    // (the keys' hint gives way).
+    for (w, hh) in [(80, 24), (120, 40), (200, 60)] {
+        let screen = render_state(&app, &theme, w, hh);
+        assert!(screen.contains(&format!("✗ {why}")), "{w}x{hh}: {screen}");
+    }
     assert!(app.state.strike.strikes.history.is_empty());
     // Out of range: refused, the prompt stays.
     for _ in 0..8 {

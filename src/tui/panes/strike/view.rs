@@ -11,7 +11,7 @@ use crate::tui::theme::Theme;
 use crate::tui::widgets::{block, num, opt};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::text::{Line, Span};
-use ratatui::widgets::{Cell, Paragraph, Row, Table};
+use ratatui::widgets::{Cell, Paragraph, Row, Table, Wrap};
 use ratatui::Frame;
 
 pub fn render(
@@ -30,42 +30,75 @@ pub fn render(
         Some(_) => strike_lines(s, theme),
         None => current_lines(s, cx, theme),
     };
+    let wrap = Wrap { trim: false };
     if area.width >= 100 {
-        let [l, r] = Layout::horizontal([Constraint::Length(52), Constraint::Min(0)]).areas(area);
+        // The text and the track side by side, the history the whole width
+        // below (its table needs about 80 columns): long lines wrap rather
+        // than being cut.
+        let [top, hist] =
+            Layout::vertical([Constraint::Percentage(60), Constraint::Min(0)]).areas(area);
+        let left_w = (area.width * 45 / 100).max(52);
+        let [l, chart] =
+            Layout::horizontal([Constraint::Length(left_w), Constraint::Min(0)]).areas(top);
         let [a, b] = Layout::vertical([
             Constraint::Length(setup.len() as u16 + 2),
             Constraint::Min(0),
         ])
         .areas(l);
         f.render_widget(
-            Paragraph::new(setup).block(block(theme, "launch test", false)),
+            Paragraph::new(setup)
+                .wrap(wrap)
+                .block(block(theme, "launch test", false)),
             a,
         );
         f.render_widget(
-            Paragraph::new(current).block(block(theme, current_title(s), false)),
+            Paragraph::new(current)
+                .wrap(wrap)
+                .block(block(theme, current_title(s), false)),
             b,
         );
-        let [chart, hist] =
-            Layout::vertical([Constraint::Percentage(55), Constraint::Min(0)]).areas(r);
         super::super::vision::render_track(f, chart, vision, cx, theme);
         render_history(f, hist, s, theme);
     } else {
+        let inner = area.width.saturating_sub(2);
         let [a, b, c] = Layout::vertical([
-            Constraint::Length(setup.len() as u16 + 2),
-            Constraint::Length(current.len() as u16 + 2),
+            Constraint::Length(wrapped_rows(&setup, inner) + 2),
+            Constraint::Length(wrapped_rows(&current, inner) + 2),
             Constraint::Min(0),
         ])
         .areas(area);
         f.render_widget(
-            Paragraph::new(setup).block(block(theme, "launch test", false)),
+            Paragraph::new(setup)
+                .wrap(wrap)
+                .block(block(theme, "launch test", false)),
             a,
         );
         f.render_widget(
-            Paragraph::new(current).block(block(theme, current_title(s), false)),
+            Paragraph::new(current)
+                .wrap(wrap)
+                .block(block(theme, current_title(s), false)),
             b,
         );
         render_history(f, c, s, theme);
     }
+}
+
+/// Rows `lines` take wrapped at `width` columns (a word-wrapped line may
+/// take one more row than its width alone says).
+fn wrapped_rows(lines: &[Line], width: u16) -> u16 {
+    let w = width.max(1) as usize;
+    lines
+        .iter()
+        .map(|l| {
+            let n = l.width();
+            if n <= w {
+                1
+            } else {
+                n.div_ceil(w) + 1
+            }
+        })
+        .sum::<usize>()
+        .min(u16::MAX as usize) as u16
 }
 
 fn setup_lines<'a>(s: &StrikeState, cx: &ViewCtx, theme: &Theme) -> Vec<Line<'a>> {
@@ -310,9 +343,9 @@ fn strike_lines<'a>(s: &StrikeState, theme: &Theme) -> Vec<Line<'a>> {
     lines.push(kv(
         "face angle",
         format!(
-            "{} rad (range ±{} per cm unseen)",
+            "{} rad (range ±{:.1} cm per cm unseen)",
             num(u.choice.tilt_rad, 3),
-            cm(Some(u.choice.range_per_radial_m * 0.01))
+            (u.choice.range_per_radial_m * 0.01 * 100.0).abs()
         ),
         theme.base,
     ));
@@ -332,7 +365,8 @@ fn strike_lines<'a>(s: &StrikeState, theme: &Theme) -> Vec<Line<'a>> {
                 "predicted",
                 format!(
                     "contact at {} s, lands {} m",
-                    opt(r.predicted_strike_time_s, 3),
+                    r.predicted_strike_time_s
+                        .map_or("—".into(), |t| format!("{t:.3}")),
                     num(p.predicted_range_m, 3)
                 ),
                 theme.base,
@@ -424,6 +458,7 @@ fn render_strike_history(f: &mut Frame, area: Rect, s: &StrikeState, theme: &The
             };
             Row::new(vec![
                 Cell::from(format!("{}", i + 1)),
+                Cell::from(format!("{:.2}", r.target_m)),
                 outcome,
                 Cell::from(opt(r.landing_m, 3)),
                 Cell::from(cm(r.error_m)),
@@ -436,6 +471,7 @@ fn render_strike_history(f: &mut Frame, area: Rect, s: &StrikeState, theme: &The
         .collect();
     let widths = [
         Constraint::Length(4),
+        Constraint::Length(6),
         Constraint::Length(12),
         Constraint::Length(7),
         Constraint::Length(9),
@@ -447,7 +483,7 @@ fn render_strike_history(f: &mut Frame, area: Rect, s: &StrikeState, theme: &The
     let table = Table::new(rows, widths)
         .header(
             Row::new([
-                "#", "outcome", "land m", "error", "lateral", "tilt", "pan", "learned",
+                "#", "target", "outcome", "land m", "error", "lateral", "tilt", "pan", "learned",
             ])
             .style(theme.title),
         )
