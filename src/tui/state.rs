@@ -149,6 +149,7 @@ impl State {
             armed: self.status.armed,
             modes: self.status.modes,
             zone_height_m: self.strike.zone_height_m,
+            controllers: self.encoders.controller,
         }
     }
 }

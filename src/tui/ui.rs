@@ -268,11 +268,16 @@ fn status_fields<'a>(s: &State, theme: &Theme, width: u16) -> Vec<(u8, Vec<Span<
         let degraded = h.overruns > 0 || h.telemetry_dropped > 0;
         let mut text = format!(" {rig} ");
         if degraded {
+            // Overruns: servo periods whose update ran a period or more
+            // late (the voltage was held, the safety checks caught up).
             if compact {
-                text.push_str(&format!("ovr {} drop {} ", h.overruns, h.telemetry_dropped));
+                text.push_str(&format!(
+                    "late {} lost {} ",
+                    h.overruns, h.telemetry_dropped
+                ));
             } else {
                 text.push_str(&format!(
-                    "overruns {} drops {} ",
+                    "late periods {} lost samples {} ",
                     h.overruns, h.telemetry_dropped
                 ));
             }

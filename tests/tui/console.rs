@@ -1663,6 +1663,8 @@ fn the_status_bar_leaves_fields_out_whole_and_says_idle_when_disarmed() {
         "E-STOP",
         "servo 1000 Hz",
         "profile rpi-2006",
+        // Overruns said as what they are.
+        "late periods 3 lost samples 0",
         " t 0 s",
         "logs/20261216-104000-console-3e406884 ",
     ] {
@@ -2280,4 +2282,32 @@ fn help_scrolls_on_a_short_terminal() {
     let tall = h.render(200, 60);
     assert!(!tall.contains("PgDn scroll"), "{tall}");
     assert!(tall.contains("quit"), "{tall}");
+}
+
+/// Issue #27, item 6: Gains shows what each axis runs now: the model-based
+/// controllers' designed gains, and the PID rows marked as presets while
+/// the axes run their model-based controllers.
+#[test]
+fn gains_shows_the_active_controllers_parameters() {
+    let mut h = Harness::new();
+    h.keys("4");
+    let p = &h.app.state.profile;
+    let pan = ballstriker::control::tilt::design_pan(p);
+    let screen = h.render(200, 60);
+    assert!(screen.contains("running now:"), "{screen}");
+    assert!(
+        screen.contains(&format!(
+            "model kp {}",
+            ballstriker::tui::widgets::num(pan.kp_nm_per_rad, 4)
+        )),
+        "{screen}"
+    );
+    assert!(screen.contains("tilt PID*"), "{screen}");
+    assert!(screen.contains("pan PID*"), "{screen}");
+    // The pan on its PID: its rows are no longer a preset.
+    h.keys("1c4");
+    let screen = h.render(200, 60);
+    assert!(screen.contains("PID: the table's rows"), "{screen}");
+    assert!(!screen.contains("pan PID*"), "{screen}");
+    assert!(screen.contains("tilt PID*"), "{screen}");
 }

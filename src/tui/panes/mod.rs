@@ -27,6 +27,8 @@ pub struct ViewCtx<'a> {
     pub modes: [AxisMode; 2],
     /// The strike zone's height the operator set (the Strike pane's).
     pub zone_height_m: f64,
+    /// The controller each axis runs (as the Encoders pane last set it).
+    pub controllers: [crate::rig::ControllerKind; 2],
 }
 
 /// Step a selection `sel` of `n` rows down or up, wrapping.
@@ -70,6 +72,7 @@ pub(crate) mod testkit {
             armed: false,
             modes: Default::default(),
             zone_height_m: p.strike.zone_height_m,
+            controllers: [p.control.pan_controller, p.control.tilt_controller],
         }
     }
 

@@ -5,13 +5,14 @@
 
 use super::super::ViewCtx;
 use super::{GainField, GainsState};
+use crate::rig::{AxisId, ControllerKind};
 use crate::tui::action::PaneId;
 use crate::tui::effect::InputTarget;
 use crate::tui::theme::Theme;
 use crate::tui::widgets::{block, num};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::text::{Line, Span};
-use ratatui::widgets::{Cell, Paragraph, Row, Table, TableState};
+use ratatui::widgets::{Cell, Paragraph, Row, Table, TableState, Wrap};
 use ratatui::Frame;
 
 pub fn render(f: &mut Frame, area: Rect, s: &GainsState, cx: &ViewCtx, theme: &Theme) {
@@ -22,7 +23,12 @@ pub fn render(f: &mut Frame, area: Rect, s: &GainsState, cx: &ViewCtx, theme: &T
     if area.width >= 100 {
         let [l, r] = Layout::horizontal([Constraint::Min(60), Constraint::Length(44)]).areas(area);
         render_table(f, l, s, cx, theme, true);
-        f.render_widget(Paragraph::new(side).block(block(theme, "design", false)), r);
+        f.render_widget(
+            Paragraph::new(side)
+                .wrap(Wrap { trim: false })
+                .block(block(theme, "design", false)),
+            r,
+        );
     } else {
         let side_h = (side.len() as u16 + 2).min(area.height / 3).max(3);
         let [l, r] = Layout::vertical([Constraint::Min(0), Constraint::Length(side_h)]).areas(area);
@@ -64,12 +70,23 @@ fn render_table(
             } else {
                 theme.base
             };
-            let mut cells = vec![
-                Cell::from(group).style(theme.muted),
-                Cell::from(name),
-                draft_cell,
-                live_cell,
-            ];
+            // A PID the axis does not run now is the preset: marked so.
+            let preset = match field {
+                GainField::Kp(a)
+                | GainField::Ki(a)
+                | GainField::Kd(a)
+                | GainField::DerivativePole(a)
+                | GainField::IntegratorLimit(a) => {
+                    cx.controllers[(*a).min(1)] != ControllerKind::Pid
+                }
+                _ => cx.controllers[0] != ControllerKind::Lqg,
+            };
+            let group_cell = if preset {
+                Cell::from(format!("{group}*")).style(theme.muted)
+            } else {
+                Cell::from(group).style(theme.accent)
+            };
+            let mut cells = vec![group_cell, Cell::from(name), draft_cell, live_cell];
             if full {
                 cells.push(Cell::from(num(prof, 5)).style(theme.muted));
                 cells.push(Cell::from(unit).style(theme.muted));
@@ -97,9 +114,43 @@ fn render_table(
     f.render_stateful_widget(table, area, &mut ts);
 }
 
+/// What each axis runs now, with its parameters: the model-based
+/// controller's designed gains, or where the table's rows are.
+fn running_lines<'a>(cx: &ViewCtx, theme: &Theme) -> Vec<Line<'a>> {
+    let mut lines = vec![Line::from(Span::styled("running now:", theme.title))];
+    for axis in AxisId::ALL {
+        let kind = cx.controllers[axis.index()];
+        let text = match kind {
+            ControllerKind::Model => {
+                let c = match axis {
+                    AxisId::Pan => crate::control::tilt::design_pan(cx.profile),
+                    AxisId::Tilt => crate::control::tilt::design(cx.profile),
+                };
+                format!(
+                    "model kp {} kd {} ki {}",
+                    num(c.kp_nm_per_rad, 4),
+                    num(c.kd_nm_s_per_rad, 4),
+                    num(c.ki_nm_per_rad_s, 4)
+                )
+            }
+            ControllerKind::Pid => "PID: the table's rows".into(),
+            ControllerKind::Lqg => "LQG: the LQR and Kalman rows".into(),
+        };
+        lines.push(Line::from(vec![
+            Span::styled(format!("  {:<5}", axis.name()), theme.muted),
+            Span::styled(text, theme.accent),
+        ]));
+    }
+    lines.push(Line::from(Span::styled(
+        "  * a preset the axis does not run now",
+        theme.muted,
+    )));
+    lines
+}
+
 fn side_lines<'a>(s: &GainsState, cx: &ViewCtx, theme: &Theme) -> Vec<Line<'a>> {
     let g = s;
-    let mut lines = Vec::new();
+    let mut lines = running_lines(cx, theme);
     match &g.design {
         Ok(d) => {
             lines.push(Line::from(Span::styled(
