@@ -25,7 +25,7 @@ pub const SWEEPS_KEY: &str = "sweeps";
 
 /// The columns of a strike's row: a `strike` or `sim strike` run's
 /// `data.csv` and a console session's [`STRIKES_FILE`].
-pub const STRIKE_COLUMNS: [&str; 12] = [
+pub const STRIKE_COLUMNS: [&str; 13] = [
     "strike",
     "hit",
     "landing_m",
@@ -38,11 +38,12 @@ pub const STRIKE_COLUMNS: [&str; 12] = [
     "tilt_rad",
     "plan_latency_ms",
     "correction_range_m",
+    "target_m",
 ];
 
 /// Strike number `i` (from 0) as a row of [`STRIKE_COLUMNS`]; what was not
 /// measured is NaN.
-pub fn strike_row(i: usize, r: &StrikeRecord) -> [f64; 12] {
+pub fn strike_row(i: usize, r: &StrikeRecord) -> [f64; 13] {
     let o = |v: Option<f64>| v.unwrap_or(f64::NAN);
     [
         i as f64,
@@ -57,6 +58,7 @@ pub fn strike_row(i: usize, r: &StrikeRecord) -> [f64; 12] {
         r.tilt_rad,
         o(r.plan_latency_ms),
         r.corrections.range_m,
+        r.target_m,
     ]
 }
 

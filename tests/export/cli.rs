@@ -457,3 +457,30 @@ fn logs_stats_reads_a_console_session() {
     );
     assert!((e["max"].as_f64().unwrap() - 0.05).abs() < 1e-12, "{e}");
 }
+
+/// Issue #27, item 6: a run's plot footer names the rig, the profile's
+/// source and the controller that ran, beside the profile, date and run.
+#[test]
+fn a_runs_caption_names_rig_profile_source_and_controller() {
+    let tmp = tempfile::tempdir().unwrap();
+    let logs = tmp.path().join("logs");
+    let run = json_out(bs(&logs).args([
+        "step",
+        "--axis",
+        "tilt",
+        "--target-rad",
+        "0.3",
+        "--duration-s",
+        "0.5",
+        "--json",
+    ]));
+    let dir = std::path::PathBuf::from(run["log"].as_str().unwrap());
+    let m = ballstriker::export::runlog::read_manifest(&dir).unwrap();
+    let text = ballstriker::export::Caption::from_manifest(&m).text();
+    assert!(text.contains("rig sim"), "{text}");
+    assert!(text.contains("tilt model"), "{text}");
+    assert!(
+        text.contains(&format!("profile rpi-2006 ({})", m.profile.source)),
+        "{text}"
+    );
+}

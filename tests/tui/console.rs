@@ -2216,6 +2216,10 @@ fn encoders_export_writes_the_window_or_a_to_b_as_png_and_csv() {
     let path = dir.path().join("enc.png");
     let job = ballstriker::tui::app::export::job_for(&h.app.state, path.clone()).unwrap();
     assert!(job.title.contains("A–B"), "{}", job.title);
+    let footer = job.caption.text();
+    assert!(footer.contains("rig fake"), "{footer}");
+    assert!(footer.contains("pan model, tilt model"), "{footer}");
+    assert!(footer.contains("profile rpi-2006 ("), "{footer}");
     assert_eq!(job.result["marks"].as_array().unwrap().len(), 3);
     assert!(
         job.caption

@@ -16,6 +16,12 @@ pub struct Caption {
     pub title: Option<String>,
     /// Lines drawn under the caption line (e.g. a window's statistics).
     pub lines: Vec<String>,
+    /// The rig the run ran on ("sim", "serial:/dev/ttyUSB0"...).
+    pub rig: String,
+    /// Where the profile came from (its file, or "embedded").
+    pub profile_source: String,
+    /// The controllers that ran ("pan model, tilt model").
+    pub controllers: String,
 }
 
 impl Caption {
@@ -30,12 +36,34 @@ impl Caption {
             run_id: run_id.into(),
             title: None,
             lines: Vec::new(),
+            rig: String::new(),
+            profile_source: String::new(),
+            controllers: String::new(),
         }
     }
 
     /// The caption of a recorded run.
     pub fn from_manifest(m: &Manifest) -> Self {
-        Self::for_run(&m.profile.name, m.gains.clone(), &m.start, &m.id)
+        let mut c = Self::for_run(&m.profile.name, m.gains.clone(), &m.start, &m.id);
+        c.profile_source = m.profile.source.clone();
+        // The command line's --rig (the simulated rig when none is given).
+        let args = &m.command_line;
+        c.rig = args
+            .iter()
+            .position(|a| a == "--rig")
+            .and_then(|i| args.get(i + 1).cloned())
+            .or_else(|| {
+                args.iter()
+                    .find_map(|a| a.strip_prefix("--rig=").map(str::to_string))
+            })
+            .unwrap_or_else(|| "sim".into());
+        // A run that names its controller (step, track) says it.
+        let axis = m.extra.get("axis").and_then(|v| v.as_str());
+        let kind = m.extra.get("controller").and_then(|v| v.as_str());
+        if let (Some(a), Some(k)) = (axis, kind) {
+            c.controllers = format!("{a} {k}");
+        }
+        c
     }
 
     /// The caption as one line: profile, date, run, then the gains (last,
@@ -43,7 +71,20 @@ impl Caption {
     pub fn text(&self) -> String {
         let mut parts = Vec::new();
         if !self.profile_name.is_empty() {
-            parts.push(format!("profile {}", self.profile_name));
+            if self.profile_source.is_empty() {
+                parts.push(format!("profile {}", self.profile_name));
+            } else {
+                parts.push(format!(
+                    "profile {} ({})",
+                    self.profile_name, self.profile_source
+                ));
+            }
+        }
+        if !self.rig.is_empty() {
+            parts.push(format!("rig {}", self.rig));
+        }
+        if !self.controllers.is_empty() {
+            parts.push(self.controllers.clone());
         }
         if !self.date.is_empty() {
             parts.push(self.date.clone());

@@ -63,6 +63,8 @@ pub struct Panel<'a> {
     pub weight: u32,
     /// Pad the x range (scatter plots); time axes are drawn edge to edge.
     pub pad_x: bool,
+    /// The x axis counts things (strikes): only whole numbers are labelled.
+    pub integer_x: bool,
 }
 
 impl<'a> Panel<'a> {
@@ -77,6 +79,7 @@ impl<'a> Panel<'a> {
             notes: Vec::new(),
             weight: 1,
             pad_x: false,
+            integer_x: false,
         }
     }
     pub fn weight(mut self, w: u32) -> Self {

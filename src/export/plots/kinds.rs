@@ -134,7 +134,7 @@ pub static KINDS: &[PlotKind] = &[
         name: "strikes",
         aliases: &["strike"],
         required: &["strike", "error_m"],
-        optional: &["lateral_error_m", "correction_range_m"],
+        optional: &["lateral_error_m", "correction_range_m", "target_m"],
         default_for: &["strike"],
         build: crate::export::strike_plot::build_strikes,
     },

@@ -213,7 +213,14 @@ fn draw_mesh<'a, DB: DrawingBackend + 'a>(
     let desc_font = (FONT, m.desc_px).into_font().color(&INK);
     let x_eps = (x1 - x0).abs() * 1e-9;
     let y_eps = (y1 - y0).abs() * 1e-9;
-    let x_fmt = move |v: &f64| sig(if v.abs() < x_eps { 0.0 } else { *v }, 4);
+    let integer_x = panel.integer_x;
+    let x_fmt = move |v: &f64| {
+        if integer_x && (v - v.round()).abs() > 1e-6 {
+            String::new()
+        } else {
+            sig(if v.abs() < x_eps { 0.0 } else { *v }, 4)
+        }
+    };
     let y_fmt = move |v: &f64| sig(if v.abs() < y_eps { 0.0 } else { *v }, 4);
     let y_ticks = ((ph as f64 / (m.tick_px * 2.2)) as usize).clamp(3, 12);
     let x_ticks = ((pw as f64 / (m.tick_px * 7.0)) as usize).clamp(3, 14);

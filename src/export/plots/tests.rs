@@ -53,6 +53,9 @@ fn caption_has_profile_date_and_run() {
         run_id: "ab12cd34".into(),
         title: None,
         lines: Vec::new(),
+        rig: String::new(),
+        profile_source: String::new(),
+        controllers: String::new(),
     };
     assert_eq!(
         c.text(),
@@ -180,4 +183,45 @@ fn step_annotations_come_from_the_result() {
     assert!(pos.markers[0].label.contains("20 %"));
     assert!(pos.notes[0].contains("0.05 s"));
     assert_eq!(fig.points, 100);
+}
+
+#[test]
+fn strikes_are_numbered_from_one_with_the_target_and_its_changes() {
+    let strike = [0.0, 1.0, 2.0, 3.0];
+    let err = [0.1, -0.05, 0.02, 0.0];
+    let target = [2.0, 2.0, 1.5, 1.5];
+    let nan = [f64::NAN; 4];
+    let fig = build_figure(
+        "strikes",
+        &[
+            ("strike", &strike),
+            ("error_m", &err),
+            ("target_m", &target),
+            ("lateral_error_m", &nan),
+        ],
+        &Value::Null,
+    )
+    .unwrap();
+    assert!(fig.title.contains("targets 1.50–2.00 m"), "{}", fig.title);
+    let history = &fig.panels[0];
+    assert_eq!(history.series[0].x.as_ref(), &[1.0, 2.0, 3.0, 4.0]);
+    assert!(history.integer_x);
+    assert_eq!(history.vlines.len(), 1);
+    assert_eq!(history.vlines[0].x, 2.5);
+    assert!(history.vlines[0].label.contains("1.50 m"));
+    // No lateral error measured: no sideways panel.
+    assert_eq!(fig.panels.len(), 1);
+    let lat = [0.01, 0.02, -0.01, 0.0];
+    let fig = build_figure(
+        "strikes",
+        &[
+            ("strike", &strike),
+            ("error_m", &err),
+            ("lateral_error_m", &lat),
+        ],
+        &serde_json::json!({"target_m": 2.0}),
+    )
+    .unwrap();
+    assert_eq!(fig.panels.len(), 2);
+    assert!(fig.title.ends_with(", target 2.00 m"), "{}", fig.title);
 }

@@ -48,12 +48,20 @@ pub fn caption(s: &State) -> Caption {
         None => crate::export::runlog::now_rfc3339(),
     };
     let id = s.status.run.as_ref().map(|r| r.id.as_str()).unwrap_or("");
-    Caption::for_run(
+    let mut c = Caption::for_run(
         &s.profile.meta.name,
         caption_gains(&s.gains.applied),
         &start,
         id,
-    )
+    );
+    c.rig = s.status.rig_name.clone();
+    c.profile_source = s
+        .profile_path
+        .as_ref()
+        .map_or_else(|| "embedded".into(), |p| p.display().to_string());
+    let [pan, tilt] = s.encoders.controller;
+    c.controllers = format!("pan {}, tilt {}", pan.name(), tilt.name());
+    c
 }
 
 /// The strike history: the same columns a strike run's log holds.
@@ -70,6 +78,7 @@ fn strikes_job(s: &State, path: PathBuf) -> Result<ExportJob, NothingToExport> {
         columns: vec![
             ("strike".into(), (0..h.len()).map(|i| i as f64).collect()),
             ("error_m".into(), col(&|r| r.error_m)),
+            ("target_m".into(), col(&|r| Some(r.target_m))),
             ("lateral_error_m".into(), col(&|r| r.lateral_error_m)),
             (
                 "correction_range_m".into(),
