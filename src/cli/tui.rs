@@ -293,7 +293,25 @@ fn run_replay(ctx: &Ctx, a: &TuiArgs, control: ReplayControl, theme: Theme, fps:
     }
     let source = control.status().source;
     let rig: Box<dyn Rig> = Box::new(ReplayRig::new(control.clone(), Pace::WallClock));
-    let state = State::new(&ctx.profile, &rig.name());
+    // The panes show the profile the session ran with, not today's.
+    let (profile, warning) = match control.session_profile() {
+        Some(Ok(p)) => (p, None),
+        Some(Err(e)) => (
+            ctx.profile.clone(),
+            Some(format!(
+                "the session's profile does not load ({e}): showing {}",
+                ctx.profile.source
+            )),
+        ),
+        None => (ctx.profile.clone(), None),
+    };
+    let mut state = State::new(&profile, &rig.name());
+    if let Some(w) = warning {
+        state.message = Some(ballstriker::tui::effect::Message {
+            text: w,
+            level: ballstriker::tui::effect::Level::Warn,
+        });
+    }
     let export_dir = a
         .export_dir
         .clone()

@@ -97,6 +97,14 @@ pub struct Replay {
     /// Index of the first sample not yet delivered.
     next: usize,
     pub source: String,
+    /// The session's strikes (`strikes.csv`), each with the rig time it
+    /// ended, in that order.
+    pub strikes: Vec<(f64, crate::strike::sequence::StrikeRecord)>,
+    /// The profile the session ran with: its manifest's name, source and
+    /// effective text (empty for a run that kept none).
+    pub profile_name: String,
+    pub profile_source: String,
+    pub profile_text: String,
 }
 
 impl Replay {
@@ -174,13 +182,35 @@ impl Replay {
             samples,
             events,
             next_event: 0,
-            notes,
             position_s: start,
             speed: 1.0,
             paused: false,
             next: 0,
             source: data.dir.display().to_string(),
+            strikes: match super::session::strike_records(&data.dir) {
+                Ok(mut s) => {
+                    s.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    s
+                }
+                Err(e) => {
+                    notes.push(format!("strikes not replayed: {e}"));
+                    Vec::new()
+                }
+            },
+            profile_name: data.manifest.profile.name.clone(),
+            profile_source: data.manifest.profile.source.clone(),
+            profile_text: data.manifest.profile.text.clone(),
+            notes,
         })
+    }
+
+    /// The strikes that had ended by session time `t_s`.
+    pub fn strikes_until(&self, t_s: f64) -> Vec<crate::strike::sequence::StrikeRecord> {
+        self.strikes
+            .iter()
+            .take_while(|(t, _)| *t <= t_s)
+            .map(|(_, r)| r.clone())
+            .collect()
     }
 
     pub fn start_s(&self) -> f64 {

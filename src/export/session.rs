@@ -25,7 +25,7 @@ pub const SWEEPS_KEY: &str = "sweeps";
 
 /// The columns of a strike's row: a `strike` or `sim strike` run's
 /// `data.csv` and a console session's [`STRIKES_FILE`].
-pub const STRIKE_COLUMNS: [&str; 13] = [
+pub const STRIKE_COLUMNS: [&str; 14] = [
     "strike",
     "hit",
     "landing_m",
@@ -39,11 +39,12 @@ pub const STRIKE_COLUMNS: [&str; 13] = [
     "plan_latency_ms",
     "correction_range_m",
     "target_m",
+    "done_t_s",
 ];
 
 /// Strike number `i` (from 0) as a row of [`STRIKE_COLUMNS`]; what was not
 /// measured is NaN.
-pub fn strike_row(i: usize, r: &StrikeRecord) -> [f64; 13] {
+pub fn strike_row(i: usize, r: &StrikeRecord) -> [f64; 14] {
     let o = |v: Option<f64>| v.unwrap_or(f64::NAN);
     [
         i as f64,
@@ -59,7 +60,85 @@ pub fn strike_row(i: usize, r: &StrikeRecord) -> [f64; 13] {
         o(r.plan_latency_ms),
         r.corrections.range_m,
         r.target_m,
+        o(r.states.last().map(|(_, t)| *t)),
     ]
+}
+
+/// A session's strikes read back from its [`STRIKES_FILE`] (none without
+/// one), each with the rig time it ended (`done_t_s`): the records as far
+/// as the file keeps them (the columns above; the rest empty), for a
+/// replay's Strike pane.
+pub fn strike_records(dir: &Path) -> Result<Vec<(f64, StrikeRecord)>, ExportError> {
+    let path = dir.join(STRIKES_FILE);
+    if !path.is_file() {
+        return Ok(Vec::new());
+    }
+    let csv = super::runlog::read_csv(&path)?;
+    let col = |name: &str| -> Result<&Vec<f64>, ExportError> {
+        csv.columns
+            .iter()
+            .position(|c| c == name)
+            .map(|i| &csv.values[i])
+            .ok_or_else(|| ExportError::MissingColumn {
+                kind: "strikes".into(),
+                column: name.into(),
+                available: csv.columns.join(", "),
+            })
+    };
+    let opt = |v: f64| v.is_finite().then_some(v);
+    let done = col("done_t_s")?;
+    let (hit, landing, err, lat) = (
+        col("hit")?,
+        col("landing_m")?,
+        col("error_m")?,
+        col("lateral_error_m")?,
+    );
+    let (v0e, v0t, pan, tilt, lat_ms, corr, target) = (
+        col("v0_est_mps")?,
+        col("v0_true_mps")?,
+        col("pan_speed_rad_s")?,
+        col("tilt_rad")?,
+        col("plan_latency_ms")?,
+        col("correction_range_m")?,
+        col("target_m")?,
+    );
+    Ok((0..done.len())
+        .map(|k| {
+            let rec = StrikeRecord {
+                target_m: target[k],
+                hit: hit[k] != 0.0,
+                landing_m: opt(landing[k]),
+                error_m: opt(err[k]),
+                lateral_error_m: opt(lat[k]),
+                predicted_strike_time_s: None,
+                strike_time_s: None,
+                v0_est_mps: opt(v0e[k]),
+                v0_true_mps: opt(v0t[k]),
+                tilt_rad: tilt[k],
+                pan_speed_rad_s: opt(pan[k]),
+                plan: None,
+                plan_latency_ms: opt(lat_ms[k]),
+                abort_reason: None,
+                aborted_in: None,
+                corrections: crate::strike::planner::Corrections {
+                    range_m: corr[k],
+                    ..Default::default()
+                },
+                radial_offset_m: None,
+                swing_offset_m: None,
+                face_offset_m: None,
+                measured_offset_m: None,
+                estimated_offset_m: None,
+                estimated_offset_sigma_m: None,
+                beyond_speed_fit_mps: None,
+                rest_moved_rad: None,
+                detections: 0,
+                detections_second: 0,
+                states: Vec::new(),
+            };
+            (done[k], rec)
+        })
+        .collect())
 }
 
 /// The file of the session's `n`th sweep (from 1).

@@ -109,7 +109,11 @@ impl Replayer {
     fn new() -> Self {
         let dir = tempfile::tempdir().unwrap();
         let session = record_session(&dir.path().join("logs"));
-        let control = ReplayControl::load(&session).unwrap();
+        Self::of(dir, &session)
+    }
+
+    fn of(dir: tempfile::TempDir, session: &Path) -> Self {
+        let control = ReplayControl::load(session).unwrap();
         let rig = ReplayRig::new(control.clone(), Pace::Fixed(WALL_STEP_S));
         let name = rig.name();
         let (req_tx, req_rx) = unbounded();
@@ -545,4 +549,94 @@ fn the_time_cursor_and_marks_work_in_a_replay() {
         assert!(screen.contains("Δpos 0.05 rad"), "{w}x{h}: {screen}");
         assert!(screen.contains("stats A–B"), "{w}x{h}: {screen}");
     }
+}
+
+/// Issue #27, item 5: a replayed session's Strike pane shows the strikes
+/// that had ended by the playback's position (with their target), forgets
+/// them on a seek back, and the replay carries the session's own profile.
+#[test]
+fn a_replay_shows_the_strikes_as_they_were_and_the_sessions_profile() {
+    use ballstriker::export::session::{TableLog, STRIKES_FILE, STRIKE_COLUMNS};
+    let dir = tempfile::tempdir().unwrap();
+    let logs = dir.path().join("logs");
+    let session = record_session(&logs);
+    let mut t = TableLog::create(&session, STRIKES_FILE, &STRIKE_COLUMNS).unwrap();
+    // Strike 1 ends at 6 s (target 2 m, 4.5 cm long), strike 2 at 12 s
+    // (target 1.5 m, missed).
+    let row = |k: f64, hit: f64, err: f64, target: f64, done: f64| {
+        let mut r = vec![f64::NAN; STRIKE_COLUMNS.len()];
+        for (i, c) in STRIKE_COLUMNS.iter().enumerate() {
+            r[i] = match *c {
+                "strike" => k,
+                "hit" => hit,
+                "landing_m" => target + err,
+                "error_m" => err,
+                "tilt_rad" => 1.04,
+                "correction_range_m" => 0.0,
+                "target_m" => target,
+                "done_t_s" => T0 + done,
+                _ => f64::NAN,
+            };
+        }
+        r
+    };
+    t.rows_batch(&[
+        row(0.0, 1.0, 0.045, 2.0, 6.0),
+        row(1.0, 0.0, f64::NAN, 1.5, 12.0),
+    ])
+    .unwrap();
+    let mut r = Replayer::of(dir, &session);
+    r.keys("5");
+    r.pump_n(10);
+    assert!(r.app.state.strike.strikes.history.is_empty());
+    // Forward to 8 s: the first strike has happened.
+    r.keys("..");
+    r.pump();
+    let h = &r.app.state.strike.strikes.history;
+    assert_eq!(h.len(), 1, "at {}", r.position());
+    assert_eq!(h[0].error_m, Some(0.045));
+    for (w, hh) in [(80, 24), (120, 40), (200, 60)] {
+        let screen = r.render(w, hh);
+        assert!(screen.contains("+4.5 cm"), "{w}x{hh}: {screen}");
+        assert!(screen.contains("2.00"), "{w}x{hh}: {screen}");
+    }
+    r.keys(".");
+    r.pump();
+    assert_eq!(r.app.state.strike.strikes.history.len(), 2);
+    assert!(r.render(120, 40).contains("missed"));
+    // Back to the start: none yet.
+    r.press(KeyCode::Home);
+    r.pump();
+    assert!(r.app.state.strike.strikes.history.is_empty());
+}
+
+#[test]
+fn a_replay_carries_the_profile_the_session_ran_with() {
+    let dir = tempfile::tempdir().unwrap();
+    let text =
+        profile::EMBEDDED_DEFAULT.replace("target_distance_m = 2.0 ", "target_distance_m = 3.25 ");
+    assert_ne!(text, profile::EMBEDDED_DEFAULT);
+    let info = ManifestInfo {
+        profile_name: "rpi-2006".into(),
+        profile_source: "/lab/profiles/rig-b.toml".into(),
+        profile_text: text,
+        ..Default::default()
+    };
+    let mut log = RunLog::create(dir.path(), "console", &COLUMNS, info).unwrap();
+    for k in 0..10 {
+        let mut row = vec![0.0; COLUMNS.len()];
+        row[0] = k as f64 * 0.01;
+        log.row(&row).unwrap();
+    }
+    let session = log.finish(RunStatus::Completed).unwrap();
+    let control = ReplayControl::load(&session).unwrap();
+    let p = control.session_profile().expect("a profile").unwrap();
+    assert_eq!(p.profile.strike.target_distance_m, 3.25);
+    assert_eq!(p.source, "/lab/profiles/rig-b.toml");
+    // A session without one replays with the console's.
+    let plain = record_session(&dir.path().join("more"));
+    assert!(ReplayControl::load(&plain)
+        .unwrap()
+        .session_profile()
+        .is_none());
 }

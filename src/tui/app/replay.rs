@@ -45,10 +45,17 @@ impl App {
         let Some(c) = &self.replay else { return false };
         let now = c.status();
         let was = self.state.replay.replace(now.clone());
+        // The Strike pane's history as it was at this point of the session.
+        let strikes = c.strikes_now();
+        let history = &mut self.state.strike.strikes.history;
+        let strikes_changed = *history != strikes;
+        if strikes_changed {
+            *history = strikes;
+        }
         if now.finished && !was.as_ref().is_some_and(|w| w.finished) {
             self.state.say(Level::Info, END_OF_REPLAY);
         }
-        was.as_ref() != Some(&now)
+        strikes_changed || was.as_ref() != Some(&now)
     }
 
     /// Playback keys.

@@ -108,6 +108,29 @@ impl ReplayControl {
         self.lock().history(span_s).to_vec()
     }
 
+    /// The recorded strikes that had ended by the playback's position.
+    pub fn strikes_now(&self) -> Vec<crate::strike::sequence::StrikeRecord> {
+        let r = self.lock();
+        r.strikes_until(r.position_s())
+    }
+
+    /// The profile the session ran with, parsed from its manifest (None: the
+    /// run kept no profile text); an error says why it cannot be used.
+    pub fn session_profile(
+        &self,
+    ) -> Option<Result<crate::profile::LoadedProfile, crate::profile::ProfileError>> {
+        let r = self.lock();
+        if r.profile_text.trim().is_empty() {
+            return None;
+        }
+        let source = if r.profile_source.is_empty() {
+            format!("the session's profile ({})", r.source)
+        } else {
+            r.profile_source.clone()
+        };
+        Some(crate::profile::parse(&r.profile_text, &source))
+    }
+
     /// Session time of the playback position.
     pub fn session_t_s(&self) -> f64 {
         self.lock().position_s()
