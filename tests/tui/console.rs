@@ -1602,7 +1602,8 @@ fn friction_export_from_the_console_draws_what_the_cli_draws() {
     let no_log = ballstriker::tui::app::export::job_for(&h.app.state, "f.png".into()).unwrap();
     let text = no_log.caption.text();
     assert!(
-        text.starts_with("profile rpi-2006  ·  20")
+        text.starts_with("profile rpi-2006 (")
+            && text.contains("  ·  rig fake  ·  pan model, tilt model  ·  20")
             && text.contains("UTC")
             && text.contains(" pan_kp=2 "),
         "{text}"
@@ -1612,7 +1613,17 @@ fn friction_export_from_the_console_draws_what_the_cli_draws() {
         start: run.manifest.start.clone(),
     });
     let job = ballstriker::tui::app::export::job_for(&h.app.state, "f.png".into()).unwrap();
-    assert_eq!(job.caption, Caption::from_manifest(&run.manifest));
+    // The same run named the same way (the console adds its rig and
+    // controllers, which this fake rig's session has and the CLI's run not).
+    let cli_caption = Caption::from_manifest(&run.manifest);
+    for (a, b) in [
+        (&job.caption.profile_name, &cli_caption.profile_name),
+        (&job.caption.date, &cli_caption.date),
+        (&job.caption.run_id, &cli_caption.run_id),
+    ] {
+        assert_eq!(a, b);
+    }
+    assert_eq!(job.caption.gains, cli_caption.gains);
     let cols: Vec<(&str, &[f64])> = job
         .columns
         .iter()
@@ -1631,8 +1642,7 @@ fn friction_export_from_the_console_draws_what_the_cli_draws() {
     // And the pixels: the same PNG.
     let caption = Caption::from_manifest(&run.manifest);
     let (px_cli, _) = render_rgb("friction", &run.series(), r, &caption, (800, 500)).unwrap();
-    let (px_console, _) =
-        render_rgb(&job.kind, &cols, &job.result, &job.caption, (800, 500)).unwrap();
+    let (px_console, _) = render_rgb(&job.kind, &cols, &job.result, &caption, (800, 500)).unwrap();
     assert!(px_cli == px_console, "the rendered plots differ");
     // The pane shows the same split: the fitted points, the left-out ones apart.
     let screen = h.render(120, 40);

@@ -426,3 +426,34 @@ fn a_console_strike_on_a_serial_rig_asks_for_the_landing() {
     let _ = emu.kill();
     let _ = emu.wait();
 }
+
+/// Issue #27, item 1 in a real terminal: a step from Encoders shows its
+/// figures (those of `step --json`, computed by the same function: the
+/// TestBackend test compares them) while the watch runs, then complete.
+#[test]
+fn a_step_on_encoders_shows_its_figures_in_tmux() {
+    let dir = tempfile::tempdir().unwrap();
+    let profile = dir.path().join("rig.toml");
+    std::fs::write(&profile, ballstriker::profile::EMBEDDED_DEFAULT).unwrap();
+    let t = Tmux::start(dir.path(), 200, 60);
+    t.wait_for("e2e$", 30);
+    let exe = env!("CARGO_BIN_EXE_ballstriker");
+    t.text(&format!(
+        "{exe} --profile {} tui --no-camera",
+        profile.display()
+    ));
+    t.keys(&["Enter"]);
+    t.wait_for("1 Encoders", 60);
+    t.keys(&["A"]);
+    t.wait_for("ARMED", 30);
+    // 0.1 → 0.2 → 0.5 rad steps, then t.
+    t.keys(&[">", ">"]);
+    t.wait_for("step 0.5 rad", 30);
+    t.keys(&["t"]);
+    let s = t.wait_for("(±2 mrad)", 30);
+    assert!(s.contains("step pan") && s.contains("MODEL kp"), "{s}");
+    // The whole 3 s watched: the figures stop saying "live".
+    let s = t.wait_for_screen(|s| s.contains("(±2 mrad)") && !s.contains("live, "), 60);
+    assert!(s.contains("overshoot "), "{s}");
+    t.keys(&["q"]);
+}
