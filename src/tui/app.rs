@@ -206,7 +206,13 @@ impl App {
             }
             Action::NextPane => s.pane = s.pane.next(),
             Action::PrevPane => s.pane = s.pane.prev(),
-            Action::ToggleHelp => s.help = !s.help,
+            Action::ToggleHelp => {
+                s.help = !s.help;
+                s.help_scroll = 0;
+            }
+            Action::HelpScroll(n) => {
+                s.help_scroll = (s.help_scroll as i64 + n as i64).max(0) as usize;
+            }
             Action::EStop => {
                 // The latch lives in the servo loop; the console only asks.
                 s.say(
@@ -251,7 +257,28 @@ impl App {
             | Action::ReplayRestart => self.apply_replay(action),
             _ => {
                 let effects = self.route(&action);
+                if action.owner().unwrap_or(self.state.pane) == PaneId::Encoders {
+                    self.watch_steps(&effects);
+                }
                 self.run(effects);
+            }
+        }
+    }
+
+    /// Set points the Encoders pane sends are watched as steps, each with
+    /// the controller and the live gains that make it.
+    fn watch_steps(&mut self, effects: &[Effect]) {
+        let s = &mut self.state;
+        for e in effects {
+            if let Effect::Rig(Command::SetPoint { axis, position_rad }) = e {
+                let kind = s.encoders.controller[axis.index()];
+                let gains = crate::tui::panes::encoders::step_watch::gains_label(
+                    *axis,
+                    kind,
+                    &s.gains.applied,
+                    &s.profile,
+                );
+                s.encoders.steps.begin(*axis, kind, *position_rad, gains);
             }
         }
     }

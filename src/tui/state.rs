@@ -57,6 +57,8 @@ impl StatusInfo {
 pub struct State {
     pub pane: PaneId,
     pub help: bool,
+    /// The help overlay's first line shown (it scrolls on short terminals).
+    pub help_scroll: usize,
     pub confirm: Option<Confirm>,
     pub input: Option<TextInput>,
     pub message: Option<Message>,
@@ -81,6 +83,7 @@ impl State {
         Self {
             pane: PaneId::Encoders,
             help: false,
+            help_scroll: 0,
             confirm: None,
             input: None,
             message: None,
@@ -91,7 +94,7 @@ impl State {
             },
             profile_path: loaded.path.clone(),
             encoders: EncodersState {
-                controller: [crate::rig::ControllerKind::Pid, p.control.tilt_controller],
+                controller: [p.control.pan_controller, p.control.tilt_controller],
                 ..EncodersState::default()
             },
             vision: VisionState::default(),
@@ -146,6 +149,7 @@ impl State {
             armed: self.status.armed,
             modes: self.status.modes,
             zone_height_m: self.strike.zone_height_m,
+            controllers: self.encoders.controller,
         }
     }
 }

@@ -19,6 +19,7 @@ use ballstriker::tui::feeds::sweep::{
 };
 use ballstriker::tui::feeds::vision::{Bitmap, LaunchFit, TrackPoint, VisionStats, VisionUpdate};
 use ballstriker::tui::panes::gains::lqg_designer;
+use ballstriker::tui::series::Channel;
 use ballstriker::tui::state::State;
 use ballstriker::tui::theme::Theme;
 use ballstriker::tui::ui;
@@ -453,7 +454,8 @@ fn encoder_keys_zoom_pause_autoscale_and_set_points() {
         .sent()
         .iter()
         .any(|c| matches!(c, Command::SetPoint { position_rad, .. } if *position_rad == -0.5)));
-    h.keys("c");
+    // The pan's model-based default, then the PID, then the LQG.
+    h.keys("cc");
     h.pump();
     assert!(h.sent().iter().any(|c| matches!(
         c,
@@ -1600,7 +1602,8 @@ fn friction_export_from_the_console_draws_what_the_cli_draws() {
     let no_log = ballstriker::tui::app::export::job_for(&h.app.state, "f.png".into()).unwrap();
     let text = no_log.caption.text();
     assert!(
-        text.starts_with("profile rpi-2006  ·  20")
+        text.starts_with("profile rpi-2006 (")
+            && text.contains("  ·  rig fake  ·  pan model, tilt model  ·  20")
             && text.contains("UTC")
             && text.contains(" pan_kp=2 "),
         "{text}"
@@ -1610,7 +1613,17 @@ fn friction_export_from_the_console_draws_what_the_cli_draws() {
         start: run.manifest.start.clone(),
     });
     let job = ballstriker::tui::app::export::job_for(&h.app.state, "f.png".into()).unwrap();
-    assert_eq!(job.caption, Caption::from_manifest(&run.manifest));
+    // The same run named the same way (the console adds its rig and
+    // controllers, which this fake rig's session has and the CLI's run not).
+    let cli_caption = Caption::from_manifest(&run.manifest);
+    for (a, b) in [
+        (&job.caption.profile_name, &cli_caption.profile_name),
+        (&job.caption.date, &cli_caption.date),
+        (&job.caption.run_id, &cli_caption.run_id),
+    ] {
+        assert_eq!(a, b);
+    }
+    assert_eq!(job.caption.gains, cli_caption.gains);
     let cols: Vec<(&str, &[f64])> = job
         .columns
         .iter()
@@ -1629,8 +1642,7 @@ fn friction_export_from_the_console_draws_what_the_cli_draws() {
     // And the pixels: the same PNG.
     let caption = Caption::from_manifest(&run.manifest);
     let (px_cli, _) = render_rgb("friction", &run.series(), r, &caption, (800, 500)).unwrap();
-    let (px_console, _) =
-        render_rgb(&job.kind, &cols, &job.result, &job.caption, (800, 500)).unwrap();
+    let (px_console, _) = render_rgb(&job.kind, &cols, &job.result, &caption, (800, 500)).unwrap();
     assert!(px_cli == px_console, "the rendered plots differ");
     // The pane shows the same split: the fitted points, the left-out ones apart.
     let screen = h.render(120, 40);
@@ -1661,6 +1673,8 @@ fn the_status_bar_leaves_fields_out_whole_and_says_idle_when_disarmed() {
         "E-STOP",
         "servo 1000 Hz",
         "profile rpi-2006",
+        // Overruns said as what they are.
+        "late periods 3 lost samples 0",
         " t 0 s",
         "logs/20261216-104000-console-3e406884 ",
     ] {
@@ -1920,6 +1934,28 @@ fn strike_from_the_console_runs_the_sequence_and_keeps_its_history() {
     let screen = render_state(&app, &Theme::builtin("dark").unwrap(), 120, 40);
     assert!(screen.contains("learned"), "{screen}");
     assert!(screen.contains("strikes (e exports"), "{screen}");
+    // Issue #27, item 6: no line of the pane is cut at any of the sizes;
+    // the table has the target; the contact time has its milliseconds.
+    for (w, hh) in [(80, 24), (120, 40), (200, 60)] {
+        let screen = render_state(&app, &Theme::builtin("dark").unwrap(), w, hh);
+        let flat: String = screen
+            .lines()
+            .map(|l| l.trim_matches(|c: char| c == '│' || c.is_whitespace()))
+            .collect::<Vec<_>>()
+            .join(" ");
+        for needle in ["per cm unseen)", "z resets)", "target"] {
+            assert!(
+                flat.contains(needle),
+                "{w}x{hh}: {needle} missing in\n{screen}"
+            );
+        }
+        assert!(!flat.contains("±+"), "{w}x{hh}: {screen}");
+        let t = r.predicted_strike_time_s.unwrap();
+        assert!(
+            flat.contains(&format!("contact at {t:.3} s")),
+            "{w}x{hh}: {screen}"
+        );
+    }
     // e exports the strike history.
     app.apply(Action::Export);
     for _ in 0..50 {
@@ -1981,3 +2017,314 @@ fn the_estop_key_latches_the_rig_before_the_worker_serves_anything() {
 // The Strike pane's cameras and landing prompt through the app.
 #[path = "strikes.rs"]
 mod strikes;
+
+/// Issue #27, item 1: a step from Encoders (`t`) on the simulated rig shows
+/// its figures in the pane, the previous step's beside it with the gains of
+/// each, and they are `step --json`'s on the same rig, profile and seed (the
+/// CLI's own run, through the binary) within the encoder's resolution.
+#[test]
+fn a_step_from_encoders_shows_the_figures_step_json_reports() {
+    use ballstriker::sim::rig::{SimOptions, SimRig};
+    use ballstriker::sim::world::World;
+    let seed = 2u64;
+    let dir = tempfile::tempdir().unwrap();
+    let loaded = loaded_in(dir.path());
+    let world = World::perturbed(&loaded, seed).unwrap();
+    let rig = SimRig::with_world(&loaded.profile, &world, SimOptions::simulated(seed)).unwrap();
+    let (req_tx, req_rx) = unbounded();
+    let (up_tx, up_rx) = unbounded();
+    let mut worker = RigWorker::new(
+        Box::new(SteppedSim(rig)),
+        up_tx.clone(),
+        ballstriker::tui::feeds::sweep::ident_factory(),
+    );
+    let mut app = App::new(
+        State::new(&loaded, "sim"),
+        req_tx.clone(),
+        up_tx,
+        lqg_designer(),
+        recording_exporter(Arc::default()),
+        dir.path().to_path_buf(),
+    );
+    let pump = |app: &mut App, worker: &mut RigWorker, s: f64| {
+        for _ in 0..(s / 0.05).round() as usize {
+            assert!(worker.step(&req_rx));
+            while let Ok(u) = up_rx.try_recv() {
+                app.ingest(u);
+            }
+        }
+    };
+    app.apply(Action::Arm);
+    pump(&mut app, &mut worker, 0.05);
+    assert!(app.state.status.armed);
+    // As `step` prepares: the tilt at its set point, the pan held at 0.
+    for (axis, position_rad) in [
+        (AxisId::Tilt, loaded.profile.control.tilt_setpoint_rad),
+        (AxisId::Pan, 0.0),
+    ] {
+        req_tx
+            .send(Request::Rig(Command::SetPoint { axis, position_rad }))
+            .unwrap();
+    }
+    pump(&mut app, &mut worker, 2.5);
+    // 0.1 → 0.2 → 0.5 rad steps, then `t`.
+    app.apply(Action::StepSizeUp);
+    app.apply(Action::StepSizeUp);
+    app.apply(Action::Step(1.0));
+    pump(&mut app, &mut worker, 3.2);
+    let rec = app.state.encoders.steps.current.clone().expect("a step");
+    assert!(rec.complete, "{rec:?}");
+    assert_eq!(rec.target_rad, 0.5);
+    let f = rec.figures.unwrap();
+    let screen = render_state(&app, &Theme::builtin("dark").unwrap(), 200, 60);
+    assert!(screen.contains("step pan"), "{screen}");
+    assert!(screen.contains("MODEL kp"), "{screen}");
+    assert!(
+        screen.contains(&format!("overshoot {:.2} %", f.overshoot_pct)),
+        "{screen}"
+    );
+    // The CLI's step on the same rig, profile and seed.
+    let v = crate::support::run_json(&[
+        "step",
+        "--axis",
+        "pan",
+        "--target-rad",
+        "0.5",
+        "--seed",
+        &seed.to_string(),
+    ]);
+    let count = std::f64::consts::TAU / 4096.0;
+    let close = |a: Option<f64>, key: &str, tol: f64| {
+        let b = v[key].as_f64();
+        assert!(
+            matches!((a, b), (Some(a), Some(b)) if (a - b).abs() <= tol),
+            "{key}: console {a:?}, step --json {b:?}"
+        );
+    };
+    // Times: within the time the axis takes to move a count near there.
+    close(f.rise_time_s, "rise_time_s", 0.005);
+    close(f.settling_time_s, "settling_time_s", 0.01);
+    close(f.settling_2mrad_s, "settling_2mrad_s", 0.02);
+    close(Some(f.overshoot_pct), "overshoot_pct", 100.0 * count / 0.5);
+    close(
+        Some(f.steady_state_error_rad),
+        "steady_state_error_rad",
+        count,
+    );
+    close(Some(f.peak_torque_nm), "peak_torque_nm", 0.01);
+    // A second step, back: the first stays beside it, with its gains.
+    app.apply(Action::Step(-1.0));
+    pump(&mut app, &mut worker, 1.0);
+    let prev = app.state.encoders.steps.previous.clone().expect("previous");
+    assert_eq!(prev.target_rad, 0.5);
+    for (w, h) in [(80, 24), (120, 40), (200, 60)] {
+        let screen = render_state(&app, &Theme::builtin("dark").unwrap(), w, h);
+        assert!(screen.contains("prev pan"), "{w}x{h}: {screen}");
+        assert!(screen.contains("→0.000 rad"), "{w}x{h}: {screen}");
+        assert!(screen.contains("→0.500 rad"), "{w}x{h}: {screen}");
+    }
+}
+
+fn ctrl_press(h: &mut Harness, code: KeyCode) {
+    h.app
+        .handle_key(&KeyEvent::new(code, KeyModifiers::CONTROL));
+}
+
+/// Issue #27, items 2 and 3: paused, the arrows move a time cursor by a
+/// sample (Ctrl by a tenth of the window); it reads every series holding
+/// the previous sample; `a`/`b` mark A and B with the deltas; `w` shows the
+/// window's statistics (A–B once both are set), the library's; all of it at
+/// 80×24 and 200×60, and the keys are in `?`.
+#[test]
+fn cursor_marks_and_window_statistics_on_a_paused_chart() {
+    let mut h = Harness::new();
+    h.arm();
+    h.pump_n(20);
+    h.keys("t");
+    h.pump_n(30);
+    // Live: the cursor asks for a pause.
+    h.press(KeyCode::Left);
+    assert!(h.message().contains("pause"), "{}", h.message());
+    assert!(h.app.state.encoders.cursor.is_none());
+    h.keys("p");
+    let e = &h.app.state.encoders;
+    let latest = e.series.latest_t_s().unwrap();
+    h.press(KeyCode::Left);
+    h.press(KeyCode::Left);
+    let c = h.app.state.encoders.cursor.unwrap();
+    assert!((c.t_s - (latest - 0.02)).abs() < 1e-9, "{c:?} {latest}");
+    // A zero-order hold: between samples the reading is the earlier one's.
+    let e = &h.app.state.encoders;
+    let (ts, v) = e.read_at(0, c.t_s + 0.004).unwrap();
+    assert_eq!(ts, c.t_s);
+    assert!((v[0] - 0.1).abs() < 1e-6, "{v:?}");
+    h.keys("b");
+    // Back across the step (at 0.1 s the window is 5 s: a tenth is 0.5 s).
+    ctrl_press(&mut h, KeyCode::Left);
+    let c = h.app.state.encoders.cursor.unwrap();
+    assert!(c.t_s < latest - 0.3, "{c:?}");
+    h.keys("a");
+    let c = h.app.state.encoders.cursor.unwrap();
+    let (a, b) = (c.a_s.unwrap(), c.b_s.unwrap());
+    assert!(a < b);
+    h.keys("w");
+    let e = &h.app.state.encoders;
+    assert_eq!(e.stats_span(), (a, b));
+    let st = e.window_stats(0);
+    // The same as the library on the same rows.
+    let (_, cols) = e.series.columns(a, b);
+    let pos = &cols[0][Channel::Position.index()];
+    let lib = ballstriker::export::window::series_stats("pos", pos.iter().copied());
+    assert_eq!(st[0], lib);
+    assert!(
+        st[0].peak_to_peak > 0.09,
+        "the step is inside A–B: {:?}",
+        st[0]
+    );
+    for (w, hh) in [(80, 24), (200, 60)] {
+        let screen = h.render(w, hh);
+        assert!(screen.contains("cursor "), "{w}x{hh}: {screen}");
+        assert!(screen.contains("Δt "), "{w}x{hh}: {screen}");
+        assert!(screen.contains("stats A–B"), "{w}x{hh}: {screen}");
+        assert!(screen.contains("track err"), "{w}x{hh}: {screen}");
+        assert!(screen.contains("p-p"), "{w}x{hh}: {screen}");
+    }
+    h.keys("?");
+    let help = h.render(200, 60);
+    assert!(help.contains("mark A at the cursor"), "{help}");
+    assert!(help.contains("time cursor back one sample"), "{help}");
+    h.keys("?");
+    // Live again: the cursor goes.
+    h.keys("p");
+    assert!(h.app.state.encoders.cursor.is_none());
+}
+
+/// Issue #27, item 4: `e` on Encoders exports the visible window, or A–B
+/// once both marks are set: a PNG with the cursor and marks and the
+/// window's statistics in its caption, and a CSV beside it of exactly the
+/// rows plotted (read back with the project's CSV reader). The file names
+/// say the kind and the local date and time.
+#[test]
+fn encoders_export_writes_the_window_or_a_to_b_as_png_and_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = Harness::with(
+        fake_factory(3),
+        Some(ballstriker::tui::feeds::export::png_exporter()),
+    );
+    h.arm();
+    h.pump_n(30);
+    h.keys("t");
+    h.pump_n(30);
+    h.keys("p");
+    for _ in 0..5 {
+        h.press(KeyCode::Left);
+    }
+    h.keys("b");
+    for _ in 0..30 {
+        h.press(KeyCode::Left);
+    }
+    h.keys("a");
+    let c = h.app.state.encoders.cursor.unwrap();
+    let (a, b) = (c.a_s.unwrap(), c.b_s.unwrap());
+    let path = dir.path().join("enc.png");
+    let job = ballstriker::tui::app::export::job_for(&h.app.state, path.clone()).unwrap();
+    assert!(job.title.contains("A–B"), "{}", job.title);
+    let footer = job.caption.text();
+    assert!(footer.contains("rig fake"), "{footer}");
+    assert!(footer.contains("pan model, tilt model"), "{footer}");
+    assert!(footer.contains("profile rpi-2006 ("), "{footer}");
+    assert_eq!(job.result["marks"].as_array().unwrap().len(), 3);
+    assert!(
+        job.caption
+            .lines
+            .iter()
+            .any(|l| l.starts_with("pan track err: n 31")),
+        "{:?}",
+        job.caption.lines
+    );
+    (ballstriker::tui::feeds::export::png_exporter())(&job).unwrap();
+    assert_eq!(&std::fs::read(&path).unwrap()[1..4], b"PNG");
+    let csv = job.csv.clone().unwrap();
+    assert_eq!(csv, dir.path().join("enc.csv"));
+    let back = ballstriker::export::runlog::read_csv(&csv).unwrap();
+    let (t, _) = h.app.state.encoders.series.columns(a, b);
+    assert_eq!(back.values[0], t, "exactly the rows from A to B");
+    assert_eq!(back.values[0].len(), 31);
+    assert!(back.columns.contains(&"pan_ref_rad".to_string()));
+    // Without both marks: the visible window.
+    h.keys("m");
+    let job =
+        ballstriker::tui::app::export::job_for(&h.app.state, dir.path().join("w.png")).unwrap();
+    let (t0, t1) = h.app.state.encoders.stats_span();
+    let (t, _) = h.app.state.encoders.series.columns(t0, t1);
+    assert_eq!(job.columns[0].1, t);
+    // The key: a readable name, the PNG and its CSV in the export folder.
+    h.keys("e");
+    let name = h.message();
+    assert!(name.contains("encoders-20"), "{name}");
+    let stamp = ballstriker::tui::feeds::export::export_stamp();
+    assert!(
+        stamp.len() >= 19 && stamp.as_bytes()[4] == b'-' && stamp.as_bytes()[10] == b'_',
+        "{stamp}"
+    );
+}
+
+/// Issue #27, item 6: at 80×24 the `?` overlay cannot show every key: it
+/// says where it is and scrolls with ↓ to the last global keys (A, D, R, e, q).
+#[test]
+fn help_scrolls_on_a_short_terminal() {
+    let mut h = Harness::new();
+    h.keys("?");
+    let screen = h.render(80, 24);
+    assert!(screen.contains("scroll"), "{screen}");
+    assert!(screen.contains("Encoders — keys"), "{screen}");
+    for _ in 0..40 {
+        h.press(KeyCode::Down);
+    }
+    let screen = h.render(80, 24);
+    for needle in [
+        "arm the rig",
+        "disarm the rig",
+        "re-arm",
+        "export this pane",
+        "quit",
+    ] {
+        assert!(screen.contains(needle), "missing {needle} in\n{screen}");
+    }
+    // Every line of the overlay fits the width.
+    assert!(!screen.contains("…"), "{screen}");
+    // A tall terminal needs no scrolling.
+    h.press(KeyCode::Esc);
+    h.keys("?");
+    let tall = h.render(200, 60);
+    assert!(!tall.contains("PgDn scroll"), "{tall}");
+    assert!(tall.contains("quit"), "{tall}");
+}
+
+/// Issue #27, item 6: Gains shows what each axis runs now: the model-based
+/// controllers' designed gains, and the PID rows marked as presets while
+/// the axes run their model-based controllers.
+#[test]
+fn gains_shows_the_active_controllers_parameters() {
+    let mut h = Harness::new();
+    h.keys("4");
+    let p = &h.app.state.profile;
+    let pan = ballstriker::control::tilt::design_pan(p);
+    let screen = h.render(200, 60);
+    assert!(screen.contains("running now:"), "{screen}");
+    assert!(
+        screen.contains(&format!(
+            "model kp {}",
+            ballstriker::tui::widgets::num(pan.kp_nm_per_rad, 4)
+        )),
+        "{screen}"
+    );
+    assert!(screen.contains("tilt PID*"), "{screen}");
+    assert!(screen.contains("pan PID*"), "{screen}");
+    // The pan on its PID: its rows are no longer a preset.
+    h.keys("1c4");
+    let screen = h.render(200, 60);
+    assert!(screen.contains("PID: the table's rows"), "{screen}");
+    assert!(!screen.contains("pan PID*"), "{screen}");
+    assert!(screen.contains("tilt PID*"), "{screen}");
+}

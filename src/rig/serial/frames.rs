@@ -209,6 +209,7 @@ impl LinkThread {
             | M::SetGains { .. }
             | M::SetLqg(_)
             | M::SetTiltModel(_)
+            | M::SetPanModel(_)
             | M::SetPoint { .. }
             | M::TrajectorySegment(_)
             | M::VoltageProgram(_)

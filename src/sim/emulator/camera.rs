@@ -233,7 +233,10 @@ fn watch(
                             continue;
                         }
                         // The ball is down: a frame past its landing shows nothing.
-                        if flights.ended_s(id).is_some_and(|e| cam.view().t_mid_s(index) > e + 0.1) {
+                        if flights
+                            .ended_s(id)
+                            .is_some_and(|e| cam.view().t_mid_s(index) > e + 0.1)
+                        {
                             break;
                         }
                         let t0 = Instant::now();

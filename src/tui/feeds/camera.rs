@@ -277,8 +277,7 @@ mod tests {
     /// when asked.
     #[test]
     fn a_live_folder_feeds_the_vision_pane() {
-        let loaded =
-            crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "<embedded>").unwrap();
+        let loaded = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "<embedded>").unwrap();
         let p = loaded.profile;
         let dir = tempfile::tempdir().unwrap();
         let feed = WorkerFeed::live_folder(&p, dir.path()).unwrap();
