@@ -2185,6 +2185,8 @@ fn cursor_marks_and_window_statistics_on_a_paused_chart() {
         assert!(screen.contains("stats A–B"), "{w}x{hh}: {screen}");
         assert!(screen.contains("track err"), "{w}x{hh}: {screen}");
         assert!(screen.contains("p-p"), "{w}x{hh}: {screen}");
+        // The header is packed to the width, not cut.
+        assert!(screen.contains("samples not shown)"), "{w}x{hh}: {screen}");
     }
     h.keys("?");
     let help = h.render(200, 60);

@@ -119,27 +119,38 @@ pub fn render(f: &mut Frame, area: Rect, s: &EncodersState, cx: &ViewCtx, theme:
         return;
     }
     let e = s;
-    let [head, body] = Layout::vertical([Constraint::Length(1), Constraint::Min(0)]).areas(area);
-    let mut spans = vec![
-        Span::styled(format!("window {} s", num(e.window_s(), 3)), theme.accent),
-        Span::styled(
-            format!(
-                " · autoscale {} · step {} rad · pan {} · tilt {}",
-                if e.autoscale { "on" } else { "off" },
-                num(e.step_size_rad(), 3),
-                format!("{:?}", e.controller[0]).to_uppercase(),
-                format!("{:?}", e.controller[1]).to_uppercase()
-            ),
-            theme.muted,
-        ),
+    // The header's pieces, packed to the width (none cut on a narrow terminal).
+    let mut chunks = vec![
+        format!("window {} s", num(e.window_s(), 3)),
+        format!("autoscale {}", if e.autoscale { "on" } else { "off" }),
+        format!("step {} rad", num(e.step_size_rad(), 3)),
+        format!("pan {}", format!("{:?}", e.controller[0]).to_uppercase()),
+        format!("tilt {}", format!("{:?}", e.controller[1]).to_uppercase()),
     ];
     if e.paused {
-        spans.push(Span::styled(
-            format!("  PAUSED ({} samples not shown)", e.skipped),
-            theme.warn,
-        ));
+        chunks.push(format!("PAUSED ({} samples not shown)", e.skipped));
     }
-    f.render_widget(Paragraph::new(Line::from(spans)), head);
+    let head_rows = pack(&chunks, area.width as usize);
+    let [head, body] = Layout::vertical([
+        Constraint::Length((head_rows.len() as u16).min(area.height)),
+        Constraint::Min(0),
+    ])
+    .areas(area);
+    let head_lines: Vec<Line> = head_rows
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let style = if r.contains("PAUSED") {
+                theme.warn
+            } else if i == 0 {
+                theme.accent
+            } else {
+                theme.muted
+            };
+            Line::from(Span::styled(r, style))
+        })
+        .collect();
+    f.render_widget(Paragraph::new(head_lines), head);
     // The last step's figures and the previous step's, packed to the width.
     let width = body.width as usize;
     let mut step_rows: Vec<(String, Style)> = Vec::new();
