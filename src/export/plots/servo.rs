@@ -21,8 +21,9 @@ pub(super) fn build_encoders<'a>(
     let vel = Panel::new(TIME, "velocity (rad/s)")
         .line("pan ω1", BLUE, t, c.req("pan_vel_rad_s")?)
         .line("tilt ω2", ORANGE, t, c.req("tilt_vel_rad_s")?);
+    // The marks on the position chart, whose legend has room for them.
     let mut panels = vec![pos, vel];
-    marks(&mut panels, _result);
+    marks(&mut panels[..1], _result);
     let pan_tq = c.get("pan_torque_nm");
     let tilt_tq = c.get("tilt_torque_nm");
     if pan_tq.is_some() || tilt_tq.is_some() {
@@ -34,7 +35,6 @@ pub(super) fn build_encoders<'a>(
             tq = tq.line("tilt τ2", ORANGE, t, v);
         }
         panels.push(tq);
-        marks(&mut panels[2..], _result);
     }
     Ok(Figure {
         title: "Encoders: pan and tilt".into(),
@@ -45,7 +45,7 @@ pub(super) fn build_encoders<'a>(
 }
 
 /// The result's `marks` (`[{"name": "A", "t_s": 1.5}, ...]`: the console's
-/// time cursor and A/B marks) as labelled vertical lines on every panel.
+/// time cursor and A/B marks) as labelled vertical lines on `panels`.
 fn marks(panels: &mut [Panel<'_>], result: &Value) {
     let Some(list) = result.get("marks").and_then(|m| m.as_array()) else {
         return;
