@@ -105,6 +105,8 @@ pub struct Replay {
     pub profile_name: String,
     pub profile_source: String,
     pub profile_text: String,
+    /// The session's sweeps, their points timed.
+    pub sweeps: Vec<super::session::RecordedSweep>,
 }
 
 impl Replay {
@@ -200,8 +202,34 @@ impl Replay {
             profile_name: data.manifest.profile.name.clone(),
             profile_source: data.manifest.profile.source.clone(),
             profile_text: data.manifest.profile.text.clone(),
+            sweeps: match super::session::recorded_sweeps(data) {
+                Ok(s) => s,
+                Err(e) => {
+                    notes.push(format!("sweeps not replayed: {e}"));
+                    Vec::new()
+                }
+            },
             notes,
         })
+    }
+
+    /// The sweep under way or last ended at session time `t_s`: its points
+    /// measured by then, and whether its last point is among them.
+    pub fn sweep_at(&self, t_s: f64) -> Option<(super::session::RecordedSweep, bool)> {
+        let s = self
+            .sweeps
+            .iter()
+            .rev()
+            .find(|s| s.points.first().is_some_and(|p| p.t_s <= t_s))?;
+        let points: Vec<_> = s.points.iter().filter(|p| p.t_s <= t_s).cloned().collect();
+        let ended = points.len() == s.points.len();
+        Some((
+            super::session::RecordedSweep {
+                points,
+                ..s.clone()
+            },
+            ended,
+        ))
     }
 
     /// The strikes that had ended by session time `t_s`.

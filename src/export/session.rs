@@ -218,6 +218,95 @@ pub fn describe_sweep(file: &str, axis: &str, ended: &str, points: usize, result
     json!({ "file": file, "axis": axis, "ended": ended, "points": points, "result": result })
 }
 
+/// One of a session's sweeps read back for a replay: its axis, how it
+/// ended, and its points (each with the rig time it was measured).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedSweep {
+    pub axis: String,
+    pub ended: String,
+    pub points: Vec<crate::ident::sweep::SweepPoint>,
+}
+
+/// A session's sweeps, as its manifest lists them (`extra.sweeps`), each
+/// read back from its `sweep-N.csv`.
+pub fn recorded_sweeps(data: &RunData) -> Result<Vec<RecordedSweep>, ExportError> {
+    use crate::ident::fit::{Flag, FrictionPoint};
+    let Some(list) = data
+        .manifest
+        .extra
+        .get(SWEEPS_KEY)
+        .and_then(Value::as_array)
+    else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
+    for entry in list {
+        let text = |k: &str| {
+            entry
+                .get(k)
+                .and_then(Value::as_str)
+                .unwrap_or("")
+                .to_string()
+        };
+        let file = text("file");
+        if file.is_empty() {
+            continue;
+        }
+        let csv = super::runlog::read_csv(&data.dir.join(&file))?;
+        let col = |name: &str| {
+            csv.columns
+                .iter()
+                .position(|c| c == name)
+                .map(|i| csv.values[i].as_slice())
+        };
+        let need = |name: &str| {
+            col(name).ok_or_else(|| ExportError::MissingColumn {
+                kind: "sweep".into(),
+                column: name.into(),
+                available: csv.columns.join(", "),
+            })
+        };
+        let (v, tq, w, t) = (
+            need("voltage_v")?,
+            need("torque_nm")?,
+            need("velocity_rad_s")?,
+            need("t_s")?,
+        );
+        let zero = vec![0.0; t.len()];
+        let flagged = col("flagged").unwrap_or(&zero);
+        let window = col("window_s").unwrap_or(&zero);
+        let inertial = col("inertial_nm").unwrap_or(&zero);
+        let gravity = col("gravity_nm").unwrap_or(&zero);
+        let points = (0..t.len())
+            .map(|k| crate::ident::sweep::SweepPoint {
+                point: FrictionPoint {
+                    voltage_v: v[k],
+                    torque_nm: tq[k],
+                    velocity_rad_s: w[k],
+                },
+                flags: if flagged[k] != 0.0 {
+                    vec![Flag::Recorded]
+                } else {
+                    Vec::new()
+                },
+                window_s: window[k],
+                turns: 0.0,
+                inertial_nm: inertial[k],
+                gravity_nm: gravity[k],
+                other_loss_nm: 0.0,
+                energy_terms_nm: Default::default(),
+                t_s: t[k],
+            })
+            .collect();
+        out.push(RecordedSweep {
+            axis: text("axis"),
+            ended: text("ended"),
+            points,
+        });
+    }
+    Ok(out)
+}
+
 /// The data a plot of a console session is drawn from: for `strikes` its
 /// strikes file, for `friction` its last finished sweep (its last sweep if
 /// none finished) with that sweep's fit as the result; `None` for the other

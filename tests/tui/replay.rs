@@ -640,3 +640,71 @@ fn a_replay_carries_the_profile_the_session_ran_with() {
         .session_profile()
         .is_none());
 }
+
+/// Issue #27, item 5: in the middle of a recorded sweep, Friction ID shows
+/// the points measured so far and the sweep running; after it, all of them
+/// and how it ended.
+#[test]
+fn a_replay_shows_a_sweep_as_it_was() {
+    use ballstriker::export::session::{describe_sweep, sweep_file, TableLog, SWEEPS_KEY};
+    use ballstriker::ident::record::SWEEP_COLUMNS;
+    let dir = tempfile::tempdir().unwrap();
+    let session = record_session(&dir.path().join("logs"));
+    // Six points, one a second from 2 s.
+    let file = sweep_file(1);
+    let mut t = TableLog::create(&session, &file, &SWEEP_COLUMNS).unwrap();
+    let rows: Vec<Vec<f64>> = (0..6)
+        .map(|k| {
+            SWEEP_COLUMNS
+                .iter()
+                .map(|c| match *c {
+                    "voltage_v" => 3.0 + k as f64,
+                    "torque_nm" => 0.2 + 0.05 * k as f64,
+                    "velocity_rad_s" => 5.0 * k as f64,
+                    "t_s" => T0 + 2.0 + k as f64,
+                    "window_s" => 0.5,
+                    _ => 0.0,
+                })
+                .collect()
+        })
+        .collect();
+    t.rows_batch(&rows).unwrap();
+    let manifest = session.join("manifest.json");
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();
+    m["extra"][SWEEPS_KEY] = serde_json::json!([describe_sweep(
+        &file,
+        "pan",
+        "done",
+        6,
+        serde_json::json!({})
+    )]);
+    std::fs::write(&manifest, serde_json::to_string(&m).unwrap()).unwrap();
+    let mut r = Replayer::of(dir, &session);
+    r.keys("3");
+    r.pump_n(5);
+    assert!(r.app.state.friction.points.is_empty());
+    // 5 s: four points measured, the sweep running.
+    r.keys(".");
+    r.pump();
+    let f = &r.app.state.friction;
+    assert_eq!(f.points.len(), 4, "at {}", r.position());
+    let st = f.status.clone().unwrap();
+    assert_eq!(
+        st.phase,
+        ballstriker::tui::feeds::sweep::SweepPhase::Running
+    );
+    for (w, hh) in [(80, 24), (200, 60)] {
+        let screen = r.render(w, hh);
+        assert!(screen.contains("4 of 6 points"), "{w}x{hh}: {screen}");
+    }
+    // 10 s: all six, done.
+    r.keys(".");
+    r.pump();
+    let f = &r.app.state.friction;
+    assert_eq!(f.points.len(), 6);
+    assert_eq!(
+        f.status.as_ref().unwrap().phase,
+        ballstriker::tui::feeds::sweep::SweepPhase::Done
+    );
+}

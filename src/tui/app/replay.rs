@@ -52,10 +52,52 @@ impl App {
         if strikes_changed {
             *history = strikes;
         }
+        // Friction ID as it was: the sweep's points so far, and its phase.
+        let sweep_changed = self.show_recorded_sweep();
         if now.finished && !was.as_ref().is_some_and(|w| w.finished) {
             self.state.say(Level::Info, END_OF_REPLAY);
         }
-        strikes_changed || was.as_ref() != Some(&now)
+        strikes_changed || sweep_changed || was.as_ref() != Some(&now)
+    }
+
+    /// The replay's sweep at its position onto the Friction pane; true when
+    /// the pane changed.
+    fn show_recorded_sweep(&mut self) -> bool {
+        use crate::tui::feeds::sweep::{SweepPhase, SweepStatus};
+        let Some(c) = &self.replay else { return false };
+        let f = &mut self.state.friction;
+        let Some((sweep, ended, total)) = c.sweep_now() else {
+            let changed = !f.points.is_empty() || f.status.is_some();
+            f.points.clear();
+            f.status = None;
+            return changed;
+        };
+        let phase = match (ended, sweep.ended.as_str()) {
+            (false, _) => SweepPhase::Running,
+            (true, "cancelled") => SweepPhase::Cancelled,
+            (true, "failed") => SweepPhase::Failed,
+            (true, _) => SweepPhase::Done,
+        };
+        let n = sweep.points.len();
+        let status = SweepStatus {
+            phase,
+            axis: sweep.axis.parse().ok(),
+            progress: if total > 0 {
+                n as f64 / total as f64
+            } else {
+                0.0
+            },
+            label: format!("recorded: {n} of {total} points"),
+            breakaway_v: [None, None],
+            fit: None,
+            message: None,
+        };
+        let changed = f.points != sweep.points || f.status.as_ref() != Some(&status);
+        if changed {
+            f.points = sweep.points;
+            f.status = Some(status);
+        }
+        changed
     }
 
     /// Playback keys.

@@ -108,6 +108,20 @@ impl ReplayControl {
         self.lock().history(span_s).to_vec()
     }
 
+    /// The recorded sweep at the playback's position (see
+    /// [`Replay::sweep_at`]) and its length in points.
+    pub fn sweep_now(&self) -> Option<(crate::export::session::RecordedSweep, bool, usize)> {
+        let r = self.lock();
+        let t = r.position_s();
+        let (s, ended) = r.sweep_at(t)?;
+        let total = r
+            .sweeps
+            .iter()
+            .find(|x| x.axis == s.axis && x.points.first() == s.points.first())
+            .map_or(s.points.len(), |x| x.points.len());
+        Some((s, ended, total))
+    }
+
     /// The recorded strikes that had ended by the playback's position.
     pub fn strikes_now(&self) -> Vec<crate::strike::sequence::StrikeRecord> {
         let r = self.lock();
