@@ -59,8 +59,8 @@ pub struct StrikePlan {
 
 impl StrikePlan {
     /// The same swing with the way back to `home_rad` after it: a
-    /// minimum-jerk segment from where the swing stops, as fast as the
-    /// limits allow (with a fifth to spare). The loop then runs the whole
+    /// minimum-jerk segment from where the swing stops, within half the
+    /// limits (with a fifth to spare). The loop then runs the whole
     /// motion to its end on its own: a host that stalls after committing a
     /// swing still finds the paddle back at rest. Unchanged when the
     /// trajectory has no segment left.
@@ -79,8 +79,11 @@ impl StrikePlan {
         let d = (home_rad - self.rest_position_rad).abs();
         // A quintic rest-to-rest move peaks at 1.875·d/T in velocity and
         // 5.774·d/T² in acceleration.
-        let t = (1.875 * d / lim.velocity_max_rad_s)
-            .max((5.774 * d / lim.accel_max_rad_s2).sqrt())
+        // At half the limits: the paddle has just met the ball, and the
+        // way home is no race (a loop lagging a hard return trips on its
+        // following error).
+        let t = (1.875 * d / (0.5 * lim.velocity_max_rad_s))
+            .max((5.774 * d / (0.5 * lim.accel_max_rad_s2)).sqrt())
             .max(0.05)
             * 1.2;
         segments[*count] = Quintic::join(
