@@ -463,12 +463,25 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
         host_stall_ms: a.host_stall_ms,
     };
     let report = monte_carlo(p, ctx.world()?, &opts, &signalled)?;
-    let mut log = start_log(
+    let log = start_log(
         ctx,
         "strike",
         &STRIKE_COLUMNS,
         json!({"target_m": target_m, "launches": a.launches, "rendered": opts.render, "cameras": a.cameras}),
     )?;
+    finish_sim_strike(ctx, log, report, a.learn_strikes)
+}
+
+/// A `sim strike` run's end, in process or over the emulator: a row per
+/// strike in its log, the report as its result, the run folder closed
+/// (interrupted by a signal or completed), the plot asked for, and the
+/// report with every strike printed.
+pub(super) fn finish_sim_strike(
+    ctx: &Ctx,
+    mut log: ballstriker::export::runlog::RunLog,
+    report: ballstriker::sim::montecarlo::MonteCarloReport,
+    learn_strikes: u32,
+) -> CmdResult {
     for (i, r) in report.strikes.iter().enumerate() {
         log.row(&strike_row(i, &r.record))?;
     }
@@ -476,7 +489,7 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
     let mut out = SimStrikeReport {
         run: report,
         strikes: Strikes::Count(records.len()),
-        learn_strikes: a.learn_strikes,
+        learn_strikes,
         log: None,
         plot: None,
     };

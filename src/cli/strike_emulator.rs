@@ -7,12 +7,10 @@
 //! each strike is scored from the emulator's event log. The world lives
 //! only in the emulator's process.
 
-use super::report_strike::{SimStrikeReport, Strikes};
 use super::strike::SimStrikeArgs;
-use super::{maybe_plot, open_serial, start_log, CmdResult, Ctx, Output};
+use super::{open_serial, start_log, CmdResult, Ctx};
 use anyhow::{bail, Context};
-use ballstriker::export::runlog::RunStatus;
-use ballstriker::export::session::{strike_row, STRIKE_COLUMNS};
+use ballstriker::export::session::STRIKE_COLUMNS;
 use ballstriker::rig::Rig;
 use ballstriker::sim::montecarlo::{summarise, HostStall, MonteCarloOptions, ScoredStrike};
 use ballstriker::sim::score::{StrikeTruth, TapeMeasure, TruthEvent};
@@ -139,7 +137,7 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
     let choice = planner
         .choose_tilt(target_m)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut log = start_log(
+    let log = start_log(
         ctx,
         "strike",
         &STRIKE_COLUMNS,
@@ -308,26 +306,5 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
     report.rig = "emulator".into();
     report.watchdog_trips = watchdog_trips;
     report.host_stalls = stalls;
-    for (i, r) in report.strikes.iter().enumerate() {
-        log.row(&strike_row(i, &r.record))?;
-    }
-    let records = report.strikes.clone();
-    let mut out = SimStrikeReport {
-        run: report,
-        strikes: Strikes::Count(records.len()),
-        learn_strikes: a.learn_strikes,
-        log: None,
-        plot: None,
-    };
-    log.set_result(serde_json::to_value(&out)?);
-    let dir = log.finish(match ballstriker::signals::pending() {
-        Some(sig) => RunStatus::Interrupted {
-            reason: format!("interrupted by {}", ballstriker::signals::name(sig)),
-        },
-        None => RunStatus::Completed,
-    })?;
-    out.strikes = Strikes::Records(records);
-    out.log = Some(dir.display().to_string());
-    out.plot = maybe_plot(ctx, &dir, "strikes")?;
-    Output::report(&out)
+    super::strike::finish_sim_strike(ctx, log, report, a.learn_strikes)
 }
