@@ -494,16 +494,21 @@ mod tests {
         assert_eq!(trailing_number("cam2-7.pgm"), Some(7));
     }
 
-    #[test]
-    fn a_live_folder_is_held_to_the_frames_it_keeps() {
-        let dir = tempfile::tempdir().unwrap();
-        let img = opencv::core::Mat::new_rows_cols_with_default(
+    /// A 6×4 grey frame, for folder tests that need only files that decode.
+    fn small_image() -> opencv::core::Mat {
+        opencv::core::Mat::new_rows_cols_with_default(
             4,
             6,
             opencv::core::CV_8UC3,
             opencv::core::Scalar::all(90.0),
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn a_live_folder_is_held_to_the_frames_it_keeps() {
+        let dir = tempfile::tempdir().unwrap();
+        let img = small_image();
         let write = |name: &str| {
             let path = dir.path().join(name);
             opencv::imgcodecs::imwrite(path.to_str().unwrap(), &img, &opencv::core::Vector::new())
@@ -532,13 +537,7 @@ mod tests {
     #[test]
     fn a_live_folder_takes_new_complete_files_in_name_order() {
         let dir = tempfile::tempdir().unwrap();
-        let img = opencv::core::Mat::new_rows_cols_with_default(
-            4,
-            6,
-            opencv::core::CV_8UC3,
-            opencv::core::Scalar::all(90.0),
-        )
-        .unwrap();
+        let img = small_image();
         let write = |name: &str| {
             let tmp = dir.path().join(format!(".{name}.part"));
             opencv::imgcodecs::imwrite(
