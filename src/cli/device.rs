@@ -67,6 +67,11 @@ pub struct EmulateArgs {
     /// directory (PPM, renamed into place when due) for `strike --camera-dir`.
     #[arg(long, value_name = "DIR")]
     pub camera_dir: Option<PathBuf>,
+    /// Before the run, a ball rests on the tube's mouth for this many of
+    /// the camera's frames (written into --camera-dir as `r<N>.ppm`), for
+    /// `calibrate launch-point --rig serial:PTY --camera-dir DIR`.
+    #[arg(long, value_name = "N", requires = "camera_dir", allow_negative_numbers = true, value_parser = crate::cli::parse_u64)]
+    pub resting_ball_frames: Option<u64>,
 }
 
 /// The longest `emulate --duration-s`, s: a year.
@@ -107,6 +112,13 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
         }
     }
     let world = ctx.world()?;
+    if let (Some(n), Some(dir)) = (a.resting_ball_frames, &a.camera_dir) {
+        if !(1..=10_000).contains(&n) {
+            bail!("--resting-ball-frames must be in 1..=10000, got {n}");
+        }
+        ballstriker::sim::emulator::write_resting_ball(dir, &world, n, ctx.seed())
+            .map_err(|e| anyhow::anyhow!("--resting-ball-frames: {e}"))?;
+    }
     // Keep the pty alive for the whole run.
     let mut _pty = None;
     let (port, path): (Box<dyn BytePort>, String) = match (&a.port, a.pty) {

@@ -105,8 +105,12 @@ fn spawn(
         .args(["--watchdog-ms", &a.watchdog_ms.to_string()])
         .args(["--drop-rate", &a.drop_rate.to_string()])
         .args(["--corrupt-rate", &a.corrupt_rate.to_string()])
-        .args(["--latency-ms", &a.latency_ms.to_string()])
-        .stdin(Stdio::null())
+        .args(["--latency-ms", &a.latency_ms.to_string()]);
+    if a.calibrate {
+        // A ball rests on the tube's mouth for the launch point's frames.
+        cmd.args(["--resting-ball-frames", &CALIBRATION_REST_FRAMES.to_string()]);
+    }
+    cmd.stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit());
     let mut child = cmd.spawn().context("starting the emulator")?;
@@ -123,19 +127,90 @@ fn spawn(
     Ok((emu, pty))
 }
 
+/// Frames of the resting ball for the launch point, and launches for each
+/// of drag and latency, in `--calibrate`.
+const CALIBRATION_REST_FRAMES: u64 = 30;
+const CALIBRATION_LAUNCHES: u32 = 10;
+
+/// `--calibrate`: over the link, in the checklist's order (each step on
+/// the profile the ones before it corrected): the launch point from the
+/// resting ball's frames, the drag (and camera distance) from tracked
+/// launches, then the latency from more. `p` gets the values; the JSON
+/// gives each beside the profile's and the world's (the scorer's truth).
+fn calibrate_over_link(
+    ctx: &Ctx,
+    p: &mut ballstriker::profile::Profile,
+    rig: &mut dyn Rig,
+    camera_dir: &Path,
+) -> anyhow::Result<Value> {
+    use ballstriker::strike::calibrate::{drag_from, latency_from, observe_launches};
+    use ballstriker::vision::calib::resting::read_resting_ball;
+    use ballstriker::vision::source::ImageFolderSource;
+    let truth = ctx.world()?.report();
+    let world = |key: &str| {
+        truth
+            .parameters
+            .iter()
+            .find(|q| q.key == key)
+            .map(|q| q.world)
+    };
+    let before = p.clone();
+    let mut rest = ImageFolderSource::open(camera_dir, None, p.camera.frame_rate_hz)?
+        .last(CALIBRATION_REST_FRAMES as usize);
+    let lp = read_resting_ball(p, &mut rest, CALIBRATION_REST_FRAMES)
+        .context("--calibrate: the launch point")?;
+    p.camera.center_height_m = lp.center_height_m;
+    let stop = || ballstriker::signals::pending().is_some();
+    let observe = |p: &ballstriker::profile::Profile, rig: &mut dyn Rig| {
+        let mut cam = LiveStrikeCamera::open_with(
+            p,
+            LiveInput::Folder(camera_dir.to_path_buf()),
+            rig.host_clock(),
+            None,
+        )?;
+        let obs = observe_launches(p, rig, &mut cam, CALIBRATION_LAUNCHES, &mut |_, _| {}, &stop)?;
+        anyhow::Ok(obs)
+    };
+    let drag = drag_from(p, &observe(p, rig).context("--calibrate: the drag's launches")?)
+        .context("--calibrate: the drag fit")?;
+    p.ball.drag_coefficient = drag.drag_coefficient;
+    p.camera.distance_m = drag.camera_distance_m;
+    let lat = latency_from(p, &observe(p, rig).context("--calibrate: the latency's launches")?)
+        .context("--calibrate: the latency fit")?;
+    p.camera.latency_s = lat.latency_s;
+    Ok(json!({
+        "camera.center_height_m": {
+            "value": lp.center_height_m, "profile": before.camera.center_height_m,
+            "world": world("camera.center_height_m"), "frames": lp.frames, "detected": lp.detected,
+        },
+        "ball.drag_coefficient": {
+            "value": drag.drag_coefficient, "ci95": drag.ci95(),
+            "profile": before.ball.drag_coefficient, "world": world("ball.drag_coefficient"),
+            "launches": drag.fit.launches_used,
+        },
+        "camera.distance_m": {
+            "value": drag.camera_distance_m, "profile": before.camera.distance_m,
+            "world": world("camera.distance_m"),
+        },
+        "camera.latency_s": {
+            "value": lat.latency_s, "sigma": lat.latency_sigma_s,
+            "profile": before.camera.latency_s, "world": world("camera.latency_s"),
+            "error_s": world("camera.latency_s").map(|w| lat.latency_s - w),
+            "launches": lat.launches_used,
+        },
+    }))
+}
+
 /// `sim strike --rig emulator`.
 pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
-    let p = &ctx.profile.profile;
     if a.cameras != 1 {
         bail!("--rig emulator: the emulator has one camera (--cameras 1)");
     }
-    if a.calibrate {
-        bail!("--calibrate over the emulator is not built yet: calibrate latency, launch-point and drag run on the simulated rig only");
-    }
     let started = Instant::now();
-    let planner = Planner::from_profile(p).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let choice = planner
-        .choose_tilt(target_m)
+    let mut calibrated = ctx.profile.profile.clone();
+    // The target is checked on the profile as given, before anything starts.
+    Planner::from_profile(&calibrated)
+        .and_then(|pl| pl.choose_tilt(target_m).map(|_| ()))
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let log = start_log(
         ctx,
@@ -148,7 +223,17 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
         .with_context(|| format!("creating {}", camera_dir.display()))?;
     let events_path = log.dir().join("emulator-events.jsonl");
     let (emu, pty) = spawn(ctx, a, &camera_dir, &events_path)?;
-    let mut rig: Box<dyn Rig> = Box::new(open_serial(&pty, p)?);
+    let mut rig: Box<dyn Rig> = Box::new(open_serial(&pty, &calibrated)?);
+    let calibration = if a.calibrate {
+        Some(calibrate_over_link(ctx, &mut calibrated, rig.as_mut(), &camera_dir)?)
+    } else {
+        None
+    };
+    let p = &calibrated;
+    let planner = Planner::from_profile(p).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let choice = planner
+        .choose_tilt(target_m)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut events = EventLog::new(events_path);
     let mut feedback = Feedback::for_profile(p);
     let mut strikes = Vec::new();
@@ -306,5 +391,6 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
     report.rig = "emulator".into();
     report.watchdog_trips = watchdog_trips;
     report.host_stalls = stalls;
+    report.calibration = calibration;
     super::strike::finish_sim_strike(ctx, log, report, a.learn_strikes)
 }

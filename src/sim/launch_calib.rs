@@ -236,22 +236,7 @@ pub fn calibrate(
     })
 }
 
-/// Where a camera's calibration puts the launch point: a ball resting on
-/// the tube's mouth (its centre at the launch point), detected over several
-/// frames through `profile`'s calibration and fixed detector.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct LaunchPointReading {
-    /// The resting ball's median height and sideways offset as read, m
-    /// (both 0 for a calibration that is right at the launch point).
-    pub height_offset_m: f64,
-    pub lateral_offset_m: f64,
-    pub frames: u64,
-    pub detected: u64,
-    /// `camera.center_height_m` that puts the launch point at height 0,
-    /// and the profile's.
-    pub center_height_m: f64,
-    pub profile_center_height_m: f64,
-}
+pub use crate::vision::calib::resting::LaunchPointReading;
 
 /// Read the launch point through `profile`'s camera (its `[camera]`, so pass
 /// [`Profile::second_view`] for `[camera2]`) on `world`'s camera looking at
@@ -262,47 +247,12 @@ pub fn read_launch_point(
     frames: u64,
     seed: u64,
 ) -> Result<LaunchPointReading, VisionError> {
-    use crate::vision::detect::Detector;
-    use crate::vision::source::FrameSource;
-    use crate::vision::Calibration;
-    if !(3..=10_000).contains(&frames) {
+    if !crate::vision::calib::resting::FRAMES.contains(&frames) {
         return Err(VisionError::Config {
             field: "frames",
             message: format!("the launch point needs 3..=10000 frames, got {frames}"),
         });
     }
-    let calib = Calibration::from_profile(&profile.camera)?;
-    let cfg = DetectorConfig::for_rig(
-        profile,
-        &calib,
-        profile.camera.width_px,
-        profile.camera.height_px,
-        DetectorConfig::default_roi_half_width_m(profile),
-    )?;
-    let mut detector = Detector::new(cfg)?;
     let mut camera = world.resting_ball_camera(frames, seed)?;
-    let (mut xs, mut hs) = (Vec::new(), Vec::new());
-    while let Some(frame) = camera.next_frame()? {
-        if let Some(d) = detector.detect(&frame.image, &calib)?.detection {
-            xs.push(d.x_m);
-            hs.push(d.y_m);
-        }
-    }
-    if hs.len() * 2 < frames as usize {
-        return Err(VisionError::Calibration(format!(
-            "the resting ball was found in only {} of {frames} frames; is it on the tube's mouth and in view?",
-            hs.len()
-        )));
-    }
-    // The ball's centre is at the launch point: heights read h0 too high
-    // mean the camera looks h0 lower than the profile says.
-    let h0 = crate::sim::eval::median(&hs);
-    Ok(LaunchPointReading {
-        height_offset_m: h0,
-        lateral_offset_m: crate::sim::eval::median(&xs),
-        frames,
-        detected: hs.len() as u64,
-        center_height_m: profile.camera.center_height_m - h0,
-        profile_center_height_m: profile.camera.center_height_m,
-    })
+    crate::vision::calib::resting::read_resting_ball(profile, &mut camera, frames)
 }

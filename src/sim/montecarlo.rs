@@ -145,6 +145,10 @@ pub struct MonteCarloReport {
     pub watchdog_trips: u32,
     /// Each injected host stall (`--host-stall-ms`), and what it did.
     pub host_stalls: Vec<HostStall>,
+    /// The calibrations run over the link first (`--calibrate`): each
+    /// value beside the profile's and the world's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<serde_json::Value>,
     /// Each strike's record and its truth (the commands report them one by one).
     #[serde(skip)]
     pub strikes: Vec<ScoredStrike>,
@@ -517,6 +521,7 @@ pub fn summarise(
         wall_s: started.elapsed().as_secs_f64(),
         watchdog_trips: 0,
         host_stalls: Vec::new(),
+        calibration: None,
         strikes,
     }
 }

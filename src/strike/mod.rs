@@ -3,6 +3,7 @@
 //! and the learned corrections across strikes (kept in a file between
 //! them: [`corrections_file`]).
 
+pub mod calibrate;
 pub mod camera;
 pub mod contact;
 pub mod corrections_file;

@@ -322,6 +322,12 @@ impl ImageFolderSource {
         self.files.len()
     }
 
+    /// Only the last `n` images (the newest of a camera's numbered frames).
+    pub fn last(mut self, n: usize) -> Self {
+        self.next = self.files.len().saturating_sub(n);
+        self
+    }
+
     pub fn is_empty(&self) -> bool {
         self.files.is_empty()
     }

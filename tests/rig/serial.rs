@@ -911,3 +911,97 @@ fn sim_strike_over_the_emulator_scores_each_strike_from_its_log() {
         "the emulator's frames are removed"
     );
 }
+
+/// The launch calibrations over the serial rig, from what it reports: the
+/// launch point from the resting ball's frames in the camera folder, then
+/// the latency from launches the board fires (its launch events in device
+/// time) and the frames the host stamps. The result is the world's latency
+/// within what a loaded machine's late frames can move it (its figures on
+/// quiet seeds are in the measurements); the profile's 30 ms is not it.
+#[test]
+fn calibration_over_a_pty_finds_the_worlds_latency() {
+    let _turn = serial_lock();
+    let logs = tempfile::tempdir().unwrap();
+    let emu = Emulator::with_camera(&[
+        ROOMY_WATCHDOG[0],
+        ROOMY_WATCHDOG[1],
+        "--resting-ball-frames",
+        "10",
+    ]);
+    let rig = emu.rig();
+    let cam = emu.camera.clone().unwrap();
+    let cam = cam.to_str().unwrap();
+    let world = run_json(logs.path(), &["world"]);
+    let truth = |key: &str| {
+        world["parameters"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["key"] == key)
+            .and_then(|p| p["world"].as_f64())
+            .unwrap()
+    };
+    let lp = run_json(
+        logs.path(),
+        &[
+            "--rig",
+            &rig,
+            "calibrate",
+            "launch-point",
+            "--frames",
+            "10",
+            "--camera-dir",
+            cam,
+        ],
+    );
+    assert_eq!(lp["detected"], 10, "{lp}");
+    // The same reading as the in-process rig's camera gives on this world.
+    let sim = run_json(logs.path(), &["calibrate", "launch-point", "--frames", "10"]);
+    let (a, b) = (
+        lp["camera_center_height_m"].as_f64().unwrap(),
+        sim["camera_center_height_m"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() < 1e-3, "serial {a} m, in-process {b} m");
+    let lat = run_json(
+        logs.path(),
+        &[
+            "--rig",
+            &rig,
+            "calibrate",
+            "latency",
+            "--launches",
+            "3",
+            "--camera-dir",
+            cam,
+        ],
+    );
+    assert_eq!(lat["launches"], 3, "{lat}");
+    let (got, want) = (lat["latency_s"].as_f64().unwrap(), truth("camera.latency_s"));
+    let profile = lat["profile_latency_s"].as_f64().unwrap();
+    assert!(
+        (got - want).abs() < 0.012 && (got - want).abs() < (profile - want).abs(),
+        "latency {got} s over serial, the world's {want} s, the profile's {profile} s"
+    );
+    // Each launch was fired by the board and tracked by the host.
+    for l in lat["observed"].as_array().unwrap() {
+        assert!(l["track_points"].as_u64().unwrap() >= 5, "{l}");
+    }
+    let launched = emu
+        .events()
+        .iter()
+        .filter(|e| e["event"] == "ball_launched")
+        .count();
+    assert_eq!(launched, 3, "the board's launches");
+}
+
+/// A calibration on a rig that is not simulated needs its camera.
+#[test]
+fn calibration_over_serial_needs_a_camera() {
+    let logs = tempfile::tempdir().unwrap();
+    let (code, _, err) = run_status(
+        logs.path(),
+        &["--rig", "serial:/dev/null", "calibrate", "latency"],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--camera-dir") && err.contains("--device"), "{err}");
+}

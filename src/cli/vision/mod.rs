@@ -3,6 +3,7 @@
 mod adaptive;
 mod args;
 mod log;
+pub mod on_rig;
 mod two;
 mod view;
 
@@ -61,6 +62,8 @@ pub enum CalibrateCmd {
         /// Write camera.latency_s into the profile (atomic, comments kept).
         #[arg(long)]
         save: bool,
+        #[command(flatten)]
+        camera: on_rig::LiveCameraArgs,
     },
     /// Where the launch point really is in the camera's view: a ball resting
     /// on the tube's mouth, detected over several frames; corrects
@@ -72,6 +75,8 @@ pub enum CalibrateCmd {
         /// Write camera.center_height_m into the profile (atomic, comments kept).
         #[arg(long)]
         save: bool,
+        #[command(flatten)]
+        camera: on_rig::LiveCameraArgs,
     },
     /// A background for the adaptive detector: frames with no ball in view
     /// (the per-pixel median and each pixel's noise), saved into a folder
@@ -97,9 +102,12 @@ pub enum CalibrateCmd {
     Drag {
         #[arg(long, default_value_t = 10, allow_negative_numbers = true, value_parser = crate::cli::parse_u32)]
         launches: u32,
-        /// Write ball.drag_coefficient into the profile (atomic, comments kept).
+        /// Write ball.drag_coefficient and camera.distance_m into the
+        /// profile (atomic, comments kept).
         #[arg(long)]
         save: bool,
+        #[command(flatten)]
+        camera: on_rig::LiveCameraArgs,
     },
 }
 
@@ -390,8 +398,22 @@ fn calibrate_drag(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
 
 pub fn calibrate(ctx: &Ctx, c: &CalibrateCmd) -> CmdResult {
     match c {
-        CalibrateCmd::Latency { launches, save } => calibrate_latency(ctx, *launches, *save),
-        CalibrateCmd::Drag { launches, save } => calibrate_drag(ctx, *launches, *save),
+        CalibrateCmd::Latency {
+            launches,
+            save,
+            camera,
+        } => match camera.input(ctx)? {
+            Some(live) => on_rig::latency(ctx, *launches, live, *save),
+            None => calibrate_latency(ctx, *launches, *save),
+        },
+        CalibrateCmd::Drag {
+            launches,
+            save,
+            camera,
+        } => match camera.input(ctx)? {
+            Some(live) => on_rig::drag(ctx, *launches, live, *save),
+            None => calibrate_drag(ctx, *launches, *save),
+        },
         CalibrateCmd::Background {
             input,
             timestamps,
@@ -406,7 +428,19 @@ pub fn calibrate(ctx: &Ctx, c: &CalibrateCmd) -> CmdResult {
             *frames,
             out,
         ),
-        CalibrateCmd::LaunchPoint { frames, save } => calibrate_launch_point(ctx, *frames, *save),
+        CalibrateCmd::LaunchPoint {
+            frames,
+            save,
+            camera,
+        } => match camera.input(ctx)? {
+            Some(live) => {
+                if !(3..=10_000).contains(frames) {
+                    bail!("--frames must be in 3..=10000, got {frames}");
+                }
+                on_rig::launch_point(ctx, *frames, live, *save)
+            }
+            None => calibrate_launch_point(ctx, *frames, *save),
+        },
         CalibrateCmd::Ruler {
             p1,
             p2,

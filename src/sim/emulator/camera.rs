@@ -39,6 +39,35 @@ pub fn encode_ppm(bgr: &[u8], width: usize, height: usize) -> Vec<u8> {
     out
 }
 
+/// A technician resting a ball on the tube's mouth before the run: the
+/// world's camera sees it for `frames` frames, written into `dir` (named
+/// `r<index>.ppm`, each under a hidden name and renamed into place) for a
+/// launch-point calibration to read. The frames written.
+pub fn write_resting_ball(
+    dir: &Path,
+    world: &World,
+    frames: u64,
+    seed: u64,
+) -> Result<u64, String> {
+    use crate::vision::source::FrameSource;
+    use opencv::prelude::{MatTraitConst, MatTraitConstManual};
+    let mut cam = world
+        .resting_ball_camera(frames, seed)
+        .map_err(|e| e.to_string())?;
+    let mut n = 0u64;
+    while let Some(f) = cam.next_frame().map_err(|e| e.to_string())? {
+        let (w, h) = (f.image.cols() as usize, f.image.rows() as usize);
+        let data = f.image.data_bytes().map_err(|e| e.to_string())?;
+        let name = format!("r{:010}.ppm", f.index);
+        let tmp = dir.join(format!(".{name}.part"));
+        std::fs::write(&tmp, encode_ppm(data, w, h))
+            .map_err(|e| format!("{}: {e}", tmp.display()))?;
+        std::fs::rename(&tmp, dir.join(&name)).map_err(|e| format!("{}: {e}", tmp.display()))?;
+        n += 1;
+    }
+    Ok(n)
+}
+
 /// The camera's worker for one launch.
 struct Watch {
     stop: Arc<AtomicBool>,

@@ -30,6 +30,8 @@ mod commands;
 mod faults;
 mod wire;
 
+pub use camera::write_resting_ball;
+
 use self::clock::DeviceClock;
 use self::faults::{Injector, LinkCut};
 use self::wire::{log_event, reader_thread, writer_thread, Incoming, Outgoing};

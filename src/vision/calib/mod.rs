@@ -13,6 +13,7 @@
 
 mod grid;
 mod plane;
+pub mod resting;
 mod ruler;
 #[cfg(test)]
 mod tests;
