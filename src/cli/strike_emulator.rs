@@ -108,7 +108,10 @@ fn spawn(
         .args(["--latency-ms", &a.latency_ms.to_string()]);
     if a.calibrate {
         // A ball rests on the tube's mouth for the launch point's frames.
-        cmd.args(["--resting-ball-frames", &CALIBRATION_REST_FRAMES.to_string()]);
+        cmd.args([
+            "--resting-ball-frames",
+            &CALIBRATION_REST_FRAMES.to_string(),
+        ]);
     }
     cmd.stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -168,15 +171,28 @@ fn calibrate_over_link(
             rig.host_clock(),
             None,
         )?;
-        let obs = observe_launches(p, rig, &mut cam, CALIBRATION_LAUNCHES, &mut |_, _| {}, &stop)?;
+        let obs = observe_launches(
+            p,
+            rig,
+            &mut cam,
+            CALIBRATION_LAUNCHES,
+            &mut |_, _| {},
+            &stop,
+        )?;
         anyhow::Ok(obs)
     };
-    let drag = drag_from(p, &observe(p, rig).context("--calibrate: the drag's launches")?)
-        .context("--calibrate: the drag fit")?;
+    let drag = drag_from(
+        p,
+        &observe(p, rig).context("--calibrate: the drag's launches")?,
+    )
+    .context("--calibrate: the drag fit")?;
     p.ball.drag_coefficient = drag.drag_coefficient;
     p.camera.distance_m = drag.camera_distance_m;
-    let lat = latency_from(p, &observe(p, rig).context("--calibrate: the latency's launches")?)
-        .context("--calibrate: the latency fit")?;
+    let lat = latency_from(
+        p,
+        &observe(p, rig).context("--calibrate: the latency's launches")?,
+    )
+    .context("--calibrate: the latency fit")?;
     p.camera.latency_s = lat.latency_s;
     Ok(json!({
         "camera.center_height_m": {
@@ -225,7 +241,12 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
     let (emu, pty) = spawn(ctx, a, &camera_dir, &events_path)?;
     let mut rig: Box<dyn Rig> = Box::new(open_serial(&pty, &calibrated)?);
     let calibration = if a.calibrate {
-        Some(calibrate_over_link(ctx, &mut calibrated, rig.as_mut(), &camera_dir)?)
+        Some(calibrate_over_link(
+            ctx,
+            &mut calibrated,
+            rig.as_mut(),
+            &camera_dir,
+        )?)
     } else {
         None
     };

@@ -19,8 +19,8 @@ use crate::model::ball::BallModel;
 use crate::profile::Profile;
 use crate::rig::{AxisId, BallEvent, Command, Rig, RigError, Telemetry};
 use crate::vision::track::{
-    fit_drag, fit_latency, DragFit, FitOptions, LatencyFit, TimedTrack, TimestampModel,
-    TrackPoint, Tracker,
+    fit_drag, fit_latency, DragFit, FitOptions, LatencyFit, TimedTrack, TimestampModel, TrackPoint,
+    Tracker,
 };
 use crate::vision::VisionError;
 use thiserror::Error;
@@ -136,7 +136,10 @@ fn run_launches(
         let settle_end = rig.now_s() + SETTLE_S;
         while rig.now_s() < settle_end {
             if stop() {
-                return Err(LaunchCalibError::Stopped { done: i, of: launches });
+                return Err(LaunchCalibError::Stopped {
+                    done: i,
+                    of: launches,
+                });
             }
             rig.run_for(STEP_S)?;
         }
@@ -151,7 +154,10 @@ fn run_launches(
         let mut top_m = f64::NEG_INFINITY;
         loop {
             if stop() {
-                return Err(LaunchCalibError::Stopped { done: i, of: launches });
+                return Err(LaunchCalibError::Stopped {
+                    done: i,
+                    of: launches,
+                });
             }
             let tel = rig.run_for(STEP_S)?;
             let now = rig.now_s();

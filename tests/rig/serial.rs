@@ -956,7 +956,10 @@ fn calibration_over_a_pty_finds_the_worlds_latency() {
     );
     assert_eq!(lp["detected"], 10, "{lp}");
     // The same reading as the in-process rig's camera gives on this world.
-    let sim = run_json(logs.path(), &["calibrate", "launch-point", "--frames", "10"]);
+    let sim = run_json(
+        logs.path(),
+        &["calibrate", "launch-point", "--frames", "10"],
+    );
     let (a, b) = (
         lp["camera_center_height_m"].as_f64().unwrap(),
         sim["camera_center_height_m"].as_f64().unwrap(),
@@ -976,7 +979,10 @@ fn calibration_over_a_pty_finds_the_worlds_latency() {
         ],
     );
     assert_eq!(lat["launches"], 3, "{lat}");
-    let (got, want) = (lat["latency_s"].as_f64().unwrap(), truth("camera.latency_s"));
+    let (got, want) = (
+        lat["latency_s"].as_f64().unwrap(),
+        truth("camera.latency_s"),
+    );
     let profile = lat["profile_latency_s"].as_f64().unwrap();
     assert!(
         (got - want).abs() < 0.012 && (got - want).abs() < (profile - want).abs(),
@@ -1003,5 +1009,8 @@ fn calibration_over_serial_needs_a_camera() {
         &["--rig", "serial:/dev/null", "calibrate", "latency"],
     );
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("--camera-dir") && err.contains("--device"), "{err}");
+    assert!(
+        err.contains("--camera-dir") && err.contains("--device"),
+        "{err}"
+    );
 }

@@ -1231,3 +1231,79 @@ mod strike {
         assert!(e.to_string().contains("[camera2]"), "{e}");
     }
 }
+
+/// A pan friction sweep spins the pan many turns (it turns freely); the
+/// strike straight after it on the same rig strikes: the loop takes the
+/// pan as the same angle within its limits, where it used to trip
+/// `position limit on pan` at once.
+#[test]
+fn a_strike_straight_after_a_pan_friction_sweep_strikes() {
+    use ballstriker::ident::sweep::{run_sweep, Sweep, SweepConfig};
+    use ballstriker::sim::montecarlo::{strike_scored, ScoreOptions};
+    use ballstriker::sim::score::TapeMeasure;
+    use ballstriker::sim::strike_camera::SimStrikeCamera;
+    use ballstriker::sim::world::{World, WorldSpec};
+    use ballstriker::strike::sequence::{Sequence, SequenceConfig};
+    let loaded = profile::parse(EMBEDDED_DEFAULT, "test").unwrap();
+    let p = loaded.profile.clone();
+    let world = std::sync::Arc::new(World::build(&loaded, &WorldSpec::Exact, 3).unwrap());
+    let mut rig = SimRig::with_world(&p, &world, SimOptions::simulated(3)).unwrap();
+    let mut cfg = SweepConfig::for_axis(AxisId::Pan, &p);
+    cfg.voltages_v.truncate(3);
+    let mut sweep = Sweep::new(cfg, &p).unwrap();
+    let mut last_pan_rad = 0.0;
+    run_sweep(
+        &mut rig,
+        &mut sweep,
+        |_| true,
+        |_, t| {
+            if let Telemetry::Samples(s) = t {
+                if let Some(x) = s.last() {
+                    last_pan_rad = x.position_rad[0];
+                }
+            }
+        },
+    )
+    .unwrap();
+    assert!(
+        last_pan_rad.abs() > 2.0 * std::f64::consts::TAU,
+        "the sweep turned the pan {last_pan_rad} rad: not the case under test"
+    );
+    // Three strikes, each as the console's `Enter` on the Strike pane runs
+    // one: none may trip, and the balls within the face's reach are struck.
+    let mut struck = 0;
+    for k in 0..3u64 {
+        let flights = rig.flights();
+        let mut camera = SimStrikeCamera::new(&p, world.clone(), false, 3 + k, flights).unwrap();
+        let seq = Sequence::new(
+            &p,
+            SequenceConfig::from_profile(&p),
+            2.0,
+            Default::default(),
+        )
+        .unwrap();
+        let mut tape = TapeMeasure::new(p.strike.landing_tape_sigma_m, 3 + k);
+        let so = ScoreOptions {
+            poison_truth: false,
+            stall: None,
+        };
+        let (rec, truth, _) =
+            strike_scored(&mut rig, &mut camera, seq, &mut tape, so, &|| false).unwrap();
+        assert!(
+            rec.abort_reason.is_none(),
+            "strike {k} aborted: {:?}",
+            rec.abort_reason
+        );
+        assert!(
+            rec.states.iter().any(|(s, _)| s.name() == "swinging"),
+            "strike {k} never swung: {:?}",
+            rec.states
+        );
+        struck += u32::from(truth.struck);
+        eprintln!(
+            "strike {k}: struck {} swing offset {:?}",
+            truth.struck, truth.swing_offset_m
+        );
+    }
+    assert!(struck >= 2, "{struck} of 3 struck");
+}

@@ -140,6 +140,9 @@ pub struct ServoLoop {
     armed: bool,
     tracker: [AlphaBeta; 2],
     last_position_rad: [f64; 2],
+    /// Whole turns taken off each continuous axis's encoder count (see
+    /// [`ServoLoop::turn_offset_counts`]).
+    turn_offset_counts: [i64; 2],
     t_s: f64,
 }
 
@@ -190,6 +193,7 @@ impl ServoLoop {
             armed: false,
             tracker: [AlphaBeta::default(); 2],
             last_position_rad: [0.0; 2],
+            turn_offset_counts: [0; 2],
             t_s: 0.0,
         }
     }
@@ -291,6 +295,56 @@ impl ServoLoop {
     /// The host heard from: feeds the watchdog.
     pub fn heartbeat(&mut self) {
         self.safety.heartbeat(self.t_s);
+    }
+
+    /// Whole turns' worth of counts taken off each axis's encoder: the
+    /// positions (and counts) the loop reports and controls are the raw
+    /// count less this.
+    pub fn turn_offset_counts(&self) -> [i64; 2] {
+        self.turn_offset_counts
+    }
+
+    /// An axis that turns freely (`continuous_rotation`) and was left
+    /// outside its position limits while open loop (a friction sweep spins
+    /// it many turns) is re-referenced by whole turns before a closed-loop
+    /// command takes it: the same physical angle, read as the equivalent
+    /// nearest `toward_rad` (the command's target), so the limits (one turn
+    /// either way) hold it there instead of tripping and the move is the
+    /// shortest. Estimators move with it. An axis within its limits, or
+    /// one whose equivalent would not be within them, is left as it is.
+    fn rereference(&mut self, i: usize, toward_rad: f64) {
+        let lim = &self.cfg.safety.axes[i];
+        let at = self.last_position_rad[i];
+        let rad_per_count = self.cfg.rad_per_count[i];
+        if !lim.continuous_rotation
+            || matches!(self.mode[i], AxisMode::Hold | AxisMode::Track)
+            || (lim.position_min_rad..=lim.position_max_rad).contains(&at)
+            || !(rad_per_count.is_finite() && rad_per_count > 0.0 && toward_rad.is_finite())
+        {
+            return;
+        }
+        let counts_per_rev = libm::round(core::f64::consts::TAU / rad_per_count);
+        let turns = libm::round((at - toward_rad) / core::f64::consts::TAU);
+        if turns == 0.0 || !turns.is_finite() || !(1.0..=1e12).contains(&counts_per_rev) {
+            return;
+        }
+        let delta_counts = (turns * counts_per_rev) as i64;
+        let delta_rad = delta_counts as f64 * rad_per_count;
+        if !(lim.position_min_rad..=lim.position_max_rad).contains(&(at - delta_rad)) {
+            return;
+        }
+        self.turn_offset_counts[i] = self.turn_offset_counts[i].saturating_add(delta_counts);
+        self.last_position_rad[i] -= delta_rad;
+        self.tracker[i].position_rad -= delta_rad;
+        if let Some(m) = self.model[i].as_mut() {
+            m.shift_position(delta_rad);
+        }
+        self.pid[i].reset(self.last_position_rad[i]);
+        if i == 0 {
+            if let Some(l) = self.lqg.as_mut() {
+                l.reset(self.last_position_rad[0]);
+            }
+        }
     }
 
     fn enter_closed_loop(&mut self, i: usize) {
@@ -417,6 +471,7 @@ impl ServoLoop {
             LoopCommand::SetPoint { axis, position_rad } => {
                 let i = axis.index();
                 self.require_armed()?;
+                self.rereference(i, *position_rad);
                 let lim = &self.cfg.safety.axes[i];
                 if !position_rad.is_finite()
                     || *position_rad < lim.position_min_rad
@@ -444,6 +499,7 @@ impl ServoLoop {
             LoopCommand::Follow { axis, trajectory } => {
                 let i = axis.index();
                 self.require_armed()?;
+                self.rereference(i, trajectory.sample(0.0).position_rad);
                 self.enter_closed_loop(i);
                 self.trajectory[i] = *trajectory;
                 self.trajectory_t0_s[i] = self.t_s;
@@ -459,6 +515,7 @@ impl ServoLoop {
                 if !t0_s.is_finite() {
                     return Err(Refusal::StartTimeNotFinite);
                 }
+                self.rereference(i, trajectory.sample(0.0).position_rad);
                 self.enter_closed_loop(i);
                 self.trajectory[i] = *trajectory;
                 self.trajectory_t0_s[i] = *t0_s;
@@ -493,6 +550,11 @@ impl ServoLoop {
         Ok(())
     }
 
+    #[inline]
+    fn counts_less_turns(&self, counts: [i64; 2], i: usize) -> i64 {
+        counts[i].saturating_sub(self.turn_offset_counts[i])
+    }
+
     fn require_armed(&self) -> Result<(), Refusal> {
         if let Some(t) = self.safety.latched {
             return Err(Refusal::Latched(t));
@@ -519,7 +581,7 @@ impl ServoLoop {
         }; 2];
         let active = self.armed && self.safety.latched.is_none();
         for i in 0..2 {
-            let position = counts[i] as f64 * self.cfg.rad_per_count[i];
+            let position = self.counts_less_turns(counts, i) as f64 * self.cfg.rad_per_count[i];
             self.tracker[i].update(position, dt);
             self.last_position_rad[i] = position;
             // The amplifier holds the last torque: the observer runs on.
@@ -567,7 +629,7 @@ impl ServoLoop {
         let dt = self.cfg.period_s;
         let mut position = [0.0; 2];
         for i in 0..2 {
-            position[i] = counts[i] as f64 * self.cfg.rad_per_count[i];
+            position[i] = self.counts_less_turns(counts, i) as f64 * self.cfg.rad_per_count[i];
             self.tracker[i].update(position[i], dt);
         }
         for (m, p) in self.model.iter_mut().zip(position) {
@@ -684,6 +746,7 @@ impl ServoLoop {
                 t.set_applied(u);
             }
         }
+        let counts = [0, 1].map(|i| self.counts_less_turns(counts, i));
         ServoStep {
             sample: Sample {
                 t_s,

@@ -256,6 +256,12 @@ impl TiltController {
         self.plan.eval(t_s)
     }
 
+    /// The axis was re-referenced by `delta_rad` (whole turns): the same
+    /// physical state, read `delta_rad` lower.
+    pub fn shift_position(&mut self, delta_rad: f64) {
+        self.position_est_rad -= delta_rad;
+    }
+
     /// Forget the integral (a new closed-loop run starts from the present state).
     pub fn reset_integral(&mut self) {
         self.integral_nm = 0.0;
