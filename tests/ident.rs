@@ -397,7 +397,23 @@ fn cli_save_writes_atomically_with_backup() {
     assert_eq!(std::fs::read_to_string(backup).unwrap(), EMBEDDED_DEFAULT);
     let new = std::fs::read_to_string(&path).unwrap();
     assert_ne!(new, EMBEDDED_DEFAULT);
-    assert!(new.contains("# [report] table 2.1, Fc1"));
+    // A saved value's comment says where it came from now, not where the
+    // old value did; the keys it did not save keep theirs.
+    let line = new
+        .lines()
+        .find(|l| l.trim_start().starts_with("coulomb_positive_nm"))
+        .unwrap();
+    assert!(
+        line.contains("# [measured] ident friction --axis pan on sim,"),
+        "{line}"
+    );
+    assert!(!new.contains("# [report] table 2.1, Fc1"), "{new}");
+    assert!(
+        new.contains("# [report]"),
+        "the other keys keep their comments"
+    );
+    let changes = j["saved"]["changes"].as_array();
+    assert!(changes.is_none() || !changes.unwrap().is_empty());
     profile::parse(&new, "saved").unwrap();
     // Identified against the simulated world, which the profile only
     // approximates: compare with the world's own friction.

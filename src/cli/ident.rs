@@ -265,12 +265,6 @@ fn friction(
     let p = &ctx.profile.profile;
     let mut cfg = SweepConfig::for_axis(axis, p);
     overrides.apply(&mut cfg)?;
-    if do_save && ctx.profile.path.is_none() {
-        bail!(
-            "--save: the profile '{}' has no file to save into; pass --profile PATH",
-            ctx.profile.source
-        );
-    }
     let mut sweep = Sweep::new(cfg.clone(), p)?;
     let mut rig = make_rig(ctx)?;
     // The run log first, so a killed run keeps what happened from its first
@@ -430,11 +424,25 @@ fn friction(
         write_points_csv(path, &points)?;
     }
     let saved = if do_save {
-        let path = ctx.profile.path.as_ref().expect("checked above");
-        let backup = save(path, axis, &FrictionUpdate::from_fit(&fit, ba))?;
+        let note = format!(
+            "ident friction --axis {} on {}, {}",
+            axis.name(),
+            ctx.global.rig,
+            ballstriker::export::runlog::local_date()
+        );
+        let edited = save(
+            ctx.profile.path.as_deref(),
+            axis,
+            &FrictionUpdate::from_fit(&fit, ba),
+            &note,
+        )?;
+        eprintln!("{}", edited.describe());
         Some(Saved {
-            profile: path.display().to_string(),
-            backup: backup.display().to_string(),
+            profile: edited.path.display().to_string(),
+            backup: edited
+                .backup
+                .as_ref()
+                .map_or_else(String::new, |b| b.display().to_string()),
         })
     } else {
         None

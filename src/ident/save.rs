@@ -5,7 +5,7 @@
 use super::fit::FrictionFit;
 use crate::profile::{EditError, ProfileEdit};
 use crate::rig::AxisId;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Values to write into `[<axis>.friction]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,12 +69,15 @@ pub fn update_text(
     u.edit(axis).apply(text, Path::new(path))
 }
 
-/// Save into the profile at `path`: backup first, then an atomic replace.
-/// Returns the backup's path.
-pub fn save(path: &Path, axis: AxisId, u: &FrictionUpdate) -> Result<PathBuf, EditError> {
-    let edited = u.edit(axis).with_backup().write(path)?;
-    edited.backup.ok_or_else(|| EditError::Write {
-        path: path.to_path_buf(),
-        cause: std::io::Error::other("the backup was not written"),
-    })
+/// Save into the profile loaded from `path` (none: the built-in copy)
+/// through [`ProfileEdit::save`]: a backup, each value's old and new, the
+/// values' comments saying where they came from (`note`), and the rig's own
+/// profile instead of a shipped one.
+pub fn save(
+    path: Option<&Path>,
+    axis: AxisId,
+    u: &FrictionUpdate,
+    note: &str,
+) -> Result<crate::profile::Edited, EditError> {
+    u.edit(axis).noting(note).save(path)
 }

@@ -4,6 +4,13 @@
 //! `toml_edit`, so comments and layout survive; the result must load as a
 //! profile before anything is written; an optional timestamped backup of
 //! the old file is written beside it; the file is replaced atomically.
+//!
+//! [`ProfileEdit::save`] is how the commands and the console save: every
+//! save keeps a backup, says each key's old and new value, can note where
+//! the values came from in their comments, and never edits a shipped
+//! profile (or the built-in copy) in place: the first save makes the rig's
+//! own profile of the same name in [`rig_profiles_dir`], which a profile
+//! name resolves to from then on.
 
 use super::*;
 
@@ -33,6 +40,8 @@ pub enum EditError {
         path: PathBuf,
         cause: std::io::Error,
     },
+    #[error("no folder for the rig's own profile: set BALLSTRIKER_RIG_PROFILES or HOME (the shipped profile is never edited)")]
+    NoRigDir,
 }
 
 /// A set of dotted keys to write into a profile.
@@ -45,13 +54,98 @@ pub struct ProfileEdit {
     backup: bool,
     /// Round each value to this many significant digits.
     significant_digits: Option<i32>,
+    /// Where the values came from, written as each one's comment.
+    note: Option<String>,
+}
+
+/// One key a write changed.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Change {
+    pub key: String,
+    /// Its value before (none: the key was added).
+    pub old: Option<f64>,
+    pub new: f64,
 }
 
 /// What a write did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Edited {
+    /// The file written.
+    pub path: PathBuf,
     /// The old file's copy, when a backup was asked for.
     pub backup: Option<PathBuf>,
+    pub changes: Vec<Change>,
+    /// The shipped profile (or `<embedded>`) the rig's own profile was made
+    /// from by this save, when it was.
+    pub created_from: Option<String>,
+}
+
+impl Edited {
+    /// The confirmation: the file, then each key's old and new value.
+    pub fn describe(&self) -> String {
+        let changes: Vec<String> = self
+            .changes
+            .iter()
+            .map(|c| match c.old {
+                Some(o) => format!("{} {} → {}", c.key, fmt_value(o), fmt_value(c.new)),
+                None => format!("{} (new) {}", c.key, fmt_value(c.new)),
+            })
+            .collect();
+        let mut s = format!("saved to {}: {}", self.path.display(), changes.join(", "));
+        if let Some(from) = &self.created_from {
+            s.push_str(&format!(" (the rig's own profile, made from {from})"));
+        }
+        if let Some(b) = &self.backup {
+            s.push_str(&format!("; backup {}", b.display()));
+        }
+        s
+    }
+
+    /// As JSON for a command's output.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "profile": self.path.display().to_string(),
+            "backup": self.backup.as_ref().map(|b| b.display().to_string()),
+            "created_from": self.created_from,
+            "changes": self.changes,
+        })
+    }
+}
+
+fn fmt_value(v: f64) -> String {
+    let r = round_sig(v, 6);
+    format!("{r}")
+}
+
+/// Where a technician's own rig profiles live: `$BALLSTRIKER_RIG_PROFILES`,
+/// else `$XDG_CONFIG_HOME/ballstriker/profiles`, else
+/// `~/.config/ballstriker/profiles`. A profile name resolves here first.
+pub fn rig_profiles_dir() -> Option<PathBuf> {
+    if let Some(d) = std::env::var_os("BALLSTRIKER_RIG_PROFILES").filter(|d| !d.is_empty()) {
+        return Some(PathBuf::from(d));
+    }
+    if let Some(d) = std::env::var_os("XDG_CONFIG_HOME").filter(|d| !d.is_empty()) {
+        return Some(PathBuf::from(d).join("ballstriker").join("profiles"));
+    }
+    std::env::var_os("HOME").filter(|d| !d.is_empty()).map(|h| {
+        PathBuf::from(h)
+            .join(".config")
+            .join("ballstriker")
+            .join("profiles")
+    })
+}
+
+/// The profiles shipped with ballstriker: its own `profiles/` folder.
+fn shipped_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles")
+}
+
+/// True for a profile shipped with ballstriker (a file in its `profiles/`).
+pub fn is_shipped(path: &Path) -> bool {
+    let (Ok(file), Ok(dir)) = (path.canonicalize(), shipped_dir().canonicalize()) else {
+        return false;
+    };
+    file.parent() == Some(dir.as_path())
 }
 
 impl ProfileEdit {
@@ -90,24 +184,52 @@ impl ProfileEdit {
         self
     }
 
+    /// Write `note` (where the values came from: the step, the date, the
+    /// run) as each saved value's comment, `# [measured] <note>`, in place
+    /// of the one it had (which said where the old value came from).
+    pub fn noting(mut self, note: impl Into<String>) -> Self {
+        self.note = Some(note.into().replace(['\n', '\r'], " "));
+        self
+    }
+
+    /// The keys and values this edit sets.
+    pub fn values(&self) -> &[(String, f64)] {
+        &self.values
+    }
+
     /// The edited TOML text, validated as a profile; pure (no I/O).
     pub fn apply(&self, text: &str, path: &Path) -> Result<String, EditError> {
+        self.apply_changes(text, path).map(|(t, _)| t)
+    }
+
+    /// As [`Self::apply`], with each key's old and new value.
+    pub fn apply_changes(
+        &self,
+        text: &str,
+        path: &Path,
+    ) -> Result<(String, Vec<Change>), EditError> {
         let mut doc: toml_edit::DocumentMut =
             text.parse()
                 .map_err(|e: toml_edit::TomlError| EditError::Syntax {
                     path: path.to_path_buf(),
                     message: e.message().trim().to_string(),
                 })?;
+        let mut changes = Vec::new();
         for (key, value) in &self.values {
             let value = match self.significant_digits {
                 Some(d) => round_sig(*value, d),
                 None => *value,
             };
-            self.set_one(&mut doc, path, key, value)?;
+            let old = self.set_one(&mut doc, path, key, value)?;
+            changes.push(Change {
+                key: key.clone(),
+                old,
+                new: value,
+            });
         }
         let out = doc.to_string();
         parse(&out, &path.display().to_string())?;
-        Ok(out)
+        Ok((out, changes))
     }
 
     pub(super) fn set_one(
@@ -116,7 +238,7 @@ impl ProfileEdit {
         path: &Path,
         key: &str,
         value: f64,
-    ) -> Result<(), EditError> {
+    ) -> Result<Option<f64>, EditError> {
         if !value.is_finite() {
             return Err(EditError::NotFinite {
                 key: key.into(),
@@ -141,20 +263,33 @@ impl ProfileEdit {
                 })?;
         }
         let table = item.as_table_like_mut().ok_or_else(no_key)?;
-        match table.get_mut(leaf) {
+        let comment = self.note.as_ref().map(|n| format!("  # [measured] {n}"));
+        let old_value = match table.get_mut(leaf) {
             Some(slot) => {
                 let old = slot.as_value().ok_or_else(no_key)?;
-                let decor = old.decor().clone();
+                let was = old
+                    .as_float()
+                    .or_else(|| old.as_integer().map(|i| i as f64));
+                let mut decor = old.decor().clone();
+                if let Some(c) = &comment {
+                    decor.set_suffix(c.as_str());
+                }
                 let mut new = toml_edit::Value::from(value);
                 *new.decor_mut() = decor;
                 *slot = toml_edit::Item::Value(new);
+                was
             }
             None if self.add_missing => {
-                table.insert(leaf, toml_edit::value(value));
+                let mut new = toml_edit::Value::from(value);
+                if let Some(c) = &comment {
+                    new.decor_mut().set_suffix(c.as_str());
+                }
+                table.insert(leaf, toml_edit::Item::Value(new));
+                None
             }
             None => return Err(no_key()),
-        }
-        Ok(())
+        };
+        Ok(old_value)
     }
 
     /// Edit the profile file at `path`: read, apply, validate, back up (when
@@ -165,7 +300,7 @@ impl ProfileEdit {
             path: path.to_path_buf(),
             cause,
         })?;
-        let new_text = self.apply(&text, path)?;
+        let (new_text, changes) = self.apply_changes(&text, path)?;
         let backup = if self.backup {
             let b = backup_path(path);
             write_atomic(&b, &text).map_err(|cause| EditError::Write {
@@ -180,7 +315,67 @@ impl ProfileEdit {
             path: path.to_path_buf(),
             cause,
         })?;
-        Ok(Edited { backup })
+        Ok(Edited {
+            path: path.to_path_buf(),
+            backup,
+            changes,
+            created_from: None,
+        })
+    }
+
+    /// Save into the profile loaded from `path` (none: the built-in copy),
+    /// keeping a backup. A shipped profile or the built-in copy
+    /// is never edited: the rig's own profile `<rig dir>/<name>.toml` is
+    /// made from it by the first save (its header says from what) and
+    /// edited from then on, and a profile name resolves to it after.
+    pub fn save(&self, path: Option<&Path>) -> Result<Edited, EditError> {
+        let path = match path {
+            Some(p) if !is_shipped(p) => return self.clone().with_backup().write(p),
+            p => p,
+        };
+        let name = path
+            .and_then(|p| p.file_stem())
+            .and_then(|s| s.to_str())
+            .unwrap_or(DEFAULT_PROFILE)
+            .to_string();
+        let Some(dir) = rig_profiles_dir() else {
+            return Err(EditError::NoRigDir);
+        };
+        let own = dir.join(format!("{name}.toml"));
+        if own.exists() {
+            return self.clone().with_backup().write(&own);
+        }
+        let (from, text) = match path {
+            Some(p) => (
+                p.display().to_string(),
+                std::fs::read_to_string(p).map_err(|cause| EditError::Read {
+                    path: p.to_path_buf(),
+                    cause,
+                })?,
+            ),
+            None => ("<embedded>".to_string(), EMBEDDED_DEFAULT.to_string()),
+        };
+        let (new_text, changes) = self.apply_changes(&text, &own)?;
+        std::fs::create_dir_all(&dir).map_err(|cause| EditError::Write {
+            path: dir.clone(),
+            cause,
+        })?;
+        let header = format!(
+            "# This rig's own profile, made from {from} by the first save into it\n# ({}); the shipped profile is never edited. `--profile {name}` reads this file.\n",
+            time::OffsetDateTime::now_utc()
+                .format(&time::format_description::well_known::Rfc3339)
+                .unwrap_or_default()
+        );
+        write_atomic(&own, &format!("{header}{new_text}")).map_err(|cause| EditError::Write {
+            path: own.clone(),
+            cause,
+        })?;
+        Ok(Edited {
+            path: own,
+            backup: None,
+            changes,
+            created_from: Some(from),
+        })
     }
 }
 

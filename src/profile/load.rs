@@ -33,6 +33,10 @@ pub fn resolve(name_or_path: &str) -> Result<(String, Option<PathBuf>, String), 
     if looks_like_path {
         candidates.push(as_path.to_path_buf());
     } else {
+        // The rig's own profile of that name (made by its first save), first.
+        if let Some(dir) = super::edit::rig_profiles_dir() {
+            candidates.push(dir.join(format!("{name_or_path}.toml")));
+        }
         candidates.push(Path::new("profiles").join(format!("{name_or_path}.toml")));
         if let Ok(dir) = std::env::var("BALLSTRIKER_PROFILES") {
             candidates.push(Path::new(&dir).join(format!("{name_or_path}.toml")));

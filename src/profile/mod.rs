@@ -46,7 +46,9 @@ mod schema;
 mod tests;
 mod validate;
 
-pub use edit::{round_sig, write_atomic, EditError, Edited, ProfileEdit};
+pub use edit::{
+    is_shipped, rig_profiles_dir, round_sig, write_atomic, Change, EditError, Edited, ProfileEdit,
+};
 pub use inertia::MassMatrixTerms;
 pub use load::*;
 pub use schema::*;

@@ -1118,8 +1118,14 @@ fn worker_stops_the_sweep_on_estop() {
     );
 }
 
+/// The built-in copy is never edited: the first save makes the rig's own
+/// profile (in the rig profiles folder), and says so with the old and new
+/// values.
 #[test]
-fn embedded_profile_cannot_be_saved_into() {
+fn a_save_from_the_embedded_profile_makes_the_rigs_own_profile() {
+    let rigs = tempfile::tempdir().unwrap();
+    // This test's own process (nextest runs each test in its own).
+    std::env::set_var("BALLSTRIKER_RIG_PROFILES", rigs.path());
     let loaded = profile::parse(profile::EMBEDDED_DEFAULT, "<embedded>").unwrap();
     let (req_tx, _req_rx) = unbounded();
     let (up_tx, _up_rx) = unbounded();
@@ -1139,7 +1145,20 @@ fn embedded_profile_cannot_be_saved_into() {
     app.apply(Action::SaveGains);
     app.apply(Action::Confirm(true));
     let msg = app.state.message.unwrap().text;
-    assert!(msg.contains("built-in copy"), "{msg}");
+    let own = rigs.path().join("rpi-2006.toml");
+    assert!(msg.contains(&own.display().to_string()), "{msg}");
+    assert!(
+        msg.contains("→") && msg.contains("made from <embedded>"),
+        "{msg}"
+    );
+    let text = std::fs::read_to_string(&own).unwrap();
+    assert!(
+        text.contains("# [measured] gains set in the console"),
+        "{text}"
+    );
+    // A profile name resolves to the rig's own profile from then on.
+    let again = profile::load("rpi-2006", &[]).unwrap();
+    assert_eq!(again.path.as_deref(), Some(own.as_path()));
 }
 
 /// The simulated rig in simulated time, advanced a slice per `run_for` call

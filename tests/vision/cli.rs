@@ -696,3 +696,78 @@ fn two_recorded_inputs_fit_together_as_the_simulated_two_camera_run_does() {
         "--timestamps2",
     );
 }
+
+/// A save never edits the shipped profile: the first makes the rig's own
+/// profile of the same name (and says so, with each key's old and new
+/// value), a profile name resolves to it from then on, and the next save
+/// edits it with a backup of what it held.
+#[test]
+fn saves_make_the_rigs_own_profile_and_never_touch_the_shipped_one() {
+    let rigs = tempfile::tempdir().unwrap();
+    let logs = tempfile::tempdir().unwrap();
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/rpi-2006.toml");
+    let before = std::fs::read(&shipped).unwrap();
+    let run = |args: &[&str]| {
+        let out = bin()
+            .env("BALLSTRIKER_RIG_PROFILES", rigs.path())
+            .env("BALLSTRIKER_LOGS", logs.path())
+            .args(["--seed", "2", "--json"])
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (
+            serde_json::from_slice::<Value>(&out.stdout).unwrap(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (first, said) = run(&["calibrate", "launch-point", "--save"]);
+    let own = rigs.path().join("rpi-2006.toml");
+    assert_eq!(
+        first["saved"]["profile"],
+        own.display().to_string(),
+        "{first}"
+    );
+    assert!(first["saved"]["created_from"]
+        .as_str()
+        .unwrap()
+        .ends_with("profiles/rpi-2006.toml"));
+    let change = &first["saved"]["changes"][0];
+    assert_eq!(change["key"], "camera.center_height_m");
+    assert_eq!(change["old"], 1.1);
+    assert_eq!(change["new"], first["camera_center_height_m"]);
+    assert!(said.contains("camera.center_height_m 1.1 →"), "{said}");
+    assert_eq!(
+        std::fs::read(&shipped).unwrap(),
+        before,
+        "the shipped profile changed"
+    );
+    let text = std::fs::read_to_string(&own).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("center_height_m"))
+        .unwrap();
+    assert!(
+        line.contains("# [measured] calibrate launch-point on sim,"),
+        "{line}"
+    );
+    // The next run by name reads the rig's own profile; its save backs it up.
+    let (second, _) = run(&["calibrate", "drag", "--launches", "4", "--save"]);
+    assert_eq!(second["saved"]["profile"], own.display().to_string());
+    let backup = second["saved"]["backup"].as_str().unwrap();
+    assert_eq!(std::fs::read_to_string(backup).unwrap(), text);
+    let now = ballstriker::profile::load(own.to_str().unwrap(), &[]).unwrap();
+    assert_eq!(
+        now.profile.camera.center_height_m,
+        first["camera_center_height_m"].as_f64().unwrap()
+    );
+    assert_eq!(
+        std::fs::read(&shipped).unwrap(),
+        before,
+        "the shipped profile changed"
+    );
+}

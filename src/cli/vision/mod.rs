@@ -272,20 +272,31 @@ fn launch_source(ctx: &Ctx, launches: u32) -> anyhow::Result<LaunchSource> {
 /// Write calibrated values into the profile file (validated, atomic,
 /// comments kept); what was saved, for the command's JSON.
 fn save_profile_values(ctx: &Ctx, values: &[(&'static str, f64)]) -> anyhow::Result<Value> {
-    let Some(path) = ctx.profile.path.as_ref() else {
-        bail!(
-            "--save: the profile '{}' has no file to save into; pass --profile PATH",
-            ctx.profile.source
-        );
-    };
-    ballstriker::profile::ProfileEdit::new()
+    let step = ctx
+        .command_line
+        .iter()
+        .skip_while(|a| a.as_str() != "calibrate")
+        .take(2)
+        .cloned()
+        .collect::<Vec<_>>()
+        .join(" ");
+    let note = format!(
+        "{step} on {}, {}",
+        ctx.global.rig,
+        ballstriker::export::runlog::local_date()
+    );
+    let edited = ballstriker::profile::ProfileEdit::new()
         .set_all(values.iter().copied())
-        .write(path)?;
+        .noting(note)
+        .save(ctx.profile.path.as_deref())?;
+    eprintln!("{}", edited.describe());
     let saved: serde_json::Map<String, Value> = values
         .iter()
         .map(|(k, v)| (k.to_string(), json!(v)))
         .collect();
-    Ok(json!({"profile": path.display().to_string(), "values": saved}))
+    let mut out = edited.to_json();
+    out["values"] = Value::Object(saved);
+    Ok(out)
 }
 
 fn calibrate_latency(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {

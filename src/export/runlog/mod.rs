@@ -32,6 +32,16 @@ const DIR_DATE: &[BorrowedFormatItem<'static>] =
 const RFC3339_MS: &[BorrowedFormatItem<'static>] =
     format_description!("[year]-[month]-[day]T[hour]:[minute]:[second].[subsecond digits:3]Z");
 
+/// Today's date and the time, UTC (`2026-12-24 13:05 UTC`), for notes such
+/// as a saved value's comment.
+pub fn local_date() -> String {
+    time::OffsetDateTime::now_utc()
+        .format(format_description!(
+            "[year]-[month]-[day] [hour]:[minute] UTC"
+        ))
+        .unwrap_or_else(|_| "an unknown date".into())
+}
+
 /// The logs folder: `$BALLSTRIKER_LOGS` when set and not empty, else `./logs`.
 pub fn default_logs_dir() -> PathBuf {
     match std::env::var_os(LOGS_ENV) {

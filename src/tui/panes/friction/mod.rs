@@ -80,9 +80,6 @@ fn floor2(v: f64) -> f64 {
     (v * 100.0 + 1e-9).floor() / 100.0
 }
 
-const BUILT_IN: &str =
-    "the profile is the built-in copy; start with --profile FILE to save into a file";
-
 impl FrictionState {
     /// The pan's default plan from the profile.
     pub fn new(p: &Profile) -> Self {
@@ -359,9 +356,6 @@ impl FrictionState {
                 "the fit lacks a direction: nothing saved",
             )];
         };
-        let Some(path) = path else {
-            return vec![Effect::say(Level::Error, format!("not saved: {BUILT_IN}"))];
-        };
         let update = crate::ident::save::FrictionUpdate {
             coulomb_positive_nm: pos.coulomb_nm,
             viscous_positive_nm_s_per_rad: pos.viscous_nm_s_per_rad,
@@ -373,17 +367,18 @@ impl FrictionState {
                 [None, None] => None,
             },
         };
-        match crate::ident::save::save(path, fit.axis, &update) {
-            Ok(backup) => {
+        let note = format!(
+            "{} friction sweep in the console, {}",
+            fit.axis.name(),
+            crate::export::runlog::local_date()
+        );
+        match crate::ident::save::save(path, fit.axis, &update, &note) {
+            Ok(edited) => {
                 self.saved = true;
                 update_profile_friction(profile, &fit);
                 vec![Effect::say(
                     Level::Ok,
-                    format!(
-                        "friction saved to {} (backup {})",
-                        path.display(),
-                        backup.display()
-                    ),
+                    format!("friction {}", edited.describe()),
                 )]
             }
             Err(e) => vec![Effect::say(Level::Error, format!("not saved: {e}"))],

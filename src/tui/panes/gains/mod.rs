@@ -378,21 +378,19 @@ impl GainsState {
                 (format!("{table}.{key}"), f.get(&self.applied))
             })
             .collect();
-        let Some(path) = path else {
-            return vec![Effect::say(
-                Level::Error,
-                "not saved: the profile is the built-in copy; start with --profile FILE to save into a file",
-            )];
-        };
         match crate::profile::ProfileEdit::new()
             .set_all(values)
-            .write(path)
+            .noting(format!(
+                "gains set in the console, {}",
+                crate::export::runlog::local_date()
+            ))
+            .save(path)
         {
-            Ok(_) => {
+            Ok(edited) => {
                 self.profile = self.applied.clone();
                 vec![Effect::say(
                     Level::Ok,
-                    format!("gains saved to {}", path.display()),
+                    format!("gains {}", edited.describe()),
                 )]
             }
             Err(e) => vec![Effect::say(Level::Error, format!("not saved: {e}"))],

@@ -227,25 +227,20 @@ impl VisionState {
         let Some(CalibJob::Done { result, saved }) = &mut self.calibration else {
             return vec![Effect::say(Level::Warn, "no calibration to save")];
         };
-        let Some(path) = path else {
-            return vec![Effect::say(
-                Level::Error,
-                "not saved: the profile is the built-in copy; start with --profile FILE to save into a file",
-            )];
-        };
         let values = result.values();
         match crate::profile::ProfileEdit::new()
             .set_all(values.iter().copied())
-            .write(path)
+            .noting(format!(
+                "{} calibration in the console, {}",
+                result.kind().name(),
+                crate::export::runlog::local_date()
+            ))
+            .save(path)
         {
-            Ok(_) => {
+            Ok(edited) => {
                 *saved = true;
                 result.apply_to(profile);
-                let keys: Vec<&str> = values.iter().map(|(k, _)| *k).collect();
-                vec![Effect::say(
-                    Level::Ok,
-                    format!("{} saved to {}", keys.join(" and "), path.display()),
-                )]
+                vec![Effect::say(Level::Ok, edited.describe())]
             }
             Err(e) => vec![Effect::say(Level::Error, format!("not saved: {e}"))],
         }
