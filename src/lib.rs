@@ -2,6 +2,7 @@
 //! ping pong ball-striking rig (pan-tilt paddle, spring launcher, webcam).
 //!
 //! Module map:
+pub mod checklist; // the calibration checklist: steps, what each rests on, records, states
 pub mod control; // controllers, Riccati design, trajectories, the servo loop
 pub mod export; // run logs and plot export (PNG/SVG)
 pub mod ident; // friction identification: sweeps, fit, save

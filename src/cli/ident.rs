@@ -437,6 +437,26 @@ fn friction(
             &note,
         )?;
         eprintln!("{}", edited.describe());
+        let step = match axis {
+            AxisId::Pan => ballstriker::checklist::Step::FrictionPan,
+            AxisId::Tilt => ballstriker::checklist::Step::FrictionTilt,
+        };
+        let saved = ballstriker::profile::load(&edited.path.display().to_string(), &[])?;
+        let rec = ballstriker::checklist::StepRecord::now(
+            step,
+            &ctx.global.rig,
+            &saved,
+            ballstriker::checklist::Outcome::Ok,
+        )
+        .with_values(
+            FrictionUpdate::from_fit(&fit, ba)
+                .edit(axis)
+                .values()
+                .iter()
+                .map(|(k, v)| (k.as_str(), *v))
+                .collect::<Vec<_>>(),
+        );
+        ballstriker::checklist::record(Some(&edited.path), rec)?;
         Some(Saved {
             profile: edited.path.display().to_string(),
             backup: edited

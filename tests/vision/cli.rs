@@ -725,6 +725,28 @@ fn saves_make_the_rigs_own_profile_and_never_touch_the_shipped_one() {
             String::from_utf8_lossy(&out.stderr).into_owned(),
         )
     };
+    // A fresh profile: every step listed, never run, with a reason.
+    let (st, _) = run(&["calibrate", "status"]);
+    let steps = st["steps"].as_array().unwrap();
+    let names: Vec<&str> = steps.iter().map(|s| s["step"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "host-check",
+            "background",
+            "camera-scale",
+            "launch-point",
+            "drag",
+            "latency",
+            "friction-pan",
+            "friction-tilt",
+            "controller-check",
+            "test-strikes"
+        ]
+    );
+    assert!(steps
+        .iter()
+        .all(|s| s["state"] == "never" && !s["reason"].as_str().unwrap().is_empty()));
     let (first, said) = run(&["calibrate", "launch-point", "--save"]);
     let own = rigs.path().join("rpi-2006.toml");
     assert_eq!(

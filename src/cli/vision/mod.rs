@@ -14,6 +14,7 @@ use super::{parse_pair, CmdResult, Ctx, Output};
 use adaptive::{adaptive_of, calibrate_background};
 use anyhow::{bail, Context};
 use args::roi_half_width_m;
+use ballstriker::checklist::{Outcome, Step, StepRecord};
 use ballstriker::sim::eval::{run_sim, SceneChange, SimRunOptions};
 use ballstriker::sim::eval_two::run_sim_two;
 use ballstriker::sim::launch_calib::{self, LaunchCalibError, LaunchSource};
@@ -27,6 +28,9 @@ use view::{prepare_view, ViewInput};
 
 #[derive(Subcommand, Debug)]
 pub enum CalibrateCmd {
+    /// The calibration checklist: each step's state (never, fresh, stale,
+    /// failed) with its reason, from the records kept beside the profile.
+    Status,
     /// Two-point ruler: p1 is the launch point, p2 straight above it at D metres.
     Ruler {
         #[arg(long, allow_hyphen_values = true)]
@@ -271,17 +275,15 @@ fn launch_source(ctx: &Ctx, launches: u32) -> anyhow::Result<LaunchSource> {
 
 /// Write calibrated values into the profile file (validated, atomic,
 /// comments kept); what was saved, for the command's JSON.
-fn save_profile_values(ctx: &Ctx, values: &[(&'static str, f64)]) -> anyhow::Result<Value> {
-    let step = ctx
-        .command_line
-        .iter()
-        .skip_while(|a| a.as_str() != "calibrate")
-        .take(2)
-        .cloned()
-        .collect::<Vec<_>>()
-        .join(" ");
+fn save_profile_values(
+    ctx: &Ctx,
+    step: Step,
+    values: &[(&'static str, f64)],
+    ci95: &[(&'static str, [f64; 2])],
+) -> anyhow::Result<Value> {
     let note = format!(
-        "{step} on {}, {}",
+        "calibrate {} on {}, {}",
+        step.name(),
         ctx.global.rig,
         ballstriker::export::runlog::local_date()
     );
@@ -290,12 +292,21 @@ fn save_profile_values(ctx: &Ctx, values: &[(&'static str, f64)]) -> anyhow::Res
         .noting(note)
         .save(ctx.profile.path.as_deref())?;
     eprintln!("{}", edited.describe());
-    let saved: serde_json::Map<String, Value> = values
+    // The step's record beside the profile, against the file as saved.
+    let saved = ballstriker::profile::load(&edited.path.display().to_string(), &[])?;
+    let mut rec = StepRecord::now(step, &ctx.global.rig, &saved, Outcome::Ok)
+        .with_values(values.iter().copied());
+    for (k, ci) in ci95 {
+        rec = rec.with_ci95(k, *ci);
+    }
+    let records = ballstriker::checklist::record(Some(&edited.path), rec)?;
+    let saved_values: serde_json::Map<String, Value> = values
         .iter()
         .map(|(k, v)| (k.to_string(), json!(v)))
         .collect();
     let mut out = edited.to_json();
-    out["values"] = Value::Object(saved);
+    out["values"] = Value::Object(saved_values);
+    out["records"] = json!(records.display().to_string());
     Ok(out)
 }
 
@@ -315,7 +326,16 @@ fn calibrate_latency(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
         "truth_latency_s": cal.truth_latency_s,
     });
     if save {
-        out["saved"] = save_profile_values(ctx, &cal.values())?;
+        let ci = [
+            fit.latency_s - 1.96 * fit.latency_sigma_s,
+            fit.latency_s + 1.96 * fit.latency_sigma_s,
+        ];
+        out["saved"] = save_profile_values(
+            ctx,
+            Step::Latency,
+            &cal.values(),
+            &[("camera.latency_s", ci)],
+        )?;
     }
     let text = format!(
         "camera latency {:.2} ms ± {:.2} ms from {} launches (spread between launches {:.2} ms; profile says {:.2} ms; simulated world's truth {:.2} ms){}",
@@ -352,7 +372,12 @@ fn calibrate_launch_point(ctx: &Ctx, frames: u64, save: bool) -> CmdResult {
         "profile_center_height_m": p.camera.center_height_m,
     });
     if save {
-        out["saved"] = save_profile_values(ctx, &[("camera.center_height_m", center_height_m)])?;
+        out["saved"] = save_profile_values(
+            ctx,
+            Step::LaunchPoint,
+            &[("camera.center_height_m", center_height_m)],
+            &[],
+        )?;
     }
     let text = format!(
         "launch point reads {:+.1} mm high ({} of {frames} frames): camera.center_height_m {:.4} m (profile {:.4} m){}",
@@ -389,7 +414,12 @@ fn calibrate_drag(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
     out["world_drag_coefficient"] = json!(cal.world_drag_coefficient);
     out["camera_distance_m"] = json!(cal.camera_distance_m);
     if save {
-        out["saved"] = save_profile_values(ctx, &cal.values())?;
+        out["saved"] = save_profile_values(
+            ctx,
+            Step::Drag,
+            &cal.values(),
+            &[("ball.drag_coefficient", cal.ci95())],
+        )?;
     }
     let text = format!(
         "drag coefficient {cd:.4} (95 % CI {:.4}–{:.4}) and height scale {:.4} ± {:.4} (gravity as the ruler) from {} launches, {} points, residual {:.2} mm; profile says {:.4}; simulated world's truth {:.4}{}",
@@ -407,24 +437,92 @@ fn calibrate_drag(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
     Ok(Output::new(out, text))
 }
 
+/// A step run before one it rests on is fresh: which should come first,
+/// and why (said on stderr and in the JSON, the step still runs).
+fn order_warning(ctx: &Ctx, step: Step) -> Option<String> {
+    use ballstriker::checklist::{records_path, should_come_first, status, Records};
+    let path = records_path(ctx.profile.path.as_deref()).ok()?;
+    let records = Records::load(&path).ok()?;
+    let now = time::OffsetDateTime::now_utc().unix_timestamp_nanos() as f64 * 1e-9;
+    let why = should_come_first(&status(&ctx.profile, &records, now), step)?;
+    eprintln!("warning: {why}");
+    Some(why)
+}
+
+/// `calibrate status`.
+fn calibrate_status(ctx: &Ctx) -> CmdResult {
+    use ballstriker::checklist::{records_path, status, Records};
+    let path = records_path(ctx.profile.path.as_deref())?;
+    let records = Records::load(&path)?;
+    let now = time::OffsetDateTime::now_utc().unix_timestamp_nanos() as f64 * 1e-9;
+    let rows = status(&ctx.profile, &records, now);
+    let mut text = format!(
+        "calibration of {} (records {}):\n",
+        ctx.profile.source,
+        path.display()
+    );
+    for (i, r) in rows.iter().enumerate() {
+        let state = serde_json::to_value(&r.state)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default();
+        text.push_str(&format!(
+            "{:>2}. {:<34} {:<6} {}\n",
+            i + 1,
+            r.title,
+            state,
+            r.reason
+        ));
+    }
+    if let Some(next) = rows
+        .iter()
+        .find(|r| r.state != ballstriker::checklist::State::Fresh)
+    {
+        text.push_str(&format!("next: {} ({})", next.step.name(), next.command));
+    } else {
+        text.push_str("every step is fresh");
+    }
+    Ok(Output::new(
+        json!({
+            "profile": ctx.profile.source,
+            "records": path.display().to_string(),
+            "steps": rows,
+        }),
+        text,
+    ))
+}
+
 pub fn calibrate(ctx: &Ctx, c: &CalibrateCmd) -> CmdResult {
     match c {
+        CalibrateCmd::Status => calibrate_status(ctx),
         CalibrateCmd::Latency {
             launches,
             save,
             camera,
-        } => match camera.input(ctx)? {
-            Some(live) => on_rig::latency(ctx, *launches, live, *save),
-            None => calibrate_latency(ctx, *launches, *save),
-        },
+        } => {
+            let live = camera.input(ctx)?;
+            let warning = order_warning(ctx, Step::Latency);
+            let mut out = match live {
+                Some(live) => on_rig::latency(ctx, *launches, live, *save),
+                None => calibrate_latency(ctx, *launches, *save),
+            }?;
+            out.json["order_warning"] = json!(warning);
+            Ok(out)
+        }
         CalibrateCmd::Drag {
             launches,
             save,
             camera,
-        } => match camera.input(ctx)? {
-            Some(live) => on_rig::drag(ctx, *launches, live, *save),
-            None => calibrate_drag(ctx, *launches, *save),
-        },
+        } => {
+            let live = camera.input(ctx)?;
+            let warning = order_warning(ctx, Step::Drag);
+            let mut out = match live {
+                Some(live) => on_rig::drag(ctx, *launches, live, *save),
+                None => calibrate_drag(ctx, *launches, *save),
+            }?;
+            out.json["order_warning"] = json!(warning);
+            Ok(out)
+        }
         CalibrateCmd::Background {
             input,
             timestamps,

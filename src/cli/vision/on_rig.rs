@@ -6,6 +6,7 @@
 use super::super::strike::{describe_input, live_input};
 use super::super::{CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
+use ballstriker::checklist::Step;
 use ballstriker::rig::HostClock;
 use ballstriker::strike::calibrate::{drag_from, latency_from, observe_launches, ObservedLaunch};
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
@@ -90,7 +91,16 @@ pub fn latency(ctx: &Ctx, launches: u32, input: LiveInput, save: bool) -> CmdRes
         "note": "the board's launch event to the frames' stamps less the capture: a launcher that fires late after its event, and any bias of the host's estimate of the device clock, read as latency (the strike wants their sum)",
     });
     if save {
-        out["saved"] = super::save_profile_values(ctx, &[("camera.latency_s", fit.latency_s)])?;
+        let ci = [
+            fit.latency_s - 1.96 * fit.latency_sigma_s,
+            fit.latency_s + 1.96 * fit.latency_sigma_s,
+        ];
+        out["saved"] = super::save_profile_values(
+            ctx,
+            Step::Latency,
+            &[("camera.latency_s", fit.latency_s)],
+            &[("camera.latency_s", ci)],
+        )?;
     }
     let text = format!(
         "camera latency {:.2} ms ± {:.2} ms from {} of {launches} launches on {} (spread between launches {:.2} ms; profile says {:.2} ms){}",
@@ -126,7 +136,12 @@ pub fn drag(ctx: &Ctx, launches: u32, input: LiveInput, save: bool) -> CmdResult
         "observed": tracked(&obs),
     });
     if save {
-        out["saved"] = super::save_profile_values(ctx, &d.values())?;
+        out["saved"] = super::save_profile_values(
+            ctx,
+            Step::Drag,
+            &d.values(),
+            &[("ball.drag_coefficient", [lo, hi])],
+        )?;
     }
     let text = format!(
         "drag coefficient {:.4} (95 % CI {lo:.4}–{hi:.4}) and height scale {:.4} ± {:.4} from {} of {launches} launches on {}; profile says {:.4}{}",
@@ -171,8 +186,12 @@ pub fn launch_point(ctx: &Ctx, frames: u64, input: LiveInput, save: bool) -> Cmd
         "profile_center_height_m": r.profile_center_height_m,
     });
     if save {
-        out["saved"] =
-            super::save_profile_values(ctx, &[("camera.center_height_m", r.center_height_m)])?;
+        out["saved"] = super::save_profile_values(
+            ctx,
+            Step::LaunchPoint,
+            &[("camera.center_height_m", r.center_height_m)],
+            &[],
+        )?;
     }
     let text = format!(
         "launch point reads {:+.1} mm high ({} of {} frames from {what}): camera.center_height_m {:.4} m (profile {:.4} m){}",
