@@ -113,6 +113,21 @@ fn spawn(
             &CALIBRATION_REST_FRAMES.to_string(),
         ]);
     }
+    // The emulator dies with this process, however it ends (a SIGKILL
+    // leaves no chance to kill it on the way out).
+    {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: prctl is async-signal-safe; nothing else runs in the child
+        // between fork and exec.
+        unsafe {
+            cmd.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+    }
     cmd.stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit());

@@ -1014,3 +1014,73 @@ fn calibration_over_serial_needs_a_camera() {
         "{err}"
     );
 }
+
+/// The children of process `pid` (from /proc).
+fn children_of(pid: u32) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|p| {
+            std::fs::read_to_string(format!("/proc/{p}/stat"))
+                .ok()
+                .and_then(|s| {
+                    let after = s.rsplit_once(')')?.1.to_string();
+                    after.split_whitespace().nth(1)?.parse::<u32>().ok()
+                })
+                == Some(pid)
+        })
+        .collect()
+}
+
+/// `sim strike --rig emulator` killed outright (SIGKILL, no chance to clean
+/// up) takes its emulator with it: no board is left running on a pty.
+#[test]
+fn a_killed_serial_campaign_takes_its_emulator_with_it() {
+    let _turn = serial_lock();
+    let logs = tempfile::tempdir().unwrap();
+    let mut host = Command::new(bin())
+        .env("BALLSTRIKER_LOGS", logs.path())
+        .args([
+            "--seed",
+            SEED,
+            "sim",
+            "strike",
+            "--rig",
+            "emulator",
+            "--launches",
+            "50",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    let emulator = loop {
+        if let Some(c) = children_of(host.id()).first() {
+            break *c;
+        }
+        assert!(std::time::Instant::now() < deadline, "no emulator started");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    std::thread::sleep(Duration::from_millis(500));
+    host.kill().unwrap();
+    host.wait().unwrap();
+    let gone = std::time::Instant::now() + Duration::from_secs(10);
+    while std::path::Path::new(&format!("/proc/{emulator}")).exists() {
+        let zombie = std::fs::read_to_string(format!("/proc/{emulator}/stat"))
+            .map(|s| {
+                s.rsplit_once(')')
+                    .is_some_and(|(_, r)| r.trim_start().starts_with('Z'))
+            })
+            .unwrap_or(true);
+        if zombie {
+            break;
+        }
+        if std::time::Instant::now() > gone {
+            let _ = Command::new("kill").arg(emulator.to_string()).status();
+            panic!("the emulator {emulator} outlived its host by 10 s");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
