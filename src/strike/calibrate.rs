@@ -163,11 +163,9 @@ fn run_launches(
             let now = rig.now_s();
             for t in &tel {
                 match t {
-                    Telemetry::Ball(ev @ BallEvent::Launched { t_s }) => {
-                        if event_s.is_none() {
-                            event_s = Some(*t_s);
-                            camera.on_launch(ev)?;
-                        }
+                    Telemetry::Ball(ev @ BallEvent::Launched { t_s }) if event_s.is_none() => {
+                        event_s = Some(*t_s);
+                        camera.on_launch(ev)?;
                     }
                     Telemetry::Refused { reason } => {
                         return Err(failed(format!("the rig refused: {reason}")));

@@ -550,9 +550,13 @@ impl ServoLoop {
         Ok(())
     }
 
+    /// The encoder counts less the whole turns re-referenced away.
     #[inline]
-    fn counts_less_turns(&self, counts: [i64; 2], i: usize) -> i64 {
-        counts[i].saturating_sub(self.turn_offset_counts[i])
+    fn counts_less_turns(&self, counts: [i64; 2]) -> [i64; 2] {
+        [
+            counts[0].saturating_sub(self.turn_offset_counts[0]),
+            counts[1].saturating_sub(self.turn_offset_counts[1]),
+        ]
     }
 
     fn require_armed(&self) -> Result<(), Refusal> {
@@ -570,6 +574,7 @@ impl ServoLoop {
     /// torque is zero from then on. No allocation.
     #[inline]
     pub fn check_only(&mut self, t_s: f64, counts: [i64; 2]) -> Option<Trip> {
+        let counts = self.counts_less_turns(counts);
         self.t_s = t_s;
         let dt = self.cfg.period_s;
         let mut obs = [AxisObservation {
@@ -581,7 +586,7 @@ impl ServoLoop {
         }; 2];
         let active = self.armed && self.safety.latched.is_none();
         for i in 0..2 {
-            let position = self.counts_less_turns(counts, i) as f64 * self.cfg.rad_per_count[i];
+            let position = counts[i] as f64 * self.cfg.rad_per_count[i];
             self.tracker[i].update(position, dt);
             self.last_position_rad[i] = position;
             // The amplifier holds the last torque: the observer runs on.
@@ -625,11 +630,12 @@ impl ServoLoop {
     /// safety, and return the torques to apply (in the sample). No allocation.
     #[inline]
     pub fn step(&mut self, t_s: f64, counts: [i64; 2]) -> ServoStep {
+        let counts = self.counts_less_turns(counts);
         self.t_s = t_s;
         let dt = self.cfg.period_s;
         let mut position = [0.0; 2];
         for i in 0..2 {
-            position[i] = self.counts_less_turns(counts, i) as f64 * self.cfg.rad_per_count[i];
+            position[i] = counts[i] as f64 * self.cfg.rad_per_count[i];
             self.tracker[i].update(position[i], dt);
         }
         for (m, p) in self.model.iter_mut().zip(position) {
@@ -746,7 +752,6 @@ impl ServoLoop {
                 t.set_applied(u);
             }
         }
-        let counts = [0, 1].map(|i| self.counts_less_turns(counts, i));
         ServoStep {
             sample: Sample {
                 t_s,
