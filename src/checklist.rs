@@ -153,11 +153,12 @@ impl Step {
                 "camera.pixel_format",
                 "camera.ball_color",
             ],
+            // A ruler or grid measures the scale in pixels itself: not from
+            // the profile's camera distance (which the drag refines).
             Step::CameraScale => &[
                 "camera.width_px",
                 "camera.height_px",
                 "camera.horizontal_fov_deg",
-                "camera.distance_m",
             ],
             // The resting ball reads near zero height whatever the scale:
             // the camera's distance does not move it to first order.
@@ -568,15 +569,7 @@ mod tests {
             .filter(|r| r.state == State::Stale)
             .map(|r| r.step)
             .collect();
-        assert_eq!(
-            stale,
-            [
-                Step::CameraScale,
-                Step::Drag,
-                Step::Latency,
-                Step::TestStrikes
-            ]
-        );
+        assert_eq!(stale, [Step::Drag, Step::Latency, Step::TestStrikes]);
         let drag = rows.iter().find(|r| r.step == Step::Drag).unwrap();
         assert!(
             drag.reason
@@ -592,7 +585,9 @@ mod tests {
         );
         assert!(rows
             .iter()
-            .filter(|r| r.step == Step::FrictionPan || r.step == Step::LaunchPoint)
+            .filter(|r| {
+                [Step::FrictionPan, Step::LaunchPoint, Step::CameraScale].contains(&r.step)
+            })
             .all(|r| r.state == State::Fresh));
     }
 

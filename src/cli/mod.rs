@@ -2,6 +2,7 @@
 //! its human-readable text); `run` prints one or the other and maps errors to
 //! exit status 2 with a one-line message.
 
+pub mod checklist;
 pub mod design;
 pub mod device;
 pub mod ident;
@@ -132,38 +133,44 @@ pub fn run(cli: Cli) -> i32 {
             return finish(json, Err(anyhow::Error::new(e).context("--plot")));
         }
     }
-    let result = match command {
-        None => tui::run(&ctx, &tui::TuiArgs::default()),
-        Some(Command::Tui(a)) => tui::run(&ctx, &a),
+    let result = dispatch(&ctx, command);
+    finish(json, result)
+}
+
+/// Run one command on `ctx` (the binary's `main`, and `calibrate all` for
+/// each of its steps).
+pub fn dispatch(ctx: &Ctx, command: Option<Command>) -> CmdResult {
+    match command {
+        None => tui::run(ctx, &tui::TuiArgs::default()),
+        Some(Command::Tui(a)) => tui::run(ctx, &a),
         Some(Command::Profile(ProfileCmd::Check { name: None })) => {
             check_profile(&ctx.global.profile.clone(), &ctx.global.set)
         }
-        Some(Command::Profile(ProfileCmd::Check { name: Some(_) })) => {
-            unreachable!("handled above")
+        Some(Command::Profile(ProfileCmd::Check { name: Some(n) })) => {
+            check_profile(&n, &ctx.global.set)
         }
-        Some(Command::Profile(ProfileCmd::Show)) => show_profile(&ctx),
-        Some(Command::Status) => physics::status(&ctx),
-        Some(Command::World) => world(&ctx),
-        Some(Command::Predict(a)) => physics::predict(&ctx, &a),
-        Some(Command::Flight(a)) => physics::flight(&ctx, &a),
-        Some(Command::Model(a)) => physics::model(&ctx, &a),
-        Some(Command::Design(c)) => design::run(&ctx, &c),
-        Some(Command::Step(a)) => servo::step(&ctx, &a),
-        Some(Command::Track(a)) => servo::track(&ctx, &a),
-        Some(Command::Trajectory(a)) => servo::trajectory(&ctx, &a),
-        Some(Command::Validate(a)) => servo::validate(&ctx, &a),
-        Some(Command::Ident(c)) => ident::run(&ctx, &c),
-        Some(Command::Vision(a)) => vision::run(&ctx, &a),
-        Some(Command::Calibrate(c)) => vision::calibrate(&ctx, &c),
-        Some(Command::Logs(c)) => logs::run(&ctx, &c),
-        Some(Command::Export(a)) => logs::export(&ctx, &a),
-        Some(Command::Emulate(a)) => device::emulate(&ctx, &a),
-        Some(Command::Ports(a)) => device::ports(&ctx, &a),
-        Some(Command::Doctor(a)) => device::doctor(&ctx, &a),
-        Some(Command::Strike(a)) => strike::strike(&ctx, &a),
-        Some(Command::Sim(c)) => strike::run(&ctx, &c),
-    };
-    finish(json, result)
+        Some(Command::Profile(ProfileCmd::Show)) => show_profile(ctx),
+        Some(Command::Status) => physics::status(ctx),
+        Some(Command::World) => world(ctx),
+        Some(Command::Predict(a)) => physics::predict(ctx, &a),
+        Some(Command::Flight(a)) => physics::flight(ctx, &a),
+        Some(Command::Model(a)) => physics::model(ctx, &a),
+        Some(Command::Design(c)) => design::run(ctx, &c),
+        Some(Command::Step(a)) => servo::step(ctx, &a),
+        Some(Command::Track(a)) => servo::track(ctx, &a),
+        Some(Command::Trajectory(a)) => servo::trajectory(ctx, &a),
+        Some(Command::Validate(a)) => servo::validate(ctx, &a),
+        Some(Command::Ident(c)) => ident::run(ctx, &c),
+        Some(Command::Vision(a)) => vision::run(ctx, &a),
+        Some(Command::Calibrate(c)) => vision::calibrate(ctx, &c),
+        Some(Command::Logs(c)) => logs::run(ctx, &c),
+        Some(Command::Export(a)) => logs::export(ctx, &a),
+        Some(Command::Emulate(a)) => device::emulate(ctx, &a),
+        Some(Command::Ports(a)) => device::ports(ctx, &a),
+        Some(Command::Doctor(a)) => device::doctor(ctx, &a),
+        Some(Command::Strike(a)) => strike::strike(ctx, &a),
+        Some(Command::Sim(c)) => strike::run(ctx, &c),
+    }
 }
 
 fn finish(json: bool, result: CmdResult) -> i32 {

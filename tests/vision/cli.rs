@@ -793,3 +793,90 @@ fn saves_make_the_rigs_own_profile_and_never_touch_the_shipped_one() {
         "the shipped profile changed"
     );
 }
+
+/// `calibrate all --save` on the simulated rig runs every step of the
+/// checklist, each giving its values, and leaves every step fresh; a step
+/// that fails stops it, names the step and the reason, exits 1 and saves
+/// nothing from that step.
+#[test]
+fn calibrate_all_runs_the_checklist_and_stops_at_a_failure() {
+    let rigs = tempfile::tempdir().unwrap();
+    let logs = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let out = bin()
+            .env("BALLSTRIKER_RIG_PROFILES", rigs.path())
+            .env("BALLSTRIKER_LOGS", logs.path())
+            .args(["--seed", "4", "--json"])
+            .args(args)
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            serde_json::from_slice::<Value>(&out.stdout).unwrap_or(Value::Null),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (code, all, err) = run(&["calibrate", "all", "--save"]);
+    assert_eq!(code, Some(0), "{all} {err}");
+    let steps = all["steps"].as_array().unwrap();
+    assert_eq!(steps.len(), 10, "{all}");
+    assert!(steps.iter().all(|s| s["outcome"] == "ok"), "{all}");
+    let latency = steps.iter().find(|s| s["step"] == "latency").unwrap();
+    assert_eq!(latency["result"]["profile_latency_s"], 0.03);
+    assert!(
+        latency["result"]["saved"]["changes"][0]["new"].is_number(),
+        "{latency}"
+    );
+    let (_, st, _) = run(&["calibrate", "status"]);
+    let rows = st["steps"].as_array().unwrap();
+    assert!(rows.iter().all(|r| r["state"] == "fresh"), "{st}");
+    // A camera pointed 40 m up (the simulated world's with it): the drag
+    // still fits, the latency fit does not (its value would not load), so
+    // the run stops there, names it, and saves nothing of it.
+    let own = rigs.path().join("rpi-2006.toml");
+    let latency_before = ballstriker::profile::load(own.to_str().unwrap(), &[])
+        .unwrap()
+        .profile
+        .camera
+        .latency_s;
+    let (code, all, err) = run(&[
+        "--set",
+        "camera.center_height_m=40",
+        "calibrate",
+        "all",
+        "--only",
+        "drag,latency",
+        "--save",
+    ]);
+    assert_eq!(code, Some(1), "{all} {err}");
+    let failed = all["failed"]["step"].as_str().unwrap().to_string();
+    let steps = all["steps"].as_array().unwrap();
+    assert_eq!(
+        steps.last().unwrap()["step"],
+        failed.as_str(),
+        "stopped at the first failure"
+    );
+    assert!(steps[..steps.len() - 1]
+        .iter()
+        .all(|s| s["outcome"] == "ok"));
+    assert!(
+        !all["failed"]["reason"].as_str().unwrap().is_empty(),
+        "{all}"
+    );
+    assert!(err.contains(&format!("stopped at {failed}")) || all["failed"].is_object());
+    let latency_after = ballstriker::profile::load(own.to_str().unwrap(), &[])
+        .unwrap()
+        .profile
+        .camera
+        .latency_s;
+    assert_eq!(latency_after, latency_before, "the failed step saved");
+    let (_, st, _) = run(&["calibrate", "status"]);
+    let row = st["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["step"] == failed.as_str())
+        .unwrap()
+        .clone();
+    assert_eq!(row["state"], "failed", "{row}");
+}

@@ -31,6 +31,22 @@ pub enum CalibrateCmd {
     /// The calibration checklist: each step's state (never, fresh, stale,
     /// failed) with its reason, from the records kept beside the profile.
     Status,
+    /// Run the checklist's steps in order (host check, background, camera
+    /// scale, launch point, drag, latency, friction pan and tilt, controller
+    /// check, test strikes), each on what the ones before it saved; stops at
+    /// the first that fails, naming it (exit 1).
+    All {
+        /// Start at this step (see `calibrate status` for the names).
+        #[arg(long, value_name = "STEP")]
+        from: Option<String>,
+        /// Only these steps, comma-separated.
+        #[arg(long, value_name = "STEP,...")]
+        only: Option<String>,
+        /// Save each step's values into the profile (the rig's own, never a
+        /// shipped one), each with a backup.
+        #[arg(long)]
+        save: bool,
+    },
     /// Two-point ruler: p1 is the launch point, p2 straight above it at D metres.
     Ruler {
         #[arg(long, allow_hyphen_values = true)]
@@ -495,6 +511,9 @@ fn calibrate_status(ctx: &Ctx) -> CmdResult {
 pub fn calibrate(ctx: &Ctx, c: &CalibrateCmd) -> CmdResult {
     match c {
         CalibrateCmd::Status => calibrate_status(ctx),
+        CalibrateCmd::All { from, only, save } => {
+            super::checklist::all(ctx, from.as_deref(), only.as_deref(), *save)
+        }
         CalibrateCmd::Latency {
             launches,
             save,

@@ -1,0 +1,347 @@
+//! `calibrate all`: the checklist's steps run in order, each as its own
+//! command would run it (on the profile the steps before it saved into),
+//! stopping at the first that fails, with the step and the reason. Each
+//! step's record goes beside the profile (the saving commands write their
+//! own; the others are written here), so `calibrate status` shows the run.
+
+use super::{dispatch, CmdResult, Ctx, Output};
+use anyhow::{bail, Context};
+use ballstriker::checklist::{record, records_path, Outcome, Step, StepRecord};
+use ballstriker::profile::{is_shipped, DEFAULT_PROFILE};
+use clap::Parser;
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+
+/// The launches the drag and latency steps use.
+const LAUNCHES: &str = "10";
+/// A controller check passes within ±2 mrad by this time, s…
+const SETTLE_BY_S: f64 = 1.0;
+/// …with at most this overshoot, %.
+const MAX_OVERSHOOT_PCT: f64 = 5.0;
+/// Test strikes, and the share of them that must strike.
+const TEST_STRIKES: &str = "10";
+const MIN_STRUCK: f64 = 0.8;
+
+/// The `--profile` each step runs with: the same file, or for a shipped
+/// profile (or the built-in copy) its name, which resolves to the rig's
+/// own profile once a step has saved into it.
+fn profile_arg(ctx: &Ctx) -> String {
+    match ctx.profile.path.as_deref() {
+        Some(p) if !is_shipped(p) => p.display().to_string(),
+        Some(p) => p
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or(DEFAULT_PROFILE)
+            .to_string(),
+        None => DEFAULT_PROFILE.to_string(),
+    }
+}
+
+/// Run `args` as a command of its own on the profile as it is now on disk.
+fn run_step(ctx: &Ctx, args: &[String]) -> anyhow::Result<Output> {
+    let g = &ctx.global;
+    let mut argv: Vec<String> = vec![
+        "ballstriker".into(),
+        "--json".into(),
+        "--profile".into(),
+        profile_arg(ctx),
+        "--rig".into(),
+        g.rig.clone(),
+        "--world".into(),
+        g.world.clone(),
+        "--seed".into(),
+        ctx.seed().to_string(),
+    ];
+    for s in &g.set {
+        argv.push("--set".into());
+        argv.push(s.clone());
+    }
+    argv.extend(args.iter().cloned());
+    let cli = crate::Cli::try_parse_from(&argv).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let loaded = ballstriker::profile::load(&cli.global.profile, &cli.global.set)?;
+    let step_ctx = Ctx::new(cli.global, loaded, argv.clone());
+    let out = dispatch(&step_ctx, cli.command)?;
+    if out.status != 0 {
+        bail!("{}", out.text.lines().last().unwrap_or("it ran but failed"));
+    }
+    Ok(out)
+}
+
+fn s(v: &[&str]) -> Vec<String> {
+    v.iter().map(|x| x.to_string()).collect()
+}
+
+/// Where `all` keeps what a step writes beside the records (a background,
+/// a ruler): `<records dir>/<name>-<what>`.
+fn beside_records(ctx: &Ctx, what: &str) -> anyhow::Result<PathBuf> {
+    let rec = records_path(ctx.profile.path.as_deref())?;
+    let stem = rec
+        .file_name()
+        .and_then(|n| n.to_str())
+        .and_then(|n| n.strip_suffix(".calibration.json"))
+        .unwrap_or(DEFAULT_PROFILE)
+        .to_string();
+    let dir = rec.parent().map(Path::to_path_buf).unwrap_or_default();
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir.join(format!("{stem}-{what}")))
+}
+
+/// The camera scale on the simulated rig: a ruler read off the world's
+/// camera, a ball held at the launch point and one at 1 m on the ruler
+/// above it, each found by the detector in rendered frames.
+fn sim_ruler(ctx: &Ctx, out: &Path) -> anyhow::Result<Value> {
+    use ballstriker::sim::camera::BallTruth;
+    use ballstriker::vision::calib::RulerCalibration;
+    use ballstriker::vision::detect::{Detector, DetectorConfig};
+    use ballstriker::vision::source::FrameSource;
+    use ballstriker::vision::Calibration;
+    use std::sync::Arc;
+    let p = &ctx.profile.profile;
+    let world = ctx.world()?;
+    let calib = Calibration::from_profile(&p.camera)?;
+    let cfg = DetectorConfig::for_rig(
+        p,
+        &calib,
+        p.camera.width_px,
+        p.camera.height_px,
+        // The whole frame: the ball on the ruler is far from the launch point.
+        10.0,
+    )?;
+    let centroid = |height_m: f64| -> anyhow::Result<(f64, f64)> {
+        let truth: Arc<dyn BallTruth> =
+            Arc::new(move |_t: f64| -> Option<(f64, f64)> { Some((0.0, height_m)) });
+        let mut cam = world.sim_camera(truth, 9, ctx.seed())?;
+        let mut det = Detector::new(cfg.clone())?;
+        let (mut xs, mut ys) = (Vec::new(), Vec::new());
+        while let Some(f) = cam.next_frame()? {
+            if let Some(d) = det.detect(&f.image, &calib)?.detection {
+                xs.push(d.x_px);
+                ys.push(d.y_px);
+            }
+        }
+        if xs.len() < 5 {
+            bail!(
+                "the ball at {height_m} m on the ruler was found in {} of 9 frames",
+                xs.len()
+            );
+        }
+        let m = |v: &mut Vec<f64>| {
+            v.sort_by(|a, b| a.total_cmp(b));
+            v[v.len() / 2]
+        };
+        Ok((m(&mut xs), m(&mut ys)))
+    };
+    let p1 = centroid(0.0)?;
+    let p2 = centroid(1.0)?;
+    let r = RulerCalibration::new(p1, p2, 1.0)?;
+    Calibration::Ruler(r).save(out)?;
+    Ok(
+        json!({"kind": "ruler", "out": out.display().to_string(), "px_per_m": r.px_per_m, "p1_px": p1, "p2_px": p2}),
+    )
+}
+
+/// One step's result: its command's JSON, and whether it passed.
+fn run_one(ctx: &Ctx, step: Step, save: bool) -> anyhow::Result<(Value, bool)> {
+    let sim = ctx.is_sim();
+    let with_save = |mut v: Vec<String>| {
+        if save {
+            v.push("--save".into());
+        }
+        v
+    };
+    let need_sim = |what: &str| -> anyhow::Result<()> {
+        if !sim {
+            bail!("{what} on {}: run it by hand on a real camera (see `calibrate status` for its command)", ctx.global.rig);
+        }
+        Ok(())
+    };
+    Ok(match step {
+        Step::HostCheck => {
+            let out = run_step(ctx, &s(&["doctor", "--timing-s", "1"]))?;
+            let failed: Vec<String> = out.json["checks"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter(|c| c["status"] == "fail")
+                .map(|c| format!("{}: {}", c["check"], c["detail"]))
+                .collect();
+            if !failed.is_empty() {
+                bail!("the host check failed: {}", failed.join("; "));
+            }
+            (out.json, true)
+        }
+        Step::Background => {
+            need_sim("the background")?;
+            let dir = beside_records(ctx, "background")?;
+            let d = dir.display().to_string();
+            let out = run_step(ctx, &s(&["calibrate", "background", "--sim", "--out", &d]))?;
+            (out.json, true)
+        }
+        Step::CameraScale => {
+            need_sim("the camera scale")?;
+            let out = beside_records(ctx, "ruler.toml")?;
+            (sim_ruler(ctx, &out)?, true)
+        }
+        Step::LaunchPoint => {
+            let out = run_step(ctx, &with_save(s(&["calibrate", "launch-point"])))?;
+            (out.json, true)
+        }
+        Step::Drag => {
+            let out = run_step(
+                ctx,
+                &with_save(s(&["calibrate", "drag", "--launches", LAUNCHES])),
+            )?;
+            (out.json, true)
+        }
+        Step::Latency => {
+            let out = run_step(
+                ctx,
+                &with_save(s(&["calibrate", "latency", "--launches", LAUNCHES])),
+            )?;
+            (out.json, true)
+        }
+        Step::FrictionPan | Step::FrictionTilt => {
+            let axis = if step == Step::FrictionPan {
+                "pan"
+            } else {
+                "tilt"
+            };
+            let out = run_step(ctx, &with_save(s(&["ident", "friction", "--axis", axis])))?;
+            (out.json, true)
+        }
+        Step::ControllerCheck => {
+            let mut axes = serde_json::Map::new();
+            for (axis, target) in [("pan", "0.5"), ("tilt", "1.0")] {
+                let out = run_step(ctx, &s(&["step", "--axis", axis, "--target-rad", target]))?;
+                let settle = out.json["settling_2mrad_s"]
+                    .as_f64()
+                    .unwrap_or(f64::INFINITY);
+                let over = out.json["overshoot_pct"].as_f64().unwrap_or(f64::INFINITY);
+                if !(settle <= SETTLE_BY_S && over <= MAX_OVERSHOOT_PCT) {
+                    bail!(
+                        "the {axis} step to {target} rad: within ±2 mrad after {settle:.3} s, overshoot {over:.1} % (limits {SETTLE_BY_S} s, {MAX_OVERSHOOT_PCT} %)"
+                    );
+                }
+                axes.insert(axis.into(), out.json);
+            }
+            (Value::Object(axes), true)
+        }
+        Step::TestStrikes => {
+            need_sim("the test strikes")?;
+            let out = run_step(
+                ctx,
+                &s(&[
+                    "sim",
+                    "strike",
+                    "--launches",
+                    TEST_STRIKES,
+                    "--target-m",
+                    "2.0",
+                ]),
+            )?;
+            let rate = out.json["hit_rate"].as_f64().unwrap_or(0.0);
+            if rate < MIN_STRUCK {
+                bail!(
+                    "{:.0} % of the test strikes struck (at least {:.0} % must)",
+                    rate * 100.0,
+                    MIN_STRUCK * 100.0
+                );
+            }
+            (out.json, true)
+        }
+    })
+}
+
+/// The steps to run: all, from `from` on, or only those named.
+fn chosen(from: Option<&str>, only: Option<&str>) -> anyhow::Result<Vec<Step>> {
+    let mut steps: Vec<Step> = Step::ALL.to_vec();
+    if let Some(f) = from {
+        let f = Step::from_name(f).context("--from")?;
+        steps.retain(|s| *s >= f);
+    }
+    if let Some(o) = only {
+        let names: Vec<Step> = o
+            .split(',')
+            .map(|n| Step::from_name(n.trim()))
+            .collect::<Result<_, _>>()
+            .context("--only")?;
+        steps.retain(|s| names.contains(s));
+    }
+    Ok(steps)
+}
+
+/// Whether a step's own command wrote its record (a saved calibration).
+fn writes_own_record(step: Step, save: bool) -> bool {
+    save && !step.writes_keys().is_empty()
+}
+
+pub fn all(ctx: &Ctx, from: Option<&str>, only: Option<&str>, save: bool) -> CmdResult {
+    let steps = chosen(from, only)?;
+    let started = std::time::Instant::now();
+    let mut done = Vec::new();
+    let mut failed = None;
+    for step in steps {
+        if ballstriker::signals::pending().is_some() {
+            break;
+        }
+        eprintln!("calibrate all: {} ({})", step.name(), step.title());
+        let t0 = std::time::Instant::now();
+        let result = run_one(ctx, step, save);
+        let wall_s = t0.elapsed().as_secs_f64();
+        // The profile as the step left it (its saves included).
+        let now = ballstriker::profile::load(&profile_arg(ctx), &[])?;
+        match result {
+            Ok((json, _)) => {
+                if !writes_own_record(step, save) {
+                    let rec = StepRecord::now(step, &ctx.global.rig, &now, Outcome::Ok);
+                    record(now.path.as_deref().or(ctx.profile.path.as_deref()), rec)?;
+                }
+                done.push(
+                    json!({"step": step.name(), "outcome": "ok", "wall_s": wall_s, "result": json}),
+                );
+            }
+            Err(e) => {
+                let why = format!("{e:#}").replace(['\n', '\r'], " ");
+                let rec =
+                    StepRecord::now(step, &ctx.global.rig, &now, Outcome::Failed(why.clone()));
+                record(now.path.as_deref().or(ctx.profile.path.as_deref()), rec)?;
+                done.push(json!({"step": step.name(), "outcome": "failed", "reason": why, "wall_s": wall_s}));
+                failed = Some((step, why));
+                break;
+            }
+        }
+    }
+    let mut text: Vec<String> = done
+        .iter()
+        .map(|d| {
+            format!(
+                "{:<18} {} ({:.1} s){}",
+                d["step"].as_str().unwrap_or(""),
+                d["outcome"].as_str().unwrap_or(""),
+                d["wall_s"].as_f64().unwrap_or(0.0),
+                d["reason"]
+                    .as_str()
+                    .map(|r| format!(": {r}"))
+                    .unwrap_or_default()
+            )
+        })
+        .collect();
+    let status = match &failed {
+        Some((step, why)) => {
+            text.push(format!("stopped at {}: {why}", step.name()));
+            1
+        }
+        None => 0,
+    };
+    let mut out = Output::new(
+        json!({
+            "steps": done,
+            "failed": failed.as_ref().map(|(s, why)| json!({"step": s.name(), "reason": why})),
+            "saved": save,
+            "wall_s": started.elapsed().as_secs_f64(),
+        }),
+        text.join("\n"),
+    );
+    out.status = status;
+    Ok(out)
+}
