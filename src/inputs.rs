@@ -124,38 +124,114 @@ pub fn read_config_file(path: &Path, limit_bytes: u64) -> Result<String, PathErr
 /// [`read_config_file`] as bytes, for files that are not all text (a run's
 /// CSV cut mid-character by a killed writer).
 pub fn read_input_bytes(path: &Path, limit_bytes: u64) -> Result<Vec<u8>, PathError> {
-    use std::io::Read;
-    check_input(path)?;
-    let shown = path.display().to_string();
-    let io = |e: std::io::Error| PathError::Io {
-        path: shown.clone(),
-        reason: e.to_string(),
-    };
-    let too_large = |bytes: u64| PathError::TooLarge {
-        path: shown.clone(),
-        bytes,
-        limit: limit_bytes,
-    };
-    let file = std::fs::File::open(path).map_err(io)?;
-    // The file opened, not only the path looked at: still a regular file.
-    let md = file.metadata().map_err(io)?;
-    if !md.is_file() {
-        return Err(PathError::NotRegular {
-            path: shown.clone(),
-            what: kind_of(&md.file_type()),
-        });
+    let mut file = InputFile::open(path)?;
+    if file.len_bytes() > limit_bytes {
+        return Err(file.too_large(file.len_bytes(), limit_bytes));
     }
-    if md.len() > limit_bytes {
-        return Err(too_large(md.len()));
-    }
-    let mut bytes = Vec::with_capacity(usize::try_from(md.len()).unwrap_or(0));
-    file.take(limit_bytes.saturating_add(1))
-        .read_to_end(&mut bytes)
-        .map_err(io)?;
-    if bytes.len() as u64 > limit_bytes {
-        return Err(too_large(bytes.len() as u64));
-    }
+    let mut bytes = Vec::with_capacity(usize::try_from(file.len_bytes()).unwrap_or(0));
+    file.read_rest(&mut bytes, limit_bytes)?;
     Ok(bytes)
+}
+
+/// An input file opened by the one opener every reader of user input goes
+/// through: checked to be a regular file before it is opened (a FIFO, a
+/// device, a socket or a folder is refused unopened), opened without
+/// blocking (`O_NONBLOCK`: a path swapped for a FIFO after the check does
+/// not hang the open), and checked again on the descriptor opened. Reads
+/// are bounded by the caller's limit.
+pub struct InputFile {
+    file: std::fs::File,
+    len_bytes: u64,
+    read_bytes: u64,
+    shown: String,
+}
+
+impl InputFile {
+    pub fn open(path: &Path) -> Result<Self, PathError> {
+        check_input(path)?;
+        let shown = path.display().to_string();
+        let io = |e: std::io::Error| PathError::Io {
+            path: shown.clone(),
+            reason: e.to_string(),
+        };
+        let mut opts = std::fs::OpenOptions::new();
+        opts.read(true);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::OpenOptionsExt;
+            opts.custom_flags(libc::O_NONBLOCK);
+        }
+        let file = opts.open(path).map_err(io)?;
+        // The file opened, not only the path looked at: still a regular file.
+        let md = file.metadata().map_err(io)?;
+        if !md.is_file() {
+            return Err(PathError::NotRegular {
+                path: shown,
+                what: kind_of(&md.file_type()),
+            });
+        }
+        Ok(Self {
+            file,
+            len_bytes: md.len(),
+            read_bytes: 0,
+            shown,
+        })
+    }
+
+    /// The file's length when it was opened, bytes.
+    pub fn len_bytes(&self) -> u64 {
+        self.len_bytes
+    }
+
+    /// The path, as messages show it.
+    pub fn shown(&self) -> &str {
+        &self.shown
+    }
+
+    fn too_large(&self, bytes: u64, limit: u64) -> PathError {
+        PathError::TooLarge {
+            path: self.shown.clone(),
+            bytes,
+            limit,
+        }
+    }
+
+    fn io(&self, e: std::io::Error) -> PathError {
+        PathError::Io {
+            path: self.shown.clone(),
+            reason: e.to_string(),
+        }
+    }
+
+    /// Append up to `max_bytes` more of the file to `buf` (fewer at its
+    /// end): a header to look at before the rest is read.
+    pub fn read_head(&mut self, buf: &mut Vec<u8>, max_bytes: u64) -> Result<(), PathError> {
+        use std::io::Read;
+        let before = buf.len();
+        (&mut self.file)
+            .take(max_bytes)
+            .read_to_end(buf)
+            .map_err(|e| self.io(e))?;
+        self.read_bytes += (buf.len() - before) as u64;
+        Ok(())
+    }
+
+    /// Append the rest of the file to `buf`; refused once the whole file
+    /// (what was read before included) passes `limit_bytes`.
+    pub fn read_rest(&mut self, buf: &mut Vec<u8>, limit_bytes: u64) -> Result<(), PathError> {
+        use std::io::Read;
+        let left = limit_bytes.saturating_sub(self.read_bytes);
+        let before = buf.len();
+        (&mut self.file)
+            .take(left.saturating_add(1))
+            .read_to_end(buf)
+            .map_err(|e| self.io(e))?;
+        self.read_bytes += (buf.len() - before) as u64;
+        if self.read_bytes > limit_bytes {
+            return Err(self.too_large(self.read_bytes.max(self.len_bytes), limit_bytes));
+        }
+        Ok(())
+    }
 }
 
 /// Check that `path` is an existing regular file (a symlink to one is fine)

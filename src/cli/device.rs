@@ -106,6 +106,17 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
             );
         }
     }
+    // The log opened before the port's path is printed: a log that cannot
+    // be opened leaves no pty a script would take as the board's.
+    let log: Option<Box<dyn Write + Send>> = match &a.log {
+        Some(p) => {
+            check_log_path(p)?;
+            Some(Box::new(
+                std::fs::File::create(p).with_context(|| format!("--log {}", p.display()))?,
+            ))
+        }
+        None => None,
+    };
     let world = ctx.world()?;
     // Keep the pty alive for the whole run.
     let mut _pty = None;
@@ -129,12 +140,6 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
         writeln!(out, "{path}")?;
         out.flush()?;
     }
-    let log: Option<Box<dyn Write + Send>> = match &a.log {
-        Some(p) => Some(Box::new(
-            std::fs::File::create(p).with_context(|| format!("--log {}", p.display()))?,
-        )),
-        None => None,
-    };
     // Stop at the end of --duration-s, or on SIGINT/SIGTERM/SIGHUP (the
     // emulator then closes its log and reports its counters).
     let stop = Arc::new(AtomicBool::new(false));
@@ -152,7 +157,7 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
             }
         });
     }
-    let stats = emulator::run(
+    let stats = match emulator::run(
         &ctx.profile.profile,
         &world,
         opts,
@@ -160,7 +165,24 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
         log,
         stop,
         a.camera_dir.as_deref(),
-    )?;
+    ) {
+        Ok(s) => s,
+        // The board ran, and its log failed under it: a run that failed
+        // (exit 1), said on stderr (stdout carries the pty's path).
+        Err(e @ emulator::EmulatorError::LogWrite(_)) => {
+            let shown = a
+                .log
+                .as_deref()
+                .map_or("-".into(), |p| p.display().to_string());
+            eprintln!("ballstriker: emulate: --log {shown}: {e}");
+            return Ok(Output::new(
+                json!({"port": path, "ok": false, "error": format!("--log {shown}: {e}")}),
+                String::new(),
+            )
+            .failed());
+        }
+        Err(e) => return Err(e.into()),
+    };
     Ok(Output::new(
         json!({"port": path, "stats": stats}),
         format!(
@@ -168,6 +190,34 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
             stats.frames_received, stats.rx_errors, stats.frames_sent, stats.watchdog_trips
         ),
     ))
+}
+
+/// `emulate --log PATH`: a file (new or replaced) or a character device
+/// (`/dev/null`); a folder, a FIFO (its open would wait for a reader), a
+/// socket or a block device is refused before anything starts.
+fn check_log_path(p: &std::path::Path) -> anyhow::Result<()> {
+    use std::os::unix::fs::FileTypeExt;
+    let md = match std::fs::metadata(p) {
+        Ok(md) => md,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => bail!("--log {}: {e}", p.display()),
+    };
+    let ft = md.file_type();
+    let what = if ft.is_dir() {
+        "a folder"
+    } else if ft.is_fifo() {
+        "a FIFO"
+    } else if ft.is_socket() {
+        "a socket"
+    } else if ft.is_block_device() {
+        "a block device"
+    } else {
+        return Ok(());
+    };
+    bail!(
+        "--log {}: is {what}, not a file the event log can be written to",
+        p.display()
+    )
 }
 
 #[derive(Args, Debug)]

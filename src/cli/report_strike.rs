@@ -7,9 +7,45 @@ use ballstriker::strike::sequence::StrikeRecord;
 use ballstriker::strike::Corrections;
 use serde::Serialize;
 
+/// How one strike ended, as its report says it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StrikeOutcome {
+    Aborted,
+    /// Struck and landed (the landing measured).
+    Hit,
+    /// The camera saw the ball leave the face; nobody measured the landing.
+    StruckUnmeasured,
+    /// The swing went by; the camera could not tell whether the face met
+    /// the ball, and nobody measured a landing.
+    SwungUnmeasured,
+    /// The camera saw the ball go past the face.
+    Missed,
+}
+
+impl StrikeOutcome {
+    pub fn of(r: &StrikeRecord) -> Self {
+        if r.abort_reason.is_some() {
+            StrikeOutcome::Aborted
+        } else if r.landing_m.is_some() {
+            StrikeOutcome::Hit
+        } else if r.hit {
+            StrikeOutcome::StruckUnmeasured
+        } else if r.awaits_typed_landing() {
+            StrikeOutcome::SwungUnmeasured
+        } else {
+            StrikeOutcome::Missed
+        }
+    }
+}
+
 /// `strike`: one strike on the current rig.
 #[derive(Debug, Clone, Serialize)]
 pub struct StrikeReport {
+    /// How it ended: aborted, hit, struck_unmeasured (the camera saw the
+    /// contact, no landing was measured), swung_unmeasured (neither the
+    /// contact seen nor a landing measured), missed.
+    pub outcome: StrikeOutcome,
     /// The strike's own record (its target, states and abort among it).
     #[serde(flatten)]
     pub record: StrikeRecord,
@@ -47,7 +83,12 @@ impl Report for StrikeReport {
             ),
             None => format!(
                 "strike at {target_m:.2} m: {}; landing {} (error {}, lateral {}); tilt {:.3} rad, pan {} rad/s, plan {} ms; log {}",
-                if r.hit { "hit" } else { "missed" },
+                match self.outcome {
+                    StrikeOutcome::StruckUnmeasured => "struck (the camera saw the ball leave the face), landing not measured (give --landing-m to score it)",
+                    StrikeOutcome::SwungUnmeasured => "swung (the camera could not tell whether the face met the ball), landing not measured (give --landing-m to score it)",
+                    StrikeOutcome::Missed => "missed",
+                    _ => "hit",
+                },
                 fmt_m(r.landing_m),
                 fmt_m(r.error_m),
                 fmt_m(r.lateral_error_m),

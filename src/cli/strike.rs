@@ -12,11 +12,11 @@ use ballstriker::sim::score::{StrikeTruth, TapeMeasure};
 use ballstriker::sim::strike_camera::{DualSimStrikeCamera, SimStrikeCamera, StrikeDetector};
 use ballstriker::sim::world::World;
 use ballstriker::strike::run::{run_strike, Feedback, StrikeDriver};
-use ballstriker::strike::sequence::TypedLanding;
+use ballstriker::strike::sequence::{AbortReason, TypedLanding};
 
 /// One sample in ten of the 1 kHz loop: 100 Hz, as the other runs log.
 const TELEMETRY_DECIMATION: u64 = 10;
-use super::report_strike::{SimStrikeReport, StrikeFailure, StrikeReport, Strikes};
+use super::report_strike::{SimStrikeReport, StrikeFailure, StrikeOutcome, StrikeReport, Strikes};
 use super::vision::DetectorKind;
 use ballstriker::rig::HostClock;
 use ballstriker::strike::camera::{Recorded, StrikeCamera};
@@ -280,8 +280,16 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
             (rig, Box::new(cam), name)
         }
     };
+    // A rig that is not simulated does not see its landings: without
+    // --landing-m none will come, so the strike does not wait for one.
+    let landing_unmeasured = !ctx.is_sim() && a.landing_m.is_none();
     let cfg = SequenceConfig {
         start_lead_s: rig.command_lead_s(),
+        landing_timeout_s: if landing_unmeasured {
+            0.0
+        } else {
+            base_cfg.landing_timeout_s
+        },
         ..base_cfg
     };
     let seq = Sequence::new(p, cfg, target_m, fb.corrections).map_err(unreachable_error)?;
@@ -362,6 +370,22 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     let world_truth = sim_truth.is_some().then(|| *seen.borrow());
     let rec = match outcome {
         Ok(r) => r,
+        // A signal that stopped the rig's link or camera mid-strike is an
+        // interruption, not the rig's failure.
+        Err(e) if ballstriker::signals::pending().is_some() => {
+            let sig = ballstriker::signals::pending().unwrap_or(libc::SIGINT);
+            let reason = format!("interrupted by {} ({e})", ballstriker::signals::name(sig));
+            log.set_result(json!({"ok": false, "interrupted": ballstriker::signals::name(sig), "error": e.to_string()}));
+            let dir = log.finish(RunStatus::Interrupted {
+                reason: reason.clone(),
+            })?;
+            let mut o = Output::new(
+                json!({"ok": false, "interrupted": ballstriker::signals::name(sig), "error": e.to_string(), "log": dir.display().to_string()}),
+                format!("strike: {reason}; log {}", dir.display()),
+            );
+            o.status = ballstriker::signals::exit_status(sig);
+            return Ok(o);
+        }
         Err(e) => {
             let reason = format!("strike: {e}");
             log.set_result(serde_json::to_value(StrikeFailure {
@@ -378,6 +402,7 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
     fb.learn(&rec);
     corrections_file::save_feedback(&path, &fb)?;
     let mut report = StrikeReport {
+        outcome: StrikeOutcome::of(&rec),
         record: rec.clone(),
         learned_corrections: fb.corrections,
         corrections_file: path.display().to_string(),
@@ -391,20 +416,42 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         plot: None,
     };
     log.set_result(serde_json::to_value(&report)?);
-    let status = match &rec.abort_reason {
-        Some(r) => RunStatus::Failed {
+    // A signal aborts the strike (zero torque, disarmed) as an interruption:
+    // the manifest says so and the exit status is 128 + the signal.
+    let interrupted = match &rec.abort_reason {
+        Some(AbortReason::Interrupted) => {
+            Some(ballstriker::signals::pending().unwrap_or(libc::SIGINT))
+        }
+        _ => None,
+    };
+    let status = match (&rec.abort_reason, interrupted) {
+        (_, Some(sig)) => RunStatus::Interrupted {
+            reason: format!("interrupted by {}", ballstriker::signals::name(sig)),
+        },
+        (Some(r), None) => RunStatus::Failed {
             reason: r.describe(),
         },
-        None => RunStatus::Completed,
+        (None, None) => RunStatus::Completed,
     };
     let dir = log.finish(status)?;
     report.log = Some(dir.display().to_string());
     report.plot = maybe_plot(ctx, &dir, "strikes")?;
     let mut o = Output::report(&report)?;
-    if rec.abort_reason.is_some() || !rec.hit {
-        o.status = 1;
-    }
+    o.status = match interrupted {
+        Some(sig) => ballstriker::signals::exit_status(sig),
+        None => strike_status(&rec),
+    };
     Ok(o)
+}
+
+/// A strike's exit status: 1 when it aborted or the camera saw the ball
+/// go past the face; 0 when it was struck, and when only a landing nobody
+/// measured could have told (the report says so).
+fn strike_status(rec: &ballstriker::strike::sequence::StrikeRecord) -> i32 {
+    match StrikeOutcome::of(rec) {
+        StrikeOutcome::Aborted | StrikeOutcome::Missed => 1,
+        StrikeOutcome::Hit | StrikeOutcome::StruckUnmeasured | StrikeOutcome::SwungUnmeasured => 0,
+    }
 }
 
 pub fn run(ctx: &Ctx, c: &SimCmd) -> CmdResult {

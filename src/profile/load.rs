@@ -177,14 +177,38 @@ pub(super) fn blame(
     message: String,
 ) -> ProfileError {
     if overridden.contains(&key) {
-        ProfileError::Override { key, message }
-    } else {
-        ProfileError::Invalid {
-            file: source.into(),
-            line,
-            key,
+        return ProfileError::Override { key, message };
+    }
+    // A field of the key overridden (an uncertainty entry's `min`): the
+    // --set that gave it.
+    if let Some(ov) = overridden.iter().rev().find(|o| {
+        o.strip_prefix(key.as_str())
+            .is_some_and(|r| r.starts_with('.'))
+    }) {
+        return ProfileError::Override {
+            key: ov.clone(),
             message,
-        }
+        };
+    }
+    // A rule between keys of one section that a --set broke (the torque
+    // limit against a lowered max_voltage_v): the --set is blamed, the key
+    // it conflicts with named with its line.
+    let section = key.split('.').next().unwrap_or(&key);
+    if let Some(ov) = overridden
+        .iter()
+        .rev()
+        .find(|o| o.split('.').next() == Some(section))
+    {
+        return ProfileError::Override {
+            key: ov.clone(),
+            message: format!("conflicts with {key} ({source}:{line}): {message}"),
+        };
+    }
+    ProfileError::Invalid {
+        file: source.into(),
+        line,
+        key,
+        message,
     }
 }
 
@@ -229,6 +253,11 @@ pub(super) fn apply_override(
             message: "expected section.key=value".into(),
         });
     }
+    if parts[0] == "uncertainty" {
+        let existing = uncertainty_field(doc, &key, &parts[1..])?;
+        set_value(existing, &key, value)?;
+        return Ok(full_key);
+    }
     let mut item: &mut toml_edit::Item = doc.as_item_mut();
     for part in &parts[..parts.len() - 1] {
         item = match item.as_table_like_mut().and_then(|t| t.get_mut(part)) {
@@ -252,6 +281,67 @@ pub(super) fn apply_override(
         key: key.clone(),
         message: "no such key in the profile".into(),
     })?;
+    set_value(existing, &key, value)?;
+    Ok(full_key)
+}
+
+/// An `[uncertainty]` entry's field: the entries are keyed by a whole
+/// dotted profile key (`"camera2.latency_s" = { min = …, max = … }`), so
+/// `uncertainty.camera2.latency_s.min` is the entry `camera2.latency_s`
+/// and its field `min`.
+fn uncertainty_field<'d>(
+    doc: &'d mut toml_edit::DocumentMut,
+    key: &str,
+    rest: &[&str],
+) -> Result<&'d mut toml_edit::Item, ProfileError> {
+    let err = |message: String| ProfileError::Override {
+        key: key.to_string(),
+        message,
+    };
+    let table = doc
+        .as_item_mut()
+        .as_table_like_mut()
+        .and_then(|t| t.get_mut("uncertainty"))
+        .and_then(|i| i.as_table_like_mut())
+        .ok_or_else(|| err("the profile has no [uncertainty] section".into()))?;
+    let Some(n) = (1..=rest.len())
+        .rev()
+        .find(|&n| table.contains_key(&rest[..n].join(".")))
+    else {
+        return Err(err(format!(
+            "no uncertainty entry for '{}' (entries are keyed by a profile key, e.g. uncertainty.camera.latency_s.min)",
+            crate::inputs::clip(&rest.join("."))
+        )));
+    };
+    let entry_key = rest[..n].join(".");
+    let entry = table
+        .get_mut(&entry_key)
+        .and_then(|i| i.as_table_like_mut())
+        .ok_or_else(|| err(format!("uncertainty entry '{entry_key}' is not a table")))?;
+    let fields: Vec<String> = entry.iter().map(|(k, _)| k.to_string()).collect();
+    let example = fields.first().map_or("min", String::as_str);
+    match &rest[n..] {
+        [] => Err(err(format!(
+            "an uncertainty entry is a spread ({{ {} }}), not one number: set one of its fields, e.g. --set uncertainty.{entry_key}.{example}=…",
+            fields.join(", ")
+        ))),
+        [field] => entry.get_mut(field).ok_or_else(|| {
+            err(format!(
+                "uncertainty entry '{entry_key}' has no field '{}' (it has {})",
+                crate::inputs::clip(field),
+                fields.join(", ")
+            ))
+        }),
+        _ => Err(err(format!(
+            "uncertainty entry '{entry_key}' has no field '{}'",
+            crate::inputs::clip(&rest[n..].join("."))
+        ))),
+    }
+}
+
+/// Replace an existing key's value with `value`, typed as the key is.
+fn set_value(existing: &mut toml_edit::Item, key: &str, value: &str) -> Result<(), ProfileError> {
+    let key = key.to_string();
     // Numbers first, in Rust's reading (which accepts `NaN`, `inf` and 1e400
     // as well as TOML's `nan`): a profile value is a finite number, so a
     // number that is not finite is refused here, whatever its spelling.
@@ -301,5 +391,5 @@ pub(super) fn apply_override(
         *parsed.decor_mut() = decor;
     }
     *existing = toml_edit::Item::Value(parsed);
-    Ok(full_key)
+    Ok(())
 }

@@ -726,6 +726,9 @@ fn check_camera(name: &str, c: &Camera) -> Check {
     Ok(())
 }
 
+/// The largest magnitude an uncertainty entry's number may have.
+pub const MAX_UNCERTAINTY_ABS: f64 = 1e9;
+
 /// Each uncertainty entry names a numeric profile key and gives exactly one
 /// finite, non-negative width (or an ordered range).
 pub(super) fn check_uncertainty(p: &Profile) -> Check {
@@ -741,6 +744,24 @@ pub(super) fn check_uncertainty(p: &Profile) -> Check {
                 ukey,
                 format!("'{key}' is not a numeric (floating-point) key of the profile"),
             ));
+        }
+        // No profile value is near 1e9; a spread beyond it is no rig's.
+        for (field, v) in [
+            ("about", spec.about),
+            ("relative", spec.relative),
+            ("plus_minus", spec.plus_minus),
+            ("min", spec.min),
+            ("max", spec.max),
+        ] {
+            if let Some(v) = v.filter(|v| !(v.is_finite() && v.abs() <= MAX_UNCERTAINTY_ABS)) {
+                return Err((
+                    format!("{ukey}.{field}"),
+                    format!(
+                        "{} is beyond any profile value (within ±{MAX_UNCERTAINTY_ABS:e})",
+                        crate::inputs::Num(v)
+                    ),
+                ));
+            }
         }
         let given = [
             spec.relative.is_some(),

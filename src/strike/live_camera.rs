@@ -22,7 +22,8 @@ use crate::rig::{BallEvent, HostClock};
 use crate::vision::calib::Calibration;
 use crate::vision::camera::{monotonic_now_s, CameraRequest};
 use crate::vision::detect::{AdaptiveConfig, BackgroundModel, Detector, DetectorConfig};
-use crate::vision::source::{read_image, CameraSource, FrameSource};
+use crate::vision::frame_file::{read_frame, FrameRule};
+use crate::vision::source::{CameraSource, FrameSource};
 use crate::vision::{Frame, VisionError};
 use crossbeam_channel::{unbounded, Receiver, Sender};
 use std::collections::{HashSet, VecDeque};
@@ -118,6 +119,8 @@ pub struct LiveFolderSource {
     /// stay in the folder (None: all).
     taken: VecDeque<PathBuf>,
     keep: Option<usize>,
+    /// What a frame must be (the camera's size, 8-bit samples).
+    rule: FrameRule,
 }
 
 impl LiveFolderSource {
@@ -146,6 +149,7 @@ impl LiveFolderSource {
             unreadable: Arc::new(AtomicU64::new(0)),
             taken: VecDeque::new(),
             keep: None,
+            rule: FrameRule::default(),
         };
         for name in s.list()? {
             s.seen.insert(name);
@@ -157,6 +161,13 @@ impl LiveFolderSource {
     /// removed once read (0: each as soon as it is read).
     pub fn keeping(mut self, frames: usize) -> Self {
         self.keep = Some(frames);
+        self
+    }
+
+    /// Hold each frame to `rule` (a live camera's: its profile's size and
+    /// 8-bit samples), checked from its file's header before it is decoded.
+    pub fn checking(mut self, rule: FrameRule) -> Self {
+        self.rule = rule;
         self
     }
 
@@ -231,10 +242,16 @@ impl FrameSource for LiveFolderSource {
                 return Ok(None);
             }
             while let Some((path, index, t_s)) = self.queue.pop_front() {
-                let read = read_image(&path);
+                // Never blocks: a FIFO or a device under a frame's name is
+                // refused unopened, a header's size checked before decoding.
+                let read = read_frame(&path, &self.rule);
                 self.took(path.clone());
                 match read {
                     Ok(image) => return Ok(Some(Frame { image, t_s, index })),
+                    // Not a frame of this camera (a FIFO, a device, the
+                    // wrong size or depth): the camera is not what the
+                    // profile says, and the strike must not run on it.
+                    Err(e @ VisionError::Frame { .. }) => return Err(e),
                     // Removed or not an image: a lost frame, not the end.
                     Err(e) => {
                         if self.unreadable.fetch_add(1, Ordering::Relaxed) == 0 {
@@ -327,7 +344,8 @@ impl LiveStrikeCamera {
         let (source, epoch_s): (Box<dyn FrameSource>, f64) = match &input {
             LiveInput::Folder(dir) => {
                 let s = LiveFolderSource::open(dir, latency_s, stop.clone())?
-                    .keeping(p.camera.folder_keep_frames as usize);
+                    .keeping(p.camera.folder_keep_frames as usize)
+                    .checking(FrameRule::for_camera(&p.camera));
                 unreadable = Some(s.unreadable.clone());
                 (Box::new(s), 0.0)
             }

@@ -9,6 +9,7 @@
 pub mod calib;
 pub mod camera;
 pub mod detect;
+pub mod frame_file;
 pub mod saver;
 pub mod source;
 pub mod track;
@@ -50,6 +51,11 @@ pub enum VisionError {
     NotFound { path: PathBuf },
     #[error("{}: cannot read: {reason}", path.display())]
     Unreadable { path: PathBuf, reason: String },
+    /// A frame file refused before (or instead of) decoding: not a regular
+    /// file, a header that cannot be right, the wrong size or depth for
+    /// the camera.
+    #[error("{}: {message}", path.display())]
+    Frame { path: PathBuf, message: String },
     #[error("{}: no images in folder (looked for png, jpg, jpeg, bmp, tif, tiff, ppm, pgm)", path.display())]
     EmptyFolder { path: PathBuf },
     #[error("{}:{line}: {message}", path.display())]

@@ -26,6 +26,11 @@ pub trait FrameSource: Send {
     fn dropped_frames(&self) -> u64 {
         0
     }
+    /// The size of the source's frames, px, when it is known before one is
+    /// read (a folder's first file's header, a video's stream).
+    fn frame_size_px(&self) -> Option<(u32, u32)> {
+        None
+    }
     /// What frame `index` was read from, for messages (a folder's file name).
     fn frame_label(&self, _index: u64) -> Option<String> {
         None
@@ -89,23 +94,11 @@ pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>, VisionError> {
     Ok(files)
 }
 
-/// Read an image file as 8-bit BGR.
+/// Read an image file as 8-bit BGR, its header checked before it is
+/// decoded (footage read offline: any size a camera has; see
+/// [`super::frame_file::read_frame`]).
 pub fn read_image(path: &Path) -> Result<Mat, VisionError> {
-    let name = path.to_str().ok_or_else(|| VisionError::Unreadable {
-        path: path.into(),
-        reason: "path is not valid UTF-8".into(),
-    })?;
-    if !path.exists() {
-        return Err(VisionError::NotFound { path: path.into() });
-    }
-    let img = quiet_opencv(|| opencv::imgcodecs::imread(name, opencv::imgcodecs::IMREAD_COLOR))?;
-    if img.empty() {
-        return Err(VisionError::Unreadable {
-            path: path.into(),
-            reason: "not an image OpenCV can decode".into(),
-        });
-    }
-    Ok(img)
+    super::frame_file::read_frame(path, &super::frame_file::FrameRule::default())
 }
 
 /// The largest |frame time| in a timestamps CSV, s (a Unix time in seconds fits).
@@ -344,6 +337,10 @@ impl FrameSource for ImageFolderSource {
     fn nominal_period_s(&self) -> Option<f64> {
         Some(self.period_s)
     }
+    fn frame_size_px(&self) -> Option<(u32, u32)> {
+        let h = super::frame_file::read_header(self.files.first()?).ok()?;
+        Some((h.width_px, h.height_px))
+    }
     fn frame_label(&self, index: u64) -> Option<String> {
         let i = usize::try_from(index).ok()?;
         self.files.get(i).map(|f| f.display().to_string())
@@ -467,6 +464,11 @@ impl FrameSource for VideoFileSource {
     }
     fn describe(&self) -> String {
         format!("video {}", self.path.display())
+    }
+    fn frame_size_px(&self) -> Option<(u32, u32)> {
+        let w = self.cap.get(videoio::CAP_PROP_FRAME_WIDTH).ok()?;
+        let h = self.cap.get(videoio::CAP_PROP_FRAME_HEIGHT).ok()?;
+        (w >= 1.0 && h >= 1.0 && w < 1e6 && h < 1e6).then_some((w as u32, h as u32))
     }
 }
 

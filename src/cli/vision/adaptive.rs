@@ -43,6 +43,8 @@ pub fn calibrate_background(
     if !(3..=10_000).contains(&frames) {
         bail!("--frames must be in 3..=10000, got {frames}");
     }
+    // Where it goes, checked before the frames are read and learnt from.
+    BackgroundModel::check_out(out).context("--out")?;
     let p = &ctx.profile.profile;
     let mut source: Box<dyn FrameSource> = match (input, sim) {
         (Some(i), false) => open_input(i, timestamps, &p.camera)?,

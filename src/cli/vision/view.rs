@@ -8,7 +8,7 @@ use super::args::VisionArgs;
 use super::log::{CameraLog, CAMERA_LOG_COLUMNS};
 use crate::cli::report_vision::{DetectionSummary, FitSummary, FrameMs, TrackEntry, VisionReport};
 use crate::cli::Ctx;
-use anyhow::Context;
+use anyhow::{bail, Context};
 use ballstriker::model::ball::BallModel;
 use ballstriker::profile::Profile;
 use ballstriker::sim::eval::{median, percentile};
@@ -72,6 +72,24 @@ pub fn prepare_view(
         None => Calibration::from_profile(&p.camera)?,
     };
     let source = open_input(input, v.timestamps.as_deref(), &p.camera)?;
+    // A calibration made at one resolution maps no other's pixels.
+    if let (Some(name), Calibration::Camera(c), Some((fw, fh))) =
+        (&v.calib, &calib, source.frame_size_px())
+    {
+        if (c.image_width_px, c.image_height_px) != (fw, fh) {
+            let flag = if v.flag == "--input2" {
+                "--calib2"
+            } else {
+                "--calib"
+            };
+            bail!(
+                "{flag} {name}: a calibration for {}×{} images, but {} {input} has {fw}×{fh} frames",
+                c.image_width_px,
+                c.image_height_px,
+                v.flag
+            );
+        }
+    }
     let description = source.describe();
     let grant = source.camera_grant();
     // A webcam's run is logged: what it was asked and granted in the

@@ -32,7 +32,7 @@ mod wire;
 
 use self::clock::DeviceClock;
 use self::faults::{Injector, LinkCut};
-use self::wire::{log_event, reader_thread, writer_thread, Incoming, Outgoing};
+use self::wire::{log_event, reader_thread, writer_thread, EventLog, Incoming, Outgoing};
 use crate::profile::Profile;
 use crate::rig::pty::BytePort;
 use crate::rig::{AxisId, Command, ControllerKind, GainSet, Rig};
@@ -75,6 +75,9 @@ pub enum EmulatorError {
     Io(#[from] std::io::Error),
     #[error("emulator: bad option: {0}")]
     BadOption(String),
+    /// The event log could not be written (the emulator stopped on it).
+    #[error("cannot write the event log: {0}; the emulator stopped")]
+    LogWrite(String),
 }
 
 /// Fault injection and timing of the emulated link.
@@ -198,7 +201,7 @@ struct Device {
     latency: Duration,
     cut: Arc<std::sync::Mutex<LinkCut>>,
     opts: EmulatorOptions,
-    log: Option<Box<dyn Write + Send>>,
+    log: EventLog,
     stats: EmulatorStats,
     last_voltage_nonzero: bool,
     zero_after_watchdog: bool,
@@ -222,11 +225,12 @@ pub fn run(
     world: &World,
     opts: EmulatorOptions,
     port: Box<dyn BytePort>,
-    mut log: Option<Box<dyn Write + Send>>,
+    log: Option<Box<dyn Write + Send>>,
     stop: Arc<AtomicBool>,
     camera_dir: Option<&std::path::Path>,
 ) -> Result<EmulatorStats, EmulatorError> {
     opts.check()?;
+    let mut log = EventLog::new(log);
     if let Some(dir) = camera_dir {
         if !dir.is_dir() {
             return Err(EmulatorError::BadOption(format!(
@@ -342,7 +346,7 @@ pub fn run(
     let mut was_cut = false;
     let mut last_clock_log = Instant::now();
     let mut last_tick = Instant::now();
-    while !stop.load(Ordering::Relaxed) {
+    while !stop.load(Ordering::Relaxed) && d.log.error.is_none() {
         let now = Instant::now();
         let gap = now.duration_since(last_tick);
         last_tick = now;
@@ -423,6 +427,8 @@ pub fn run(
         }
         std::thread::sleep(Duration::from_micros(400));
     }
+    // Stopped by the log's failure: the port's threads stop too.
+    stop.store(true, Ordering::Relaxed);
     d.camera = None;
     while let Ok(e) = camera_log_rx.try_recv() {
         log_event(&mut d.log, e);
@@ -438,6 +444,10 @@ pub fn run(
         &mut d.log,
         json!({"t_us": d.clock.now_us(), "event": "stop", "stats": stats}),
     );
+    if let Some(e) = d.log.error.take() {
+        // The host sees the link go silent, as after a board's reset.
+        return Err(EmulatorError::LogWrite(e));
+    }
     Ok(stats)
 }
 

@@ -22,10 +22,28 @@ pub(super) struct Incoming {
     pub(super) bytes: Vec<u8>,
 }
 
-pub(super) fn log_event(log: &mut Option<Box<dyn Write + Send>>, v: serde_json::Value) {
-    if let Some(w) = log {
-        let _ = writeln!(w, "{v}");
-        let _ = w.flush();
+/// The emulator's event log (`--log`): one JSON line per event, flushed
+/// as written. The first write that fails is kept (the log is not written
+/// again) and the emulator stops on it: a log that silently lost its
+/// events would tell the test reading it that nothing happened.
+pub(super) struct EventLog {
+    w: Option<Box<dyn Write + Send>>,
+    /// Why the log could not be written, once it could not.
+    pub(super) error: Option<String>,
+}
+
+impl EventLog {
+    pub(super) fn new(w: Option<Box<dyn Write + Send>>) -> Self {
+        Self { w, error: None }
+    }
+}
+
+pub(super) fn log_event(log: &mut EventLog, v: serde_json::Value) {
+    if let Some(w) = log.w.as_mut() {
+        if let Err(e) = writeln!(w, "{v}").and_then(|()| w.flush()) {
+            log.error = Some(e.to_string());
+            log.w = None;
+        }
     }
 }
 

@@ -78,7 +78,8 @@ impl WorkerFeed {
             p.camera.latency_s,
             stop.clone(),
         )?
-        .keeping(p.camera.folder_keep_frames as usize);
+        .keeping(p.camera.folder_keep_frames as usize)
+        .checking(crate::vision::frame_file::FrameRule::for_camera(&p.camera));
         Self::adaptive(p, Box::new(source), stop)
     }
 

@@ -452,8 +452,36 @@ pub const SUMMARY_FILE: &str = "background.json";
 impl BackgroundModel {
     /// Save into `dir` (created): the level as an 8-bit BGR PNG, the noise
     /// as a 16-bit grey PNG in 1/256 grey levels, and the summary as JSON.
+    /// Check that a background can be saved into `dir` (before the frames
+    /// are read and learnt from): a folder, or a path that does not exist
+    /// yet, in a folder that does.
+    pub fn check_out(dir: &std::path::Path) -> Result<(), VisionError> {
+        let werr = |reason: String| VisionError::Write {
+            path: dir.into(),
+            reason,
+        };
+        match std::fs::symlink_metadata(dir) {
+            Ok(md) if md.is_dir() => Ok(()),
+            Ok(_) => Err(werr(
+                "already exists and is not a folder (a background is saved as a folder of files)"
+                    .into(),
+            )),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                match dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+                    Some(parent) if !parent.is_dir() => Err(werr(format!(
+                        "its folder {} does not exist",
+                        parent.display()
+                    ))),
+                    _ => Ok(()),
+                }
+            }
+            Err(e) => Err(werr(e.to_string())),
+        }
+    }
+
     pub fn save(&self, dir: &std::path::Path) -> Result<(), VisionError> {
         let werr = |path: std::path::PathBuf, reason: String| VisionError::Write { path, reason };
+        Self::check_out(dir)?;
         std::fs::create_dir_all(dir).map_err(|e| werr(dir.into(), e.to_string()))?;
         let write = |name: &str, m: &Mat| -> Result<(), VisionError> {
             let path = dir.join(name);

@@ -301,7 +301,10 @@ impl Detector {
         match self.config.roi {
             Some(r) => r.clip(w, h).ok_or_else(|| VisionError::Config {
                 field: "roi",
-                message: format!("{r:?} lies outside the {w}×{h} frame"),
+                message: format!(
+                    "the detector's region ({}×{} px at x {}, y {}) lies outside the {w}×{h} frame",
+                    r.width, r.height, r.x, r.y
+                ),
             }),
             None => Ok(full),
         }
