@@ -1305,6 +1305,61 @@ fn option_cases() -> Vec<Case> {
     ] {
         c.push(case(&args, needle));
     }
+    // Issue #28: frames, calibrations, the emulator's log, --set.
+    let huge = fixture("bad/frames_huge");
+    let grid = fixture("vision/grid");
+    let cal_1920 = fixture("bad/calib/grid_1920x1080.toml");
+    for (args, needle) in [
+        // A header claiming 30000×30000: refused from its first bytes.
+        (vec!["vision", "--input", &huge], "30000×30000"),
+        (vec!["vision", "--input", &huge], "f_00.ppm"),
+        // A calibration made at another resolution: both sizes named.
+        (
+            vec!["vision", "--input", &grid, "--calib", &cal_1920],
+            "a calibration for 1920×1080 images, but --input",
+        ),
+        (
+            vec!["vision", "--input", &grid, "--calib", &cal_1920],
+            "640×480 frames",
+        ),
+        // The emulator's log: a folder or a missing folder, before the pty is printed.
+        (
+            vec!["emulate", "--pty", "--log", "/"],
+            "--log /: is a folder",
+        ),
+        (
+            vec!["emulate", "--pty", "--log", "/no/such/folder/e.jsonl"],
+            "/no/such/folder/e.jsonl",
+        ),
+        // An uncertainty entry is a spread: its fields are set, and named.
+        (
+            vec!["--set", "uncertainty.camera2.latency_s=0.5", "status"],
+            "uncertainty.camera2.latency_s.min",
+        ),
+        (
+            vec!["--set", "uncertainty.camera2.latency_s.nope=1", "status"],
+            "no field 'nope'",
+        ),
+        (
+            vec!["--set", "uncertainty.camera2.latency_s.max=1e308", "status"],
+            "--set uncertainty.camera2.latency_s.max",
+        ),
+        (
+            vec!["--set", "uncertainty.camera2.latency_s.min=0.5", "status"],
+            "--set uncertainty.camera2.latency_s.min",
+        ),
+        (
+            vec!["--set", "uncertainty.nosuch.key.min=1", "status"],
+            "no uncertainty entry",
+        ),
+        // A --set that breaks a rule between keys is blamed, not the profile's line.
+        (
+            vec!["--set", "pan.max_voltage_v=1", "status"],
+            "--set pan.max_voltage_v: conflicts with pan.",
+        ),
+    ] {
+        c.push(case(&args, needle));
+    }
     // The emulator's options, checked before its port is opened or named.
     for (args, needle) in [
         (
@@ -1386,6 +1441,7 @@ fn the_corpus_is_refused_cleanly() {
     cases.extend(option_cases());
     cases.extend(set_cases());
     assert!(cases.len() >= 200, "{} cases", cases.len());
+    eprintln!("the bad-input corpus: {} cases", cases.len());
     let failures = run_all(tmp.path(), &cases);
     assert!(
         failures.is_empty(),
@@ -1898,6 +1954,26 @@ fn fifos_and_devices_as_input_files_are_refused_without_blocking() {
     ] {
         assert_refused_promptly(tmp.path(), &s(&args), "FIFO");
     }
+    // The emulator's log as a FIFO: its open would wait for a reader.
+    assert_refused_promptly(tmp.path(), &s(&["emulate", "--pty", "--log", &f]), "--log");
+    // A background's --out that is a FIFO or /dev/zero: refused before
+    // the frames are read, naming it.
+    for out in [f.as_str(), "/dev/zero"] {
+        assert_refused_promptly(
+            tmp.path(),
+            &s(&[
+                "calibrate",
+                "background",
+                "--input",
+                &frames,
+                "--frames",
+                "3",
+                "--out",
+                out,
+            ]),
+            out,
+        );
+    }
     // A recorded session whose data is a FIFO, or a link to /dev/zero.
     let run = step_run(tmp.path());
     for (name, make) in [
@@ -1950,4 +2026,158 @@ fn corrections_that_cannot_be_read_or_used_are_refused_and_kept() {
     assert!(!missing.exists());
     let runs = std::fs::read_dir(&logs).map_or(0, |d| d.count());
     assert_eq!(runs, 0, "no run was logged");
+}
+
+/// `calibrate background --out` that exists and is no folder: refused
+/// naming it before the frames are learnt from, and left as it was.
+#[test]
+fn a_background_out_that_exists_is_refused_before_learning() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("background.txt");
+    std::fs::write(&out, "keep").unwrap();
+    let o = out.display().to_string();
+    let grid = fixture("vision/grid");
+    assert_refused_promptly(
+        tmp.path(),
+        &s(&[
+            "calibrate",
+            "background",
+            "--input",
+            &grid,
+            "--frames",
+            "3",
+            "--out",
+            &o,
+        ]),
+        &format!("{o}: cannot write: already exists and is not a folder"),
+    );
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), "keep");
+    // A path in a folder that does not exist: named, and not created.
+    let missing = tmp.path().join("no-such-folder").join("bg");
+    let m = missing.display().to_string();
+    assert_refused_promptly(
+        tmp.path(),
+        &s(&[
+            "calibrate",
+            "background",
+            "--input",
+            &grid,
+            "--frames",
+            "3",
+            "--out",
+            &m,
+        ]),
+        "no-such-folder",
+    );
+    assert!(!tmp.path().join("no-such-folder").exists());
+}
+
+/// `emulate --log /dev/full`: the first failed write stops the emulator,
+/// which says so on stderr (naming the log) and exits 1 — never 0 with
+/// its events lost.
+#[test]
+fn emulator_log_write_failures_are_reported_with_exit_1() {
+    let tmp = tempfile::tempdir().unwrap();
+    let limit = Duration::from_secs(10);
+    let r = run_in_for(
+        tmp.path(),
+        &s(&[
+            "emulate",
+            "--pty",
+            "--log",
+            "/dev/full",
+            "--duration-s",
+            "30",
+        ]),
+        limit,
+    );
+    assert!(
+        r.code.is_some() && r.took < limit,
+        "no exit within {limit:?}"
+    );
+    assert_eq!(r.code, Some(1), "{}{}", r.stdout, r.stderr);
+    assert_eq!(r.stderr.trim_end().lines().count(), 1, "{}", r.stderr);
+    assert!(
+        r.stderr
+            .starts_with("ballstriker: emulate: --log /dev/full: cannot write the event log"),
+        "{}",
+        r.stderr
+    );
+    assert!(r.stderr.contains("No space left"), "{}", r.stderr);
+    // The pty's path was printed first (a script reads it), and nothing else.
+    assert_eq!(r.stdout.trim().lines().count(), 1, "{}", r.stdout);
+    assert!(r.stdout.starts_with("/dev/"), "{}", r.stdout);
+}
+
+/// A signal during `strike --realtime`: the rig stopped, exit 128 + N,
+/// the run's manifest `interrupted` with the signal named.
+#[test]
+fn a_signal_during_a_realtime_strike_exits_128_plus_n_and_is_recorded_as_interrupted() {
+    use std::io::Read;
+    let tmp = tempfile::tempdir().unwrap();
+    let logs = tmp.path().join("logs");
+    let corrections = tmp.path().join("c.json");
+    let mut child = Command::new(bin())
+        .args(["--realtime", "--json", "strike", "--corrections"])
+        .arg(&corrections)
+        .current_dir(tmp.path())
+        .env("BALLSTRIKER_LOGS", &logs)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Once its run folder is there the strike is running (it takes seconds
+    // of wall time at the rig's pace).
+    let t0 = Instant::now();
+    let manifest = loop {
+        let found = std::fs::read_dir(&logs).ok().and_then(|d| {
+            d.flatten()
+                .map(|e| e.path().join("manifest.json"))
+                .find(|m| m.exists())
+        });
+        if let Some(m) = found {
+            break m;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "no run folder");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: kill sends a signal to the child this test started.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let t1 = Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        if t1.elapsed() > Duration::from_secs(10) {
+            let _ = child.kill();
+            panic!("no exit within 10 s of SIGTERM");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut out = String::new();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert_eq!(status.code(), Some(128 + libc::SIGTERM), "{out}{err}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();
+    assert_eq!(m["status"], "interrupted", "{m}");
+    assert!(
+        m["reason"].as_str().unwrap_or("").contains("SIGTERM"),
+        "{m}"
+    );
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["abort_kind"], "interrupted", "{v}");
 }

@@ -655,6 +655,87 @@ mod tests {
         assert_eq!(cam.frames(), 2);
     }
 
+    /// What the strike's camera says once a file appears in its folder:
+    /// the error its thread stopped on (waiting up to 10 s for it).
+    fn camera_error_after(p: &Profile, make: impl Fn(&Path)) -> (VisionError, Duration) {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cam = LiveStrikeCamera::open(
+            p,
+            LiveInput::Folder(dir.path().into()),
+            HostClock::new(Some),
+        )
+        .unwrap();
+        cam.on_launch(&BallEvent::Launched {
+            t_s: monotonic_now_s(),
+        })
+        .unwrap();
+        make(dir.path());
+        let t0 = std::time::Instant::now();
+        let mut out = Vec::new();
+        let e = loop {
+            if let Err(e) = cam.frames_until(f64::INFINITY, &mut out) {
+                break e;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(10), "no error: {out:?}");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        // Dropping the camera joins its thread: it must not be blocked.
+        let t1 = std::time::Instant::now();
+        drop(cam);
+        (e, t1.elapsed())
+    }
+
+    #[test]
+    fn fifos_devices_and_frames_of_another_size_stop_the_camera_naming_the_file() {
+        let p = crate::profile::load("profiles/rpi-2006.toml", &[])
+            .unwrap()
+            .profile;
+        let fifo = |d: &Path| {
+            let c = std::ffi::CString::new(d.join("g0000000001.ppm").to_str().unwrap()).unwrap();
+            // SAFETY: mkfifo reads a NUL-terminated path.
+            assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0);
+        };
+        let zero = |d: &Path| {
+            std::os::unix::fs::symlink("/dev/zero", d.join("g0000000001.ppm")).unwrap();
+        };
+        let tiny = |d: &Path| {
+            let img = opencv::core::Mat::new_rows_cols_with_default(
+                1,
+                1,
+                opencv::core::CV_8UC3,
+                opencv::core::Scalar::all(250.0),
+            )
+            .unwrap();
+            let tmp = d.join(".g0000000001.ppm");
+            opencv::imgcodecs::imwrite(tmp.to_str().unwrap(), &img, &opencv::core::Vector::new())
+                .unwrap();
+            std::fs::rename(tmp, d.join("g0000000001.ppm")).unwrap();
+        };
+        let huge = |d: &Path| {
+            std::fs::write(d.join("g0000000001.ppm"), b"P6\n30000 30000\n255\n\x01").unwrap();
+        };
+        for (what, make, needle) in [
+            ("a FIFO", &fifo as &dyn Fn(&Path), "FIFO"),
+            ("a link to /dev/zero", &zero, "character device"),
+            ("a 1x1 frame", &tiny, "1×1"),
+            ("a 30000x30000 header", &huge, "30000×30000"),
+        ] {
+            let (e, drop_took) = camera_error_after(&p, make);
+            assert!(matches!(e, VisionError::Frame { .. }), "{what}: {e}");
+            let msg = e.to_string();
+            assert!(msg.contains("g0000000001.ppm"), "{what}: {msg}");
+            assert!(msg.contains(needle), "{what}: {msg}");
+            assert!(
+                !msg.contains("RectPx") && !msg.contains('\n'),
+                "{what}: {msg}"
+            );
+            assert!(
+                drop_took < Duration::from_secs(2),
+                "{what}: drop took {drop_took:?}"
+            );
+        }
+    }
+
     /// An orange ball's frames from the world's camera, written into a
     /// live folder: the fixed threshold finds none of them; with a
     /// background of the empty scene the adaptive detector finds the ball.
