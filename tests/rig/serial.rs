@@ -911,3 +911,115 @@ fn sim_strike_over_the_emulator_scores_each_strike_from_its_log() {
         "the emulator's frames are removed"
     );
 }
+
+/// A serial strike with no `--landing-m`: nobody measured the landing, so
+/// the strike does not wait for one; the report says what the camera saw
+/// (struck, or a swing it could not judge) and that the landing was not
+/// measured, with exit 0 — not "missed" and exit 1 after a 5 s wait.
+#[test]
+fn a_serial_strike_without_a_landing_says_the_landing_was_not_measured() {
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let logs = tempfile::tempdir().unwrap();
+    let emu = Emulator::with_camera(&ROOMY_WATCHDOG);
+    let cam = emu.camera.clone().unwrap();
+    let corrections = logs.path().join("corrections.json");
+    let (status, v, err) = run_status(
+        logs.path(),
+        &[
+            "--rig",
+            &emu.rig(),
+            "strike",
+            "--target-m",
+            "2.0",
+            "--camera-dir",
+            cam.to_str().unwrap(),
+            "--corrections",
+            corrections.to_str().unwrap(),
+            "--reset-corrections",
+        ],
+    );
+    assert!(v["abort_reason"].is_null(), "{v} {err}");
+    let outcome = v["outcome"].as_str().unwrap_or("");
+    assert!(
+        outcome == "struck_unmeasured" || outcome == "swung_unmeasured",
+        "{v}"
+    );
+    assert_eq!(status, 0, "{v} {err}");
+    assert!(v["landing_m"].is_null(), "{v}");
+    // No wait for a landing that cannot come: from the strike's end of
+    // contact to done within the return's own timeout.
+    let t = |name: &str| {
+        v["states"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["state"] == name)
+            .and_then(|s| s["t_s"].as_f64())
+            .unwrap_or_else(|| panic!("no {name} in {v}"))
+    };
+    assert!(t("done") - t("struck") < 2.5, "{v}");
+}
+
+/// A FIFO named like a frame appearing in a serial strike's camera folder:
+/// the camera thread does not block on it, the strike stops at zero
+/// torque naming it (bad input, exit 2) and the process exits.
+#[test]
+fn a_fifo_in_a_serial_strikes_camera_folder_stops_it_naming_the_fifo() {
+    use std::io::Read;
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let logs = tempfile::tempdir().unwrap();
+    let emu = Emulator::with_camera(&ROOMY_WATCHDOG);
+    let cam = emu.camera.clone().unwrap();
+    let corrections = logs.path().join("corrections.json");
+    let mut child = Command::new(bin())
+        .env("BALLSTRIKER_LOGS", logs.path())
+        .args(["--seed", SEED, "--world", "perturbed", "--rig", &emu.rig()])
+        .args(["strike", "--target-m", "2.0", "--camera-dir"])
+        .arg(&cam)
+        .arg("--corrections")
+        .arg(&corrections)
+        .arg("--reset-corrections")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The run folder is made once the camera and the rig are open.
+    let t0 = std::time::Instant::now();
+    while !std::fs::read_dir(logs.path())
+        .map(|d| d.flatten().any(|e| e.path().join("manifest.json").exists()))
+        .unwrap_or(false)
+    {
+        assert!(t0.elapsed() < Duration::from_secs(20), "no run folder");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let fifo = cam.join("g0000000001.ppm");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo reads a NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0);
+    let t1 = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t1.elapsed() > Duration::from_secs(15) {
+            let _ = child.kill();
+            panic!("the strike did not exit within 15 s of the FIFO");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("g0000000001.ppm") && err.contains("FIFO"),
+        "{err}"
+    );
+}
