@@ -1974,6 +1974,23 @@ fn fifos_and_devices_as_input_files_are_refused_without_blocking() {
             out,
         );
     }
+    // A background folder whose image is a FIFO, or a link to /dev/zero.
+    for (name, make) in [
+        ("bg-fifo", (|p: &Path| mkfifo(p)) as fn(&Path)),
+        ("bg-zero", |p: &Path| {
+            std::os::unix::fs::symlink("/dev/zero", p).unwrap()
+        }),
+    ] {
+        let dir = tmp.path().join(name);
+        std::fs::create_dir(&dir).unwrap();
+        make(&dir.join("background.png"));
+        let d = dir.display().to_string();
+        assert_refused_promptly(
+            tmp.path(),
+            &s(&["vision", "--input", &frames, "--background", &d]),
+            "background.png",
+        );
+    }
     // A recorded session whose data is a FIFO, or a link to /dev/zero.
     let run = step_run(tmp.path());
     for (name, make) in [

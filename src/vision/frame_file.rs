@@ -471,6 +471,12 @@ pub fn read_header(path: &Path) -> Result<FrameHeader, VisionError> {
 /// its header's size can take, pixels that decode to another size. Not an
 /// image, or pixels OpenCV cannot decode (a file cut short): `Unreadable`.
 pub fn read_frame(path: &Path, rule: &FrameRule) -> Result<Mat, VisionError> {
+    read_image_file(path, rule, opencv::imgcodecs::IMREAD_COLOR)
+}
+
+/// [`read_frame`] with OpenCV's `imdecode` flags (`IMREAD_UNCHANGED` for a
+/// 16-bit grey image a background keeps its noise in).
+pub fn read_image_file(path: &Path, rule: &FrameRule, flags: i32) -> Result<Mat, VisionError> {
     let mut file = InputFile::open(path).map_err(|e| match e {
         PathError::NotFound { .. } => VisionError::NotFound { path: path.into() },
         PathError::Io { reason, .. } => VisionError::Unreadable {
@@ -513,11 +519,8 @@ pub fn read_frame(path: &Path, rule: &FrameRule) -> Result<Mat, VisionError> {
     let buf = opencv::core::Vector::<u8>::from_slice(&bytes);
     // OpenCV's decoders (and the libraries under them) print to stderr
     // whatever their log level; those lines are taken into our message.
-    let (decoded, said) = capture_stderr(|| {
-        super::source::quiet_opencv(|| {
-            opencv::imgcodecs::imdecode(&buf, opencv::imgcodecs::IMREAD_COLOR)
-        })
-    });
+    let (decoded, said) =
+        capture_stderr(|| super::source::quiet_opencv(|| opencv::imgcodecs::imdecode(&buf, flags)));
     let said = fold_lines(&said);
     let img = decoded
         .map_err(|e| unreadable(format!("OpenCV cannot decode it: {}", opencv_reason(&e))))?;

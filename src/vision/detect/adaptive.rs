@@ -516,23 +516,14 @@ impl BackgroundModel {
         if !dir.is_dir() {
             return Err(VisionError::NotFound { path: dir.into() });
         }
+        // Through the frame reader: a FIFO or a device under the name is
+        // refused unopened, the header checked before decoding.
         let read = |name: &str, flags: i32| -> Result<Mat, VisionError> {
-            let path = dir.join(name);
-            if !path.is_file() {
-                return Err(VisionError::NotFound { path });
-            }
-            let s = path.to_str().ok_or_else(|| VisionError::Unreadable {
-                path: path.clone(),
-                reason: "path is not valid UTF-8".into(),
-            })?;
-            let m = opencv::imgcodecs::imread(s, flags)?;
-            if m.empty() {
-                return Err(VisionError::Unreadable {
-                    path,
-                    reason: "not an image OpenCV can read".into(),
-                });
-            }
-            Ok(m)
+            crate::vision::frame_file::read_image_file(
+                &dir.join(name),
+                &crate::vision::frame_file::FrameRule::default(),
+                flags,
+            )
         };
         let mean = read(BACKGROUND_IMAGE, opencv::imgcodecs::IMREAD_COLOR)?;
         let noise = read(NOISE_IMAGE, opencv::imgcodecs::IMREAD_UNCHANGED)?;
@@ -564,7 +555,7 @@ impl BackgroundModel {
                     .map(|&v| f32::from(v) / 256.0),
             );
         }
-        let frames = std::fs::read_to_string(dir.join(SUMMARY_FILE))
+        let frames = crate::inputs::read_config_file(&dir.join(SUMMARY_FILE), 1 << 20)
             .ok()
             .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
             .and_then(|v| v["frames"].as_u64())
