@@ -1023,3 +1023,67 @@ fn a_fifo_in_a_serial_strikes_camera_folder_stops_it_naming_the_fifo() {
         "{err}"
     );
 }
+
+/// SIGINT during a serial strike: the strike aborts as interrupted (the
+/// rig disarmed), the manifest says `interrupted`, the exit status is 130.
+#[test]
+fn a_signal_during_a_serial_strike_exits_128_plus_n_and_is_recorded_as_interrupted() {
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let logs = tempfile::tempdir().unwrap();
+    let emu = Emulator::with_camera(&ROOMY_WATCHDOG);
+    let cam = emu.camera.clone().unwrap();
+    let corrections = logs.path().join("corrections.json");
+    let mut child = Command::new(bin())
+        .env("BALLSTRIKER_LOGS", logs.path())
+        .args([
+            "--seed",
+            SEED,
+            "--world",
+            "perturbed",
+            "--json",
+            "--rig",
+            &emu.rig(),
+        ])
+        .args(["strike", "--target-m", "2.0", "--camera-dir"])
+        .arg(&cam)
+        .arg("--corrections")
+        .arg(&corrections)
+        .arg("--reset-corrections")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    let manifest = loop {
+        let found = std::fs::read_dir(logs.path()).ok().and_then(|d| {
+            d.flatten()
+                .map(|e| e.path().join("manifest.json"))
+                .find(|m| m.exists())
+        });
+        if let Some(m) = found {
+            break m;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "no run folder");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    // SAFETY: kill sends a signal to the child this test started.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    let t1 = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t1.elapsed() > Duration::from_secs(10) {
+            let _ = child.kill();
+            panic!("no exit within 10 s of SIGINT");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(status.code(), Some(128 + libc::SIGINT), "{stderr}");
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();
+    assert_eq!(m["status"], "interrupted", "{m}");
+    assert!(m["reason"].as_str().unwrap_or("").contains("SIGINT"), "{m}");
+}
