@@ -20,6 +20,9 @@ pub const HEAD_BYTES: u64 = 256 << 10;
 /// largest still is well inside both).
 pub const MAX_FRAME_SIDE_PX: u32 = 16_384;
 pub const MAX_FRAME_PIXELS: u64 = 64 << 20;
+/// The largest TIFF read whole to find an image directory that comes
+/// after its pixels, bytes.
+const MAX_TIFF_BYTES: u64 = 64 << 20;
 /// Bytes a frame's file may hold beyond its raw pixels (headers,
 /// metadata, a compressor's worst case).
 const SLACK_BYTES: u64 = 1 << 20;
@@ -492,7 +495,18 @@ pub fn read_image_file(path: &Path, rule: &FrameRule, flags: i32) -> Result<Mat,
     let mut bytes = Vec::new();
     file.read_head(&mut bytes, HEAD_BYTES)
         .map_err(|e| unreadable(e.reason()))?;
-    let header = match parse_header(&bytes) {
+    let mut parsed = parse_header(&bytes);
+    // A TIFF keeps its image directory where its writer put it, often
+    // after the pixels: a file of a bounded size is read whole for it.
+    if parsed.is_err()
+        && (bytes.starts_with(b"II*\0") || bytes.starts_with(b"MM\0*"))
+        && file.len_bytes() <= MAX_TIFF_BYTES
+    {
+        file.read_rest(&mut bytes, MAX_TIFF_BYTES)
+            .map_err(|e| unreadable(e.reason()))?;
+        parsed = parse_header(&bytes);
+    }
+    let header = match parsed {
         Ok(h) => h,
         Err(HeaderError::NotAnImage) => {
             return Err(unreadable(
@@ -665,6 +679,33 @@ mod tests {
         std::fs::write(&f, short).unwrap();
         let e = read_frame(&f, &FrameRule::default()).unwrap_err();
         assert!(matches!(e, VisionError::Unreadable { .. }), "{e}");
+    }
+
+    #[test]
+    fn formats_opencv_writes_are_read_back_whatever_their_layout() {
+        let dir = tempfile::tempdir().unwrap();
+        let img = opencv::core::Mat::new_rows_cols_with_default(
+            480,
+            640,
+            opencv::core::CV_8UC3,
+            opencv::core::Scalar::all(77.0),
+        )
+        .unwrap();
+        for ext in ["png", "jpg", "bmp", "tif", "ppm"] {
+            let f = dir.path().join(format!("f.{ext}"));
+            assert!(opencv::imgcodecs::imwrite(
+                f.to_str().unwrap(),
+                &img,
+                &opencv::core::Vector::new()
+            )
+            .unwrap());
+            let rule = FrameRule {
+                size_px: Some((640, 480)),
+                eight_bit: true,
+            };
+            let m = read_frame(&f, &rule).unwrap_or_else(|e| panic!("{ext}: {e}"));
+            assert_eq!((m.cols(), m.rows()), (640, 480), "{ext}");
+        }
     }
 
     #[cfg(unix)]
