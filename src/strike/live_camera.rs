@@ -698,6 +698,23 @@ mod tests {
         let zero = |d: &Path| {
             std::os::unix::fs::symlink("/dev/zero", d.join("g0000000001.ppm")).unwrap();
         };
+        let sized = |d: &Path, w: i32, h: i32| {
+            let img = opencv::core::Mat::new_rows_cols_with_default(
+                h,
+                w,
+                opencv::core::CV_8UC3,
+                opencv::core::Scalar::all(250.0),
+            )
+            .unwrap();
+            let tmp = d.join(".g0000000001.ppm");
+            opencv::imgcodecs::imwrite(tmp.to_str().unwrap(), &img, &opencv::core::Vector::new())
+                .unwrap();
+            std::fs::rename(tmp, d.join("g0000000001.ppm")).unwrap();
+        };
+        let small = |d: &Path| sized(d, 320, 240);
+        let large = |d: &Path| {
+            std::fs::write(d.join("g0000000001.ppm"), b"P6\n4000 3000\n255\n\x01").unwrap();
+        };
         let tiny = |d: &Path| {
             let img = opencv::core::Mat::new_rows_cols_with_default(
                 1,
@@ -719,6 +736,8 @@ mod tests {
             ("a link to /dev/zero", &zero, "character device"),
             ("a 1x1 frame", &tiny, "1×1"),
             ("a 30000x30000 header", &huge, "30000×30000"),
+            ("a 320x240 frame", &small, "a 320×240 frame"),
+            ("a 4000x3000 header", &large, "a 4000×3000 frame"),
         ] {
             let (e, drop_took) = camera_error_after(&p, make);
             assert!(matches!(e, VisionError::Frame { .. }), "{what}: {e}");
