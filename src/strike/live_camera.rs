@@ -22,7 +22,8 @@ use crate::rig::{BallEvent, HostClock};
 use crate::vision::calib::Calibration;
 use crate::vision::camera::{monotonic_now_s, CameraRequest};
 use crate::vision::detect::{AdaptiveConfig, BackgroundModel, Detector, DetectorConfig};
-use crate::vision::source::{read_image, CameraSource, FrameSource};
+use crate::vision::frame_file::{read_frame, FrameRule};
+use crate::vision::source::{CameraSource, FrameSource};
 use crate::vision::{Frame, VisionError};
 use crossbeam_channel::{unbounded, Receiver, Sender};
 use std::collections::{HashSet, VecDeque};
@@ -118,6 +119,8 @@ pub struct LiveFolderSource {
     /// stay in the folder (None: all).
     taken: VecDeque<PathBuf>,
     keep: Option<usize>,
+    /// What a frame must be (the camera's size, 8-bit samples).
+    rule: FrameRule,
 }
 
 impl LiveFolderSource {
@@ -146,6 +149,7 @@ impl LiveFolderSource {
             unreadable: Arc::new(AtomicU64::new(0)),
             taken: VecDeque::new(),
             keep: None,
+            rule: FrameRule::default(),
         };
         for name in s.list()? {
             s.seen.insert(name);
@@ -157,6 +161,13 @@ impl LiveFolderSource {
     /// removed once read (0: each as soon as it is read).
     pub fn keeping(mut self, frames: usize) -> Self {
         self.keep = Some(frames);
+        self
+    }
+
+    /// Hold each frame to `rule` (a live camera's: its profile's size and
+    /// 8-bit samples), checked from its file's header before it is decoded.
+    pub fn checking(mut self, rule: FrameRule) -> Self {
+        self.rule = rule;
         self
     }
 
@@ -231,10 +242,16 @@ impl FrameSource for LiveFolderSource {
                 return Ok(None);
             }
             while let Some((path, index, t_s)) = self.queue.pop_front() {
-                let read = read_image(&path);
+                // Never blocks: a FIFO or a device under a frame's name is
+                // refused unopened, a header's size checked before decoding.
+                let read = read_frame(&path, &self.rule);
                 self.took(path.clone());
                 match read {
                     Ok(image) => return Ok(Some(Frame { image, t_s, index })),
+                    // Not a frame of this camera (a FIFO, a device, the
+                    // wrong size or depth): the camera is not what the
+                    // profile says, and the strike must not run on it.
+                    Err(e @ VisionError::Frame { .. }) => return Err(e),
                     // Removed or not an image: a lost frame, not the end.
                     Err(e) => {
                         if self.unreadable.fetch_add(1, Ordering::Relaxed) == 0 {
@@ -327,7 +344,8 @@ impl LiveStrikeCamera {
         let (source, epoch_s): (Box<dyn FrameSource>, f64) = match &input {
             LiveInput::Folder(dir) => {
                 let s = LiveFolderSource::open(dir, latency_s, stop.clone())?
-                    .keeping(p.camera.folder_keep_frames as usize);
+                    .keeping(p.camera.folder_keep_frames as usize)
+                    .checking(FrameRule::for_camera(&p.camera));
                 unreadable = Some(s.unreadable.clone());
                 (Box::new(s), 0.0)
             }
@@ -635,6 +653,106 @@ mod tests {
             assert!(o.ball.is_none());
         }
         assert_eq!(cam.frames(), 2);
+    }
+
+    /// What the strike's camera says once a file appears in its folder:
+    /// the error its thread stopped on (waiting up to 10 s for it).
+    fn camera_error_after(p: &Profile, make: impl Fn(&Path)) -> (VisionError, Duration) {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cam = LiveStrikeCamera::open(
+            p,
+            LiveInput::Folder(dir.path().into()),
+            HostClock::new(Some),
+        )
+        .unwrap();
+        cam.on_launch(&BallEvent::Launched {
+            t_s: monotonic_now_s(),
+        })
+        .unwrap();
+        make(dir.path());
+        let t0 = std::time::Instant::now();
+        let mut out = Vec::new();
+        let e = loop {
+            if let Err(e) = cam.frames_until(f64::INFINITY, &mut out) {
+                break e;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(10), "no error: {out:?}");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        // Dropping the camera joins its thread: it must not be blocked.
+        let t1 = std::time::Instant::now();
+        drop(cam);
+        (e, t1.elapsed())
+    }
+
+    #[test]
+    fn fifos_devices_and_frames_of_another_size_stop_the_camera_naming_the_file() {
+        let p = crate::profile::load("profiles/rpi-2006.toml", &[])
+            .unwrap()
+            .profile;
+        let fifo = |d: &Path| {
+            let c = std::ffi::CString::new(d.join("g0000000001.ppm").to_str().unwrap()).unwrap();
+            // SAFETY: mkfifo reads a NUL-terminated path.
+            assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0);
+        };
+        let zero = |d: &Path| {
+            std::os::unix::fs::symlink("/dev/zero", d.join("g0000000001.ppm")).unwrap();
+        };
+        let sized = |d: &Path, w: i32, h: i32| {
+            let img = opencv::core::Mat::new_rows_cols_with_default(
+                h,
+                w,
+                opencv::core::CV_8UC3,
+                opencv::core::Scalar::all(250.0),
+            )
+            .unwrap();
+            let tmp = d.join(".g0000000001.ppm");
+            opencv::imgcodecs::imwrite(tmp.to_str().unwrap(), &img, &opencv::core::Vector::new())
+                .unwrap();
+            std::fs::rename(tmp, d.join("g0000000001.ppm")).unwrap();
+        };
+        let small = |d: &Path| sized(d, 320, 240);
+        let large = |d: &Path| {
+            std::fs::write(d.join("g0000000001.ppm"), b"P6\n4000 3000\n255\n\x01").unwrap();
+        };
+        let tiny = |d: &Path| {
+            let img = opencv::core::Mat::new_rows_cols_with_default(
+                1,
+                1,
+                opencv::core::CV_8UC3,
+                opencv::core::Scalar::all(250.0),
+            )
+            .unwrap();
+            let tmp = d.join(".g0000000001.ppm");
+            opencv::imgcodecs::imwrite(tmp.to_str().unwrap(), &img, &opencv::core::Vector::new())
+                .unwrap();
+            std::fs::rename(tmp, d.join("g0000000001.ppm")).unwrap();
+        };
+        let huge = |d: &Path| {
+            std::fs::write(d.join("g0000000001.ppm"), b"P6\n30000 30000\n255\n\x01").unwrap();
+        };
+        for (what, make, needle) in [
+            ("a FIFO", &fifo as &dyn Fn(&Path), "FIFO"),
+            ("a link to /dev/zero", &zero, "character device"),
+            ("a 1x1 frame", &tiny, "1×1"),
+            ("a 30000x30000 header", &huge, "30000×30000"),
+            ("a 320x240 frame", &small, "a 320×240 frame"),
+            ("a 4000x3000 header", &large, "a 4000×3000 frame"),
+        ] {
+            let (e, drop_took) = camera_error_after(&p, make);
+            assert!(matches!(e, VisionError::Frame { .. }), "{what}: {e}");
+            let msg = e.to_string();
+            assert!(msg.contains("g0000000001.ppm"), "{what}: {msg}");
+            assert!(msg.contains(needle), "{what}: {msg}");
+            assert!(
+                !msg.contains("RectPx") && !msg.contains('\n'),
+                "{what}: {msg}"
+            );
+            assert!(
+                drop_took < Duration::from_secs(2),
+                "{what}: drop took {drop_took:?}"
+            );
+        }
     }
 
     /// An orange ball's frames from the world's camera, written into a

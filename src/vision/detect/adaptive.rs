@@ -452,8 +452,36 @@ pub const SUMMARY_FILE: &str = "background.json";
 impl BackgroundModel {
     /// Save into `dir` (created): the level as an 8-bit BGR PNG, the noise
     /// as a 16-bit grey PNG in 1/256 grey levels, and the summary as JSON.
+    /// Check that a background can be saved into `dir` (before the frames
+    /// are read and learnt from): a folder, or a path that does not exist
+    /// yet, in a folder that does.
+    pub fn check_out(dir: &std::path::Path) -> Result<(), VisionError> {
+        let werr = |reason: String| VisionError::Write {
+            path: dir.into(),
+            reason,
+        };
+        match std::fs::symlink_metadata(dir) {
+            Ok(md) if md.is_dir() => Ok(()),
+            Ok(_) => Err(werr(
+                "already exists and is not a folder (a background is saved as a folder of files)"
+                    .into(),
+            )),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                match dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+                    Some(parent) if !parent.is_dir() => Err(werr(format!(
+                        "its folder {} does not exist",
+                        parent.display()
+                    ))),
+                    _ => Ok(()),
+                }
+            }
+            Err(e) => Err(werr(e.to_string())),
+        }
+    }
+
     pub fn save(&self, dir: &std::path::Path) -> Result<(), VisionError> {
         let werr = |path: std::path::PathBuf, reason: String| VisionError::Write { path, reason };
+        Self::check_out(dir)?;
         std::fs::create_dir_all(dir).map_err(|e| werr(dir.into(), e.to_string()))?;
         let write = |name: &str, m: &Mat| -> Result<(), VisionError> {
             let path = dir.join(name);
@@ -488,23 +516,14 @@ impl BackgroundModel {
         if !dir.is_dir() {
             return Err(VisionError::NotFound { path: dir.into() });
         }
+        // Through the frame reader: a FIFO or a device under the name is
+        // refused unopened, the header checked before decoding.
         let read = |name: &str, flags: i32| -> Result<Mat, VisionError> {
-            let path = dir.join(name);
-            if !path.is_file() {
-                return Err(VisionError::NotFound { path });
-            }
-            let s = path.to_str().ok_or_else(|| VisionError::Unreadable {
-                path: path.clone(),
-                reason: "path is not valid UTF-8".into(),
-            })?;
-            let m = opencv::imgcodecs::imread(s, flags)?;
-            if m.empty() {
-                return Err(VisionError::Unreadable {
-                    path,
-                    reason: "not an image OpenCV can read".into(),
-                });
-            }
-            Ok(m)
+            crate::vision::frame_file::read_image_file(
+                &dir.join(name),
+                &crate::vision::frame_file::FrameRule::default(),
+                flags,
+            )
         };
         let mean = read(BACKGROUND_IMAGE, opencv::imgcodecs::IMREAD_COLOR)?;
         let noise = read(NOISE_IMAGE, opencv::imgcodecs::IMREAD_UNCHANGED)?;
@@ -536,7 +555,7 @@ impl BackgroundModel {
                     .map(|&v| f32::from(v) / 256.0),
             );
         }
-        let frames = std::fs::read_to_string(dir.join(SUMMARY_FILE))
+        let frames = crate::inputs::read_config_file(&dir.join(SUMMARY_FILE), 1 << 20)
             .ok()
             .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
             .and_then(|v| v["frames"].as_u64())
