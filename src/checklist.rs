@@ -261,15 +261,18 @@ pub struct StepRecord {
     /// Each value's 95 % interval, where it has one.
     #[serde(default)]
     pub ci95: BTreeMap<String, [f64; 2]>,
+    /// The profile's values of the keys it saved, before it saved them.
+    #[serde(default)]
+    pub previous: BTreeMap<String, f64>,
     /// Its input keys' and written keys' values (as TOML text) when it ran.
     #[serde(default)]
     pub inputs: BTreeMap<String, String>,
     /// SHA-256 of those inputs.
     #[serde(default)]
     pub inputs_hash: String,
-    /// The run's log folder, when it has one.
+    /// The runs' log folders, where it has them (a sweep, a step, strikes).
     #[serde(default)]
-    pub run_log: Option<String>,
+    pub run_logs: Vec<String>,
 }
 
 impl StepRecord {
@@ -288,9 +291,10 @@ impl StepRecord {
             outcome,
             values: BTreeMap::new(),
             ci95: BTreeMap::new(),
+            previous: BTreeMap::new(),
             inputs_hash: hash(&inputs),
             inputs,
-            run_log: None,
+            run_logs: Vec::new(),
         }
     }
 
@@ -305,8 +309,8 @@ impl StepRecord {
         self
     }
 
-    pub fn with_run_log(mut self, dir: &Path) -> Self {
-        self.run_log = Some(dir.display().to_string());
+    pub fn with_run_log(mut self, dir: &str) -> Self {
+        self.run_logs.push(dir.to_string());
         self
     }
 }
@@ -421,6 +425,30 @@ pub fn record(profile_path: Option<&Path>, rec: StepRecord) -> Result<PathBuf, C
     all.push(rec);
     all.save(&path)?;
     Ok(path)
+}
+
+/// Add run folders to `step`'s latest record beside `profile_path`'s
+/// profile, when its latest run is ok and ran in the last `within_s`
+/// (the record a saving command has just written); false when there is
+/// none such.
+pub fn add_run_logs(
+    profile_path: Option<&Path>,
+    step: Step,
+    logs: &[String],
+    now_unix_s: f64,
+    within_s: f64,
+) -> Result<bool, ChecklistError> {
+    let path = records_path(profile_path)?;
+    let mut all = Records::load(&path)?;
+    let Some(last) = all.steps.get_mut(&step).and_then(|v| v.last_mut()) else {
+        return Ok(false);
+    };
+    if last.outcome != Outcome::Ok || now_unix_s - last.ran_at_unix_s > within_s {
+        return Ok(false);
+    }
+    last.run_logs.extend(logs.iter().cloned());
+    all.save(&path)?;
+    Ok(true)
 }
 
 /// A step's state.

@@ -270,9 +270,19 @@ fn chosen(from: Option<&str>, only: Option<&str>) -> anyhow::Result<Vec<Step>> {
     Ok(steps)
 }
 
-/// Whether a step's own command wrote its record (a saved calibration).
-fn writes_own_record(step: Step, save: bool) -> bool {
-    save && !step.writes_keys().is_empty()
+/// The run folders a step's result names (`log`, or each axis's).
+fn run_logs(json: &Value) -> Vec<String> {
+    let mut out: Vec<String> = json["log"]
+        .as_str()
+        .map(str::to_string)
+        .into_iter()
+        .collect();
+    for axis in ["pan", "tilt"] {
+        if let Some(l) = json[axis]["log"].as_str() {
+            out.push(l.to_string());
+        }
+    }
+    out
 }
 
 pub fn all(ctx: &Ctx, from: Option<&str>, only: Option<&str>, save: bool) -> CmdResult {
@@ -292,9 +302,20 @@ pub fn all(ctx: &Ctx, from: Option<&str>, only: Option<&str>, save: bool) -> Cmd
         let now = ballstriker::profile::load(&profile_arg(ctx), &[])?;
         match result {
             Ok((json, _)) => {
-                if !writes_own_record(step, save) {
-                    let rec = StepRecord::now(step, &ctx.global.rig, &now, Outcome::Ok);
-                    record(now.path.as_deref().or(ctx.profile.path.as_deref()), rec)?;
+                // A saving command wrote the step's record: it gains where
+                // its runs are; the others' records are written here.
+                let at = now.path.as_deref().or(ctx.profile.path.as_deref());
+                let logs = run_logs(&json);
+                let t = time::OffsetDateTime::now_utc().unix_timestamp_nanos() as f64 * 1e-9;
+                let amended = save
+                    && !step.writes_keys().is_empty()
+                    && ballstriker::checklist::add_run_logs(at, step, &logs, t, wall_s + 5.0)?;
+                if !amended {
+                    let mut rec = StepRecord::now(step, &ctx.global.rig, &now, Outcome::Ok);
+                    for l in &logs {
+                        rec = rec.with_run_log(l);
+                    }
+                    record(at, rec)?;
                 }
                 done.push(
                     json!({"step": step.name(), "outcome": "ok", "wall_s": wall_s, "result": json}),
@@ -344,4 +365,128 @@ pub fn all(ctx: &Ctx, from: Option<&str>, only: Option<&str>, save: bool) -> Cmd
     );
     out.status = status;
     Ok(out)
+}
+
+/// The plot each step's runs make for the report.
+fn plot_kind(step: Step) -> Option<&'static str> {
+    match step {
+        Step::FrictionPan | Step::FrictionTilt => Some("friction"),
+        Step::ControllerCheck => Some("step"),
+        Step::TestStrikes => Some("strikes"),
+        _ => None,
+    }
+}
+
+/// `calibrate report --out DIR`: `report.md` (the rig, the profile and its
+/// hash, the date, each step's state and values with their 95 % interval,
+/// the profile's value beside each) and each step's plots as PNGs.
+pub fn report(ctx: &Ctx, out: &Path) -> CmdResult {
+    use ballstriker::checklist::{key_text, status, Records};
+    use ballstriker::export::plots::export_plot;
+    use ballstriker::export::runlog::RunData;
+    if out.exists() && !out.is_dir() {
+        bail!("--out {}: not a folder", out.display());
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("--out {}", out.display()))?;
+    let rec_path = records_path(ctx.profile.path.as_deref())?;
+    let records = Records::load(&rec_path)?;
+    let now = time::OffsetDateTime::now_utc();
+    let rows = status(
+        &ctx.profile,
+        &records,
+        now.unix_timestamp_nanos() as f64 * 1e-9,
+    );
+    let doc: toml::Table = ctx.profile.text.parse().unwrap_or_default();
+    let mut md = String::new();
+    md.push_str("# Calibration report\n\n");
+    md.push_str(&format!(
+        "- Date: {}\n- Rig: {}\n- Profile: {} (SHA-256 {})\n- Records: {}\n\n",
+        now.format(&time::format_description::well_known::Rfc3339)
+            .unwrap_or_default(),
+        ctx.global.rig,
+        ctx.profile.source,
+        ctx.profile.hash_hex(),
+        rec_path.display()
+    ));
+    md.push_str("| # | step | state | last run | rig | reason |\n|---|---|---|---|---|---|\n");
+    for (i, r) in rows.iter().enumerate() {
+        let state = serde_json::to_value(&r.state)?
+            .as_str()
+            .unwrap_or("")
+            .to_string();
+        let last = records.latest(r.step);
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            i + 1,
+            r.title,
+            if state == "fresh" {
+                "fresh (pass)".to_string()
+            } else {
+                state
+            },
+            r.last_run.clone().unwrap_or_else(|| "—".into()),
+            last.map_or("—", |l| l.rig.as_str()),
+            r.reason.replace('|', "/")
+        ));
+    }
+    md.push_str("\n## Values\n\n| step | key | old | new | 95 % interval | in the profile now |\n|---|---|---|---|---|---|\n");
+    for step in Step::ALL {
+        let Some(last) = records.latest(step) else {
+            continue;
+        };
+        for (k, v) in &last.values {
+            let ci = last
+                .ci95
+                .get(k)
+                .map_or_else(|| "—".to_string(), |c| format!("{:.6} – {:.6}", c[0], c[1]));
+            let old = last
+                .previous
+                .get(k)
+                .map_or_else(|| "—".to_string(), |o| format!("{o:.6}"));
+            md.push_str(&format!(
+                "| {} | `{k}` | {old} | {v:.6} | {ci} | {} |\n",
+                step.name(),
+                key_text(&doc, k)
+            ));
+        }
+    }
+    let mut pngs = Vec::new();
+    md.push_str("\n## Plots\n\n");
+    for step in Step::ALL {
+        let (Some(last), Some(kind)) = (records.latest(step), plot_kind(step)) else {
+            continue;
+        };
+        for (j, log) in last.run_logs.iter().enumerate() {
+            let name = format!("{}-{}.png", step.name(), j + 1);
+            let file = out.join(&name);
+            let data = match RunData::load(Path::new(log)) {
+                Ok(d) => d,
+                Err(e) => {
+                    md.push_str(&format!(
+                        "- {}: the run {log} cannot be read: {e}\n",
+                        step.name()
+                    ));
+                    continue;
+                }
+            };
+            match export_plot(&data, kind, &file, (1600, 1000)) {
+                Ok(_) => {
+                    md.push_str(&format!(
+                        "![{} ({kind}, run {log})]({name})\n\n*{}: the {kind} plot of run `{log}`.*\n\n",
+                        step.title(),
+                        step.title()
+                    ));
+                    pngs.push(file.display().to_string());
+                }
+                Err(e) => md.push_str(&format!("- {}: no plot: {e}\n", step.name())),
+            }
+        }
+    }
+    let md_path = out.join("report.md");
+    ballstriker::profile::write_atomic(&md_path, &md)
+        .with_context(|| format!("writing {}", md_path.display()))?;
+    Ok(Output::new(
+        json!({"report": md_path.display().to_string(), "plots": pngs, "steps": rows}),
+        format!("wrote {} and {} plot(s)", md_path.display(), pngs.len()),
+    ))
 }

@@ -456,6 +456,12 @@ fn friction(
                 .map(|(k, v)| (k.as_str(), *v))
                 .collect::<Vec<_>>(),
         );
+        let mut rec = rec;
+        for c in &edited.changes {
+            if let Some(o) = c.old {
+                rec.previous.insert(c.key.clone(), o);
+            }
+        }
         ballstriker::checklist::record(Some(&edited.path), rec)?;
         Some(Saved {
             profile: edited.path.display().to_string(),

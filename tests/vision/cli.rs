@@ -830,6 +830,33 @@ fn calibrate_all_runs_the_checklist_and_stops_at_a_failure() {
     let (_, st, _) = run(&["calibrate", "status"]);
     let rows = st["steps"].as_array().unwrap();
     assert!(rows.iter().all(|r| r["state"] == "fresh"), "{st}");
+    // The lab book's report: every step's row, the values old beside new,
+    // and the runs' plots, each a PNG that decodes at its size.
+    let rep = tempfile::tempdir().unwrap();
+    let dir = rep.path().join("report");
+    let (code, r, err) = run(&["calibrate", "report", "--out", dir.to_str().unwrap()]);
+    assert_eq!(code, Some(0), "{r} {err}");
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    for step in [
+        "host check",
+        "camera latency",
+        "pan friction",
+        "test strikes",
+    ] {
+        assert!(md.contains(&format!("| {step} | fresh (pass)")), "{md}");
+    }
+    assert!(
+        md.contains("| latency | `camera.latency_s` | 0.030000 |"),
+        "{md}"
+    );
+    let plots = r["plots"].as_array().unwrap();
+    assert!(plots.len() >= 5, "{r}");
+    for p in plots {
+        let img = opencv::imgcodecs::imread(p.as_str().unwrap(), opencv::imgcodecs::IMREAD_COLOR)
+            .unwrap();
+        use opencv::prelude::MatTraitConst;
+        assert_eq!((img.cols(), img.rows()), (1600, 1000), "{p}");
+    }
     // A camera pointed 40 m up (the simulated world's with it): the drag
     // still fits, the latency fit does not (its value would not load), so
     // the run stops there, names it, and saves nothing of it.

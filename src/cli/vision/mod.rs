@@ -47,6 +47,13 @@ pub enum CalibrateCmd {
         #[arg(long)]
         save: bool,
     },
+    /// The report for the lab book: `report.md` (each step's state and
+    /// values with their intervals, beside the profile's) and each step's
+    /// plots as PNGs, from the records kept beside the profile.
+    Report {
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
     /// Two-point ruler: p1 is the launch point, p2 straight above it at D metres.
     Ruler {
         #[arg(long, allow_hyphen_values = true)]
@@ -315,6 +322,11 @@ fn save_profile_values(
     for (k, ci) in ci95 {
         rec = rec.with_ci95(k, *ci);
     }
+    for c in &edited.changes {
+        if let Some(o) = c.old {
+            rec.previous.insert(c.key.clone(), o);
+        }
+    }
     let records = ballstriker::checklist::record(Some(&edited.path), rec)?;
     let saved_values: serde_json::Map<String, Value> = values
         .iter()
@@ -511,6 +523,7 @@ fn calibrate_status(ctx: &Ctx) -> CmdResult {
 pub fn calibrate(ctx: &Ctx, c: &CalibrateCmd) -> CmdResult {
     match c {
         CalibrateCmd::Status => calibrate_status(ctx),
+        CalibrateCmd::Report { out } => super::checklist::report(ctx, out),
         CalibrateCmd::All { from, only, save } => {
             super::checklist::all(ctx, from.as_deref(), only.as_deref(), *save)
         }
