@@ -626,4 +626,160 @@ mod console_sessions {
         assert_eq!(app.state.strike.strikes.feedback.strikes_learned, 1);
         assert_eq!(std::fs::read_to_string(&file).unwrap(), corrupt);
     }
+
+    /// Issue #27, item 5: a console session that struck twice and swept
+    /// keeps what its Strike pane showed step by step (`strike-steps.jsonl`,
+    /// read back by the project's reader into the very records the pane
+    /// held) and its sweep's fit; its replay shows on the TestBackend, at
+    /// each step's time and not before, the strike in progress (its state
+    /// and plan), how each ended, the learned corrections, and Friction ID
+    /// with no fit mid-way through the sweep and its fit once it ended.
+    #[test]
+    fn a_console_sessions_strikes_and_sweep_replay_on_their_panes_at_their_times() {
+        use ballstriker::export::session::{recorded_sweeps, strike_steps};
+        use ballstriker::strike::sequence::StrikeState as Seq;
+        use ballstriker::tui::feeds::replay::ReplayControl;
+        use ballstriker::tui::feeds::sweep::FrictionFit;
+        let tmp = tempfile::tempdir().unwrap();
+        let logs = tmp.path().join("logs");
+        let loaded = loaded_in(tmp.path());
+        let mut s = Session::new(&loaded, &logs, 2);
+        s.strike();
+        s.strike();
+        s.sweep();
+        let dir = s.dir.clone();
+        let live = s.close();
+        let history = live.state.strike.strikes.history.clone();
+        assert_eq!(history.len(), 2);
+        // The steps read back: the records that joined the history are the
+        // pane's own, and the learned corrections are the pane's last.
+        let (steps, skipped) = strike_steps(&dir).unwrap().expect("strike steps kept");
+        assert!(skipped.is_empty(), "{skipped:?}");
+        let joined: Vec<_> = steps
+            .iter()
+            .filter(|s| s.joined)
+            .map(|s| s.record.clone())
+            .collect();
+        assert_eq!(joined, history);
+        let last = steps.last().unwrap();
+        assert_eq!(last.feedback, live.state.strike.strikes.feedback);
+        assert_eq!(
+            last.plan,
+            live.state.strike.strikes.live.as_ref().unwrap().plan
+        );
+        let m = RunData::load(&dir).unwrap().manifest;
+        assert_eq!(
+            m.extra["strike_steps"]["count"].as_u64(),
+            Some(steps.len() as u64)
+        );
+        let sweeps = recorded_sweeps(&RunData::load(&dir).unwrap()).unwrap();
+        assert_eq!(sweeps.len(), 1);
+        let fit = FrictionFit::from_json(sweeps[0].fit.as_ref().expect("the sweep's fit kept"));
+        assert_eq!(fit, live.state.friction.fit);
+
+        // The replay, seeked by its keys' actions, drawn on the TestBackend.
+        let control = ReplayControl::load(&dir).unwrap();
+        assert!(control.notes().is_empty(), "{:?}", control.notes());
+        let (req_tx, _req_rx) = unbounded();
+        let (up_tx, _up_rx) = unbounded();
+        let mut app = App::new(
+            State::new(&loaded, "replay"),
+            req_tx,
+            up_tx,
+            lqg_designer(),
+            ballstriker::tui::feeds::export::png_exporter(),
+            tmp.path().to_path_buf(),
+        )
+        .with_replay(control.clone());
+        app.apply(Action::ReplayTogglePause);
+        app.apply(Action::ReplayRestart);
+        let start = control.session_t_s();
+        let end = start + control.status().duration_s;
+        let at = |app: &mut App, t: f64| {
+            let t = t.min(end);
+            app.apply(Action::ReplayRestart);
+            app.apply(Action::ReplaySeek(t - start));
+            assert!((control.session_t_s() - t).abs() < 1e-9);
+        };
+        app.apply(Action::FocusPane(PaneId::Strike));
+        // The first strike swinging: its state and plan, nothing before.
+        let swing = steps
+            .iter()
+            .find(|s| s.state == Seq::Swinging)
+            .expect("a swing step");
+        let plan = swing.plan.expect("a swing has its plan");
+        at(&mut app, swing.t_s - 1e-3);
+        let before = app.state.strike.strikes.live.clone().map(|u| u.state);
+        assert_ne!(before, Some(Seq::Swinging));
+        at(&mut app, swing.t_s);
+        let st = &app.state.strike.strikes;
+        assert_eq!(st.live.as_ref().map(|u| u.state), Some(Seq::Swinging));
+        assert!(st.history.is_empty());
+        let pan = format!(
+            "pan {} rad/s",
+            ballstriker::tui::widgets::num(plan.pan_speed_rad_s, 3)
+        );
+        for (w, h) in [(80, 24), (120, 40), (200, 60)] {
+            let scr = screen(&app, w, h);
+            assert!(scr.contains("swinging"), "{w}x{h}\n{scr}");
+            assert!(scr.contains(&pan), "{pan} at {w}x{h}\n{scr}");
+        }
+        // Each strike's end: its outcome, the history and the corrections
+        // as the pane had them then.
+        let ends: Vec<usize> = (0..steps.len()).filter(|&i| steps[i].joined).collect();
+        for (k, &i) in ends.iter().enumerate() {
+            let step = &steps[i];
+            at(&mut app, step.t_s);
+            let st = &app.state.strike.strikes;
+            assert_eq!(st.history, history[..=k].to_vec());
+            assert_eq!(st.feedback, step.feedback);
+            let scr = screen(&app, 200, 60);
+            assert!(
+                scr.contains(&format!("({} strikes;", step.feedback.strikes_learned)),
+                "{scr}"
+            );
+            // The next strike may start at the same time: its first step
+            // is then what the pane shows.
+            if steps.get(i + 1).is_some_and(|n| n.t_s == step.t_s) {
+                continue;
+            }
+            let u = st.live.as_ref().unwrap();
+            assert!(u.finished && u.record == history[k], "{:?}", u.state);
+            let r = &history[k];
+            let outcome = match (&r.abort_reason, r.hit) {
+                (Some(a), _) => a.describe(),
+                (None, true) => format!(
+                    "landed {} m",
+                    ballstriker::tui::widgets::opt(r.landing_m, 3)
+                ),
+                (None, false) => "missed".into(),
+            };
+            assert!(scr.contains(&outcome), "{outcome}\n{scr}");
+        }
+        // Friction ID mid-way through the sweep: its points so far, no fit;
+        // once it ended, its fit.
+        app.apply(Action::FocusPane(PaneId::Friction));
+        let pts = &sweeps[0].points;
+        at(&mut app, pts[2].t_s);
+        let f = &app.state.friction;
+        assert_eq!(f.points.len(), 3);
+        assert!(f.fit.is_none());
+        let c = live
+            .state
+            .friction
+            .fit
+            .as_ref()
+            .unwrap()
+            .positive
+            .unwrap()
+            .coulomb_nm;
+        let coulomb = ballstriker::tui::widgets::num(c, 4);
+        assert!(!screen(&app, 200, 60).contains(&coulomb));
+        at(&mut app, sweeps[0].end_s().unwrap());
+        let f = &app.state.friction;
+        assert_eq!(f.points.len(), pts.len());
+        assert_eq!(f.fit, live.state.friction.fit);
+        let scr = screen(&app, 200, 60);
+        assert!(scr.contains(&coulomb), "{coulomb}\n{scr}");
+    }
 }

@@ -107,6 +107,18 @@ pub struct Replay {
     pub profile_text: String,
     /// The session's sweeps, their points timed.
     pub sweeps: Vec<super::session::RecordedSweep>,
+    /// What the Strike pane showed, step by step, in time order (`None`:
+    /// a session that kept no steps; its strikes come from `strikes.csv`).
+    pub strike_steps: Option<Vec<super::session::StrikeStep>>,
+}
+
+/// What the Strike pane showed at one point of a session.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StrikesAt {
+    /// The strikes that had joined its history, in order.
+    pub history: Vec<crate::strike::sequence::StrikeRecord>,
+    /// The strike in progress, or the last one (none before the first).
+    pub live: Option<super::session::StrikeStep>,
 }
 
 impl Replay {
@@ -202,6 +214,17 @@ impl Replay {
             profile_name: data.manifest.profile.name.clone(),
             profile_source: data.manifest.profile.source.clone(),
             profile_text: data.manifest.profile.text.clone(),
+            strike_steps: match super::session::strike_steps(&data.dir) {
+                Ok(Some((steps, skipped))) => {
+                    notes.extend(skipped);
+                    Some(steps)
+                }
+                Ok(None) => None,
+                Err(e) => {
+                    notes.push(format!("strike steps not replayed: {e}"));
+                    None
+                }
+            },
             sweeps: match super::session::recorded_sweeps(data) {
                 Ok(s) => s,
                 Err(e) => {
@@ -222,7 +245,7 @@ impl Replay {
             .rev()
             .find(|s| s.points.first().is_some_and(|p| p.t_s <= t_s))?;
         let points: Vec<_> = s.points.iter().filter(|p| p.t_s <= t_s).cloned().collect();
-        let ended = points.len() == s.points.len();
+        let ended = points.len() == s.points.len() && s.end_s().is_none_or(|e| e <= t_s);
         Some((
             super::session::RecordedSweep {
                 points,
@@ -230,6 +253,43 @@ impl Replay {
             },
             ended,
         ))
+    }
+
+    /// The fit the Friction pane showed at session time `t_s`: that of the
+    /// last sweep to have finished (`done`) by then, if it recorded one.
+    pub fn fit_at(&self, t_s: f64) -> Option<&Value> {
+        self.sweeps
+            .iter()
+            .filter(|s| s.ended == "done" && s.end_s().is_some_and(|e| e <= t_s))
+            .max_by(|a, b| {
+                a.end_s()
+                    .unwrap_or(0.0)
+                    .total_cmp(&b.end_s().unwrap_or(0.0))
+            })
+            .and_then(|s| s.fit.as_ref())
+    }
+
+    /// The Strike pane as it was at session time `t_s`: from the session's
+    /// strike steps, the strikes that had joined the history and the
+    /// newest step; from an older session's `strikes.csv`, the strikes
+    /// that had ended (their records as far as the file keeps them).
+    pub fn strikes_at(&self, t_s: f64) -> StrikesAt {
+        let Some(steps) = &self.strike_steps else {
+            return StrikesAt {
+                history: self.strikes_until(t_s),
+                live: None,
+            };
+        };
+        let n = steps.partition_point(|s| s.t_s <= t_s);
+        let shown = &steps[..n];
+        StrikesAt {
+            history: shown
+                .iter()
+                .filter(|s| s.joined)
+                .map(|s| s.record.clone())
+                .collect(),
+            live: shown.last().cloned(),
+        }
     }
 
     /// The strikes that had ended by session time `t_s`.

@@ -5,10 +5,16 @@
 //! the manifest's `extra.sweeps`. The console's run log writes them with
 //! [`TableLog`]; `export --plot strikes | friction` reads them back
 //! ([`plot_data`]), so a console session plots as the CLI's runs do.
+//! What the Strike pane showed of each strike as it went (its state, plan,
+//! outcome or abort, the learned corrections) is kept step by step in
+//! [`STRIKE_STEPS_FILE`], one JSON object a line ([`StrikeStep`]), which a
+//! replay reads back ([`strike_steps`]) to show the pane as it was.
 
 use super::runlog::RunData;
 use super::ExportError;
-use crate::strike::sequence::StrikeRecord;
+use crate::strike::sequence::{AbortReason, StrikeRecord, StrikeState};
+use crate::strike::{Corrections, SwingPlan, TiltChoice};
+use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use std::fs::File;
 use std::io::Write;
@@ -138,6 +144,159 @@ pub fn strike_records(dir: &Path) -> Result<Vec<(f64, StrikeRecord)>, ExportErro
         .collect())
 }
 
+/// What the Strike pane showed of the session's strikes, a [`StrikeStep`]
+/// a line.
+pub const STRIKE_STEPS_FILE: &str = "strike-steps.jsonl";
+
+/// One change of what the Strike pane shows of a strike: the strike's state
+/// and everything the pane draws from it, from rig time `t_s` on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StrikeStep {
+    /// Rig time from which the pane showed this (the state's entry, or the
+    /// newest sample's time for a landing typed by hand), s.
+    pub t_s: f64,
+    pub state: StrikeState,
+    /// The strike's sequence had ended.
+    pub finished: bool,
+    /// It used both simulated cameras.
+    pub two_cameras: bool,
+    /// The face angle chosen for it.
+    pub choice: TiltChoice,
+    pub plan: Option<SwingPlan>,
+    /// The strike's record as the pane had it then.
+    #[serde(with = "RecordDef")]
+    pub record: StrikeRecord,
+    /// It waited for a landing measured by hand.
+    pub awaiting_landing: bool,
+    /// With this step the strike joined the pane's history.
+    pub joined: bool,
+    /// The learned corrections the pane showed after it.
+    pub feedback: crate::strike::run::Feedback,
+}
+
+/// [`StrikeRecord`] as a strike step keeps it: every field, as it is (the
+/// abort reason with its kind and detail, the states as `[state, t_s]`).
+#[derive(Serialize, Deserialize)]
+#[serde(remote = "StrikeRecord")]
+struct RecordDef {
+    target_m: f64,
+    hit: bool,
+    landing_m: Option<f64>,
+    error_m: Option<f64>,
+    lateral_error_m: Option<f64>,
+    predicted_strike_time_s: Option<f64>,
+    planned_contact_height_m: Option<f64>,
+    contact: Option<crate::strike::contact::ObservedContact>,
+    contact_time_s: Option<f64>,
+    v0_est_mps: Option<f64>,
+    tilt_rad: f64,
+    pan_speed_rad_s: Option<f64>,
+    plan: Option<SwingPlan>,
+    plan_latency_ms: Option<f64>,
+    abort_reason: Option<AbortReason>,
+    aborted_in: Option<StrikeState>,
+    corrections: Corrections,
+    measured_offset_m: Option<f64>,
+    estimated_offset_m: Option<f64>,
+    estimated_offset_sigma_m: Option<f64>,
+    beyond_speed_fit_mps: Option<f64>,
+    rest_moved_rad: Option<f64>,
+    detections: usize,
+    detections_second: usize,
+    states: Vec<(StrikeState, f64)>,
+}
+
+/// The session's [`STRIKE_STEPS_FILE`], a step a line, each handed to the
+/// OS in one write as it comes (a session killed mid-way keeps its steps).
+#[derive(Debug)]
+pub struct StrikeStepLog {
+    path: PathBuf,
+    file: File,
+    steps: u64,
+}
+
+impl StrikeStepLog {
+    /// Create `run_dir/`[`STRIKE_STEPS_FILE`] (a new file: an existing one
+    /// is refused).
+    pub fn create(run_dir: &Path) -> Result<Self, ExportError> {
+        let path = run_dir.join(STRIKE_STEPS_FILE);
+        let file = File::options()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+            .map_err(|e| ExportError::io(&path, e))?;
+        Ok(Self {
+            path,
+            file,
+            steps: 0,
+        })
+    }
+
+    /// Steps written so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Append one step as a line.
+    pub fn step(&mut self, step: &StrikeStep) -> Result<(), ExportError> {
+        let mut line = serde_json::to_string(step).map_err(|e| ExportError::Csv {
+            file: self.path.clone(),
+            line: self.steps + 1,
+            message: e.to_string(),
+        })?;
+        line.push('\n');
+        self.file
+            .write_all(line.as_bytes())
+            .map_err(|e| ExportError::io(&self.path, e))?;
+        self.steps += 1;
+        Ok(())
+    }
+}
+
+/// A session's strike steps read back from its [`STRIKE_STEPS_FILE`], in
+/// time order (`None` without one: an older session, replayed from its
+/// `strikes.csv`), and what was skipped: a line that is not a step (e.g. a
+/// session killed while writing its last) is left out with a note naming
+/// the file and line.
+pub fn strike_steps(dir: &Path) -> Result<Option<(Vec<StrikeStep>, Vec<String>)>, ExportError> {
+    let path = dir.join(STRIKE_STEPS_FILE);
+    let bytes = match crate::inputs::read_input_bytes(&path, super::runlog::MAX_RUN_FILE_BYTES) {
+        Ok(b) => b,
+        Err(crate::inputs::PathError::NotFound { .. }) => return Ok(None),
+        Err(e) => return Err(e.into()),
+    };
+    let text = String::from_utf8_lossy(&bytes);
+    let mut steps = Vec::new();
+    let mut skipped = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str::<StrikeStep>(line) {
+            Ok(s) if s.t_s.is_finite() => steps.push(s),
+            Ok(s) => skipped.push(format!("line {}: t_s {} is not finite", i + 1, s.t_s)),
+            Err(e) => skipped.push(format!("line {}: {e}", i + 1)),
+        }
+    }
+    let mut notes = Vec::new();
+    if !skipped.is_empty() {
+        notes.push(format!(
+            "{}: {} strike step(s) skipped: {}",
+            path.display(),
+            skipped.len(),
+            skipped
+                .iter()
+                .take(3)
+                .map(String::as_str)
+                .collect::<Vec<_>>()
+                .join("; ")
+        ));
+    }
+    // Stable: steps of the same time keep their order.
+    steps.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    Ok(Some((steps, notes)))
+}
+
 /// The file of the session's `n`th sweep (from 1).
 pub fn sweep_file(n: usize) -> String {
     format!("sweep-{n}.csv")
@@ -215,13 +374,30 @@ pub fn describe_sweep(file: &str, axis: &str, ended: &str, points: usize, result
     json!({ "file": file, "axis": axis, "ended": ended, "points": points, "result": result })
 }
 
+/// The keys of a sweep's entry in `extra.sweeps` besides
+/// [`describe_sweep`]'s: the rig time it ended, and its fit as the
+/// Friction pane showed it (the console's own form, read back by the
+/// console's replay).
+pub const SWEEP_ENDED_T_KEY: &str = "ended_t_s";
+pub const SWEEP_FIT_KEY: &str = "fit";
+
 /// One of a session's sweeps read back for a replay: its axis, how it
-/// ended, and its points (each with the rig time it was measured).
+/// ended, and its points (each with the rig time it was measured); when
+/// recorded, the rig time it ended and its fit as the pane showed it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordedSweep {
     pub axis: String,
     pub ended: String,
     pub points: Vec<crate::ident::sweep::SweepPoint>,
+    pub ended_t_s: Option<f64>,
+    pub fit: Option<Value>,
+}
+
+impl RecordedSweep {
+    /// When it ended: as recorded, else at its last point.
+    pub fn end_s(&self) -> Option<f64> {
+        self.ended_t_s.or_else(|| self.points.last().map(|p| p.t_s))
+    }
 }
 
 /// A session's sweeps, as its manifest lists them (`extra.sweeps`), each
@@ -299,6 +475,11 @@ pub fn recorded_sweeps(data: &RunData) -> Result<Vec<RecordedSweep>, ExportError
             axis: text("axis"),
             ended: text("ended"),
             points,
+            ended_t_s: entry
+                .get(SWEEP_ENDED_T_KEY)
+                .and_then(Value::as_f64)
+                .filter(|t| t.is_finite()),
+            fit: entry.get(SWEEP_FIT_KEY).filter(|v| v.is_object()).cloned(),
         });
     }
     Ok(out)

@@ -18,7 +18,7 @@ pub const LEFT_TRACK_M: f64 = 0.01;
 const MAX_EXTRAPOLATION_S: f64 = 0.08;
 
 /// What the camera saw of a contact.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct ObservedContact {
     /// Camera stamp of the contact (the camera's clock), s.
     pub t_camera_s: f64,

@@ -163,7 +163,7 @@ pub struct Outcome {
 }
 
 /// A swing.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct SwingPlan {
     pub tilt_rad: f64,
     /// Pan angle when the face meets the ball, rad.
@@ -184,7 +184,7 @@ pub struct SwingPlan {
 }
 
 /// The choice of face angle for a target, made before the launch.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct TiltChoice {
     pub tilt_rad: f64,
     /// The nominal swing (the launcher's mean speed, a vertical launch).

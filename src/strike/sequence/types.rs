@@ -3,7 +3,7 @@
 use super::*;
 
 /// Where the sequence is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StrikeState {
     Idle,
@@ -42,7 +42,7 @@ impl StrikeState {
 }
 
 /// Why a strike stopped early.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case", tag = "kind", content = "detail")]
 pub enum AbortReason {
     /// The camera lost the ball (or never saw it).

@@ -45,13 +45,7 @@ impl App {
         let Some(c) = &self.replay else { return false };
         let now = c.status();
         let was = self.state.replay.replace(now.clone());
-        // The Strike pane's history as it was at this point of the session.
-        let strikes = c.strikes_now();
-        let history = &mut self.state.strike.strikes.history;
-        let strikes_changed = *history != strikes;
-        if strikes_changed {
-            *history = strikes;
-        }
+        let strikes_changed = self.show_recorded_strikes();
         // Friction ID as it was: the sweep's points so far, and its phase.
         let sweep_changed = self.show_recorded_sweep();
         if now.finished && !was.as_ref().is_some_and(|w| w.finished) {
@@ -60,17 +54,61 @@ impl App {
         strikes_changed || sweep_changed || was.as_ref() != Some(&now)
     }
 
+    /// The Strike pane as it was at the replay's position: its history,
+    /// the strike in progress or the last (its state, plan, outcome or
+    /// abort), a landing awaited, the learned corrections; true when the
+    /// pane changed.
+    fn show_recorded_strikes(&mut self) -> bool {
+        use crate::tui::feeds::strike::StrikeUpdate;
+        let Some(c) = &self.replay else { return false };
+        let (at, first_feedback) = c.strike_pane_now();
+        let st = &mut self.state.strike.strikes;
+        let before = (
+            st.history.clone(),
+            st.live.clone(),
+            st.pending_landing.clone(),
+            st.feedback,
+        );
+        st.history = at.history;
+        match &at.live {
+            Some(step) => {
+                st.live = Some(StrikeUpdate::from(step));
+                st.pending_landing = step.awaiting_landing.then(|| step.record.clone());
+                st.feedback = step.feedback;
+            }
+            None => {
+                st.live = None;
+                st.pending_landing = None;
+                if let Some(fb) = first_feedback {
+                    st.feedback = fb;
+                }
+            }
+        }
+        before
+            != (
+                st.history.clone(),
+                st.live.clone(),
+                st.pending_landing.clone(),
+                st.feedback,
+            )
+    }
+
     /// The replay's sweep at its position onto the Friction pane; true when
     /// the pane changed.
     fn show_recorded_sweep(&mut self) -> bool {
         use crate::tui::feeds::sweep::{SweepPhase, SweepStatus};
         let Some(c) = &self.replay else { return false };
+        let fit = c
+            .fit_now()
+            .and_then(|v| crate::tui::feeds::sweep::FrictionFit::from_json(&v));
         let f = &mut self.state.friction;
+        let fit_changed = f.fit != fit;
+        f.fit = fit;
         let Some((sweep, ended, total)) = c.sweep_now() else {
             let changed = !f.points.is_empty() || f.status.is_some();
             f.points.clear();
             f.status = None;
-            return changed;
+            return changed || fit_changed;
         };
         let phase = match (ended, sweep.ended.as_str()) {
             (false, _) => SweepPhase::Running,
@@ -89,7 +127,11 @@ impl App {
             },
             label: format!("recorded: {n} of {total} points"),
             breakaway_v: [None, None],
-            fit: None,
+            fit: if ended && phase == SweepPhase::Done {
+                f.fit.clone()
+            } else {
+                None
+            },
             message: None,
         };
         let changed = f.points != sweep.points || f.status.as_ref() != Some(&status);
@@ -97,7 +139,7 @@ impl App {
             f.points = sweep.points;
             f.status = Some(status);
         }
-        changed
+        changed || fit_changed
     }
 
     /// Playback keys.

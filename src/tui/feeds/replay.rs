@@ -51,6 +51,17 @@ impl ReplayStatus {
 #[derive(Debug, Clone)]
 pub struct ReplayControl(Arc<Mutex<Replay>>);
 
+/// The session time the panes are shown at: the playback's position, and
+/// at the recording's end all that the session recorded (what its panes
+/// concluded may come a few samples after the last one logged).
+fn pane_t_s(r: &Replay) -> f64 {
+    if r.position_s() >= r.end_s() {
+        f64::INFINITY
+    } else {
+        r.position_s()
+    }
+}
+
 impl ReplayControl {
     pub fn new(replay: Replay) -> Self {
         Self(Arc::new(Mutex::new(replay)))
@@ -112,7 +123,7 @@ impl ReplayControl {
     /// [`Replay::sweep_at`]) and its length in points.
     pub fn sweep_now(&self) -> Option<(crate::export::session::RecordedSweep, bool, usize)> {
         let r = self.lock();
-        let t = r.position_s();
+        let t = pane_t_s(&r);
         let (s, ended) = r.sweep_at(t)?;
         let total = r
             .sweeps
@@ -126,6 +137,31 @@ impl ReplayControl {
     pub fn strikes_now(&self) -> Vec<crate::strike::sequence::StrikeRecord> {
         let r = self.lock();
         r.strikes_until(r.position_s())
+    }
+
+    /// The Strike pane as it was at the playback's position (see
+    /// [`Replay::strikes_at`]), and the learned corrections it showed
+    /// before the session's first strike (none without strike steps).
+    pub fn strike_pane_now(
+        &self,
+    ) -> (
+        crate::export::replay::StrikesAt,
+        Option<crate::strike::run::Feedback>,
+    ) {
+        let r = self.lock();
+        let first = r
+            .strike_steps
+            .as_ref()
+            .and_then(|s| s.first())
+            .map(|s| s.feedback);
+        (r.strikes_at(pane_t_s(&r)), first)
+    }
+
+    /// The fit Friction ID showed at the playback's position (see
+    /// [`Replay::fit_at`]).
+    pub fn fit_now(&self) -> Option<serde_json::Value> {
+        let r = self.lock();
+        r.fit_at(pane_t_s(&r)).cloned()
     }
 
     /// The profile the session ran with, parsed from its manifest (None: the

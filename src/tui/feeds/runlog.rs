@@ -14,7 +14,10 @@
 use super::rig::TelemetryTap;
 use super::sweep::SweepPhase;
 use crate::export::frames::{FrameLog, FRAMES_FILE};
-use crate::export::session::{self, TableLog, STRIKES_FILE, STRIKE_COLUMNS, SWEEPS_KEY};
+use crate::export::session::{
+    self, StrikeStep, StrikeStepLog, TableLog, STRIKES_FILE, STRIKE_COLUMNS, STRIKE_STEPS_FILE,
+    SWEEPS_KEY,
+};
 use crate::export::{ExportError, ManifestInfo, RunLog, RunStatus};
 use crate::ident::record::SWEEP_COLUMNS;
 use crate::rig::{AxisId, Sample, Telemetry};
@@ -38,6 +41,9 @@ pub enum SessionRecord {
     Strike(Box<StrikeRecord>),
     /// A friction sweep that ended, as the Friction pane holds it.
     Sweep(Box<SweepRecord>),
+    /// A change of what the Strike pane shows of a strike (its time not
+    /// finite: the newest sample's), into `strike-steps.jsonl`.
+    StrikeStep(Box<StrikeStep>),
 }
 
 /// One friction sweep as the session records it.
@@ -49,6 +55,9 @@ pub struct SweepRecord {
     pub rows: Vec<[f64; 9]>,
     /// Its fit as the `friction` plot reads it (empty without one).
     pub result: Value,
+    /// Its fit as the pane shows it (`FrictionFit::to_json`; null without
+    /// one), for a replay.
+    pub fit: Value,
 }
 
 /// The CSV columns (the format replay reads back).
@@ -75,6 +84,10 @@ pub struct ConsoleLog {
     /// The sweeps recorded, as the manifest lists them.
     sweeps: Vec<Value>,
     sweeps_error: Option<String>,
+    /// What the Strike pane showed (`strike-steps.jsonl`, created with the
+    /// first step).
+    steps: Option<StrikeStepLog>,
+    steps_error: Option<String>,
 }
 
 impl ConsoleLog {
@@ -92,6 +105,8 @@ impl ConsoleLog {
             strikes_error: None,
             sweeps: Vec::new(),
             sweeps_error: None,
+            steps: None,
+            steps_error: None,
         })
     }
 
@@ -135,6 +150,40 @@ impl ConsoleLog {
         let _ = log.update_manifest();
     }
 
+    /// A change on the Strike pane: a line of `strike-steps.jsonl`.
+    fn strike_step(&mut self, step: &StrikeStep) {
+        let Some(log) = &mut self.log else { return };
+        if self.steps_error.is_some() {
+            return;
+        }
+        if self.steps.is_none() {
+            match StrikeStepLog::create(log.dir()) {
+                Ok(t) => self.steps = Some(t),
+                Err(e) => {
+                    self.steps_error = Some(e.to_string());
+                    return;
+                }
+            }
+        }
+        let Some(t) = &mut self.steps else { return };
+        let mut step = step.clone();
+        if !step.t_s.is_finite() {
+            step.t_s = self.last_t_s;
+        }
+        if let Err(e) = t.step(&step) {
+            self.steps_error = Some(e.to_string());
+            self.steps = None;
+            return;
+        }
+        log.set_extra(
+            "strike_steps",
+            json!({ "file": STRIKE_STEPS_FILE, "count": t.steps() }),
+        );
+        if step.joined {
+            let _ = log.update_manifest();
+        }
+    }
+
     /// A sweep ended: its points in `sweep-N.csv`, its fit in the manifest.
     fn sweep(&mut self, s: &SweepRecord) {
         let Some(log) = &mut self.log else { return };
@@ -154,13 +203,13 @@ impl ConsoleLog {
             SweepPhase::Failed => "failed",
             SweepPhase::Running => "running",
         };
-        self.sweeps.push(session::describe_sweep(
-            &file,
-            s.axis.name(),
-            ended,
-            s.rows.len(),
-            s.result.clone(),
-        ));
+        let mut entry =
+            session::describe_sweep(&file, s.axis.name(), ended, s.rows.len(), s.result.clone());
+        entry[session::SWEEP_ENDED_T_KEY] = json!(self.last_t_s);
+        if s.fit.is_object() {
+            entry[session::SWEEP_FIT_KEY] = s.fit.clone();
+        }
+        self.sweeps.push(entry);
         log.set_extra(SWEEPS_KEY, Value::Array(self.sweeps.clone()));
         let _ = log.update_manifest();
     }
@@ -227,6 +276,7 @@ impl TelemetryTap for ConsoleLog {
         match r {
             SessionRecord::Strike(rec) => self.strike(rec),
             SessionRecord::Sweep(s) => self.sweep(s),
+            SessionRecord::StrikeStep(s) => self.strike_step(s),
         }
     }
 
@@ -242,6 +292,7 @@ impl TelemetryTap for ConsoleLog {
             for (key, e) in [
                 ("strikes_error", &self.strikes_error),
                 ("sweeps_error", &self.sweeps_error),
+                ("strike_steps_error", &self.steps_error),
             ] {
                 if let Some(e) = e {
                     log.set_extra(key, json!(e));

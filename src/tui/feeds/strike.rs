@@ -77,6 +77,20 @@ pub struct StrikeUpdate {
     pub two_cameras: bool,
 }
 
+impl From<&crate::export::session::StrikeStep> for StrikeUpdate {
+    /// A recorded step as the pane was told it (a replay's).
+    fn from(s: &crate::export::session::StrikeStep) -> Self {
+        Self {
+            state: s.state,
+            choice: s.choice,
+            plan: s.plan,
+            record: s.record.clone(),
+            finished: s.finished,
+            two_cameras: s.two_cameras,
+        }
+    }
+}
+
 /// A strike in progress in the rig worker.
 pub struct ConsoleStrike {
     seq: Sequence,

@@ -119,6 +119,75 @@ pub struct FrictionFit {
     pub fitted: Option<Vec<bool>>,
 }
 
+impl DirectionFit {
+    fn to_json(self) -> serde_json::Value {
+        serde_json::json!({
+            "coulomb_nm": self.coulomb_nm,
+            "viscous_nm_s_per_rad": self.viscous_nm_s_per_rad,
+            "r_squared": self.r_squared,
+            "coulomb_ci95_nm": self.coulomb_ci95_nm,
+            "viscous_ci95_nm_s_per_rad": self.viscous_ci95_nm_s_per_rad,
+        })
+    }
+
+    fn from_json(v: &serde_json::Value) -> Option<Self> {
+        let f = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+        Some(Self {
+            coulomb_nm: f("coulomb_nm")?,
+            viscous_nm_s_per_rad: f("viscous_nm_s_per_rad")?,
+            r_squared: f("r_squared")?,
+            coulomb_ci95_nm: f("coulomb_ci95_nm").unwrap_or(f64::NAN),
+            viscous_ci95_nm_s_per_rad: f("viscous_ci95_nm_s_per_rad").unwrap_or(f64::NAN),
+        })
+    }
+}
+
+impl FrictionFit {
+    /// As a session's log keeps it (its sweep's entry in `extra.sweeps`).
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "axis": self.axis.name(),
+            "positive": self.positive.map(DirectionFit::to_json),
+            "negative": self.negative.map(DirectionFit::to_json),
+            "note": self.note,
+            "breakaway_v": self.breakaway_v,
+            "fitted": self.fitted,
+        })
+    }
+
+    /// Read back from [`to_json`](Self::to_json)'s form; `None` when it is
+    /// not one (no axis, or neither direction).
+    pub fn from_json(v: &serde_json::Value) -> Option<Self> {
+        let axis: AxisId = v.get("axis")?.as_str()?.parse().ok()?;
+        let dir = |k: &str| v.get(k).and_then(DirectionFit::from_json);
+        let (positive, negative) = (dir("positive"), dir("negative"));
+        if positive.is_none() && negative.is_none() {
+            return None;
+        }
+        let breakaway = |i: usize| {
+            v.get("breakaway_v")
+                .and_then(|b| b.get(i))
+                .and_then(serde_json::Value::as_f64)
+        };
+        Some(Self {
+            axis,
+            positive,
+            negative,
+            note: v
+                .get("note")
+                .and_then(serde_json::Value::as_str)
+                .map(str::to_string),
+            breakaway_v: [breakaway(0), breakaway(1)],
+            fitted: v.get("fitted").and_then(|f| {
+                f.as_array()?
+                    .iter()
+                    .map(serde_json::Value::as_bool)
+                    .collect::<Option<Vec<bool>>>()
+            }),
+        })
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SweepPhase {
     Running,

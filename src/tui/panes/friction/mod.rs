@@ -340,6 +340,7 @@ impl FrictionState {
                     phase: st.phase,
                     rows: self.rows(breakaway_v),
                     result: self.result_of(fit),
+                    fit: fit.map_or(serde_json::Value::Null, FrictionFit::to_json),
                 }),
             ))));
         }

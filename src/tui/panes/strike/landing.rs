@@ -63,6 +63,7 @@ impl StrikeState {
         }
         let mut out = vec![Effect::say(Level::Ok, msg)];
         out.extend(self.strikes.keep(r));
+        out.extend(self.step_effect(true, None));
         Ok(out)
     }
 
@@ -78,6 +79,7 @@ impl StrikeState {
             format!("strike #{n}: no landing typed; it teaches nothing"),
         )];
         out.extend(self.strikes.keep(r));
+        out.extend(self.step_effect(true, None));
         out
     }
 }

@@ -5,6 +5,7 @@
 //! correction can be kept in a file between sessions (`open_corrections`).
 
 use super::StrikeState;
+use crate::export::session::StrikeStep;
 use crate::profile::Profile;
 use crate::strike::corrections_file;
 use crate::strike::run::Feedback;
@@ -261,16 +262,44 @@ impl StrikeState {
         out
     }
 
+    /// What the pane shows of the strike now, for the session's log (its
+    /// `strike-steps.jsonl`, which a replay shows again): from rig time
+    /// `t_s` (none: the newest sample's); `joined` when the strike has
+    /// just joined the history.
+    pub(super) fn step_effect(&self, joined: bool, t_s: Option<f64>) -> Option<Effect> {
+        let u = self.strikes.live.as_ref()?;
+        let step = StrikeStep {
+            t_s: t_s.unwrap_or(f64::NAN),
+            state: u.state,
+            finished: u.finished,
+            two_cameras: u.two_cameras,
+            choice: u.choice,
+            plan: u.plan,
+            record: u.record.clone(),
+            awaiting_landing: self.strikes.pending_landing.is_some(),
+            joined,
+            feedback: self.strikes.feedback,
+        };
+        Some(Effect::Worker(Request::Record(SessionRecord::StrikeStep(
+            Box::new(step),
+        ))))
+    }
+
     /// The rig worker reports the strike.
     pub fn on_strike(&mut self, u: StrikeUpdate) -> Vec<Effect> {
         let mut out = Vec::new();
+        // The time the strike entered the state shown.
+        let t_s = u.record.states.last().map(|(_, t)| *t);
         if u.finished && u.record.awaits_typed_landing() {
             // A rig that cannot see the landing: asked for before the
             // strike is learned from and joins the history.
             let r = u.record.clone();
             self.strikes.live = Some(u);
-            return self.ask_landing(r);
+            let mut out = self.ask_landing(r);
+            out.extend(self.step_effect(false, t_s));
+            return out;
         }
+        let joined = u.finished;
         if u.finished {
             let r = &u.record;
             let text = match &r.abort_reason {
@@ -297,6 +326,7 @@ impl StrikeState {
             out.extend(self.strikes.keep(r.clone()));
         }
         self.strikes.live = Some(u);
+        out.extend(self.step_effect(joined, t_s));
         out
     }
 }
