@@ -132,6 +132,8 @@ pub enum Action {
     ApplyGains,
     Undo,
     ToggleDiff,
+    /// On a terminal too small for both: the design panel or the table.
+    ToggleDesign,
     RevertDraft,
     SaveGains,
     // ---- strike
@@ -166,7 +168,9 @@ impl Action {
                 Some(PaneId::Vision)
             }
             StartSweep | CancelSweep | SaveFriction => Some(PaneId::Friction),
-            ApplyGains | Undo | ToggleDiff | RevertDraft | SaveGains => Some(PaneId::Gains),
+            ApplyGains | Undo | ToggleDiff | ToggleDesign | RevertDraft | SaveGains => {
+                Some(PaneId::Gains)
+            }
             Launch | Strike | ToggleCameras | ResetCorrections | ClearHistory => {
                 Some(PaneId::Strike)
             }

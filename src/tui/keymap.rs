@@ -270,6 +270,11 @@ impl Default for Keymap {
             bind(&[Key::ch('u')], A::Undo, "undo the last edit or apply"),
             bind(&[Key::ch('d')], A::ToggleDiff, "diff against the profile"),
             bind(
+                &[Key::ch('v')],
+                A::ToggleDesign,
+                "design panel / table (a small terminal)",
+            ),
+            bind(
                 &[Key::ch('r')],
                 A::RevertDraft,
                 "revert the draft to the live gains",

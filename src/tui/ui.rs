@@ -397,14 +397,19 @@ fn render_help(f: &mut Frame, area: Rect, s: &State, theme: &Theme, keymap: &Key
         theme.title,
     ))];
     let n_pane = keymap.pane_help(s.pane).len();
+    // A description too long for the terminal wraps under itself.
+    let text_w = (area.width as usize).saturating_sub(4 + key_w + 4).max(12);
     for (i, (k, h)) in entries.iter().enumerate() {
         if i == n_pane {
             lines.push(Line::from(Span::styled("everywhere", theme.title)));
         }
-        lines.push(Line::from(vec![
-            Span::styled(format!("  {k:<key_w$}  "), theme.key_hint),
-            Span::styled(*h, theme.base),
-        ]));
+        for (j, part) in wrap_words(h, text_w).into_iter().enumerate() {
+            let key = if j == 0 { k.as_str() } else { "" };
+            lines.push(Line::from(vec![
+                Span::styled(format!("  {key:<key_w$}  "), theme.key_hint),
+                Span::styled(part, theme.base),
+            ]));
+        }
     }
     let w = lines
         .iter()
@@ -447,4 +452,23 @@ fn render_help(f: &mut Frame, area: Rect, s: &State, theme: &Theme, keymap: &Key
         ),
         r,
     );
+}
+
+/// `text` in lines of at most `width` columns, broken between words (a
+/// word longer than that on a line of its own).
+pub fn wrap_words(text: &str, width: usize) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut line = String::new();
+    for word in text.split(' ') {
+        let (lw, ww) = (line.chars().count(), word.chars().count());
+        if !line.is_empty() && lw + 1 + ww > width {
+            out.push(std::mem::take(&mut line));
+        }
+        if !line.is_empty() {
+            line.push(' ');
+        }
+        line.push_str(word);
+    }
+    out.push(line);
+    out
 }

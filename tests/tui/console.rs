@@ -212,7 +212,7 @@ impl SweepMachine for FakeMachine {
     }
 }
 
-fn fake_factory(n: usize) -> SweepFactory {
+pub(super) fn fake_factory(n: usize) -> SweepFactory {
     Box::new(move |plan: &SweepPlan| {
         Ok(Box::new(FakeMachine {
             axis: plan.axis,
@@ -225,8 +225,8 @@ fn fake_factory(n: usize) -> SweepFactory {
 
 // ------------------------------------------------------------------ harness
 
-struct Harness {
-    app: App,
+pub(super) struct Harness {
+    pub(super) app: App,
     worker: RigWorker,
     requests: Receiver<Request>,
     updates: Receiver<Update>,
@@ -252,7 +252,7 @@ fn recording_exporter(jobs: Arc<Mutex<Vec<ExportJob>>>) -> Exporter {
 }
 
 impl Harness {
-    fn with(factory: SweepFactory, exporter: Option<Exporter>) -> Self {
+    pub(super) fn with(factory: SweepFactory, exporter: Option<Exporter>) -> Self {
         let dir = tempfile::tempdir().unwrap();
         let loaded = loaded_in(dir.path());
         let (rig, sent, telemetry) = FakeRig::new();
@@ -285,31 +285,31 @@ impl Harness {
         h
     }
 
-    fn new() -> Self {
+    pub(super) fn new() -> Self {
         Self::with(fake_factory(6), None)
     }
 
-    fn press(&mut self, code: KeyCode) {
+    pub(super) fn press(&mut self, code: KeyCode) {
         self.app
             .handle_key(&KeyEvent::new(code, KeyModifiers::NONE));
     }
 
     /// Type keys: each character is a key press.
-    fn keys(&mut self, s: &str) {
+    pub(super) fn keys(&mut self, s: &str) {
         for c in s.chars() {
             self.press(KeyCode::Char(c));
         }
     }
 
     /// Let the worker serve requests and the rig stream once; feed the app.
-    fn pump(&mut self) {
+    pub(super) fn pump(&mut self) {
         assert!(self.worker.step(&self.requests));
         while let Ok(u) = self.updates.try_recv() {
             self.app.ingest(u);
         }
     }
 
-    fn pump_n(&mut self, n: usize) {
+    pub(super) fn pump_n(&mut self, n: usize) {
         for _ in 0..n {
             self.pump();
         }
@@ -323,11 +323,11 @@ impl Harness {
         self.sent.lock().unwrap().clear();
     }
 
-    fn render(&self, w: u16, h: u16) -> String {
+    pub(super) fn render(&self, w: u16, h: u16) -> String {
         render_state(&self.app, &self.theme, w, h)
     }
 
-    fn message(&self) -> String {
+    pub(super) fn message(&self) -> String {
         self.app
             .state
             .message
@@ -336,7 +336,7 @@ impl Harness {
             .unwrap_or_default()
     }
 
-    fn arm(&mut self) {
+    pub(super) fn arm(&mut self) {
         self.keys("A");
         self.pump();
         assert!(self.app.state.status.armed, "{}", self.message());
@@ -844,7 +844,7 @@ fn help_lists_the_focused_panes_keys() {
     assert!(h.render(120, 40).contains("pause / resume"));
 }
 
-fn feed_vision(h: &mut Harness) {
+pub(super) fn feed_vision(h: &mut Harness) {
     let mut bm = Bitmap::new(64, 48);
     for y in 10..14 {
         for x in 30..33 {

@@ -2,3 +2,4 @@
 mod console;
 mod e2e;
 mod replay;
+mod sizes;

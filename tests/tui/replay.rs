@@ -34,7 +34,7 @@ const LENGTH_S: f64 = 30.0;
 /// says where the playback is), the tilt holds 0.5 rad, the rig is armed from
 /// 5 s to 20 s; a launch at 3 s crossing at 3.6 s, a refusal at 4 s, a tilt
 /// trip at 10 s.
-fn record_session(logs: &Path) -> PathBuf {
+pub(super) fn record_session(logs: &Path) -> PathBuf {
     let mut log = RunLog::create(logs, "console", &COLUMNS, ManifestInfo::default()).unwrap();
     let n = (LENGTH_S * 100.0) as usize;
     for k in 0..=n {
@@ -82,8 +82,8 @@ fn loaded_in(dir: &Path) -> LoadedProfile {
 
 /// The console over a replay, stepped by hand: every `pump` lets the rig
 /// worker serve requests and play 0.1 s of wall time.
-struct Replayer {
-    app: App,
+pub(super) struct Replayer {
+    pub(super) app: App,
     worker: RigWorker,
     requests: Receiver<Request>,
     updates: Receiver<Update>,
@@ -94,13 +94,13 @@ struct Replayer {
 const WALL_STEP_S: f64 = 0.1;
 
 impl Replayer {
-    fn new() -> Self {
+    pub(super) fn new() -> Self {
         let dir = tempfile::tempdir().unwrap();
         let session = record_session(&dir.path().join("logs"));
         Self::of(dir, &session)
     }
 
-    fn of(dir: tempfile::TempDir, session: &Path) -> Self {
+    pub(super) fn of(dir: tempfile::TempDir, session: &Path) -> Self {
         let control = ReplayControl::load(session).unwrap();
         let rig = ReplayRig::new(control.clone(), Pace::Fixed(WALL_STEP_S));
         let name = rig.name();
@@ -128,7 +128,7 @@ impl Replayer {
         }
     }
 
-    fn pump(&mut self) {
+    pub(super) fn pump(&mut self) {
         assert!(self.worker.step(&self.requests));
         while let Ok(u) = self.updates.try_recv() {
             self.app.ingest(u);
@@ -152,18 +152,18 @@ impl Replayer {
         (pan, format!("pan {pan:.4} rad"))
     }
 
-    fn pump_n(&mut self, n: usize) {
+    pub(super) fn pump_n(&mut self, n: usize) {
         for _ in 0..n {
             self.pump();
         }
     }
 
-    fn press(&mut self, code: KeyCode) {
+    pub(super) fn press(&mut self, code: KeyCode) {
         self.app
             .handle_key(&KeyEvent::new(code, KeyModifiers::NONE));
     }
 
-    fn keys(&mut self, s: &str) {
+    pub(super) fn keys(&mut self, s: &str) {
         for c in s.chars() {
             self.press(KeyCode::Char(c));
         }
@@ -177,7 +177,7 @@ impl Replayer {
         self.app.state.replay.as_ref().unwrap().speed
     }
 
-    fn message(&self) -> String {
+    pub(super) fn message(&self) -> String {
         self.app
             .state
             .message
@@ -194,7 +194,7 @@ impl Replayer {
         (t[0] - T0, s.latest_t_s().unwrap() - T0)
     }
 
-    fn render(&self, w: u16, h: u16) -> String {
+    pub(super) fn render(&self, w: u16, h: u16) -> String {
         let mut term = Terminal::new(TestBackend::new(w, h)).unwrap();
         term.draw(|f| ui::draw(f, &self.app.state, &self.theme, &self.app.keymap))
             .unwrap();

@@ -213,7 +213,8 @@ fn render_axis(
         ),
         Span::styled(format!(" {}", mode_name(cx.modes[a])), theme.muted),
     ]);
-    let width = area.width as usize;
+    // One column short of the area: the axes side by side keep a gap.
+    let width = (area.width as usize).saturating_sub(1).max(1);
     let mut extra: Vec<Line> = Vec::new();
     for (row, style) in cursor_rows(e, a, width) {
         extra.push(Line::from(Span::styled(row, style(theme))));

@@ -210,6 +210,9 @@ pub struct GainsState {
     /// Snapshots (draft, applied) before each change, newest last.
     pub undo: Vec<(GainSet, GainSet)>,
     pub diff: bool,
+    /// On a terminal too small for the table and the design panel both,
+    /// the design panel is shown instead of the table (`v`).
+    pub design_view: bool,
     /// The draft's LQG design.
     pub design: Result<DesignSummary, DesignError>,
     /// The last rejected value and why.
@@ -244,6 +247,7 @@ impl GainsState {
             profile: gains,
             undo: Vec::new(),
             diff: false,
+            design_view: false,
             design: Err(DesignError::NotDesigned),
             rejected: None,
         }
@@ -270,6 +274,7 @@ impl GainsState {
             Action::ApplyGains => return self.apply(),
             Action::Undo => return self.undo(p, designer),
             Action::ToggleDiff => self.diff = !self.diff,
+            Action::ToggleDesign => self.design_view = !self.design_view,
             Action::RevertDraft if self.draft_pending() => {
                 self.undo.push((self.draft.clone(), self.applied.clone()));
                 self.draft = self.applied.clone();

@@ -20,21 +20,86 @@ pub fn render(f: &mut Frame, area: Rect, s: &GainsState, cx: &ViewCtx, theme: &T
         return;
     }
     let side = side_lines(s, cx, theme);
-    if area.width >= 100 {
+    // The table's rows, its header and its borders.
+    let table_h = GainField::ALL.len() as u16 + 3;
+    if area.width >= 100 && area.height >= table_h {
         let [l, r] = Layout::horizontal([Constraint::Min(60), Constraint::Length(44)]).areas(area);
         render_table(f, l, s, cx, theme, true);
+        render_design(f, r, side, "design", theme);
+        return;
+    }
+    let side_h = wrapped_rows(&side, area.width.saturating_sub(2)) + 2;
+    if area.height >= table_h + side_h {
+        let [l, r] =
+            Layout::vertical([Constraint::Length(table_h), Constraint::Min(0)]).areas(area);
+        render_table(f, l, s, cx, theme, area.width >= 64);
+        render_design(f, r, side, "design", theme);
+    } else if s.design_view {
+        // Too small for both: the design panel alone, `v` back.
+        render_design(f, area, side, "design (v: the table)", theme);
+    } else {
+        let [l, r] = Layout::vertical([Constraint::Min(0), Constraint::Length(3)]).areas(area);
+        render_table(f, l, s, cx, theme, area.width >= 64);
+        let summary = Line::from(vec![
+            if s.draft_pending() {
+                Span::styled("draft differs from live · ", theme.warn)
+            } else {
+                Span::styled("draft = live · ", theme.ok)
+            },
+            Span::styled("v shows the design panel", theme.key_hint),
+        ]);
         f.render_widget(
-            Paragraph::new(side)
-                .wrap(Wrap { trim: false })
-                .block(block(theme, "design", false)),
+            Paragraph::new(summary).block(block(theme, "design", false)),
             r,
         );
-    } else {
-        let side_h = (side.len() as u16 + 2).min(area.height / 3).max(3);
-        let [l, r] = Layout::vertical([Constraint::Min(0), Constraint::Length(side_h)]).areas(area);
-        render_table(f, l, s, cx, theme, area.width >= 64);
-        f.render_widget(Paragraph::new(side).block(block(theme, "design", false)), r);
     }
+}
+
+/// Rows `lines` take wrapped at `width` columns (a word-wrapped line may
+/// take a row more than its width alone says).
+fn wrapped_rows(lines: &[Line], width: u16) -> u16 {
+    let w = width.max(1) as usize;
+    lines
+        .iter()
+        .map(|l| match l.width() {
+            n if n <= w => 1,
+            n => n.div_ceil(w) + 1,
+        })
+        .sum::<usize>()
+        .min(u16::MAX as usize) as u16
+}
+
+/// The design panel, wrapped; when its lines do not fit, the last row says
+/// how many are not shown.
+fn render_design(f: &mut Frame, area: Rect, mut side: Vec<Line<'_>>, title: &str, theme: &Theme) {
+    let inner_h = area.height.saturating_sub(2);
+    let need = wrapped_rows(&side, area.width.saturating_sub(2));
+    if need > inner_h && inner_h > 0 {
+        // Keep whole lines that fit in all but the last row.
+        let w = area.width.saturating_sub(2);
+        let mut used = 0;
+        let mut keep = 0;
+        for l in &side {
+            let r = wrapped_rows(std::slice::from_ref(l), w);
+            if used + r > inner_h - 1 {
+                break;
+            }
+            used += r;
+            keep += 1;
+        }
+        let hidden = side.len() - keep;
+        side.truncate(keep);
+        side.push(Line::from(Span::styled(
+            format!("… {hidden} more line(s): a taller terminal shows them"),
+            theme.warn,
+        )));
+    }
+    f.render_widget(
+        Paragraph::new(side)
+            .wrap(Wrap { trim: false })
+            .block(block(theme, title, false)),
+        area,
+    );
 }
 
 fn render_table(
@@ -97,12 +162,12 @@ fn render_table(
     let mut widths = vec![
         Constraint::Length(10),
         Constraint::Length(16),
-        Constraint::Length(12),
-        Constraint::Length(12),
+        Constraint::Length(10),
+        Constraint::Length(10),
     ];
     let mut header = vec!["", "", "draft", "live"];
     if full {
-        widths.push(Constraint::Length(12));
+        widths.push(Constraint::Length(10));
         widths.push(Constraint::Min(6));
         header.extend(["profile", "unit"]);
     }

@@ -41,7 +41,7 @@ pub fn render(
         let [l, chart] =
             Layout::horizontal([Constraint::Length(left_w), Constraint::Min(0)]).areas(top);
         let [a, b] = Layout::vertical([
-            Constraint::Length(setup.len() as u16 + 2),
+            Constraint::Length(wrapped_rows(&setup, l.width.saturating_sub(2)) + 2),
             Constraint::Min(0),
         ])
         .areas(l);

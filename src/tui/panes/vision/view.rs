@@ -382,13 +382,14 @@ fn stats_lines<'a>(s: &VisionState, cx: &ViewCtx, theme: &Theme) -> Vec<Line<'a>
             let pred = BallModel::from_profile(cx.profile).predict(fit.v0_mps, zone);
             match pred {
                 Ok(p) => {
+                    // Two lines: the panel is 40 columns wide.
                     lines.push(kv(
                         &format!("zone {} m", num(zone, 3)),
-                        format!(
-                            "at {} s after launch, {} m/s",
-                            num(p.strike_time_s, 4),
-                            num(p.strike_speed_mps, 3)
-                        ),
+                        format!("{} s after launch", num(p.strike_time_s, 4)),
+                    ));
+                    lines.push(kv(
+                        "zone speed",
+                        format!("{} m/s", num(p.strike_speed_mps, 3)),
                     ));
                     lines.push(kv("apex", format!("{} m", num(p.apex_height_m, 3))));
                 }
