@@ -100,7 +100,19 @@ impl Replayer {
         Self::of(dir, &session)
     }
 
+    /// A replay of the usual session whose exports go to `exporter`.
+    pub(super) fn with_exporter(exporter: Exporter) -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let session = record_session(&dir.path().join("logs"));
+        Self::of_with(dir, &session, exporter)
+    }
+
     pub(super) fn of(dir: tempfile::TempDir, session: &Path) -> Self {
+        let exporter: Exporter = Arc::new(|job: &ExportJob| Ok(job.path.clone()));
+        Self::of_with(dir, session, exporter)
+    }
+
+    fn of_with(dir: tempfile::TempDir, session: &Path, exporter: Exporter) -> Self {
         let control = ReplayControl::load(session).unwrap();
         let rig = ReplayRig::new(control.clone(), Pace::Fixed(WALL_STEP_S));
         let name = rig.name();
@@ -108,7 +120,7 @@ impl Replayer {
         let (up_tx, up_rx) = unbounded();
         let mut worker = RigWorker::new(Box::new(rig), up_tx.clone(), ident_factory());
         worker.replay(control.clone());
-        let exporter: Exporter = Arc::new(|job: &ExportJob| Ok(job.path.clone()));
+        std::fs::create_dir_all(dir.path().join("exports")).unwrap();
         let app = App::new(
             State::new(&loaded_in(dir.path()), &name),
             req_tx,

@@ -9,11 +9,13 @@ use super::console::{feed_vision, Harness};
 use super::replay::Replayer;
 use ballstriker::tui::action::{Action, PaneId};
 use ballstriker::tui::app::App;
+use ballstriker::tui::feeds::export::{ExportFailure, ExportJob, Exporter};
 use ballstriker::tui::theme::Theme;
 use ballstriker::tui::ui;
 use crossterm::event::KeyCode;
 use ratatui::backend::TestBackend;
 use ratatui::Terminal;
+use std::sync::{Arc, Mutex};
 
 /// The sizes the issue names.
 const SIZES: [(u16, u16); 3] = [(80, 24), (120, 40), (200, 60)];
@@ -252,4 +254,124 @@ fn nothing_is_cut_on_any_replayed_pane_at_the_issues_sizes() {
     r.keys("aw");
     let faults_all = every_pane(&mut r.app, true);
     assert!(faults_all.is_empty(), "{}", faults_all.join("\n"));
+}
+
+/// A console whose exports are recorded (and written as a stub file).
+fn recording(jobs: &Arc<Mutex<Vec<ExportJob>>>) -> Exporter {
+    let jobs = jobs.clone();
+    Arc::new(move |job: &ExportJob| {
+        jobs.lock().unwrap().push(job.clone());
+        std::fs::write(&job.path, b"png").map_err(|e| ExportFailure::Render(e.to_string()))?;
+        Ok(job.path.clone())
+    })
+}
+
+/// A console the test drives: its app, and a step of its rig worker.
+trait Console {
+    fn app(&mut self) -> &mut App;
+    fn step(&mut self);
+}
+
+impl Console for Harness {
+    fn app(&mut self) -> &mut App {
+        &mut self.app
+    }
+    fn step(&mut self) {
+        self.pump();
+    }
+}
+
+impl Console for Replayer {
+    fn app(&mut self) -> &mut App {
+        &mut self.app
+    }
+    fn step(&mut self) {
+        self.pump();
+    }
+}
+
+/// Marks A and B on Encoders (the cursor back 3 samples from the newest,
+/// then 25 more), the A–B statistics shown; `e` exports. At 80×24 and
+/// 200×60 the screen shows the cursor's reading, A, B, Δt and the A–B
+/// statistics uncut; the export is of exactly A–B, and the message saying
+/// where it went is not cut either.
+fn cursor_marks_and_export(c: &mut dyn Console, jobs: &Arc<Mutex<Vec<ExportJob>>>, label: &str) {
+    use crossterm::event::{KeyEvent, KeyModifiers};
+    let press = |c: &mut dyn Console, code: KeyCode| {
+        c.app().handle_key(&KeyEvent::new(code, KeyModifiers::NONE));
+    };
+    c.app().apply(Action::FocusPane(PaneId::Encoders));
+    for _ in 0..3 {
+        press(c, KeyCode::Left);
+    }
+    press(c, KeyCode::Char('b'));
+    for _ in 0..25 {
+        press(c, KeyCode::Left);
+    }
+    press(c, KeyCode::Char('a'));
+    let cur = c.app().state.encoders.cursor.expect("a cursor");
+    let (a, b) = (cur.a_s.unwrap(), cur.b_s.unwrap());
+    assert!((b - a - 0.25).abs() < 1e-6, "{label}: {cur:?}");
+    if !c.app().state.encoders.stats_shown {
+        press(c, KeyCode::Char('w'));
+    }
+    let check = |app: &App, needles: &[&str]| {
+        for (w, h) in [(80, 24), (200, 60)] {
+            let g = cells(app, w, h);
+            let screen = text(&g);
+            for needle in needles {
+                assert!(
+                    screen.contains(needle),
+                    "{label} {w}x{h}: {needle}\n{screen}"
+                );
+            }
+            let cuts = cut_rows(&g);
+            assert!(cuts.is_empty(), "{label} {w}x{h}: {cuts:#?}\n{screen}");
+        }
+    };
+    check(
+        c.app(),
+        &["cursor ", "A ", "B ", "Δt 0.250 s", "stats A–B", "p-p"],
+    );
+    let before = jobs.lock().unwrap().len();
+    press(c, KeyCode::Char('e'));
+    // The export runs on a thread of its own: its answer comes back
+    // through the console's updates.
+    for _ in 0..500 {
+        if c.app().state.exports_pending == 0 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+        c.step();
+    }
+    assert_eq!(
+        c.app().state.exports_pending,
+        0,
+        "{label}: the export never ended"
+    );
+    let job = jobs.lock().unwrap()[before].clone();
+    let (t, _) = c.app().state.encoders.series.columns(a, b);
+    assert_eq!(job.columns[0].1, t, "{label}: exactly the rows from A to B");
+    let name = job.path.file_name().unwrap().to_string_lossy().to_string();
+    check(c.app(), &["exported ", &name]);
+}
+
+/// Issue #27: the cursor, the A/B marks and `e` at 80×24 and 200×60, live
+/// (paused) and in a replay, on the TestBackend.
+#[test]
+fn cursor_marks_and_export_work_at_80x24_and_200x60_live_and_in_replay() {
+    let jobs = Arc::new(Mutex::new(Vec::new()));
+    let mut h = Harness::with(super::console::fake_factory(3), Some(recording(&jobs)));
+    h.arm();
+    h.pump_n(20);
+    h.keys("t");
+    h.pump_n(30);
+    h.keys("p");
+    cursor_marks_and_export(&mut h, &jobs, "live");
+
+    let jobs = Arc::new(Mutex::new(Vec::new()));
+    let mut r = Replayer::with_exporter(recording(&jobs));
+    r.pump_n(30);
+    r.keys("P");
+    cursor_marks_and_export(&mut r, &jobs, "replay");
 }
