@@ -636,7 +636,7 @@ mod console_sessions {
     /// with no fit mid-way through the sweep and its fit once it ended.
     #[test]
     fn a_console_sessions_strikes_and_sweep_replay_on_their_panes_at_their_times() {
-        use ballstriker::export::session::{recorded_sweeps, strike_steps};
+        use ballstriker::export::session::{recorded_sweeps, strike_steps, STRIKE_STEPS_FILE};
         use ballstriker::strike::sequence::StrikeState as Seq;
         use ballstriker::tui::feeds::replay::ReplayControl;
         use ballstriker::tui::feeds::sweep::FrictionFit;
@@ -653,7 +653,8 @@ mod console_sessions {
         assert_eq!(history.len(), 2);
         // The steps read back: the records that joined the history are the
         // pane's own, and the learned corrections are the pane's last.
-        let (steps, skipped) = strike_steps(&dir).unwrap().expect("strike steps kept");
+        let read = strike_steps(&dir).unwrap().expect("strike steps kept");
+        let (steps, skipped) = (read.steps, read.skipped);
         assert!(skipped.is_empty(), "{skipped:?}");
         let joined: Vec<_> = steps
             .iter()
@@ -671,6 +672,21 @@ mod console_sessions {
         assert_eq!(
             m.extra["strike_steps"]["count"].as_u64(),
             Some(steps.len() as u64)
+        );
+        // A session killed while writing a step: that line is skipped and
+        // named, the others read as before (on a copy of the folder).
+        let killed = tmp.path().join("killed");
+        std::fs::create_dir_all(&killed).unwrap();
+        let text = std::fs::read_to_string(dir.join(STRIKE_STEPS_FILE)).unwrap();
+        let partial = &text.lines().last().unwrap()[..40];
+        std::fs::write(killed.join(STRIKE_STEPS_FILE), format!("{text}{partial}")).unwrap();
+        let back = strike_steps(&killed).unwrap().unwrap();
+        assert_eq!(back.steps, steps);
+        assert_eq!(back.skipped.len(), 1, "{:?}", back.skipped);
+        assert!(
+            back.skipped[0].contains(&format!("line {}", steps.len() + 1)),
+            "{:?}",
+            back.skipped
         );
         let sweeps = recorded_sweeps(&RunData::load(&dir).unwrap()).unwrap();
         assert_eq!(sweeps.len(), 1);

@@ -215,9 +215,9 @@ impl Replay {
             profile_source: data.manifest.profile.source.clone(),
             profile_text: data.manifest.profile.text.clone(),
             strike_steps: match super::session::strike_steps(&data.dir) {
-                Ok(Some((steps, skipped))) => {
-                    notes.extend(skipped);
-                    Some(steps)
+                Ok(Some(read)) => {
+                    notes.extend(read.skipped);
+                    Some(read.steps)
                 }
                 Ok(None) => None,
                 Err(e) => {

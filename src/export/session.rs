@@ -253,12 +253,19 @@ impl StrikeStepLog {
     }
 }
 
+/// A session's strike steps as read back, and the notes on lines skipped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StrikeSteps {
+    pub steps: Vec<StrikeStep>,
+    pub skipped: Vec<String>,
+}
+
 /// A session's strike steps read back from its [`STRIKE_STEPS_FILE`], in
 /// time order (`None` without one: an older session, replayed from its
 /// `strikes.csv`), and what was skipped: a line that is not a step (e.g. a
 /// session killed while writing its last) is left out with a note naming
 /// the file and line.
-pub fn strike_steps(dir: &Path) -> Result<Option<(Vec<StrikeStep>, Vec<String>)>, ExportError> {
+pub fn strike_steps(dir: &Path) -> Result<Option<StrikeSteps>, ExportError> {
     let path = dir.join(STRIKE_STEPS_FILE);
     let bytes = match crate::inputs::read_input_bytes(&path, super::runlog::MAX_RUN_FILE_BYTES) {
         Ok(b) => b,
@@ -294,7 +301,10 @@ pub fn strike_steps(dir: &Path) -> Result<Option<(Vec<StrikeStep>, Vec<String>)>
     }
     // Stable: steps of the same time keep their order.
     steps.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
-    Ok(Some((steps, notes)))
+    Ok(Some(StrikeSteps {
+        steps,
+        skipped: notes,
+    }))
 }
 
 /// The file of the session's `n`th sweep (from 1).
