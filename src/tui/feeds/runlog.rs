@@ -8,8 +8,10 @@
 //! records whatever the screen is doing; what the panes conclude comes to
 //! it as [`SessionRecord`]s: each strike as it joins the Strike pane's
 //! history (`strikes.csv`) and each friction sweep that ends (`sweep-N.csv`,
-//! its fit in the manifest's `extra.sweeps`), as `export::session` lays
-//! them out for `export --plot strikes | friction`.
+//! its fit in the manifest's `extra.sweeps`, with its end time and the fit
+//! as the pane showed it), as `export::session` lays them out for `export
+//! --plot strikes | friction`; and every change of what the Strike pane
+//! shows of a strike (`strike-steps.jsonl`), which a replay shows again.
 
 use super::rig::TelemetryTap;
 use super::sweep::SweepPhase;
