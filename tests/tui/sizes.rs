@@ -173,7 +173,12 @@ fn every_pane(app: &mut App, replay: bool) -> Vec<String> {
         app.state.help = false;
     }
     app.apply(Action::FocusPane(PaneId::Gains));
-    app.apply(Action::ToggleDesign);
+    // `v`, live and in a replay (it drives nothing).
+    app.handle_key(&crossterm::event::KeyEvent::new(
+        KeyCode::Char('v'),
+        crossterm::event::KeyModifiers::NONE,
+    ));
+    assert!(app.state.gains.design_view, "{mode}: v");
     out.extend(faults(app, &format!("{mode} Gains, v"), &DESIGN_SHOWN));
     app.apply(Action::ToggleDiff);
     out.extend(faults(
