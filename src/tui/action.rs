@@ -104,6 +104,10 @@ pub enum Action {
     ToggleController,
     /// Stop driving the shown axis (zero torque, stays armed).
     IdleAxis,
+    /// Hold the shown axis at 0 rad: a freely turning axis a sweep left
+    /// many turns out is taken as its nearest equivalent angle (the loop
+    /// re-references it by whole turns), so it stays within its limits.
+    HomeAxis,
     /// Move the time cursor by this many samples (paused or replay).
     CursorStep(i32),
     /// Move the time cursor by this fraction of the window.
@@ -162,8 +166,10 @@ impl Action {
         use Action::*;
         match self {
             TogglePause | ZoomIn | ZoomOut | ToggleAutoscale | ToggleAxis | BeginSetPoint
-            | Step(_) | StepSizeUp | StepSizeDown | ToggleController | IdleAxis | CursorStep(_)
-            | CursorJump(_) | MarkA | MarkB | ClearMarks | ToggleStats => Some(PaneId::Encoders),
+            | Step(_) | StepSizeUp | StepSizeDown | ToggleController | IdleAxis | HomeAxis
+            | CursorStep(_) | CursorJump(_) | MarkA | MarkB | ClearMarks | ToggleStats => {
+                Some(PaneId::Encoders)
+            }
             RelearnBackground | CalibrateLatency | CalibrateDrag | SaveCalibration => {
                 Some(PaneId::Vision)
             }
@@ -190,6 +196,7 @@ impl Action {
                 | Action::Step(_)
                 | Action::ToggleController
                 | Action::IdleAxis
+                | Action::HomeAxis
                 | Action::StartSweep
                 | Action::CalibrateLatency
                 | Action::CalibrateDrag

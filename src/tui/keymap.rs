@@ -185,6 +185,11 @@ impl Default for Keymap {
             ),
             bind(&[Key::ch('i')], A::IdleAxis, "idle the axis (zero torque)"),
             bind(
+                &[Key::ch('h')],
+                A::HomeAxis,
+                "home the axis: hold it at 0 rad, within one turn (after a sweep)",
+            ),
+            bind(
                 &[Key::code(KeyCode::Left)],
                 A::CursorStep(-1),
                 "paused or replay: time cursor back one sample",

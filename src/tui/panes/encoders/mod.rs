@@ -285,6 +285,25 @@ impl EncodersState {
                     Effect::Rig(Command::Idle { axis }),
                 ];
             }
+            Action::HomeAxis => {
+                if !armed {
+                    return vec![Effect::say(Level::Warn, "arm the rig first (A)")];
+                }
+                let axis = self.axis;
+                return vec![
+                    Effect::say(
+                        Level::Info,
+                        format!(
+                            "{}: home, held at 0 rad (a freely turning axis is taken as its nearest equivalent angle)",
+                            axis.name()
+                        ),
+                    ),
+                    Effect::Rig(Command::SetPoint {
+                        axis,
+                        position_rad: 0.0,
+                    }),
+                ];
+            }
             _ => {}
         }
         Vec::new()

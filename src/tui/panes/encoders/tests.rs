@@ -185,3 +185,15 @@ fn the_charts_draw_what_ratatuis_chart_draws() {
     }
     assert_eq!(compared, WINDOWS_S.len() * 6);
 }
+
+#[test]
+fn home_holds_the_axis_at_zero_when_armed_and_says_why_not_when_not() {
+    let mut e = EncodersState::default();
+    let fx = e.update(&Action::HomeAxis, true);
+    assert!(fx.contains(&Effect::Rig(Command::SetPoint {
+        axis: AxisId::Pan,
+        position_rad: 0.0
+    })));
+    let fx = e.update(&Action::HomeAxis, false);
+    assert!(fx.iter().all(|f| !matches!(f, Effect::Rig(_))), "{fx:?}");
+}
