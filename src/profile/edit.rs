@@ -271,7 +271,9 @@ impl ProfileEdit {
                     .as_float()
                     .or_else(|| old.as_integer().map(|i| i as f64));
                 let mut decor = old.decor().clone();
-                if let Some(c) = &comment {
+                // Only a changed value says where it came from now; one
+                // written back unchanged keeps its comment.
+                if let (Some(c), false) = (&comment, was == Some(value)) {
                     decor.set_suffix(c.as_str());
                 }
                 let mut new = toml_edit::Value::from(value);

@@ -645,7 +645,14 @@ fn gains_save_writes_the_profile_after_confirmation() {
     assert!(h.message().contains("saved"), "{}", h.message());
     let text = std::fs::read_to_string(&path).unwrap();
     assert!(text.contains("kp_nm_per_rad = 12.0"), "{text}");
-    assert!(text.contains("# [report] kp2"), "comments kept");
+    // The changed value says where it came from now; the others keep theirs.
+    let kp = text
+        .lines()
+        .find(|l| l.starts_with("kp_nm_per_rad = 12.0"))
+        .unwrap();
+    assert!(kp.contains("# [measured] gains set in the console"), "{kp}");
+    assert!(!text.contains("# [report] kp2"), "{text}");
+    assert!(text.contains("# [report] ki2"), "comments kept");
     let reloaded = profile::load(path.to_str().unwrap(), &[]).unwrap();
     assert_eq!(reloaded.profile.control.pid_tilt.kp_nm_per_rad, 12.0);
     assert!(h.app.state.gains.diff_rows().is_empty());
@@ -1116,6 +1123,23 @@ fn worker_stops_the_sweep_on_estop() {
         "{}",
         h.message()
     );
+    // It says how to recover, in words.
+    assert!(
+        h.message()
+            .contains("R clears, A arms; the axis was driven too fast"),
+        "{}",
+        h.message()
+    );
+    h.telemetry
+        .send(Telemetry::Trip(Trip {
+            reason: TripReason::PositionLimit,
+            axis: Some(AxisId::Pan),
+            t_s: 2.0,
+            value: 148.7,
+        }))
+        .unwrap();
+    h.pump();
+    assert!(h.message().contains("h on Encoders"), "{}", h.message());
 }
 
 /// The built-in copy is never edited: the first save makes the rig's own

@@ -17,6 +17,24 @@ fn trip_text(t: &Trip) -> String {
     format!("{}{axis} at t={:.3} s", t.reason.describe(), t.t_s)
 }
 
+/// How to recover from a trip, in words.
+fn recovery(t: &Trip) -> &'static str {
+    use crate::rig::TripReason as R;
+    match t.reason {
+        R::EStop => "R clears the latch, then A arms",
+        R::PositionLimit => {
+            "R clears, A arms, then h on Encoders holds the axis within its limits (a freely turning axis is taken as its nearest equivalent angle)"
+        }
+        R::VelocityLimit => "R clears, A arms; the axis was driven too fast: a smaller step or gain",
+        R::FollowingError => {
+            "R clears, A arms; the axis could not follow its reference: check the gains (Gains) or the load"
+        }
+        R::Watchdog => {
+            "R clears, A arms; the host went silent (a stall or a lost link): the status bar shows the link"
+        }
+    }
+}
+
 impl App {
     /// Apply one report from the rig worker or a job.
     pub fn ingest(&mut self, u: Update) {
@@ -64,7 +82,10 @@ impl App {
             Update::Trip(t) => {
                 s.status.latched = Some(t);
                 s.status.armed = false;
-                s.say(Level::Error, format!("TRIP: {} (R clears)", trip_text(&t)));
+                s.say(
+                    Level::Error,
+                    format!("TRIP: {}: {}", trip_text(&t), recovery(&t)),
+                );
             }
             Update::Ball(b) => {
                 let recorded = self.replay.is_some();
