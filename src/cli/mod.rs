@@ -193,7 +193,14 @@ fn finish(json: bool, result: CmdResult) -> i32 {
             let msg = format!("{e:#}").replace(['\n', '\r'], " ");
             // One readable line, however long the input the message echoes.
             eprintln!("ballstriker: {}", ballstriker::inputs::clip_to(&msg, 1000));
-            2
+            // A run whose link failed ran and failed: 1, not bad input.
+            if e.chain()
+                .any(|c| c.downcast_ref::<ballstriker::rig::LinkFailure>().is_some())
+            {
+                1
+            } else {
+                2
+            }
         }
     }
 }
@@ -359,6 +366,8 @@ pub fn open_serial(
         .parse()
         .map_err(|e| anyhow::anyhow!("--rig serial:{spec}: {e}"))?;
     let mut rig = SerialRig::open(&s, std::time::Duration::from_secs(3))
+        .map_err(|e| anyhow::anyhow!("--rig serial:{spec}: {e}"))?;
+    rig.check_profile(profile)
         .map_err(|e| anyhow::anyhow!("--rig serial:{spec}: {e}"))?;
     rig.load_designs(profile)
         .map_err(|e| anyhow::anyhow!("--rig serial:{spec}: loading the controllers: {e}"))?;

@@ -184,8 +184,6 @@ pub enum RigRefusal {
     LqgDesignFailed(String),
     #[error("trajectory: no device time yet (no telemetry)")]
     NoDeviceTime,
-    #[error("no answer from the rig to {what} after {attempts} tries")]
-    NoAnswer { what: &'static str, attempts: u32 },
     #[error("the rig speaks protocol {device_min}..{device_max}, this host {host}")]
     VersionMismatch {
         device_min: u8,
@@ -243,25 +241,37 @@ impl From<Refusal> for RigRefusal {
 }
 
 /// What happened to a serial rig's link.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LinkEvent {
-    /// No frame from the device for `silent_s` (detected `silent_s` after
-    /// the last one arrived); the device's watchdog disarms it.
-    Lost { silent_s: f64 },
+    /// No usable telemetry from the device for `silent_s` (detected
+    /// `silent_s` after the last batch arrived); `seen` is what arrived
+    /// meanwhile. The device's watchdog disarms it.
+    Lost {
+        silent_s: f64,
+        #[serde(default)]
+        seen: LinkSeen,
+    },
     /// Frames arrive again; the rig stays disarmed until re-armed.
     Restored { down_s: f64 },
     /// The port itself failed and was reopened.
     Reopened,
+    /// The board sent a frame the host does not believe (a field out of
+    /// range, NaN, an encoder jump, a frame it cannot read): the host
+    /// dropped it and disarmed the rig.
+    Untrusted { what: String },
+    /// A command went unanswered (no Ack or Refusal) through every re-send.
+    NoAnswer { what: String, attempts: u32 },
 }
 
 impl LinkEvent {
     pub fn describe(&self) -> String {
         match self {
-            LinkEvent::Lost { silent_s } => {
+            LinkEvent::Lost { silent_s, seen } => {
                 format!(
-                    "link lost: no frame from the rig for {:.0} ms",
-                    silent_s * 1e3
+                    "link lost: no usable telemetry from the rig for {:.0} ms; seen: {}",
+                    silent_s * 1e3,
+                    seen.describe()
                 )
             }
             LinkEvent::Restored { down_s } => format!(
@@ -269,8 +279,90 @@ impl LinkEvent {
                 down_s
             ),
             LinkEvent::Reopened => "serial port reopened".into(),
+            LinkEvent::Untrusted { what } => {
+                format!("the rig sent what the host does not believe, so it disarmed the rig: {what}")
+            }
+            LinkEvent::NoAnswer { what, attempts } => format!(
+                "link failure: no answer (Ack or Refusal) from the rig to {what} after {attempts} tries"
+            ),
         }
     }
+
+    /// The link failed (lost, untrusted or unanswered): a run on it has
+    /// failed, whatever happens next.
+    pub fn is_failure(&self) -> bool {
+        matches!(
+            self,
+            LinkEvent::Lost { .. } | LinkEvent::Untrusted { .. } | LinkEvent::NoAnswer { .. }
+        )
+    }
+}
+
+/// What came from the port while no usable telemetry did: the diagnosis a
+/// lost link or an unanswered Hello names.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum LinkSeen {
+    /// Not a byte.
+    #[default]
+    Silence,
+    /// The port failed, or its other end closed.
+    PortClosed { error: String },
+    /// Bytes, but not one frame delimiter (0x00) among them.
+    EndlessFrame { bytes: u64 },
+    /// Frames that failed their CRC, and nothing else.
+    BadCrc { frames: u64, bytes: u64 },
+    /// Bytes that made no valid frame: bad stuffing, lengths, CRCs.
+    Garbage {
+        bytes: u64,
+        crc_errors: u64,
+        framing_errors: u64,
+        oversize: u64,
+        baud: u32,
+    },
+    /// Intact frames, but no telemetry the host could use (only Acks,
+    /// Refusals or Faults, or telemetry it did not believe).
+    NoTelemetry { frames: u64, untrusted: u64 },
+}
+
+impl LinkSeen {
+    pub fn describe(&self) -> String {
+        match self {
+            LinkSeen::Silence => "silence, not a byte".into(),
+            LinkSeen::PortClosed { error } => format!("the port closed ({error})"),
+            LinkSeen::EndlessFrame { bytes } => format!(
+                "an endless half frame: {bytes} bytes with no frame delimiter (0x00): not this protocol, or a wrong baud rate"
+            ),
+            LinkSeen::BadCrc { frames, bytes } => format!(
+                "bad CRC: {frames} frames ({bytes} bytes) failed their CRC: line noise or a wrong baud rate"
+            ),
+            LinkSeen::Garbage {
+                bytes,
+                crc_errors,
+                framing_errors,
+                oversize,
+                baud,
+            } => format!(
+                "garbage: {bytes} bytes that made no valid frame ({crc_errors} bad CRC, {framing_errors} bad framing, {oversize} oversize): a wrong baud rate? (this host runs the port at {baud} baud)"
+            ),
+            LinkSeen::NoTelemetry { frames, untrusted } => format!(
+                "{frames} intact frames but no telemetry the host could use ({untrusted} refused as implausible or unreadable)"
+            ),
+        }
+    }
+}
+
+/// A run on a serial rig failed because its link did: lost, unanswered, or
+/// the board sent what the host does not believe. Not a refusal and not
+/// bad input: the binary exits 1.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{} ({:.3} s into the run)", .event.describe(), .run_s)]
+pub struct LinkFailure {
+    pub event: LinkEvent,
+    /// Seconds of the run (its phase) done when the failure arrived.
+    pub run_s: f64,
+    /// The link's counters then.
+    pub link: Option<LinkHealth>,
 }
 
 /// A serial link's counters and clock sync, for status bars and reports.
@@ -344,6 +436,17 @@ pub enum RigError {
     Refused(String),
     #[error("rig: {0}")]
     Other(String),
+    /// A serial rig answered with something the host does not believe
+    /// (its HelloAck, checked against the protocol and the profile).
+    #[error("{0}")]
+    Untrusted(String),
+    /// A serial rig gave no usable answer to Hello: `seen` is what came.
+    #[error("{path}: no usable answer from a rig within {timeout_s:.1} s: {}{}", .seen.describe(), if matches!(.seen, LinkSeen::Silence) { " (is the device or `ballstriker emulate` running?)" } else { "" })]
+    NoRig {
+        path: String,
+        timeout_s: f64,
+        seen: LinkSeen,
+    },
 }
 
 /// The e-stop's own path into a rig's loop: a latch flag the loop (or the

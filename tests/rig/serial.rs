@@ -799,7 +799,7 @@ fn after_a_cut_the_link_returns_and_the_rig_stays_disarmed_until_re_armed() {
     while started.elapsed() < Duration::from_secs(10) {
         for t in rig.run_for(0.05).unwrap() {
             match t {
-                Telemetry::Link(LinkEvent::Lost { silent_s }) => lost = Some(silent_s),
+                Telemetry::Link(LinkEvent::Lost { silent_s, .. }) => lost = Some(silent_s),
                 Telemetry::Link(LinkEvent::Restored { down_s }) => restored = Some(down_s),
                 Telemetry::Samples(s) if lost.is_none() => {
                     armed_before_cut |= s.iter().any(|x| x.armed)

@@ -794,7 +794,7 @@ mod strike {
         let now = rig.now_s();
         let cmds = d
             .seq
-            .on_telemetry(&Telemetry::Link(LinkEvent::Lost { silent_s: 0.05 }), now);
+            .on_telemetry(&Telemetry::Link(LinkEvent::Lost { silent_s: 0.05, seen: Default::default() }), now);
         assert_eq!(cmds, vec![Command::Disarm]);
         for c in cmds {
             rig.send(c).unwrap();

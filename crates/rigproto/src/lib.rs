@@ -14,6 +14,7 @@
 //! - [`frame`]: header, CRC-16/IBM-3740, COBS stuffing and the 0x00 delimiter;
 //! - [`decoder`]: a streaming decoder with fixed memory, link counters and
 //!   sequence-gap tracking;
+//! - [`check`]: what a host believes of a board's HelloAck and telemetry;
 //! - [`clock`]: device-to-host clock offset and drift from one-way timestamps.
 //!
 //! The byte-level specification, from which firmware can be written without
@@ -22,12 +23,14 @@
 #![no_std]
 #![forbid(unsafe_code)]
 
+pub mod check;
 pub mod clock;
 pub mod decoder;
 pub mod frame;
 pub mod message;
 pub mod wire;
 
+pub use check::{check_hello_ack, Implausible, Rule, TelemetryChecker};
 pub use clock::{ClockEstimate, ClockSync, DefaultClockSync};
 pub use decoder::{FrameDecoder, LinkCounters, LinkDecoder, Received, SeqEvent, SequenceTracker};
 pub use frame::{

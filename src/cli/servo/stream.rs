@@ -10,7 +10,7 @@ use crate::cli::report::RunFiles;
 use anyhow::{bail, Context};
 use ballstriker::export::runlog::{RunLog, RunStatus};
 use ballstriker::export::telemetry::{TelemetryLog, TELEMETRY_FILE};
-use ballstriker::rig::{AxisId, Command, Rig, Sample, Telemetry, Trip};
+use ballstriker::rig::{AxisId, Command, LinkFailure, Rig, Sample, Telemetry, Trip};
 use ballstriker::sim::rig::samples;
 use serde_json::{json, Value};
 use std::fs::File;
@@ -81,18 +81,32 @@ pub fn run_phase(
         let tel = rig.run_for(chunk)?;
         left -= chunk;
         let mut refused = None;
+        let mut failed = None;
         for t in &tel {
             match t {
                 Telemetry::Refused { reason } => {
                     refused.get_or_insert_with(|| reason.clone());
                 }
                 Telemetry::Trip(tr) => trips.push(*tr),
+                Telemetry::Link(e) if e.is_failure() => {
+                    failed.get_or_insert_with(|| e.clone());
+                }
                 _ => {}
             }
         }
         batch.clear();
         batch.extend(samples(&tel).copied());
         on(Batch::Run(&batch))?;
+        // A failed link comes first: what the rig refused after it (a set
+        // point once the host disarmed it) follows from it.
+        if let Some(event) = failed {
+            return Err(LinkFailure {
+                event,
+                run_s: duration_s - left,
+                link: rig.health().link,
+            }
+            .into());
+        }
         if let Some(reason) = refused {
             bail!("the rig refused: {reason}");
         }
@@ -359,10 +373,35 @@ impl RunStream {
     }
 
     /// A phase ended with `e`: a signal's interruption is finalised as
-    /// interrupted and reported with the signal's exit status; any other
-    /// error is recorded as the run's failure and returned.
+    /// interrupted and reported with the signal's exit status; a failed
+    /// link as failed, reported with exit status 1 (the run failed: the
+    /// rig refused nothing, the input was fine); any other error is
+    /// recorded as the run's failure and returned.
     pub fn stopped(self, e: anyhow::Error) -> CmdResult {
         let mut log = self.log;
+        if let Some(f) = e.downcast_ref::<LinkFailure>() {
+            let reason = f.to_string();
+            let result = json!({
+                "ok": false,
+                "failed": reason,
+                "rows": log.rows(),
+                "telemetry_rows": self.raw.rows(),
+                "link": f.link,
+                "last_torque_nm": self.last.map(|s| s.torque_nm),
+                "last_armed": self.last.map(|s| s.armed),
+            });
+            log.set_result(result.clone());
+            let dir = log.finish(RunStatus::Failed {
+                reason: reason.clone(),
+            })?;
+            let mut result = result;
+            result["log"] = json!(dir.display().to_string());
+            let out = Output::new(
+                result,
+                format!("{}: failed: {reason}; log {}", self.kind, dir.display()),
+            );
+            return Ok(out.failed());
+        }
         let Some(int) = e.downcast_ref::<Interrupted>() else {
             let _ = log.finish(RunStatus::Failed {
                 reason: format!("{e:#}"),

@@ -404,6 +404,13 @@ impl Sweep {
                     self.cancel(&format!("the rig refused a command: {reason}"))
                 }
             }
+            Telemetry::Link(e) if e.is_failure() => {
+                if matches!(self.phase, Phase::Done | Phase::Aborted | Phase::NotStarted) {
+                    Vec::new()
+                } else {
+                    self.cancel(&e.describe())
+                }
+            }
             _ => Vec::new(),
         }
     }

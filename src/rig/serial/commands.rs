@@ -6,7 +6,7 @@ use super::{
     LinkThread, Outstanding, ACK_TIMEOUT_S, FOLLOW_LEAD_S, MAX_ATTEMPTS, SEGMENT_LOOKAHEAD_S,
 };
 use crate::rig::link::{axis_to_proto, controller_to_proto, trajectory_segments, us_from_s};
-use crate::rig::{AxisId, Command, RigRefusal, Telemetry};
+use crate::rig::{AxisId, Command, LinkEvent, RigRefusal, Telemetry};
 use rigproto as proto;
 use std::collections::VecDeque;
 use std::sync::atomic::Ordering;
@@ -167,12 +167,11 @@ impl LinkThread {
             if o.attempts >= MAX_ATTEMPTS {
                 let what = o.what;
                 self.outstanding = None;
-                self.emit(Telemetry::Refused {
-                    reason: RigRefusal::NoAnswer {
-                        what,
-                        attempts: MAX_ATTEMPTS,
-                    },
-                });
+                // Not a refusal: the link failed to carry it.
+                self.emit(Telemetry::Link(LinkEvent::NoAnswer {
+                    what: what.to_string(),
+                    attempts: MAX_ATTEMPTS,
+                }));
                 return;
             }
             let (msg, attempts, what) = (o.msg, o.attempts, o.what);

@@ -39,6 +39,52 @@ impl LinkThread {
         out
     }
 
+    /// A HelloAck: believed only if sane (`rigproto::check`); the session's
+    /// limits and telemetry checks come from it. A refused one is said
+    /// once, and the host goes on waiting (a later HelloAck may be sane).
+    fn accept_hello_ack(&mut self, a: &proto::HelloAck) -> bool {
+        let refused = if a.version == 0 {
+            Some(
+                RigRefusal::VersionMismatch {
+                    device_min: a.device_min_version,
+                    device_max: a.device_max_version,
+                    host: proto::PROTOCOL_VERSION,
+                }
+                .to_string(),
+            )
+        } else {
+            proto::check_hello_ack(a, proto::PROTOCOL_VERSION, proto::PROTOCOL_VERSION)
+                .err()
+                .map(|e| format!("the rig's {e}"))
+        };
+        if let Some(why) = refused {
+            let first = self
+                .shared
+                .lock()
+                .map(|mut s| s.hello_refused.replace(why.clone()).is_none())
+                .unwrap_or(false);
+            self.info = None;
+            self.checker = None;
+            if first {
+                self.untrusted(why);
+            }
+            return false;
+        }
+        self.info = Some(DeviceInfo {
+            rad_per_count: a
+                .axes
+                .map(|l| std::f64::consts::TAU / f64::from(l.counts_per_rev)),
+            torque_per_volt: a.axes.map(|l| f64::from(l.torque_per_volt_nm_per_v)),
+            servo_period_us: a.servo_period_us,
+        });
+        self.checker = Some(proto::TelemetryChecker::new(a));
+        if let Ok(mut s) = self.shared.lock() {
+            s.device = Some(*a);
+        }
+        self.link.up = true;
+        true
+    }
+
     pub(super) fn on_frame(
         &mut self,
         r: proto::Received,
@@ -48,8 +94,30 @@ impl LinkThread {
     ) {
         use proto::Message as M;
         self.link.frames_received += 1;
-        self.last_rx = Some(at);
-        if let Some(since) = self.lost_since.take() {
+        // Only a HelloAck or telemetry the host believes keeps the link up:
+        // a board that answers commands but sends no usable data has lost
+        // its link as surely as a silent one.
+        let usable = match &r.message {
+            M::HelloAck(a) => self.accept_hello_ack(a),
+            M::Telemetry(b) => match self.checker.as_mut().map(|c| c.check_batch(b)) {
+                Some(Ok(())) => true,
+                Some(Err(e)) => {
+                    self.rx_since.frames += 1;
+                    self.untrusted(format!("{e} (batch seq {})", r.header.seq));
+                    return;
+                }
+                None => false,
+            },
+            _ => false,
+        };
+        if !usable {
+            self.rx_since.frames += 1;
+        } else {
+            self.rx_since = super::RxSince::default();
+            self.last_rx = Some(at);
+        }
+        if let (true, Some(since)) = (usable, self.lost_since) {
+            self.lost_since = None;
             self.link.up = true;
             let down_s = at.duration_since(since).as_secs_f64();
             self.emit(Telemetry::Link(LinkEvent::Restored { down_s }));
@@ -65,33 +133,7 @@ impl LinkThread {
             self.queue_command(Command::Disarm);
         }
         match r.message {
-            M::HelloAck(a) => {
-                if a.version == 0 {
-                    self.emit(Telemetry::Refused {
-                        reason: RigRefusal::VersionMismatch {
-                            device_min: a.device_min_version,
-                            device_max: a.device_max_version,
-                            host: proto::PROTOCOL_VERSION,
-                        },
-                    });
-                    return;
-                }
-                self.info = Some(DeviceInfo {
-                    rad_per_count: a
-                        .axes
-                        .map(|l| std::f64::consts::TAU / (l.counts_per_rev.max(1) as f64)),
-                    torque_per_volt: a.axes.map(|l| {
-                        let k = l.torque_per_volt_nm_per_v as f64;
-                        if k.is_finite() && k > 0.0 {
-                            k
-                        } else {
-                            1.0
-                        }
-                    }),
-                    servo_period_us: a.servo_period_us,
-                });
-                self.link.up = true;
-            }
+            M::HelloAck(_) => {}
             M::Ack(a) => {
                 if a.acked_type == proto::MessageKind::Heartbeat.code() {
                     if let Some(k) = self.echoes.iter().position(|(s, _)| *s == a.acked_seq) {

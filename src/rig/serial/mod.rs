@@ -20,9 +20,12 @@
 mod commands;
 mod frames;
 mod session;
+mod validate;
+
+pub use validate::check_against_profile;
 
 use super::pty::{BytePort, FdPort, SerialPortIo};
-use super::{Command, Health, LinkHealth, Rig, RigError, Telemetry};
+use super::{Command, Health, LinkHealth, LinkSeen, Rig, RigError, Telemetry};
 use crossbeam_channel::{bounded, Receiver, Sender, TrySendError};
 use rigproto as proto;
 use std::collections::VecDeque;
@@ -126,6 +129,29 @@ struct Shared {
     health: Health,
     /// The link's latest estimate of the device clock (none before a fit).
     clock: Option<proto::ClockEstimate>,
+    /// The HelloAck the host accepted (the session's limits).
+    device: Option<proto::HelloAck>,
+    /// Why the host refused the device's HelloAck, if it did.
+    hello_refused: Option<String>,
+    /// What came from the port since the last usable telemetry.
+    seen: LinkSeen,
+}
+
+/// What came from the port since the last usable frame (a HelloAck or a
+/// telemetry batch the host believed): what a lost link or an unanswered
+/// Hello is diagnosed from.
+#[derive(Debug, Clone, Copy, Default)]
+struct RxSince {
+    bytes: u64,
+    /// Frame delimiters (0x00) among them.
+    delimiters: u64,
+    crc_errors: u64,
+    framing_errors: u64,
+    oversize: u64,
+    /// Intact frames (other than usable telemetry) and unreadable ones.
+    frames: u64,
+    /// Frames refused as unreadable or implausible.
+    untrusted: u64,
 }
 
 struct LinkThread {
@@ -156,6 +182,14 @@ struct LinkThread {
     last_sample_us: Option<(u64, Instant)>,
     last_ref_rad: [f64; 2],
     latched: Option<(u8, u64)>,
+    /// The session's telemetry checks (from its HelloAck).
+    checker: Option<proto::TelemetryChecker>,
+    rx_since: RxSince,
+    /// The port's failure, until it is reopened.
+    port_error: Option<String>,
+    /// When the host last said it does not believe the board (events are
+    /// at most one a second; each refused frame is counted).
+    last_untrusted: Option<Instant>,
     link: LinkHealth,
     device_rx_errors_last: Option<u16>,
     health: Health,
@@ -230,6 +264,9 @@ impl SerialRig {
         let shared = Arc::new(Mutex::new(Shared {
             health: Health::default(),
             clock: None,
+            device: None,
+            hello_refused: None,
+            seen: LinkSeen::Silence,
         }));
         let estop = Arc::new(AtomicBool::new(false));
         let stop = Arc::new(AtomicBool::new(false));
@@ -260,6 +297,10 @@ impl SerialRig {
             last_sample_us: None,
             last_ref_rad: [0.0; 2],
             latched: None,
+            checker: None,
+            rx_since: RxSince::default(),
+            port_error: None,
+            last_untrusted: None,
             link: LinkHealth::default(),
             device_rx_errors_last: None,
             health: Health::default(),
@@ -285,22 +326,47 @@ impl SerialRig {
             designer: None,
         };
         // Ready once telemetry flows (HelloAck seen and a first batch in).
+        // A HelloAck the host refuses ends the wait at once, naming the
+        // field; no answer names what came instead.
         let end = Instant::now() + timeout;
         loop {
-            let h = rig.health();
+            let (h, refused, seen) = match rig.shared.lock() {
+                Ok(s) => (s.health, s.hello_refused.clone(), s.seen.clone()),
+                Err(_) => (Health::default(), None, LinkSeen::Silence),
+            };
+            if let Some(why) = refused {
+                return Err(RigError::Untrusted(format!("{}: {why}", spec.path)));
+            }
             if h.link.is_some_and(|l| l.up && l.frames_received > 1) {
                 break;
             }
             if Instant::now() >= end {
-                return Err(RigError::Other(format!(
-                    "{}: no answer from a rig within {:.1} s (is the device or `ballstriker emulate` running?)",
-                    spec.path,
-                    timeout.as_secs_f64()
-                )));
+                return Err(RigError::NoRig {
+                    path: spec.path.clone(),
+                    timeout_s: timeout.as_secs_f64(),
+                    seen,
+                });
             }
             std::thread::sleep(Duration::from_millis(5));
         }
         Ok(rig)
+    }
+}
+
+impl SerialRig {
+    /// The HelloAck the host accepted: the board's limits and timing.
+    pub fn device(&self) -> Option<proto::HelloAck> {
+        self.shared.lock().ok().and_then(|s| s.device)
+    }
+
+    /// Refuse a board whose HelloAck disagrees with the profile the host
+    /// plans from (encoder resolution, servo period, limits): the error
+    /// names the field and both values.
+    pub fn check_profile(&self, p: &crate::profile::Profile) -> Result<(), RigError> {
+        let ack = self
+            .device()
+            .ok_or_else(|| RigError::Other(format!("{}: no HelloAck yet", self.name)))?;
+        check_against_profile(&ack, p).map_err(|e| RigError::Untrusted(format!("{}: {e}", self.name)))
     }
 }
 

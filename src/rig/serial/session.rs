@@ -7,7 +7,7 @@ use super::{
     REOPEN_RETRY_S,
 };
 use crate::rig::link::monotonic_us;
-use crate::rig::{LinkEvent, Telemetry};
+use crate::rig::{LinkEvent, LinkSeen, Telemetry};
 use crossbeam_channel::TrySendError;
 use rigproto as proto;
 use std::sync::atomic::Ordering;
@@ -41,14 +41,15 @@ impl LinkThread {
                 self.link.frames_sent += 1;
                 Some(seq)
             }
-            Err(_) => {
-                self.port_failed();
+            Err(e) => {
+                self.port_failed(format!("write: {e}"));
                 None
             }
         }
     }
 
-    fn port_failed(&mut self) {
+    fn port_failed(&mut self, error: String) {
+        self.port_error = Some(error);
         self.port = None;
         self.info = None;
         self.hello_sent = None;
@@ -68,7 +69,121 @@ impl LinkThread {
         self.link.losses += 1;
         self.link.last_loss_silent_s = silent_s;
         self.health.armed = false;
-        self.emit(Telemetry::Link(LinkEvent::Lost { silent_s }));
+        let seen = self.seen();
+        self.emit(Telemetry::Link(LinkEvent::Lost { silent_s, seen }));
+    }
+
+    /// What came from the port since the last usable frame.
+    pub(super) fn seen(&self) -> LinkSeen {
+        let r = &self.rx_since;
+        if let Some(e) = &self.port_error {
+            return LinkSeen::PortClosed { error: e.clone() };
+        }
+        if r.bytes == 0 {
+            return LinkSeen::Silence;
+        }
+        if r.delimiters == 0 {
+            return LinkSeen::EndlessFrame { bytes: r.bytes };
+        }
+        if r.frames > 0 {
+            return LinkSeen::NoTelemetry {
+                frames: r.frames,
+                untrusted: r.untrusted,
+            };
+        }
+        if r.crc_errors > 0 && r.framing_errors == 0 && r.oversize == 0 {
+            return LinkSeen::BadCrc {
+                frames: r.crc_errors,
+                bytes: r.bytes,
+            };
+        }
+        LinkSeen::Garbage {
+            bytes: r.bytes,
+            crc_errors: r.crc_errors,
+            framing_errors: r.framing_errors,
+            oversize: r.oversize,
+            baud: self.spec.baud,
+        }
+    }
+
+    /// Decode a read's bytes, counting what they made, and act on each
+    /// intact frame.
+    fn take_bytes(&mut self, bytes: &[u8], at: Instant, at_mono: u64) {
+        let mut frames = Vec::new();
+        let mut rest = bytes;
+        let mut frame_len = self.decoder.buffered();
+        while !rest.is_empty() {
+            let (used, outcome) = self.decoder.push(rest);
+            let chunk = &rest[..used];
+            frame_len += used;
+            rest = &rest[used..];
+            frames.push((chunk.len(), chunk.iter().filter(|b| **b == 0).count(), outcome, frame_len));
+            if frames.last().is_some_and(|f| f.2.is_some()) {
+                frame_len = 0;
+            }
+        }
+        for (n, zeros, outcome, len) in frames {
+            self.rx_since.bytes += n as u64;
+            self.rx_since.delimiters += zeros as u64;
+            match outcome {
+                None => {}
+                Some(Ok(r)) => self.on_frame(r, at, at_mono, len),
+                Some(Err(e)) => self.on_bad_frame(e),
+            }
+        }
+    }
+
+    /// A frame that failed the link's checks: line noise is counted (the
+    /// loss diagnosis names it); an intact frame the host cannot read is
+    /// the board's fault, and not believed.
+    fn on_bad_frame(&mut self, e: proto::LinkError) {
+        match e {
+            proto::LinkError::Oversize { .. } => self.rx_since.oversize += 1,
+            proto::LinkError::Frame(proto::FrameError::Crc { .. }) => self.rx_since.crc_errors += 1,
+            proto::LinkError::Frame(_) => self.rx_since.framing_errors += 1,
+            proto::LinkError::Message { header, error } => {
+                self.rx_since.frames += 1;
+                let what = match (header.kind(), error) {
+                    (
+                        Some(proto::MessageKind::Telemetry),
+                        proto::MessageError::BadField { .. } | proto::MessageError::BadLength { .. },
+                    ) => {
+                        let bytes = usize::from(header.payload_len);
+                        let room = bytes.saturating_sub(proto::TELEMETRY_HEADER_LEN);
+                        format!(
+                            "an unreadable frame (seq {}): {error}; its {bytes}-byte payload holds {} whole samples",
+                            header.seq,
+                            room / proto::SAMPLE_LEN
+                        )
+                    }
+                    _ => format!("an unreadable frame (seq {}): {error}", header.seq),
+                };
+                self.untrusted(what);
+            }
+        }
+    }
+
+    /// The board said something the host does not believe: count it, and
+    /// (at most once a second) disarm the rig and say so.
+    pub(super) fn untrusted(&mut self, what: String) {
+        self.rx_since.untrusted += 1;
+        self.link.malformed += 1;
+        let now = Instant::now();
+        if self
+            .last_untrusted
+            .is_some_and(|t| now.duration_since(t) < Duration::from_secs(1))
+        {
+            return;
+        }
+        self.last_untrusted = Some(now);
+        tracing::warn!(%what, "the rig sent what the host does not believe");
+        if self.info.is_some() {
+            self.outstanding = None;
+            self.outgoing.clear();
+            self.stream.iter_mut().for_each(|s| s.clear());
+            self.queue_command(crate::rig::Command::Disarm);
+        }
+        self.emit(Telemetry::Link(LinkEvent::Untrusted { what }));
     }
 
     pub(super) fn send_hello(&mut self) {
@@ -137,9 +252,11 @@ impl LinkThread {
             self.health.servo_rate_hz = 1e6 / i.servo_period_us.max(1) as f64;
         }
         let clock = self.clock.estimate();
+        let seen = self.seen();
         if let Ok(mut s) = self.shared.lock() {
             s.health = self.health;
             s.clock = clock;
+            s.seen = seen;
         }
     }
 
@@ -156,6 +273,7 @@ impl LinkThread {
                 if let Ok(p) = open_port(&self.spec) {
                     let reopened = self.link.frames_sent > 0;
                     self.port = Some(p);
+                    self.port_error = None;
                     self.decoder.reset();
                     self.send_hello();
                     if reopened {
@@ -182,26 +300,10 @@ impl LinkThread {
                 Ok(n) if n > 0 => {
                     let at = Instant::now();
                     let at_mono = monotonic_us();
-                    let mut frames = Vec::new();
-                    let mut rest = &buf[..n];
-                    let mut frame_len = self.decoder.buffered();
-                    while !rest.is_empty() {
-                        let (used, outcome) = self.decoder.push(rest);
-                        frame_len += used;
-                        rest = &rest[used..];
-                        if let Some(o) = outcome {
-                            frames.push((o, frame_len));
-                            frame_len = 0;
-                        }
-                    }
-                    for (o, len) in frames {
-                        if let Ok(r) = o {
-                            self.on_frame(r, at, at_mono, len);
-                        }
-                    }
+                    self.take_bytes(&buf[..n], at, at_mono);
                 }
                 Ok(_) => {}
-                Err(_) => self.port_failed(),
+                Err(e) => self.port_failed(format!("read: {e}")),
             }
             while let Ok(HostCmd::Cmd(c)) = self.cmd_rx.try_recv() {
                 self.queue_command(c);

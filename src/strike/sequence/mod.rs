@@ -12,7 +12,7 @@ use crate::control::trajectory::{plan_strike, Limits};
 use crate::model::ball::BallModel;
 use crate::profile::{LineOfSight, Profile};
 use crate::rig::{
-    AxisId, BallEvent, Command, ControllerKind, LinkEvent, Sample, Telemetry, TripReason,
+    AxisId, BallEvent, Command, ControllerKind, Sample, Telemetry, TripReason,
 };
 use crate::vision::calib::PlaneCamera;
 use crate::vision::track::{FitOptions, LaunchFit, Perspective, Tracker};
@@ -324,7 +324,7 @@ impl Sequence {
                 };
                 self.abort(reason, now_s)
             }
-            Telemetry::Link(LinkEvent::Lost { .. }) => self.abort(AbortReason::LinkLost, now_s),
+            Telemetry::Link(e) if e.is_failure() => self.abort(AbortReason::LinkLost, now_s),
             Telemetry::Refused { reason } if !self.is_finished() => {
                 self.abort(AbortReason::Refused(reason.to_string()), now_s)
             }

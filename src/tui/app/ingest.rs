@@ -77,9 +77,10 @@ impl App {
             }
             // A link event is news about the link, not a refused command.
             Update::Link(e) => s.say(
-                match e {
-                    crate::rig::LinkEvent::Lost { .. } => Level::Error,
-                    _ => Level::Warn,
+                if e.is_failure() {
+                    Level::Error
+                } else {
+                    Level::Warn
                 },
                 e.describe(),
             ),
