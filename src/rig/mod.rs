@@ -356,7 +356,7 @@ impl LinkSeen {
 /// the board sent what the host does not believe. Not a refusal and not
 /// bad input: the binary exits 1.
 #[derive(Debug, Clone, PartialEq, Error)]
-#[error("{} ({:.3} s into the run)", .event.describe(), .run_s)]
+#[error("{} ({:.3} s into the phase)", .event.describe(), .run_s)]
 pub struct LinkFailure {
     pub event: LinkEvent,
     /// Seconds of the run (its phase) done when the failure arrived.
@@ -440,8 +440,9 @@ pub enum RigError {
     /// (its HelloAck, checked against the protocol and the profile).
     #[error("{0}")]
     Untrusted(String),
-    /// A serial rig gave no usable answer to Hello: `seen` is what came.
-    #[error("{path}: no usable answer from a rig within {timeout_s:.1} s: {}{}", .seen.describe(), if matches!(.seen, LinkSeen::Silence) { " (is the device or `ballstriker emulate` running?)" } else { "" })]
+    /// A serial rig gave no usable answer to Hello: `seen` is what came
+    /// (the message leaves the port's path to the caller, who names it).
+    #[error("no usable answer from a rig within {timeout_s:.1} s: {}{}", .seen.describe(), if matches!(.seen, LinkSeen::Silence) { " (is the device or `ballstriker emulate` running?)" } else { "" })]
     NoRig {
         path: String,
         timeout_s: f64,

@@ -1,3 +1,4 @@
-//! The simulated rig in process and the serial rig over a pty.
+//! The simulated rig in process, the serial rig over a pty, and a fake board.
+mod fake_board;
 mod serial;
 mod sim;

@@ -28,7 +28,7 @@ const ROOMY_WATCHDOG: [&str; 2] = ["--watchdog-ms", "1000"];
 /// into watchdog trips.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-fn serial_lock() -> std::sync::MutexGuard<'static, ()> {
+pub(super) fn serial_lock() -> std::sync::MutexGuard<'static, ()> {
     ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 

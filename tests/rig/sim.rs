@@ -792,9 +792,13 @@ mod strike {
         let (_p, mut rig, mut cam, mut d) = setup(&[], 7);
         run_until(&mut rig, &mut cam, &mut d, StrikeState::Tracking);
         let now = rig.now_s();
-        let cmds = d
-            .seq
-            .on_telemetry(&Telemetry::Link(LinkEvent::Lost { silent_s: 0.05, seen: Default::default() }), now);
+        let cmds = d.seq.on_telemetry(
+            &Telemetry::Link(LinkEvent::Lost {
+                silent_s: 0.05,
+                seen: Default::default(),
+            }),
+            now,
+        );
         assert_eq!(cmds, vec![Command::Disarm]);
         for c in cmds {
             rig.send(c).unwrap();

@@ -256,7 +256,8 @@ pub fn check_hello_ack(a: &HelloAck, host_min: u8, host_max: u8) -> Result<(), I
         MAX_WATCHDOG_US,
     )?;
     // The host's largest command (SetLqg) must fit the device's buffer.
-    let largest_command = HEADER_LEN + CRC_LEN + MessageKind::SetLqg.fixed_payload_len().unwrap_or(0);
+    let largest_command =
+        HEADER_LEN + CRC_LEN + MessageKind::SetLqg.fixed_payload_len().unwrap_or(0);
     within(
         k,
         None,

@@ -145,6 +145,8 @@ struct RxSince {
     bytes: u64,
     /// Frame delimiters (0x00) among them.
     delimiters: u64,
+    /// Bytes since the last delimiter (or the last usable frame).
+    since_delimiter: u64,
     crc_errors: u64,
     framing_errors: u64,
     oversize: u64,
@@ -335,7 +337,7 @@ impl SerialRig {
                 Err(_) => (Health::default(), None, LinkSeen::Silence),
             };
             if let Some(why) = refused {
-                return Err(RigError::Untrusted(format!("{}: {why}", spec.path)));
+                return Err(RigError::Untrusted(why));
             }
             if h.link.is_some_and(|l| l.up && l.frames_received > 1) {
                 break;
@@ -366,7 +368,7 @@ impl SerialRig {
         let ack = self
             .device()
             .ok_or_else(|| RigError::Other(format!("{}: no HelloAck yet", self.name)))?;
-        check_against_profile(&ack, p).map_err(|e| RigError::Untrusted(format!("{}: {e}", self.name)))
+        check_against_profile(&ack, p).map_err(|e| RigError::Untrusted(e.to_string()))
     }
 }
 

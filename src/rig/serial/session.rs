@@ -82,10 +82,15 @@ impl LinkThread {
         if r.bytes == 0 {
             return LinkSeen::Silence;
         }
-        if r.delimiters == 0 {
-            return LinkSeen::EndlessFrame { bytes: r.bytes };
+        // No delimiter at all, or one frame longer than any frame can be
+        // still without its delimiter.
+        if r.delimiters == 0 || r.since_delimiter > proto::MAX_ENCODED_LEN as u64 {
+            return LinkSeen::EndlessFrame {
+                bytes: r.since_delimiter,
+            };
         }
-        if r.frames > 0 {
+        let bad = r.crc_errors + r.framing_errors + r.oversize;
+        if r.frames > 0 && r.frames >= bad {
             return LinkSeen::NoTelemetry {
                 frames: r.frames,
                 untrusted: r.untrusted,
@@ -117,14 +122,23 @@ impl LinkThread {
             let chunk = &rest[..used];
             frame_len += used;
             rest = &rest[used..];
-            frames.push((chunk.len(), chunk.iter().filter(|b| **b == 0).count(), outcome, frame_len));
+            let zeros = chunk.iter().filter(|b| **b == 0).count();
+            let tail = chunk
+                .iter()
+                .rposition(|b| *b == 0)
+                .map(|p| chunk.len() - p - 1);
+            frames.push((chunk.len(), (zeros, tail), outcome, frame_len));
             if frames.last().is_some_and(|f| f.2.is_some()) {
                 frame_len = 0;
             }
         }
-        for (n, zeros, outcome, len) in frames {
+        for (n, (zeros, tail), outcome, len) in frames {
             self.rx_since.bytes += n as u64;
             self.rx_since.delimiters += zeros as u64;
+            self.rx_since.since_delimiter = match tail {
+                Some(t) => t as u64,
+                None => self.rx_since.since_delimiter + n as u64,
+            };
             match outcome {
                 None => {}
                 Some(Ok(r)) => self.on_frame(r, at, at_mono, len),
@@ -146,7 +160,8 @@ impl LinkThread {
                 let what = match (header.kind(), error) {
                     (
                         Some(proto::MessageKind::Telemetry),
-                        proto::MessageError::BadField { .. } | proto::MessageError::BadLength { .. },
+                        proto::MessageError::BadField { .. }
+                        | proto::MessageError::BadLength { .. },
                     ) => {
                         let bytes = usize::from(header.payload_len);
                         let room = bytes.saturating_sub(proto::TELEMETRY_HEADER_LEN);

@@ -11,9 +11,7 @@ use super::planner::{BallAtZone, Corrections, PlanError, Planner, SwingPlan, Til
 use crate::control::trajectory::{plan_strike, Limits};
 use crate::model::ball::BallModel;
 use crate::profile::{LineOfSight, Profile};
-use crate::rig::{
-    AxisId, BallEvent, Command, ControllerKind, Sample, Telemetry, TripReason,
-};
+use crate::rig::{AxisId, BallEvent, Command, ControllerKind, Sample, Telemetry, TripReason};
 use crate::vision::calib::PlaneCamera;
 use crate::vision::track::{FitOptions, LaunchFit, Perspective, Tracker};
 use crate::vision::two_view::fit_lateral;
