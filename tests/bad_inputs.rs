@@ -1951,3 +1951,145 @@ fn corrections_that_cannot_be_read_or_used_are_refused_and_kept() {
     let runs = std::fs::read_dir(&logs).map_or(0, |d| d.count());
     assert_eq!(runs, 0, "no run was logged");
 }
+
+// --------------------------------------------- a board not to be believed ---
+
+/// The serial reproductions of issue #28 ("the host believes its board"),
+/// each a step against its own fake board (`support::fake_board`) that
+/// sends what a broken board would. A HelloAck the host refuses is bad
+/// input (exit 2, the corpus's contract: one line naming the field); a run
+/// whose link failed or whose board sent nonsense mid-run failed (exit 1,
+/// its report saying why), never "the rig refused".
+#[test]
+fn a_board_that_cannot_be_believed_is_refused_cleanly() {
+    use crate::support::fake_board::{fake_board, good_hello_ack, Fault};
+    use rigproto::HelloAck;
+    type Edit = fn(&mut HelloAck);
+    let keep: Edit = |_| {};
+    // (the HelloAck's edit, the fault and when, the exit code, the needle)
+    let table: Vec<(Edit, Fault, f64, i32, &str)> = vec![
+        (
+            |a| a.axes[0].counts_per_rev = 0,
+            Fault::None,
+            0.0,
+            2,
+            "pan counts_per_rev = 0",
+        ),
+        (
+            |a| a.axes[1].position_max_rad = f32::NAN,
+            Fault::None,
+            0.0,
+            2,
+            "tilt position_max_rad = NaN",
+        ),
+        (
+            |a| a.servo_period_us = 0,
+            Fault::None,
+            0.0,
+            2,
+            "servo_period_us = 0",
+        ),
+        (
+            |a| a.watchdog_timeout_us = 0,
+            Fault::None,
+            0.0,
+            2,
+            "watchdog_timeout_us = 0",
+        ),
+        (
+            |a| a.device_max_frame_len = 8,
+            Fault::None,
+            0.0,
+            2,
+            "device_max_frame_len = 8",
+        ),
+        (
+            |a| a.axes[1].position_min_rad = 7.0,
+            Fault::None,
+            0.0,
+            2,
+            "tilt position_min_rad = 7",
+        ),
+        (
+            |a| {
+                a.version = 7;
+                a.device_max_version = 7
+            },
+            Fault::None,
+            0.0,
+            2,
+            "version = 7",
+        ),
+        (
+            |a| a.axes[1].max_voltage_v = 99.0,
+            Fault::None,
+            0.0,
+            2,
+            "tilt max_voltage_v = 99, the profile says 10.4",
+        ),
+        (keep, Fault::WrongBaud, 0.0, 2, "wrong baud rate"),
+        (keep, Fault::HalfFrame, 0.0, 2, "no usable answer"),
+        (keep, Fault::Close, 1.0, 1, "the port closed"),
+        (
+            keep,
+            Fault::ShortBatch,
+            0.5,
+            1,
+            "sample count has undefined value 255",
+        ),
+        (keep, Fault::NanTorque, 0.5, 1, "pan torque_nm = NaN"),
+        (
+            keep,
+            Fault::ExtremeCounts,
+            0.5,
+            1,
+            "pan counts = 2147483647",
+        ),
+        (keep, Fault::HalfFrame, 0.5, 1, "an endless half frame"),
+        (keep, Fault::WrongBaud, 0.5, 1, "garbage"),
+    ];
+    let tmp = tempfile::tempdir().unwrap();
+    let mut failures = Vec::new();
+    for (edit, fault, after_s, code, needle) in table {
+        let _one = crate::support::wall_clock_lock();
+        let mut ack = good_hello_ack();
+        edit(&mut ack);
+        let board = fake_board(ack, fault, Duration::from_secs_f64(after_s));
+        let rig = format!("serial:{}", board.path);
+        let c = case(
+            &[
+                "--rig",
+                &rig,
+                "step",
+                "--axis",
+                "pan",
+                "--target-rad",
+                "0.1",
+                "--duration-s",
+                "0.5",
+            ],
+            needle,
+        );
+        let r = run_in_for(tmp.path(), &c.args, Duration::from_secs(10));
+        let why = if code == 2 {
+            judge(&c, &r)
+        } else if r.code != Some(1) {
+            Some(format!(
+                "exit {:?}, expected 1: {}{}",
+                r.code, r.stdout, r.stderr
+            ))
+        } else if !r.stdout.contains(needle) || !r.stdout.contains("step: failed") {
+            Some(format!(
+                "the report does not name '{needle}': {}{}",
+                r.stdout, r.stderr
+            ))
+        } else {
+            None
+        };
+        let blamed = r.stdout.contains("the rig refused") || r.stderr.contains("the rig refused");
+        if let Some(why) = why.or(blamed.then(|| "a link failure blamed on the rig".into())) {
+            failures.push(format!("{fault:?} after {after_s} s, {needle:?}: {why}"));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

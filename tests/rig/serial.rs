@@ -25,11 +25,10 @@ const ROOMY_WATCHDOG: [&str; 2] = ["--watchdog-ms", "1000"];
 
 /// One wall-clock rig at a time: each test runs an emulator and a host at
 /// 1 kHz in real time, and on a 2-core machine two at once starve each other
-/// into watchdog trips.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
+/// into watchdog trips (the fake board's tests and corpus cases take the
+/// same lock).
 pub(super) fn serial_lock() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+    crate::support::wall_clock_lock()
 }
 
 use crate::support::bin;
@@ -344,7 +343,14 @@ fn disconnect_zeroes_voltage_within_20_ms_and_the_host_sees_it_within_50_ms() {
     let rig = emu.rig();
     let mut args = vec!["--rig", rig.as_str()];
     args.extend(STEP);
-    let v = run_json(logs.path(), &args);
+    // The run whose link dropped failed, and says so (exit 1, not 0 with
+    // metrics from no data; not 2, "the rig refused").
+    let (code, v, stderr) = run_status(logs.path(), &args);
+    assert_eq!(code, 1, "{v} {stderr}");
+    assert_eq!(v["ok"], false, "{v}");
+    let failed = v["failed"].as_str().unwrap_or_default();
+    assert!(failed.contains("link lost"), "{v}");
+    assert!(!failed.contains("refused"), "{v}");
     std::thread::sleep(Duration::from_millis(100));
     let events = emu.events();
     let wd = events

@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 pub mod export;
+pub mod fake_board;
 pub mod tmux;
 
 use serde_json::Value;
@@ -99,4 +100,11 @@ pub fn emulator_on_a_pty(global: &[&str], extra: &[&OsStr]) -> (KillOnDrop, Stri
     let emu = KillOnDrop(emu);
     assert!(pty.starts_with("/dev/"), "first line {line:?}");
     (emu, pty)
+}
+
+/// One wall-clock rig (an emulator or a fake board and a host at 1 kHz) at
+/// a time: on a 2-core machine two at once starve each other.
+pub fn wall_clock_lock() -> std::sync::MutexGuard<'static, ()> {
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
