@@ -1120,3 +1120,141 @@ fn clock_sync_needs_three_bins_and_restarts_with_the_device() {
     }
     assert_eq!(s.bins(), 8);
 }
+
+// ------------------------------------------- what a host believes (check)
+
+fn sane_ack() -> HelloAck {
+    let Some(Message::HelloAck(a)) = every_message()
+        .into_iter()
+        .find(|m| matches!(m, Message::HelloAck(_)))
+    else {
+        panic!("no HelloAck fixture");
+    };
+    a
+}
+
+#[test]
+fn a_sane_hello_ack_is_believed_and_each_insane_field_is_named() {
+    assert_eq!(check_hello_ack(&sane_ack(), 1, 1), Ok(()));
+    type Edit = fn(&mut HelloAck);
+    let cases: [(Edit, Option<Axis>, &str); 12] = [
+        (|a| a.version = 7, None, "version"),
+        (|a| a.device_min_version = 2, None, "device_min_version"),
+        (|a| a.servo_period_us = 0, None, "servo_period_us"),
+        (|a| a.samples_per_batch = 17, None, "samples_per_batch"),
+        (|a| a.watchdog_timeout_us = 0, None, "watchdog_timeout_us"),
+        (
+            |a| a.device_max_frame_len = 100,
+            None,
+            "device_max_frame_len",
+        ),
+        (
+            |a| a.axes[0].counts_per_rev = 0,
+            Some(Axis::Pan),
+            "counts_per_rev",
+        ),
+        (
+            |a| a.axes[1].torque_limit_nm = f32::NAN,
+            Some(Axis::Tilt),
+            "torque_limit_nm",
+        ),
+        (
+            |a| a.axes[0].velocity_limit_rad_s = -1.0,
+            Some(Axis::Pan),
+            "velocity_limit_rad_s",
+        ),
+        (
+            |a| a.axes[1].position_min_rad = 5.0,
+            Some(Axis::Tilt),
+            "position_min_rad",
+        ),
+        (
+            |a| a.axes[0].torque_per_volt_nm_per_v = 0.0,
+            Some(Axis::Pan),
+            "torque_per_volt_nm_per_v",
+        ),
+        (
+            |a| a.axes[1].max_voltage_v = f32::INFINITY,
+            Some(Axis::Tilt),
+            "max_voltage_v",
+        ),
+    ];
+    for (edit, axis, field) in cases {
+        let mut a = sane_ack();
+        edit(&mut a);
+        let e = check_hello_ack(&a, 1, 1).expect_err(field);
+        assert_eq!(
+            (e.kind, e.axis, e.field),
+            (MessageKind::HelloAck, axis, field),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn telemetry_is_believed_only_when_finite_in_range_and_continuous() {
+    let ack = sane_ack();
+    let mut c = TelemetryChecker::new(&ack);
+    assert_eq!(c.check_batch(&batch(10)), Ok(()));
+    // The next batch carries on from the first.
+    let next = |edit: fn(&mut TelemetrySample)| {
+        let mut b = TelemetryBatch::new(1_020_200);
+        for i in 10..20 {
+            let mut s = sample(i);
+            s.torque_nm[0] = 0.125;
+            if i == 15 {
+                edit(&mut s);
+            }
+            b.push(s).unwrap();
+        }
+        b
+    };
+    assert_eq!(c.clone().check_batch(&next(|_| {})), Ok(()));
+    type Edit = fn(&mut TelemetrySample);
+    let cases: [(Edit, Option<Axis>, &str); 7] = [
+        (|s| s.torque_nm[0] = f32::NAN, Some(Axis::Pan), "torque_nm"),
+        (|s| s.torque_nm[1] = 2.5, Some(Axis::Tilt), "torque_nm"),
+        (
+            |s| s.velocity_est_rad_s[1] = f32::INFINITY,
+            Some(Axis::Tilt),
+            "velocity_est_rad_s",
+        ),
+        (
+            |s| s.velocity_est_rad_s[0] = 301.0,
+            Some(Axis::Pan),
+            "velocity_est_rad_s",
+        ),
+        (
+            |s| s.reference_rad[0] = f32::NAN,
+            Some(Axis::Pan),
+            "reference_rad",
+        ),
+        (|s| s.counts[0] = i32::MAX, Some(Axis::Pan), "counts"),
+        (|s| s.counts[1] += 2000, Some(Axis::Tilt), "counts"),
+    ];
+    for (edit, axis, field) in cases {
+        let e = c.clone().check_batch(&next(edit)).expect_err(field);
+        assert_eq!(
+            (e.kind, e.axis, e.field),
+            (MessageKind::Telemetry, axis, field),
+            "{e}"
+        );
+    }
+    // A sample no later than the one before it.
+    let e = c.clone().check_batch(&batch(10)).expect_err("time");
+    assert_eq!(e.field, "time_us", "{e}");
+    assert!(matches!(e.rule, Rule::TimeBackwards { .. }), "{e}");
+    // More samples than the HelloAck's batch size.
+    let mut small = ack;
+    small.samples_per_batch = 4;
+    let e = TelemetryChecker::new(&small)
+        .check_batch(&batch(5))
+        .expect_err("n");
+    assert_eq!(e.field, "n", "{e}");
+    // A refused batch leaves the reference where it was.
+    let mut c2 = c;
+    assert!(c2
+        .check_batch(&next(|s| s.torque_nm[0] = f32::NAN))
+        .is_err());
+    assert_eq!(c2.check_batch(&next(|_| {})), Ok(()));
+}
