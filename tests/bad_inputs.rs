@@ -2047,6 +2047,8 @@ fn a_board_that_cannot_be_believed_is_refused_cleanly() {
         ),
         (keep, Fault::HalfFrame, 0.5, 1, "an endless half frame"),
         (keep, Fault::WrongBaud, 0.5, 1, "garbage"),
+        (keep, Fault::BadCrc, 0.0, 2, "bad CRC"),
+        (keep, Fault::BadCrc, 0.5, 1, "bad CRC"),
     ];
     let tmp = tempfile::tempdir().unwrap();
     let mut failures = Vec::new();

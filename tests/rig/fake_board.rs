@@ -116,6 +116,17 @@ fn frames_at_a_wrong_baud_rate_fail_the_run_as_garbage() {
 }
 
 #[test]
+fn frames_with_bad_crcs_fail_the_run_naming_the_crc() {
+    expect(
+        good_hello_ack(),
+        Fault::BadCrc,
+        0.5,
+        1,
+        &["step: failed", "link lost", "bad CRC"],
+    );
+}
+
+#[test]
 fn a_board_at_a_wrong_baud_rate_from_the_start_is_named_as_such() {
     expect(
         good_hello_ack(),
@@ -177,7 +188,7 @@ fn a_bad_hello_ack_is_refused_naming_the_field() {
 
 #[test]
 fn the_wrong_baud_model_garbles_frames_into_bytes_the_decoder_refuses() {
-    let f = wire(&proto::Message::Arm, 1, |_| {});
+    let f = wire(&proto::Message::Arm, 1, |_| {}, false);
     let mut buf = [0u8; proto::MAX_ENCODED_LEN];
     let n = proto::encode_frame(&proto::Message::Arm, 1, &mut buf).unwrap();
     assert_eq!(f, &buf[..n], "the fake board's framing is the codec's");

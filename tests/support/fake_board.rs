@@ -36,6 +36,8 @@ pub enum Fault {
     HalfFrame,
     /// Every frame as a 1 Mbaud host's UART receives a board at 115 200.
     WrongBaud,
+    /// Every frame with its CRC off by one bit (line noise on every frame).
+    BadCrc,
 }
 
 pub struct FakeBoard {
@@ -90,14 +92,23 @@ pub fn good_hello_ack() -> proto::HelloAck {
 }
 
 /// A frame on the wire, its raw bytes first passed through `patch` (the
-/// CRC recomputed after: a proxy rewriting valid frames).
-pub fn wire(msg: &proto::Message, seq: u16, patch: impl FnOnce(&mut [u8])) -> Vec<u8> {
+/// CRC recomputed after: a proxy rewriting valid frames), its CRC then
+/// flipped in one bit if `bad_crc`.
+pub fn wire(
+    msg: &proto::Message,
+    seq: u16,
+    patch: impl FnOnce(&mut [u8]),
+    bad_crc: bool,
+) -> Vec<u8> {
     let mut raw = [0u8; proto::MAX_FRAME_LEN];
     let n = proto::write_raw_frame(msg, seq, &mut raw).unwrap();
     let body = n - proto::CRC_LEN;
     patch(&mut raw[..body]);
     let crc = proto::crc16(&raw[..body]);
     raw[body..n].copy_from_slice(&crc.to_le_bytes());
+    if bad_crc {
+        raw[n - 1] ^= 0x10;
+    }
     let mut out = cobs(&raw[..n]);
     out.push(0);
     out
@@ -188,7 +199,8 @@ impl Board {
     }
 
     fn send(&mut self, msg: &proto::Message, patch: impl FnOnce(&mut [u8])) {
-        let mut bytes = wire(msg, self.seq, patch);
+        let bad_crc = self.faulty() && self.fault == Fault::BadCrc;
+        let mut bytes = wire(msg, self.seq, patch, bad_crc);
         self.seq = self.seq.wrapping_add(1);
         if self.faulty() && self.fault == Fault::WrongBaud {
             bytes = at_wrong_baud(&bytes, 115_200.0, 1_000_000.0);
