@@ -346,7 +346,7 @@ impl LinkSeen {
                 "garbage: {bytes} bytes that made no valid frame ({crc_errors} bad CRC, {framing_errors} bad framing, {oversize} oversize): a wrong baud rate? (this host runs the port at {baud} baud)"
             ),
             LinkSeen::NoTelemetry { frames, untrusted } => format!(
-                "{frames} intact frames but no telemetry the host could use ({untrusted} refused as implausible or unreadable)"
+                "{frames} intact frames but no telemetry the host could use ({untrusted} not believed: implausible or unreadable)"
             ),
         }
     }
