@@ -124,6 +124,13 @@ pub fn rig_profiles_dir() -> Option<PathBuf> {
     if let Some(d) = std::env::var_os("BALLSTRIKER_RIG_PROFILES").filter(|d| !d.is_empty()) {
         return Some(PathBuf::from(d));
     }
+    // The library's own unit tests never touch the technician's folder.
+    if cfg!(test) {
+        return Some(std::env::temp_dir().join(format!(
+            "ballstriker-unit-rig-profiles-{}",
+            std::process::id()
+        )));
+    }
     if let Some(d) = std::env::var_os("XDG_CONFIG_HOME").filter(|d| !d.is_empty()) {
         return Some(PathBuf::from(d).join("ballstriker").join("profiles"));
     }

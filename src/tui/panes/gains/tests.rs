@@ -80,8 +80,13 @@ fn save_asks_only_for_applied_changes() {
     g.update(&Action::ApplyGains, &p, &d);
     let fx = g.update(&Action::SaveGains, &p, &d);
     assert_eq!(fx, vec![Effect::Confirm(Confirm::SaveGains)]);
+    // From the built-in copy: the rig's own profile is made (in this test
+    // process's own folder), never the shipped one.
     let fx = g.save(None);
-    assert!(matches!(fx.as_slice(), [Effect::Say(Level::Error, _)]));
+    assert!(
+        matches!(fx.as_slice(), [Effect::Say(Level::Ok, t)] if t.contains("made from <embedded>")),
+        "{fx:?}"
+    );
 }
 
 #[test]

@@ -394,17 +394,8 @@ fn the_confirmed_save_writes_through_the_editor_keeping_comments() {
             LaunchCalibKind::Drag
         ))]
     );
-    // The built-in profile cannot be saved into.
-    let mut builtin = testkit::profile();
-    let fx = v.save_calibration(None, &mut builtin);
-    assert!(
-        matches!(&fx[..], [Effect::Say(Level::Error, t)] if t.contains("built-in")),
-        "{fx:?}"
-    );
-    assert_eq!(
-        builtin.ball.drag_coefficient,
-        testkit::profile().ball.drag_coefficient
-    );
+    // (A save from the built-in copy makes the rig's own profile: the
+    // console test `a_save_from_the_embedded_profile_makes_the_rigs_own_profile`.)
     // Yes: written, comments kept, the live profile updated.
     let fx = v.save_calibration(Some(&path), &mut profile);
     assert!(
