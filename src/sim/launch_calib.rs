@@ -171,18 +171,17 @@ pub fn calibrate_drag(
         .map(|l| (l.track.clone(), l.clock))
         .collect();
     let fit = fit_drag(&model, &tracks, &FitOptions::default(), true)?;
-    // k = ρ·C·A/(2m) with the profile's ball: C = 2·m·k/(ρ·A).
-    let area = std::f64::consts::PI * (p.ball.diameter_m / 2.0).powi(2);
-    let per_k = 2.0 * p.ball.mass_kg / (p.ball.air_density_kg_m3 * area);
+    // The profile's coefficient and camera distance, as on any rig.
+    let est = crate::strike::calibrate::drag_estimate(p, fit);
     let truth = src.world.truth(p);
     Ok(DragCalibration {
-        drag_coefficient: fit.k_per_m * per_k,
-        drag_coefficient_sigma: fit.k_sigma_per_m * per_k,
-        camera_distance_m: p.camera.distance_m / fit.height_scale,
+        drag_coefficient: est.drag_coefficient,
+        drag_coefficient_sigma: est.drag_coefficient_sigma,
+        camera_distance_m: est.camera_distance_m,
         profile_drag_coefficient: p.ball.drag_coefficient,
         truth_drag_coefficient: truth.drag_coefficient_at_profile_mass,
         world_drag_coefficient: truth.drag_coefficient,
-        fit,
+        fit: est.fit,
     })
 }
 
