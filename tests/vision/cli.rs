@@ -697,6 +697,29 @@ fn two_recorded_inputs_fit_together_as_the_simulated_two_camera_run_does() {
     );
 }
 
+/// Run the binary at `seed` with its own rig profiles and logs folders (a
+/// save from the shipped profile must not reach the technician's folder):
+/// the exit code, the JSON and stderr.
+fn isolated(
+    rigs: &std::path::Path,
+    logs: &std::path::Path,
+    seed: &str,
+    args: &[&str],
+) -> (Option<i32>, Value, String) {
+    let out = bin()
+        .env("BALLSTRIKER_RIG_PROFILES", rigs)
+        .env("BALLSTRIKER_LOGS", logs)
+        .args(["--seed", seed, "--json"])
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        serde_json::from_slice::<Value>(&out.stdout).unwrap_or(Value::Null),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 /// A save never edits the shipped profile: the first makes the rig's own
 /// profile of the same name (and says so, with each key's old and new
 /// value), a profile name resolves to it from then on, and the next save
@@ -708,22 +731,9 @@ fn saves_make_the_rigs_own_profile_and_never_touch_the_shipped_one() {
     let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/rpi-2006.toml");
     let before = std::fs::read(&shipped).unwrap();
     let run = |args: &[&str]| {
-        let out = bin()
-            .env("BALLSTRIKER_RIG_PROFILES", rigs.path())
-            .env("BALLSTRIKER_LOGS", logs.path())
-            .args(["--seed", "2", "--json"])
-            .args(args)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        (
-            serde_json::from_slice::<Value>(&out.stdout).unwrap(),
-            String::from_utf8_lossy(&out.stderr).into_owned(),
-        )
+        let (code, v, err) = isolated(rigs.path(), logs.path(), "2", args);
+        assert_eq!(code, Some(0), "{args:?}: {err}");
+        (v, err)
     };
     // A fresh profile: every step listed, never run, with a reason.
     let (st, _) = run(&["calibrate", "status"]);
@@ -802,20 +812,7 @@ fn saves_make_the_rigs_own_profile_and_never_touch_the_shipped_one() {
 fn calibrate_all_runs_the_checklist_and_stops_at_a_failure() {
     let rigs = tempfile::tempdir().unwrap();
     let logs = tempfile::tempdir().unwrap();
-    let run = |args: &[&str]| {
-        let out = bin()
-            .env("BALLSTRIKER_RIG_PROFILES", rigs.path())
-            .env("BALLSTRIKER_LOGS", logs.path())
-            .args(["--seed", "4", "--json"])
-            .args(args)
-            .output()
-            .unwrap();
-        (
-            out.status.code(),
-            serde_json::from_slice::<Value>(&out.stdout).unwrap_or(Value::Null),
-            String::from_utf8_lossy(&out.stderr).into_owned(),
-        )
-    };
+    let run = |args: &[&str]| isolated(rigs.path(), logs.path(), "4", args);
     let (code, all, err) = run(&["calibrate", "all", "--save"]);
     assert_eq!(code, Some(0), "{all} {err}");
     let steps = all["steps"].as_array().unwrap();
