@@ -18,6 +18,12 @@ const HEALTH_PERIOD: Duration = Duration::from_millis(20);
 
 impl LinkThread {
     pub(super) fn emit(&mut self, t: Telemetry) {
+        if matches!(t, Telemetry::Link(_)) {
+            // The health first: whoever reads a link event then reads a
+            // health that already counts it (a run that failed on a lost
+            // link reports the loss in its `link` figures).
+            self.publish_health();
+        }
         match self.tx.try_send(t) {
             Ok(()) => {}
             Err(TrySendError::Full(t)) => {
