@@ -381,6 +381,7 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
                     (None, true) => "struck".into(),
                     (None, false) => "missed".into(),
                 },
+                seen_by_strike_ms: HostStall::seen_in(&rec),
             });
         }
         if !a.no_feedback {

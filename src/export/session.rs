@@ -138,6 +138,7 @@ pub fn strike_records(dir: &Path) -> Result<Vec<(f64, StrikeRecord)>, ExportErro
                 detections: 0,
                 detections_second: 0,
                 states: Vec::new(),
+                host_stalls: Vec::new(),
             };
             (done[k], rec)
         })
@@ -204,6 +205,9 @@ struct RecordDef {
     detections: usize,
     detections_second: usize,
     states: Vec<(StrikeState, f64)>,
+    /// Absent from sessions written before strikes noted host stalls.
+    #[serde(default)]
+    host_stalls: Vec<crate::strike::sequence::SeenStall>,
 }
 
 /// The session's [`STRIKE_STEPS_FILE`], a step a line, each handed to the

@@ -72,6 +72,20 @@ pub struct HostStall {
     pub watchdog_tripped: bool,
     /// How the strike ended: "struck", "aborted: REASON", "missed", ….
     pub outcome: String,
+    /// The longest gap the strike itself saw on the rig's clock between
+    /// two of its looks (`StrikeRecord::host_stalls`), ms; none if it saw
+    /// none.
+    pub seen_by_strike_ms: Option<f64>,
+}
+
+impl HostStall {
+    /// The longest stall `rec` saw.
+    pub fn seen_in(rec: &crate::strike::sequence::StrikeRecord) -> Option<f64> {
+        rec.host_stalls
+            .iter()
+            .map(|s| s.gap_ms)
+            .fold(None, |m: Option<f64>, g| Some(m.map_or(g, |m| m.max(g))))
+    }
 }
 
 /// How [`strike_scored`] scores a strike.
@@ -383,6 +397,7 @@ pub fn strike_scored(
                 after_commit,
                 watchdog_tripped: tripped,
                 outcome: String::new(),
+                seen_by_strike_ms: None,
             });
         }
         let done = d.step(rig, camera, landing)?;
@@ -398,6 +413,7 @@ pub fn strike_scored(
     }
     let rec = d.seq.into_record();
     if let Some(h) = stalled.as_mut() {
+        h.seen_by_strike_ms = HostStall::seen_in(&rec);
         h.outcome = match (&rec.abort_reason, truth.struck) {
             (Some(r), _) => format!("aborted: {}", r.describe()),
             (None, true) => "struck".into(),

@@ -19,6 +19,10 @@ pub const WAIT_STEP_S: f64 = 0.02;
 /// The longest one strike may take, rig time, s (every state's timeouts
 /// together stay well inside it).
 pub const STRIKE_DEADLINE_S: f64 = 20.0;
+/// Rig time between two of the driver's looks beyond its step that it
+/// records as a host stall (the board's watchdog is 20 ms; the link keeps
+/// the board fed meanwhile, so this is about the strike, not the board), s.
+pub const HOST_STALL_NOTED_S: f64 = 0.05;
 
 #[derive(Debug, Error)]
 pub enum StrikeError {
@@ -214,6 +218,8 @@ pub struct StrikeDriver {
     obs: Vec<super::sequence::Observation>,
     t0_s: f64,
     started: bool,
+    /// Rig time at the last look, s.
+    last_now_s: Option<f64>,
     /// Sees every telemetry message (the run's raw telemetry log).
     tap: Option<TelemetryTap>,
 }
@@ -229,6 +235,7 @@ impl StrikeDriver {
             obs: Vec::new(),
             t0_s: 0.0,
             started: false,
+            last_now_s: None,
             tap: None,
         }
     }
@@ -274,6 +281,25 @@ impl StrikeDriver {
             }
         };
         let now = rig.now_s();
+        // On a rig whose time runs on its own (serial), a host that stopped
+        // looking sees the time it lost; in-process, time waits for it.
+        if let Some(last) = self.last_now_s {
+            let gap_s = now - last;
+            if gap_s > step + HOST_STALL_NOTED_S {
+                let state = seq.state();
+                tracing::warn!(
+                    state = state.name(),
+                    gap_ms = gap_s * 1e3,
+                    "the host stalled during a strike"
+                );
+                seq.note_host_stall(super::sequence::SeenStall {
+                    state,
+                    from_s: last,
+                    gap_ms: gap_s * 1e3,
+                });
+            }
+        }
+        self.last_now_s = Some(now);
         for t in &tel {
             if let Some(tap) = self.tap.as_mut() {
                 tap(t);

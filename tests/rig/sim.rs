@@ -982,6 +982,18 @@ mod strike {
             assert_eq!(h.outcome, "aborted: trip: watchdog", "{h:?}");
         }
         assert_eq!(r.watchdog_trips as usize, tripped.len());
+        // The strike saw each stall it outlived itself, on the rig's clock
+        // (what a serial rig's telemetry shows a host that stopped looking);
+        // one the watchdog ended, it did not look at again.
+        for h in r.host_stalls.iter().filter(|h| !h.watchdog_tripped) {
+            let seen = h.seen_by_strike_ms.unwrap_or(0.0);
+            assert!((150.0..200.0).contains(&seen), "{h:?}");
+        }
+        for s in &r.strikes {
+            for st in &s.record.host_stalls {
+                assert!(st.gap_ms >= 150.0 && st.from_s.is_finite(), "{st:?}");
+            }
+        }
     }
 
     /// The contact the camera sees (the outgoing track meeting the incoming

@@ -202,6 +202,7 @@ impl Sequence {
                 detections: 0,
                 detections_second: 0,
                 states: vec![(StrikeState::Idle, 0.0)],
+                host_stalls: Vec::new(),
             },
         })
     }
@@ -244,6 +245,11 @@ impl Sequence {
     }
 
     /// Stop: the reason is kept, the rig disarmed (zero torque).
+    /// The driver saw the host stall (kept in the record).
+    pub fn note_host_stall(&mut self, stall: SeenStall) {
+        self.record.host_stalls.push(stall);
+    }
+
     pub fn abort(&mut self, reason: AbortReason, now_s: f64) -> Vec<Command> {
         if self.is_finished() {
             return Vec::new();

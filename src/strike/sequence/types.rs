@@ -232,6 +232,30 @@ pub struct StrikeRecord {
     /// of `{state, t_s}`.
     #[serde(serialize_with = "state_entries")]
     pub states: Vec<(StrikeState, f64)>,
+    /// Gaps in the host's stepping of the sequence, seen on the rig's own
+    /// clock (telemetry that came in a burst after the host stopped
+    /// looking): a host stall, with the state it hit.
+    pub host_stalls: Vec<SeenStall>,
+}
+
+/// A host stall as the strike saw it: rig time went on `gap_ms` between
+/// two of its looks at the rig, where it expected one step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct SeenStall {
+    pub state: StrikeState,
+    /// Rig time of the look before the gap, s.
+    pub from_s: f64,
+    pub gap_ms: f64,
+}
+
+impl SeenStall {
+    /// Whether the swing was already on the rig (committed) when it hit.
+    pub fn after_commit(&self) -> bool {
+        matches!(
+            self.state,
+            StrikeState::Planned | StrikeState::Swinging | StrikeState::Struck
+        )
+    }
 }
 
 /// An abort reason as the record's JSON gives it: its description and its
