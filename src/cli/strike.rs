@@ -99,6 +99,12 @@ pub struct SimStrikeArgs {
     /// strike at zero torque.
     #[arg(long, value_name = "MS", allow_negative_numbers = true)]
     pub host_stall_ms: Option<f64>,
+    /// With `--rig emulator` and `--host-stall-ms`: stall the whole host
+    /// process (stopped and continued by a child, as a machine too busy to
+    /// run it would), not only its strike thread: the link goes silent as
+    /// well, so the board's watchdog acts on a stall before the commit.
+    #[arg(long, requires = "host_stall_ms")]
+    pub host_stall_whole: bool,
     /// With `--rig emulator`: the share of frames the emulator drops.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub drop_rate: f64,
@@ -476,6 +482,9 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
         if !(ms.is_finite() && (0.0..=10_000.0).contains(&ms)) {
             bail!("--host-stall-ms must be within [0, 10000] ms, got {ms}");
         }
+    }
+    if a.host_stall_whole && ctx.global.rig != "emulator" {
+        bail!("--host-stall-whole: only with --rig emulator (in process, a stalled host stops the simulated rig's time with it)");
     }
     if ctx.global.rig == "emulator" {
         return super::strike_emulator::campaign(ctx, a, target_m);

@@ -326,7 +326,11 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
                 let t = wall0.elapsed().as_secs_f64();
                 if stalled_at.get().is_none() && t >= at_s {
                     stalled_at.set(Some(t));
-                    std::thread::sleep(Duration::from_secs_f64(dur_s));
+                    if a.host_stall_whole {
+                        stall_whole_process(dur_s);
+                    } else {
+                        std::thread::sleep(Duration::from_secs_f64(dur_s));
+                    }
                 }
             }
             ballstriker::signals::pending().is_some()
@@ -360,12 +364,20 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
             // The state the strike was in at the stall (rig time runs at
             // wall pace on a real rig).
             let at_dev_s = start_dev_s + t;
-            let state = rec
-                .states
+            // The state the strike itself saw the stall hit, if it saw it
+            // (a stall is asked for at a wall time, and arrives a little
+            // after), else the one it was in at that wall time.
+            let seen = rec
+                .host_stalls
                 .iter()
-                .rev()
-                .find(|(_, s)| *s <= at_dev_s)
-                .map_or(StrikeState::Idle, |(s, _)| *s);
+                .max_by(|a, b| a.gap_ms.total_cmp(&b.gap_ms));
+            let state = seen.map(|s| s.state).unwrap_or_else(|| {
+                rec.states
+                    .iter()
+                    .rev()
+                    .find(|(_, s)| *s <= at_dev_s)
+                    .map_or(StrikeState::Idle, |(s, _)| *s)
+            });
             stalls.push(HostStall {
                 strike: strikes.len(),
                 at_s: t,
@@ -430,4 +442,24 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
     report.host_stalls = stalls;
     report.calibration = calibration;
     super::strike::finish_sim_strike(ctx, log, report, a.learn_strikes)
+}
+
+/// Stop this whole process for `dur_s` (every thread: the strike, the
+/// link, the camera), as a machine too busy to run it would: a child stops
+/// it and continues it. Returns once it runs again.
+fn stall_whole_process(dur_s: f64) {
+    let pid = std::process::id();
+    let script = format!("kill -STOP {pid}; sleep {dur_s:.3}; kill -CONT {pid}");
+    match std::process::Command::new("sh")
+        .arg("-c")
+        .arg(&script)
+        .spawn()
+    {
+        // The stop arrives while this thread waits for the child; the
+        // child ends once it has continued us.
+        Ok(mut child) => {
+            let _ = child.wait();
+        }
+        Err(e) => tracing::warn!("--host-stall-whole: cannot start the stalling child: {e}"),
+    }
 }

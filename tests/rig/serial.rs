@@ -918,6 +918,64 @@ fn sim_strike_over_the_emulator_scores_each_strike_from_its_log() {
     );
 }
 
+/// `--host-stall-whole`: the whole host process stopped for 150 ms once
+/// in each strike (the link silent too), against the board's real 20 ms
+/// watchdog. A stall the strike saw hit before its swing was committed
+/// trips the board and aborts the strike with that reason; one after the
+/// commit never trips it (the board runs the swing and its way home).
+#[test]
+fn a_whole_host_stall_trips_the_board_before_the_commit_and_not_after() {
+    let _one = serial_lock();
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let logs = tempfile::tempdir().unwrap();
+    let out = std::process::Command::new(bin())
+        .current_dir(logs.path())
+        .args([
+            "--json",
+            "--rig",
+            "emulator",
+            "--seed",
+            "1",
+            "sim",
+            "strike",
+            "--launches",
+            "4",
+            "--target-m",
+            "2.0",
+            "--host-stall-ms",
+            "150",
+            "--host-stall-whole",
+        ])
+        .output()
+        .unwrap();
+    let v: Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
+    let stalls = v["host_stalls"].as_array().unwrap();
+    assert_eq!(stalls.len(), 4, "{v}");
+    let mut seen = 0;
+    for h in stalls {
+        // The strike saw it on the rig's clock, unless it ended in it.
+        if let Some(g) = h["seen_by_strike_ms"].as_f64() {
+            assert!(g >= 100.0, "{h}");
+            seen += 1;
+        }
+        let outcome = h["outcome"].as_str().unwrap();
+        if h["after_commit"] == Value::Bool(true) {
+            assert_eq!(h["watchdog_tripped"], false, "{h}");
+            assert!(!outcome.starts_with("aborted"), "{h}");
+        } else if h["watchdog_tripped"] == Value::Bool(true) {
+            assert_eq!(outcome, "aborted: trip: watchdog", "{h}");
+        }
+    }
+    assert!(seen >= 2, "{v}");
+    assert!(
+        stalls
+            .iter()
+            .any(|h| h["after_commit"] == Value::Bool(false) && h["watchdog_tripped"] == true),
+        "no stall before a commit tripped the board: {stalls:?}"
+    );
+}
+
 /// A serial strike with no `--landing-m`: nobody measured the landing, so
 /// the strike does not wait for one; the report says what the camera saw
 /// (struck, or a swing it could not judge) and that the landing was not
