@@ -88,17 +88,39 @@ fn realtime_now_s() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
-/// When a file arrived complete in the folder, CLOCK_MONOTONIC s: its
-/// status-change time (set by the rename that put it there, or its last
-/// write), which a host thread held up by a busy machine does not delay;
-/// never later than when it was listed (`listed_s`).
+/// How much earlier than its arrival a frame's own stamp may be and still
+/// be taken as its time, s (an older one is a file copied in with its old
+/// time kept, not a frame just written).
+const MAX_STAMP_BEFORE_ARRIVAL_S: f64 = 0.5;
+
+/// When a frame was written, CLOCK_MONOTONIC s: its modification time, as
+/// its writer left it — a camera writer stamps each frame with the time it
+/// was due, as a driver stamps its buffers, so a writer held up by a busy
+/// machine does not make the frame look late — if that is at most
+/// [`MAX_STAMP_BEFORE_ARRIVAL_S`] before it arrived complete in the folder;
+/// else its arrival: its status-change time (set by the rename that put it
+/// there, or its last write), which a host thread held up by a busy
+/// machine does not delay. Never later than when it was listed (`listed_s`).
 fn arrival_s(path: &Path, listed_s: f64, realtime_minus_monotonic_s: f64) -> f64 {
     use std::os::unix::fs::MetadataExt;
-    std::fs::metadata(path)
-        .ok()
-        .map(|m| m.ctime() as f64 + m.ctime_nsec() as f64 * 1e-9 - realtime_minus_monotonic_s)
+    let Ok(m) = std::fs::metadata(path) else {
+        return listed_s;
+    };
+    let to_mono =
+        |sec: i64, nsec: i64| sec as f64 + nsec as f64 * 1e-9 - realtime_minus_monotonic_s;
+    let changed_s = to_mono(m.ctime(), m.ctime_nsec());
+    let written_s = to_mono(m.mtime(), m.mtime_nsec());
+    let arrived_s = Some(changed_s)
         .filter(|t| t.is_finite() && *t <= listed_s)
-        .unwrap_or(listed_s)
+        .unwrap_or(listed_s);
+    if written_s.is_finite()
+        && written_s <= arrived_s
+        && arrived_s - written_s <= MAX_STAMP_BEFORE_ARRIVAL_S
+    {
+        written_s
+    } else {
+        arrived_s
+    }
 }
 
 /// A directory another process writes frames into, as a [`FrameSource`]:
@@ -499,6 +521,42 @@ impl Drop for LiveStrikeCamera {
 
 #[cfg(test)]
 mod tests {
+    /// A frame's own stamp (its modification time) is its time when it
+    /// is a little before its arrival; a stamp far older, or later than
+    /// the arrival, is not believed, and the arrival is taken.
+    #[test]
+    fn a_frames_own_stamp_is_its_time_when_it_is_believable() {
+        use std::time::{Duration, SystemTime};
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f0000000001.ppm");
+        std::fs::write(&path, b"P6\n1 1\n255\n\0\0\0").unwrap();
+        let listed_s = super::monotonic_now_s() + 1e-3;
+        let offset_s = super::realtime_now_s() - super::monotonic_now_s();
+        let stamp = |ago: Duration| {
+            std::fs::File::options()
+                .write(true)
+                .open(&path)
+                .unwrap()
+                .set_modified(SystemTime::now() - ago)
+                .unwrap();
+        };
+        let arrival = super::arrival_s(&path, listed_s, offset_s);
+        assert!(
+            arrival <= listed_s && listed_s - arrival < 0.5,
+            "{arrival} {listed_s}"
+        );
+        stamp(Duration::from_millis(40));
+        let t = super::arrival_s(&path, listed_s, offset_s);
+        assert!(
+            ((listed_s - t) - 0.040).abs() < 0.02,
+            "stamped 40 ms ago, read {} ms before the listing",
+            (listed_s - t) * 1e3
+        );
+        stamp(Duration::from_secs(10));
+        let t = super::arrival_s(&path, listed_s, offset_s);
+        assert!(listed_s - t < 0.5, "a 10 s old stamp was believed");
+    }
+
     use super::*;
 
     #[test]

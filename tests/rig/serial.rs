@@ -899,8 +899,10 @@ fn sim_strike_over_the_emulator_scores_each_strike_from_its_log() {
     for s in &struck {
         // The landing was typed (the world's, with the tape's error) and
         // the camera saw the contact.
-        let typed = s["landing_m"].as_f64().unwrap();
-        let world = s["truth"]["landing_distance_m"].as_f64().unwrap();
+        let typed = s["landing_m"].as_f64().unwrap_or_else(|| panic!("{s}"));
+        let world = s["truth"]["landing_distance_m"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{s}"));
         assert!((typed - world).abs() < 0.06, "{s}");
         assert!(s["contact"].is_object(), "{s}");
     }

@@ -364,6 +364,21 @@ fn publish(
             continue;
         }
         let name = frame_name(f.index);
+        // Stamped with the time it was due, as a camera driver stamps its
+        // buffers: a publication held up by a busy machine is late in the
+        // folder, not in its stamp.
+        let stamp = std::time::SystemTime::now()
+            .checked_sub(Instant::now().saturating_duration_since(due))
+            .unwrap_or_else(std::time::SystemTime::now);
+        if let Err(e) = std::fs::File::options()
+            .write(true)
+            .open(&f.tmp)
+            .and_then(|file| file.set_modified(stamp))
+        {
+            let _ = log.send(
+                json!({"event": "camera_error", "detail": format!("{name}: cannot stamp: {e}")}),
+            );
+        }
         if let Err(e) = std::fs::rename(&f.tmp, dir.join(&name)) {
             let _ = log.send(json!({"event": "camera_error", "detail": format!("{name}: {e}")}));
             continue;
