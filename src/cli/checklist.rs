@@ -140,22 +140,33 @@ fn sim_ruler(ctx: &Ctx, out: &Path) -> anyhow::Result<Value> {
     )
 }
 
-/// One step's result: its command's JSON, and whether it passed.
-fn run_one(ctx: &Ctx, step: Step, save: bool) -> anyhow::Result<(Value, bool)> {
+/// What a step did: its command's JSON, or why it was left to the
+/// technician (a step a real rig's technician does by hand).
+enum StepRun {
+    Ran(Value),
+    ByHand(String),
+}
+
+/// One step's result.
+fn run_one(ctx: &Ctx, step: Step, save: bool, camera: &[String]) -> anyhow::Result<StepRun> {
     let sim = ctx.is_sim();
+    let with_camera = |mut v: Vec<String>| {
+        v.extend(camera.iter().cloned());
+        v
+    };
     let with_save = |mut v: Vec<String>| {
         if save {
             v.push("--save".into());
         }
         v
     };
-    let need_sim = |what: &str| -> anyhow::Result<()> {
-        if !sim {
-            bail!("{what} on {}: run it by hand on a real camera (see `calibrate status` for its command)", ctx.global.rig);
-        }
-        Ok(())
+    let by_hand = |how: &str| {
+        StepRun::ByHand(format!(
+            "by hand on {}: {how} (see `calibrate status`)",
+            ctx.global.rig
+        ))
     };
-    Ok(match step {
+    Ok(StepRun::Ran(match step {
         Step::HostCheck => {
             let out = run_step(ctx, &s(&["doctor", "--timing-s", "1"]))?;
             let failed: Vec<String> = out.json["checks"]
@@ -168,37 +179,58 @@ fn run_one(ctx: &Ctx, step: Step, save: bool) -> anyhow::Result<(Value, bool)> {
             if !failed.is_empty() {
                 bail!("the host check failed: {}", failed.join("; "));
             }
-            (out.json, true)
+            out.json
+        }
+        Step::Background if !sim => {
+            return Ok(by_hand(
+                "`calibrate background --input CAMERA --out DIR` with the scene empty",
+            ))
+        }
+        Step::CameraScale if !sim => {
+            return Ok(by_hand(
+                "`calibrate ruler` or `calibrate grid` on an image of a ruler or a dot grid",
+            ))
+        }
+        Step::TestStrikes if !sim => {
+            return Ok(by_hand(
+                "`strike --target-m D --landing-m M` a few times, typing each landing",
+            ))
         }
         Step::Background => {
-            need_sim("the background")?;
             let dir = beside_records(ctx, "background")?;
             let d = dir.display().to_string();
             let out = run_step(ctx, &s(&["calibrate", "background", "--sim", "--out", &d]))?;
-            (out.json, true)
+            out.json
         }
         Step::CameraScale => {
-            need_sim("the camera scale")?;
             let out = beside_records(ctx, "ruler.toml")?;
-            (sim_ruler(ctx, &out)?, true)
+            sim_ruler(ctx, &out)?
         }
         Step::LaunchPoint => {
-            let out = run_step(ctx, &with_save(s(&["calibrate", "launch-point"])))?;
-            (out.json, true)
+            let out = run_step(
+                ctx,
+                &with_camera(with_save(s(&["calibrate", "launch-point"]))),
+            )?;
+            out.json
         }
         Step::Drag => {
             let out = run_step(
                 ctx,
-                &with_save(s(&["calibrate", "drag", "--launches", LAUNCHES])),
+                &with_camera(with_save(s(&["calibrate", "drag", "--launches", LAUNCHES]))),
             )?;
-            (out.json, true)
+            out.json
         }
         Step::Latency => {
             let out = run_step(
                 ctx,
-                &with_save(s(&["calibrate", "latency", "--launches", LAUNCHES])),
+                &with_camera(with_save(s(&[
+                    "calibrate",
+                    "latency",
+                    "--launches",
+                    LAUNCHES,
+                ]))),
             )?;
-            (out.json, true)
+            out.json
         }
         Step::FrictionPan | Step::FrictionTilt => {
             let axis = if step == Step::FrictionPan {
@@ -207,7 +239,7 @@ fn run_one(ctx: &Ctx, step: Step, save: bool) -> anyhow::Result<(Value, bool)> {
                 "tilt"
             };
             let out = run_step(ctx, &with_save(s(&["ident", "friction", "--axis", axis])))?;
-            (out.json, true)
+            out.json
         }
         Step::ControllerCheck => {
             let mut axes = serde_json::Map::new();
@@ -224,10 +256,9 @@ fn run_one(ctx: &Ctx, step: Step, save: bool) -> anyhow::Result<(Value, bool)> {
                 }
                 axes.insert(axis.into(), out.json);
             }
-            (Value::Object(axes), true)
+            Value::Object(axes)
         }
         Step::TestStrikes => {
-            need_sim("the test strikes")?;
             let out = run_step(
                 ctx,
                 &s(&[
@@ -247,9 +278,9 @@ fn run_one(ctx: &Ctx, step: Step, save: bool) -> anyhow::Result<(Value, bool)> {
                     MIN_STRUCK * 100.0
                 );
             }
-            (out.json, true)
+            out.json
         }
-    })
+    }))
 }
 
 /// The steps to run: all, from `from` on, or only those named.
@@ -285,7 +316,13 @@ fn run_logs(json: &Value) -> Vec<String> {
     out
 }
 
-pub fn all(ctx: &Ctx, from: Option<&str>, only: Option<&str>, save: bool) -> CmdResult {
+pub fn all(
+    ctx: &Ctx,
+    from: Option<&str>,
+    only: Option<&str>,
+    save: bool,
+    camera: &[String],
+) -> CmdResult {
     let steps = chosen(from, only)?;
     let started = std::time::Instant::now();
     let mut done = Vec::new();
@@ -296,12 +333,18 @@ pub fn all(ctx: &Ctx, from: Option<&str>, only: Option<&str>, save: bool) -> Cmd
         }
         eprintln!("calibrate all: {} ({})", step.name(), step.title());
         let t0 = std::time::Instant::now();
-        let result = run_one(ctx, step, save);
+        let result = run_one(ctx, step, save, camera);
         let wall_s = t0.elapsed().as_secs_f64();
         // The profile as the step left it (its saves included).
         let now = ballstriker::profile::load(&profile_arg(ctx), &[])?;
         match result {
-            Ok((json, _)) => {
+            // Left to the technician: listed, not recorded (its state stays
+            // what the technician's own run of it made it).
+            Ok(StepRun::ByHand(how)) => {
+                eprintln!("calibrate all: {}: {how}", step.name());
+                done.push(json!({"step": step.name(), "outcome": "by_hand", "reason": how, "wall_s": wall_s}));
+            }
+            Ok(StepRun::Ran(json)) => {
                 // A saving command wrote the step's record: it gains where
                 // its runs are; the others' records are written here.
                 let at = now.path.as_deref().or(ctx.profile.path.as_deref());

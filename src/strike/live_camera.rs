@@ -92,12 +92,17 @@ fn realtime_now_s() -> f64 {
 /// be taken as its time, s (an older one is a file copied in with its old
 /// time kept, not a frame just written).
 const MAX_STAMP_BEFORE_ARRIVAL_S: f64 = 0.5;
+/// How much later than the arrival a frame's own stamp may be: the kernel
+/// keeps a file's status-change time to its coarse clock (a scheduler
+/// tick, up to 4 ms at 250 Hz, behind), where a stamp a writer sets is exact.
+const MAX_STAMP_AFTER_ARRIVAL_S: f64 = 0.010;
 
 /// When a frame was written, CLOCK_MONOTONIC s: its modification time, as
 /// its writer left it — a camera writer stamps each frame with the time it
 /// was due, as a driver stamps its buffers, so a writer held up by a busy
 /// machine does not make the frame look late — if that is at most
-/// [`MAX_STAMP_BEFORE_ARRIVAL_S`] before it arrived complete in the folder;
+/// [`MAX_STAMP_BEFORE_ARRIVAL_S`] before it arrived complete in the folder
+/// (and no more than [`MAX_STAMP_AFTER_ARRIVAL_S`] after);
 /// else its arrival: its status-change time (set by the rename that put it
 /// there, or its last write), which a host thread held up by a busy
 /// machine does not delay. Never later than when it was listed (`listed_s`).
@@ -114,10 +119,10 @@ fn arrival_s(path: &Path, listed_s: f64, realtime_minus_monotonic_s: f64) -> f64
         .filter(|t| t.is_finite() && *t <= listed_s)
         .unwrap_or(listed_s);
     if written_s.is_finite()
-        && written_s <= arrived_s
+        && written_s <= arrived_s + MAX_STAMP_AFTER_ARRIVAL_S
         && arrived_s - written_s <= MAX_STAMP_BEFORE_ARRIVAL_S
     {
-        written_s
+        written_s.min(listed_s)
     } else {
         arrived_s
     }

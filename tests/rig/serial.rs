@@ -119,6 +119,9 @@ impl Drop for Emulator {
 fn try_json(logs: &Path, args: &[&str]) -> Result<Value, String> {
     let out = Command::new(bin())
         .env("BALLSTRIKER_LOGS", logs)
+        // What a command records or saves beside the rig's own profile
+        // stays in the test's folder.
+        .env("BALLSTRIKER_RIG_PROFILES", logs.join("rig-profiles"))
         .args(["--seed", SEED, "--world", "perturbed", "--json"])
         .args(args)
         .output()
@@ -412,6 +415,9 @@ fn ports_and_doctor_answer() {
 fn run_status(logs: &Path, args: &[&str]) -> (i32, Value, String) {
     let out = Command::new(bin())
         .env("BALLSTRIKER_LOGS", logs)
+        // What a command records or saves beside the rig's own profile
+        // stays in the test's folder.
+        .env("BALLSTRIKER_RIG_PROFILES", logs.join("rig-profiles"))
         .args(["--seed", SEED, "--world", "perturbed", "--json"])
         .args(args)
         .output()
@@ -1168,7 +1174,7 @@ fn calibration_over_a_pty_finds_the_worlds_latency() {
         ROOMY_WATCHDOG[0],
         ROOMY_WATCHDOG[1],
         "--resting-ball-frames",
-        "10",
+        "30",
     ]);
     let rig = emu.rig();
     let cam = emu.camera.clone().unwrap();
@@ -1183,24 +1189,39 @@ fn calibration_over_a_pty_finds_the_worlds_latency() {
             .and_then(|p| p["world"].as_f64())
             .unwrap()
     };
-    let lp = run_json(
+    // The checklist over the serial rig: the launch point watched through
+    // the given camera; the background, a step done by hand on a real
+    // camera, listed with how, not run.
+    let all = run_json(
         logs.path(),
         &[
             "--rig",
             &rig,
             "calibrate",
-            "launch-point",
-            "--frames",
-            "10",
+            "all",
+            "--only",
+            "background,launch-point",
             "--camera-dir",
             cam,
         ],
     );
-    assert_eq!(lp["detected"], 10, "{lp}");
+    let steps = all["steps"].as_array().unwrap();
+    assert_eq!(steps[0]["step"], "background", "{all}");
+    assert_eq!(steps[0]["outcome"], "by_hand", "{all}");
+    assert!(
+        steps[0]["reason"]
+            .as_str()
+            .unwrap()
+            .contains("calibrate background"),
+        "{all}"
+    );
+    assert_eq!(steps[1]["outcome"], "ok", "{all}");
+    let lp = &steps[1]["result"];
+    assert_eq!(lp["detected"], 30, "{lp}");
     // The same reading as the in-process rig's camera gives on this world.
     let sim = run_json(
         logs.path(),
-        &["calibrate", "launch-point", "--frames", "10"],
+        &["calibrate", "launch-point", "--frames", "30"],
     );
     let (a, b) = (
         lp["camera_center_height_m"].as_f64().unwrap(),

@@ -46,6 +46,11 @@ pub enum CalibrateCmd {
         /// shipped one), each with a backup.
         #[arg(long)]
         save: bool,
+        /// On a rig that is not simulated, the camera the launch point, drag
+        /// and latency steps watch (the steps a technician does by hand —
+        /// background, camera scale, test strikes — are listed, not run).
+        #[command(flatten)]
+        camera: on_rig::LiveCameraArgs,
     },
     /// The report for the lab book: `report.md` (each step's state and
     /// values with their intervals, beside the profile's) and each step's
@@ -524,8 +529,22 @@ pub fn calibrate(ctx: &Ctx, c: &CalibrateCmd) -> CmdResult {
     match c {
         CalibrateCmd::Status => calibrate_status(ctx),
         CalibrateCmd::Report { out } => super::checklist::report(ctx, out),
-        CalibrateCmd::All { from, only, save } => {
-            super::checklist::all(ctx, from.as_deref(), only.as_deref(), *save)
+        CalibrateCmd::All {
+            from,
+            only,
+            save,
+            camera,
+        } => {
+            // Checked once here (a camera on the simulated rig, or none on
+            // a real one), then handed to each step that watches launches.
+            let live = camera.input(ctx)?;
+            let camera_args: Vec<String> = match (&camera.camera_dir, &camera.device) {
+                (Some(d), _) => vec!["--camera-dir".into(), d.display().to_string()],
+                (None, Some(d)) => vec!["--device".into(), d.clone()],
+                (None, None) => Vec::new(),
+            };
+            debug_assert_eq!(live.is_some(), !camera_args.is_empty());
+            super::checklist::all(ctx, from.as_deref(), only.as_deref(), *save, &camera_args)
         }
         CalibrateCmd::Latency {
             launches,
