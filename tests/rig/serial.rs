@@ -1255,12 +1255,22 @@ fn calibration_over_a_pty_finds_the_worlds_latency() {
     for l in lat["observed"].as_array().unwrap() {
         assert!(l["track_points"].as_u64().unwrap() >= 5, "{l}");
     }
-    let launched = emu
+    let launched: Vec<f64> = emu
         .events()
         .iter()
         .filter(|e| e["event"] == "ball_launched")
-        .count();
-    assert_eq!(launched, 3, "the board's launches");
+        .filter_map(|e| e["t_s"].as_f64())
+        .collect();
+    assert_eq!(launched.len(), 3, "the board's launches");
+    // The host's launch event is the board's, to the servo period: the
+    // board flags the first sample at or after the launch.
+    for (l, t) in lat["observed"].as_array().unwrap().iter().zip(&launched) {
+        let seen = l["launch_event_s"].as_f64().unwrap();
+        assert!(
+            (seen - t).abs() < 0.0015,
+            "launch at {t} s, the host saw {seen} s"
+        );
+    }
 }
 
 /// A calibration on a rig that is not simulated needs its camera.

@@ -127,7 +127,12 @@ impl Device {
     fn device_sample(&mut self, s: &Sample) -> proto::TelemetrySample {
         let limits = self.limits();
         let clamp_i32 = |c: i64| c.clamp(i32::MIN as i64, i32::MAX as i64) as i32;
-        let launched = std::mem::take(&mut self.launched_next);
+        // The launch flag goes on the first sample at or after the launch
+        // (the loop's samples up to it may come after its event).
+        let launched = self.launch_at_s.is_some_and(|t| s.t_s >= t - 1e-9);
+        if launched {
+            self.launch_at_s = None;
+        }
         proto::TelemetrySample {
             time_us: crate::rig::link::us_from_s(s.t_s),
             counts: [clamp_i32(s.counts[0]), clamp_i32(s.counts[1])],
@@ -219,8 +224,8 @@ impl Device {
                     self.send_fault(fault);
                 }
                 // All the host learns of a ball: the launch flag in the next sample.
-                Telemetry::Ball(crate::rig::BallEvent::Launched { .. }) => {
-                    self.launched_next = true
+                Telemetry::Ball(crate::rig::BallEvent::Launched { t_s }) => {
+                    self.launch_at_s = Some(t_s)
                 }
                 Telemetry::Reached { .. } | Telemetry::Link(_) => {}
                 Telemetry::Refused { reason } => {

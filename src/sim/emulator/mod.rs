@@ -195,7 +195,8 @@ struct Device {
     last_forwarded: Option<(u16, u8)>,
     pending_voltage: Vec<(u64, AxisId, crate::rig::VoltageProgram)>,
     pending_launch: Vec<(u64, Option<f64>)>,
-    launched_next: bool,
+    /// A launch not yet flagged in a sample: its time, rig s.
+    launch_at_s: Option<f64>,
     batch: Vec<proto::TelemetrySample>,
     encoder: proto::FrameEncoder,
     out_tx: Sender<Outgoing>,
@@ -320,7 +321,7 @@ pub fn run(
         last_forwarded: None,
         pending_voltage: Vec::new(),
         pending_launch: Vec::new(),
-        launched_next: false,
+        launch_at_s: None,
         batch: Vec::with_capacity(SAMPLES_PER_BATCH),
         encoder: proto::FrameEncoder::new(),
         out_tx,
