@@ -13,11 +13,11 @@ use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 
 /// The launches the drag and latency steps use.
-const LAUNCHES: &str = "10";
+pub(crate) const LAUNCHES: &str = "10";
 /// A controller check passes within ±2 mrad by this time, s…
-const SETTLE_BY_S: f64 = 1.0;
+pub(crate) const SETTLE_BY_S: f64 = 1.0;
 /// …with at most this overshoot, %.
-const MAX_OVERSHOOT_PCT: f64 = 5.0;
+pub(crate) const MAX_OVERSHOOT_PCT: f64 = 5.0;
 /// Test strikes, and the share of them that must strike.
 const TEST_STRIKES: &str = "10";
 const MIN_STRUCK: f64 = 0.8;
@@ -25,7 +25,7 @@ const MIN_STRUCK: f64 = 0.8;
 /// The `--profile` each step runs with: the same file, or for a shipped
 /// profile (or the built-in copy) its name, which resolves to the rig's
 /// own profile once a step has saved into it.
-fn profile_arg(ctx: &Ctx) -> String {
+pub(crate) fn profile_arg(ctx: &Ctx) -> String {
     match ctx.profile.path.as_deref() {
         Some(p) if !is_shipped(p) => p.display().to_string(),
         Some(p) => p
@@ -38,7 +38,7 @@ fn profile_arg(ctx: &Ctx) -> String {
 }
 
 /// Run `args` as a command of its own on the profile as it is now on disk.
-fn run_step(ctx: &Ctx, args: &[String]) -> anyhow::Result<Output> {
+pub(crate) fn run_step(ctx: &Ctx, args: &[String]) -> anyhow::Result<Output> {
     let g = &ctx.global;
     let mut argv: Vec<String> = vec![
         "ballstriker".into(),
@@ -141,7 +141,7 @@ fn sim_ruler(ctx: &Ctx, out: &Path) -> anyhow::Result<Value> {
 }
 
 /// One step's result: its command's JSON, and whether it passed.
-fn run_one(ctx: &Ctx, step: Step, save: bool) -> anyhow::Result<(Value, bool)> {
+pub(crate) fn run_one(ctx: &Ctx, step: Step, save: bool) -> anyhow::Result<(Value, bool)> {
     let sim = ctx.is_sim();
     let with_save = |mut v: Vec<String>| {
         if save {

@@ -3,6 +3,7 @@
 //! exit status 2 with a one-line message.
 
 pub mod checklist;
+pub mod console_steps;
 pub mod design;
 pub mod device;
 pub mod ident;

@@ -149,6 +149,7 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
     };
     let p = &ctx.profile.profile;
     let (live, two_cameras) = strike_cameras(a, serial.is_none(), p)?;
+    let step_camera = live.clone();
     let background = super::strike::live_background(&a.background, live.is_some())?;
     // A live camera is opened once now, so a missing one says so before the
     // rig is opened (each strike opens it afresh).
@@ -279,6 +280,18 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
             ballstriker::tui::feeds::calibrate::CONSOLE_LAUNCHES,
         )
     });
+    // The Calibrate pane's steps, on this console's rig and its camera.
+    let steps = Some(super::console_steps::runner(
+        ctx.global.rig.clone(),
+        super::console_steps::ConsoleRig {
+            global: ctx.global.clone(),
+            profile_arg: super::checklist::profile_arg(ctx),
+            sim: sim_wiring
+                .as_ref()
+                .map(|(flights, _)| (world.clone(), flights.clone(), ctx.seed())),
+            live: step_camera,
+        },
+    ));
     let export_dir = a
         .export_dir
         .clone()
@@ -298,6 +311,7 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         replay: None,
         strikes,
         calibrator,
+        steps,
     })?;
     let text = match &log_dir {
         Some(d) => format!("console closed; run log {}", d.display()),
@@ -354,6 +368,7 @@ fn run_replay(ctx: &Ctx, a: &TuiArgs, control: ReplayControl, theme: Theme, fps:
         replay: Some(control),
         strikes: None,
         calibrator: None,
+        steps: None,
     })?;
     Ok(Output::new(
         json!({"ok": true, "replayed": source}),

@@ -10,15 +10,18 @@ pub enum PaneId {
     Friction,
     Gains,
     Strike,
+    /// The calibration checklist.
+    Calibrate,
 }
 
 impl PaneId {
-    pub const ALL: [PaneId; 5] = [
+    pub const ALL: [PaneId; 6] = [
         PaneId::Encoders,
         PaneId::Vision,
         PaneId::Friction,
         PaneId::Gains,
         PaneId::Strike,
+        PaneId::Calibrate,
     ];
 
     pub fn index(self) -> usize {
@@ -32,6 +35,7 @@ impl PaneId {
             PaneId::Friction => "Friction ID",
             PaneId::Gains => "Gains",
             PaneId::Strike => "Strike",
+            PaneId::Calibrate => "Calibrate",
         }
     }
 
@@ -43,6 +47,7 @@ impl PaneId {
             PaneId::Friction => "friction",
             PaneId::Gains => "gains",
             PaneId::Strike => "strike",
+            PaneId::Calibrate => "calibrate",
         }
     }
 
@@ -149,6 +154,24 @@ pub enum Action {
     /// Forget the learned strike corrections.
     ResetCorrections,
     ClearHistory,
+    // ---- calibrate (the checklist)
+    /// Run the selected step.
+    RunStep,
+    /// Run the first step that is not fresh.
+    RunNextStep,
+    /// Save the step's result into the profile (with a backup).
+    AcceptStep,
+    /// Drop the step's result (the profile untouched).
+    RejectStep,
+    /// Put back the values the last accepted step replaced.
+    UndoStep,
+    /// Stop the running step.
+    CancelStep,
+    /// Write the calibration report (`calibrate report`) into the session's folder.
+    CalibrationReport,
+    // ---- everywhere: the profile changed on disk
+    /// Reload the profile file another program changed.
+    ReloadProfile,
     // ---- replay (a recorded session played back)
     ReplayTogglePause,
     ReplaySlower,
@@ -180,6 +203,8 @@ impl Action {
             Launch | Strike | ToggleCameras | ResetCorrections | ClearHistory => {
                 Some(PaneId::Strike)
             }
+            RunStep | RunNextStep | AcceptStep | RejectStep | UndoStep | CancelStep
+            | CalibrationReport => Some(PaneId::Calibrate),
             _ => None,
         }
     }
@@ -203,6 +228,8 @@ impl Action {
                 | Action::ApplyGains
                 | Action::Launch
                 | Action::Strike
+                | Action::RunStep
+                | Action::RunNextStep
         )
     }
 }

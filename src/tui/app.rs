@@ -18,6 +18,7 @@ use super::panes::gains::Designer;
 use super::state::State;
 
 mod calibrate;
+pub mod checklist;
 pub mod export;
 mod ingest;
 mod input;
@@ -49,6 +50,13 @@ pub struct App {
     calibrator: Option<Calibrator>,
     /// Stops the calibration job last started (the e-stop presses it).
     calibration: Option<CalibCancel>,
+    /// Runs the Calibrate pane's steps (none: no step runs here).
+    steps: Option<crate::tui::feeds::steps::StepRunner>,
+    /// Stops the checklist step running now (the e-stop presses it).
+    step_cancel: Option<CalibCancel>,
+    /// The profile file and its text as the console last read or wrote it.
+    watched: Option<(PathBuf, String)>,
+    last_watch: Option<std::time::Instant>,
 }
 
 impl App {
@@ -74,10 +82,28 @@ impl App {
             estop: None,
             calibrator: None,
             calibration: None,
+            steps: None,
+            step_cancel: None,
+            watched: None,
+            last_watch: None,
         };
         let s = &mut app.state;
         s.gains.redesign(&s.profile, &app.designer);
+        app.refresh_checklist();
+        app.rebaseline_profile();
         app
+    }
+
+    /// The Calibrate pane's steps run with `runner`.
+    pub fn with_steps(mut self, runner: Option<crate::tui::feeds::steps::StepRunner>) -> Self {
+        self.set_steps(runner);
+        self
+    }
+
+    /// As `with_steps`, in place.
+    pub fn set_steps(&mut self, runner: Option<crate::tui::feeds::steps::StepRunner>) {
+        self.steps = runner;
+        self.refresh_places();
     }
 
     /// The e-stop key (and a signal) press `switch` at once, before the
@@ -108,6 +134,7 @@ impl App {
                 switch.press();
             }
             self.cancel_calibration();
+            self.cancel_step();
         }
         self.request(Request::Rig(c));
     }
@@ -123,6 +150,11 @@ impl App {
                 Effect::Say(level, text) => self.state.say(level, text),
                 Effect::ResetTrack => self.state.vision.reset_track(),
                 Effect::Calibrate(kind) => self.start_calibration(kind),
+                Effect::RunStep(step) => self.start_step(step),
+                Effect::AcceptStep => self.accept_step(),
+                Effect::UndoStep => self.undo_step(),
+                Effect::CancelStep => self.cancel_step(),
+                Effect::CalibrationReport => self.write_report(),
             }
         }
     }
@@ -197,8 +229,18 @@ impl App {
                         s.vision.save_calibration(path.as_deref(), &mut s.profile)
                     }
                     Confirm::Strike => s.strike.start_strike(),
+                    Confirm::RunStep(step) => vec![Effect::RunStep(step)],
                 };
+                let saves = matches!(
+                    c,
+                    Confirm::SaveGains | Confirm::SaveFriction | Confirm::SaveCalibration(_)
+                );
                 self.run(effects);
+                if saves {
+                    // The console's own save is not a change on disk to offer.
+                    self.rebaseline_profile();
+                    self.refresh_checklist();
+                }
             }
             Action::FocusPane(p) => {
                 s.pane = p;
@@ -246,6 +288,7 @@ impl App {
                 self.command(Command::Rearm);
             }
             Action::Export => self.export(),
+            Action::ReloadProfile => self.reload_profile(),
             Action::InputChar(_)
             | Action::InputBackspace
             | Action::InputCancel
@@ -305,6 +348,7 @@ impl App {
             PaneId::Friction => s.friction.update(action, p, armed),
             PaneId::Gains => s.gains.update(action, p, d),
             PaneId::Strike => s.strike.update(action, p, armed),
+            PaneId::Calibrate => s.calibrate.update(action),
         }
     }
 }

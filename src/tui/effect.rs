@@ -31,6 +31,8 @@ pub enum Confirm {
     /// The Vision pane's finished calibration.
     SaveCalibration(LaunchCalibKind),
     Strike,
+    /// Run a checklist step that arms and moves the rig.
+    RunStep(crate::checklist::Step),
 }
 
 impl Confirm {
@@ -47,6 +49,24 @@ impl Confirm {
             }
             Confirm::Strike => {
                 "The rig will arm, move the face to the strike's angle and launch a ball. Strike?"
+            }
+            Confirm::RunStep(step) => {
+                use crate::checklist::Step;
+                match step {
+                    Step::LaunchPoint | Step::Drag | Step::Latency => {
+                        "The rig will arm, hold the paddle at rest and launch balls. Run the step?"
+                    }
+                    Step::FrictionPan => {
+                        "The rig will arm and drive the pan with voltages (it spins freely). Run the pan sweep?"
+                    }
+                    Step::FrictionTilt => {
+                        "The rig will arm and drive the tilt with voltages. Run the tilt sweep?"
+                    }
+                    Step::ControllerCheck => {
+                        "The rig will arm and step each axis (pan 0.5 rad, tilt 1 rad). Run the check?"
+                    }
+                    _ => "The rig will arm and move. Run the step?",
+                }
             }
         }
     }
@@ -100,6 +120,16 @@ pub enum Effect {
     ResetTrack,
     /// Start a calibration job (the pane checked it may).
     Calibrate(LaunchCalibKind),
+    /// Run a checklist step (the pane checked it may, and asked).
+    RunStep(crate::checklist::Step),
+    /// Save the Calibrate pane's result into the profile.
+    AcceptStep,
+    /// Put back what the last accepted result replaced.
+    UndoStep,
+    /// Stop the running checklist step.
+    CancelStep,
+    /// Write the calibration report.
+    CalibrationReport,
 }
 
 impl Effect {

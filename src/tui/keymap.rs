@@ -142,6 +142,7 @@ impl Default for Keymap {
                     PaneId::Friction => "pane 3: friction ID",
                     PaneId::Gains => "pane 4: gains",
                     PaneId::Strike => "pane 5: strike (launch test)",
+                    PaneId::Calibrate => "pane 6: calibrate (the checklist)",
                 },
             });
         }
@@ -156,6 +157,11 @@ impl Default for Keymap {
                 "re-arm: clear a latched e-stop or trip",
             ),
             bind(&[Key::ch('e')], A::Export, "export this pane's plot (PNG)"),
+            bind(
+                &[Key::ctrl('r')],
+                A::ReloadProfile,
+                "reload the profile (when it changed on disk)",
+            ),
             bind(&[Key::ch('?')], A::ToggleHelp, "this help"),
             bind(
                 &[Key::ch('q'), Key::ctrl('c')],
@@ -318,6 +324,53 @@ impl Default for Keymap {
                 "clear the launch and strike history",
             ),
         ]);
+        let calibrate = vec![
+            bind(
+                &[Key::code(KeyCode::Up), Key::ch('k')],
+                A::SelectPrev,
+                "select the previous step",
+            ),
+            bind(
+                &[Key::code(KeyCode::Down), Key::ch('j')],
+                A::SelectNext,
+                "select the next step",
+            ),
+            bind(
+                &[Key::code(KeyCode::Enter)],
+                A::RunStep,
+                "run the selected step (asks first when it drives the rig)",
+            ),
+            bind(
+                &[Key::ch('n')],
+                A::RunNextStep,
+                "run the next step that is stale, failed or never run",
+            ),
+            bind(
+                &[Key::ch('s')],
+                A::AcceptStep,
+                "accept the result: save it into the profile (with a backup)",
+            ),
+            bind(
+                &[Key::ch('x')],
+                A::RejectStep,
+                "reject the result (the profile is untouched)",
+            ),
+            bind(
+                &[Key::ch('u')],
+                A::UndoStep,
+                "undo the last accepted result (its old values back)",
+            ),
+            bind(
+                &[Key::ch('c'), Key::code(KeyCode::Esc)],
+                A::CancelStep,
+                "cancel the running step",
+            ),
+            bind(
+                &[Key::ch('r')],
+                A::CalibrationReport,
+                "write the calibration report (report.md and plots)",
+            ),
+        ];
         Self {
             global,
             panes: vec![
@@ -326,6 +379,7 @@ impl Default for Keymap {
                 (PaneId::Friction, friction),
                 (PaneId::Gains, gains),
                 (PaneId::Strike, strike),
+                (PaneId::Calibrate, calibrate),
             ],
         }
     }

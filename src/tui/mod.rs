@@ -1,5 +1,5 @@
-//! The interactive console: five panes (encoders, vision, friction ID, gains,
-//! strike) over one rig, keyboard only, for a technician on an SSH terminal.
+//! The interactive console: six panes (encoders, vision, friction ID, gains,
+//! strike, calibrate) over one rig, keyboard only, for a technician on an SSH terminal.
 //!
 //! Shape: one `tokio::select!` on a current-thread runtime takes terminal
 //! events (crossterm's `EventStream`), the workers' updates and the redraw
@@ -84,6 +84,8 @@ pub struct ConsoleConfig {
     pub strikes: Option<feeds::strike::StrikeFactory>,
     /// Runs the Vision pane's launch calibrations on this rig.
     pub calibrator: Option<feeds::calibrate::Calibrator>,
+    /// Runs the Calibrate pane's checklist steps on this rig.
+    pub steps: Option<feeds::steps::StepRunner>,
 }
 
 /// Restore the terminal: leave raw mode and the alternate screen, show the
@@ -175,6 +177,7 @@ pub fn run(cfg: ConsoleConfig) -> Result<(), TuiError> {
         replay,
         strikes,
         calibrator,
+        steps,
     } = cfg;
     let (req_tx, req_rx) = unbounded::<Request>();
     let (up_tx, up_rx) = unbounded::<Update>();
@@ -211,7 +214,10 @@ pub fn run(cfg: ConsoleConfig) -> Result<(), TuiError> {
         app = app.with_replay(c);
     }
     let estop = worker_estop;
-    let app = app.with_estop(estop).with_calibrator(calibrator);
+    let app = app
+        .with_estop(estop)
+        .with_calibrator(calibrator)
+        .with_steps(steps);
     let result = {
         let (stop_tx, stop_rx) = unbounded::<()>();
         let (fwd_tx, fwd_rx) = tokio::sync::mpsc::unbounded_channel::<Update>();
@@ -312,6 +318,7 @@ async fn event_loop_async(
             }
         }
         app.heartbeat(Instant::now());
+        app.watch_profile(Instant::now());
         let wake = if app.dirty {
             next_draw
         } else {

@@ -6,6 +6,7 @@ use super::action::PaneId;
 use super::effect::{Confirm, Level, Message, TextInput};
 use super::feeds::replay::ReplayStatus;
 use super::keymap::Mode;
+use super::panes::calibrate::CalibrateState;
 use super::panes::encoders::EncodersState;
 use super::panes::friction::FrictionState;
 use super::panes::gains::GainsState;
@@ -70,6 +71,10 @@ pub struct State {
     pub friction: FrictionState,
     pub gains: GainsState,
     pub strike: StrikeState,
+    pub calibrate: CalibrateState,
+    /// The profile file changed on disk since the console read it (another
+    /// terminal's save): that file, until `Ctrl-r` reloads it.
+    pub profile_changed: Option<PathBuf>,
     pub quit: bool,
     /// Exports started and not yet finished.
     pub exports_pending: usize,
@@ -101,6 +106,8 @@ impl State {
             friction: FrictionState::new(&p),
             gains: GainsState::new(&p),
             strike: StrikeState::new(&p),
+            calibrate: CalibrateState::default(),
+            profile_changed: None,
             profile: p,
             quit: false,
             exports_pending: 0,

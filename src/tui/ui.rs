@@ -43,6 +43,7 @@ pub fn draw(f: &mut Frame, s: &State, theme: &Theme, keymap: &Keymap) {
         PaneId::Friction => panes::friction::render(f, pane, &s.friction, &cx, theme),
         PaneId::Gains => panes::gains::render(f, pane, &s.gains, &cx, theme),
         PaneId::Strike => panes::strike::render(f, pane, &s.strike, &s.vision, &cx, theme),
+        PaneId::Calibrate => panes::calibrate::render(f, pane, &s.calibrate, &cx, theme),
     }
     render_message(f, message, s, theme);
     render_status(f, status, s, theme);
@@ -78,7 +79,7 @@ fn render_tabs(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
     let mut spans = Vec::new();
     // Full titles when they fit, numbers and initials otherwise.
     let full: usize = PaneId::ALL.iter().map(|p| p.title().len() + 4).sum();
-    let short = (area.width as usize) < full + 8;
+    let short = (area.width as usize) < full + PaneId::ALL.len() + 8;
     for (i, p) in PaneId::ALL.iter().enumerate() {
         let label = if short {
             format!(" {}{} ", i + 1, &p.title()[..1])
@@ -137,7 +138,7 @@ fn render_message(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
         ))
     } else {
         Line::from(Span::styled(
-            "Tab/1-5 panes · ? keys · space e-stop · q quit",
+            "Tab/1-6 panes · ? keys · space e-stop · q quit",
             theme.muted,
         ))
     };
@@ -232,6 +233,19 @@ fn status_fields<'a>(s: &State, theme: &Theme, width: u16) -> Vec<(u8, Vec<Span<
         spans.push(Span::styled(" disarmed ", theme.muted));
     }
     let mut fields = vec![(RANK_STATE, spans)];
+    if s.profile_changed.is_some() {
+        fields.push((
+            RANK_ESTOP_KEY,
+            vec![Span::styled(
+                if compact {
+                    " profile changed: Ctrl-r "
+                } else {
+                    " profile changed on disk: Ctrl-r reloads "
+                },
+                theme.warn,
+            )],
+        ));
+    }
     if s.replay.is_none() {
         fields.push((
             RANK_ESTOP_KEY,

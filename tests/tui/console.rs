@@ -811,14 +811,14 @@ fn quit_asks_while_armed() {
 fn tabs_and_numbers_reach_every_pane() {
     let mut h = Harness::new();
     let mut seen = Vec::new();
-    for _ in 0..5 {
+    for _ in 0..PaneId::ALL.len() {
         seen.push(h.app.state.pane);
         h.press(KeyCode::Tab);
     }
     assert_eq!(seen, PaneId::ALL.to_vec());
     assert_eq!(h.app.state.pane, PaneId::Encoders);
     h.press(KeyCode::BackTab);
-    assert_eq!(h.app.state.pane, PaneId::Strike);
+    assert_eq!(h.app.state.pane, PaneId::Calibrate);
     for (i, p) in PaneId::ALL.iter().enumerate() {
         h.keys(&format!("{}", i + 1));
         assert_eq!(h.app.state.pane, *p);

@@ -145,6 +145,7 @@ fn needles(pane: PaneId, replay: bool) -> Vec<&'static [&'static str]> {
         ]),
         PaneId::Strike => out.push(&["strike cameras"]),
         PaneId::Friction => out.push(&["sweep"]),
+        PaneId::Calibrate => out.push(&["test strikes"]),
         _ => {}
     }
     out
@@ -188,6 +189,41 @@ fn every_pane(app: &mut App, replay: bool) -> Vec<String> {
     ));
     app.apply(Action::ToggleDiff);
     app.apply(Action::ToggleDesign);
+    // Calibrate with a step running and a result waiting: the progress and
+    // the result, old beside new, show at every size.
+    {
+        use ballstriker::checklist::Step;
+        use ballstriker::tui::feeds::steps::StepResult;
+        use ballstriker::tui::panes::calibrate::{Pending, Running};
+        app.apply(Action::FocusPane(PaneId::Calibrate));
+        let c = &mut app.state.calibrate;
+        c.selected = 4;
+        c.running = Some(Running {
+            step: Step::Latency,
+            fraction: 0.4,
+            elapsed_s: 12.0,
+        });
+        c.pending = Some(Pending {
+            step: Step::Drag,
+            result: StepResult::new(
+                "drag coefficient 0.4812 and height scale 1.0123 from 10 of 10 launches",
+            )
+            .value("ball.drag_coefficient", 0.4812)
+            .ci("ball.drag_coefficient", [0.4701, 0.4923])
+            .value("camera.distance_m", 3.4577),
+            saved: vec![
+                ("ball.drag_coefficient".into(), Some(0.47)),
+                ("camera.distance_m".into(), Some(3.5)),
+            ],
+        });
+        out.extend(faults(
+            app,
+            &format!("{mode} Calibrate, running and a result"),
+            &[&["about 18 s left"], &["+0.0112"], &["s saves it"]],
+        ));
+        app.state.calibrate.running = None;
+        app.state.calibrate.pending = None;
+    }
     out
 }
 

@@ -21,6 +21,8 @@ pub enum NothingToExport {
     NoBallTrack,
     #[error("no sweep points yet: run a sweep (r)")]
     NoSweepPoints,
+    #[error("the Calibrate pane's plots are in its report: r writes it")]
+    CalibrationReport,
 }
 
 /// The export for the focused pane, or why there is nothing to export.
@@ -32,6 +34,7 @@ pub fn job_for(s: &State, path: PathBuf) -> Result<ExportJob, NothingToExport> {
         PaneId::Strike if !s.strike.strikes.history.is_empty() => strikes_job(s, path),
         PaneId::Vision | PaneId::Strike => ball_track_job(s, path),
         PaneId::Friction => friction_job(s, path),
+        PaneId::Calibrate => Err(NothingToExport::CalibrationReport),
     }?;
     job.caption = caption(s);
     if s.pane == PaneId::Encoders {

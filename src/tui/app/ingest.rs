@@ -156,6 +156,7 @@ impl App {
                     self.run(vec![e]);
                 }
             }
+            Update::Step(u) => self.on_step(u),
             Update::StrikeRefused(why) => s.say(Level::Error, format!("no strike: {why}")),
             Update::RigGone(why) => {
                 if s.status.rig_gone.is_none() {

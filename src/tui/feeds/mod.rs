@@ -3,7 +3,7 @@
 //! it), the friction sweep itself (`sweep`), the camera pipeline (`camera`,
 //! reporting the `vision` values the panes show),
 //! plot exports (`export`), the Vision pane's launch calibrations
-//! (`calibrate`), the console's run log (`runlog`) and the playback
+//! (`calibrate`), the Calibrate pane's steps (`steps`), the console's run log (`runlog`) and the playback
 //! of a recorded session (`replay`). Feeds know nothing of the panes or the
 //! app; they speak in `rig::Update`s and take `rig::Request`s.
 
@@ -13,6 +13,7 @@ pub mod export;
 pub mod replay;
 pub mod rig;
 pub mod runlog;
+pub mod steps;
 pub mod strike;
 pub mod sweep;
 pub mod vision;

@@ -33,6 +33,8 @@ pub enum Request {
     ReplayRebuild {
         span_s: f64,
     },
+    /// Run a calibration step with the rig lent to it (on this thread).
+    Job(super::steps::RigJob),
     Shutdown,
 }
 
@@ -63,6 +65,8 @@ pub enum Update {
     StrikeRefused(String),
     /// A launch calibration's progress or result.
     Calibration(super::calibrate::CalibUpdate),
+    /// A checklist step's progress or result.
+    Step(super::steps::StepUpdate),
 }
 
 /// Optional side jobs fed from the worker's telemetry (e.g. the run log).
@@ -96,6 +100,8 @@ pub struct RigWorker {
     replay: Option<super::replay::ReplayControl>,
     strike: Option<super::strike::ConsoleStrike>,
     strike_factory: Option<super::strike::StrikeFactory>,
+    /// A calibration step waiting to be lent the rig.
+    job: Option<super::steps::RigJob>,
 }
 
 impl RigWorker {
@@ -115,6 +121,7 @@ impl RigWorker {
             replay: None,
             strike: None,
             strike_factory: None,
+            job: None,
         }
     }
 
@@ -266,6 +273,25 @@ impl RigWorker {
                     }
                 }
             }
+            Request::Job(job) => {
+                let busy = if self.strike.is_some() || self.sweep.is_some() {
+                    Some("a strike or a sweep is running")
+                } else if self.job.is_some() {
+                    Some("a calibration step is running")
+                } else if self.replay.is_some() {
+                    Some("a replay has no rig to run it on")
+                } else {
+                    None
+                };
+                match busy {
+                    Some(why) => {
+                        if let Some(f) = job.take() {
+                            f(Err(why.to_string()));
+                        }
+                    }
+                    None => self.job = Some(job),
+                }
+            }
             Request::CancelStrike => {
                 self.abort_strike(crate::strike::sequence::AbortReason::Interrupted)
             }
@@ -406,6 +432,9 @@ impl RigWorker {
                 return false;
             }
         }
+        if !self.run_job(requests) {
+            return false;
+        }
         match self.rig.run_for(0.0) {
             Ok(batch) => {
                 for t in batch {
@@ -444,6 +473,9 @@ impl RigWorker {
                     }
                 }
             }
+            if !self.run_job(&requests) {
+                return;
+            }
             if self.gone {
                 let _ = self
                     .out
@@ -473,6 +505,54 @@ impl RigWorker {
         }
     }
 
+    /// Run the waiting calibration step, if any, with the rig lent to it:
+    /// the requests that come meanwhile are served by the lent rig (the
+    /// stopping ones go through, the others wait or are refused). False
+    /// when the console closed meanwhile.
+    fn run_job(&mut self, requests: &Receiver<Request>) -> bool {
+        let Some(job) = self.job.take() else {
+            return true;
+        };
+        let Some(work) = job.take() else {
+            return true;
+        };
+        self.flush();
+        let mut lent = JobRig {
+            rig: self.rig.as_mut(),
+            taps: &mut self.taps,
+            out: &self.out,
+            requests,
+            cancel: &job.cancel,
+            pending: Vec::new(),
+            last_flush: Instant::now(),
+            last_health: Instant::now(),
+            deferred: Vec::new(),
+            closing: false,
+            gone: false,
+        };
+        work(Ok(&mut lent));
+        let JobRig {
+            pending,
+            deferred,
+            closing,
+            gone,
+            ..
+        } = lent;
+        self.pending.extend(pending);
+        self.gone |= gone;
+        self.flush();
+        for r in deferred {
+            if !self.handle(r) {
+                return false;
+            }
+        }
+        if closing {
+            self.handle(Request::Shutdown);
+            return false;
+        }
+        true
+    }
+
     /// Run the worker on its own thread.
     pub fn spawn(
         self,
@@ -485,6 +565,191 @@ impl RigWorker {
                 let _farewell = farewell;
                 self.run(requests)
             })
+    }
+}
+
+/// The console's rig lent to a calibration step on the worker's thread:
+/// what the rig streams still reaches the taps (the run log) and the
+/// console, and the requests that come meanwhile are served between the
+/// step's grants of rig time: the e-stop, disarm, re-arm and heartbeats go
+/// to the rig; a new sweep, strike or step is refused; the rest wait for
+/// the step's end. Once the step is cancelled (the e-stop) the lent rig
+/// takes only stopping commands, so the step cannot clear the latch.
+struct JobRig<'a> {
+    rig: &'a mut dyn Rig,
+    taps: &'a mut Vec<Box<dyn TelemetryTap>>,
+    out: &'a Sender<Update>,
+    requests: &'a Receiver<Request>,
+    cancel: &'a super::calibrate::CalibCancel,
+    pending: Vec<Sample>,
+    last_flush: Instant,
+    last_health: Instant,
+    deferred: Vec<Request>,
+    closing: bool,
+    gone: bool,
+}
+
+impl JobRig<'_> {
+    fn stopped(&self) -> bool {
+        self.closing || self.cancel.is_cancelled()
+    }
+
+    fn serve(&mut self) {
+        while let Ok(r) = self.requests.try_recv() {
+            match r {
+                Request::Rig(c) => {
+                    let stopping = matches!(c, Command::EStop | Command::Disarm);
+                    if stopping {
+                        // The step ends: nothing it sends after this moves the rig.
+                        self.cancel.cancel();
+                    }
+                    if stopping || matches!(c, Command::Heartbeat | Command::Rearm) {
+                        if let Err(e) = self.rig.send(c.clone()) {
+                            let _ = self.out.send(Update::SendFailed(format!("{c:?}: {e}")));
+                        }
+                    } else {
+                        let _ = self.out.send(Update::SendFailed(format!(
+                            "{c:?}: not sent, a calibration step is running (Esc on Calibrate cancels it)"
+                        )));
+                    }
+                }
+                Request::StartSweep(_) => {
+                    let _ = self.out.send(Update::Sweep(SweepStatus::failed(
+                        "a calibration step is running",
+                    )));
+                }
+                Request::StartStrike(_) => {
+                    let _ = self.out.send(Update::StrikeRefused(
+                        "a calibration step is running".into(),
+                    ));
+                }
+                Request::Job(j) => {
+                    if let Some(f) = j.take() {
+                        f(Err("a calibration step is running".into()));
+                    }
+                }
+                Request::Shutdown => {
+                    self.closing = true;
+                    self.cancel.cancel();
+                    let _ = self.rig.send(Command::Disarm);
+                }
+                Request::CancelSweep | Request::CancelStrike => {}
+                other => self.deferred.push(other),
+            }
+        }
+    }
+
+    fn observe(&mut self, batch: &[Telemetry]) {
+        for t in batch {
+            for tap in self.taps.iter_mut() {
+                if let Telemetry::Samples(s) = t {
+                    tap.samples(s);
+                } else {
+                    tap.event(t);
+                }
+            }
+            match t {
+                Telemetry::Samples(s) => self.pending.extend_from_slice(s),
+                Telemetry::Trip(trip) => {
+                    self.flush();
+                    let _ = self.out.send(Update::Trip(*trip));
+                }
+                Telemetry::Ball(b) => {
+                    self.flush();
+                    let _ = self.out.send(Update::Ball(b.clone()));
+                }
+                Telemetry::Refused { reason } => {
+                    let _ = self.out.send(Update::Refused(reason.clone()));
+                }
+                Telemetry::Link(e) => {
+                    let _ = self.out.send(Update::Link(e.clone()));
+                }
+                Telemetry::Reached { .. } => {}
+            }
+        }
+        let now = Instant::now();
+        if now.duration_since(self.last_flush) >= Duration::from_millis(40) {
+            self.flush();
+        }
+        if now.duration_since(self.last_health) >= Duration::from_millis(250) {
+            self.last_health = now;
+            let _ = self.out.send(Update::Health(self.rig.health()));
+        }
+    }
+
+    fn flush(&mut self) {
+        if !self.pending.is_empty() {
+            let _ = self
+                .out
+                .send(Update::Samples(std::mem::take(&mut self.pending)));
+        }
+        self.last_flush = Instant::now();
+    }
+
+    fn grant(&mut self, dt_s: f64, collect: bool) -> Result<Vec<Telemetry>, RigError> {
+        self.serve();
+        if self.closing {
+            return Err(RigError::Other("the console is closing".into()));
+        }
+        let batch = if collect {
+            self.rig.collect_for(dt_s)
+        } else {
+            self.rig.run_for(dt_s)
+        };
+        let batch = match batch {
+            Ok(b) => b,
+            Err(e) => {
+                if matches!(e, RigError::Disconnected) {
+                    self.gone = true;
+                }
+                return Err(e);
+            }
+        };
+        self.observe(&batch);
+        Ok(batch)
+    }
+}
+
+impl Rig for JobRig<'_> {
+    fn name(&self) -> String {
+        self.rig.name()
+    }
+    fn is_realtime(&self) -> bool {
+        self.rig.is_realtime()
+    }
+    fn send(&self, cmd: Command) -> Result<(), RigError> {
+        let stopping = matches!(
+            cmd,
+            Command::EStop | Command::Disarm | Command::Heartbeat | Command::Idle { .. }
+        );
+        if self.stopped() && !stopping {
+            return Err(RigError::Other("cancelled by e-stop".into()));
+        }
+        self.rig.send(cmd)
+    }
+    fn telemetry(&self) -> &Receiver<Telemetry> {
+        self.rig.telemetry()
+    }
+    fn estop_switch(&self) -> Option<crate::rig::EStopSwitch> {
+        self.rig.estop_switch()
+    }
+    fn run_for(&mut self, dt_s: f64) -> Result<Vec<Telemetry>, RigError> {
+        self.grant(dt_s, false)
+    }
+    fn collect_for(&mut self, dt_s: f64) -> Result<Vec<Telemetry>, RigError> {
+        self.grant(dt_s, true)
+    }
+    fn health(&self) -> Health {
+        self.rig.health()
+    }
+    fn now_s(&self) -> f64 {
+        self.rig.now_s()
+    }
+    fn host_clock(&self) -> crate::rig::HostClock {
+        self.rig.host_clock()
+    }
+    fn command_lead_s(&self) -> f64 {
+        self.rig.command_lead_s()
     }
 }
 
@@ -505,5 +770,125 @@ impl Drop for Farewell {
 impl super::calibrate::CalibSink for crossbeam_channel::Sender<Update> {
     fn report(&self, update: super::calibrate::CalibUpdate) {
         let _ = self.send(Update::Calibration(update));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tui::feeds::calibrate::CalibCancel;
+    use crate::tui::feeds::steps::RigJob;
+    use std::sync::{Arc, Mutex};
+
+    /// A rig that records what it is sent and streams a sample per grant.
+    struct Recorder {
+        sent: Arc<Mutex<Vec<Command>>>,
+        rx: Receiver<Telemetry>,
+        t_s: Mutex<f64>,
+    }
+
+    impl Rig for Recorder {
+        fn name(&self) -> String {
+            "recorder".into()
+        }
+        fn is_realtime(&self) -> bool {
+            false
+        }
+        fn send(&self, cmd: Command) -> Result<(), RigError> {
+            self.sent.lock().unwrap().push(cmd);
+            Ok(())
+        }
+        fn telemetry(&self) -> &Receiver<Telemetry> {
+            &self.rx
+        }
+        fn run_for(&mut self, dt_s: f64) -> Result<Vec<Telemetry>, RigError> {
+            let mut t = self.t_s.lock().unwrap();
+            *t += dt_s;
+            Ok(vec![Telemetry::Samples(vec![Sample {
+                t_s: *t,
+                ..Default::default()
+            }])])
+        }
+        fn health(&self) -> Health {
+            Health {
+                t_s: *self.t_s.lock().unwrap(),
+                ..Default::default()
+            }
+        }
+    }
+
+    /// The operator's keys while a step has the rig: a set point is not
+    /// sent (and says why), the e-stop goes through at once and cancels
+    /// the step, and the step can then move nothing (no re-arm, no arm);
+    /// the samples it streamed reach the console meanwhile.
+    #[test]
+    fn a_lent_rig_serves_the_estop_and_refuses_the_rest() {
+        let sent = Arc::new(Mutex::new(Vec::new()));
+        let (_tx, rx) = crossbeam_channel::unbounded();
+        let rig = Recorder {
+            sent: sent.clone(),
+            rx,
+            t_s: Mutex::new(0.0),
+        };
+        let (out_tx, out_rx) = crossbeam_channel::unbounded();
+        let mut worker = RigWorker::new(
+            Box::new(rig),
+            out_tx,
+            crate::tui::feeds::sweep::ident_factory(),
+        );
+        let (req_tx, req_rx) = crossbeam_channel::unbounded();
+        let cancel = CalibCancel::default();
+        let outcome = Arc::new(Mutex::new(None));
+        let (o, keys, c) = (outcome.clone(), req_tx.clone(), cancel.clone());
+        let job = RigJob::new(cancel.clone(), move |rig| {
+            let rig = rig.unwrap();
+            rig.send(Command::Arm).unwrap();
+            let mut grants = 0;
+            while !c.is_cancelled() && grants < 1000 {
+                if grants == 5 {
+                    // The operator's keys, mid-step.
+                    keys.send(Request::Rig(Command::SetPoint {
+                        axis: crate::rig::AxisId::Pan,
+                        position_rad: 1.0,
+                    }))
+                    .unwrap();
+                    keys.send(Request::Rig(Command::EStop)).unwrap();
+                }
+                rig.run_for(0.01).unwrap();
+                grants += 1;
+            }
+            let after = (rig.send(Command::Rearm), rig.send(Command::Arm));
+            *o.lock().unwrap() = Some((grants, after.0.is_err() && after.1.is_err()));
+        });
+        req_tx.send(Request::Job(job)).unwrap();
+        assert!(worker.step(&req_rx));
+        let (grants, refused) = outcome.lock().unwrap().take().expect("the job ran");
+        assert_eq!(grants, 6, "the e-stop was served at the next grant");
+        assert!(refused, "a cancelled step could still re-arm or arm");
+        assert!(cancel.is_cancelled());
+        let sent = sent.lock().unwrap().clone();
+        assert!(sent.contains(&Command::EStop), "{sent:?}");
+        assert!(
+            !sent.iter().any(|c| matches!(c, Command::SetPoint { .. })),
+            "{sent:?}"
+        );
+        assert!(!sent.contains(&Command::Rearm), "{sent:?}");
+        let updates: Vec<Update> = out_rx.try_iter().collect();
+        assert!(updates.iter().any(|u| matches!(u, Update::Samples(_))));
+        assert!(updates.iter().any(
+            |u| matches!(u, Update::SendFailed(t) if t.contains("a calibration step is running"))
+        ));
+        // A second job while none runs is lent the rig again; one refused
+        // (a replay) is told why.
+        let told = Arc::new(Mutex::new(None));
+        let t = told.clone();
+        worker.replay = None;
+        worker.sweep = None;
+        let job = RigJob::new(CalibCancel::default(), move |rig| {
+            *t.lock().unwrap() = Some(rig.is_ok());
+        });
+        req_tx.send(Request::Job(job)).unwrap();
+        assert!(worker.step(&req_rx));
+        assert_eq!(*told.lock().unwrap(), Some(true));
     }
 }

@@ -1,4 +1,4 @@
-//! The five panes, one folder each: the pane's state, its update (actions in,
+//! The six panes, one folder each: the pane's state, its update (actions in,
 //! [`Effect`](super::effect::Effect)s out) and its view. A pane knows nothing
 //! of the `App` or of the other panes' state: what it needs from outside
 //! comes in as arguments, what it wants done goes out as effects. Views adapt
@@ -10,6 +10,7 @@ use super::effect::{InputTarget, TextInput};
 use crate::profile::Profile;
 use crate::rig::AxisMode;
 
+pub mod calibrate;
 pub mod encoders;
 pub mod friction;
 pub mod gains;

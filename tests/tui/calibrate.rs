@@ -1,0 +1,215 @@
+//! The Calibrate pane (issue #26, item 2) on the TestBackend: a step run
+//! on the console's own rig (the rig worker lends it), its result beside
+//! the profile's value, accepted into the profile with a backup and undone;
+//! the e-stop cancelling a step; and a profile changed on disk by another
+//! program offered for reloading, then reloaded.
+
+use super::console::Harness;
+use ballstriker::checklist::{Records, State as StepState, Step};
+use ballstriker::rig::Command;
+use ballstriker::tui::action::PaneId;
+use ballstriker::tui::effect::Confirm;
+use ballstriker::tui::feeds::steps::{Place, StepResult, StepRunner};
+use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// A runner whose latency step arms the lent rig, grants it rig time and
+/// reports progress, then gives a fixed fit (the pane's plumbing is under
+/// test here; the fits have their own tests). `ran_on_rig` is set when the
+/// step was handed a rig.
+fn runner(ran_on_rig: Arc<AtomicBool>) -> StepRunner {
+    StepRunner::new(
+        "fake",
+        |step| match step {
+            Step::Latency => Place::Rig,
+            Step::HostCheck => Place::Host,
+            _ => Place::Unavailable("not in this test".into()),
+        },
+        move |step, _p, rig, progress, stop| {
+            let Some(rig) = rig else {
+                return Ok(StepResult::new("host ok"));
+            };
+            assert_eq!(step, Step::Latency);
+            ran_on_rig.store(true, Ordering::SeqCst);
+            rig.send(Command::Arm).map_err(|e| e.to_string())?;
+            for i in 0..5 {
+                if stop() {
+                    return Err("stopped".into());
+                }
+                rig.run_for(0.01).map_err(|e| e.to_string())?;
+                progress(f64::from(i + 1) / 5.0);
+            }
+            Ok(StepResult::new("latency 22.60 ms")
+                .value("camera.latency_s", 0.0226)
+                .ci("camera.latency_s", [0.0221, 0.0231]))
+        },
+        |dir| Ok(dir.join("report.md").display().to_string()),
+    )
+}
+
+fn harness() -> (Harness, Arc<AtomicBool>, tempfile::TempDir) {
+    let own = tempfile::tempdir().unwrap();
+    std::env::set_var("BALLSTRIKER_RIG_PROFILES", own.path());
+    let mut h = Harness::new();
+    let ran = Arc::new(AtomicBool::new(false));
+    h.app.set_steps(Some(runner(ran.clone())));
+    h.keys("6");
+    assert_eq!(h.app.state.pane, PaneId::Calibrate);
+    (h, ran, own)
+}
+
+fn latency_in(path: &std::path::Path) -> f64 {
+    ballstriker::profile::load(path.to_str().unwrap(), &[])
+        .unwrap()
+        .profile
+        .camera
+        .latency_s
+}
+
+#[test]
+fn a_step_runs_on_the_consoles_rig_and_is_accepted_then_undone() {
+    let (mut h, ran, _own) = harness();
+    let path = h.app.state.profile_path.clone().unwrap();
+    let before = latency_in(&path);
+    // Latency is the sixth step; it drives the rig, so it asks first.
+    h.keys("jjjjj");
+    assert_eq!(h.app.state.calibrate.selected_step(), Step::Latency);
+    h.press(KeyCode::Enter);
+    assert_eq!(h.app.state.confirm, Some(Confirm::RunStep(Step::Latency)));
+    h.keys("y");
+    assert_eq!(
+        h.app.state.calibrate.running.as_ref().map(|r| r.step),
+        Some(Step::Latency)
+    );
+    h.pump();
+    assert!(ran.load(Ordering::SeqCst), "the step was not lent the rig");
+    let c = &h.app.state.calibrate;
+    assert!(c.running.is_none());
+    let p = c.pending.as_ref().expect("a result to accept");
+    assert_eq!(
+        p.saved,
+        vec![("camera.latency_s".to_string(), Some(before))]
+    );
+    let screen = h.render(120, 40);
+    assert!(screen.contains("result of latency"), "{screen}");
+    assert!(
+        screen.contains("camera.latency_s 0.0226 (profile 0.03"),
+        "{screen}"
+    );
+    // Accepted: saved with a backup, recorded fresh.
+    h.keys("s");
+    assert_eq!(latency_in(&path), 0.0226, "{}", h.message());
+    assert!(
+        h.message().contains("camera.latency_s 0.03 → 0.0226"),
+        "{}",
+        h.message()
+    );
+    let dir = path.parent().unwrap();
+    let backups = std::fs::read_dir(dir)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .ends_with(".bak")
+        })
+        .count();
+    assert_eq!(backups, 1);
+    let records = Records::load(&dir.join("rig.calibration.json")).unwrap();
+    let rec = records.latest(Step::Latency).unwrap();
+    assert_eq!(rec.values["camera.latency_s"], 0.0226);
+    assert_eq!(rec.previous["camera.latency_s"], before);
+    assert_eq!(rec.rig, "fake");
+    let row = |h: &Harness, s: Step| {
+        h.app
+            .state
+            .calibrate
+            .rows
+            .iter()
+            .find(|r| r.step == s)
+            .unwrap()
+            .state
+            .clone()
+    };
+    assert_eq!(row(&h, Step::Latency), StepState::Fresh);
+    // The console's own save is no change on disk to offer.
+    assert!(!h
+        .app
+        .watch_profile(std::time::Instant::now() + std::time::Duration::from_secs(5)));
+    // Undone: the old value back.
+    h.keys("u");
+    assert_eq!(latency_in(&path), before, "{}", h.message());
+    // A host step runs on its thread; x rejects its result.
+    h.keys("kkkkk");
+    h.press(KeyCode::Enter);
+    let t0 = std::time::Instant::now();
+    while h.app.state.calibrate.pending.is_none() {
+        assert!(t0.elapsed().as_secs() < 10, "the host step did not finish");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        h.pump();
+    }
+    h.keys("x");
+    assert!(h.app.state.calibrate.pending.is_none());
+    assert_eq!(row(&h, Step::HostCheck), StepState::Never);
+}
+
+#[test]
+fn the_estop_cancels_a_step_and_nothing_is_saved() {
+    let (mut h, _ran, _own) = harness();
+    let path = h.app.state.profile_path.clone().unwrap();
+    let before = std::fs::read_to_string(&path).unwrap();
+    h.keys("jjjjj");
+    h.press(KeyCode::Enter);
+    h.keys("y");
+    // The e-stop before the worker lends the rig: the step never moves it.
+    h.keys(" ");
+    h.pump();
+    let c = &h.app.state.calibrate;
+    assert!(c.running.is_none() && c.pending.is_none());
+    assert!(
+        c.note
+            .as_ref()
+            .is_some_and(|(_, t)| t.contains("cancelled")),
+        "{:?}",
+        c.note
+    );
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), before);
+    // Enter on a step that cannot run here says why.
+    h.keys("j");
+    h.press(KeyCode::Enter);
+    assert!(
+        h.message().contains("cannot run here: not in this test"),
+        "{}",
+        h.message()
+    );
+}
+
+#[test]
+fn a_profile_changed_on_disk_is_offered_and_reloaded() {
+    let (mut h, _ran, _own) = harness();
+    let path = h.app.state.profile_path.clone().unwrap();
+    let t0 = std::time::Instant::now();
+    h.app.watch_profile(t0);
+    assert!(h.app.state.profile_changed.is_none());
+    // Another terminal's save.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let edited = text.replacen("latency_s = 0.030", "latency_s = 0.025", 1);
+    assert_ne!(edited, text);
+    ballstriker::profile::write_atomic(&path, &edited).unwrap();
+    assert!(h.app.watch_profile(t0 + std::time::Duration::from_secs(2)));
+    assert_eq!(h.app.state.profile_changed.as_ref(), Some(&path));
+    assert!(h
+        .render(120, 40)
+        .contains("profile changed on disk: Ctrl-r reloads"));
+    assert!(h.message().contains("Ctrl-r"), "{}", h.message());
+    assert_eq!(h.app.state.profile.camera.latency_s, 0.030);
+    h.app
+        .handle_key(&KeyEvent::new(KeyCode::Char('r'), KeyModifiers::CONTROL));
+    assert_eq!(h.app.state.profile.camera.latency_s, 0.025);
+    assert!(h.app.state.profile_changed.is_none());
+    assert!(h.message().starts_with("reloaded"), "{}", h.message());
+    // Once reloaded, the same text is no change.
+    assert!(!h.app.watch_profile(t0 + std::time::Duration::from_secs(4)));
+}
