@@ -382,3 +382,98 @@ pub fn runner(rig_name: String, c: ConsoleRig) -> StepRunner {
         },
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    fn console_rig(
+        sim: bool,
+        live: Option<LiveInput>,
+    ) -> (ConsoleRig, ballstriker::sim::rig::SimRig) {
+        let global = crate::Cli::try_parse_from(["ballstriker"]).unwrap().global;
+        let loaded =
+            ballstriker::profile::parse(ballstriker::profile::EMBEDDED_DEFAULT, "t").unwrap();
+        let world = Arc::new(World::perturbed(&loaded, 4).unwrap());
+        let rig = ballstriker::sim::rig::SimRig::with_world(
+            &loaded.profile,
+            &world,
+            ballstriker::sim::rig::SimOptions::simulated(4),
+        )
+        .unwrap();
+        let c = ConsoleRig {
+            global,
+            profile_arg: "rpi-2006".into(),
+            sim: sim.then(|| (world, rig.flights(), 4)),
+            live,
+        };
+        (c, rig)
+    }
+
+    /// Where each step runs: the simulated rig runs all but the test
+    /// strikes; a rig without a camera says which steps need one and why.
+    #[test]
+    fn each_step_says_where_it_runs_on_the_consoles_rig() {
+        let (sim, _) = console_rig(true, None);
+        let places: Vec<Place> = Step::ALL.iter().map(|s| sim.place(*s)).collect();
+        assert_eq!(places[0], Place::Host);
+        assert_eq!(sim.place(Step::Drag), Place::Rig);
+        assert_eq!(sim.place(Step::FrictionTilt), Place::Rig);
+        assert!(
+            matches!(sim.place(Step::TestStrikes), Place::Unavailable(w) if w.contains("pane 5"))
+        );
+        let (bare, _) = console_rig(false, None);
+        for s in [Step::LaunchPoint, Step::Drag, Step::Latency] {
+            assert!(
+                matches!(bare.place(s), Place::Unavailable(ref w) if w.contains("--camera-dir")),
+                "{s:?}"
+            );
+        }
+        assert!(matches!(
+            bare.place(Step::Background),
+            Place::Unavailable(_)
+        ));
+        assert_eq!(bare.place(Step::FrictionPan), Place::Rig);
+        let (folder, _) = console_rig(false, Some(LiveInput::Folder("/nowhere".into())));
+        assert_eq!(folder.place(Step::Latency), Place::Rig);
+        assert_eq!(folder.place(Step::LaunchPoint), Place::Host);
+    }
+
+    /// The controller check on a simulated rig (simulated time): both axes
+    /// step within the limits, and a stop ends it at once.
+    #[test]
+    fn the_controller_check_steps_both_axes_on_the_rig_it_is_lent() {
+        let (c, mut rig) = console_rig(true, None);
+        let p = ballstriker::profile::parse(ballstriker::profile::EMBEDDED_DEFAULT, "t")
+            .unwrap()
+            .profile;
+        let mut seen = Vec::new();
+        let r = c
+            .run(
+                Step::ControllerCheck,
+                &p,
+                Some(&mut rig),
+                &mut |f| seen.push(f),
+                &|| false,
+            )
+            .unwrap();
+        assert_eq!(seen, vec![0.5, 1.0]);
+        let v = |k: &str| r.values.iter().find(|(n, _)| n == k).unwrap().1;
+        assert!(v("pan_settling_2mrad_s") <= checklist::SETTLE_BY_S, "{r:?}");
+        assert!(
+            v("tilt_overshoot_pct") <= checklist::MAX_OVERSHOOT_PCT,
+            "{r:?}"
+        );
+        let e = c
+            .run(
+                Step::ControllerCheck,
+                &p,
+                Some(&mut rig),
+                &mut |_| {},
+                &|| true,
+            )
+            .unwrap_err();
+        assert!(e.to_string().contains("stopped"), "{e}");
+    }
+}
