@@ -457,3 +457,53 @@ fn a_step_on_encoders_shows_its_figures_in_tmux() {
     assert!(s.contains("overshoot "), "{s}");
     t.keys(&["q"]);
 }
+
+/// Issue #26, item 3's done-when, in a real terminal: a pan friction sweep
+/// on pane 3 (`A`, `r`, the default plan; the pan spins freely through
+/// many turns), then straight away a strike on pane 5 strikes (no
+/// `position limit on pan`). About two minutes of wall time (the sweep at
+/// wall-clock pace), so it is run by hand:
+/// `cargo nextest run --cargo-profile test --run-ignored only -E 'test(/a_pan_sweep_then_a_strike/)'`.
+#[test]
+#[ignore = "about two minutes of wall time (a whole pan sweep at wall-clock pace): run by hand"]
+fn a_pan_sweep_then_a_strike_strikes_in_tmux() {
+    let dir = tempfile::tempdir().unwrap();
+    let profile = dir.path().join("rig.toml");
+    std::fs::write(&profile, ballstriker::profile::EMBEDDED_DEFAULT).unwrap();
+    let t = Tmux::start(dir.path(), 120, 40);
+    t.wait_for("e2e$", 30);
+    let exe = env!("CARGO_BIN_EXE_ballstriker");
+    t.text(&format!(
+        "{exe} --profile {} tui --no-camera",
+        profile.display()
+    ));
+    t.keys(&["Enter"]);
+    t.wait_for("1 Encoders", 60);
+    t.keys(&["3"]);
+    t.wait_for("lowest |V|", 30);
+    t.keys(&["A"]);
+    t.wait_for("ARMED", 30);
+    t.keys(&["r"]);
+    t.wait_for("running", 30);
+    let s = t.wait_for("done 100 %", 300);
+    assert!(s.contains("R²"), "{s}");
+    // Straight away: a strike.
+    t.keys(&["5"]);
+    t.wait_for("launch test", 30);
+    t.keys(&["S"]);
+    t.wait_for("Strike?", 30);
+    t.keys(&["y"]);
+    let s = t.wait_for_screen(
+        |s| s.contains("strike: landed") || s.contains("TRIP") || s.contains("no strike"),
+        120,
+    );
+    assert!(!s.contains("TRIP") && !s.contains("position limit"), "{s}");
+    assert!(
+        s.lines().any(|l| l.contains("1 ") && l.contains(" hit ")),
+        "the strike did not strike:\n{s}"
+    );
+    t.keys(&["q"]);
+    t.wait_for("Disarm and quit?", 30);
+    t.keys(&["y"]);
+    t.wait_for("console closed", 30);
+}
