@@ -590,6 +590,38 @@ mod tests {
     }
 
     #[test]
+    fn calibrate_keys_resolve_and_reload_is_global() {
+        let km = Keymap::default();
+        let m = Mode::Normal(PaneId::Calibrate);
+        let r = |c| km.resolve(m, &ev(c));
+        assert_eq!(r(KeyCode::Enter), Some(Action::RunStep));
+        assert_eq!(r(KeyCode::Char('n')), Some(Action::RunNextStep));
+        assert_eq!(r(KeyCode::Char('s')), Some(Action::AcceptStep));
+        assert_eq!(r(KeyCode::Char('x')), Some(Action::RejectStep));
+        assert_eq!(r(KeyCode::Char('u')), Some(Action::UndoStep));
+        assert_eq!(r(KeyCode::Esc), Some(Action::CancelStep));
+        assert_eq!(r(KeyCode::Char('r')), Some(Action::CalibrationReport));
+        assert_eq!(
+            r(KeyCode::Char('6')),
+            Some(Action::FocusPane(PaneId::Calibrate))
+        );
+        let ctrl_r = KeyEvent::new(KeyCode::Char('r'), KeyModifiers::CONTROL);
+        for pane in PaneId::ALL {
+            assert_eq!(
+                km.resolve(Mode::Normal(pane), &ctrl_r),
+                Some(Action::ReloadProfile)
+            );
+        }
+        let help = km.help(PaneId::Calibrate);
+        assert!(help
+            .iter()
+            .any(|(k, t)| k == "Enter" && t.contains("run the selected step")));
+        assert!(help
+            .iter()
+            .any(|(k, t)| k == "Ctrl-r" && t.contains("reload the profile")));
+    }
+
+    #[test]
     fn help_lists_pane_then_global_keys() {
         let km = Keymap::default();
         let h = km.help(PaneId::Encoders);
