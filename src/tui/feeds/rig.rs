@@ -656,7 +656,7 @@ impl JobRig<'_> {
                 }
                 Telemetry::Ball(b) => {
                     self.flush();
-                    let _ = self.out.send(Update::Ball(b.clone()));
+                    let _ = self.out.send(Update::Ball(*b));
                 }
                 Telemetry::Refused { reason } => {
                     let _ = self.out.send(Update::Refused(reason.clone()));
