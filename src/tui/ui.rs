@@ -77,9 +77,17 @@ pub fn draw(f: &mut Frame, s: &State, theme: &Theme, keymap: &Keymap) {
 
 fn render_tabs(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
     let mut spans = Vec::new();
-    // Full titles when they fit, numbers and initials otherwise.
+    // Full titles when they fit (apart when there is room, else side by
+    // side: the tabs' own colours part them), numbers and initials otherwise.
     let full: usize = PaneId::ALL.iter().map(|p| p.title().len() + 4).sum();
-    let short = (area.width as usize) < full + PaneId::ALL.len() + 8;
+    let help = "? help".len();
+    let width = area.width as usize;
+    let gap = if width >= full + PaneId::ALL.len() + help {
+        " "
+    } else {
+        ""
+    };
+    let short = width < full + help;
     for (i, p) in PaneId::ALL.iter().enumerate() {
         let label = if short {
             format!(" {}{} ", i + 1, &p.title()[..1])
@@ -92,7 +100,7 @@ fn render_tabs(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
             theme.tab
         };
         spans.push(Span::styled(label, style));
-        spans.push(Span::raw(" "));
+        spans.push(Span::raw(if short { " " } else { gap }));
     }
     spans.push(Span::styled("? help", theme.key_hint));
     f.render_widget(Paragraph::new(Line::from(spans)).style(theme.base), area);

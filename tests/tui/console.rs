@@ -828,6 +828,13 @@ fn tabs_and_numbers_reach_every_pane() {
             "{screen}"
         );
     }
+    // At 80 columns the six tabs keep their titles, and the help hint.
+    let screen = h.render(80, 24);
+    let tabs = screen.lines().next().unwrap_or("");
+    assert!(
+        tabs.contains("1 Encoders") && tabs.contains("6 Calibrate") && tabs.contains("? help"),
+        "{tabs}"
+    );
 }
 
 #[test]
