@@ -213,3 +213,35 @@ fn a_profile_changed_on_disk_is_offered_and_reloaded() {
     // Once reloaded, the same text is no change.
     assert!(!h.app.watch_profile(t0 + std::time::Duration::from_secs(4)));
 }
+
+/// A console on the shipped profile: another terminal's first save makes
+/// the rig's own profile (the shipped one is never edited); the console
+/// notices that file and reloads from it, as a profile name resolves.
+#[test]
+fn a_first_save_elsewhere_into_the_shipped_profile_is_offered_from_the_rigs_own_file() {
+    let (mut h, _ran, own) = harness();
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/rpi-2006.toml");
+    assert!(ballstriker::profile::is_shipped(&shipped));
+    h.app.state.profile_path = Some(shipped.clone());
+    h.app.rebaseline_profile();
+    let t0 = std::time::Instant::now();
+    assert!(!h.app.watch_profile(t0));
+    // The other terminal's `calibrate launch-point --save`.
+    ballstriker::profile::ProfileEdit::new()
+        .set("camera.center_height_m", 1.104)
+        .save(Some(&shipped))
+        .unwrap();
+    let own_file = own.path().join("rpi-2006.toml");
+    assert!(own_file.exists());
+    assert!(h.app.watch_profile(t0 + std::time::Duration::from_secs(2)));
+    assert_eq!(h.app.state.profile_changed.as_ref(), Some(&own_file));
+    h.app
+        .handle_key(&KeyEvent::new(KeyCode::Char('r'), KeyModifiers::CONTROL));
+    assert_eq!(h.app.state.profile_path.as_ref(), Some(&own_file));
+    assert_eq!(h.app.state.profile.camera.center_height_m, 1.104);
+    assert_eq!(
+        std::fs::read_to_string(&shipped).unwrap(),
+        ballstriker::profile::EMBEDDED_DEFAULT,
+        "the shipped profile was edited"
+    );
+}
