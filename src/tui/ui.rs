@@ -43,6 +43,7 @@ pub fn draw(f: &mut Frame, s: &State, theme: &Theme, keymap: &Keymap) {
         PaneId::Friction => panes::friction::render(f, pane, &s.friction, &cx, theme),
         PaneId::Gains => panes::gains::render(f, pane, &s.gains, &cx, theme),
         PaneId::Strike => panes::strike::render(f, pane, &s.strike, &s.vision, &cx, theme),
+        PaneId::Calibrate => panes::calibrate::render(f, pane, &s.calibrate, &cx, theme),
     }
     render_message(f, message, s, theme);
     render_status(f, status, s, theme);
@@ -76,9 +77,17 @@ pub fn draw(f: &mut Frame, s: &State, theme: &Theme, keymap: &Keymap) {
 
 fn render_tabs(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
     let mut spans = Vec::new();
-    // Full titles when they fit, numbers and initials otherwise.
+    // Full titles when they fit (apart when there is room, else side by
+    // side: the tabs' own colours part them), numbers and initials otherwise.
     let full: usize = PaneId::ALL.iter().map(|p| p.title().len() + 4).sum();
-    let short = (area.width as usize) < full + 8;
+    let help = "? help".len();
+    let width = area.width as usize;
+    let gap = if width >= full + PaneId::ALL.len() + help {
+        " "
+    } else {
+        ""
+    };
+    let short = width < full + help;
     for (i, p) in PaneId::ALL.iter().enumerate() {
         let label = if short {
             format!(" {}{} ", i + 1, &p.title()[..1])
@@ -91,7 +100,7 @@ fn render_tabs(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
             theme.tab
         };
         spans.push(Span::styled(label, style));
-        spans.push(Span::raw(" "));
+        spans.push(Span::raw(if short { " " } else { gap }));
     }
     spans.push(Span::styled("? help", theme.key_hint));
     f.render_widget(Paragraph::new(Line::from(spans)).style(theme.base), area);
@@ -137,7 +146,7 @@ fn render_message(f: &mut Frame, area: Rect, s: &State, theme: &Theme) {
         ))
     } else {
         Line::from(Span::styled(
-            "Tab/1-5 panes · ? keys · space e-stop · q quit",
+            "Tab/1-6 panes · ? keys · space e-stop · q quit",
             theme.muted,
         ))
     };
@@ -232,6 +241,19 @@ fn status_fields<'a>(s: &State, theme: &Theme, width: u16) -> Vec<(u8, Vec<Span<
         spans.push(Span::styled(" disarmed ", theme.muted));
     }
     let mut fields = vec![(RANK_STATE, spans)];
+    if s.profile_changed.is_some() {
+        fields.push((
+            RANK_ESTOP_KEY,
+            vec![Span::styled(
+                if compact {
+                    " profile changed: Ctrl-r "
+                } else {
+                    " profile changed on disk: Ctrl-r reloads "
+                },
+                theme.warn,
+            )],
+        ));
+    }
     if s.replay.is_none() {
         fields.push((
             RANK_ESTOP_KEY,
