@@ -54,6 +54,10 @@ pub struct GlobalArgs {
         value_name = "exact|perturbed|PATH"
     )]
     pub world: String,
+    /// Set one of the simulated world's effects for this run (repeatable;
+    /// `world` lists them), e.g. --world-set air.wind_mps=0.
+    #[arg(long = "world-set", global = true, value_name = "KEY=VALUE")]
+    pub world_set: Vec<String>,
     /// Seed for the simulated rig (default: the profile's sim.seed).
     #[arg(long, global = true, allow_negative_numbers = true, value_parser = cli::parse_u64)]
     pub seed: Option<u64>,

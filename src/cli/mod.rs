@@ -88,10 +88,21 @@ impl Ctx {
             return Ok(w.clone());
         }
         let spec: WorldSpec = self.global.world.parse().unwrap_or(WorldSpec::Perturbed);
-        let w = std::sync::Arc::new(
-            World::build(&self.profile, &spec, self.seed())
-                .map_err(|e| anyhow::anyhow!("--world {}: {e}", self.global.world))?,
-        );
+        let mut w = World::build(&self.profile, &spec, self.seed())
+            .map_err(|e| anyhow::anyhow!("--world {}: {e}", self.global.world))?;
+        for set in &self.global.world_set {
+            let (key, value) = set
+                .split_once('=')
+                .ok_or_else(|| anyhow::anyhow!("--world-set {set}: expected KEY=VALUE"))?;
+            let value: f64 = value
+                .trim()
+                .parse()
+                .map_err(|_| anyhow::anyhow!("--world-set {set}: '{value}' is not a number"))?;
+            w = w
+                .with_effect(key.trim(), value)
+                .map_err(|e| anyhow::anyhow!("--world-set {set}: {e}"))?;
+        }
+        let w = std::sync::Arc::new(w);
         Ok(self.world.get_or_init(|| w).clone())
     }
 }
@@ -255,6 +266,28 @@ fn world(ctx: &Ctx) -> CmdResult {
             text.push_str(&format!(
                 "{:<width$}  {:>14.6e}  {:>14.6e}  {:>8}\n",
                 p.key, p.profile, p.world, change
+            ));
+        }
+    }
+    if !report.effects.is_empty() {
+        let width = report
+            .effects
+            .iter()
+            .map(|e| e.key.len())
+            .max()
+            .unwrap_or(0);
+        text.push_str(&format!(
+            "\neffects the models leave out:\n{:<width$}  {:>12}  {:>12}  {:>25}\n",
+            "key", "nominal", "world", "range"
+        ));
+        for e in &report.effects {
+            text.push_str(&format!(
+                "{:<width$}  {:>12.4e}  {:>12.4e}  {:>25}  {}\n",
+                e.key,
+                e.nominal,
+                e.world,
+                format!("[{:.3e}, {:.3e}]", e.min, e.max),
+                e.reason
             ));
         }
     }

@@ -126,9 +126,12 @@ pub struct LaunchScore {
     /// The vertical part of the launch speed (what the fit estimates).
     pub v0_true_mps: f64,
     pub angle_true_rad: f64,
-    /// Launch time on the simulation clock, and as the frames' host clock
-    /// sees it (plus the camera's latency).
+    /// Launch time (the ball leaving the launch point) on the simulation
+    /// clock, and as the frames' host clock sees it (plus the camera's latency).
     pub t_launch_true_s: f64,
+    /// When the launcher fired: the launch event a rig reports (before the
+    /// ball leaves by the launcher's delay).
+    pub t_fired_s: f64,
     pub t_launch_true_host_s: f64,
     /// The track fit; in JSON its `v0_fit_mps`, `v0_sigma_mps` and
     /// `t_launch_fit_s` (null without a fit).
@@ -152,7 +155,7 @@ pub struct LaunchScore {
     pub strike_time_predicted_s: Option<f64>,
     pub strike_time_error_s: Option<f64>,
     /// The camera's latency this launch implies: the fitted launch time (on
-    /// the frames' clock) less the rig's launch event.
+    /// the frames' clock) less the ball's true launch.
     pub latency_estimate_s: Option<f64>,
     /// The detections as a track (frame index, stamp, height), for
     /// calibrations that refit whole flights.
@@ -325,13 +328,8 @@ pub fn score_launches_with_progress(
             .iter()
             .filter_map(|r| r.detection.map(|d| d.x_m))
             .collect();
-        let zone = profile.strike.zone_height_m;
-        score.strike_time_true_s = sim
-            .launch
-            .model
-            .predict(sim.launch.vertical_speed_mps(), zone)
-            .ok()
-            .map(|p| sim.launch.t_launch_s + p.strike_time_s);
+        // The world's own crossing: its integrated ball's, not a prediction.
+        score.strike_time_true_s = sim.launch.falls_through_s(profile.strike.zone_height_m);
         let best = summary
             .fits
             .iter()
@@ -444,7 +442,7 @@ fn score_launch(
     launch: u32,
     results: &[FrameResult],
     view: &crate::sim::camera::SimView,
-    truth: &crate::sim::camera::VerticalLaunch,
+    truth: &crate::sim::camera::WorldLaunch,
     latency_s: f64,
 ) -> LaunchScore {
     let mut frames_in_view = 0;
@@ -474,6 +472,7 @@ fn score_launch(
         v0_true_mps: truth.vertical_speed_mps(),
         angle_true_rad: truth.angle_rad,
         t_launch_true_s: truth.t_launch_s,
+        t_fired_s: truth.t_fired_s,
         t_launch_true_host_s: truth.t_launch_s + latency_s,
         fit: None,
         fit_error: None,

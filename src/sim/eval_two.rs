@@ -148,11 +148,7 @@ pub fn run_sim_two(profile: &Profile, opts: &SimRunOptions) -> Result<TwoViewSco
     for (i, (a, b)) in first.launches.iter().zip(&second.launches).enumerate() {
         let t2 = &truths2[i];
         // The world's ball falls through the zone at its own time.
-        let t_zone_true = t2
-            .model
-            .predict(t2.vertical_speed_mps(), zone)
-            .ok()
-            .map(|p| t2.t_launch_s + p.strike_time_s);
+        let t_zone_true = t2.falls_through_s(zone);
         let depth_true_m = t_zone_true.and_then(|t| t2.position_m(t)).map(|p| p.0);
         let mut l = TwoViewLaunch {
             launch: i as u32,

@@ -3,7 +3,9 @@
 //! paddle's contact), sampled every servo period and shared with the
 //! cameras, which render a frame only once rig time has passed its exposure.
 //! So a camera sees the ball the rig struck, leaving the face, and not a
-//! closed form of the model the track fit assumes.
+//! closed form of the model the track fit assumes. A flight starts at the
+//! launcher's firing (the rig's Launched event) and its ball is in the
+//! scene from the moment it leaves the tube.
 
 use super::camera::BallTruth;
 use crate::profile::{LineOfSight, Profile};
@@ -19,7 +21,10 @@ const FLIGHTS_KEPT: usize = 4;
 #[derive(Debug, Clone)]
 struct FlightSamples {
     id: u64,
+    /// When the launcher fired (the rig's Launched event).
     t_launch_s: f64,
+    /// When the ball left the tube: before it, it is not in the scene.
+    exit_s: f64,
     dt_s: f64,
     positions_m: Vec<Vector3<f64>>,
     /// When the ball reached the floor (none while it flies).
@@ -52,14 +57,15 @@ impl FlightLog {
         Arc::new(Self::default())
     }
 
-    /// The plant fired a ball from `at_m` at rig time `t_s`.
-    pub fn launch(&self, t_s: f64, dt_s: f64, at_m: Vector3<f64>) {
+    /// The plant fired a ball at rig time `t_s`; it leaves the tube at
+    /// `at_m` at `exit_s` (samples from `t_s` on, every `dt_s`).
+    pub fn launch(&self, t_s: f64, exit_s: f64, dt_s: f64, at_m: Vector3<f64>) {
         if let Ok(mut g) = self.inner.lock() {
-            Self::launch_in(&mut g, t_s, dt_s, at_m);
+            Self::launch_in(&mut g, t_s, exit_s, dt_s, at_m);
         }
     }
 
-    fn launch_in(g: &mut LogInner, t_s: f64, dt_s: f64, at_m: Vector3<f64>) {
+    fn launch_in(g: &mut LogInner, t_s: f64, exit_s: f64, dt_s: f64, at_m: Vector3<f64>) {
         let id = g.next_id;
         g.next_id += 1;
         if let Some(last) = g.flights.back_mut() {
@@ -68,6 +74,7 @@ impl FlightLog {
         g.flights.push_back(FlightSamples {
             id,
             t_launch_s: t_s,
+            exit_s,
             dt_s,
             positions_m: vec![at_m],
             ended_s: None,
@@ -156,7 +163,7 @@ impl FlightLog {
     pub fn position_m(&self, id: u64, t_s: f64) -> Option<Vector3<f64>> {
         let g = self.inner.lock().ok()?;
         let f = g.flights.iter().find(|f| f.id == id)?;
-        if t_s < f.t_launch_s || f.ended_s.is_some_and(|e| t_s > e) {
+        if t_s < f.exit_s || f.ended_s.is_some_and(|e| t_s > e) {
             return None;
         }
         let x = (t_s - f.t_launch_s) / f.dt_s;
@@ -173,7 +180,7 @@ impl FlightLog {
 /// One change to the log, queued by a writer that must not block.
 #[derive(Debug, Clone, Copy)]
 enum Op {
-    Launch(f64, f64, Vector3<f64>),
+    Launch(f64, f64, f64, Vector3<f64>),
     Record(f64, Option<Vector3<f64>>),
     Advance(f64),
 }
@@ -198,8 +205,8 @@ impl FlightWriter {
         }
     }
 
-    pub fn launch(&mut self, t_s: f64, dt_s: f64, at_m: Vector3<f64>) {
-        self.pending.push(Op::Launch(t_s, dt_s, at_m));
+    pub fn launch(&mut self, t_s: f64, exit_s: f64, dt_s: f64, at_m: Vector3<f64>) {
+        self.pending.push(Op::Launch(t_s, exit_s, dt_s, at_m));
     }
 
     pub fn record(&mut self, t_s: f64, at_m: Option<Vector3<f64>>) {
@@ -225,7 +232,7 @@ impl FlightWriter {
         };
         for op in self.pending.drain(..) {
             match op {
-                Op::Launch(t, dt, at) => FlightLog::launch_in(&mut g, t, dt, at),
+                Op::Launch(t, exit, dt, at) => FlightLog::launch_in(&mut g, t, exit, dt, at),
                 Op::Record(t, at) => FlightLog::record_in(&mut g, t, at),
                 Op::Advance(t) => {
                     if t > g.simulated_s {
@@ -304,7 +311,7 @@ mod tests {
     #[test]
     fn a_flight_is_read_between_its_samples_and_ends_where_it_landed() {
         let log = FlightLog::shared();
-        log.launch(1.0, 0.001, Vector3::new(0.2, 0.0, 0.0));
+        log.launch(1.0, 1.0, 0.001, Vector3::new(0.2, 0.0, 0.0));
         for i in 1..=10 {
             log.record(
                 1.0 + i as f64 * 1e-3,

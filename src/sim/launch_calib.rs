@@ -91,6 +91,10 @@ pub struct LatencyCalibration {
     pub profile_latency_s: f64,
     /// The world's camera latency (the truth on the simulated rig).
     pub truth_latency_s: f64,
+    /// The world launcher's mean delay from firing to exit: launch events
+    /// measure the latency plus this (the two cannot be told apart from
+    /// them), so the fit is scored against their sum.
+    pub truth_fire_delay_s: f64,
 }
 
 impl LatencyCalibration {
@@ -113,7 +117,8 @@ pub fn calibrate_latency(
         .map(|l| TimedTrack {
             points: l.track.clone(),
             clock: l.clock,
-            launch_event_s: l.t_launch_true_s,
+            // The rig's launch event: the firing, not the ball's exit.
+            launch_event_s: l.t_fired_s,
         })
         .collect();
     let fit = fit_latency(&BallModel::from_profile(p), &tracks, &FitOptions::default())?;
@@ -121,6 +126,7 @@ pub fn calibrate_latency(
         fit,
         profile_latency_s: p.camera.latency_s,
         truth_latency_s: score.truth_latency_s,
+        truth_fire_delay_s: src.world.truth(p).launcher_fire_delay_s,
     })
 }
 

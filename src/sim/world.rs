@@ -18,16 +18,22 @@
 //! drawn uniformly for the run's seed; each key has its own random stream, so
 //! adding an entry does not change the others' draws), or a world file in the
 //! profile's format, validated like a profile.
+//!
+//! Besides its values, a world has effects the host's models leave out
+//! altogether ([`super::effects`]: the launcher's fire delay, spin at
+//! launch, each ball's own drag and its Reynolds dependence, a draught,
+//! Stribeck friction, backlash, the amplifiers' bandwidth): drawn for a
+//! perturbed world, nominal (none) in an exact one and in a world file.
+//! Its ball is integrated ([`super::ball`]) for the rig's plant and for the
+//! launches its cameras watch alike.
 
-use crate::model::ball::BallModel;
 use crate::profile::{self, LoadedProfile, Profile, ProfileError};
-use crate::sim::camera::{BallTruth, Scene, SimCamera, SimCameraConfig, SimLaunch, VerticalLaunch};
+use crate::sim::camera::{BallTruth, Scene, SimCamera, SimCameraConfig, SimLaunch};
+use crate::sim::effects::{EffectRow, Effects};
+use crate::sim::launches::WorldLaunch;
 use crate::vision::calib::PlaneCamera;
 use crate::vision::VisionError;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use sha2::{Digest, Sha256};
 use std::sync::Arc;
 use thiserror::Error;
 
@@ -88,6 +94,9 @@ pub struct WorldReport {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub source: Option<String>,
     pub parameters: Vec<WorldParameter>,
+    /// The effects the host's models leave out: each with its world value,
+    /// its nominal (exact-world) value, its declared range and its reason.
+    pub effects: Vec<EffectRow>,
 }
 
 /// One axis's true friction (the world's), for scoring an identification.
@@ -127,6 +136,9 @@ pub struct Truth {
     /// The second camera's latency, when the rig has one.
     pub camera2_latency_s: Option<f64>,
     pub launcher_speed_mean_mps: f64,
+    /// The launcher's mean delay from firing to the ball's exit, s: launch
+    /// events and footage measure the camera's latency plus this.
+    pub launcher_fire_delay_s: f64,
 }
 
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -135,6 +147,8 @@ pub enum WorldError {
     Profile(#[from] ProfileError),
     #[error("uncertainty.{key}: {message}")]
     Draw { key: String, message: String },
+    #[error("{message}")]
+    Effect { message: String },
 }
 
 /// The simulated world. Its physical values are private to the simulated
@@ -148,16 +162,11 @@ pub struct World {
     /// and `sim::rig`.
     physics: Profile,
     parameters: Vec<WorldParameter>,
+    /// What the host's models leave out. Read only by this module and `sim::rig`.
+    effects: Effects,
 }
 
-/// Uniform in [-1, 1) from a stream of its own for (seed, key).
-fn unit_draw(seed: u64, key: &str) -> f64 {
-    let digest = Sha256::digest(key.as_bytes());
-    let mut k = [0u8; 8];
-    k.copy_from_slice(&digest[..8]);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ u64::from_le_bytes(k));
-    rng.random_range(-1.0..1.0)
-}
+use crate::sim::effects::unit_draw;
 
 /// A numeric value of a profile by dotted key.
 fn value_at(p: &serde_json::Value, key: &str) -> Option<f64> {
@@ -212,6 +221,7 @@ impl World {
             source: None,
             physics: profile.clone(),
             parameters: Vec::new(),
+            effects: Effects::nominal(profile.sim.seed),
         }
     }
 
@@ -220,6 +230,7 @@ impl World {
         match spec {
             WorldSpec::Exact => Ok(World {
                 seed,
+                effects: Effects::nominal(seed),
                 ..World::exact(&loaded.profile)
             }),
             WorldSpec::Perturbed => World::perturbed(loaded, seed),
@@ -321,6 +332,7 @@ impl World {
             source: None,
             physics,
             parameters,
+            effects: Effects::drawn(seed),
         })
     }
 
@@ -349,6 +361,7 @@ impl World {
             source: Some(loaded.source),
             physics,
             parameters,
+            effects: Effects::nominal(seed),
         })
     }
 
@@ -367,7 +380,22 @@ impl World {
             kind: self.kind,
             source: self.source.clone(),
             parameters: self.parameters.clone(),
+            effects: self.effects.rows(),
         }
+    }
+
+    /// The same world with one of its effects set (`world --json` lists
+    /// them): an ablation, or an effect a world file's rig has.
+    pub fn with_effect(mut self, key: &str, value: f64) -> Result<World, WorldError> {
+        self.effects
+            .set(key, value)
+            .map_err(|message| WorldError::Effect { message })?;
+        Ok(self)
+    }
+
+    /// The world's effects, for the simulated rig and the world's launches only.
+    pub(crate) fn effects(&self) -> &Effects {
+        &self.effects
     }
 
     /// The world's values that estimates are scored against.
@@ -404,6 +432,7 @@ impl World {
             camera_latency_s: w.camera.latency_s,
             camera2_latency_s: w.camera2.as_ref().map(|c| c.latency_s),
             launcher_speed_mean_mps: w.launcher.speed_mean_mps,
+            launcher_fire_delay_s: self.effects.get("launcher.fire_delay_s"),
         }
     }
 
@@ -429,8 +458,9 @@ impl World {
             field: "camera2",
             message: "the world has no second camera ([camera2])".into(),
         })?;
-        crate::sim::camera::simulate_launch_pairs(
+        crate::sim::launches::simulate_launch_pairs(
             &self.physics,
+            &self.effects,
             self.plane_camera()?,
             &second.physics,
             second.plane_camera()?,
@@ -498,39 +528,30 @@ impl World {
         )
     }
 
-    /// A launch the rig fired (`Launched`'s fields), as the world's camera
-    /// sees it: its components across the image and up, flown by the
-    /// world's ball, and its component along the camera's line of sight
-    /// (the ball leaves the launch plane, and is drawn in perspective).
+    /// A launch the rig fired (`Launched`'s fields) at `t_launch_s`, as
+    /// the world's camera sees it: flown by the world's ball (its shot
+    /// `shot`'s effects: fire delay, spin, drag) and seen across the image,
+    /// up, and beyond the launch plane (drawn in perspective).
     pub fn launch_seen_by_camera(
         &self,
         t_launch_s: f64,
         speed_mps: f64,
         tilt_from_vertical_rad: f64,
         azimuth_rad: f64,
-    ) -> Result<VerticalLaunch, VisionError> {
-        // The image's x axis: the swing direction at the strike angle when
-        // the camera looks along the paddle's radius (from outside the
-        // paddle's circle: away from it is in towards the pan axis), else
-        // the radius (looking along the swing from behind the launch
-        // point: away from it is along the swing).
-        let a = self.physics.strike.pan_strike_angle_rad;
-        let (radial, swing) = ((azimuth_rad - a).cos(), (azimuth_rad - a).sin());
-        let (across, beyond) = match self.physics.strike.camera_line_of_sight {
-            crate::profile::LineOfSight::Radial => (swing, -radial),
-            crate::profile::LineOfSight::Swing => (radial, swing),
-        };
-        let sideways = speed_mps * tilt_from_vertical_rad.sin();
-        let vx = sideways * across;
-        let vz = speed_mps * tilt_from_vertical_rad.cos();
-        VerticalLaunch::new(
-            BallModel::from_profile(&self.physics),
-            vx.hypot(vz),
-            vx.atan2(vz).clamp(-0.49, 0.49),
-            t_launch_s,
-            self.physics.launcher.height_above_floor_m.max(0.0),
-        )?
-        .with_beyond_speed_mps(sideways * beyond)
+    ) -> Result<WorldLaunch, VisionError> {
+        let flight = crate::sim::launches::WorldFlight::fly(
+            &self.physics,
+            &self.effects,
+            crate::sim::launches::LaunchDraw {
+                t_fired_s: t_launch_s,
+                speed_mps,
+                tilt_from_vertical_rad,
+                azimuth_rad,
+                shot: 0,
+                wind_clock_offset_s: 0.0,
+            },
+        )?;
+        Ok(WorldLaunch::seen_by(Arc::new(flight), &self.physics))
     }
 
     /// The world's camera looking at a ball resting on the launch tube's
@@ -544,7 +565,7 @@ impl World {
     /// `n` launches as the world's launcher, ball and camera make them.
     pub fn simulate_launches(&self, n: u32, seed: u64) -> Result<Vec<SimLaunch>, VisionError> {
         let camera = self.plane_camera()?;
-        crate::sim::camera::simulate_launches_with(&self.physics, camera, n, seed)
+        crate::sim::launches::simulate_launches_with(&self.physics, &self.effects, camera, n, seed)
     }
 }
 
@@ -602,6 +623,8 @@ mod tests {
         let w = World::exact(&l.profile);
         assert_eq!(w.physics(), &l.profile);
         assert!(w.report().parameters.is_empty());
+        assert!(w.effects().is_nominal());
+        assert!(w.report().effects.iter().all(|e| e.world == e.nominal));
         let t = w.truth(&l.profile);
         assert!(
             (t.drag_coefficient_at_profile_mass - l.profile.ball.drag_coefficient).abs() < 1e-12

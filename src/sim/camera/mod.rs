@@ -20,7 +20,6 @@
 //! counter-based generator keyed by the seed, the frame and the pixel, so
 //! any region can be rendered on its own ([`SimCamera::render_region`]).
 
-use crate::model::ball::BallModel;
 use crate::profile::{BallColor, Profile};
 use crate::vision::calib::PlaneCamera;
 use crate::vision::detect::RectPx;
@@ -30,7 +29,7 @@ use opencv::core::{Mat, Scalar, CV_8UC3};
 use opencv::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal, StandardNormal};
+use rand_distr::{Distribution, StandardNormal};
 use std::sync::Arc;
 
 /// Where the ball is: its centre (x_m, height_m) in the launch plane at time
@@ -59,181 +58,6 @@ where
 {
     fn position_m(&self, t_s: f64) -> Option<(f64, f64)> {
         self(t_s)
-    }
-}
-
-/// A launch close to vertical: height from the drag model's closed forms
-/// (E9/E10) with the vertical part of the launch speed, and a small
-/// sideways drift whose speed decays with drag along the path
-/// (dvx/dt = −k·|v|·vx, so vx = vx0·exp(−k·path length)): across the image
-/// (`angle_rad`) and, at `beyond_speed_mps`, along the camera's line of sight.
-#[derive(Debug, Clone)]
-pub struct VerticalLaunch {
-    pub model: BallModel,
-    /// Launch speed along the launch direction.
-    pub speed_mps: f64,
-    /// Angle of the launch from vertical (positive to the right).
-    pub angle_rad: f64,
-    pub t_launch_s: f64,
-    /// How far the floor is below the launch point (the ball leaves the scene there).
-    pub floor_below_m: f64,
-    /// The launch's sideways speed away from the camera (beyond the launch
-    /// plane), m/s: 0 for a launch within the plane.
-    pub beyond_speed_mps: f64,
-    landing_s: f64,
-    dt_s: f64,
-    /// The drift per m/s of sideways launch speed, metres, every `dt_s`.
-    drift_table_s: Vec<f64>,
-}
-
-impl VerticalLaunch {
-    pub fn new(
-        model: BallModel,
-        speed_mps: f64,
-        angle_rad: f64,
-        t_launch_s: f64,
-        floor_below_m: f64,
-    ) -> Result<Self, VisionError> {
-        if !(speed_mps.is_finite() && speed_mps > 0.0) {
-            return Err(VisionError::Config {
-                field: "launch speed",
-                message: format!("must be positive, got {speed_mps}"),
-            });
-        }
-        if !(angle_rad.is_finite() && angle_rad.abs() < 0.5) {
-            return Err(VisionError::Config {
-                field: "launch angle",
-                message: format!("must be within ±0.5 rad of vertical, got {angle_rad}"),
-            });
-        }
-        if !(t_launch_s.is_finite() && floor_below_m.is_finite() && floor_below_m >= 0.0) {
-            return Err(VisionError::Config {
-                field: "launch",
-                message: "launch time and floor depth must be finite (floor ≥ 0)".into(),
-            });
-        }
-        let v_vert = speed_mps * angle_rad.cos();
-        let landing_s = model
-            .predict(v_vert, -floor_below_m)
-            .map_err(|e| VisionError::Config {
-                field: "launch",
-                message: e.to_string(),
-            })?
-            .strike_time_s;
-        let apex_m = model.apex_height_m(v_vert);
-        let dt_s = 1e-3;
-        let n = (landing_s / dt_s).ceil() as usize + 2;
-        // The sideways speed per m/s launched: it decays with the path flown.
-        let decay_at = |tau: f64| {
-            let (h, v) = model.vertical_state(v_vert, tau);
-            let path = if v >= 0.0 { h } else { 2.0 * apex_m - h };
-            (-model.k_per_m * path).exp()
-        };
-        let mut drift_table_s = Vec::with_capacity(n);
-        let mut x = 0.0;
-        let mut prev = decay_at(0.0);
-        drift_table_s.push(0.0);
-        for i in 1..n {
-            let v = decay_at(i as f64 * dt_s);
-            x += 0.5 * (prev + v) * dt_s;
-            prev = v;
-            drift_table_s.push(x);
-        }
-        Ok(Self {
-            model,
-            speed_mps,
-            angle_rad,
-            t_launch_s,
-            floor_below_m,
-            beyond_speed_mps: 0.0,
-            landing_s,
-            dt_s,
-            drift_table_s,
-        })
-    }
-
-    /// The same launch leaning away from the camera at `v_mps` sideways
-    /// (towards it when negative).
-    pub fn with_beyond_speed_mps(mut self, v_mps: f64) -> Result<Self, VisionError> {
-        if !v_mps.is_finite() || v_mps.abs() > 0.5 * self.speed_mps {
-            return Err(VisionError::Config {
-                field: "launch",
-                message: format!(
-                    "a sideways speed of {v_mps} m/s along the line of sight is not close to vertical"
-                ),
-            });
-        }
-        self.beyond_speed_mps = v_mps;
-        Ok(self)
-    }
-
-    /// The sideways drift per m/s of sideways launch speed `tau_s` after
-    /// the launch, metres (0 outside the flight).
-    fn drift_per_speed_s(&self, tau_s: f64) -> f64 {
-        if !(0.0..=self.landing_s).contains(&tau_s) {
-            return 0.0;
-        }
-        let f = tau_s / self.dt_s;
-        let i = (f.floor() as usize).min(self.drift_table_s.len().saturating_sub(2));
-        let w = (f - i as f64).clamp(0.0, 1.0);
-        self.drift_table_s[i] * (1.0 - w) + self.drift_table_s[i + 1] * w
-    }
-
-    /// A launch as the profile's launcher makes them: speed from
-    /// `speed_mean_mps ± speed_sigma_mps`, angle from `angle_sigma_rad`.
-    pub fn random(
-        profile: &Profile,
-        rng: &mut impl Rng,
-        t_launch_s: f64,
-    ) -> Result<Self, VisionError> {
-        let l = &profile.launcher;
-        let speed = Normal::new(l.speed_mean_mps, l.speed_sigma_mps.max(0.0))
-            .map_err(|e| VisionError::Config {
-                field: "launcher.speed_sigma_mps",
-                message: e.to_string(),
-            })?
-            .sample(rng)
-            .max(0.5);
-        let angle = Normal::new(0.0, l.angle_sigma_rad.max(0.0))
-            .map_err(|e| VisionError::Config {
-                field: "launcher.angle_sigma_rad",
-                message: e.to_string(),
-            })?
-            .sample(rng)
-            .clamp(-0.3, 0.3);
-        Self::new(
-            BallModel::from_profile(profile),
-            speed,
-            angle,
-            t_launch_s,
-            l.height_above_floor_m.max(0.0),
-        )
-    }
-
-    /// The vertical part of the launch speed: what the track fit estimates.
-    pub fn vertical_speed_mps(&self) -> f64 {
-        self.speed_mps * self.angle_rad.cos()
-    }
-
-    /// Time (simulation clock) when the ball reaches the floor.
-    pub fn landing_time_s(&self) -> f64 {
-        self.t_launch_s + self.landing_s
-    }
-}
-
-impl BallTruth for VerticalLaunch {
-    fn position_m(&self, t_s: f64) -> Option<(f64, f64)> {
-        let tau = t_s - self.t_launch_s;
-        if !(0.0..=self.landing_s).contains(&tau) {
-            return None;
-        }
-        let (h, _) = self.model.vertical_state(self.vertical_speed_mps(), tau);
-        let x = self.speed_mps * self.angle_rad.sin() * self.drift_per_speed_s(tau);
-        Some((x, h))
-    }
-
-    fn beyond_plane_m(&self, t_s: f64) -> f64 {
-        self.beyond_speed_mps * self.drift_per_speed_s(t_s - self.t_launch_s)
     }
 }
 
@@ -899,61 +723,11 @@ impl FrameSource for SimCamera {
     }
 }
 
-/// One simulated launch: its truth and the camera that watches it.
-pub struct SimLaunch {
-    pub launch: Arc<VerticalLaunch>,
-    pub camera: SimCamera,
-}
-
-/// `n` launches as the profile's launcher and camera make them, deterministic
-/// for `seed`. Each runs from a little before the launch until the ball has
-/// left the picture.
-pub fn simulate_launches(
-    profile: &Profile,
-    n: u32,
-    seed: u64,
-) -> Result<Vec<SimLaunch>, VisionError> {
-    simulate_launches_with(
-        profile,
-        PlaneCamera::from_profile(&profile.camera)?,
-        n,
-        seed,
-    )
-}
-
-/// As [`simulate_launches`], seen through `camera` (the simulated world's
-/// camera, whose pose and lens differ from the profile's).
-pub fn simulate_launches_with(
-    profile: &Profile,
-    camera: PlaneCamera,
-    n: u32,
-    seed: u64,
-) -> Result<Vec<SimLaunch>, VisionError> {
-    let plane = camera;
-    let mut out = Vec::with_capacity(n as usize);
-    for i in 0..n {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        rng.set_stream(1_000_000 + u64::from(i));
-        let t_launch = rng.random_range(0.10..0.30);
-        let launch = Arc::new(VerticalLaunch::random(profile, &mut rng, t_launch)?);
-        let end_s = launch.landing_time_s() + 0.25;
-        let frames = (end_s * profile.camera.frame_rate_hz).ceil().max(1.0) as u64;
-        let cam_seed = seed ^ (u64::from(i) + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-        let camera = SimCamera::new(
-            SimCameraConfig::from_profile(profile, frames),
-            plane,
-            launch.clone(),
-            cam_seed,
-        )?;
-        out.push(SimLaunch { launch, camera });
-    }
-    Ok(out)
-}
-
 mod noise;
-mod pairs;
+pub use crate::sim::launches::{
+    simulate_launch_pairs, simulate_launches, simulate_launches_with, SimLaunch, WorldLaunch,
+};
 use noise::{frame_noise_key, noise_index, noise_table, noisy_bytes, to_u8, NoiseTable};
-pub use pairs::simulate_launch_pairs;
 
 #[cfg(test)]
 mod tests;

@@ -1,11 +1,15 @@
 //! The plant side of the simulated rig: the world's pan-tilt dynamics,
-//! encoders with noise and offsets, the launcher, the ball's flight (drag and
-//! Magnus lift) and its contact with the paddle.
+//! encoders with noise and offsets, the launcher, the ball's flight
+//! (`sim::ball`: drag, wind, Magnus lift) and its contact with the paddle,
+//! and the effects the host's models leave out (`sim::effects`): the
+//! launcher's fire delay, Stribeck friction, the tilt's backlash and the
+//! amplifiers' bandwidth.
 
-use crate::model::ball::BallModel;
 use crate::model::dynamics::{JointState, PanTiltModel};
 use crate::model::impact::ImpactModel;
 use crate::profile::Profile;
+use crate::sim::ball::{BallPhysics, BallState, ShotEffects};
+use crate::sim::effects::Effects;
 use crate::sim::flight::FlightWriter;
 use crate::sim::score::TruthEvent;
 use nalgebra::Vector3;
@@ -16,10 +20,11 @@ use rand_distr::{Distribution, Normal};
 /// A ball in flight, in the pan frame: x, y horizontal, z up from the launch point.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct BallSim {
-    position_m: Vector3<f64>,
-    velocity_mps: Vector3<f64>,
-    /// Spin, rad/s (zero until the paddle's tangential impulse sets it).
-    spin_rad_s: Vector3<f64>,
+    /// Position, velocity, spin (rad/s: the launch's, plus the paddle's
+    /// tangential impulse) and this ball's own drag.
+    s: BallState,
+    /// Rig time the ball leaves the tube (the firing, plus the launcher's delay).
+    exit_s: f64,
     struck: bool,
     crossed_zone: bool,
     last_face_distance_m: f64,
@@ -30,7 +35,14 @@ pub(super) struct BallSim {
 pub(super) struct Plant {
     pub(super) model: PanTiltModel,
     pub(super) state: JointState,
-    pub(super) ball_model: BallModel,
+    /// The world's ball physics (shared with the world's own launches).
+    pub(super) ball_physics: BallPhysics,
+    /// The effects the host's models leave out.
+    pub(super) effects: Effects,
+    /// Shots fired so far (keys each shot's effect draws).
+    pub(super) shots: u64,
+    /// The torque each amplifier delivers now (its bandwidth lags the command), N·m.
+    pub(super) amplifier_torque_nm: [f64; 2],
     pub(super) impact: ImpactModel,
     pub(super) rng: ChaCha8Rng,
     /// The launcher's own stream: the n-th launch of a seed is the same
@@ -42,10 +54,6 @@ pub(super) struct Plant {
     pub(super) p: Profile,
     /// Where each encoder's zero lies from the true zero, rad.
     pub(super) encoder_offset_rad: [f64; 2],
-    /// Magnus lift: a = magnus_per_m·C_L·|v|²·(ω̂ × v̂), magnus_per_m = ρA/(2m).
-    pub(super) magnus_per_m: f64,
-    pub(super) lift_coefficient: f64,
-    pub(super) spin_decay_per_s: f64,
     /// The ball's flight, for the world's cameras.
     pub(super) flights: FlightWriter,
     pub(super) period_s: f64,
@@ -89,11 +97,18 @@ impl Plant {
             tilt.cos(),
         );
         let at = Vector3::new(r * a.cos(), r * a.sin(), 0.0);
-        self.flights.launch(t_s, self.period_s, at);
+        let shot = ShotEffects::draw(&self.effects, self.shots);
+        self.shots += 1;
+        let exit_s = t_s + shot.fire_delay_s;
+        self.flights.launch(t_s, exit_s, self.period_s, at);
         self.ball = Some(BallSim {
-            position_m: at,
-            velocity_mps: dir * speed_mps,
-            spin_rad_s: Vector3::zeros(),
+            s: BallState {
+                position_m: at,
+                velocity_mps: dir * speed_mps,
+                spin_rad_s: shot.spin_rad_s,
+                drag_scale: shot.drag_scale,
+            },
+            exit_s,
             struck: false,
             crossed_zone: false,
             last_face_distance_m: f64::INFINITY,
@@ -106,21 +121,60 @@ impl Plant {
         }
     }
 
-    fn ball_accel(&self, v: &Vector3<f64>, spin: &Vector3<f64>) -> Vector3<f64> {
-        let speed = v.norm();
-        let mut a = Vector3::new(0.0, 0.0, -self.ball_model.gravity_mps2)
-            - v * (self.ball_model.k_per_m * speed);
-        let w = spin.norm();
-        if w > 0.0 && speed > 1e-9 {
-            // C_L rises with the spin rate S = rω/|v| and levels off (the
-            // published range); the lift is along ω × v.
-            let s = 0.5 * self.p.ball.diameter_m * w / speed;
-            let cl = self.lift_coefficient * (s / 0.1).min(1.0);
-            if let Some(dir) = spin.cross(v).try_normalize(1e-12) {
-                a += dir * (self.magnus_per_m * cl * speed * speed);
+    /// The paddle face's tilt: the motor's, less the backlash where the
+    /// load presses the face (the torque the drive must give to hold it
+    /// against gravity and the swing's centrifugal torque; the transit
+    /// across the gap is not modelled).
+    pub(super) fn face_tilt_rad(&self) -> f64 {
+        let th2 = self.state.position_rad[1];
+        let b = self.effects.get("tilt.backlash_rad");
+        if b == 0.0 {
+            return th2;
+        }
+        let load_nm = self.model.gravity_nm(th2)[1]
+            + self.model.coupling_nm(th2, self.state.velocity_rad_s)[1];
+        th2 - 0.5 * b * (load_nm / 0.01).tanh()
+    }
+
+    /// The torque the joints get over the next `dt` for the amplifiers'
+    /// commanded torque: the amplifier's first-order lag (its bandwidth),
+    /// and the Stribeck part of friction (stiction falling to the Coulomb
+    /// level over the Stribeck speed) that the model's Karnopp switch drops
+    /// at once. Nothing changes with both at their nominal zero.
+    pub(super) fn drive_torque_nm(&mut self, command_nm: [f64; 2], dt: f64) -> [f64; 2] {
+        let mut out = command_nm;
+        for (i, axis) in ["pan", "tilt"].into_iter().enumerate() {
+            let tau = self
+                .effects
+                .get(&format!("{axis}.amplifier_time_constant_s"));
+            if tau > 0.0 {
+                // The mean over the step of a first-order response to a step
+                // in the command, and where it ends.
+                let x = dt / tau;
+                let decay = (-x).exp();
+                let from = self.amplifier_torque_nm[i];
+                out[i] = command_nm[i] + (from - command_nm[i]) * (1.0 - decay) / x;
+                self.amplifier_torque_nm[i] = command_nm[i] + (from - command_nm[i]) * decay;
+            }
+            let vs = self
+                .effects
+                .get(&format!("{axis}.friction.stribeck_velocity_rad_s"));
+            let v = self.state.velocity_rad_s[i];
+            if vs > 0.0 && v != 0.0 && !self.state.stuck[i] {
+                let f = &self.model.friction[i];
+                let coulomb = if v > 0.0 {
+                    f.coulomb_positive_nm
+                } else {
+                    f.coulomb_negative_nm
+                };
+                let excess = (f.stiction_nm - coulomb).max(0.0) * (-(v / vs).powi(2)).exp();
+                // Never more than stops the joint within the step.
+                let m = self.model.mass_matrix(self.state.position_rad[1]);
+                let most = m[(i, i)] * v.abs() / dt;
+                out[i] -= v.signum() * excess.min(most);
             }
         }
-        a
+        out
     }
 
     /// A point's horizontal offset from the launch point along the paddle's
@@ -139,32 +193,31 @@ impl Plant {
     /// Advance the ball one step; report what happened to it.
     pub(super) fn step_ball(&mut self, t_s: f64, dt: f64) -> Option<TruthEvent> {
         let mut b = self.ball?;
-        // RK4 on (position, velocity).
-        let (p0, v0) = (b.position_m, b.velocity_mps);
-        let w = b.spin_rad_s;
-        let k1v = self.ball_accel(&v0, &w);
-        let k2v = self.ball_accel(&(v0 + k1v * (dt / 2.0)), &w);
-        let k3v = self.ball_accel(&(v0 + k2v * (dt / 2.0)), &w);
-        let k4v = self.ball_accel(&(v0 + k3v * dt), &w);
-        b.spin_rad_s *= (-self.spin_decay_per_s * dt).exp();
-        let k2p = v0 + k1v * (dt / 2.0);
-        let k3p = v0 + k2v * (dt / 2.0);
-        let k4p = v0 + k3v * dt;
-        b.position_m = p0 + (v0 + k2p * 2.0 + k3p * 2.0 + k4p) * (dt / 6.0);
-        b.velocity_mps = v0 + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (dt / 6.0);
+        // In the tube until it leaves: it is at the launch point, unseen.
+        if t_s + dt <= b.exit_s {
+            self.flights.record(t_s + dt, Some(b.s.position_m));
+            return None;
+        }
+        let (t0, h) = if t_s < b.exit_s {
+            (b.exit_s, t_s + dt - b.exit_s)
+        } else {
+            (t_s, dt)
+        };
+        let p0 = b.s.position_m;
+        self.ball_physics.step(t0, h, &mut b.s);
         let mut event = None;
         let zone = self.p.strike.zone_height_m;
         if !b.crossed_zone
             && !b.struck
-            && b.velocity_mps.z < 0.0
+            && b.s.velocity_mps.z < 0.0
             && p0.z > zone
-            && b.position_m.z <= zone
+            && b.s.position_m.z <= zone
         {
             b.crossed_zone = true;
-            let (radial_offset_m, swing_offset_m) = self.offsets(&b.position_m);
+            let (radial_offset_m, swing_offset_m) = self.offsets(&b.s.position_m);
             event = Some(TruthEvent::CrossedZone {
                 t_s,
-                speed_mps: b.velocity_mps.norm(),
+                speed_mps: b.s.velocity_mps.norm(),
                 radial_offset_m,
                 swing_offset_m,
             });
@@ -172,13 +225,13 @@ impl Plant {
         // Paddle contact: the face centre sits on the paddle circle at the
         // strike-zone height; its normal leans up from the swing direction by the tilt.
         if !b.struck {
-            let (th1, th2) = (self.state.position_rad[0], self.state.position_rad[1]);
+            let (th1, th2) = (self.state.position_rad[0], self.face_tilt_rad());
             let (w1, w2) = (self.state.velocity_rad_s[0], self.state.velocity_rad_s[1]);
             let r = self.p.paddle.radius_from_pan_axis_m;
             let centre = Vector3::new(r * th1.cos(), r * th1.sin(), zone);
             let tangent = Vector3::new(-th1.sin(), th1.cos(), 0.0);
             let normal = tangent * th2.cos() + Vector3::z() * th2.sin();
-            let rel = b.position_m - centre;
+            let rel = b.s.position_m - centre;
             let d = rel.dot(&normal);
             let radius = self.p.ball.diameter_m / 2.0;
             let in_face = (rel - normal * d).norm() <= self.p.paddle.face_radius_m;
@@ -196,27 +249,27 @@ impl Plant {
                 // Its velocity: the swing about the pan axis (ω1·ẑ × c) plus
                 // the face turning about the tilt axis, which runs radially
                 // through the face centre (ω2·r̂ × (c − centre)).
-                let contact = b.position_m - normal * (d * last.signum());
+                let contact = b.s.position_m - normal * (d * last.signum());
                 let radial = Vector3::new(th1.cos(), th1.sin(), 0.0);
                 let paddle_v =
                     Vector3::z().cross(&contact) * w1 + radial.cross(&(contact - centre)) * w2;
-                if let Some(v_out) = self
-                    .impact
-                    .outgoing_velocity(b.velocity_mps, paddle_v, normal)
+                if let Some(v_out) =
+                    self.impact
+                        .outgoing_velocity(b.s.velocity_mps, paddle_v, normal)
                 {
                     // Spin from the tangential impulse at the contact point,
                     // −R·n̂ from the centre, on a thin shell (I = ⅔·m·R²):
                     // Δω = −(3 / 2R)·n̂ × Δv_t.
-                    let dv = v_out - b.velocity_mps;
+                    let dv = v_out - b.s.velocity_mps;
                     let dv_t = dv - normal * dv.dot(&normal);
-                    b.spin_rad_s += -normal.cross(&dv_t) * (1.5 / radius);
-                    b.velocity_mps = v_out;
+                    b.s.spin_rad_s += -normal.cross(&dv_t) * (1.5 / radius);
+                    b.s.velocity_mps = v_out;
                     b.struck = true;
                     let on_face = contact - centre;
-                    let (radial_offset_m, swing_offset_m) = self.offsets(&b.position_m);
+                    let (radial_offset_m, swing_offset_m) = self.offsets(&b.s.position_m);
                     event = Some(TruthEvent::Struck {
                         t_s,
-                        height_m: b.position_m.z,
+                        height_m: b.s.position_m.z,
                         paddle_speed_mps: paddle_v.norm(),
                         ball_speed_mps: v_out.norm(),
                         face_offset_m: (on_face - normal * on_face.dot(&normal)).norm(),
@@ -228,12 +281,12 @@ impl Plant {
             b.last_face_distance_m = if in_face { d } else { f64::INFINITY };
         }
         let floor = -self.p.launcher.height_above_floor_m;
-        if b.position_m.z <= floor {
+        if b.s.position_m.z <= floor {
             let a = self.p.strike.pan_strike_angle_rad;
             let r = self.p.paddle.radius_from_pan_axis_m;
             let launch = Vector3::new(r * a.cos(), r * a.sin(), 0.0);
-            let dxy = (b.position_m - launch).xy();
-            let (lateral_m, range_m) = self.offsets(&b.position_m);
+            let dxy = (b.s.position_m - launch).xy();
+            let (lateral_m, range_m) = self.offsets(&b.s.position_m);
             self.ball = None;
             self.flights.record(t_s + dt, None);
             return Some(TruthEvent::Landed {
@@ -243,7 +296,7 @@ impl Plant {
                 lateral_m,
             });
         }
-        self.flights.record(t_s + dt, Some(b.position_m));
+        self.flights.record(t_s + dt, Some(b.s.position_m));
         self.ball = Some(b);
         event
     }

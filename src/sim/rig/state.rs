@@ -7,7 +7,6 @@ use super::try_design_lqg;
 use super::SimOptions;
 use crate::control::lqg::PanLqg;
 use crate::control::servo::{loop_config, ServoConfig, ServoLoop};
-use crate::model::ball::BallModel;
 use crate::model::dynamics::{JointState, PanTiltModel};
 use crate::model::impact::ImpactModel;
 use crate::profile::Profile;
@@ -72,13 +71,14 @@ impl LoopState {
         let noise = wp.sim.encoder_noise_counts;
         let mut state = JointState::at(opts.start_rad[0], opts.start_rad[1]);
         state.stuck = [true, true];
-        let radius_m = wp.ball.diameter_m / 2.0;
-        let area_m2 = std::f64::consts::PI * radius_m * radius_m;
         Self {
             plant: Plant {
                 model: PanTiltModel::from_profile(wp),
                 state,
-                ball_model: BallModel::from_profile(wp),
+                ball_physics: crate::sim::ball::BallPhysics::of_world(wp, world.effects()),
+                effects: world.effects().clone(),
+                shots: 0,
+                amplifier_torque_nm: [0.0; 2],
                 impact: ImpactModel::from_profile(wp),
                 rng: ChaCha8Rng::seed_from_u64(opts.seed),
                 launch_rng: {
@@ -96,9 +96,6 @@ impl LoopState {
                     wp.sim.encoder_offset_pan_rad,
                     wp.sim.encoder_offset_tilt_rad,
                 ],
-                magnus_per_m: wp.ball.air_density_kg_m3 * area_m2 / (2.0 * wp.ball.mass_kg),
-                lift_coefficient: wp.sim.magnus_lift_coefficient,
-                spin_decay_per_s: wp.sim.spin_decay_per_s,
                 flights: crate::sim::flight::FlightWriter::new(flights, !opts.realtime),
                 period_s: p.servo.period_s,
                 p: wp.clone(),
@@ -176,10 +173,11 @@ impl LoopState {
     /// The world's amplifiers turn the loop's voltage commands into torque.
     fn step_plant(&mut self) {
         let dt = self.period_s;
-        let torque_nm = [
+        let command_nm = [
             self.plant.model.voltage_to_torque_nm(0, self.voltage_v[0]),
             self.plant.model.voltage_to_torque_nm(1, self.voltage_v[1]),
         ];
+        let torque_nm = self.plant.drive_torque_nm(command_nm, dt);
         self.plant.model.step(&mut self.plant.state, torque_nm, dt);
         if let Some(truth) = self.plant.step_ball(self.t_s, dt) {
             let _ = self.truth_tx.send(truth);

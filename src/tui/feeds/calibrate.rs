@@ -337,12 +337,16 @@ mod tests {
             l.truth_latency_s,
             world.truth(&loaded.profile).camera_latency_s
         );
-        // And it is near the world's truth, not the profile's 30 ms.
+        // And it is near the world's truth, not the profile's 30 ms: launch
+        // events measure the latency plus the launcher's fire delay.
+        let measurable_s = l.truth_latency_s + l.truth_fire_delay_s;
         assert!(
-            (l.fit.latency_s - l.truth_latency_s).abs() < 3e-3,
-            "fitted {} s, world {} s",
+            (l.fit.latency_s - measurable_s).abs() < 3e-3,
+            "fitted {} s, world {} s (latency {} s and fire delay {} s)",
             l.fit.latency_s,
-            l.truth_latency_s
+            measurable_s,
+            l.truth_latency_s,
+            l.truth_fire_delay_s
         );
     }
 }
