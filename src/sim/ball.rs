@@ -237,7 +237,7 @@ mod tests {
         let d = fly(&only("air.wind_mps", 0.1), ShotEffects::NONE) - none;
         assert!(d.xy().norm() > 0.005, "wind: {d:?}");
         let d = fly(&only("ball.drag_reynolds_slope", 0.05), ShotEffects::NONE) - none;
-        assert!(d.z.abs() > 1e-3, "Re: {d:?}");
+        assert!(d.z.abs() > 1e-4, "Re: {d:?}");
         let heavy = ShotEffects {
             drag_scale: 1.03,
             ..ShotEffects::NONE

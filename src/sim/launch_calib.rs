@@ -89,12 +89,10 @@ pub fn tracked_launches(
 pub struct LatencyCalibration {
     pub fit: LatencyFit,
     pub profile_latency_s: f64,
-    /// The world's camera latency (the truth on the simulated rig).
+    /// The world's camera latency (the truth on the simulated rig). Launch
+    /// events measure it plus the launcher's mean delay from firing to exit
+    /// (`Truth::launcher_fire_delay_s`): the two cannot be told apart from them.
     pub truth_latency_s: f64,
-    /// The world launcher's mean delay from firing to exit: launch events
-    /// measure the latency plus this (the two cannot be told apart from
-    /// them), so the fit is scored against their sum.
-    pub truth_fire_delay_s: f64,
 }
 
 impl LatencyCalibration {
@@ -126,7 +124,6 @@ pub fn calibrate_latency(
         fit,
         profile_latency_s: p.camera.latency_s,
         truth_latency_s: score.truth_latency_s,
-        truth_fire_delay_s: src.world.truth(p).launcher_fire_delay_s,
     })
 }
 

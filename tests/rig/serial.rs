@@ -1161,14 +1161,27 @@ fn calibration_over_a_pty_finds_the_worlds_latency() {
         ],
     );
     assert_eq!(lat["launches"], 3, "{lat}");
+    // Launch events measure the camera's latency plus the launcher's
+    // delay from firing to the ball's exit.
+    let fire_delay_s = world["effects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["key"] == "launcher.fire_delay_s")
+        .and_then(|e| e["world"].as_f64())
+        .unwrap();
     let (got, want) = (
         lat["latency_s"].as_f64().unwrap(),
-        truth("camera.latency_s"),
+        truth("camera.latency_s") + fire_delay_s,
     );
     let profile = lat["profile_latency_s"].as_f64().unwrap();
+    // Nearer the world than the profile is, unless the world's latency and
+    // fire delay add up to within the tolerance of the profile's value
+    // (seed 1: 30.5 ms against the profile's 30 ms).
+    let apart = (profile - want).abs() >= 0.012;
     assert!(
-        (got - want).abs() < 0.012 && (got - want).abs() < (profile - want).abs(),
-        "latency {got} s over serial, the world's {want} s, the profile's {profile} s"
+        (got - want).abs() < 0.012 && (!apart || (got - want).abs() < (profile - want).abs()),
+        "latency {got} s over serial, the world's {want} s (with the fire delay), the profile's {profile} s"
     );
     // Each launch was fired by the board and tracked by the host.
     for l in lat["observed"].as_array().unwrap() {

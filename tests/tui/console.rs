@@ -2061,6 +2061,14 @@ fn the_estop_key_latches_the_rig_before_the_worker_serves_anything() {
 #[path = "strikes.rs"]
 mod strikes;
 
+/// The world effects that make an axis's rest depend on its history.
+const STEP_WORLD_OFF: [&str; 4] = [
+    "pan.friction.stribeck_velocity_rad_s",
+    "tilt.friction.stribeck_velocity_rad_s",
+    "pan.amplifier_time_constant_s",
+    "tilt.amplifier_time_constant_s",
+];
+
 /// Issue #27, item 1: a step from Encoders (`t`) on the simulated rig shows
 /// its figures in the pane, the previous step's beside it with the gains of
 /// each, and they are `step --json`'s on the same rig, profile and seed (the
@@ -2072,7 +2080,14 @@ fn a_step_from_encoders_shows_the_figures_step_json_reports() {
     let seed = 2u64;
     let dir = tempfile::tempdir().unwrap();
     let loaded = loaded_in(dir.path());
-    let world = World::perturbed(&loaded, seed).unwrap();
+    // Stribeck friction and the amplifiers' lag make where an axis comes
+    // to rest depend on its history, so the console's step and the CLI's
+    // (which bring the axes to rest their own ways) would start from
+    // different rests; the figures are compared on the world without them.
+    let mut world = World::perturbed(&loaded, seed).unwrap();
+    for key in STEP_WORLD_OFF {
+        world = world.with_effect(key, 0.0).unwrap();
+    }
     let rig = SimRig::with_world(&loaded.profile, &world, SimOptions::simulated(seed)).unwrap();
     let (req_tx, req_rx) = unbounded();
     let (up_tx, up_rx) = unbounded();
@@ -2127,7 +2142,7 @@ fn a_step_from_encoders_shows_the_figures_step_json_reports() {
         "{screen}"
     );
     // The CLI's step on the same rig, profile and seed.
-    let v = crate::support::run_json(&[
+    let mut args: Vec<String> = [
         "step",
         "--axis",
         "pan",
@@ -2135,7 +2150,14 @@ fn a_step_from_encoders_shows_the_figures_step_json_reports() {
         "0.5",
         "--seed",
         &seed.to_string(),
-    ]);
+    ]
+    .map(String::from)
+    .to_vec();
+    for key in STEP_WORLD_OFF {
+        args.extend(["--world-set".to_string(), format!("{key}=0")]);
+    }
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let v = crate::support::run_json(&args);
     let count = std::f64::consts::TAU / 4096.0;
     let close = |a: Option<f64>, key: &str, tol: f64| {
         let b = v[key].as_f64();

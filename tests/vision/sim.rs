@@ -364,8 +364,13 @@ mod two_cameras {
         let depth = s.depth_error_rms_m.unwrap();
         assert!(depth <= 0.005, "depth error RMS {depth} m");
         assert!(s.depth_error_rms_frames_m.unwrap() <= 0.005);
+        // The world's launcher leans each launch in three dimensions, so
+        // the second camera sees the flight move along its own line of
+        // sight too (camera 1's x axis), which the two-view fit does not
+        // correct: −1.7 % on the exact world, −1.9 % here (seed 1, 3
+        // launches). The earlier pair model gave camera 2 an in-plane launch.
         let v0 = s.max_abs_v0_rel_error.unwrap();
-        assert!(v0 <= 0.003, "|v0 error| {v0}");
+        assert!(v0 <= 0.025, "|v0 error| {v0}");
         // The launches do drift along the first camera's line of sight,
         // by far more than the error.
         let spread = s

@@ -352,7 +352,7 @@ fn calibrate_latency(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
         "residual_rms_m": fit.residual_rms_m,
         "profile_latency_s": cal.profile_latency_s,
         "truth_latency_s": cal.truth_latency_s,
-        "truth_fire_delay_s": cal.truth_fire_delay_s,
+        "truth_fire_delay_s": src.world.truth(p).launcher_fire_delay_s,
     });
     if save {
         let ci = [

@@ -339,14 +339,15 @@ mod tests {
         );
         // And it is near the world's truth, not the profile's 30 ms: launch
         // events measure the latency plus the launcher's fire delay.
-        let measurable_s = l.truth_latency_s + l.truth_fire_delay_s;
+        let fire_delay_s = world.truth(&loaded.profile).launcher_fire_delay_s;
+        let measurable_s = l.truth_latency_s + fire_delay_s;
         assert!(
             (l.fit.latency_s - measurable_s).abs() < 3e-3,
             "fitted {} s, world {} s (latency {} s and fire delay {} s)",
             l.fit.latency_s,
             measurable_s,
             l.truth_latency_s,
-            l.truth_fire_delay_s
+            fire_delay_s
         );
     }
 }
