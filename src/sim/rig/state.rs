@@ -227,3 +227,63 @@ pub(super) fn take_estop(flag: &AtomicBool, w: &mut LoopState) -> Option<Telemet
         _ => None,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::flight::FlightLog;
+
+    /// 0.3 s of a constant voltage on both axes from rest: the motor
+    /// angles every period, and the paddle face's tilt at the end.
+    fn run(world: &SimWorld) -> (Vec<[f64; 2]>, f64, f64) {
+        let loaded = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap();
+        let (tx, _rx) = crossbeam_channel::unbounded();
+        let opts = SimOptions::simulated(1);
+        let mut s = LoopState::new(&loaded.profile, world, &opts, tx, FlightLog::shared());
+        s.voltage_v = [4.0, 3.0];
+        let mut angles = Vec::new();
+        for _ in 0..300 {
+            s.step_plant();
+            angles.push(s.plant.state.position_rad);
+        }
+        let face = s.plant.face_tilt_rad();
+        (angles, face, s.plant.state.position_rad[1])
+    }
+
+    /// Each of the plant's effects changes what the joints or the face do,
+    /// and at their nominal zero the plant is the exact world's.
+    #[test]
+    fn each_plant_effect_changes_the_motion_and_none_leaves_it_as_it_was() {
+        let loaded = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap();
+        let exact = SimWorld::exact(&loaded.profile);
+        let (base, face, motor) = run(&exact);
+        assert_eq!(face, motor);
+        let zeroed = exact.clone().with_effect("tilt.backlash_rad", 0.0).unwrap();
+        assert_eq!(run(&zeroed).0, base);
+        for key in [
+            "pan.amplifier_time_constant_s",
+            "tilt.amplifier_time_constant_s",
+        ] {
+            let (a, _, _) = run(&exact.clone().with_effect(key, 0.0016).unwrap());
+            assert_ne!(a, base, "{key}");
+            // A lagging amplifier: the axis has moved less by the end.
+            let i = usize::from(key.starts_with("tilt"));
+            assert!(
+                (a[299][i] - base[0][i]).abs() < (base[299][i] - base[0][i]).abs(),
+                "{key}"
+            );
+        }
+        for key in [
+            "pan.friction.stribeck_velocity_rad_s",
+            "tilt.friction.stribeck_velocity_rad_s",
+        ] {
+            let (a, _, _) = run(&exact.clone().with_effect(key, 0.2).unwrap());
+            assert_ne!(a, base, "{key}");
+        }
+        let b = 0.006;
+        let (a, face, motor) = run(&exact.clone().with_effect("tilt.backlash_rad", b).unwrap());
+        assert_eq!(a, base, "backlash is between the motor and the face");
+        let gap = (face - motor).abs();
+        assert!(gap > 0.25 * b && gap <= 0.5 * b + 1e-12, "{gap}");
+    }
+}
