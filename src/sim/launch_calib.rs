@@ -89,7 +89,9 @@ pub fn tracked_launches(
 pub struct LatencyCalibration {
     pub fit: LatencyFit,
     pub profile_latency_s: f64,
-    /// The world's camera latency (the truth on the simulated rig).
+    /// The world's camera latency (the truth on the simulated rig). Launch
+    /// events measure it plus the launcher's mean delay from firing to exit
+    /// (`Truth::launcher_fire_delay_s`): the two cannot be told apart from them.
     pub truth_latency_s: f64,
 }
 
@@ -113,7 +115,8 @@ pub fn calibrate_latency(
         .map(|l| TimedTrack {
             points: l.track.clone(),
             clock: l.clock,
-            launch_event_s: l.t_launch_true_s,
+            // The rig's launch event: the firing, not the ball's exit.
+            launch_event_s: l.t_fired_s,
         })
         .collect();
     let fit = fit_latency(&BallModel::from_profile(p), &tracks, &FitOptions::default())?;

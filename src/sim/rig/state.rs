@@ -7,7 +7,6 @@ use super::try_design_lqg;
 use super::SimOptions;
 use crate::control::lqg::PanLqg;
 use crate::control::servo::{loop_config, ServoConfig, ServoLoop};
-use crate::model::ball::BallModel;
 use crate::model::dynamics::{JointState, PanTiltModel};
 use crate::model::impact::ImpactModel;
 use crate::profile::Profile;
@@ -72,13 +71,14 @@ impl LoopState {
         let noise = wp.sim.encoder_noise_counts;
         let mut state = JointState::at(opts.start_rad[0], opts.start_rad[1]);
         state.stuck = [true, true];
-        let radius_m = wp.ball.diameter_m / 2.0;
-        let area_m2 = std::f64::consts::PI * radius_m * radius_m;
         Self {
             plant: Plant {
                 model: PanTiltModel::from_profile(wp),
                 state,
-                ball_model: BallModel::from_profile(wp),
+                ball_physics: crate::sim::ball::BallPhysics::of_world(wp, world.effects()),
+                effects: world.effects().clone(),
+                shots: 0,
+                amplifier_torque_nm: [0.0; 2],
                 impact: ImpactModel::from_profile(wp),
                 rng: ChaCha8Rng::seed_from_u64(opts.seed),
                 launch_rng: {
@@ -96,9 +96,6 @@ impl LoopState {
                     wp.sim.encoder_offset_pan_rad,
                     wp.sim.encoder_offset_tilt_rad,
                 ],
-                magnus_per_m: wp.ball.air_density_kg_m3 * area_m2 / (2.0 * wp.ball.mass_kg),
-                lift_coefficient: wp.sim.magnus_lift_coefficient,
-                spin_decay_per_s: wp.sim.spin_decay_per_s,
                 flights: crate::sim::flight::FlightWriter::new(flights, !opts.realtime),
                 period_s: p.servo.period_s,
                 p: wp.clone(),
@@ -176,10 +173,11 @@ impl LoopState {
     /// The world's amplifiers turn the loop's voltage commands into torque.
     fn step_plant(&mut self) {
         let dt = self.period_s;
-        let torque_nm = [
+        let command_nm = [
             self.plant.model.voltage_to_torque_nm(0, self.voltage_v[0]),
             self.plant.model.voltage_to_torque_nm(1, self.voltage_v[1]),
         ];
+        let torque_nm = self.plant.drive_torque_nm(command_nm, dt);
         self.plant.model.step(&mut self.plant.state, torque_nm, dt);
         if let Some(truth) = self.plant.step_ball(self.t_s, dt) {
             let _ = self.truth_tx.send(truth);
@@ -227,5 +225,65 @@ pub(super) fn take_estop(flag: &AtomicBool, w: &mut LoopState) -> Option<Telemet
     match (before, w.servo.latched()) {
         (None, Some(t)) => Some(Telemetry::Trip(t)),
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::flight::FlightLog;
+
+    /// 0.3 s of a constant voltage on both axes from rest: the motor
+    /// angles every period, and the paddle face's tilt at the end.
+    fn run(world: &SimWorld) -> (Vec<[f64; 2]>, f64, f64) {
+        let loaded = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap();
+        let (tx, _rx) = crossbeam_channel::unbounded();
+        let opts = SimOptions::simulated(1);
+        let mut s = LoopState::new(&loaded.profile, world, &opts, tx, FlightLog::shared());
+        s.voltage_v = [4.0, 3.0];
+        let mut angles = Vec::new();
+        for _ in 0..300 {
+            s.step_plant();
+            angles.push(s.plant.state.position_rad);
+        }
+        let face = s.plant.face_tilt_rad();
+        (angles, face, s.plant.state.position_rad[1])
+    }
+
+    /// Each of the plant's effects changes what the joints or the face do,
+    /// and at their nominal zero the plant is the exact world's.
+    #[test]
+    fn each_plant_effect_changes_the_motion_and_none_leaves_it_as_it_was() {
+        let loaded = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap();
+        let exact = SimWorld::exact(&loaded.profile);
+        let (base, face, motor) = run(&exact);
+        assert_eq!(face, motor);
+        let zeroed = exact.clone().with_effect("tilt.backlash_rad", 0.0).unwrap();
+        assert_eq!(run(&zeroed).0, base);
+        for key in [
+            "pan.amplifier_time_constant_s",
+            "tilt.amplifier_time_constant_s",
+        ] {
+            let (a, _, _) = run(&exact.clone().with_effect(key, 0.0016).unwrap());
+            assert_ne!(a, base, "{key}");
+            // A lagging amplifier: the axis has moved less by the end.
+            let i = usize::from(key.starts_with("tilt"));
+            assert!(
+                (a[299][i] - base[0][i]).abs() < (base[299][i] - base[0][i]).abs(),
+                "{key}"
+            );
+        }
+        for key in [
+            "pan.friction.stribeck_velocity_rad_s",
+            "tilt.friction.stribeck_velocity_rad_s",
+        ] {
+            let (a, _, _) = run(&exact.clone().with_effect(key, 0.2).unwrap());
+            assert_ne!(a, base, "{key}");
+        }
+        let b = 0.006;
+        let (a, face, motor) = run(&exact.clone().with_effect("tilt.backlash_rad", b).unwrap());
+        assert_eq!(a, base, "backlash is between the motor and the face");
+        let gap = (face - motor).abs();
+        assert!(gap > 0.25 * b && gap <= 0.5 * b + 1e-12, "{gap}");
     }
 }
