@@ -4,7 +4,7 @@
 
 mod cli;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, FromArgMatches, Parser, Subcommand};
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
@@ -120,6 +120,23 @@ pub enum Command {
     /// Simulated-world experiments (Monte-Carlo strikes).
     #[command(subcommand)]
     Sim(cli::strike::SimCmd),
+    /// The CLI's reference, generated from its definition.
+    #[command(subcommand)]
+    Docs(DocsCmd),
+    /// Print the man page, ballstriker(1), in roff.
+    Man,
+    /// Print a shell completion script.
+    Completions {
+        /// The shell: bash, zsh or fish.
+        #[arg(value_name = "SHELL", value_parser = ["bash", "zsh", "fish"])]
+        shell: String,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum DocsCmd {
+    /// Print docs/cli.md: every command and flag, in Markdown.
+    Cli,
 }
 
 #[derive(Subcommand, Debug)]
@@ -131,7 +148,10 @@ pub enum ProfileCmd {
 }
 
 fn main() {
-    let cli = match Cli::try_parse() {
+    let parsed = cli::docs::command()
+        .try_get_matches()
+        .and_then(|m| Cli::from_arg_matches(&m));
+    let cli = match parsed {
         Ok(c) => c,
         Err(e) => {
             use clap::error::ErrorKind;

@@ -8,6 +8,7 @@ mod bad_inputs;
 mod cli;
 mod contract;
 mod control;
+mod docs;
 mod export;
 mod ident;
 mod models;

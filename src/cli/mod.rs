@@ -5,6 +5,7 @@
 pub mod checklist;
 pub mod design;
 pub mod device;
+pub mod docs;
 pub mod ident;
 pub mod logs;
 pub mod physics;
@@ -100,6 +101,10 @@ pub type CmdResult = anyhow::Result<Output>;
 
 pub fn run(cli: Cli) -> i32 {
     let Cli { global, command } = cli;
+    // The CLI's own documentation needs no profile.
+    if let Some(c @ (Command::Docs(_) | Command::Man | Command::Completions { .. })) = &command {
+        return finish(false, self_docs(c));
+    }
     // `profile check NAME` validates a profile other than --profile: handle it first.
     if let Some(Command::Profile(ProfileCmd::Check { name: Some(name) })) = &command {
         return finish(global.json, check_profile(name, &global.set));
@@ -170,7 +175,27 @@ pub fn dispatch(ctx: &Ctx, command: Option<Command>) -> CmdResult {
         Some(Command::Doctor(a)) => device::doctor(ctx, &a),
         Some(Command::Strike(a)) => strike::strike(ctx, &a),
         Some(Command::Sim(c)) => strike::run(ctx, &c),
+        Some(c @ (Command::Docs(_) | Command::Man | Command::Completions { .. })) => self_docs(&c),
     }
+}
+
+/// `docs cli`, `man` and `completions SHELL`: text from the CLI's definition.
+fn self_docs(command: &Command) -> CmdResult {
+    let text = match command {
+        Command::Docs(crate::DocsCmd::Cli) => docs::markdown(),
+        Command::Man => docs::man_page()?,
+        Command::Completions { shell } => {
+            let shell = match shell.as_str() {
+                "bash" => clap_complete::Shell::Bash,
+                "zsh" => clap_complete::Shell::Zsh,
+                "fish" => clap_complete::Shell::Fish,
+                other => anyhow::bail!("completions: no shell {other:?} (bash, zsh or fish)"),
+            };
+            docs::completions(shell)
+        }
+        _ => anyhow::bail!("not a documentation command"),
+    };
+    Ok(Output::new(serde_json::Value::Null, text))
 }
 
 fn finish(json: bool, result: CmdResult) -> i32 {

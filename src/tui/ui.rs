@@ -393,7 +393,7 @@ fn render_help(f: &mut Frame, area: Rect, s: &State, theme: &Theme, keymap: &Key
         .max()
         .unwrap_or(4);
     let mut lines = vec![Line::from(Span::styled(
-        format!("{} — keys", s.pane.title()),
+        format!("{} — keys · the guide: docs/guide.md", s.pane.title()),
         theme.title,
     ))];
     let n_pane = keymap.pane_help(s.pane).len();

@@ -838,6 +838,7 @@ fn help_lists_the_focused_panes_keys() {
     let screen = h.render(120, 40);
     for needle in [
         "Gains — keys",
+        "the guide: docs/guide.md",
         "apply the draft",
         "undo",
         "E-STOP",
