@@ -178,7 +178,30 @@ fn completions_for_each_shell() {
     bs().args(["completions", "tcsh"]).assert().code(2);
 }
 
-/// Relative links of a Markdown file that name a file which is not there.
+/// A heading's anchor as GitHub makes it: lower case, spaces to hyphens,
+/// punctuation dropped.
+fn slug(heading: &str) -> String {
+    heading
+        .trim()
+        .to_lowercase()
+        .chars()
+        .filter_map(|c| match c {
+            ' ' => Some('-'),
+            c if c.is_alphanumeric() || c == '-' || c == '_' => Some(c),
+            _ => None,
+        })
+        .collect()
+}
+
+fn anchors(text: &str) -> Vec<String> {
+    text.lines()
+        .filter(|l| l.starts_with('#'))
+        .map(|l| slug(l.trim_start_matches('#')))
+        .collect()
+}
+
+/// Relative links of a Markdown file that name a file which is not there, or
+/// a heading that its file does not have.
 fn dead_links(rel: &str, text: &str) -> Vec<String> {
     let dir = root().join(rel);
     let dir = dir.parent().unwrap_or(Path::new("."));
@@ -187,12 +210,26 @@ fn dead_links(rel: &str, text: &str) -> Vec<String> {
         let Some(target) = part.split(')').next() else {
             continue;
         };
-        let target = target.split('#').next().unwrap_or("");
-        if target.is_empty() || target.contains("://") || target.starts_with("mailto:") {
+        if target.contains("://") || target.starts_with("mailto:") {
             continue;
         }
-        if !dir.join(target).exists() {
-            dead.push(format!("{rel}: link to {target}, which is not there"));
+        let (file, fragment) = target.split_once('#').unwrap_or((target, ""));
+        let path = if file.is_empty() {
+            root().join(rel)
+        } else {
+            dir.join(file)
+        };
+        if !path.exists() {
+            dead.push(format!("{rel}: link to {target}: no file {file}"));
+            continue;
+        }
+        if !fragment.is_empty() && path.extension().is_some_and(|e| e == "md") {
+            let body = std::fs::read_to_string(&path).unwrap_or_default();
+            if !anchors(&body).iter().any(|a| a == fragment) {
+                dead.push(format!(
+                    "{rel}: link to {target}: {file} has no heading #{fragment}"
+                ));
+            }
         }
     }
     dead
