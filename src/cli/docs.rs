@@ -298,7 +298,8 @@ pub fn markdown() -> String {
          ```sh\ncargo run --locked -- docs cli > docs/cli.md\n```\n\n\
          (a test, `docs::cli_md_matches_the_cli`, fails while it differs). The same definition gives\n\
          `ballstriker --help`, `ballstriker man` and `ballstriker completions bash|zsh|fish`.\n\
-         How to use the commands together: [guide.md](guide.md).\n\n",
+         How to use the commands together: [guide.md](guide.md); exit statuses, signals and what a\n\
+         run keeps: [design.md](design.md#what-every-command-shares).\n\n",
     );
     let _ = writeln!(out, "## `ballstriker`\n");
     let _ = writeln!(out, "{}\n", md_escape(&about(&cmd)));
