@@ -778,19 +778,7 @@ mod tests {
         let large = |d: &Path| {
             std::fs::write(d.join("g0000000001.ppm"), b"P6\n4000 3000\n255\n\x01").unwrap();
         };
-        let tiny = |d: &Path| {
-            let img = opencv::core::Mat::new_rows_cols_with_default(
-                1,
-                1,
-                opencv::core::CV_8UC3,
-                opencv::core::Scalar::all(250.0),
-            )
-            .unwrap();
-            let tmp = d.join(".g0000000001.ppm");
-            opencv::imgcodecs::imwrite(tmp.to_str().unwrap(), &img, &opencv::core::Vector::new())
-                .unwrap();
-            std::fs::rename(tmp, d.join("g0000000001.ppm")).unwrap();
-        };
+        let tiny = |d: &Path| sized(d, 1, 1);
         let huge = |d: &Path| {
             std::fs::write(d.join("g0000000001.ppm"), b"P6\n30000 30000\n255\n\x01").unwrap();
         };
