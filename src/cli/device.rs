@@ -72,6 +72,12 @@ pub struct EmulateArgs {
     /// `calibrate launch-point --rig serial:PTY --camera-dir DIR`.
     #[arg(long, value_name = "N", requires = "camera_dir", allow_negative_numbers = true, value_parser = crate::cli::parse_u64)]
     pub resting_ball_frames: Option<u64>,
+    /// A marker (a ball) is fixed on the paddle's face: the camera sees it
+    /// wherever the paddle is, from each arming until a ball is launched,
+    /// for `calibrate latency --rig serial:PTY --camera-dir DIR` (which
+    /// swings the paddle through the view).
+    #[arg(long, requires = "camera_dir")]
+    pub paddle_marker: bool,
 }
 
 /// The longest `emulate --duration-s`, s: a year.
@@ -93,6 +99,7 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
         disconnect_for_s: a.disconnect_for_s,
         watchdog_s: a.watchdog_ms * 1e-3,
         seed: ctx.seed(),
+        paddle_marker: a.paddle_marker,
     };
     opts.check()?;
     if let Some(d) = a.duration_s {

@@ -396,12 +396,24 @@ pub fn make_rig(ctx: &Ctx) -> anyhow::Result<Box<dyn ballstriker::rig::Rig>> {
 /// The simulated rig `--rig sim` opens (its truth for scoring and its
 /// cameras are the world's: only the binary's edge wires them).
 pub fn make_sim_rig(ctx: &Ctx) -> anyhow::Result<ballstriker::sim::rig::SimRig> {
+    make_sim_rig_marked(ctx, false)
+}
+
+/// The simulated rig, with a marker fixed on its paddle's face when
+/// `paddle_marker` (the technician's part of `calibrate latency`).
+pub fn make_sim_rig_marked(
+    ctx: &Ctx,
+    paddle_marker: bool,
+) -> anyhow::Result<ballstriker::sim::rig::SimRig> {
     use ballstriker::sim::rig::{SimOptions, SimRig};
     {
-        let opts = if ctx.global.realtime {
-            SimOptions::realtime(ctx.seed())
-        } else {
-            SimOptions::simulated(ctx.seed())
+        let opts = SimOptions {
+            paddle_marker,
+            ..if ctx.global.realtime {
+                SimOptions::realtime(ctx.seed())
+            } else {
+                SimOptions::simulated(ctx.seed())
+            }
         };
         let world = ctx.world()?;
         if opts.realtime {

@@ -7,6 +7,7 @@ pub mod calibrate;
 pub mod camera;
 pub mod contact;
 pub mod corrections_file;
+pub mod latency_marker;
 pub mod live_camera;
 pub mod planner;
 pub mod run;

@@ -4,6 +4,7 @@ mod adaptive;
 mod args;
 mod log;
 pub mod on_rig;
+mod paddle;
 mod two;
 mod view;
 
@@ -25,6 +26,16 @@ use clap::Subcommand;
 use serde_json::{json, Value};
 use std::path::PathBuf;
 use view::{prepare_view, ViewInput};
+
+/// How `calibrate latency` measures.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LatencyMethod {
+    /// A marker on the paddle's face swung through the view, against the encoders.
+    Paddle,
+    /// The rig's launch events against the tracks' fitted launch times
+    /// (reads the launcher's firing delay as latency too).
+    Launches,
+}
 
 #[derive(Subcommand, Debug)]
 pub enum CalibrateCmd {
@@ -86,9 +97,19 @@ pub enum CalibrateCmd {
         #[arg(long, allow_hyphen_values = true)]
         origin_px: Option<String>,
     },
-    /// The camera's latency: when each frame was really taken, from the rig's
-    /// launch events against the launch times fitted to the tracks.
+    /// The camera's latency: when each frame was really taken. By default
+    /// from a marker on the paddle's face swung through the view, against
+    /// the encoders (`--method paddle`; on a real rig, fix a ball to the
+    /// face's centre first); or from the rig's launch events against the
+    /// launch times fitted to the tracks (`--method launches`), which reads
+    /// the launcher's delay after its event as latency too.
     Latency {
+        #[arg(long, value_enum, default_value_t = LatencyMethod::Paddle)]
+        method: LatencyMethod,
+        /// Paddle sweeps (`--method paddle`), 2 s each.
+        #[arg(long, default_value_t = 5, allow_negative_numbers = true, value_parser = crate::cli::parse_u32)]
+        sweeps: u32,
+        /// Launches (`--method launches`).
         #[arg(long, default_value_t = 10, allow_negative_numbers = true, value_parser = crate::cli::parse_u32)]
         launches: u32,
         /// Write camera.latency_s into the profile (atomic, comments kept).
@@ -548,15 +569,20 @@ pub fn calibrate(ctx: &Ctx, c: &CalibrateCmd) -> CmdResult {
             super::checklist::all(ctx, from.as_deref(), only.as_deref(), *save, &camera_args)
         }
         CalibrateCmd::Latency {
+            method,
+            sweeps,
             launches,
             save,
             camera,
         } => {
             let live = camera.input(ctx)?;
             let warning = order_warning(ctx, Step::Latency);
-            let mut out = match live {
-                Some(live) => on_rig::latency(ctx, *launches, live, *save),
-                None => calibrate_latency(ctx, *launches, *save),
+            let mut out = match (method, live) {
+                (LatencyMethod::Paddle, live) => paddle::latency(ctx, *sweeps, live, *save),
+                (LatencyMethod::Launches, Some(live)) => {
+                    on_rig::latency(ctx, *launches, live, *save)
+                }
+                (LatencyMethod::Launches, None) => calibrate_latency(ctx, *launches, *save),
             }?;
             out.json["order_warning"] = json!(warning);
             Ok(out)

@@ -22,6 +22,8 @@ use std::time::{Duration, Instant};
 const BEFORE_LAUNCH_S: f64 = 0.05;
 /// …to this long after it at most (the struck ball is long gone by then).
 const AFTER_LAUNCH_S: f64 = 2.5;
+/// A paddle marker is watched for at most this long after an arming, s.
+const MARKER_WATCH_S: f64 = 600.0;
 
 /// The file a frame is renamed to (the number is the camera's frame index).
 pub fn frame_name(index: u64) -> String {
@@ -119,6 +121,17 @@ impl EmulatorCamera {
         let TruthEvent::Launched { t_s, .. } = *ev else {
             return;
         };
+        self.start_watch(t_s, t_s + AFTER_LAUNCH_S, epoch);
+    }
+
+    /// A marker is fixed on the paddle (`emulate --paddle-marker`): watch
+    /// it from device time `t_s` on, for as long as no ball is launched
+    /// (restarted on each arming, with the device clock's epoch as it then is).
+    pub(super) fn watch_marker(&mut self, t_s: f64, epoch: Instant) {
+        self.start_watch(t_s, t_s + MARKER_WATCH_S, epoch);
+    }
+
+    fn start_watch(&mut self, t_s: f64, end_s: f64, epoch: Instant) {
         self.stop_watch();
         self.launches += 1;
         let (dir, world, log) = (self.dir.clone(), self.world.clone(), self.log_tx.clone());
@@ -139,7 +152,7 @@ impl EmulatorCamera {
                     &dir,
                     &world,
                     (seed, &scene),
-                    (t_s, &flights),
+                    (t_s, end_s, &flights),
                     epoch,
                     &log,
                     &st,
@@ -208,7 +221,7 @@ fn watch(
     dir: &Path,
     world: &World,
     (seed, scene): (u64, &Scene),
-    (t_s, flights): (f64, &SharedFlightLog),
+    (t_s, end_s, flights): (f64, f64, &SharedFlightLog),
     epoch: Instant,
     log: &Sender<Value>,
     stop: &Arc<AtomicBool>,
@@ -216,7 +229,6 @@ fn watch(
     let id = flights
         .flight_at(t_s)
         .ok_or_else(|| format!("the rig flew no ball at {t_s:.3} s"))?;
-    let end_s = t_s + AFTER_LAUNCH_S;
     let truth: Arc<dyn BallTruth> = Arc::new(FlightSeen::new(flights.clone(), id, world.physics()));
     let cam = world
         .sim_camera_in_scene(truth, u64::MAX, seed, scene)

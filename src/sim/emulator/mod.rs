@@ -100,6 +100,9 @@ pub struct EmulatorOptions {
     /// gives it more room than a real board's 20 ms.
     pub watchdog_s: f64,
     pub seed: u64,
+    /// A marker is fixed on the paddle's face, which the camera sees (for
+    /// the camera-latency calibration by the paddle).
+    pub paddle_marker: bool,
 }
 
 impl Default for EmulatorOptions {
@@ -112,6 +115,7 @@ impl Default for EmulatorOptions {
             disconnect_for_s: None,
             watchdog_s: WATCHDOG_S,
             seed: 1,
+            paddle_marker: false,
         }
     }
 }
@@ -250,6 +254,7 @@ pub fn run(
         world,
         SimOptions {
             designs_from_host: true,
+            paddle_marker: opts.paddle_marker,
             ..SimOptions::realtime(opts.seed)
         },
     )?;
@@ -347,6 +352,7 @@ pub fn run(
     };
     let mut waiting: VecDeque<Incoming> = VecDeque::new();
     let mut was_cut = false;
+    let mut was_armed = false;
     let mut last_clock_log = Instant::now();
     let mut last_tick = Instant::now();
     while !stop.load(Ordering::Relaxed) && d.log.error.is_none() {
@@ -415,6 +421,15 @@ pub fn run(
             let _ = d.rig.send(Command::Heartbeat);
         }
         d.drain_loop();
+        // A paddle marker is watched from each arming, on the device
+        // clock's epoch as it is by then.
+        if opts.paddle_marker && d.armed && !was_armed {
+            let (t_s, epoch) = (d.clock.now_us() as f64 * 1e-6, d.clock.epoch);
+            if let Some(c) = d.camera.as_mut() {
+                c.watch_marker(t_s, epoch);
+            }
+        }
+        was_armed = d.armed;
         while let Ok(e) = camera_log_rx.try_recv() {
             log_event(&mut d.log, e);
         }

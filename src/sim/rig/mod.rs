@@ -40,6 +40,11 @@ pub struct SimOptions {
     /// them over (`Command::SetLqg`, `Command::SetTiltModel`), as it does to
     /// a board. Otherwise the rig designs them from its profile.
     pub designs_from_host: bool,
+    /// A marker (a ball) is fixed on the paddle's face, at its centre: the
+    /// world's cameras see it wherever the paddle is (the camera-latency
+    /// calibration by the paddle swung through the view). A launch takes
+    /// the cameras' attention off it for good.
+    pub paddle_marker: bool,
 }
 
 impl SimOptions {
@@ -49,6 +54,7 @@ impl SimOptions {
             seed,
             start_rad: [0.0, 0.0],
             designs_from_host: false,
+            paddle_marker: false,
         }
     }
     pub fn realtime(seed: u64) -> Self {

@@ -57,6 +57,8 @@ pub(super) struct Plant {
     /// The ball's flight, for the world's cameras.
     pub(super) flights: FlightWriter,
     pub(super) period_s: f64,
+    /// A marker ball is fixed on the face (see `SimOptions::paddle_marker`).
+    pub(super) marker: bool,
 }
 
 impl Plant {
@@ -134,6 +136,26 @@ impl Plant {
         let load_nm = self.model.gravity_nm(th2)[1]
             + self.model.coupling_nm(th2, self.state.velocity_rad_s)[1];
         th2 - 0.5 * b * (load_nm / 0.01).tanh()
+    }
+
+    /// Where a marker ball fixed on the face's centre is: on the face's
+    /// normal (its swing side), a ball's radius out, pan frame, m.
+    pub(super) fn marker_position_m(&self) -> Vector3<f64> {
+        let (th1, th2) = (self.state.position_rad[0], self.face_tilt_rad());
+        let r = self.p.paddle.radius_from_pan_axis_m;
+        let zone = self.p.strike.zone_height_m;
+        let centre = Vector3::new(r * th1.cos(), r * th1.sin(), zone);
+        let tangent = Vector3::new(-th1.sin(), th1.cos(), 0.0);
+        let normal = tangent * th2.cos() + Vector3::z() * th2.sin();
+        centre + normal * (self.p.ball.diameter_m / 2.0)
+    }
+
+    /// The marker's path for the cameras, one period on (while no ball flies).
+    pub(super) fn step_marker(&mut self, t_s: f64) {
+        if self.marker && self.ball.is_none() {
+            let at = self.marker_position_m();
+            self.flights.record(t_s, Some(at));
+        }
     }
 
     /// The torque the joints get over the next `dt` for the amplifiers'

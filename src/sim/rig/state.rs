@@ -71,7 +71,7 @@ impl LoopState {
         let noise = wp.sim.encoder_noise_counts;
         let mut state = JointState::at(opts.start_rad[0], opts.start_rad[1]);
         state.stuck = [true, true];
-        Self {
+        let mut s = Self {
             plant: Plant {
                 model: PanTiltModel::from_profile(wp),
                 state,
@@ -99,6 +99,7 @@ impl LoopState {
                 flights: crate::sim::flight::FlightWriter::new(flights, !opts.realtime),
                 period_s: p.servo.period_s,
                 p: wp.clone(),
+                marker: opts.paddle_marker,
             },
             servo,
             gains,
@@ -111,7 +112,14 @@ impl LoopState {
             steps: 0,
             voltage_v: [0.0; 2],
             truth_tx,
+        };
+        if opts.paddle_marker {
+            // The marker's "flight" starts with the rig and never lands.
+            let at = s.plant.marker_position_m();
+            s.plant.flights.launch(0.0, 0.0, s.period_s, at);
+            s.plant.flights.advance(0.0);
         }
+        s
     }
 
     /// Apply a command between periods; returns telemetry to report.
@@ -184,6 +192,7 @@ impl LoopState {
         }
         self.steps += 1;
         self.t_s = self.steps as f64 * dt;
+        self.plant.step_marker(self.t_s);
         self.plant.flights.advance(self.t_s);
     }
 
