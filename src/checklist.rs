@@ -3,10 +3,12 @@
 //! profile, and each step's state — never run, fresh, stale (and why), or
 //! failed (and why). Pure but for reading and writing the records file.
 //!
-//! The order puts the launch point and the drag before the latency: the
-//! latency fit reads the ball's heights (the launch point sets their zero,
-//! the drag their curve), and a height offset trades against a time shift
-//! in a parabola, so a latency measured first absorbs their errors.
+//! The latency is measured by the paddle (a marker on the face swung
+//! through the view, against the encoders), which rests on neither the
+//! launch point nor the drag: its fit takes its own scale and offset across
+//! the image. (`calibrate latency --method launches`, from the ball's
+//! flights, does rest on both: a height offset trades against a time shift
+//! in a parabola. Run it after them.) The test strikes rest on all three.
 
 use crate::profile::{is_shipped, rig_profiles_dir, write_atomic, LoadedProfile, DEFAULT_PROFILE};
 use serde::{Deserialize, Serialize};
@@ -133,11 +135,16 @@ impl Step {
             // the scale (see its inputs).
             Step::LaunchPoint => &[],
             Step::Drag => &[Step::LaunchPoint],
-            Step::Latency => &[Step::LaunchPoint, Step::Drag],
+            Step::Latency => &[],
             Step::FrictionPan => &[Step::HostCheck],
             Step::FrictionTilt => &[Step::HostCheck],
             Step::ControllerCheck => &[Step::FrictionPan, Step::FrictionTilt],
-            Step::TestStrikes => &[Step::Latency, Step::ControllerCheck],
+            Step::TestStrikes => &[
+                Step::LaunchPoint,
+                Step::Drag,
+                Step::Latency,
+                Step::ControllerCheck,
+            ],
         }
     }
 
@@ -175,13 +182,15 @@ impl Step {
                 "ball.air_density_kg_m3",
                 "world.gravity_mps2",
             ],
+            // The paddle's geometry and the frame clock: the camera's scale
+            // and offset across the image are the fit's own.
             Step::Latency => &[
-                "camera.distance_m",
-                "camera.horizontal_fov_deg",
                 "camera.frame_rate_hz",
-                "ball.mass_kg",
+                "paddle.radius_from_pan_axis_m",
+                "strike.pan_strike_angle_rad",
+                "strike.camera_line_of_sight",
+                "pan.encoder_counts_per_rev",
                 "ball.diameter_m",
-                "world.gravity_mps2",
             ],
             Step::FrictionPan => &[
                 "pan.gear_ratio",
@@ -597,7 +606,7 @@ mod tests {
             .filter(|r| r.state == State::Stale)
             .map(|r| r.step)
             .collect();
-        assert_eq!(stale, [Step::Drag, Step::Latency, Step::TestStrikes]);
+        assert_eq!(stale, [Step::Drag, Step::TestStrikes]);
         let drag = rows.iter().find(|r| r.step == Step::Drag).unwrap();
         assert!(
             drag.reason
@@ -607,14 +616,20 @@ mod tests {
         );
         let strikes = rows.iter().find(|r| r.step == Step::TestStrikes).unwrap();
         assert!(
-            strikes.reason.contains("latency is stale"),
+            strikes.reason.contains("drag is stale"),
             "{}",
             strikes.reason
         );
         assert!(rows
             .iter()
             .filter(|r| {
-                [Step::FrictionPan, Step::LaunchPoint, Step::CameraScale].contains(&r.step)
+                [
+                    Step::FrictionPan,
+                    Step::LaunchPoint,
+                    Step::CameraScale,
+                    Step::Latency,
+                ]
+                .contains(&r.step)
             })
             .all(|r| r.state == State::Fresh));
     }
@@ -630,8 +645,10 @@ mod tests {
         let drag = rows.iter().find(|r| r.step == Step::Drag).unwrap();
         assert_eq!(drag.state, State::Stale);
         assert!(drag.reason.contains("launch-point was redone after it"));
-        let why = should_come_first(&rows, Step::Latency).unwrap();
+        let why = should_come_first(&rows, Step::TestStrikes).unwrap();
         assert!(why.starts_with("drag should come first"), "{why}");
+        // The latency by the paddle rests on neither.
+        assert_eq!(should_come_first(&rows, Step::Latency), None);
         // Old records go stale by age.
         let rows = status(&l, &recs, 5000.0 + 31.0 * 86_400.0);
         let lp = rows.iter().find(|r| r.step == Step::LaunchPoint).unwrap();

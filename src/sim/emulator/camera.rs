@@ -125,10 +125,15 @@ impl EmulatorCamera {
     }
 
     /// A marker is fixed on the paddle (`emulate --paddle-marker`): watch
-    /// it from device time `t_s` on, for as long as no ball is launched
-    /// (restarted on each arming, with the device clock's epoch as it then is).
+    /// it from device time `t_s` on (restarted on each arming, with the
+    /// device clock's epoch as it then is), until a ball is launched.
     pub(super) fn watch_marker(&mut self, t_s: f64, epoch: Instant) {
         self.start_watch(t_s, t_s + MARKER_WATCH_S, epoch);
+    }
+
+    /// No ball launched yet: a paddle marker is still on.
+    pub(super) fn marker_on(&self) -> bool {
+        self.launches == 0
     }
 
     fn start_watch(&mut self, t_s: f64, end_s: f64, epoch: Instant) {

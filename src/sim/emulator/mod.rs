@@ -425,7 +425,7 @@ pub fn run(
         // clock's epoch as it is by then.
         if opts.paddle_marker && d.armed && !was_armed {
             let (t_s, epoch) = (d.clock.now_us() as f64 * 1e-6, d.clock.epoch);
-            if let Some(c) = d.camera.as_mut() {
+            if let Some(c) = d.camera.as_mut().filter(|c| c.marker_on()) {
                 c.watch_marker(t_s, epoch);
             }
         }

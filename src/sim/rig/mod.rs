@@ -42,8 +42,8 @@ pub struct SimOptions {
     pub designs_from_host: bool,
     /// A marker (a ball) is fixed on the paddle's face, at its centre: the
     /// world's cameras see it wherever the paddle is (the camera-latency
-    /// calibration by the paddle swung through the view). A launch takes
-    /// the cameras' attention off it for good.
+    /// calibration by the paddle swung through the view), until the first
+    /// launch (the technician takes it off before launching).
     pub paddle_marker: bool,
 }
 

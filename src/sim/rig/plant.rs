@@ -150,9 +150,10 @@ impl Plant {
         centre + normal * (self.p.ball.diameter_m / 2.0)
     }
 
-    /// The marker's path for the cameras, one period on (while no ball flies).
+    /// The marker's path for the cameras, one period on (until the first
+    /// launch: the technician takes the marker off before launching).
     pub(super) fn step_marker(&mut self, t_s: f64) {
-        if self.marker && self.ball.is_none() {
+        if self.marker && self.shots == 0 {
             let at = self.marker_position_m();
             self.flights.record(t_s, Some(at));
         }
