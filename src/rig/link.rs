@@ -10,73 +10,24 @@
 //! and acceleration at both ends of each piece (so the reference and its
 //! feed-forward stay continuous; the error inside a 20 ms piece of a 2 Hz,
 //! 1 rad sine is below 10⁻⁷ rad).
+//!
+//! The conversions the board needs too (axes, modes, controllers, faults,
+//! device µs, the LQG and model-based designs, segments back into a
+//! trajectory) live in the board's crate, `rigboard::convert`, and are
+//! re-exported here.
 
-use super::{AxisId, AxisMode, ControllerKind, Trip, TripReason};
-use crate::control::lqg::LqgParams;
-use crate::control::tilt::TiltModelConfig;
+use super::{AxisId, Trip, TripReason};
 use crate::control::trajectory::{Quintic, Trajectory, MAX_SEGMENTS};
 use rigproto as proto;
 
+pub use rigboard::convert::{
+    axis_from_proto, axis_to_proto, controller_from_proto, controller_to_proto, lqg_from_proto,
+    lqg_to_proto, mode_from_proto, mode_to_proto, tilt_model_from_proto, tilt_model_to_proto,
+    trajectory_from_segments, trip_reason_to_fault, us_from_s,
+};
+
 /// Length of the pieces a non-piecewise trajectory is cut into.
 pub const SEGMENT_PIECE_S: f64 = 0.02;
-
-pub fn axis_to_proto(a: AxisId) -> proto::Axis {
-    match a {
-        AxisId::Pan => proto::Axis::Pan,
-        AxisId::Tilt => proto::Axis::Tilt,
-    }
-}
-
-pub fn axis_from_proto(a: proto::Axis) -> AxisId {
-    match a {
-        proto::Axis::Pan => AxisId::Pan,
-        proto::Axis::Tilt => AxisId::Tilt,
-    }
-}
-
-pub fn mode_to_proto(m: AxisMode) -> proto::AxisMode {
-    match m {
-        AxisMode::Idle => proto::AxisMode::Idle,
-        AxisMode::Hold => proto::AxisMode::Hold,
-        AxisMode::Track => proto::AxisMode::Track,
-        AxisMode::Voltage => proto::AxisMode::Voltage,
-    }
-}
-
-pub fn mode_from_proto(m: proto::AxisMode) -> AxisMode {
-    match m {
-        proto::AxisMode::Idle => AxisMode::Idle,
-        proto::AxisMode::Hold => AxisMode::Hold,
-        proto::AxisMode::Track => AxisMode::Track,
-        proto::AxisMode::Voltage => AxisMode::Voltage,
-    }
-}
-
-pub fn controller_to_proto(c: ControllerKind) -> proto::ControllerKind {
-    match c {
-        ControllerKind::Pid => proto::ControllerKind::Pid,
-        ControllerKind::Lqg => proto::ControllerKind::Lqg,
-        ControllerKind::Model => proto::ControllerKind::Model,
-    }
-}
-
-pub fn controller_from_proto(c: proto::ControllerKind) -> ControllerKind {
-    match c {
-        proto::ControllerKind::Pid => ControllerKind::Pid,
-        proto::ControllerKind::Lqg => ControllerKind::Lqg,
-        proto::ControllerKind::Model => ControllerKind::Model,
-    }
-}
-
-pub fn trip_reason_to_fault(r: TripReason) -> proto::FaultKind {
-    match r {
-        TripReason::EStop => proto::FaultKind::EStop,
-        TripReason::VelocityLimit => proto::FaultKind::VelocityLimit,
-        TripReason::PositionLimit => proto::FaultKind::PositionLimit,
-        TripReason::FollowingError => proto::FaultKind::FollowingError,
-        TripReason::Watchdog => proto::FaultKind::Watchdog,
-    }
-}
 
 /// A device fault as the host's `Trip`. The kinds the simulated loop has no
 /// reason for (overrun, encoder, amplifier) become e-stops: all of them stop
@@ -160,15 +111,6 @@ pub fn request_background_priority(nice: i32) -> bool {
     }
 }
 
-pub fn us_from_s(t_s: f64) -> u64 {
-    if t_s.is_finite() && t_s > 0.0 {
-        // `as` saturates at u64::MAX.
-        (t_s * 1e6).round() as u64
-    } else {
-        0
-    }
-}
-
 fn coefficients(q: &Quintic) -> [f32; 6] {
     q.c.map(|c| c as f32)
 }
@@ -227,123 +169,6 @@ pub fn trajectory_segments(
         first.replace = true;
     }
     out
-}
-
-/// Rebuild a trajectory from up to `MAX_SEGMENTS` queued segments (in start
-/// order): returns it with its time 0 as device seconds.
-pub fn trajectory_from_segments(segs: &[proto::TrajectorySegment]) -> Option<(Trajectory, f64)> {
-    let first = segs.first()?;
-    let t0_us = first.start_time_us;
-    let mut qs = [Quintic::default(); MAX_SEGMENTS];
-    let n = segs.len().min(MAX_SEGMENTS);
-    for (q, s) in qs.iter_mut().zip(segs.iter().take(n)) {
-        *q = Quintic {
-            t0_s: s.start_time_us.saturating_sub(t0_us) as f64 * 1e-6,
-            duration_s: s.duration_us as f64 * 1e-6,
-            c: s.coefficients.map(|c| c as f64),
-        };
-    }
-    Some((
-        Trajectory::Piecewise {
-            segments: qs,
-            count: n,
-        },
-        t0_us as f64 * 1e-6,
-    ))
-}
-
-fn friction_to_proto(f: &crate::model::dynamics::JointFriction) -> proto::Friction {
-    proto::Friction {
-        coulomb_positive_nm: f.coulomb_positive_nm,
-        viscous_positive_nm_s_per_rad: f.viscous_positive_nm_s_per_rad,
-        coulomb_negative_nm: f.coulomb_negative_nm,
-        viscous_negative_nm_s_per_rad: f.viscous_negative_nm_s_per_rad,
-        stiction_nm: f.stiction_nm,
-    }
-}
-
-fn friction_from_proto(f: &proto::Friction) -> crate::model::dynamics::JointFriction {
-    crate::model::dynamics::JointFriction {
-        coulomb_positive_nm: f.coulomb_positive_nm,
-        viscous_positive_nm_s_per_rad: f.viscous_positive_nm_s_per_rad,
-        coulomb_negative_nm: f.coulomb_negative_nm,
-        viscous_negative_nm_s_per_rad: f.viscous_negative_nm_s_per_rad,
-        stiction_nm: f.stiction_nm,
-    }
-}
-
-/// A host-designed pan LQG as SetLqg carries it (every value f64: exact).
-pub fn lqg_to_proto(p: &LqgParams) -> proto::LqgDesign {
-    proto::LqgDesign {
-        inertia_kg_m2: p.inertia_kg_m2,
-        viscous_model_nm_s_per_rad: p.viscous_model_nm_s_per_rad,
-        friction: friction_to_proto(&p.friction),
-        k: p.k,
-        ad: p.ad,
-        bd: p.bd,
-        m: p.m,
-        half_count_rad: p.half_count_rad,
-        reference_rest_rad_s: p.reference_rest_rad_s,
-        kick_margin: p.kick_margin,
-        kick_periods: p.kick_periods,
-    }
-}
-
-pub fn lqg_from_proto(d: &proto::LqgDesign) -> LqgParams {
-    LqgParams {
-        inertia_kg_m2: d.inertia_kg_m2,
-        viscous_model_nm_s_per_rad: d.viscous_model_nm_s_per_rad,
-        friction: friction_from_proto(&d.friction),
-        k: d.k,
-        ad: d.ad,
-        bd: d.bd,
-        m: d.m,
-        half_count_rad: d.half_count_rad,
-        reference_rest_rad_s: d.reference_rest_rad_s,
-        kick_margin: d.kick_margin,
-        kick_periods: d.kick_periods,
-    }
-}
-
-/// The tilt's model-based controller as SetTiltModel carries it (exact).
-pub fn tilt_model_to_proto(c: &TiltModelConfig) -> proto::TiltModel {
-    proto::TiltModel {
-        period_s: c.period_s,
-        inertia_kg_m2: c.inertia_kg_m2,
-        gravity_sin_nm: c.gravity_sin_nm,
-        gravity_cos_nm: c.gravity_cos_nm,
-        friction: friction_to_proto(&c.friction),
-        friction_smoothing_rad_s: c.friction_smoothing_rad_s,
-        kp_nm_per_rad: c.kp_nm_per_rad,
-        kd_nm_s_per_rad: c.kd_nm_s_per_rad,
-        ki_nm_per_rad_s: c.ki_nm_per_rad_s,
-        integral_dead_band_rad: c.integral_dead_band_rad,
-        integrator_limit_nm: c.integrator_limit_nm,
-        observer_l_position: c.observer_l_position,
-        observer_l_velocity_per_s: c.observer_l_velocity_per_s,
-        torque_budget_fraction: c.torque_budget_fraction,
-        min_move_s: c.min_move_s,
-    }
-}
-
-pub fn tilt_model_from_proto(t: &proto::TiltModel) -> TiltModelConfig {
-    TiltModelConfig {
-        period_s: t.period_s,
-        inertia_kg_m2: t.inertia_kg_m2,
-        gravity_sin_nm: t.gravity_sin_nm,
-        gravity_cos_nm: t.gravity_cos_nm,
-        friction: friction_from_proto(&t.friction),
-        friction_smoothing_rad_s: t.friction_smoothing_rad_s,
-        kp_nm_per_rad: t.kp_nm_per_rad,
-        kd_nm_s_per_rad: t.kd_nm_s_per_rad,
-        ki_nm_per_rad_s: t.ki_nm_per_rad_s,
-        integral_dead_band_rad: t.integral_dead_band_rad,
-        integrator_limit_nm: t.integrator_limit_nm,
-        observer_l_position: t.observer_l_position,
-        observer_l_velocity_per_s: t.observer_l_velocity_per_s,
-        torque_budget_fraction: t.torque_budget_fraction,
-        min_move_s: t.min_move_s,
-    }
 }
 
 #[cfg(test)]

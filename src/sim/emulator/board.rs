@@ -1,100 +1,140 @@
-//! The board's own duties around the loop: frames out (acks, refusals,
-//! faults, telemetry batches), commands forwarded, the loop's telemetry
-//! drained and timed work (due segments, voltage programs, launches).
+//! The board's std shell: `rigboard::BoardIo` on the emulator's port
+//! (encoded frames through the fault injector to the writer thread), its
+//! simulated rig (the board's loop commands as `Command`s) and its JSON
+//! event log; and the loop's telemetry drained into the board.
 
-use super::{log_event, refusal_to_proto, Device, Outgoing, SAMPLES_PER_BATCH};
+use super::camera::EmulatorCamera;
+use super::clock::DeviceClock;
+use super::faults::{Injector, LinkCut};
+use super::wire::{log_event, EventLog, Outgoing};
+use super::{refusal_to_proto, Device, EmulatorOptions, EmulatorStats};
+use crate::control::servo::LoopCommand;
 use crate::profile::Profile;
-use crate::rig::link::{mode_to_proto, trip_reason_to_fault};
-use crate::rig::{AxisId, Command, Rig, Sample, Telemetry, TripReason};
-use crossbeam_channel::TrySendError;
+use crate::rig::link::us_from_s;
+use crate::rig::{Command, GainSet, Rig, Telemetry};
+use crate::sim::rig::SimRig;
+use crossbeam_channel::{Sender, TrySendError};
+use rigboard::{BoardCommand, BoardEvent, BoardIo};
 use rigproto as proto;
 use serde_json::json;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-impl Device {
-    pub(super) fn limits(&self) -> [proto::AxisLimits; 2] {
-        self.limits
-    }
+/// Everything around the board: the plant, the port, the clock, the log.
+pub(super) struct Shell {
+    pub(super) rig: SimRig,
+    /// The gain set the rig's `SetGains` carries (the board's PID gains in
+    /// the profile's LQR and Kalman weights, which the board does not use).
+    pub(super) gains: GainSet,
+    pub(super) clock: DeviceClock,
+    pub(super) out_tx: Sender<Outgoing>,
+    pub(super) inject: Injector,
+    pub(super) latency: Duration,
+    pub(super) cut: Arc<Mutex<LinkCut>>,
+    pub(super) opts: EmulatorOptions,
+    pub(super) log: EventLog,
+    pub(super) stats: EmulatorStats,
+    pub(super) last_voltage_nonzero: bool,
+    pub(super) zero_after_watchdog: bool,
+    /// When the frame being handled arrived (a Hello starts the cut's clock).
+    pub(super) arrived_at: Instant,
+    /// `--camera-dir`: the world's camera writing each launch's frames.
+    pub(super) camera: Option<EmulatorCamera>,
+}
 
-    pub(super) fn compute_limits(p: &Profile) -> [proto::AxisLimits; 2] {
-        let safety = crate::control::safety::safety_config(p);
-        [(&p.pan, 0usize), (&p.tilt, 1usize)].map(|(a, i)| proto::AxisLimits {
-            counts_per_rev: a.encoder_counts_per_rev,
-            torque_limit_nm: safety.axes[i].torque_limit_nm as f32,
-            velocity_limit_rad_s: safety.axes[i].velocity_limit_rad_s as f32,
-            position_min_rad: safety.axes[i].position_min_rad as f32,
-            position_max_rad: safety.axes[i].position_max_rad as f32,
-            torque_per_volt_nm_per_v: a.torque_per_volt_nm_per_v() as f32,
-            max_voltage_v: a.max_voltage_v as f32,
-        })
-    }
+pub(super) fn compute_limits(p: &Profile) -> [proto::AxisLimits; 2] {
+    let safety = crate::control::safety::safety_config(p);
+    [(&p.pan, 0usize), (&p.tilt, 1usize)].map(|(a, i)| proto::AxisLimits {
+        counts_per_rev: a.encoder_counts_per_rev,
+        torque_limit_nm: safety.axes[i].torque_limit_nm as f32,
+        velocity_limit_rad_s: safety.axes[i].velocity_limit_rad_s as f32,
+        position_min_rad: safety.axes[i].position_min_rad as f32,
+        position_max_rad: safety.axes[i].position_max_rad as f32,
+        torque_per_volt_nm_per_v: a.torque_per_volt_nm_per_v() as f32,
+        max_voltage_v: a.max_voltage_v as f32,
+    })
+}
 
+impl Shell {
     pub(super) fn link_cut(&self, t: Instant) -> bool {
         self.cut.lock().map(|c| c.cut_at(t)).unwrap_or(false)
     }
 
-    /// Encode, inject faults, queue for the writer.
-    pub(super) fn send(&mut self, msg: proto::Message) {
+    /// The board's loop command as the simulated rig's.
+    fn rig_command(&mut self, cmd: LoopCommand) -> Command {
+        match cmd {
+            LoopCommand::Arm => Command::Arm,
+            LoopCommand::Disarm => Command::Disarm,
+            LoopCommand::EStop => Command::EStop,
+            LoopCommand::Rearm => Command::Rearm,
+            LoopCommand::SetController { axis, kind } => Command::SetController { axis, kind },
+            LoopCommand::SetPidGains(g) => {
+                for (pid, g) in self.gains.pid.iter_mut().zip(g) {
+                    pid.kp_nm_per_rad = g.kp_nm_per_rad;
+                    pid.ki_nm_per_rad_s = g.ki_nm_per_rad_s;
+                    pid.kd_nm_s_per_rad = g.kd_nm_s_per_rad;
+                    pid.derivative_pole_rad_s = g.derivative_pole_rad_s;
+                    pid.integrator_limit_nm = g.integrator_limit_nm;
+                }
+                Command::SetGains(Box::new(self.gains.clone()))
+            }
+            LoopCommand::SetLqg(p) => Command::SetLqg(p.map(Box::new)),
+            LoopCommand::SetTiltModel(c) => Command::SetTiltModel(Box::new(c)),
+            LoopCommand::SetPanModel(c) => Command::SetPanModel(Box::new(c)),
+            LoopCommand::SetPoint { axis, position_rad } => {
+                Command::SetPoint { axis, position_rad }
+            }
+            LoopCommand::Follow { axis, trajectory } => Command::Follow {
+                axis,
+                trajectory: Box::new(trajectory),
+            },
+            LoopCommand::FollowFrom {
+                axis,
+                trajectory,
+                t0_s,
+            } => Command::FollowFrom {
+                axis,
+                trajectory: Box::new(trajectory),
+                t0_s,
+            },
+            LoopCommand::Voltage { axis, program } => Command::Voltage { axis, program },
+            LoopCommand::Idle { axis } => Command::Idle { axis },
+            LoopCommand::Heartbeat => Command::Heartbeat,
+            LoopCommand::SetWatchdog { timeout_s } => Command::SetWatchdog { timeout_s },
+        }
+    }
+}
+
+impl BoardIo for Shell {
+    /// Inject faults and queue for the writer.
+    fn send(&mut self, frame: &[u8], message: &proto::Message) -> bool {
         let now = Instant::now();
         if self.link_cut(now) {
-            // The UART still sends (the sequence moves on); the bytes go nowhere.
-            let mut buf = [0u8; proto::MAX_ENCODED_LEN];
-            let _ = self.encoder.encode(&msg, &mut buf);
-            return;
+            // The UART still sends (the sequence moved on); the bytes go nowhere.
+            return true;
         }
-        let mut buf = [0u8; proto::MAX_ENCODED_LEN];
-        let n = match self.encoder.encode(&msg, &mut buf) {
-            Ok((_, n)) => n,
-            Err(e) => {
-                log_event(
-                    &mut self.log,
-                    json!({"t_us": self.clock.now_us(), "event": "encode_error", "detail": e.to_string()}),
-                );
-                return;
-            }
-        };
         self.stats.frames_sent += 1;
-        let Some(bytes) = self.inject.apply(buf[..n].to_vec()) else {
-            return;
+        let Some(bytes) = self.inject.apply(frame.to_vec()) else {
+            return true;
         };
         let out = Outgoing {
             due: now + self.latency,
             bytes,
         };
         if let Err(TrySendError::Full(_)) = self.out_tx.try_send(out) {
-            if let proto::Message::Telemetry(b) = msg {
+            if let proto::Message::Telemetry(b) = message {
                 self.stats.telemetry_dropped_samples += b.samples().len() as u64;
-                self.dropped_samples = self
-                    .dropped_samples
-                    .saturating_add(b.samples().len() as u16);
             }
+            return false;
         }
+        true
     }
 
-    pub(super) fn ack(&mut self, h: &proto::Header, at: Instant) {
-        let now = Instant::now();
-        let ack = proto::Ack {
-            acked_seq: h.seq,
-            acked_type: h.type_code,
-            hold_us: now.saturating_duration_since(at).as_micros() as u32,
-            device_time_us: self.clock.now_us(),
+    fn command(&mut self, command: BoardCommand) {
+        let cmd = match command {
+            BoardCommand::Loop(c) => self.rig_command(c),
+            BoardCommand::Launch { speed_mps } => Command::Launch { speed_mps },
         };
-        self.send(proto::Message::Ack(ack));
-    }
-
-    pub(super) fn refuse(&mut self, h: &proto::Header, reason: proto::RefusalReason, detail: f32) {
-        let r = proto::Refusal {
-            refused_seq: h.seq,
-            refused_type: h.type_code,
-            reason,
-            detail,
-            device_time_us: self.clock.now_us(),
-        };
-        self.send(proto::Message::Refusal(r));
-    }
-
-    pub(super) fn forward(&mut self, h: &proto::Header, cmd: Command) {
-        self.last_forwarded = Some((h.seq, h.type_code));
         if let Err(e) = self.rig.send(cmd) {
             log_event(
                 &mut self.log,
@@ -103,271 +143,162 @@ impl Device {
         }
     }
 
-    pub(super) fn require_armed(&mut self, h: &proto::Header) -> bool {
-        if self.latched.is_some() {
-            self.refuse(h, proto::RefusalReason::FaultLatched, f32::NAN);
-            return false;
-        }
-        if !self.armed {
-            self.refuse(h, proto::RefusalReason::NotArmed, f32::NAN);
-            return false;
-        }
-        true
-    }
-
-    pub(super) fn clear_queues(&mut self) {
-        for a in &mut self.axes {
-            a.queue.clear();
-            a.sent_window.clear();
-        }
-        self.pending_voltage.clear();
-        self.pending_launch.clear();
-    }
-
-    fn device_sample(&mut self, s: &Sample) -> proto::TelemetrySample {
-        let limits = self.limits();
-        let clamp_i32 = |c: i64| c.clamp(i32::MIN as i64, i32::MAX as i64) as i32;
-        // The launch flag goes on the first sample at or after the launch
-        // (the loop's samples up to it may come after its event).
-        let launched = self.launch_at_s.is_some_and(|t| s.t_s >= t - 1e-9);
-        if launched {
-            self.launch_at_s = None;
-        }
-        proto::TelemetrySample {
-            time_us: crate::rig::link::us_from_s(s.t_s),
-            counts: [clamp_i32(s.counts[0]), clamp_i32(s.counts[1])],
-            torque_nm: [s.torque_nm[0] as f32, s.torque_nm[1] as f32],
-            velocity_est_rad_s: [
-                s.velocity_est_rad_s[0] as f32,
-                s.velocity_est_rad_s[1] as f32,
-            ],
-            reference_rad: [s.reference_rad[0] as f32, s.reference_rad[1] as f32],
-            mode: [mode_to_proto(s.mode[0]), mode_to_proto(s.mode[1])],
-            controller: [0, 1]
-                .map(|i| crate::rig::link::controller_to_proto(self.axes[i].controller)),
-            flags: proto::SampleFlags {
-                armed: s.armed,
-                fault_latched: s.tripped || self.latched.is_some(),
-                torque_clamped: [0, 1].map(|i| {
-                    s.torque_nm[i].abs() >= limits[i].torque_limit_nm as f64 * (1.0 - 1e-6)
-                }),
-                launched,
-                overrun: false,
-            },
-        }
-    }
-
-    /// Everything the loop streamed since the last tick.
-    pub(super) fn drain_loop(&mut self) {
-        let truth = self.rig.truth_events();
-        while let Ok(ev) = truth.try_recv() {
-            self.on_truth(&ev);
-        }
-        let rx = self.rig.telemetry().clone();
-        while let Ok(t) = rx.try_recv() {
-            match t {
-                Telemetry::Samples(samples) => {
-                    if let Some(last) = samples.last() {
-                        self.clock
-                            .observe(crate::rig::link::us_from_s(last.t_s), Instant::now());
-                    }
-                    for s in &samples {
-                        let nonzero = s.voltage_v.iter().any(|v| *v != 0.0);
-                        if self.last_voltage_nonzero && !nonzero {
-                            log_event(
-                                &mut self.log,
-                                json!({"t_us": crate::rig::link::us_from_s(s.t_s), "event": "voltage_zero",
-                                       "after_watchdog": self.zero_after_watchdog}),
-                            );
-                        }
-                        if self.zero_after_watchdog && !nonzero {
-                            self.zero_after_watchdog = false;
-                        }
-                        self.last_voltage_nonzero = nonzero;
-                        let ds = self.device_sample(s);
-                        self.batch.push(ds);
-                        if self.batch.len() >= SAMPLES_PER_BATCH {
-                            self.flush_batch();
-                        }
-                    }
-                    for a in AxisId::ALL {
-                        self.refresh_follow(a);
+    fn event(&mut self, event: BoardEvent) {
+        match event {
+            BoardEvent::Hello { t_us, version } => {
+                // The injected disconnection counts from the first Hello.
+                if let (Some(after), Ok(mut cut)) = (self.opts.disconnect_after_s, self.cut.lock())
+                {
+                    if cut.start.is_none() {
+                        let s = self.arrived_at + Duration::from_secs_f64(after);
+                        cut.start = Some(s);
+                        cut.end = self
+                            .opts
+                            .disconnect_for_s
+                            .map(|d| s + Duration::from_secs_f64(d));
                     }
                 }
-                Telemetry::Trip(trip) => {
-                    self.armed = false;
-                    self.clear_queues();
-                    if trip.reason == TripReason::Watchdog {
-                        self.stats.watchdog_trips += 1;
-                        self.zero_after_watchdog = true;
-                        let t_us = crate::rig::link::us_from_s(trip.t_s);
+                log_event(
+                    &mut self.log,
+                    json!({"t_us": t_us, "event": "hello", "version": version,
+                           "device_epoch_monotonic_us": self.clock.epoch_monotonic_us()}),
+                );
+            }
+            BoardEvent::FaultCleared { t_us } => {
+                log_event(
+                    &mut self.log,
+                    json!({"t_us": t_us, "event": "fault_cleared"}),
+                );
+            }
+            BoardEvent::Watchdog {
+                t_us,
+                last_valid_us,
+                silence_us,
+            } => {
+                self.zero_after_watchdog = true;
+                log_event(
+                    &mut self.log,
+                    json!({"t_us": t_us, "event": "watchdog", "last_valid_us": last_valid_us,
+                           "silence_us": silence_us}),
+                );
+            }
+            BoardEvent::Fault { fault } => {
+                log_event(
+                    &mut self.log,
+                    json!({"t_us": fault.device_time_us, "event": "fault",
+                           "kind": format!("{:?}", fault.kind), "value": fault.value}),
+                );
+            }
+            BoardEvent::EncodeError { t_us, error } => {
+                log_event(
+                    &mut self.log,
+                    json!({"t_us": t_us, "event": "encode_error", "detail": error.to_string()}),
+                );
+            }
+        }
+    }
+}
+
+/// Everything the loop streamed since the last tick, into the board.
+pub(super) fn drain_loop(d: &mut Device) {
+    let truth = d.shell.rig.truth_events().clone();
+    while let Ok(ev) = truth.try_recv() {
+        on_truth(&mut d.shell, &ev);
+    }
+    let rx = d.shell.rig.telemetry().clone();
+    while let Ok(t) = rx.try_recv() {
+        let now_us = d.shell.clock.now_us();
+        match t {
+            Telemetry::Samples(samples) => {
+                if let Some(last) = samples.last() {
+                    d.shell.clock.observe(us_from_s(last.t_s), Instant::now());
+                }
+                let shell = &mut d.shell;
+                for s in &samples {
+                    let nonzero = s.voltage_v.iter().any(|v| *v != 0.0);
+                    if shell.last_voltage_nonzero && !nonzero {
                         log_event(
-                            &mut self.log,
-                            json!({"t_us": t_us, "event": "watchdog", "last_valid_us": self.last_valid_us,
-                                   "silence_us": t_us.saturating_sub(self.last_valid_us)}),
+                            &mut shell.log,
+                            json!({"t_us": us_from_s(s.t_s), "event": "voltage_zero",
+                                   "after_watchdog": shell.zero_after_watchdog}),
                         );
                     }
-                    let fault = proto::Fault {
-                        kind: trip_reason_to_fault(trip.reason),
-                        axis: trip.axis.map(crate::rig::link::axis_to_proto),
-                        value: trip.value as f32,
-                        device_time_us: crate::rig::link::us_from_s(trip.t_s),
-                    };
-                    if self.latched.is_none() || trip.reason == TripReason::EStop {
-                        self.latched = Some(fault);
+                    if shell.zero_after_watchdog && !nonzero {
+                        shell.zero_after_watchdog = false;
                     }
-                    log_event(
-                        &mut self.log,
-                        json!({"t_us": fault.device_time_us, "event": "fault",
-                               "kind": format!("{:?}", fault.kind), "value": fault.value}),
-                    );
-                    self.send_fault(fault);
+                    shell.last_voltage_nonzero = nonzero;
                 }
-                // All the host learns of a ball: the launch flag in the next sample.
-                Telemetry::Ball(crate::rig::BallEvent::Launched { t_s }) => {
-                    self.launch_at_s = Some(t_s)
-                }
-                Telemetry::Reached { .. } | Telemetry::Link(_) => {}
-                Telemetry::Refused { reason } => {
-                    log_event(
-                        &mut self.log,
-                        json!({"t_us": self.clock.now_us(), "event": "loop_refused", "reason": reason.to_string()}),
-                    );
-                    if let Some((seq, type_code)) = self.last_forwarded {
-                        let h = proto::Header {
-                            version: proto::PROTOCOL_VERSION,
-                            type_code,
-                            seq,
-                            payload_len: 0,
-                        };
-                        let why = refusal_to_proto(&reason);
-                        self.refuse(&h, why, f32::NAN);
-                    }
-                }
+                let now_us = d.shell.clock.now_us();
+                d.board.on_samples(&samples, now_us, &mut d.shell);
+            }
+            Telemetry::Trip(trip) => d.board.on_trip(&trip, now_us, &mut d.shell),
+            // All the host learns of a ball: the launch flag in the next sample.
+            Telemetry::Ball(crate::rig::BallEvent::Launched { t_s }) => {
+                d.board.on_launched(us_from_s(t_s))
+            }
+            Telemetry::Reached { .. } | Telemetry::Link(_) => {}
+            Telemetry::Refused { reason } => {
+                log_event(
+                    &mut d.shell.log,
+                    json!({"t_us": now_us, "event": "loop_refused", "reason": reason.to_string()}),
+                );
+                d.board
+                    .on_loop_refused(refusal_to_proto(&reason), now_us, &mut d.shell);
             }
         }
     }
+}
 
-    /// The world's ball: a launch is shown to the camera; all of it is the
-    /// world's truth, logged for scoring only (the host learns only of the
-    /// launch, from the sample's flag).
-    fn on_truth(&mut self, ev: &crate::sim::score::TruthEvent) {
-        use crate::sim::score::TruthEvent as B;
-        let us = crate::rig::link::us_from_s;
-        let e = match *ev {
-            B::Launched {
-                t_s,
-                speed_mps,
-                tilt_from_vertical_rad,
-                azimuth_rad,
-            } => {
-                let epoch = self.clock.epoch;
-                if let Some(c) = self.camera.as_mut() {
-                    c.on_launch(ev, epoch);
-                }
-                json!({"t_us": us(t_s), "event": "ball_launched", "t_s": t_s, "speed_mps": speed_mps,
-                       "tilt_from_vertical_rad": tilt_from_vertical_rad, "azimuth_rad": azimuth_rad})
+/// The world's ball: a launch is shown to the camera; all of it is the
+/// world's truth, logged for scoring only (the host learns only of the
+/// launch, from the sample's flag).
+fn on_truth(shell: &mut Shell, ev: &crate::sim::score::TruthEvent) {
+    use crate::sim::score::TruthEvent as B;
+    let us = us_from_s;
+    let e = match *ev {
+        B::Launched {
+            t_s,
+            speed_mps,
+            tilt_from_vertical_rad,
+            azimuth_rad,
+        } => {
+            let epoch = shell.clock.epoch;
+            if let Some(c) = shell.camera.as_mut() {
+                c.on_launch(ev, epoch);
             }
-            B::CrossedZone {
-                t_s,
-                speed_mps,
-                radial_offset_m,
-                swing_offset_m,
-            } => {
-                json!({"t_us": us(t_s), "event": "ball_crossed_zone", "t_s": t_s, "speed_mps": speed_mps,
-                        "radial_offset_m": radial_offset_m, "swing_offset_m": swing_offset_m})
-            }
-            B::Struck {
-                t_s,
-                paddle_speed_mps,
-                ball_speed_mps,
-                face_offset_m,
-                height_m,
-                radial_offset_m,
-                swing_offset_m,
-            } => json!({"t_us": us(t_s), "event": "ball_struck", "t_s": t_s,
-                        "paddle_speed_mps": paddle_speed_mps, "ball_speed_mps": ball_speed_mps,
-                        "face_offset_m": face_offset_m, "height_m": height_m,
-                        "radial_offset_m": radial_offset_m, "swing_offset_m": swing_offset_m}),
-            B::Landed {
-                t_s,
-                distance_m,
-                range_m,
-                lateral_m,
-            } => {
-                json!({"t_us": us(t_s), "event": "ball_landed", "t_s": t_s, "distance_m": distance_m,
-                        "range_m": range_m, "lateral_m": lateral_m})
-            }
-        };
-        log_event(&mut self.log, e);
-    }
-
-    fn send_fault(&mut self, f: proto::Fault) {
-        if self.negotiated {
-            self.send(proto::Message::Fault(f));
+            json!({"t_us": us(t_s), "event": "ball_launched", "t_s": t_s, "speed_mps": speed_mps,
+                   "tilt_from_vertical_rad": tilt_from_vertical_rad, "azimuth_rad": azimuth_rad})
         }
-        self.last_fault_sent = Instant::now();
-    }
-
-    fn flush_batch(&mut self) {
-        let samples = std::mem::take(&mut self.batch);
-        if !self.negotiated {
-            return;
+        B::CrossedZone {
+            t_s,
+            speed_mps,
+            radial_offset_m,
+            swing_offset_m,
+        } => {
+            json!({"t_us": us(t_s), "event": "ball_crossed_zone", "t_s": t_s, "speed_mps": speed_mps,
+                    "radial_offset_m": radial_offset_m, "swing_offset_m": swing_offset_m})
         }
-        let mut b = proto::TelemetryBatch::new(0);
-        for s in samples {
-            let _ = b.push(s);
+        B::Struck {
+            t_s,
+            paddle_speed_mps,
+            ball_speed_mps,
+            face_offset_m,
+            height_m,
+            radial_offset_m,
+            swing_offset_m,
+        } => json!({"t_us": us(t_s), "event": "ball_struck", "t_s": t_s,
+                    "paddle_speed_mps": paddle_speed_mps, "ball_speed_mps": ball_speed_mps,
+                    "face_offset_m": face_offset_m, "height_m": height_m,
+                    "radial_offset_m": radial_offset_m, "swing_offset_m": swing_offset_m}),
+        B::Landed {
+            t_s,
+            distance_m,
+            range_m,
+            lateral_m,
+        } => {
+            json!({"t_us": us(t_s), "event": "ball_landed", "t_s": t_s, "distance_m": distance_m,
+                    "range_m": range_m, "lateral_m": lateral_m})
         }
-        // A batch that waited (a stalled host machine) is stamped at most
-        // 65.535 ms after its first sample: late-looking, so the host's
-        // lower-envelope clock fit passes over it.
-        let base = b.base_time_us();
-        b.tx_time_us = self.clock.now_us().clamp(base, base + u16::MAX as u64);
-        b.dropped_samples = std::mem::take(&mut self.dropped_samples);
-        let c = self.decoder.counters();
-        b.rx_errors = c
-            .crc_errors
-            .wrapping_add(c.framing_errors)
-            .wrapping_add(c.oversize) as u16;
-        self.send(proto::Message::Telemetry(b));
-    }
-
-    /// A latched fault is repeated once a second (§5).
-    pub(super) fn repeat_fault(&mut self, now: Instant) {
-        if let Some(f) = self.latched {
-            if now.duration_since(self.last_fault_sent) >= Duration::from_secs(1) {
-                self.send_fault(f);
-            }
-        }
-    }
-
-    pub(super) fn timed(&mut self) {
-        let now = self.clock.now_us();
-        let h = proto::Header {
-            version: proto::PROTOCOL_VERSION,
-            type_code: 0,
-            seq: 0,
-            payload_len: 0,
-        };
-        let due: Vec<_> = self
-            .pending_voltage
-            .iter()
-            .filter(|p| p.0 <= now)
-            .copied()
-            .collect();
-        self.pending_voltage.retain(|p| p.0 > now);
-        for (_, axis, program) in due {
-            self.forward(&h, Command::Voltage { axis, program });
-        }
-        let due: Vec<_> = self
-            .pending_launch
-            .iter()
-            .filter(|p| p.0 <= now)
-            .copied()
-            .collect();
-        self.pending_launch.retain(|p| p.0 > now);
-        for (_, speed_mps) in due {
-            self.forward(&h, Command::Launch { speed_mps });
-        }
-    }
+    };
+    log_event(&mut shell.log, e);
 }

@@ -3,15 +3,18 @@
 //! world every other command uses), on a pseudo-terminal or a real port.
 //!
 //! Why a wrapper and not a second loop: the servo loop, the safety layer and
-//! the plant already run at 1 kHz in `SimRig`; the board's own duties are
-//! the link's: negotiate, acknowledge or refuse each command by sequence
-//! number, queue trajectory segments stamped in device time, batch telemetry,
-//! and above all the **watchdog**: a host silent for 20 ms while armed gets
-//! its voltages zeroed and a latched Watchdog fault that only ClearFault then
-//! Arm clears. The watchdog runs inside the loop (`Command::SetWatchdog`),
-//! where it is checked every period whatever this thread's scheduling, fed
-//! by each valid host frame, and set a little short (`WATCHDOG_TRIP_S`) so
-//! the zero voltage is on the amplifiers within the 20 ms the board promises.
+//! the plant already run at 1 kHz in `SimRig`, and the board's own duties
+//! (negotiate, acknowledge or refuse each command by sequence number, queue
+//! trajectory segments stamped in device time, batch telemetry, repeat a
+//! latched fault, feed the watchdog) are `rigboard::Board`, the no_std state
+//! machine a firmware runs. This module is only its std shell: the port's
+//! threads, the device clock, fault injection, the JSON event log, the camera
+//! folder and the `SimRig` plant ([`board`] implements `rigboard::BoardIo`
+//! for them). The **watchdog** runs inside the loop (`Command::SetWatchdog`,
+//! set by the board at boot), where it is checked every period whatever this
+//! thread's scheduling, fed by each valid host frame, and set a little short
+//! (`WATCHDOG_TRIP_S`) so the zero voltage is on the amplifiers within the
+//! 20 ms the board promises.
 //!
 //! Faults are injected in both directions, seeded: whole frames dropped,
 //! bytes corrupted, a fixed extra latency, and a disconnection (the link goes
@@ -26,21 +29,21 @@
 mod board;
 mod camera;
 mod clock;
-mod commands;
 mod faults;
 mod wire;
 
 pub use camera::write_resting_ball;
 
+use self::board::Shell;
 use self::clock::DeviceClock;
 use self::faults::{Injector, LinkCut};
 use self::wire::{log_event, reader_thread, writer_thread, EventLog, Incoming, Outgoing};
 use crate::profile::Profile;
 use crate::rig::pty::BytePort;
-use crate::rig::{AxisId, Command, ControllerKind, GainSet, Rig};
+use crate::rig::{ControllerKind, GainSet};
 use crate::sim::rig::{SimOptions, SimRig};
 use crate::sim::world::World;
-use crossbeam_channel::{bounded, Sender};
+use crossbeam_channel::bounded;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rigproto as proto;
@@ -63,10 +66,10 @@ pub const WATCHDOG_MARGIN_S: f64 = WATCHDOG_S - WATCHDOG_TRIP_S;
 /// and the loop zeroes the voltage in the period it trips, so tripping at
 /// 18 ms keeps the zero inside `WATCHDOG_S` of the frame's arrival.
 pub const WATCHDOG_TRIP_S: f64 = 0.018;
-/// Segments queued per axis.
-pub const SEGMENT_QUEUE_DEPTH: usize = 16;
-/// Samples per telemetry frame.
-pub const SAMPLES_PER_BATCH: usize = 10;
+/// Segments queued per axis (the board's).
+pub const SEGMENT_QUEUE_DEPTH: usize = rigboard::SEGMENT_QUEUE_DEPTH;
+/// Samples per telemetry frame (the board's).
+pub const SAMPLES_PER_BATCH: usize = rigboard::SAMPLES_PER_BATCH;
 const FIRMWARE_ID: u32 = 0xB5E0_0001;
 
 #[derive(Debug, Error)]
@@ -168,57 +171,43 @@ pub struct EmulatorStats {
     pub telemetry_dropped_samples: u64,
 }
 
-/// The board's per-axis state beyond the loop's own.
-#[derive(Default)]
-struct AxisState {
-    queue: VecDeque<proto::TrajectorySegment>,
-    /// Start times of the window last handed to the loop.
-    sent_window: Vec<u64>,
-    controller: ControllerKind,
+/// The board (`rigboard`) and its std shell, borrowed apart so the board
+/// can answer through the shell.
+struct Device {
+    board: rigboard::Board,
+    shell: Shell,
 }
 
-struct Device {
-    rig: SimRig,
-    profile: Profile,
-    limits: [proto::AxisLimits; 2],
-    gains: GainSet,
-    clock: DeviceClock,
-    negotiated: bool,
-    armed: bool,
-    latched: Option<proto::Fault>,
-    last_fault_sent: Instant,
-    last_valid_us: u64,
-    last_valid_at: Instant,
-    axes: [AxisState; 2],
-    /// (seq, type) of the last command forwarded to the loop, for relaying
-    /// the loop's own refusals.
-    last_forwarded: Option<(u16, u8)>,
-    pending_voltage: Vec<(u64, AxisId, crate::rig::VoltageProgram)>,
-    pending_launch: Vec<(u64, Option<f64>)>,
-    /// A launch not yet flagged in a sample: its time, rig s.
-    launch_at_s: Option<f64>,
-    batch: Vec<proto::TelemetrySample>,
-    encoder: proto::FrameEncoder,
-    out_tx: Sender<Outgoing>,
-    inject: Injector,
-    latency: Duration,
-    cut: Arc<std::sync::Mutex<LinkCut>>,
-    opts: EmulatorOptions,
-    log: EventLog,
-    stats: EmulatorStats,
-    last_voltage_nonzero: bool,
-    zero_after_watchdog: bool,
-    dropped_samples: u16,
-    decoder: proto::LinkDecoder,
-    /// The host has loaded a pan LQG design / the tilt model's parameters
-    /// (the board designs neither).
-    lqg_loaded: bool,
-    tilt_model_loaded: bool,
-    tilt_starts_on_model: bool,
-    pan_model_loaded: bool,
-    pan_starts_on_model: bool,
-    /// `--camera-dir`: the world's camera writing each launch's frames.
-    camera: Option<camera::EmulatorCamera>,
+/// The board's configuration from the profile and the options.
+fn board_config(
+    profile: &Profile,
+    opts: &EmulatorOptions,
+    loop_watchdog_s: f64,
+) -> rigboard::BoardConfig {
+    let gains = GainSet::from_profile(profile);
+    rigboard::BoardConfig {
+        limits: board::compute_limits(profile),
+        servo_period_us: (profile.servo.period_s * 1e6).round() as u16,
+        watchdog_timeout_us: (opts.watchdog_s * 1e6) as u32,
+        loop_watchdog_s,
+        firmware_id: FIRMWARE_ID,
+        capabilities: proto::Capabilities(
+            proto::Capabilities::PID
+                | proto::Capabilities::LQG_PAN
+                | proto::Capabilities::TRAJECTORY
+                | proto::Capabilities::VOLTAGE_PROGRAM
+                | proto::Capabilities::LAUNCHER
+                | proto::Capabilities::MODEL_TILT,
+        ),
+        pid_gains: [gains.pid[0].gains(), gains.pid[1].gains()],
+        // The loop starts on PID; an axis moves to the model-based
+        // controller when the host loads its parameters (if that is the
+        // board's configured start controller).
+        starts_on_model: [
+            profile.control.pan_controller == ControllerKind::Model,
+            profile.control.tilt_controller == ControllerKind::Model,
+        ],
+    }
 }
 
 /// Run the emulated board on `port` until `stop` is set. `camera_dir`:
@@ -233,7 +222,7 @@ pub fn run(
     camera_dir: Option<&std::path::Path>,
 ) -> Result<EmulatorStats, EmulatorError> {
     opts.check()?;
-    let mut log = EventLog::new(log);
+    let log = EventLog::new(log);
     if let Some(dir) = camera_dir {
         if !dir.is_dir() {
             return Err(EmulatorError::BadOption(format!(
@@ -257,12 +246,6 @@ pub fn run(
     let camera = camera_dir
         .map(|d| camera::EmulatorCamera::new(d, world, opts.seed, camera_log_tx, rig.flights()));
     let watchdog_trip_s = opts.watchdog_s - WATCHDOG_MARGIN_S;
-    rig.send(Command::SetWatchdog {
-        timeout_s: watchdog_trip_s,
-    })?;
-    // The loop's first period is one period after its thread starts; the
-    // first batch's arrival then pins the epoch (`DeviceClock::observe`).
-    let epoch = Instant::now();
     let reader_port = port.try_clone_port()?;
     let cut = Arc::new(std::sync::Mutex::new(LinkCut {
         start: None,
@@ -270,6 +253,39 @@ pub fn run(
     }));
     let (in_tx, in_rx) = bounded::<Incoming>(1024);
     let (out_tx, out_rx) = bounded::<Outgoing>(256);
+    let mut d = Device {
+        board: rigboard::Board::new(board_config(profile, &opts, watchdog_trip_s)),
+        shell: Shell {
+            rig,
+            gains: GainSet::from_profile(profile),
+            // The loop's first period is one period after its thread
+            // starts; the first batch's arrival then pins the epoch
+            // (`DeviceClock::observe`).
+            clock: DeviceClock {
+                epoch: Instant::now(),
+                observed: false,
+            },
+            out_tx,
+            inject: Injector {
+                rng: ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5EED_0002),
+                drop_rate: opts.drop_rate,
+                corrupt_rate: opts.corrupt_rate,
+                dropped: 0,
+                corrupted: 0,
+            },
+            latency: Duration::from_secs_f64(opts.latency_s),
+            cut: cut.clone(),
+            opts,
+            log,
+            stats: EmulatorStats::default(),
+            last_voltage_nonzero: false,
+            zero_after_watchdog: false,
+            arrived_at: Instant::now(),
+            camera,
+        },
+    };
+    // The board sets the loop's watchdog.
+    d.board.boot(&mut d.shell);
     let host_inject = Injector {
         rng: ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5EED_0001),
         drop_rate: opts.drop_rate,
@@ -290,164 +306,94 @@ pub fn run(
             .spawn(move || writer_thread(port, out_rx, stop))?
     };
     log_event(
-        &mut log,
+        &mut d.shell.log,
         json!({"t_us": 0, "event": "boot", "seed": opts.seed, "drop_rate": opts.drop_rate,
                "corrupt_rate": opts.corrupt_rate, "latency_ms": opts.latency_s * 1e3,
                "realtime_priority": realtime_priority,
                "watchdog_us": (opts.watchdog_s * 1e6) as u64, "watchdog_trip_us": (watchdog_trip_s * 1e6) as u64}),
     );
-    let mut d = Device {
-        rig,
-        profile: profile.clone(),
-        limits: Device::compute_limits(profile),
-        gains: GainSet::from_profile(profile),
-        clock: DeviceClock {
-            epoch,
-            observed: false,
-        },
-        negotiated: false,
-        armed: false,
-        latched: None,
-        last_fault_sent: Instant::now(),
-        last_valid_us: 0,
-        last_valid_at: Instant::now(),
-        // The loop starts on PID; the tilt moves to the model-based
-        // controller when the host loads its parameters (if that is the
-        // board's configured start controller).
-        axes: Default::default(),
-        tilt_starts_on_model: profile.control.tilt_controller == ControllerKind::Model,
-        pan_model_loaded: false,
-        pan_starts_on_model: profile.control.pan_controller == ControllerKind::Model,
-        last_forwarded: None,
-        pending_voltage: Vec::new(),
-        pending_launch: Vec::new(),
-        launch_at_s: None,
-        batch: Vec::with_capacity(SAMPLES_PER_BATCH),
-        encoder: proto::FrameEncoder::new(),
-        out_tx,
-        inject: Injector {
-            rng: ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5EED_0002),
-            drop_rate: opts.drop_rate,
-            corrupt_rate: opts.corrupt_rate,
-            dropped: 0,
-            corrupted: 0,
-        },
-        latency: Duration::from_secs_f64(opts.latency_s),
-        cut: cut.clone(),
-        opts,
-        log,
-        stats: EmulatorStats::default(),
-        last_voltage_nonzero: false,
-        zero_after_watchdog: false,
-        dropped_samples: 0,
-        decoder: proto::LinkDecoder::new(),
-        lqg_loaded: false,
-        tilt_model_loaded: false,
-        camera,
-    };
     let mut waiting: VecDeque<Incoming> = VecDeque::new();
     let mut was_cut = false;
     let mut last_clock_log = Instant::now();
     let mut last_tick = Instant::now();
-    while !stop.load(Ordering::Relaxed) && d.log.error.is_none() {
+    while !stop.load(Ordering::Relaxed) && d.shell.log.error.is_none() {
         let now = Instant::now();
         let gap = now.duration_since(last_tick);
         last_tick = now;
         if gap > Duration::from_millis(5) {
             // This board's own thread was held up (a busy host machine).
             log_event(
-                &mut d.log,
-                json!({"t_us": d.clock.us_at(now), "event": "stall", "gap_us": gap.as_micros() as u64}),
+                &mut d.shell.log,
+                json!({"t_us": d.shell.clock.us_at(now), "event": "stall", "gap_us": gap.as_micros() as u64}),
             );
         }
         while let Ok(i) = in_rx.try_recv() {
             waiting.push_back(i);
         }
-        let mut alive = false;
         // Host frames reach the board after the injected latency.
-        while waiting.front().is_some_and(|i| i.at + d.latency <= now) {
+        while waiting
+            .front()
+            .is_some_and(|i| i.at + d.shell.latency <= now)
+        {
             let Some(inc) = waiting.pop_front() else {
                 break;
             };
-            let at = inc.at + d.latency;
-            let mut outcomes = Vec::new();
-            d.decoder.feed(&inc.bytes, |o| outcomes.push(o));
-            for o in outcomes {
-                match o {
-                    Ok(r) => {
-                        d.stats.frames_received += 1;
-                        alive = true;
-                        d.last_valid_at = at;
-                        d.last_valid_us = d.clock.us_at(at);
-                        d.handle(r, at);
-                    }
-                    Err(proto::LinkError::Message { header, error }) => {
-                        // Intact but not understood: the host is alive.
-                        alive = true;
-                        d.last_valid_at = at;
-                        d.last_valid_us = d.clock.us_at(at);
-                        let reason = match error {
-                            proto::MessageError::UnknownType(_) => {
-                                proto::RefusalReason::UnknownType
-                            }
-                            proto::MessageError::UnsupportedVersion(_) => {
-                                proto::RefusalReason::VersionMismatch
-                            }
-                            _ => proto::RefusalReason::Malformed,
-                        };
-                        d.refuse(&header, reason, f32::NAN);
-                    }
-                    Err(_) => d.stats.rx_errors += 1,
-                }
-            }
+            let at = inc.at + d.shell.latency;
+            d.shell.arrived_at = at;
+            let arrived_us = d.shell.clock.us_at(at);
+            let now_us = d.shell.clock.now_us();
+            d.board
+                .receive_bytes(&inc.bytes, arrived_us, now_us, &mut d.shell);
         }
-        let cut_now = d.link_cut(now);
+        let cut_now = d.shell.link_cut(now);
         if cut_now != was_cut {
             was_cut = cut_now;
             log_event(
-                &mut d.log,
-                json!({"t_us": d.clock.us_at(now), "event": if cut_now { "link_cut" } else { "link_restored" },
-                       "last_valid_us": d.last_valid_us}),
+                &mut d.shell.log,
+                json!({"t_us": d.shell.clock.us_at(now), "event": if cut_now { "link_cut" } else { "link_restored" },
+                       "last_valid_us": d.board.last_valid_us()}),
             );
         }
-        if alive && d.armed {
-            // Valid host frames this tick: feed the loop's watchdog.
-            let _ = d.rig.send(Command::Heartbeat);
-        }
-        d.drain_loop();
+        // Valid host frames this tick: feed the loop's watchdog.
+        d.board.feed_watchdog(&mut d.shell);
+        board::drain_loop(&mut d);
         while let Ok(e) = camera_log_rx.try_recv() {
-            log_event(&mut d.log, e);
+            log_event(&mut d.shell.log, e);
         }
-        d.repeat_fault(Instant::now());
-        d.timed();
+        let now_us = d.shell.clock.now_us();
+        d.board.tick(now_us, &mut d.shell);
         if last_clock_log.elapsed() >= Duration::from_secs(1) {
             last_clock_log = Instant::now();
-            let e = d.clock.epoch_monotonic_us();
+            let e = d.shell.clock.epoch_monotonic_us();
             log_event(
-                &mut d.log,
-                json!({"t_us": d.clock.now_us(), "event": "clock", "device_epoch_monotonic_us": e}),
+                &mut d.shell.log,
+                json!({"t_us": d.shell.clock.now_us(), "event": "clock", "device_epoch_monotonic_us": e}),
             );
         }
         std::thread::sleep(Duration::from_micros(400));
     }
     // Stopped by the log's failure: the port's threads stop too.
     stop.store(true, Ordering::Relaxed);
-    d.camera = None;
+    d.shell.camera = None;
     while let Ok(e) = camera_log_rx.try_recv() {
-        log_event(&mut d.log, e);
+        log_event(&mut d.shell.log, e);
     }
     let _ = writer.join();
     let injected_rx = reader.join().ok();
-    let mut stats = d.stats;
+    let mut stats = d.shell.stats;
+    let counted = d.board.counters();
+    stats.frames_received = counted.frames_received;
+    stats.rx_errors = counted.rx_errors;
+    stats.watchdog_trips = counted.watchdog_trips;
     stats.frames_dropped_injected =
-        d.inject.dropped + injected_rx.as_ref().map_or(0, |i| i.dropped);
+        d.shell.inject.dropped + injected_rx.as_ref().map_or(0, |i| i.dropped);
     stats.frames_corrupted_injected =
-        d.inject.corrupted + injected_rx.as_ref().map_or(0, |i| i.corrupted);
+        d.shell.inject.corrupted + injected_rx.as_ref().map_or(0, |i| i.corrupted);
     log_event(
-        &mut d.log,
-        json!({"t_us": d.clock.now_us(), "event": "stop", "stats": stats}),
+        &mut d.shell.log,
+        json!({"t_us": d.shell.clock.now_us(), "event": "stop", "stats": stats}),
     );
-    if let Some(e) = d.log.error.take() {
+    if let Some(e) = d.shell.log.error.take() {
         // The host sees the link go silent, as after a board's reset.
         return Err(EmulatorError::LogWrite(e));
     }
