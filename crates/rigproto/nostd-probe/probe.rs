@@ -1,6 +1,7 @@
-//! A freestanding user of rigproto and rigloop: encodes, decodes and runs
-//! the clock estimator, and runs the servo loop with every controller, so
-//! the linker keeps every layer (see Cargo.toml for why).
+//! A freestanding user of rigproto, rigloop and rigboard: encodes, decodes
+//! and runs the clock estimator, runs the servo loop with every controller,
+//! and runs the board in front of it, so the linker keeps every layer (see
+//! Cargo.toml for why).
 
 #![no_std]
 
@@ -93,6 +94,107 @@ pub extern "C" fn rigloop_probe(counts_pan: i64, counts_tilt: i64) -> u32 {
     let s = lp.step(0.1, [counts_pan, counts_tilt]).sample;
     if s.voltage_v == [0.0; 2] {
         ok
+    } else {
+        0
+    }
+}
+
+/// The board's outputs, counted.
+struct Counts {
+    frames: u32,
+    commands: u32,
+}
+
+impl rigboard::BoardIo for Counts {
+    fn send(&mut self, _frame: &[u8], _message: &Message) -> bool {
+        self.frames += 1;
+        true
+    }
+    fn command(&mut self, _command: rigboard::BoardCommand) {
+        self.commands += 1;
+    }
+    fn event(&mut self, _event: rigboard::BoardEvent) {}
+}
+
+/// Run the board: boot, a Hello, an Arm, ten samples of the loop and a tick;
+/// returns the frames it sent (HelloAck, Ack, one telemetry batch: 3).
+#[no_mangle]
+pub extern "C" fn rigboard_probe(t_us: u64) -> u32 {
+    use rigboard::{Board, BoardCommand, BoardConfig};
+    use rigloop::*;
+    let limits = rigproto::AxisLimits {
+        counts_per_rev: 4096,
+        torque_limit_nm: 0.7,
+        velocity_limit_rad_s: 20.0,
+        position_min_rad: -2.0,
+        position_max_rad: 2.0,
+        torque_per_volt_nm_per_v: 0.06,
+        max_voltage_v: 12.0,
+    };
+    let gains = PidGains {
+        kp_nm_per_rad: 5.0,
+        ki_nm_per_rad_s: 1.0,
+        kd_nm_s_per_rad: 0.1,
+        derivative_pole_rad_s: 150.0,
+        integrator_limit_nm: 0.2,
+    };
+    let mut board = Board::new(BoardConfig {
+        limits: [limits; 2],
+        servo_period_us: 1000,
+        watchdog_timeout_us: 20_000,
+        loop_watchdog_s: 0.019,
+        firmware_id: 1,
+        capabilities: rigproto::Capabilities(rigproto::Capabilities::PID),
+        pid_gains: [gains; 2],
+        starts_on_model: [false; 2],
+    });
+    let mut io = Counts {
+        frames: 0,
+        commands: 0,
+    };
+    board.boot(&mut io);
+    let mut buf = [0u8; MAX_ENCODED_LEN];
+    let hello = Message::Hello(rigproto::Hello {
+        min_version: 1,
+        max_version: 1,
+        host_max_frame_len: 608,
+    });
+    for (seq, msg) in [(0, hello), (1, Message::Arm)] {
+        let n = encode_frame(&msg, seq, &mut buf).unwrap_or(0);
+        board.receive_bytes(&buf[..n], t_us, t_us, &mut io);
+    }
+    board.feed_watchdog(&mut io);
+    let axis = AxisLimits {
+        torque_limit_nm: 0.7,
+        velocity_limit_rad_s: 20.0,
+        position_min_rad: -2.0,
+        position_max_rad: 2.0,
+        continuous_rotation: false,
+        following_error_limit_rad: 0.5,
+    };
+    let cfg = LoopConfig {
+        period_s: 0.001,
+        torque_per_volt_nm_per_v: [0.06; 2],
+        max_voltage_v: [12.0; 2],
+        rad_per_count: [0.0015; 2],
+        safety: SafetyConfig {
+            axes: [axis; 2],
+            watchdog_timeout_s: 0.019,
+        },
+        pan_controller: ControllerKind::Pid,
+        tilt_controller: ControllerKind::Pid,
+    };
+    let mut lp = ServoLoop::new(cfg, &[gains; 2], None, None);
+    let _ = lp.apply(&LoopCommand::Arm);
+    for k in 1..=10u64 {
+        let now = t_us + k * 1000;
+        let s = lp.step(now as f64 * 1e-6, [0, 0]).sample;
+        board.on_samples(&[s], now, &mut io);
+        board.tick(now, &mut io);
+    }
+    let _ = BoardCommand::Launch { speed_mps: None };
+    if io.commands >= 3 {
+        io.frames
     } else {
         0
     }
