@@ -1291,6 +1291,11 @@ fn option_cases() -> Vec<Case> {
             vec!["calibrate", "latency", "--launches", "-1"],
             "--launches",
         ),
+        (vec!["calibrate", "latency", "--sweeps", "1"], "--sweeps"),
+        (
+            vec!["calibrate", "latency", "--method", "sideways"],
+            "--method",
+        ),
         (
             vec![
                 "ident",

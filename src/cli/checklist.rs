@@ -226,15 +226,7 @@ pub(crate) fn run_one(
             out.json
         }
         Step::Latency => {
-            let out = run_step(
-                ctx,
-                &with_camera(with_save(s(&[
-                    "calibrate",
-                    "latency",
-                    "--launches",
-                    LAUNCHES,
-                ]))),
-            )?;
+            let out = run_step(ctx, &with_camera(with_save(s(&["calibrate", "latency"]))))?;
             out.json
         }
         Step::FrictionPan | Step::FrictionTilt => {

@@ -166,7 +166,7 @@ impl ConsoleRig {
             let fit = latency_from(p, &obs)?;
             let h = 1.96 * fit.latency_sigma_s;
             Ok(StepResult::new(format!(
-                "camera latency {:.2} ± {:.2} ms from {used} of {LAUNCHES} launches",
+                "camera latency {:.2} ± {:.2} ms from {used} of {LAUNCHES} launches (the launcher's delay after firing reads as latency too: `calibrate latency` measures it by the paddle)",
                 fit.latency_s * 1e3,
                 fit.latency_sigma_s * 1e3
             ))

@@ -108,9 +108,11 @@ fn spawn(
         .args(["--latency-ms", &a.latency_ms.to_string()]);
     if a.calibrate {
         // A ball rests on the tube's mouth for the launch point's frames.
+        // And a marker is on the paddle for the latency, until the first launch.
         cmd.args([
             "--resting-ball-frames",
             &CALIBRATION_REST_FRAMES.to_string(),
+            "--paddle-marker",
         ]);
     }
     // The emulator dies with this process, however it ends (a SIGKILL
@@ -145,15 +147,18 @@ fn spawn(
     Ok((emu, pty))
 }
 
-/// Frames of the resting ball for the launch point, and launches for each
-/// of drag and latency, in `--calibrate`.
+/// Frames of the resting ball for the launch point, and launches for the
+/// drag, in `--calibrate`.
 const CALIBRATION_REST_FRAMES: u64 = 30;
 const CALIBRATION_LAUNCHES: u32 = 10;
+/// Paddle sweeps for the latency in `--calibrate`.
+const CALIBRATION_SWEEPS: u32 = 5;
 
-/// `--calibrate`: over the link, in the checklist's order (each step on
-/// the profile the ones before it corrected): the launch point from the
-/// resting ball's frames, the drag (and camera distance) from tracked
-/// launches, then the latency from more. `p` gets the values; the JSON
+/// `--calibrate`: over the link (each step on the profile the ones before
+/// it corrected): the launch point from the resting ball's frames, the
+/// latency by the paddle (its marker swung through the view before any
+/// ball is launched), then the drag (and camera distance) from tracked
+/// launches. `p` gets the values; the JSON
 /// gives each beside the profile's and the world's (the scorer's truth).
 fn calibrate_over_link(
     ctx: &Ctx,
@@ -161,7 +166,7 @@ fn calibrate_over_link(
     rig: &mut dyn Rig,
     camera_dir: &Path,
 ) -> anyhow::Result<Value> {
-    use ballstriker::strike::calibrate::{drag_from, latency_from, observe_launches};
+    use ballstriker::strike::calibrate::{drag_from, observe_launches};
     use ballstriker::vision::calib::resting::read_resting_ball;
     use ballstriker::vision::source::ImageFolderSource;
     let truth = ctx.world()?.report();
@@ -196,6 +201,29 @@ fn calibrate_over_link(
         )?;
         anyhow::Ok(obs)
     };
+    let lat = {
+        use ballstriker::strike::latency_marker::{
+            latency_from_marker, observe_marker_sweeps, SweepShape,
+        };
+        let mut cam = LiveStrikeCamera::open_with(
+            p,
+            LiveInput::Folder(camera_dir.to_path_buf()),
+            rig.host_clock(),
+            None,
+        )?;
+        let sweeps = observe_marker_sweeps(
+            p,
+            rig,
+            &mut cam,
+            CALIBRATION_SWEEPS,
+            SweepShape::default(),
+            &mut |_, _| {},
+            &stop,
+        )
+        .context("--calibrate: the latency's paddle sweeps")?;
+        latency_from_marker(p, &sweeps).context("--calibrate: the latency fit")?
+    };
+    p.camera.latency_s = lat.latency_s;
     let drag = drag_from(
         p,
         &observe(p, rig).context("--calibrate: the drag's launches")?,
@@ -203,12 +231,6 @@ fn calibrate_over_link(
     .context("--calibrate: the drag fit")?;
     p.ball.drag_coefficient = drag.drag_coefficient;
     p.camera.distance_m = drag.camera_distance_m;
-    let lat = latency_from(
-        p,
-        &observe(p, rig).context("--calibrate: the latency's launches")?,
-    )
-    .context("--calibrate: the latency fit")?;
-    p.camera.latency_s = lat.latency_s;
     Ok(json!({
         "camera.center_height_m": {
             "value": lp.center_height_m, "profile": before.camera.center_height_m,
@@ -224,10 +246,10 @@ fn calibrate_over_link(
             "world": world("camera.distance_m"),
         },
         "camera.latency_s": {
-            "value": lat.latency_s, "sigma": lat.latency_sigma_s,
+            "value": lat.latency_s, "sigma": lat.latency_sigma_s, "ci95": lat.ci95_s,
             "profile": before.camera.latency_s, "world": world("camera.latency_s"),
             "error_s": world("camera.latency_s").map(|w| lat.latency_s - w),
-            "launches": lat.launches_used,
+            "method": "paddle", "sweeps": lat.sweeps_used,
         },
     }))
 }

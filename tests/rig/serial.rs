@@ -1235,6 +1235,8 @@ fn calibration_over_a_pty_finds_the_worlds_latency() {
             &rig,
             "calibrate",
             "latency",
+            "--method",
+            "launches",
             "--launches",
             "3",
             "--camera-dir",
@@ -1284,6 +1286,70 @@ fn calibration_over_a_pty_finds_the_worlds_latency() {
             "launch at {t} s, the host saw {seen} s"
         );
     }
+}
+
+/// The camera latency by the paddle over the link: the emulator's paddle
+/// carries a marker its camera draws, the host swings the pan through the
+/// view and fits the frames' stamps against the encoders' device time. The
+/// launcher's delay is not in it: the world's latency alone is found (seed
+/// 11's launcher delay is several ms, which the launch method reads as
+/// latency).
+#[test]
+fn calibration_by_the_paddle_over_a_pty_finds_the_worlds_latency_without_the_launchers_delay() {
+    let _turn = serial_lock();
+    let logs = tempfile::tempdir().unwrap();
+    let emu = Emulator::with_camera(&[ROOMY_WATCHDOG[0], ROOMY_WATCHDOG[1], "--paddle-marker"]);
+    let rig = emu.rig();
+    let cam = emu.camera.clone().unwrap();
+    let world = run_json(logs.path(), &["world"]);
+    let want = world["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["key"] == "camera.latency_s")
+        .and_then(|p| p["world"].as_f64())
+        .unwrap();
+    let fire_delay_s = world["effects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["key"] == "launcher.fire_delay_s")
+        .and_then(|e| e["world"].as_f64())
+        .unwrap();
+    assert!(
+        fire_delay_s > 0.002,
+        "a world whose launcher delay would show: {fire_delay_s}"
+    );
+    let lat = run_json(
+        logs.path(),
+        &[
+            "--rig",
+            &rig,
+            "calibrate",
+            "latency",
+            "--camera-dir",
+            cam.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(lat["method"], "paddle", "{lat}");
+    assert_eq!(lat["sweeps"], 5, "{lat}");
+    let got = lat["latency_s"].as_f64().unwrap();
+    assert!(
+        (got - want).abs() < 0.0015,
+        "latency {got} s by the paddle over serial, the world's {want} s (its launcher delay {fire_delay_s} s)"
+    );
+    let ci: Vec<f64> = lat["latency_ci95_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(ci[0] < got && got < ci[1] && ci[1] - ci[0] < 0.004, "{lat}");
+    // No ball was launched: the reference was the encoders.
+    assert!(
+        !emu.events().iter().any(|e| e["event"] == "ball_launched"),
+        "the paddle's calibration launched a ball"
+    );
 }
 
 /// A calibration on a rig that is not simulated needs its camera.

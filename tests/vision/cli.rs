@@ -373,17 +373,18 @@ fn calibrations_close_the_gap_to_the_world() {
     assert!(((cd - truth) / truth).abs() < 0.08, "drag {cd} vs {truth}");
     let lp = cal_json(&path, &["calibrate", "launch-point", "--save"]);
     assert!(lp["height_offset_m"].as_f64().unwrap().abs() < 0.03, "{lp}");
-    let lat = cal_json(
-        &path,
-        &["calibrate", "latency", "--launches", "10", "--save"],
-    );
-    // Launch events measure the camera's latency plus the launcher's
-    // delay from firing to the ball's exit.
-    let (l, lt) = (
+    let lat = cal_json(&path, &["calibrate", "latency", "--save"]);
+    // By the paddle (the default): the camera's latency alone, not the
+    // launcher's delay after its event with it.
+    let (l, lt, fd) = (
         lat["latency_s"].as_f64().unwrap(),
-        lat["truth_latency_s"].as_f64().unwrap() + lat["truth_fire_delay_s"].as_f64().unwrap(),
+        lat["truth_latency_s"].as_f64().unwrap(),
+        lat["truth_fire_delay_s"].as_f64().unwrap(),
     );
-    assert!((l - lt).abs() < 0.003, "latency {l} vs {lt}");
+    assert!(
+        (l - lt).abs() < 0.001 && fd > 0.002,
+        "latency {l} vs {lt} (fire delay {fd})"
+    );
     assert!(lat["latency_sigma_s"].as_f64().unwrap() > 0.0);
     let saved = profile::load(path.to_str().unwrap(), &[]).unwrap().profile;
     assert!((saved.camera.latency_s - l).abs() < 1e-9);
