@@ -873,9 +873,10 @@ fn calibrate_all_runs_the_checklist_and_stops_at_a_failure() {
         use opencv::prelude::MatTraitConst;
         assert_eq!((img.cols(), img.rows()), (1600, 1000), "{p}");
     }
-    // A camera pointed 40 m up (the simulated world's with it): the drag
-    // still fits, the latency fit does not (its value would not load), so
-    // the run stops there, names it, and saves nothing of it.
+    // A camera looking along the swing (the simulated world's with it):
+    // the drag still fits, but the paddle's sweep goes towards the camera
+    // rather than across its image, so the latency fails, and the run
+    // stops there, names it, and saves nothing of it.
     let own = rigs.path().join("rpi-2006.toml");
     let latency_before = ballstriker::profile::load(own.to_str().unwrap(), &[])
         .unwrap()
@@ -884,7 +885,7 @@ fn calibrate_all_runs_the_checklist_and_stops_at_a_failure() {
         .latency_s;
     let (code, all, err) = run(&[
         "--set",
-        "camera.center_height_m=40",
+        "strike.camera_line_of_sight=swing",
         "calibrate",
         "all",
         "--only",
@@ -902,8 +903,12 @@ fn calibrate_all_runs_the_checklist_and_stops_at_a_failure() {
     assert!(steps[..steps.len() - 1]
         .iter()
         .all(|s| s["outcome"] == "ok"));
+    assert_eq!(failed, "latency", "{all}");
     assert!(
-        !all["failed"]["reason"].as_str().unwrap().is_empty(),
+        all["failed"]["reason"]
+            .as_str()
+            .unwrap()
+            .contains("does not see the sweep"),
         "{all}"
     );
     assert!(err.contains(&format!("stopped at {failed}")) || all["failed"].is_object());
