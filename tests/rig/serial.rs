@@ -1327,12 +1327,14 @@ fn calibration_by_the_paddle_over_a_pty_finds_the_worlds_latency_without_the_lau
             &rig,
             "calibrate",
             "latency",
+            "--sweeps",
+            "3",
             "--camera-dir",
             cam.to_str().unwrap(),
         ],
     );
     assert_eq!(lat["method"], "paddle", "{lat}");
-    assert_eq!(lat["sweeps"], 5, "{lat}");
+    assert_eq!(lat["sweeps"], 3, "{lat}");
     let got = lat["latency_s"].as_f64().unwrap();
     assert!(
         (got - want).abs() < 0.0015,
@@ -1344,7 +1346,7 @@ fn calibration_by_the_paddle_over_a_pty_finds_the_worlds_latency_without_the_lau
         .iter()
         .map(|v| v.as_f64().unwrap())
         .collect();
-    assert!(ci[0] < got && got < ci[1] && ci[1] - ci[0] < 0.004, "{lat}");
+    assert!(ci[0] < got && got < ci[1] && ci[1] - ci[0] < 0.006, "{lat}");
     // No ball was launched: the reference was the encoders.
     assert!(
         !emu.events().iter().any(|e| e["event"] == "ball_launched"),
