@@ -100,6 +100,8 @@ pub struct SimRig {
     /// The world's facts about each ball, for the scorer.
     truth_rx: Receiver<TruthEvent>,
     flights: SharedFlightLog,
+    /// Whether a marker is fixed on the paddle (the technician's hand).
+    marker: Arc<AtomicBool>,
     realtime: bool,
     granted_s: f64,
     period_s: f64,
@@ -124,6 +126,7 @@ impl SimRig {
         let (truth_tx, truth_rx) = crossbeam_channel::unbounded();
         let flights = FlightLog::shared();
         let state = LoopState::new(p, world, &opts, truth_tx, flights.clone());
+        let marker = state.plant.marker.clone();
         let sh = shared.clone();
         let flag = estop.clone();
         let realtime = opts.realtime;
@@ -146,6 +149,7 @@ impl SimRig {
             truth: world.truth(p),
             truth_rx,
             flights,
+            marker,
             realtime,
             granted_s: 0.0,
             period_s: p.servo.period_s,
@@ -174,6 +178,14 @@ impl SimRig {
     /// The plant's ball flights, which the world's cameras draw.
     pub fn flights(&self) -> SharedFlightLog {
         self.flights.clone()
+    }
+
+    /// The technician's hand on the paddle's marker: store `true` to fix a
+    /// marker on the face (the world's cameras then draw it wherever the
+    /// paddle is, while no ball flies), `false` to take it off. A launch
+    /// takes it off. The world's, not the rig's: no command reaches the loop.
+    pub fn paddle_marker(&self) -> Arc<AtomicBool> {
+        self.marker.clone()
     }
 
     /// Lock-step only: let rig time pass with no heartbeat from the host, as

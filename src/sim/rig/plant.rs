@@ -57,8 +57,11 @@ pub(super) struct Plant {
     /// The ball's flight, for the world's cameras.
     pub(super) flights: FlightWriter,
     pub(super) period_s: f64,
-    /// A marker ball is fixed on the face (see `SimOptions::paddle_marker`).
-    pub(super) marker: bool,
+    /// A marker ball is fixed on the face (see `SimOptions::paddle_marker`
+    /// and `SimRig::paddle_marker`): the technician's hand, shared.
+    pub(super) marker: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    /// The marker's path is being written into the flights.
+    pub(super) marker_live: bool,
 }
 
 impl Plant {
@@ -102,6 +105,9 @@ impl Plant {
         let shot = ShotEffects::draw(&self.effects, self.shots);
         self.shots += 1;
         let exit_s = t_s + shot.fire_delay_s;
+        self.marker
+            .store(false, std::sync::atomic::Ordering::Relaxed);
+        self.marker_live = false;
         self.flights.launch(t_s, exit_s, self.period_s, at);
         self.ball = Some(BallSim {
             s: BallState {
@@ -150,12 +156,23 @@ impl Plant {
         centre + normal * (self.p.ball.diameter_m / 2.0)
     }
 
-    /// The marker's path for the cameras, one period on (until the first
-    /// launch: the technician takes the marker off before launching).
+    /// The marker's path for the cameras, one period on: a "flight" that
+    /// starts when the marker is fixed and ends when it is taken off (a
+    /// launch takes it off: the technician does before launching).
     pub(super) fn step_marker(&mut self, t_s: f64) {
-        if self.marker && self.shots == 0 {
+        use std::sync::atomic::Ordering;
+        let on = self.marker.load(Ordering::Relaxed) && self.ball.is_none();
+        if on {
             let at = self.marker_position_m();
-            self.flights.record(t_s, Some(at));
+            if self.marker_live {
+                self.flights.record(t_s, Some(at));
+            } else {
+                self.flights.launch(t_s, t_s, self.period_s, at);
+                self.marker_live = true;
+            }
+        } else if self.marker_live && self.ball.is_none() {
+            self.flights.record(t_s, None);
+            self.marker_live = false;
         }
     }
 

@@ -24,7 +24,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 /// Everything the loop thread owns: the world's plant, and the servo loop
 /// built from the profile (as a real rig's controller is).
 pub(super) struct LoopState {
-    plant: Plant,
+    pub(super) plant: Plant,
     pub(super) servo: ServoLoop,
     gains: GainSet,
     /// The profile's model: the controllers are designed on it, never on the world's.
@@ -99,7 +99,8 @@ impl LoopState {
                 flights: crate::sim::flight::FlightWriter::new(flights, !opts.realtime),
                 period_s: p.servo.period_s,
                 p: wp.clone(),
-                marker: opts.paddle_marker,
+                marker: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(opts.paddle_marker)),
+                marker_live: false,
             },
             servo,
             gains,
@@ -114,9 +115,8 @@ impl LoopState {
             truth_tx,
         };
         if opts.paddle_marker {
-            // The marker's "flight" starts with the rig and never lands.
-            let at = s.plant.marker_position_m();
-            s.plant.flights.launch(0.0, 0.0, s.period_s, at);
+            // The marker's "flight" starts with the rig.
+            s.plant.step_marker(0.0);
             s.plant.flights.advance(0.0);
         }
         s
