@@ -538,3 +538,80 @@ pub fn report(ctx: &Ctx, out: &Path) -> CmdResult {
         format!("wrote {} and {} plot(s)", md_path.display(), pngs.len()),
     ))
 }
+
+/// `calibrate coverage`: each step with a truth on the simulated rig, run
+/// on each seed as `calibrate all` runs it; how many seeds each key's 95 %
+/// interval covers the world's value on.
+pub fn coverage(ctx: &Ctx, seeds: &str, only: Option<&str>, launches: u32) -> CmdResult {
+    use ballstriker::sim::coverage::{self, CoverageOptions};
+    if !ctx.is_sim() {
+        bail!(
+            "--rig {}: coverage is scored against the simulated world's truth: it runs on --rig sim",
+            ctx.global.rig
+        );
+    }
+    if ctx.global.world != "perturbed" {
+        bail!(
+            "--world {}: coverage draws a perturbed world per seed (--world perturbed)",
+            ctx.global.world
+        );
+    }
+    if !ctx.global.world_set.is_empty() {
+        bail!("--world-set: coverage runs each seed's world as drawn, with all its effects");
+    }
+    if !ballstriker::sim::launch_calib::LAUNCHES.contains(&launches) {
+        bail!("--launches must be in 2..=1000, got {launches}");
+    }
+    let seeds = coverage::parse_seeds(seeds)?;
+    let steps: Vec<Step> = match only {
+        None => coverage::STEPS.to_vec(),
+        Some(o) => o
+            .split(',')
+            .map(|n| Step::from_name(n.trim()))
+            .collect::<Result<_, _>>()
+            .context("--only")?,
+    };
+    let opts = CoverageOptions {
+        launches,
+        ..CoverageOptions::default()
+    };
+    let started = std::time::Instant::now();
+    let mut rows = Vec::new();
+    for (i, seed) in seeds.iter().enumerate() {
+        if ballstriker::signals::pending().is_some() {
+            bail!("interrupted after {i} of {} seeds", seeds.len());
+        }
+        eprintln!(
+            "calibrate coverage: seed {seed} ({} of {})",
+            i + 1,
+            seeds.len()
+        );
+        rows.extend(coverage::run_seed(&ctx.profile, *seed, &steps, &opts)?);
+    }
+    let summary = coverage::summarize(&rows);
+    let mut text = vec![format!(
+        "{:<14} {:<44} {:>8} {:>14} {:>14}",
+        "step", "key", "covered", "median ±", "median |err|"
+    )];
+    for k in &summary {
+        text.push(format!(
+            "{:<14} {:<44} {:>5}/{:<2} {:>14.6} {:>14.6}",
+            k.step.name(),
+            k.key,
+            k.covered,
+            k.seeds,
+            k.median_half_width,
+            k.median_abs_error
+        ));
+    }
+    Ok(Output::new(
+        json!({
+            "seeds": seeds,
+            "launches": launches,
+            "summary": summary,
+            "rows": rows,
+            "wall_s": started.elapsed().as_secs_f64(),
+        }),
+        text.join("\n"),
+    ))
+}

@@ -96,6 +96,12 @@ pub struct LatencyCalibration {
 }
 
 impl LatencyCalibration {
+    /// The 95 % confidence interval of the latency.
+    pub fn ci95(&self) -> [f64; 2] {
+        let h = 1.96 * self.fit.latency_sigma_s;
+        [self.fit.latency_s - h, self.fit.latency_s + h]
+    }
+
     /// The profile values it would save.
     pub fn values(&self) -> Vec<(&'static str, f64)> {
         vec![("camera.latency_s", self.fit.latency_s)]
@@ -136,6 +142,8 @@ pub struct DragCalibration {
     /// Heights read s times too large: the camera is s times further (for
     /// the same lens) than the profile says, to first order.
     pub camera_distance_m: f64,
+    /// The camera distance's 95 % interval.
+    pub camera_distance_ci95_m: [f64; 2],
     pub profile_drag_coefficient: f64,
     /// The world's drag per unit mass as a coefficient at the profile's
     /// ball mass (what a track fit recovers).
@@ -181,6 +189,7 @@ pub fn calibrate_drag(
         drag_coefficient: est.drag_coefficient,
         drag_coefficient_sigma: est.drag_coefficient_sigma,
         camera_distance_m: est.camera_distance_m,
+        camera_distance_ci95_m: est.camera_distance_ci95_m,
         profile_drag_coefficient: p.ball.drag_coefficient,
         truth_drag_coefficient: truth.drag_coefficient_at_profile_mass,
         world_drag_coefficient: truth.drag_coefficient,

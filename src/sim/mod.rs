@@ -7,6 +7,7 @@
 pub mod ball;
 pub mod camera;
 pub mod console;
+pub mod coverage; // the calibrations' intervals against the world's truth
 pub mod effects;
 pub mod emulator;
 pub mod eval;

@@ -273,6 +273,8 @@ pub struct DragEstimate {
     /// Heights read s times too large: the camera is s times further (for
     /// the same lens) than the profile says, to first order.
     pub camera_distance_m: f64,
+    /// The camera distance's 95 % interval.
+    pub camera_distance_ci95_m: [f64; 2],
 }
 
 impl DragEstimate {
@@ -310,10 +312,13 @@ pub fn drag_from(p: &Profile, launches: &[ObservedLaunch]) -> Result<DragEstimat
 pub fn drag_estimate(p: &Profile, fit: DragFit) -> DragEstimate {
     let area = std::f64::consts::PI * (p.ball.diameter_m / 2.0).powi(2);
     let per_k = 2.0 * p.ball.mass_kg / (p.ball.air_density_kg_m3 * area);
+    let d = p.camera.distance_m;
+    let (s, ds) = (fit.height_scale, 1.96 * fit.height_scale_sigma);
     DragEstimate {
         drag_coefficient: fit.k_per_m * per_k,
         drag_coefficient_sigma: fit.k_sigma_per_m * per_k,
-        camera_distance_m: p.camera.distance_m / fit.height_scale,
+        camera_distance_m: d / s,
+        camera_distance_ci95_m: [d / (s + ds), d / (s - ds).max(f64::MIN_POSITIVE)],
         fit,
     }
 }

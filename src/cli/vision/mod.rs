@@ -59,6 +59,23 @@ pub enum CalibrateCmd {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
     },
+    /// Do the intervals cover the truth? On the simulated rig, each step
+    /// with a truth (launch point, drag, latency, pan and tilt friction) run
+    /// as `calibrate all` runs it, on each seed's world, and each value's
+    /// 95 % interval set beside the world's value: covered seeds per key.
+    /// Saves nothing.
+    Coverage {
+        /// Seeds: A-B (inclusive) or A,B,C.
+        #[arg(long, default_value = "101-120", value_name = "A-B|A,B,...")]
+        seeds: String,
+        /// Only these steps, comma-separated (the steps they rest on still
+        /// run first, unreported).
+        #[arg(long, value_name = "STEP,...")]
+        only: Option<String>,
+        /// Launches of the drag and latency steps.
+        #[arg(long, default_value_t = 10, allow_negative_numbers = true, value_parser = crate::cli::parse_u32)]
+        launches: u32,
+    },
     /// Two-point ruler: p1 is the launch point, p2 straight above it at D metres.
     Ruler {
         #[arg(long, allow_hyphen_values = true)]
@@ -530,6 +547,11 @@ pub fn calibrate(ctx: &Ctx, c: &CalibrateCmd) -> CmdResult {
     match c {
         CalibrateCmd::Status => calibrate_status(ctx),
         CalibrateCmd::Report { out } => super::checklist::report(ctx, out),
+        CalibrateCmd::Coverage {
+            seeds,
+            only,
+            launches,
+        } => super::checklist::coverage(ctx, seeds, only.as_deref(), *launches),
         CalibrateCmd::All {
             from,
             only,

@@ -23,6 +23,8 @@ pub struct LaunchPointReading {
     /// `camera.center_height_m` that puts the launch point at height 0,
     /// and the profile's.
     pub center_height_m: f64,
+    /// Its 95 % interval, where the reading has one.
+    pub center_height_ci95_m: Option<[f64; 2]>,
     pub profile_center_height_m: f64,
 }
 
@@ -98,6 +100,7 @@ pub fn read_resting_ball(
         frames: read,
         detected: hs.len() as u64,
         center_height_m: profile.camera.center_height_m - h0,
+        center_height_ci95_m: None,
         profile_center_height_m: profile.camera.center_height_m,
     })
 }

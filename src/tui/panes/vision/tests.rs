@@ -196,6 +196,7 @@ fn drag_result() -> LaunchCalibration {
         drag_coefficient: 0.4727,
         drag_coefficient_sigma: 0.0018,
         camera_distance_m: 1.4888,
+        camera_distance_ci95_m: [1.4885, 1.4891],
         profile_drag_coefficient: 0.45,
         truth_drag_coefficient: 0.4776,
         world_drag_coefficient: 0.4801,
