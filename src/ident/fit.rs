@@ -274,7 +274,17 @@ pub fn fit_direction(
     }
     let (a, b, se_a, se_b, r2, _) =
         pass(&fitted, true).ok_or(FitError::Degenerate { direction })?;
-    let t = t975(n_used as f64 - 2.0);
+    // Windows of one voltage's spin-up share its errors (the spin-up's
+    // start, the amplifier's lag, the paddle's backlash), so their
+    // residuals are correlated and the classical errors, which count each
+    // window as independent, are too small: the cluster-robust errors
+    // count each spin-up once, and the t quantile its spin-ups.
+    let used: Vec<FrictionPoint> = fitted.iter().filter(|p| p.used).map(|p| p.point).collect();
+    let (se_a, se_b, dof) = match cluster_robust_se(&used, a, b) {
+        Some((ca, cb, g)) => (se_a.max(ca), se_b.max(cb), (g as f64 - 1.0).min(n_used as f64 - 2.0)),
+        None => (se_a, se_b, n_used as f64 - 2.0),
+    };
+    let t = t975(dof);
     let sign = if positive { 1.0 } else { -1.0 };
     let coulomb = sign * a;
     let c_lo = coulomb - t * se_a;
@@ -292,6 +302,69 @@ pub fn fit_direction(
         n_used,
         points: fitted,
     })
+}
+
+/// Points of one spin-up: consecutive points at the same voltage (to 1 mV).
+fn clusters(points: &[FrictionPoint]) -> Vec<std::ops::Range<usize>> {
+    let key = |p: &FrictionPoint| (p.voltage_v * 1e3).round();
+    let mut out: Vec<std::ops::Range<usize>> = Vec::new();
+    for (i, p) in points.iter().enumerate() {
+        match out.last_mut() {
+            Some(r) if key(&points[r.end - 1]) == key(p) => r.end = i + 1,
+            _ => out.push(i..i + 1),
+        }
+    }
+    out
+}
+
+/// The cluster-robust (sandwich) standard errors of the line a + b·x fitted
+/// to `points`, clusters being [`clusters`], with the small-sample factor
+/// G/(G − 1)·(n − 1)/(n − 2); (se_a, se_b, G). `None` when every point is
+/// its own cluster (nothing is shared) or there are fewer than 3 clusters.
+fn cluster_robust_se(points: &[FrictionPoint], a: f64, b: f64) -> Option<(f64, f64, usize)> {
+    let groups = clusters(points);
+    let (g, n) = (groups.len(), points.len());
+    if g == n || g < 3 || n < 3 {
+        return None;
+    }
+    let (mut s0, mut s1, mut s2) = (0.0, 0.0, 0.0);
+    for p in points {
+        s0 += 1.0;
+        s1 += p.velocity_rad_s;
+        s2 += p.velocity_rad_s * p.velocity_rad_s;
+    }
+    let det = s0 * s2 - s1 * s1;
+    if det.abs() <= f64::EPSILON * s0 * s2 {
+        return None;
+    }
+    // (X'X)⁻¹ of rows [1, x].
+    let inv = [[s2 / det, -s1 / det], [-s1 / det, s0 / det]];
+    let mut meat = [[0.0; 2]; 2];
+    for r in groups {
+        let (mut u0, mut u1) = (0.0, 0.0);
+        for p in &points[r] {
+            let e = p.torque_nm - a - b * p.velocity_rad_s;
+            u0 += e;
+            u1 += e * p.velocity_rad_s;
+        }
+        meat[0][0] += u0 * u0;
+        meat[0][1] += u0 * u1;
+        meat[1][1] += u1 * u1;
+    }
+    meat[1][0] = meat[0][1];
+    let mut v = [[0.0; 2]; 2];
+    for i in 0..2 {
+        for j in 0..2 {
+            v[i][j] = (0..2)
+                .flat_map(|k| (0..2).map(move |l| (k, l)))
+                .map(|(k, l)| inv[i][k] * meat[k][l] * inv[l][j])
+                .sum();
+        }
+    }
+    let (gf, nf) = (g as f64, n as f64);
+    let c = gf / (gf - 1.0) * (nf - 1.0) / (nf - 2.0);
+    let (va, vb) = (c * v[0][0], c * v[1][1]);
+    (va.is_finite() && vb.is_finite() && va >= 0.0 && vb >= 0.0).then(|| (va.sqrt(), vb.sqrt(), g))
 }
 
 /// Both directions' fits of one axis.

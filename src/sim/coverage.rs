@@ -259,6 +259,7 @@ fn sweep_axis(
             breakaway,
             p.pan.torque_per_volt_nm_per_v(),
         ));
+        sweep.set_other_axis_friction_rel_sigma(crate::ident::sweep::relative_sigma(fit));
     }
     let mut rig = SimRig::with_world(p, world, SimOptions::simulated(seed))
         .map_err(|e: RigError| e.to_string())?;

@@ -2,13 +2,26 @@
 //! sweep, then the friction line per direction.
 
 use super::Sweep;
-use crate::ident::fit::{fit_both, FitError, Flag, FrictionFit, FrictionPoint};
+use crate::ident::fit::{fit_both, DirectionFit, FitError, Flag, FrictionFit, FrictionPoint};
 use crate::model::dynamics::JointFriction;
 
 impl Sweep {
     /// Fit the points recorded so far.
+    ///
+    /// An energy-balance sweep charges the other axis's losses with that
+    /// axis's identification, whose own error its fit cannot see: with a
+    /// relative standard error set, each coefficient's interval is widened
+    /// by the shift a one-σ error of the other axis's friction makes in it
+    /// (in quadrature, at the interval's own t quantile).
     pub fn fit(&self, drop_flagged: bool) -> Result<FrictionFit, FitError> {
-        self.fit_with_other_friction_error(0.0, drop_flagged)
+        let mut fit = self.fit_with_other_friction_error(0.0, drop_flagged)?;
+        let s = self.other_friction_rel_sigma;
+        if s > 0.0 {
+            let shifted = self.fit_with_other_friction_error(s, drop_flagged)?;
+            widen(&mut fit.positive, &shifted.positive);
+            widen(&mut fit.negative, &shifted.negative);
+        }
+        Ok(fit)
     }
 
     /// The inertia correction of an energy-balance sweep: the spinning tilt
@@ -110,4 +123,42 @@ pub fn friction_from_fit(
             .max(fit.positive.coulomb_nm)
             .max(fit.negative.coulomb_nm),
     }
+}
+
+/// Widen `fit`'s intervals by the shift of `shifted` (the fit with the other
+/// axis's friction one σ off), added in quadrature to each half-width.
+fn widen(fit: &mut DirectionFit, shifted: &DirectionFit) {
+    let grow = |ci: &mut [f64; 2], centre: f64, se: &mut f64, shift: f64| {
+        let h = 0.5 * (ci[1] - ci[0]);
+        let t = if *se > 0.0 { h / *se } else { 1.96 };
+        let se_new = (se.powi(2) + shift.powi(2)).sqrt();
+        let h_new = t * se_new;
+        *se = se_new;
+        *ci = [centre - h_new, centre + h_new];
+    };
+    let dc = shifted.coulomb_nm - fit.coulomb_nm;
+    let dv = shifted.viscous_nm_s_per_rad - fit.viscous_nm_s_per_rad;
+    grow(&mut fit.coulomb_ci95_nm, fit.coulomb_nm, &mut fit.coulomb_se_nm, dc);
+    grow(&mut fit.viscous_ci95, fit.viscous_nm_s_per_rad, &mut fit.viscous_se, dv);
+}
+
+/// An identification's relative standard error as one figure: the largest
+/// of its four coefficients' (each from its 95 % interval at 1.96).
+pub fn relative_sigma(fit: &FrictionFit) -> f64 {
+    let rel = |ci: [f64; 2], v: f64| {
+        if v.abs() > 0.0 {
+            0.5 * (ci[1] - ci[0]).abs() / 1.96 / v.abs()
+        } else {
+            0.0
+        }
+    };
+    [
+        rel(fit.positive.coulomb_ci95_nm, fit.positive.coulomb_nm),
+        rel(fit.positive.viscous_ci95, fit.positive.viscous_nm_s_per_rad),
+        rel(fit.negative.coulomb_ci95_nm, fit.negative.coulomb_nm),
+        rel(fit.negative.viscous_ci95, fit.negative.viscous_nm_s_per_rad),
+    ]
+    .into_iter()
+    .filter(|x| x.is_finite())
+    .fold(0.0, f64::max)
 }

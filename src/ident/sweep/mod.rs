@@ -29,7 +29,7 @@ mod run;
 mod transitions;
 
 pub use config::SweepConfig;
-pub use correction::friction_from_fit;
+pub use correction::{friction_from_fit, relative_sigma};
 pub use run::run_sweep;
 
 use super::fit::{FitError, Flag, FrictionPoint};
@@ -183,6 +183,8 @@ pub struct Sweep {
     /// The other axis's friction, for the energy balance (the profile's
     /// unless an identification is given).
     other_friction: JointFriction,
+    /// The relative standard error of `other_friction` (0: taken as exact).
+    other_friction_rel_sigma: f64,
     /// Set once a sample shows the rig armed: from then on a sample showing it
     /// disarmed or tripped aborts the sweep.
     seen_armed: bool,
@@ -239,6 +241,7 @@ impl Sweep {
             points: Vec::new(),
             breakaway_v: [None, None],
             other_friction: model.friction[1 - axis],
+            other_friction_rel_sigma: 0.0,
             seen_armed: false,
             model,
         })
@@ -248,6 +251,16 @@ impl Sweep {
     /// identification) instead of the profile's.
     pub fn set_other_axis_friction(&mut self, friction: JointFriction) {
         self.other_friction = friction;
+    }
+
+    /// The relative standard error of the other axis's friction charged
+    /// (see [`relative_sigma`]): the fit's intervals carry it.
+    pub fn set_other_axis_friction_rel_sigma(&mut self, rel_sigma: f64) {
+        self.other_friction_rel_sigma = if rel_sigma.is_finite() {
+            rel_sigma.abs()
+        } else {
+            0.0
+        };
     }
 
     pub fn config(&self) -> &SweepConfig {
