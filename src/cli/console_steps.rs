@@ -129,7 +129,14 @@ impl ConsoleRig {
         let v = out.json["camera_center_height_m"]
             .as_f64()
             .context("the launch point gave no camera.center_height_m")?;
-        Ok(StepResult::new(out.text.clone()).value("camera.center_height_m", v))
+        let mut r = StepResult::new(out.text.clone()).value("camera.center_height_m", v);
+        if let Some([lo, hi]) = out.json["camera_center_height_ci95_m"]
+            .as_array()
+            .and_then(|a| Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?]))
+        {
+            r = r.ci("camera.center_height_m", [lo, hi]);
+        }
+        Ok(r)
     }
 
     /// Launches on the console's rig, tracked through its camera.
@@ -175,8 +182,6 @@ impl ConsoleRig {
         } else {
             let d = drag_from(p, &obs)?;
             let s = d.fit.height_scale;
-            let hs = 1.96 * d.fit.height_scale_sigma;
-            let dist = |scale: f64| p.camera.distance_m / scale;
             let mut r = StepResult::new(format!(
                 "drag coefficient {:.4} and height scale {s:.4} from {used} of {LAUNCHES} launches",
                 d.drag_coefficient
@@ -185,9 +190,7 @@ impl ConsoleRig {
                 r = r.value(k, v);
             }
             r = r.ci("ball.drag_coefficient", d.ci95());
-            if s - hs > 0.0 {
-                r = r.ci("camera.distance_m", [dist(s + hs), dist(s - hs)]);
-            }
+            r = r.ci("camera.distance_m", d.camera_distance_ci95_m);
             Ok(r)
         }
     }

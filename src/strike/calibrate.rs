@@ -307,18 +307,45 @@ pub fn drag_from(p: &Profile, launches: &[ObservedLaunch]) -> Result<DragEstimat
     Ok(drag_estimate(p, fit))
 }
 
+/// The whole-flight fit's model leaves out what moves a real ball off a
+/// constant-drag flight in the camera's plane: the drag curve's rise with
+/// the Reynolds number (published: ~10 % over a decade), each ball's own
+/// drag, its spin's lift, and a draught that drifts it towards or away
+/// from the camera (which reads as a height scale changing along the
+/// flight). Its residuals are correlated along each track, so the fit's
+/// own σ (which counts each point as independent) is a small part of the
+/// error. These floors are the relative errors that remain, as standard
+/// deviations, measured on the simulated rig's seeds 1–5 (whose worlds
+/// draw all of those effects): the coefficient's RMS relative error there
+/// was 5.1 % against the fit's own 0.6–1.4 %, and the camera distance's 0.42 %
+/// once its field of view's tolerance is taken out (docs/measurements.md,
+/// "Do the intervals cover the truth?").
+pub const DRAG_MODEL_MISMATCH_REL: f64 = 0.05;
+pub const DISTANCE_MODEL_MISMATCH_REL: f64 = 0.004;
+
 /// A drag fit as the profile's coefficient: k = ρ·C·A/(2m), so
-/// C = 2·m·k/(ρ·A) with the profile's ball.
+/// C = 2·m·k/(ρ·A) with the profile's ball. The coefficient's σ is the
+/// fit's with [`DRAG_MODEL_MISMATCH_REL`] in quadrature. The camera
+/// distance follows from the height scale, which gravity measures for the
+/// distance and the field of view together: the distance alone carries the
+/// profile's field-of-view tolerance besides the scale's σ and
+/// [`DISTANCE_MODEL_MISMATCH_REL`].
 pub fn drag_estimate(p: &Profile, fit: DragFit) -> DragEstimate {
     let area = std::f64::consts::PI * (p.ball.diameter_m / 2.0).powi(2);
     let per_k = 2.0 * p.ball.mass_kg / (p.ball.air_density_kg_m3 * area);
-    let d = p.camera.distance_m;
-    let (s, ds) = (fit.height_scale, 1.96 * fit.height_scale_sigma);
+    let cd = fit.k_per_m * per_k;
+    let cd_sigma = (fit.k_sigma_per_m * per_k).hypot(DRAG_MODEL_MISMATCH_REL * cd);
+    let d = p.camera.distance_m / fit.height_scale;
+    let tol = crate::vision::calib::resting::scale_tolerance(p);
+    let d_rel = (fit.height_scale_sigma / fit.height_scale.abs().max(f64::MIN_POSITIVE))
+        .hypot(tol.fov_rel_sigma)
+        .hypot(DISTANCE_MODEL_MISMATCH_REL);
+    let dh = 1.96 * d_rel * d.abs();
     DragEstimate {
-        drag_coefficient: fit.k_per_m * per_k,
-        drag_coefficient_sigma: fit.k_sigma_per_m * per_k,
-        camera_distance_m: d / s,
-        camera_distance_ci95_m: [d / (s + ds), d / (s - ds).max(f64::MIN_POSITIVE)],
+        drag_coefficient: cd,
+        drag_coefficient_sigma: cd_sigma,
+        camera_distance_m: d,
+        camera_distance_ci95_m: [d - dh, d + dh],
         fit,
     }
 }

@@ -420,14 +420,20 @@ fn calibrate_launch_point(ctx: &Ctx, frames: u64, save: bool) -> CmdResult {
         "frames": frames,
         "detected": r.detected,
         "camera_center_height_m": center_height_m,
+        "camera_center_height_ci95_m": r.center_height_ci95_m,
         "profile_center_height_m": p.camera.center_height_m,
     });
     if save {
+        let ci: Vec<(&'static str, [f64; 2])> = r
+            .center_height_ci95_m
+            .map(|ci| ("camera.center_height_m", ci))
+            .into_iter()
+            .collect();
         out["saved"] = save_profile_values(
             ctx,
             Step::LaunchPoint,
             &[("camera.center_height_m", center_height_m)],
-            &[],
+            &ci,
         )?;
     }
     let text = format!(
@@ -464,12 +470,16 @@ fn calibrate_drag(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
     out["truth_note"] = json!("the world's drag per unit mass, as a coefficient at the profile's ball mass (what a track fit recovers); the world ball's own coefficient is world_drag_coefficient");
     out["world_drag_coefficient"] = json!(cal.world_drag_coefficient);
     out["camera_distance_m"] = json!(cal.camera_distance_m);
+    out["camera_distance_ci95_m"] = json!(cal.camera_distance_ci95_m);
     if save {
         out["saved"] = save_profile_values(
             ctx,
             Step::Drag,
             &cal.values(),
-            &[("ball.drag_coefficient", cal.ci95())],
+            &[
+                ("ball.drag_coefficient", cal.ci95()),
+                ("camera.distance_m", cal.camera_distance_ci95_m),
+            ],
         )?;
     }
     let text = format!(

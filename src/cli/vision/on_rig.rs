@@ -129,6 +129,7 @@ pub fn drag(ctx: &Ctx, launches: u32, input: LiveInput, save: bool) -> CmdResult
         "height_scale": d.fit.height_scale,
         "height_scale_sigma": d.fit.height_scale_sigma,
         "camera_distance_m": d.camera_distance_m,
+        "camera_distance_ci95_m": d.camera_distance_ci95_m,
         "launches": d.fit.launches_used,
         "points": d.fit.points_used,
         "residual_rms_m": d.fit.residual_rms_m,
@@ -140,7 +141,10 @@ pub fn drag(ctx: &Ctx, launches: u32, input: LiveInput, save: bool) -> CmdResult
             ctx,
             Step::Drag,
             &d.values(),
-            &[("ball.drag_coefficient", [lo, hi])],
+            &[
+                ("ball.drag_coefficient", [lo, hi]),
+                ("camera.distance_m", d.camera_distance_ci95_m),
+            ],
         )?;
     }
     let text = format!(
@@ -183,14 +187,20 @@ pub fn launch_point(ctx: &Ctx, frames: u64, input: LiveInput, save: bool) -> Cmd
         "frames": r.frames,
         "detected": r.detected,
         "camera_center_height_m": r.center_height_m,
+        "camera_center_height_ci95_m": r.center_height_ci95_m,
         "profile_center_height_m": r.profile_center_height_m,
     });
     if save {
+        let ci: Vec<(&'static str, [f64; 2])> = r
+            .center_height_ci95_m
+            .map(|ci| ("camera.center_height_m", ci))
+            .into_iter()
+            .collect();
         out["saved"] = super::save_profile_values(
             ctx,
             Step::LaunchPoint,
             &[("camera.center_height_m", r.center_height_m)],
-            &[],
+            &ci,
         )?;
     }
     let text = format!(
