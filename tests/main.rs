@@ -5,6 +5,7 @@
 mod support;
 
 mod bad_inputs;
+mod calibration;
 mod cli;
 mod contract;
 mod control;

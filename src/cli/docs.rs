@@ -71,6 +71,10 @@ pub const EXAMPLES: &[(&str, &str)] = &[
     ),
     ("calibrate report", "ballstriker calibrate report --out lab-book"),
     (
+        "calibrate coverage",
+        "ballstriker calibrate coverage --seeds 101-120 --only drag,friction-tilt",
+    ),
+    (
         "calibrate ruler",
         "ballstriker calibrate ruler --p1 320,80 --p2 320,400 --distance-m 1.0 --out ruler.toml",
     ),

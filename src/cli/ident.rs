@@ -329,9 +329,9 @@ fn friction(
                     pan.breakaway_v(),
                     p.pan.torque_per_volt_nm_per_v(),
                 ));
-                sweep.set_other_axis_friction_rel_sigma(
-                    ballstriker::ident::sweep::relative_sigma(&pan_fit),
-                );
+                sweep.set_other_axis_friction_rel_sigma(ballstriker::ident::sweep::relative_sigma(
+                    &pan_fit,
+                ));
                 let branch = |d: &DirectionFit| Branch {
                     coulomb_nm: d.coulomb_nm,
                     viscous_nm_s_per_rad: d.viscous_nm_s_per_rad,

@@ -281,7 +281,11 @@ pub fn fit_direction(
     // count each spin-up once, and the t quantile its spin-ups.
     let used: Vec<FrictionPoint> = fitted.iter().filter(|p| p.used).map(|p| p.point).collect();
     let (se_a, se_b, dof) = match cluster_robust_se(&used, a, b) {
-        Some((ca, cb, g)) => (se_a.max(ca), se_b.max(cb), (g as f64 - 1.0).min(n_used as f64 - 2.0)),
+        Some((ca, cb, g)) => (
+            se_a.max(ca),
+            se_b.max(cb),
+            (g as f64 - 1.0).min(n_used as f64 - 2.0),
+        ),
         None => (se_a, se_b, n_used as f64 - 2.0),
     };
     let t = t975(dof);

@@ -139,6 +139,8 @@ pub struct DragCalibration {
     pub fit: DragFit,
     pub drag_coefficient: f64,
     pub drag_coefficient_sigma: f64,
+    /// Its 95 % interval (see `strike::calibrate::DragEstimate`).
+    pub drag_coefficient_ci95: [f64; 2],
     /// Heights read s times too large: the camera is s times further (for
     /// the same lens) than the profile says, to first order.
     pub camera_distance_m: f64,
@@ -155,8 +157,7 @@ pub struct DragCalibration {
 impl DragCalibration {
     /// The 95 % confidence interval of the coefficient.
     pub fn ci95(&self) -> [f64; 2] {
-        let h = 1.96 * self.drag_coefficient_sigma;
-        [self.drag_coefficient - h, self.drag_coefficient + h]
+        self.drag_coefficient_ci95
     }
 
     /// The profile values it would save.
@@ -183,11 +184,12 @@ pub fn calibrate_drag(
         .collect();
     let fit = fit_drag(&model, &tracks, &FitOptions::default(), true)?;
     // The profile's coefficient and camera distance, as on any rig.
-    let est = crate::strike::calibrate::drag_estimate(p, fit);
+    let est = crate::strike::calibrate::drag_estimate(p, fit, &tracks);
     let truth = src.world.truth(p);
     Ok(DragCalibration {
         drag_coefficient: est.drag_coefficient,
         drag_coefficient_sigma: est.drag_coefficient_sigma,
+        drag_coefficient_ci95: est.drag_coefficient_ci95,
         camera_distance_m: est.camera_distance_m,
         camera_distance_ci95_m: est.camera_distance_ci95_m,
         profile_drag_coefficient: p.ball.drag_coefficient,

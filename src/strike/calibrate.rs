@@ -269,7 +269,12 @@ pub fn latency_from(p: &Profile, launches: &[ObservedLaunch]) -> Result<LatencyF
 pub struct DragEstimate {
     pub fit: DragFit,
     pub drag_coefficient: f64,
+    /// The coefficient's σ (the fit's, the launches' jackknife and the
+    /// model-mismatch floor; the lens's shift is in the interval only).
     pub drag_coefficient_sigma: f64,
+    /// Its 95 % interval: ±1.96 σ, spread by the shift the lens's
+    /// tolerated distortion makes in it.
+    pub drag_coefficient_ci95: [f64; 2],
     /// Heights read s times too large: the camera is s times further (for
     /// the same lens) than the profile says, to first order.
     pub camera_distance_m: f64,
@@ -279,8 +284,7 @@ pub struct DragEstimate {
 
 impl DragEstimate {
     pub fn ci95(&self) -> [f64; 2] {
-        let h = 1.96 * self.drag_coefficient_sigma;
-        [self.drag_coefficient - h, self.drag_coefficient + h]
+        self.drag_coefficient_ci95
     }
 
     /// The profile values it would save.
@@ -304,7 +308,7 @@ pub fn drag_from(p: &Profile, launches: &[ObservedLaunch]) -> Result<DragEstimat
         &FitOptions::default(),
         true,
     )?;
-    Ok(drag_estimate(p, fit))
+    Ok(drag_estimate(p, fit, &tracks))
 }
 
 /// The whole-flight fit's model leaves out what moves a real ball off a
@@ -312,40 +316,147 @@ pub fn drag_from(p: &Profile, launches: &[ObservedLaunch]) -> Result<DragEstimat
 /// the Reynolds number (published: ~10 % over a decade), each ball's own
 /// drag, its spin's lift, and a draught that drifts it towards or away
 /// from the camera (which reads as a height scale changing along the
-/// flight). Its residuals are correlated along each track, so the fit's
-/// own σ (which counts each point as independent) is a small part of the
-/// error. These floors are the relative errors that remain, as standard
-/// deviations, measured on the simulated rig's seeds 1–5 (whose worlds
-/// draw all of those effects): the coefficient's RMS relative error there
-/// was 5.1 % against the fit's own 0.6–1.4 %, and the camera distance's 0.42 %
-/// once its field of view's tolerance is taken out (docs/measurements.md,
-/// "Do the intervals cover the truth?").
-pub const DRAG_MODEL_MISMATCH_REL: f64 = 0.05;
-pub const DISTANCE_MODEL_MISMATCH_REL: f64 = 0.004;
+/// flight). What varies from launch to launch the launches' jackknife
+/// sees; what all the launches share (the draught, the drag curve) it
+/// cannot. These floors are that shared part, as relative standard
+/// deviations: on the simulated rig's seeds 1–5 (whose worlds draw all of
+/// those effects, 10 launches each) the RMS relative error less the RMS
+/// of the jackknife's σ (and, for the distance, the field of view's
+/// tolerance), in quadrature: the coefficient's RMS error 5.09 % against
+/// 2.65 % from the jackknife, the distance's 0.74 % against 0.70 %
+/// (docs/measurements.md, "Do the intervals cover the truth?").
+pub const DRAG_MODEL_MISMATCH_REL: f64 = 0.043;
+pub const DISTANCE_MODEL_MISMATCH_REL: f64 = 0.0023;
+/// The floors are estimated from 5 seeds: a 95 % interval that holds a
+/// standard deviation estimated from 5 values takes Student's t quantile
+/// at 4 degrees of freedom, not the normal's 1.96.
+const FLOOR_T975: f64 = 2.776;
 
 /// A drag fit as the profile's coefficient: k = ρ·C·A/(2m), so
 /// C = 2·m·k/(ρ·A) with the profile's ball. The coefficient's σ is the
-/// fit's with [`DRAG_MODEL_MISMATCH_REL`] in quadrature. The camera
+/// larger of the fit's and the launches' jackknife's, with
+/// [`DRAG_MODEL_MISMATCH_REL`] in quadrature (weighted by its t quantile
+/// over 1.96), and its interval is spread by the lens's shift. The camera
 /// distance follows from the height scale, which gravity measures for the
 /// distance and the field of view together: the distance alone carries the
 /// profile's field-of-view tolerance besides the scale's σ and
 /// [`DISTANCE_MODEL_MISMATCH_REL`].
-pub fn drag_estimate(p: &Profile, fit: DragFit) -> DragEstimate {
+pub fn drag_estimate(
+    p: &Profile,
+    fit: DragFit,
+    tracks: &[(Vec<TrackPoint>, Option<TimestampModel>)],
+) -> DragEstimate {
     let area = std::f64::consts::PI * (p.ball.diameter_m / 2.0).powi(2);
     let per_k = 2.0 * p.ball.mass_kg / (p.ball.air_density_kg_m3 * area);
     let cd = fit.k_per_m * per_k;
-    let cd_sigma = (fit.k_sigma_per_m * per_k).hypot(DRAG_MODEL_MISMATCH_REL * cd);
+    // Each launch's residuals are correlated along its track: the pooled
+    // fit's σ counts its points as independent, the launches' jackknife
+    // counts each launch once (the larger of the two is kept).
+    let (k_se, s_se) = jackknife_se(p, tracks).unwrap_or((0.0, 0.0));
+    let k_sigma = fit.k_sigma_per_m.max(k_se);
+    let s_sigma = fit.height_scale_sigma.max(s_se);
+    // σ with the floor in it, the floor weighted by its own quantile.
+    let floor_weight = FLOOR_T975 / 1.96;
+    let cd_sigma = (k_sigma * per_k).hypot(floor_weight * DRAG_MODEL_MISMATCH_REL * cd);
     let d = p.camera.distance_m / fit.height_scale;
     let tol = crate::vision::calib::resting::scale_tolerance(p);
-    let d_rel = (fit.height_scale_sigma / fit.height_scale.abs().max(f64::MIN_POSITIVE))
+    let d_rel = (s_sigma / fit.height_scale.abs().max(f64::MIN_POSITIVE))
         .hypot(tol.fov_rel_sigma)
-        .hypot(DISTANCE_MODEL_MISMATCH_REL);
+        .hypot(floor_weight * DISTANCE_MODEL_MISMATCH_REL);
     let dh = 1.96 * d_rel * d.abs();
+    // The lens: the world's barrel distortion, which the profile's pinhole
+    // leaves out, bends the heights far from the image's centre, and the
+    // fit reads the bend as drag and scale. Refitted with the heights
+    // undistorted at each end of the lens's tolerated k₁, the shifts
+    // (with 0 where the range holds no distortion) spread the interval.
+    let (mut cd_shift, mut d_shift) = ([0.0f64, 0.0f64], [0.0f64, 0.0f64]);
+    let [k_lo, k_hi] = tol.lens_k1_range;
+    if k_lo > 0.0 || k_hi < 0.0 {
+        cd_shift = [f64::INFINITY, f64::NEG_INFINITY];
+        d_shift = [f64::INFINITY, f64::NEG_INFINITY];
+    }
+    let model = BallModel::from_profile(p);
+    for k1 in [k_lo, k_hi] {
+        if k1 == 0.0 {
+            continue;
+        }
+        let undone = undistorted(p, tracks, k1);
+        if let Ok(f) = fit_drag(&model, &undone, &FitOptions::default(), true) {
+            let dc = f.k_per_m * per_k - cd;
+            let dd = p.camera.distance_m / f.height_scale - d;
+            cd_shift = [cd_shift[0].min(dc), cd_shift[1].max(dc)];
+            d_shift = [d_shift[0].min(dd), d_shift[1].max(dd)];
+        }
+    }
+    let finite = |v: [f64; 2]| if v[0] <= v[1] { v } else { [0.0, 0.0] };
+    let (cd_shift, d_shift) = (finite(cd_shift), finite(d_shift));
+    let ch = 1.96 * cd_sigma;
     DragEstimate {
         drag_coefficient: cd,
         drag_coefficient_sigma: cd_sigma,
+        drag_coefficient_ci95: [cd + cd_shift[0] - ch, cd + cd_shift[1] + ch],
         camera_distance_m: d,
-        camera_distance_ci95_m: [d - dh, d + dh],
+        camera_distance_ci95_m: [d + d_shift[0] - dh, d + d_shift[1] + dh],
         fit,
     }
+}
+
+/// The leave-one-launch-out jackknife's standard errors of the drag
+/// constant and the height scale, or `None` with fewer than 3 launches
+/// (or a refit failing).
+fn jackknife_se(
+    p: &Profile,
+    tracks: &[(Vec<TrackPoint>, Option<TimestampModel>)],
+) -> Option<(f64, f64)> {
+    let n = tracks.len();
+    if n < 3 {
+        return None;
+    }
+    let model = BallModel::from_profile(p);
+    let mut ks = Vec::with_capacity(n);
+    let mut ss = Vec::with_capacity(n);
+    for i in 0..n {
+        let rest: Vec<_> = tracks
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != i)
+            .map(|(_, t)| t.clone())
+            .collect();
+        let f = fit_drag(&model, &rest, &FitOptions::default(), true).ok()?;
+        ks.push(f.k_per_m);
+        ss.push(f.height_scale);
+    }
+    let se = |v: &[f64]| {
+        let m = v.iter().sum::<f64>() / n as f64;
+        ((n as f64 - 1.0) / n as f64 * v.iter().map(|x| (x - m).powi(2)).sum::<f64>()).sqrt()
+    };
+    let (k, s) = (se(&ks), se(&ss));
+    (k.is_finite() && s.is_finite()).then_some((k, s))
+}
+
+/// `tracks` with each height undistorted for a lens of radial distortion
+/// `k1` about the profile's image centre (`camera.center_height_m`, at
+/// `camera.distance_m`): a normalized offset y read as y(1 + k₁y²).
+fn undistorted(
+    p: &Profile,
+    tracks: &[(Vec<TrackPoint>, Option<TimestampModel>)],
+    k1: f64,
+) -> Vec<(Vec<TrackPoint>, Option<TimestampModel>)> {
+    let (c, d) = (p.camera.center_height_m, p.camera.distance_m);
+    tracks
+        .iter()
+        .map(|(points, clock)| {
+            let points = points
+                .iter()
+                .map(|q| {
+                    let y = (c - q.height_m) / d;
+                    TrackPoint {
+                        height_m: c - d * y / (1.0 + k1 * y * y),
+                        ..*q
+                    }
+                })
+                .collect();
+            (points, *clock)
+        })
+        .collect()
 }

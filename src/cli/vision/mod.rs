@@ -455,7 +455,7 @@ fn calibrate_drag(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
     let (cd, cd_sigma) = (cal.drag_coefficient, cal.drag_coefficient_sigma);
     let mut out = json!({
         "drag_coefficient": cd,
-        "drag_coefficient_ci95": [cd - 1.96 * cd_sigma, cd + 1.96 * cd_sigma],
+        "drag_coefficient_ci95": cal.ci95(),
         "drag_coefficient_sigma": cd_sigma,
         "k_per_m": fit.k_per_m,
         "height_scale": fit.height_scale,
@@ -484,8 +484,8 @@ fn calibrate_drag(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
     }
     let text = format!(
         "drag coefficient {cd:.4} (95 % CI {:.4}–{:.4}) and height scale {:.4} ± {:.4} (gravity as the ruler) from {} launches, {} points, residual {:.2} mm; profile says {:.4}; simulated world's truth {:.4}{}",
-        cd - 1.96 * cd_sigma,
-        cd + 1.96 * cd_sigma,
+        cal.ci95()[0],
+        cal.ci95()[1],
         fit.height_scale,
         fit.height_scale_sigma,
         fit.launches_used,

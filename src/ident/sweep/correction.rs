@@ -138,8 +138,18 @@ fn widen(fit: &mut DirectionFit, shifted: &DirectionFit) {
     };
     let dc = shifted.coulomb_nm - fit.coulomb_nm;
     let dv = shifted.viscous_nm_s_per_rad - fit.viscous_nm_s_per_rad;
-    grow(&mut fit.coulomb_ci95_nm, fit.coulomb_nm, &mut fit.coulomb_se_nm, dc);
-    grow(&mut fit.viscous_ci95, fit.viscous_nm_s_per_rad, &mut fit.viscous_se, dv);
+    grow(
+        &mut fit.coulomb_ci95_nm,
+        fit.coulomb_nm,
+        &mut fit.coulomb_se_nm,
+        dc,
+    );
+    grow(
+        &mut fit.viscous_ci95,
+        fit.viscous_nm_s_per_rad,
+        &mut fit.viscous_se,
+        dv,
+    );
 }
 
 /// An identification's relative standard error as one figure: the largest

@@ -37,8 +37,9 @@ pub struct ScaleTolerance {
     /// The scale's from `camera.horizontal_fov_deg`'s (its tangent's).
     pub fov_rel_sigma: f64,
     /// The lens's radial distortion k₁ the profile's calibration leaves
-    /// out: its root mean square about 0.
+    /// out: its root mean square about 0, and its range.
     pub lens_k1_rms: f64,
+    pub lens_k1_range: [f64; 2],
 }
 
 /// Where the profile does not say how well its camera's scale is known:
@@ -85,7 +86,11 @@ pub fn scale_tolerance(profile: &Profile) -> ScaleTolerance {
     // A uniform k₁ in lo..hi: its mean square about 0.
     let lens_k1_rms = ((lo * lo + lo * hi + hi * hi) / 3.0).sqrt();
     ScaleTolerance {
-        distance_rel_sigma: rel("camera.distance_m", profile.camera.distance_m, DEFAULT_SCALE_TOLERANCE.0),
+        distance_rel_sigma: rel(
+            "camera.distance_m",
+            profile.camera.distance_m,
+            DEFAULT_SCALE_TOLERANCE.0,
+        ),
         fov_rel_sigma: tan_gain
             * rel(
                 "camera.horizontal_fov_deg",
@@ -93,6 +98,7 @@ pub fn scale_tolerance(profile: &Profile) -> ScaleTolerance {
                 DEFAULT_SCALE_TOLERANCE.1,
             ),
         lens_k1_rms,
+        lens_k1_range: [lo.min(hi), lo.max(hi)],
     }
 }
 

@@ -195,6 +195,7 @@ fn drag_result() -> LaunchCalibration {
         },
         drag_coefficient: 0.4727,
         drag_coefficient_sigma: 0.0018,
+        drag_coefficient_ci95: [0.4692, 0.4762],
         camera_distance_m: 1.4888,
         camera_distance_ci95_m: [1.4885, 1.4891],
         profile_drag_coefficient: 0.45,

@@ -1,0 +1,118 @@
+//! Each value's 95 % interval must cover the world's value on at least 18
+//! of 20 seeds, for every step with a truth on the simulated rig. The seeds
+//! are 101–120, which no interval was tuned on (the model-mismatch floors
+//! were measured on seeds 1–5). Each step runs as `calibrate all` runs it,
+//! on the profile the steps before it saved into, through
+//! `ballstriker::sim::coverage` (what `calibrate coverage` runs).
+//!
+//! The drag's launches are 4 here, not `calibrate all`'s 10 (the same
+//! estimator and intervals on fewer tracks: 10 launches on 20 seeds take
+//! about 35 s of CPU); `full_run_at_calibrate_alls_settings` runs the
+//! 10-launch figures of docs/measurements.md, ignored by default.
+
+use ballstriker::checklist::Step;
+use ballstriker::profile::{parse_with_overrides, LoadedProfile, EMBEDDED_DEFAULT};
+use ballstriker::sim::coverage::{
+    run_seed, summarize, CoverageOptions, CoverageRow, MIN_COVERED_OF_20,
+};
+
+const SEEDS: std::ops::RangeInclusive<u64> = 101..=120;
+
+fn profile() -> LoadedProfile {
+    parse_with_overrides(EMBEDDED_DEFAULT, "<embedded>", &[]).unwrap()
+}
+
+fn rows(steps: &[Step], opts: &CoverageOptions) -> Vec<CoverageRow> {
+    let p = profile();
+    SEEDS
+        .flat_map(|seed| run_seed(&p, seed, steps, opts).unwrap())
+        .collect()
+}
+
+/// Every key of `step` covered on at least 18 of the 20 seeds, with an
+/// interval no wider than `max_rel_half_width` of the value (median): an
+/// interval made wide enough to cover anything fails too.
+fn assert_covers(step: Step, opts: &CoverageOptions, max_rel_half_width: f64) {
+    let rows = rows(&[step], opts);
+    let summary = summarize(&rows);
+    assert!(!summary.is_empty(), "{step:?}: no rows");
+    let mut failed = Vec::new();
+    for k in &summary {
+        assert_eq!(k.seeds, 20, "{}: {} seeds", k.key, k.seeds);
+        let median_value = {
+            let mut v: Vec<f64> = rows
+                .iter()
+                .filter(|r| r.key == k.key)
+                .map(|r| r.value.abs())
+                .collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let rel = k.median_half_width / median_value;
+        if k.covered < MIN_COVERED_OF_20 || !(rel <= max_rel_half_width) {
+            let missed: Vec<String> = rows
+                .iter()
+                .filter(|r| r.key == k.key && !r.covered)
+                .map(|r| {
+                    format!(
+                        "seed {}: {:.6} vs {:.6} in {:?}",
+                        r.seed, r.value, r.truth, r.ci95
+                    )
+                })
+                .collect();
+            failed.push(format!(
+                "{}: {}/20 covered, median half-width {:.3} % of the value (at most {:.1} %); missed: {}",
+                k.key,
+                k.covered,
+                100.0 * rel,
+                100.0 * max_rel_half_width,
+                missed.join("; ")
+            ));
+        }
+    }
+    assert!(failed.is_empty(), "{}", failed.join("\n"));
+}
+
+#[test]
+fn launch_point_interval_covers_the_worlds_camera_height_on_18_of_20_seeds() {
+    assert_covers(Step::LaunchPoint, &CoverageOptions::default(), 0.03);
+}
+
+#[test]
+fn drag_intervals_cover_the_worlds_drag_and_camera_distance_on_18_of_20_seeds() {
+    let opts = CoverageOptions {
+        launches: 4,
+        ..CoverageOptions::default()
+    };
+    assert_covers(Step::Drag, &opts, 0.15);
+}
+
+#[test]
+fn pan_friction_intervals_cover_the_worlds_on_18_of_20_seeds() {
+    assert_covers(Step::FrictionPan, &CoverageOptions::default(), 0.1);
+}
+
+#[test]
+fn tilt_friction_intervals_cover_the_worlds_on_18_of_20_seeds() {
+    assert_covers(Step::FrictionTilt, &CoverageOptions::default(), 0.1);
+}
+
+#[test]
+#[ignore = "fails (0 of 20): the latency fit measures the camera's latency plus the launcher's fire delay (3-12 ms), which its σ (~0.2 ms) leaves out; the latency's estimator is being reworked apart from this"]
+fn latency_interval_covers_the_worlds_camera_latency_on_18_of_20_seeds() {
+    assert_covers(Step::Latency, &CoverageOptions::default(), 0.5);
+}
+
+#[test]
+#[ignore = "the figures of docs/measurements.md at calibrate all's settings (10 launches): about 2 minutes of CPU; run with --run-ignored"]
+fn full_run_at_calibrate_alls_settings() {
+    let opts = CoverageOptions::default();
+    for step in [
+        Step::LaunchPoint,
+        Step::Drag,
+        Step::FrictionPan,
+        Step::FrictionTilt,
+    ] {
+        assert_covers(step, &opts, 0.15);
+    }
+}

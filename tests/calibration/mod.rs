@@ -1,0 +1,2 @@
+//! The calibrations against the simulated world's truth.
+mod coverage;
