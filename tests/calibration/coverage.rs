@@ -49,7 +49,8 @@ fn assert_covers(step: Step, opts: &CoverageOptions, max_rel_half_width: f64) {
             v[v.len() / 2]
         };
         let rel = k.median_half_width / median_value;
-        if k.covered < MIN_COVERED_OF_20 || !(rel <= max_rel_half_width) {
+        let too_wide = rel.is_nan() || rel > max_rel_half_width;
+        if k.covered < MIN_COVERED_OF_20 || too_wide {
             let missed: Vec<String> = rows
                 .iter()
                 .filter(|r| r.key == k.key && !r.covered)
