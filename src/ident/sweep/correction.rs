@@ -21,6 +21,15 @@ impl Sweep {
             widen(&mut fit.positive, &shifted.positive);
             widen(&mut fit.negative, &shifted.negative);
         }
+        // A staircase sweep (the pan's) compensates each point's inertial
+        // torque with the profile's inertia, uncorrected: its tolerance
+        // moves every point that had not settled the same way.
+        let si = self.inertia_rel_sigma;
+        if !self.cfg.energy_balance && si > 0.0 {
+            let shifted = self.fit_with_inertia_error(si, drop_flagged)?;
+            widen(&mut fit.positive, &shifted.positive);
+            widen(&mut fit.negative, &shifted.negative);
+        }
         Ok(fit)
     }
 
@@ -102,6 +111,58 @@ impl Sweep {
         ];
         fit_both(&pts, b, drop_flagged)
     }
+}
+
+impl Sweep {
+    /// The fit with each point's inertial compensation `1 + relative_error`
+    /// times the profile's (the inertia that far off).
+    fn fit_with_inertia_error(
+        &self,
+        relative_error: f64,
+        drop_flagged: bool,
+    ) -> Result<FrictionFit, FitError> {
+        let pts: Vec<(FrictionPoint, Vec<Flag>)> = self
+            .points
+            .iter()
+            .map(|p| {
+                let mut q = p.point;
+                q.torque_nm -= relative_error * p.inertial_nm;
+                (q, p.flags.clone())
+            })
+            .collect();
+        let b = [
+            self.breakaway_v[0].unwrap_or(0.0),
+            self.breakaway_v[1].unwrap_or(0.0),
+        ];
+        fit_both(&pts, b, drop_flagged)
+    }
+}
+
+/// Where the profile does not say how well its mass properties are known:
+/// CAD estimates, ~5 % (uniform).
+const DEFAULT_MASS_PROPERTIES_REL: f64 = 0.05;
+
+/// The relative standard deviation of the profile's mass properties: the
+/// largest declared in its `[uncertainty]` for a link's mass or inertia or
+/// a motor's inertia (uniform spreads), or the default.
+pub(super) fn mass_properties_rel_sigma(p: &crate::profile::Profile) -> f64 {
+    let is_mass = |k: &str| {
+        (k.starts_with("link_") && (k.ends_with("_kg_m2") || k.ends_with("mass_kg")))
+            || k.ends_with("motor_inertia_kg_m2")
+    };
+    let rel = p
+        .uncertainty
+        .iter()
+        .filter(|(k, _)| is_mass(k))
+        .filter_map(|(_, spec)| spec.relative)
+        .map(f64::abs)
+        .fold(f64::NAN, f64::max);
+    let rel = if rel.is_finite() {
+        rel
+    } else {
+        DEFAULT_MASS_PROPERTIES_REL
+    };
+    rel / 3f64.sqrt()
 }
 
 /// An axis's friction from its identification (Coulomb and viscous per

@@ -185,6 +185,9 @@ pub struct Sweep {
     other_friction: JointFriction,
     /// The relative standard error of `other_friction` (0: taken as exact).
     other_friction_rel_sigma: f64,
+    /// The relative standard deviation of the profile's mass properties
+    /// (its `[uncertainty]`), which the inertial compensation rests on.
+    inertia_rel_sigma: f64,
     /// Set once a sample shows the rig armed: from then on a sample showing it
     /// disarmed or tripped aborts the sweep.
     seen_armed: bool,
@@ -242,6 +245,7 @@ impl Sweep {
             breakaway_v: [None, None],
             other_friction: model.friction[1 - axis],
             other_friction_rel_sigma: 0.0,
+            inertia_rel_sigma: correction::mass_properties_rel_sigma(p),
             seen_armed: false,
             model,
         })
