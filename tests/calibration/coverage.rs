@@ -7,7 +7,7 @@
 //!
 //! The drag's launches are 4 here, not `calibrate all`'s 10 (the same
 //! estimator and intervals on fewer tracks: 10 launches on 20 seeds take
-//! about 35 s of CPU); `full_run_at_calibrate_alls_settings` runs the
+//! about 30 s of CPU); `full_run_at_calibrate_alls_settings` runs the
 //! 10-launch figures of docs/measurements.md, ignored by default.
 
 use ballstriker::checklist::Step;
