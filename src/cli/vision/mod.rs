@@ -70,6 +70,23 @@ pub enum CalibrateCmd {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
     },
+    /// Do the intervals cover the truth? On the simulated rig, each step
+    /// with a truth (launch point, drag, latency, pan and tilt friction) run
+    /// as `calibrate all` runs it, on each seed's world, and each value's
+    /// 95 % interval set beside the world's value: covered seeds per key.
+    /// Saves nothing.
+    Coverage {
+        /// Seeds: A-B (inclusive) or A,B,C.
+        #[arg(long, default_value = "101-120", value_name = "A-B|A,B,...")]
+        seeds: String,
+        /// Only these steps, comma-separated (the steps they rest on still
+        /// run first, unreported).
+        #[arg(long, value_name = "STEP,...")]
+        only: Option<String>,
+        /// Launches of the drag and latency steps.
+        #[arg(long, default_value_t = 10, allow_negative_numbers = true, value_parser = crate::cli::parse_u32)]
+        launches: u32,
+    },
     /// Two-point ruler: p1 is the launch point, p2 straight above it at D metres.
     Ruler {
         #[arg(long, allow_hyphen_values = true)]
@@ -424,14 +441,20 @@ fn calibrate_launch_point(ctx: &Ctx, frames: u64, save: bool) -> CmdResult {
         "frames": frames,
         "detected": r.detected,
         "camera_center_height_m": center_height_m,
+        "camera_center_height_ci95_m": r.center_height_ci95_m,
         "profile_center_height_m": p.camera.center_height_m,
     });
     if save {
+        let ci: Vec<(&'static str, [f64; 2])> = r
+            .center_height_ci95_m
+            .map(|ci| ("camera.center_height_m", ci))
+            .into_iter()
+            .collect();
         out["saved"] = save_profile_values(
             ctx,
             Step::LaunchPoint,
             &[("camera.center_height_m", center_height_m)],
-            &[],
+            &ci,
         )?;
     }
     let text = format!(
@@ -453,7 +476,7 @@ fn calibrate_drag(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
     let (cd, cd_sigma) = (cal.drag_coefficient, cal.drag_coefficient_sigma);
     let mut out = json!({
         "drag_coefficient": cd,
-        "drag_coefficient_ci95": [cd - 1.96 * cd_sigma, cd + 1.96 * cd_sigma],
+        "drag_coefficient_ci95": cal.ci95(),
         "drag_coefficient_sigma": cd_sigma,
         "k_per_m": fit.k_per_m,
         "height_scale": fit.height_scale,
@@ -468,18 +491,22 @@ fn calibrate_drag(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
     out["truth_note"] = json!("the world's drag per unit mass, as a coefficient at the profile's ball mass (what a track fit recovers); the world ball's own coefficient is world_drag_coefficient");
     out["world_drag_coefficient"] = json!(cal.world_drag_coefficient);
     out["camera_distance_m"] = json!(cal.camera_distance_m);
+    out["camera_distance_ci95_m"] = json!(cal.camera_distance_ci95_m);
     if save {
         out["saved"] = save_profile_values(
             ctx,
             Step::Drag,
             &cal.values(),
-            &[("ball.drag_coefficient", cal.ci95())],
+            &[
+                ("ball.drag_coefficient", cal.ci95()),
+                ("camera.distance_m", cal.camera_distance_ci95_m),
+            ],
         )?;
     }
     let text = format!(
         "drag coefficient {cd:.4} (95 % CI {:.4}–{:.4}) and height scale {:.4} ± {:.4} (gravity as the ruler) from {} launches, {} points, residual {:.2} mm; profile says {:.4}; simulated world's truth {:.4}{}",
-        cd - 1.96 * cd_sigma,
-        cd + 1.96 * cd_sigma,
+        cal.ci95()[0],
+        cal.ci95()[1],
         fit.height_scale,
         fit.height_scale_sigma,
         fit.launches_used,
@@ -551,6 +578,11 @@ pub fn calibrate(ctx: &Ctx, c: &CalibrateCmd) -> CmdResult {
     match c {
         CalibrateCmd::Status => calibrate_status(ctx),
         CalibrateCmd::Report { out } => super::checklist::report(ctx, out),
+        CalibrateCmd::Coverage {
+            seeds,
+            only,
+            launches,
+        } => super::checklist::coverage(ctx, seeds, only.as_deref(), *launches),
         CalibrateCmd::All {
             from,
             only,
