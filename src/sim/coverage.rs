@@ -47,8 +47,10 @@ pub enum CoverageError {
 /// How each step runs: `calibrate all`'s settings by default.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CoverageOptions {
-    /// Launches of the drag and latency steps.
+    /// Launches of the drag step.
     pub launches: u32,
+    /// Paddle sweeps of the latency step.
+    pub sweeps: u32,
     /// Frames of the launch point.
     pub frames: u64,
     /// The sweeps' voltages (magnitudes), when not the axis's own.
@@ -60,6 +62,7 @@ impl Default for CoverageOptions {
     fn default() -> Self {
         Self {
             launches: 10,
+            sweeps: 5,
             frames: 30,
             pan_voltages_v: None,
             tilt_voltages_v: None,
@@ -364,7 +367,7 @@ pub fn run_seed(
         cur = saved(&cur, &[("camera.center_height_m", r.center_height_m)])
             .map_err(|x| e(x.to_string()))?;
     }
-    if wants(Step::Drag) || wants(Step::Latency) {
+    if wants(Step::Drag) {
         let e = step_err(seed, Step::Drag);
         let world = world_of(&cur, seed).map_err(|x| e(x.to_string()))?;
         let src = LaunchSource {
@@ -395,22 +398,49 @@ pub fn run_seed(
         cur = saved(&cur, &d.values()).map_err(|x| e(x.to_string()))?;
     }
     if wants(Step::Latency) {
+        // By the paddle, as `calibrate latency` runs it: a marker on the
+        // face, swung through the world camera's view.
+        use crate::strike::latency_marker::{
+            latency_from_marker, observe_marker_sweeps, SweepShape,
+        };
         let e = step_err(seed, Step::Latency);
         let world = world_of(&cur, seed).map_err(|x| e(x.to_string()))?;
-        let src = LaunchSource {
-            world,
+        let p = &cur.profile;
+        let mut rig = crate::sim::rig::SimRig::with_world(
+            p,
+            &world,
+            crate::sim::rig::SimOptions {
+                paddle_marker: true,
+                ..crate::sim::rig::SimOptions::simulated(seed)
+            },
+        )
+        .map_err(|x| e(x.to_string()))?;
+        let mut cam = crate::sim::strike_camera::SimStrikeCamera::new(
+            p,
+            world.clone(),
+            true,
             seed,
-            launches: opts.launches,
-        };
-        let l = launch_calib::calibrate_latency(&cur.profile, &src, &mut crate::vision::never_stop)
-            .map_err(|x: LaunchCalibError| e(x.to_string()))?;
+            rig.flights(),
+        )
+        .map_err(|x| e(x.to_string()))?;
+        let sweeps = observe_marker_sweeps(
+            p,
+            &mut rig,
+            &mut cam,
+            opts.sweeps,
+            SweepShape::default(),
+            &mut |_, _| {},
+            &|| false,
+        )
+        .map_err(|x| e(x.to_string()))?;
+        let l = latency_from_marker(p, &sweeps).map_err(|x| e(x.to_string()))?;
         rows.push(CoverageRow::new(
             seed,
             Step::Latency,
             "camera.latency_s",
-            l.fit.latency_s,
-            Some(l.ci95()),
-            l.truth_latency_s,
+            l.latency_s,
+            Some(l.ci95_s),
+            world.truth(p).camera_latency_s,
         ));
     }
     if wants(Step::FrictionPan) || wants(Step::FrictionTilt) {

@@ -98,10 +98,11 @@ fn tilt_friction_intervals_cover_the_worlds_on_18_of_20_seeds() {
     assert_covers(Step::FrictionTilt, &CoverageOptions::default(), 0.1);
 }
 
+/// By the paddle (the launch method would cover 0 of 20: it reads the
+/// launcher's delay after firing as latency too).
 #[test]
-#[ignore = "fails (0 of 20): the latency fit measures the camera's latency plus the launcher's fire delay (3-12 ms), which its σ (~0.2 ms) leaves out; the latency's estimator is being reworked apart from this"]
 fn latency_interval_covers_the_worlds_camera_latency_on_18_of_20_seeds() {
-    assert_covers(Step::Latency, &CoverageOptions::default(), 0.5);
+    assert_covers(Step::Latency, &CoverageOptions::default(), 0.05);
 }
 
 #[test]
@@ -111,6 +112,7 @@ fn full_run_at_calibrate_alls_settings() {
     for step in [
         Step::LaunchPoint,
         Step::Drag,
+        Step::Latency,
         Step::FrictionPan,
         Step::FrictionTilt,
     ] {

@@ -1,7 +1,6 @@
 //! Detection, calibration, tracking, sources, the saver and the worker.
 mod calib;
 mod cli;
-mod latency;
 mod saver;
 mod sim;
 mod sources;
