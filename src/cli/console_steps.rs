@@ -17,14 +17,14 @@ use ballstriker::profile::Profile;
 use ballstriker::rig::{AxisId, Command, Rig, Telemetry};
 use ballstriker::sim::flight::SharedFlightLog;
 use ballstriker::sim::world::World;
-use ballstriker::strike::calibrate::{drag_from, latency_from, observe_launches};
+use ballstriker::strike::calibrate::{drag_from, observe_launches};
 use ballstriker::strike::camera::StrikeCamera;
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use ballstriker::tui::feeds::steps::{Place, StepResult, StepRunner};
 use std::path::Path;
 use std::sync::Arc;
 
-/// The launches the drag and latency steps use (as `calibrate all`).
+/// The launches the drag step uses (as `calibrate all`).
 const LAUNCHES: u32 = 10;
 
 /// What the console's rig has to run the steps with.
@@ -37,6 +37,9 @@ pub struct ConsoleRig {
     pub sim: Option<(Arc<World>, SharedFlightLog, u64)>,
     /// The live camera of a rig that is not simulated.
     pub live: Option<LiveInput>,
+    /// On the simulated rig, the technician's hand on the paddle's marker
+    /// (`SimRig::paddle_marker`): the latency step fixes one for its sweeps.
+    pub marker: Option<Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl ConsoleRig {
@@ -79,7 +82,8 @@ impl ConsoleRig {
         stop: &dyn Fn() -> bool,
     ) -> anyhow::Result<StepResult> {
         match (step, rig) {
-            (Step::Drag | Step::Latency, Some(rig)) => self.launches(step, p, rig, progress, stop),
+            (Step::Latency, Some(rig)) => self.paddle_latency(p, rig, progress, stop),
+            (Step::Drag, Some(rig)) => self.launches(p, rig, progress, stop),
             (Step::FrictionPan, Some(rig)) => friction(AxisId::Pan, p, rig, progress, stop),
             (Step::FrictionTilt, Some(rig)) => friction(AxisId::Tilt, p, rig, progress, stop),
             (Step::ControllerCheck, Some(rig)) => controller_check(p, rig, progress, stop),
@@ -139,16 +143,62 @@ impl ConsoleRig {
         Ok(r)
     }
 
-    /// Launches on the console's rig, tracked through its camera.
-    fn launches(
+    /// The camera's latency by the paddle on the console's rig, as
+    /// `calibrate latency`: a marker on the face (fixed here on the
+    /// simulated rig, and taken off after; on a real one the technician's)
+    /// swung through the camera's view, against the encoders.
+    fn paddle_latency(
         &self,
-        step: Step,
         p: &Profile,
         rig: &mut dyn Rig,
         progress: &mut dyn FnMut(f64),
         stop: &dyn Fn() -> bool,
     ) -> anyhow::Result<StepResult> {
-        let mut cam: Box<dyn StrikeCamera> = match (&self.sim, &self.live) {
+        use ballstriker::strike::latency_marker::{
+            latency_from_marker, observe_marker_sweeps, SweepShape,
+        };
+        use std::sync::atomic::Ordering;
+        const SWEEPS: u32 = 5;
+        let mut cam = self.camera(p, rig)?;
+        /// Takes the simulated marker off however the step ends.
+        struct Off<'a>(Option<&'a std::sync::atomic::AtomicBool>);
+        impl Drop for Off<'_> {
+            fn drop(&mut self) {
+                if let Some(m) = self.0 {
+                    m.store(false, Ordering::Relaxed);
+                }
+            }
+        }
+        let marker = self.marker.as_deref().filter(|_| self.sim.is_some());
+        if let Some(m) = marker {
+            m.store(true, Ordering::Relaxed);
+        }
+        let _off = Off(marker);
+        let mut each = |done: u32, of: u32| progress(f64::from(done) / f64::from(of));
+        let sweeps = observe_marker_sweeps(
+            p,
+            rig,
+            cam.as_mut(),
+            SWEEPS,
+            SweepShape::default(),
+            &mut each,
+            stop,
+        )?;
+        let fit = latency_from_marker(p, &sweeps)?;
+        Ok(StepResult::new(format!(
+            "camera latency {:.2} ms (95 % {:.2} to {:.2}) from {} paddle sweeps through the view",
+            fit.latency_s * 1e3,
+            fit.ci95_s[0] * 1e3,
+            fit.ci95_s[1] * 1e3,
+            fit.sweeps_used
+        ))
+        .value("camera.latency_s", fit.latency_s)
+        .ci("camera.latency_s", fit.ci95_s))
+    }
+
+    /// The console's camera for a step on its rig.
+    fn camera(&self, p: &Profile, rig: &mut dyn Rig) -> anyhow::Result<Box<dyn StrikeCamera>> {
+        Ok(match (&self.sim, &self.live) {
             (Some((world, flights, seed)), _) => {
                 Box::new(ballstriker::sim::strike_camera::SimStrikeCamera::new(
                     p,
@@ -165,34 +215,33 @@ impl ConsoleRig {
                 None,
             )?),
             (None, None) => anyhow::bail!("no camera on this rig"),
-        };
+        })
+    }
+
+    /// Launches on the console's rig, tracked through its camera.
+    fn launches(
+        &self,
+        p: &Profile,
+        rig: &mut dyn Rig,
+        progress: &mut dyn FnMut(f64),
+        stop: &dyn Fn() -> bool,
+    ) -> anyhow::Result<StepResult> {
+        let mut cam = self.camera(p, rig)?;
         let mut each = |done: u32, of: u32| progress(f64::from(done) / f64::from(of));
         let obs = observe_launches(p, rig, cam.as_mut(), LAUNCHES, &mut each, stop)?;
         let used = obs.iter().filter(|o| o.points.len() >= 5).count();
-        if step == Step::Latency {
-            let fit = latency_from(p, &obs)?;
-            let h = 1.96 * fit.latency_sigma_s;
-            Ok(StepResult::new(format!(
-                "camera latency {:.2} ± {:.2} ms from {used} of {LAUNCHES} launches (the launcher's delay after firing reads as latency too: `calibrate latency` measures it by the paddle)",
-                fit.latency_s * 1e3,
-                fit.latency_sigma_s * 1e3
-            ))
-            .value("camera.latency_s", fit.latency_s)
-            .ci("camera.latency_s", [fit.latency_s - h, fit.latency_s + h]))
-        } else {
-            let d = drag_from(p, &obs)?;
-            let s = d.fit.height_scale;
-            let mut r = StepResult::new(format!(
-                "drag coefficient {:.4} and height scale {s:.4} from {used} of {LAUNCHES} launches",
-                d.drag_coefficient
-            ));
-            for (k, v) in d.values() {
-                r = r.value(k, v);
-            }
-            r = r.ci("ball.drag_coefficient", d.ci95());
-            r = r.ci("camera.distance_m", d.camera_distance_ci95_m);
-            Ok(r)
+        let d = drag_from(p, &obs)?;
+        let s = d.fit.height_scale;
+        let mut r = StepResult::new(format!(
+            "drag coefficient {:.4} and height scale {s:.4} from {used} of {LAUNCHES} launches",
+            d.drag_coefficient
+        ));
+        for (k, v) in d.values() {
+            r = r.value(k, v);
         }
+        r = r.ci("ball.drag_coefficient", d.ci95());
+        r = r.ci("camera.distance_m", d.camera_distance_ci95_m);
+        Ok(r)
     }
 }
 
@@ -413,6 +462,7 @@ mod tests {
             profile_arg: "rpi-2006".into(),
             sim: sim.then(|| (world, rig.flights(), 4)),
             live,
+            marker: sim.then(|| rig.paddle_marker()),
         };
         (c, rig)
     }
@@ -444,6 +494,46 @@ mod tests {
         let (folder, _) = console_rig(false, Some(LiveInput::Folder("/nowhere".into())));
         assert_eq!(folder.place(Step::Latency), Place::Rig);
         assert_eq!(folder.place(Step::LaunchPoint), Place::Host);
+    }
+
+    /// The latency step on the console's simulated rig fixes the paddle's
+    /// marker for its sweeps, finds the world's latency (not the launch
+    /// method's sum with the launcher's delay), and takes the marker off.
+    #[test]
+    fn the_latency_step_sweeps_the_paddle_with_a_marker_and_takes_it_off() {
+        let (c, mut rig) = console_rig(true, None);
+        let loaded =
+            ballstriker::profile::parse(ballstriker::profile::EMBEDDED_DEFAULT, "t").unwrap();
+        let p = loaded.profile.clone();
+        let truth = World::perturbed(&loaded, 4).unwrap().truth(&p);
+        let mut seen = Vec::new();
+        let r = c
+            .run(
+                Step::Latency,
+                &p,
+                Some(&mut rig),
+                &mut |f| seen.push(f),
+                &|| false,
+            )
+            .unwrap();
+        assert_eq!(seen.len(), 5, "{seen:?}");
+        let l = r
+            .values
+            .iter()
+            .find(|(k, _)| k == "camera.latency_s")
+            .unwrap()
+            .1;
+        assert!(
+            (l - truth.camera_latency_s).abs() < 1e-3 && truth.launcher_fire_delay_s > 2e-3,
+            "{l} against the world's {} (fire delay {})",
+            truth.camera_latency_s,
+            truth.launcher_fire_delay_s
+        );
+        assert!(
+            !rig.paddle_marker()
+                .load(std::sync::atomic::Ordering::Relaxed),
+            "the marker was left on"
+        );
     }
 
     /// The controller check on a simulated rig (simulated time): both axes

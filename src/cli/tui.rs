@@ -167,6 +167,7 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
     // The console runs the simulated rig at wall-clock pace, or the serial one.
     let world = ctx.world()?;
     let mut sim_wiring = None;
+    let mut sim_marker = None;
     let rig: Box<dyn Rig> = match &serial {
         Some(spec) => Box::new(super::open_serial(spec, p)?),
         None => {
@@ -175,6 +176,7 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
             // The world's side of the simulated rig: the ball its cameras
             // draw, and its truth for the technician who measures landings.
             sim_wiring = Some((sim.flights(), sim.truth_events()));
+            sim_marker = Some(sim.paddle_marker());
             Box::new(sim)
         }
     };
@@ -290,6 +292,7 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
                 .as_ref()
                 .map(|(flights, _)| (world.clone(), flights.clone(), ctx.seed())),
             live: step_camera,
+            marker: sim_marker,
         },
     ));
     let export_dir = a
