@@ -21,11 +21,15 @@ use ballstriker::strike::calibrate::{drag_from, latency_from, observe_launches};
 use ballstriker::strike::camera::StrikeCamera;
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use ballstriker::tui::feeds::steps::{Place, StepResult, StepRunner};
+use serde_json::json;
 use std::path::Path;
 use std::sync::Arc;
 
 /// The launches the drag and latency steps use (as `calibrate all`).
 const LAUNCHES: u32 = 10;
+/// The run folders' telemetry: one sample in ten (as `ident friction` and
+/// `step`).
+const TELEMETRY_DECIMATION: u64 = crate::cli::servo::stream::TELEMETRY_DECIMATION;
 
 /// What the console's rig has to run the steps with.
 #[derive(Clone)]
@@ -37,6 +41,10 @@ pub struct ConsoleRig {
     pub sim: Option<(Arc<World>, SharedFlightLog, u64)>,
     /// The live camera of a rig that is not simulated.
     pub live: Option<LiveInput>,
+    /// Where the steps that drive the rig write their run folders (the
+    /// console's session folder), as `ident friction` and `step` write
+    /// theirs into the logs folder.
+    pub runs_dir: std::path::PathBuf,
 }
 
 impl ConsoleRig {
@@ -46,6 +54,21 @@ impl ConsoleRig {
             self.global.clone(),
             loaded,
             vec!["ballstriker".into(), "tui".into()],
+        ))
+    }
+
+    /// The context a step's run folder is written with: its manifest's
+    /// command line names the console and the step.
+    fn ctx_for(&self, step: Step) -> anyhow::Result<Ctx> {
+        let loaded = ballstriker::profile::load(&self.profile_arg, &self.global.set)?;
+        Ok(Ctx::new(
+            self.global.clone(),
+            loaded,
+            vec![
+                "ballstriker".into(),
+                "tui".into(),
+                format!("(Calibrate: {})", step.name()),
+            ],
         ))
     }
 
@@ -80,9 +103,18 @@ impl ConsoleRig {
     ) -> anyhow::Result<StepResult> {
         match (step, rig) {
             (Step::Drag | Step::Latency, Some(rig)) => self.launches(step, p, rig, progress, stop),
-            (Step::FrictionPan, Some(rig)) => friction(AxisId::Pan, p, rig, progress, stop),
-            (Step::FrictionTilt, Some(rig)) => friction(AxisId::Tilt, p, rig, progress, stop),
-            (Step::ControllerCheck, Some(rig)) => controller_check(p, rig, progress, stop),
+            (Step::FrictionPan, Some(rig)) => {
+                let ctx = self.ctx_for(step)?;
+                friction(&ctx, &self.runs_dir, AxisId::Pan, p, rig, progress, stop)
+            }
+            (Step::FrictionTilt, Some(rig)) => {
+                let ctx = self.ctx_for(step)?;
+                friction(&ctx, &self.runs_dir, AxisId::Tilt, p, rig, progress, stop)
+            }
+            (Step::ControllerCheck, Some(rig)) => {
+                let ctx = self.ctx_for(step)?;
+                controller_check(&ctx, &self.runs_dir, p, rig, progress, stop)
+            }
             (Step::LaunchPoint, None) => self.launch_point(),
             (Step::HostCheck | Step::Background | Step::CameraScale, None) => {
                 let ctx = self.ctx()?;
@@ -193,17 +225,47 @@ impl ConsoleRig {
     }
 }
 
-/// A friction sweep of `axis` on the console's rig.
+/// A friction sweep of `axis` on the console's rig, recorded as `ident
+/// friction` records it: a `sweep` run folder in `runs_dir` (its points in
+/// `data.csv`, the servo loop's samples in `telemetry.csv`, the fit as the
+/// manifest's result), whose folder the step's record keeps for the report.
 fn friction(
+    ctx: &Ctx,
+    runs_dir: &Path,
     axis: AxisId,
     p: &Profile,
     rig: &mut dyn Rig,
     progress: &mut dyn FnMut(f64),
     stop: &dyn Fn() -> bool,
 ) -> anyhow::Result<StepResult> {
+    use crate::cli::report::{Breakaway, DirectionReport, FrictionReport};
+    use ballstriker::export::runlog::RunStatus;
+    use ballstriker::export::telemetry::{TelemetryLog, TELEMETRY_FILE};
+    use ballstriker::ident::record;
     use ballstriker::ident::save::FrictionUpdate;
     use ballstriker::ident::sweep::{run_sweep, Sweep, SweepConfig};
-    let mut sweep = Sweep::new(SweepConfig::for_axis(axis, p), p)?;
+    let cfg = SweepConfig::for_axis(axis, p);
+    let mut sweep = Sweep::new(cfg.clone(), p)?;
+    let servo_rate_hz = 1.0 / p.servo.period_s;
+    let mut extra = json!({
+        "axis": axis.name(),
+        "voltages_v": cfg.voltages_v,
+        "realtime": rig.is_realtime(),
+        "seed": ctx.seed(),
+        "telemetry": [TelemetryLog::describe(TELEMETRY_FILE, servo_rate_hz, TELEMETRY_DECIMATION)],
+        "console_step": if axis == AxisId::Pan { Step::FrictionPan.name() } else { Step::FrictionTilt.name() },
+    });
+    if axis == AxisId::Tilt {
+        // The tilt's energy balance charges the pan's losses with the
+        // profile's pan friction (no pan sweep first in the console).
+        extra["pan_friction"] = json!("profile");
+    }
+    let mut log = super::start_log_in(runs_dir, ctx, "sweep", &record::SWEEP_COLUMNS, extra)?;
+    let mut raw = TelemetryLog::create(log.dir(), TELEMETRY_FILE, TELEMETRY_DECIMATION)?;
+    let wall = std::time::Instant::now();
+    let t0 = rig.now_s();
+    let mut logged = 0usize;
+    let mut log_err: Option<anyhow::Error> = None;
     let run = run_sweep(
         rig,
         &mut sweep,
@@ -211,12 +273,80 @@ fn friction(
             progress(s.progress());
             !stop()
         },
-        |_, _| {},
+        |s, t| {
+            if let Err(e) = raw.telemetry(t) {
+                log_err.get_or_insert(e.into());
+            }
+            while logged < s.points().len() {
+                let row = record::sweep_row(&s.points()[logged], s.breakaway_v());
+                if let Err(e) = log.row(&row) {
+                    log_err.get_or_insert(e.into());
+                }
+                logged += 1;
+            }
+        },
     );
     let _ = rig.send(Command::Disarm);
-    run?;
-    let fit = sweep.fit(false)?;
-    let u = FrictionUpdate::from_fit(&fit, sweep.breakaway_v());
+    let rig_s = rig.now_s() - t0;
+    let wall_s = wall.elapsed().as_secs_f64();
+    if let Some(e) = log_err {
+        let _ = log.finish(RunStatus::Failed {
+            reason: format!("{e:#}"),
+        });
+        return Err(e);
+    }
+    if let Err(e) = run {
+        let status = if stop() {
+            RunStatus::Interrupted {
+                reason: "stopped from the console: the sweep ended at zero voltage, disarmed"
+                    .into(),
+            }
+        } else {
+            RunStatus::Aborted {
+                reason: e.to_string(),
+            }
+        };
+        let _ = log.finish(status);
+        return Err(e.into());
+    }
+    let fit = match sweep.fit(false) {
+        Ok(f) => f,
+        Err(e) => {
+            let _ = log.finish(RunStatus::Failed {
+                reason: e.to_string(),
+            });
+            return Err(e.into());
+        }
+    };
+    let ba = sweep.breakaway_v();
+    let u = FrictionUpdate::from_fit(&fit, ba);
+    let report = FrictionReport {
+        axis: axis.name(),
+        positive: DirectionReport::of(&fit.positive, true),
+        negative: DirectionReport::of(&fit.negative, true),
+        breakaway_voltage_v: Breakaway {
+            positive: ba[0],
+            negative: ba[1],
+        },
+        rig_time_s: rig_s,
+        wall_time_s: wall_s,
+        speedup: if wall_s > 0.0 { rig_s / wall_s } else { 0.0 },
+        fitted: record::fitted_mask(sweep.points(), &fit)
+            .map(|mask| mask.iter().map(|&u| u8::from(u)).collect()),
+        pan_friction: None,
+        truth: None,
+        truth_note: None,
+        csv: None,
+        saved: None,
+        files: None,
+        profile_friction: match axis {
+            AxisId::Pan => p.pan.friction.clone(),
+            AxisId::Tilt => p.tilt.friction.clone(),
+        },
+        points: sweep.points().len(),
+    };
+    log.set_result(serde_json::to_value(&report)?);
+    let dir = log.finish(RunStatus::Completed)?;
     let k = |name: &str| format!("{}.friction.{name}", axis.name());
     let mut r = StepResult::new(format!(
         "{} friction: Coulomb +{:.4} / −{:.4} N·m, viscous +{:.5} / −{:.5} N·m·s/rad",
@@ -250,15 +380,18 @@ fn friction(
     ] {
         r = r.value(&k(name), v).ci(&k(name), ci);
     }
+    r.run_logs.push(dir.display().to_string());
     Ok(r)
 }
 
-/// Grant the rig `dt_s` in small steps, keeping its samples.
+/// Grant the rig `dt_s` in small steps, keeping its samples (and handing
+/// each batch to `raw`, the run's telemetry, when it has one).
 fn hold_for(
     rig: &mut dyn Rig,
     dt_s: f64,
     stop: &dyn Fn() -> bool,
     samples: &mut Vec<ballstriker::rig::Sample>,
+    mut raw: Option<&mut ballstriker::export::telemetry::TelemetryLog>,
 ) -> anyhow::Result<()> {
     let end = rig.now_s() + dt_s;
     while rig.now_s() < end {
@@ -266,6 +399,9 @@ fn hold_for(
             anyhow::bail!("stopped");
         }
         for t in rig.run_for(0.01)? {
+            if let Some(raw) = raw.as_deref_mut() {
+                raw.telemetry(&t)?;
+            }
             match t {
                 Telemetry::Samples(s) => samples.extend(s),
                 Telemetry::Trip(trip) => {
@@ -279,24 +415,103 @@ fn hold_for(
 }
 
 /// A step of each axis on the console's rig, within the limits `calibrate
-/// all` sets (±2 mrad within 1 s, overshoot at most 5 %).
+/// all` sets (±2 mrad within 1 s, overshoot at most 5 %), each recorded as
+/// `step --axis A` records it: a `step` run folder in `runs_dir`.
 fn controller_check(
+    ctx: &Ctx,
+    runs_dir: &Path,
     p: &Profile,
     rig: &mut dyn Rig,
     progress: &mut dyn FnMut(f64),
     stop: &dyn Fn() -> bool,
 ) -> anyhow::Result<StepResult> {
-    let out = steps_of_each_axis(p, rig, progress, stop);
+    let out = steps_of_each_axis(ctx, runs_dir, p, rig, progress, stop);
     let _ = rig.send(Command::Disarm);
     out
 }
 
+/// One axis's step, recorded into `log` (rows from the period the loop took
+/// the new set point, as `step`), and its figures.
+fn one_step(
+    p: &Profile,
+    rig: &mut dyn Rig,
+    axis: AxisId,
+    target: f64,
+    stop: &dyn Fn() -> bool,
+    log: &mut ballstriker::export::runlog::RunLog,
+    raw: &mut ballstriker::export::telemetry::TelemetryLog,
+) -> anyhow::Result<ballstriker::control::metrics::StepFigures> {
+    let kind = match axis {
+        AxisId::Pan => p.control.pan_controller,
+        AxisId::Tilt => p.control.tilt_controller,
+    };
+    rig.send(Command::SetController { axis, kind })?;
+    let (other, other_rad) = match axis {
+        AxisId::Pan => (AxisId::Tilt, p.control.tilt_setpoint_rad),
+        AxisId::Tilt => (AxisId::Pan, 0.0),
+    };
+    rig.send(Command::SetPoint {
+        axis: other,
+        position_rad: other_rad,
+    })?;
+    rig.send(Command::SetPoint {
+        axis,
+        position_rad: 0.0,
+    })?;
+    let mut ignored = Vec::new();
+    hold_for(rig, 1.0, stop, &mut ignored, Some(raw))?;
+    let sent_s = rig.now_s();
+    rig.send(Command::SetPoint {
+        axis,
+        position_rad: target,
+    })?;
+    let mut samples = Vec::new();
+    hold_for(rig, 1.5, stop, &mut samples, Some(raw))?;
+    let j = axis.index();
+    // Time zero: the period the loop took the new set point (a serial rig
+    // reports the reference in single precision), else when it was sent.
+    let took = |s: &&ballstriker::rig::Sample| {
+        (s.reference_rad[j] - target).abs() <= 1e-6 * target.abs().max(1.0)
+    };
+    let t0 = samples.iter().find(took).map_or(sent_s, |s| s.t_s);
+    let kept: Vec<_> = samples.iter().filter(|s| s.t_s >= t0).collect();
+    let rows: Vec<[f64; 6]> = kept
+        .iter()
+        .map(|s| {
+            [
+                s.t_s - t0,
+                s.reference_rad[j],
+                s.position_rad[j],
+                s.velocity_est_rad_s[j],
+                s.reference_velocity_rad_s[j],
+                s.torque_nm[j],
+            ]
+        })
+        .collect();
+    log.rows_batch(&rows)?;
+    let t: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    let y: Vec<f64> = rows.iter().map(|r| r[2]).collect();
+    let u: Vec<f64> = rows.iter().map(|r| r[5]).collect();
+    let f = step_figures(&t, &y, &u, target);
+    rig.send(Command::SetPoint {
+        axis,
+        position_rad: 0.0,
+    })?;
+    hold_for(rig, 1.0, stop, &mut ignored, Some(raw))?;
+    Ok(f)
+}
+
 fn steps_of_each_axis(
+    ctx: &Ctx,
+    runs_dir: &Path,
     p: &Profile,
     rig: &mut dyn Rig,
     progress: &mut dyn FnMut(f64),
     stop: &dyn Fn() -> bool,
 ) -> anyhow::Result<StepResult> {
+    use crate::cli::report::{StepReport, StepTiming};
+    use ballstriker::export::runlog::RunStatus;
+    use ballstriker::export::telemetry::{TelemetryLog, TELEMETRY_FILE};
     let mut r = StepResult::new("");
     let mut said = Vec::new();
     rig.send(Command::Arm)?;
@@ -304,52 +519,73 @@ fn steps_of_each_axis(
         .into_iter()
         .enumerate()
     {
-        let kind = match axis {
+        let controller = match axis {
             AxisId::Pan => p.control.pan_controller,
             AxisId::Tilt => p.control.tilt_controller,
         };
-        rig.send(Command::SetController { axis, kind })?;
-        let (other, other_rad) = match axis {
-            AxisId::Pan => (AxisId::Tilt, p.control.tilt_setpoint_rad),
-            AxisId::Tilt => (AxisId::Pan, 0.0),
+        let servo_rate_hz = 1.0 / p.servo.period_s;
+        let extra = json!({
+            "axis": axis.name(),
+            "controller": controller,
+            "target_rad": target,
+            "realtime": rig.is_realtime(),
+            "seed": ctx.seed(),
+            "telemetry": [TelemetryLog::describe(TELEMETRY_FILE, servo_rate_hz, TELEMETRY_DECIMATION)],
+            "console_step": Step::ControllerCheck.name(),
+        });
+        let mut log = super::start_log_in(
+            runs_dir,
+            ctx,
+            "step",
+            &crate::cli::servo::RUN_COLUMNS,
+            extra,
+        )?;
+        let mut raw = TelemetryLog::create(log.dir(), TELEMETRY_FILE, TELEMETRY_DECIMATION)?;
+        let f = match one_step(p, rig, axis, target, stop, &mut log, &mut raw) {
+            Ok(f) => f,
+            Err(e) => {
+                let status = if stop() {
+                    RunStatus::Interrupted {
+                        reason: "stopped from the console: the rig was disarmed".into(),
+                    }
+                } else {
+                    RunStatus::Failed {
+                        reason: format!("{e:#}"),
+                    }
+                };
+                let _ = log.finish(status);
+                return Err(e);
+            }
         };
-        rig.send(Command::SetPoint {
-            axis: other,
-            position_rad: other_rad,
-        })?;
-        rig.send(Command::SetPoint {
-            axis,
-            position_rad: 0.0,
-        })?;
-        let mut ignored = Vec::new();
-        hold_for(rig, 1.0, stop, &mut ignored)?;
-        let t0 = rig.now_s();
-        rig.send(Command::SetPoint {
-            axis,
-            position_rad: target,
-        })?;
-        let mut samples = Vec::new();
-        hold_for(rig, 1.5, stop, &mut samples)?;
-        let j = axis.index();
-        let kept: Vec<_> = samples.iter().filter(|s| s.t_s >= t0).collect();
-        let t: Vec<f64> = kept.iter().map(|s| s.t_s - t0).collect();
-        let y: Vec<f64> = kept.iter().map(|s| s.position_rad[j]).collect();
-        let u: Vec<f64> = kept.iter().map(|s| s.torque_nm[j]).collect();
-        let f = step_figures(&t, &y, &u, target);
+        let health = rig.health();
+        let report = StepReport {
+            axis: axis.name(),
+            controller,
+            target_rad: target,
+            rise_time_s: f.rise_time_s,
+            settling_time_s: f.settling_time_s,
+            settling_2mrad_s: f.settling_2mrad_s,
+            overshoot_pct: f.overshoot_pct,
+            steady_state_error_rad: f.steady_state_error_rad,
+            peak_torque_nm: f.peak_torque_nm,
+            trips: Vec::new(),
+            timing: rig.is_realtime().then(|| StepTiming::of(&health)),
+            link: health.link,
+            files: None,
+        };
+        log.set_result(serde_json::to_value(&report)?);
+        let dir = log.finish(RunStatus::Completed)?;
+        r.run_logs.push(dir.display().to_string());
         let settle = f.settling_2mrad_s.unwrap_or(f64::INFINITY);
-        rig.send(Command::SetPoint {
-            axis,
-            position_rad: 0.0,
-        })?;
-        hold_for(rig, 1.0, stop, &mut ignored)?;
         progress((i + 1) as f64 / 2.0);
         if !(settle <= checklist::SETTLE_BY_S && f.overshoot_pct <= checklist::MAX_OVERSHOOT_PCT) {
             anyhow::bail!(
-                "the {} step to {target} rad: within ±2 mrad after {settle:.3} s, overshoot {:.1} % (limits {} s, {} %)",
+                "the {} step to {target} rad: within ±2 mrad after {settle:.3} s, overshoot {:.1} % (limits {} s, {} %; run {})",
                 axis.name(),
                 f.overshoot_pct,
                 checklist::SETTLE_BY_S,
-                checklist::MAX_OVERSHOOT_PCT
+                checklist::MAX_OVERSHOOT_PCT,
+                dir.display()
             );
         }
         r = r
@@ -410,8 +646,15 @@ mod tests {
             profile_arg: "rpi-2006".into(),
             sim: sim.then(|| (world, rig.flights(), 4)),
             live,
+            runs_dir: std::env::temp_dir().join("ballstriker-console-steps-unused"),
         };
         (c, rig)
+    }
+
+    /// The run folder `dir` as the report reads it: its manifest's kind and
+    /// status, and its rows.
+    fn run_folder(dir: &str) -> ballstriker::export::runlog::RunData {
+        ballstriker::export::runlog::RunData::load(Path::new(dir)).unwrap()
     }
 
     /// Where each step runs: the simulated rig runs all but the test
@@ -478,5 +721,142 @@ mod tests {
             )
             .unwrap_err();
         assert!(e.to_string().contains("stopped"), "{e}");
+    }
+
+    /// The pan sweep run through the console's step runner (on the rig the
+    /// worker lends it) leaves a `sweep` run folder in the session's folder,
+    /// as `ident friction` does; accepted, the step's record keeps it, and
+    /// the report the console writes (`r` on pane 6) draws its friction plot
+    /// into a PNG that reads back at the report's size.
+    #[test]
+    fn a_friction_step_in_the_console_leaves_a_run_folder_the_report_plots() {
+        use ballstriker::checklist::{Outcome, Records, StepRecord};
+        use ballstriker::tui::feeds::calibrate::CalibCancel;
+        use ballstriker::tui::feeds::rig::Update;
+        use ballstriker::tui::feeds::steps::StepUpdate;
+        let own = tempfile::tempdir().unwrap();
+        std::env::set_var("BALLSTRIKER_RIG_PROFILES", own.path());
+        let session = tempfile::tempdir().unwrap();
+        let (mut c, mut rig) = console_rig(true, None);
+        c.runs_dir = session.path().join("calibration-runs");
+        let loaded =
+            ballstriker::profile::parse(ballstriker::profile::EMBEDDED_DEFAULT, "t").unwrap();
+        let steps = runner("sim".into(), c);
+        let (tx, rx) = crossbeam_channel::unbounded();
+        steps.run_blocking(
+            Step::FrictionPan,
+            &loaded.profile,
+            Some(&mut rig),
+            &tx,
+            &CalibCancel::default(),
+        );
+        let result = rx
+            .try_iter()
+            .find_map(|u| match u {
+                Update::Step(StepUpdate::Finished(Step::FrictionPan, r)) => Some(r),
+                _ => None,
+            })
+            .expect("the step finished")
+            .unwrap();
+        assert_eq!(result.run_logs.len(), 1, "{result:?}");
+        let log = &result.run_logs[0];
+        assert!(
+            Path::new(log).starts_with(session.path().join("calibration-runs")),
+            "{log}"
+        );
+        let data = run_folder(log);
+        assert_eq!(data.manifest.kind, "sweep");
+        assert_eq!(
+            data.state(),
+            ballstriker::export::runlog::RunState::Completed
+        );
+        assert!(data.rows() > 10, "{} points", data.rows());
+        assert!(data.column("torque_nm").is_some() && data.column("velocity_rad_s").is_some());
+        assert!(Path::new(log).join("telemetry.csv").is_file());
+        let fitted = data.manifest.result["positive"]["coulomb_nm"]
+            .as_f64()
+            .unwrap();
+        let (_, v) = result
+            .values
+            .iter()
+            .find(|(k, _)| k == "pan.friction.coulomb_positive_nm")
+            .unwrap();
+        assert_eq!(fitted, *v);
+        // Accepted as the pane accepts it: the record keeps the run folder.
+        let mut rec = StepRecord::now(Step::FrictionPan, "sim", &loaded, Outcome::Ok)
+            .with_values(result.values.iter().map(|(k, v)| (k.as_str(), *v)));
+        for l in &result.run_logs {
+            rec = rec.with_run_log(l);
+        }
+        let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles/rpi-2006.toml");
+        let at = ballstriker::checklist::record(Some(&shipped), rec).unwrap();
+        assert!(at.starts_with(own.path()), "{}", at.display());
+        assert_eq!(
+            Records::load(&at)
+                .unwrap()
+                .latest(Step::FrictionPan)
+                .unwrap()
+                .run_logs,
+            result.run_logs
+        );
+        // The console's report.
+        let out = session.path().join("report");
+        steps.spawn_report(out.clone(), tx.clone()).unwrap();
+        let written = rx
+            .recv_timeout(std::time::Duration::from_secs(60))
+            .map(|u| match u {
+                Update::Step(StepUpdate::Report(r)) => r,
+                other => panic!("{other:?}"),
+            })
+            .unwrap()
+            .unwrap();
+        assert_eq!(Path::new(&written), out.join("report.md"));
+        let md = std::fs::read_to_string(&written).unwrap();
+        assert!(md.contains("(friction-pan-1.png)"), "{md}");
+        let png = out.join("friction-pan-1.png");
+        let image = ballstriker::vision::frame_file::read_image_file(
+            &png,
+            &ballstriker::vision::frame_file::FrameRule::default(),
+            opencv::imgcodecs::IMREAD_COLOR,
+        )
+        .unwrap();
+        use opencv::prelude::MatTraitConst;
+        assert_eq!((image.cols(), image.rows()), (1600, 1000));
+    }
+
+    /// The controller check leaves one `step` run folder per axis, each
+    /// with the run's rows from the set point's period and its figures as
+    /// the result, and the step plot draws from each.
+    #[test]
+    fn the_controller_check_leaves_a_step_run_folder_per_axis() {
+        let session = tempfile::tempdir().unwrap();
+        let (mut c, mut rig) = console_rig(true, None);
+        c.runs_dir = session.path().to_path_buf();
+        let p = ballstriker::profile::parse(ballstriker::profile::EMBEDDED_DEFAULT, "t")
+            .unwrap()
+            .profile;
+        let r = c
+            .run(
+                Step::ControllerCheck,
+                &p,
+                Some(&mut rig),
+                &mut |_| {},
+                &|| false,
+            )
+            .unwrap();
+        assert_eq!(r.run_logs.len(), 2, "{r:?}");
+        for (log, (axis, target)) in r.run_logs.iter().zip([("pan", 0.5), ("tilt", 1.0)]) {
+            let data = run_folder(log);
+            assert_eq!(data.manifest.kind, "step");
+            assert_eq!(data.manifest.result["axis"], axis);
+            assert_eq!(data.manifest.result["target_rad"], target);
+            let t = data.column("t_s").unwrap();
+            assert_eq!(t[0], 0.0);
+            assert!(t.last().unwrap() > &1.4, "{:?}", t.last());
+            assert_eq!(data.column("ref_rad").unwrap()[0], target);
+            let png = session.path().join(format!("{axis}.png"));
+            ballstriker::export::plots::export_plot(&data, "step", &png, (800, 500)).unwrap();
+            assert!(png.is_file());
+        }
     }
 }

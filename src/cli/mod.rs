@@ -466,7 +466,24 @@ pub fn start_log(
     columns: &[&str],
     extra: Value,
 ) -> anyhow::Result<ballstriker::export::runlog::RunLog> {
-    use ballstriker::export::runlog::{default_logs_dir, ManifestInfo, RunLog};
+    start_log_in(
+        &ballstriker::export::runlog::default_logs_dir(),
+        ctx,
+        kind,
+        columns,
+        extra,
+    )
+}
+
+/// Start a run log in `logs_dir` (the console's steps: its session folder).
+pub fn start_log_in(
+    logs_dir: &std::path::Path,
+    ctx: &Ctx,
+    kind: &str,
+    columns: &[&str],
+    extra: Value,
+) -> anyhow::Result<ballstriker::export::runlog::RunLog> {
+    use ballstriker::export::runlog::{ManifestInfo, RunLog};
     let mut info = ManifestInfo::from_profile(&ctx.profile, ctx.command_line.clone());
     info.gains = gains_json(ctx);
     info.extra = extra;
@@ -479,7 +496,7 @@ pub fn start_log(
             m.insert("world".into(), report);
         }
     }
-    Ok(RunLog::create(&default_logs_dir(), kind, columns, info)?)
+    Ok(RunLog::create(logs_dir, kind, columns, info)?)
 }
 
 /// Export a finished run's plot when `--plot FILE` was given.

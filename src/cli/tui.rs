@@ -110,6 +110,8 @@ fn strike_cameras(
 
 /// The default redraw cap.
 const DEFAULT_FPS: f64 = 20.0;
+/// The session folder's subfolder the Calibrate pane's run folders go into.
+const STEP_RUNS_DIR: &str = "calibration-runs";
 
 pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
     if ctx.global.json {
@@ -290,6 +292,11 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
                 .as_ref()
                 .map(|(flights, _)| (world.clone(), flights.clone(), ctx.seed())),
             live: step_camera,
+            // The steps' run folders go into the session's folder (without
+            // a session log, into the logs folder as the CLI's runs).
+            runs_dir: log_dir
+                .as_ref()
+                .map_or_else(default_logs_dir, |d| d.join(STEP_RUNS_DIR)),
         },
     ));
     let export_dir = a

@@ -1,7 +1,7 @@
 //! `step`, `track`, `trajectory`, `validate`: closed-loop runs on the current
 //! rig, their metrics, run logs and plots.
 
-mod stream;
+pub(crate) mod stream;
 
 use super::report::{
     Jitter, StepReport, StepTiming, TrackReport, TrackTiming, TripReport, ValidateReport,
@@ -77,7 +77,7 @@ pub struct ValidateArgs {
     pub duration_s: f64,
 }
 
-const RUN_COLUMNS: [&str; 6] = [
+pub(crate) const RUN_COLUMNS: [&str; 6] = [
     "t_s",
     "ref_rad",
     "pos_rad",
