@@ -20,8 +20,10 @@
 
 pub mod adaptive;
 pub mod follow;
+pub mod view_check;
 
 pub use adaptive::{AdaptiveConfig, BackgroundModel, BackgroundSummary, ColourModel};
+pub use view_check::ViewComparison;
 
 use super::calib::Calibration;
 use super::VisionError;
