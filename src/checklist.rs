@@ -282,6 +282,10 @@ pub struct StepRecord {
     /// The runs' log folders, where it has them (a sweep, a step, strikes).
     #[serde(default)]
     pub run_logs: Vec<String>,
+    /// What else it wrote, where it has that (the background's folder, a
+    /// ruler's file): the background's is compared with the camera's view.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub files: Vec<String>,
 }
 
 impl StepRecord {
@@ -304,6 +308,7 @@ impl StepRecord {
             inputs_hash: hash(&inputs),
             inputs,
             run_logs: Vec::new(),
+            files: Vec::new(),
         }
     }
 
@@ -320,6 +325,11 @@ impl StepRecord {
 
     pub fn with_run_log(mut self, dir: &str) -> Self {
         self.run_logs.push(dir.to_string());
+        self
+    }
+
+    pub fn with_file(mut self, path: &str) -> Self {
+        self.files.push(path.to_string());
         self
     }
 }
@@ -549,6 +559,77 @@ pub fn status(loaded: &LoadedProfile, records: &Records, now_unix_s: f64) -> Vec
     out
 }
 
+/// The folder the background step saved its background into, by its
+/// latest run's record (none: never run, failed, or no folder recorded).
+pub fn saved_background(records: &Records) -> Option<PathBuf> {
+    let last = records.latest(Step::Background)?;
+    (last.outcome == Outcome::Ok)
+        .then(|| last.files.first().map(PathBuf::from))
+        .flatten()
+}
+
+/// What the camera's view says of the saved background.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "view", content = "detail")]
+pub enum BackgroundView {
+    /// Compared with a few current frames: `differs`, and what was found.
+    Compared { differs: bool, found: String },
+    /// The saved background cannot be read or compared (gone, another
+    /// size): it is no background of this view.
+    Unusable(String),
+    /// The camera gave no frames: nothing is said of the background.
+    NoCamera(String),
+}
+
+impl BackgroundView {
+    /// Why the background is stale by the view, if it is.
+    pub fn stale_reason(&self) -> Option<String> {
+        match self {
+            BackgroundView::Compared {
+                differs: true,
+                found,
+            } => Some(format!(
+                "the view differs from the saved background: {found}"
+            )),
+            BackgroundView::Unusable(why) => Some(format!(
+                "the saved background does not compare with the camera's view: {why}"
+            )),
+            _ => None,
+        }
+    }
+}
+
+/// Mark the background stale by the camera's view (a run that is fresh or
+/// stale; one never run or failed stays so), and the steps resting on it.
+pub fn apply_background_view(rows: &mut [StepStatus], view: &BackgroundView) {
+    let Some(why) = view.stale_reason() else {
+        return;
+    };
+    let mut stale = vec![Step::Background];
+    for r in rows.iter_mut() {
+        let rests = r.step.depends_on().iter().any(|d| stale.contains(d));
+        let (reason, extra) = if r.step == Step::Background {
+            (why.clone(), true)
+        } else if rests {
+            (
+                format!("{} is stale", Step::Background.name()),
+                r.state == State::Fresh || r.state == State::Stale,
+            )
+        } else {
+            continue;
+        };
+        match r.state {
+            State::Fresh => {
+                r.state = State::Stale;
+                r.reason = reason;
+            }
+            State::Stale if extra => r.reason = format!("{}; {reason}", r.reason),
+            _ => continue,
+        }
+        stale.push(r.step);
+    }
+}
+
 /// The first step listed before `step` that is not fresh, if any: a step
 /// run out of order says which should come first, and why.
 pub fn should_come_first(rows: &[StepStatus], step: Step) -> Option<String> {
@@ -676,5 +757,64 @@ mod tests {
         std::fs::write(&path, "{").unwrap();
         let e = Records::load(&path).unwrap_err().to_string();
         assert!(e.contains("rig.calibration.json"), "{e}");
+    }
+
+    #[test]
+    fn a_background_whose_view_changed_goes_stale_with_the_reason_and_a_matching_one_stays_fresh() {
+        let l = loaded(&[]);
+        let mut recs = all_fresh(&l);
+        assert_eq!(saved_background(&recs), None);
+        let mut bg = StepRecord::now(Step::Background, "sim", &l, Outcome::Ok).with_file("/bg");
+        bg.ran_at_unix_s = 1500.0;
+        recs.push(bg);
+        assert_eq!(saved_background(&recs), Some(PathBuf::from("/bg")));
+        let fresh = status(&l, &recs, 2000.0);
+        let state = |rows: &[StepStatus], s: Step| {
+            let r = rows.iter().find(|r| r.step == s).unwrap();
+            (r.state.clone(), r.reason.clone())
+        };
+        let mut rows = fresh.clone();
+        apply_background_view(
+            &mut rows,
+            &BackgroundView::Compared {
+                differs: false,
+                found: "0.000 % of pixels changed".into(),
+            },
+        );
+        assert_eq!(rows, fresh);
+        apply_background_view(&mut rows, &BackgroundView::NoCamera("no frames".into()));
+        assert_eq!(rows, fresh);
+        apply_background_view(
+            &mut rows,
+            &BackgroundView::Compared {
+                differs: true,
+                found: "0.077 % of pixels changed by more than 12 grey levels".into(),
+            },
+        );
+        let (st, why) = state(&rows, Step::Background);
+        assert_eq!(st, State::Stale);
+        assert_eq!(
+            why,
+            "the view differs from the saved background: 0.077 % of pixels changed by more than 12 grey levels"
+        );
+        // Only the background: nothing rests on it.
+        assert_eq!(
+            rows.iter().filter(|r| r.state != State::Fresh).count(),
+            1,
+            "{rows:#?}"
+        );
+        // A background stale already keeps its reasons and gains this one.
+        let mut rows = status(&l, &recs, 1500.0 + 31.0 * 86_400.0);
+        apply_background_view(&mut rows, &BackgroundView::Unusable("gone".into()));
+        let (st, why) = state(&rows, Step::Background);
+        assert_eq!(st, State::Stale);
+        assert!(
+            why.starts_with("older than") && why.ends_with("camera's view: gone"),
+            "{why}"
+        );
+        // Never run: nothing to compare, it stays never run.
+        let mut rows = status(&l, &Records::default(), 0.0);
+        apply_background_view(&mut rows, &BackgroundView::Unusable("gone".into()));
+        assert_eq!(state(&rows, Step::Background).0, State::Never);
     }
 }

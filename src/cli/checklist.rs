@@ -73,7 +73,7 @@ fn s(v: &[&str]) -> Vec<String> {
 
 /// Where `all` keeps what a step writes beside the records (a background,
 /// a ruler): `<records dir>/<name>-<what>`.
-fn beside_records(ctx: &Ctx, what: &str) -> anyhow::Result<PathBuf> {
+pub(crate) fn beside_records(ctx: &Ctx, what: &str) -> anyhow::Result<PathBuf> {
     let rec = records_path(ctx.profile.path.as_deref())?;
     let stem = rec
         .file_name()
@@ -313,6 +313,18 @@ fn run_logs(json: &Value) -> Vec<String> {
     out
 }
 
+/// What else a step's result says it wrote (the camera scale's ruler).
+fn step_files(step: Step, json: &Value) -> Vec<String> {
+    match step {
+        Step::Background | Step::CameraScale => json["out"]
+            .as_str()
+            .map(str::to_string)
+            .into_iter()
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
 pub fn all(
     ctx: &Ctx,
     from: Option<&str>,
@@ -347,13 +359,18 @@ pub fn all(
                 let at = now.path.as_deref().or(ctx.profile.path.as_deref());
                 let logs = run_logs(&json);
                 let t = time::OffsetDateTime::now_utc().unix_timestamp_nanos() as f64 * 1e-9;
-                let amended = save
-                    && !step.writes_keys().is_empty()
-                    && ballstriker::checklist::add_run_logs(at, step, &logs, t, wall_s + 5.0)?;
+                // `calibrate background` records itself, with its folder.
+                let amended = step == Step::Background
+                    || (save
+                        && !step.writes_keys().is_empty()
+                        && ballstriker::checklist::add_run_logs(at, step, &logs, t, wall_s + 5.0)?);
                 if !amended {
                     let mut rec = StepRecord::now(step, &ctx.global.rig, &now, Outcome::Ok);
                     for l in &logs {
                         rec = rec.with_run_log(l);
+                    }
+                    for f in step_files(step, &json) {
+                        rec = rec.with_file(&f);
                     }
                     record(at, rec)?;
                 }
@@ -529,4 +546,89 @@ pub fn report(ctx: &Ctx, out: &Path) -> CmdResult {
         json!({"report": md_path.display().to_string(), "plots": pngs, "steps": rows}),
         format!("wrote {} and {} plot(s)", md_path.display(), pngs.len()),
     ))
+}
+
+/// The camera whose view the saved background is compared with.
+#[derive(Debug, Clone)]
+pub(crate) enum ViewCamera {
+    /// The simulated world's camera (its scene drawn for the run's seed, as
+    /// `calibrate background --sim` learnt it; fresh sensor noise).
+    Sim,
+    /// A real rig's camera.
+    Live(ballstriker::strike::live_camera::LiveInput),
+}
+
+/// A few frames of the view now (`VIEW_FRAMES`).
+fn view_frames(ctx: &Ctx, camera: &ViewCamera) -> anyhow::Result<Vec<opencv::core::Mat>> {
+    use ballstriker::sim::BallTruth;
+    use ballstriker::strike::live_camera::LiveInput;
+    use ballstriker::vision::detect::view_check::VIEW_FRAMES;
+    use ballstriker::vision::source::{CameraSource, FrameSource, ImageFolderSource};
+    let p = &ctx.profile.profile;
+    let n = VIEW_FRAMES;
+    let mut source: Box<dyn FrameSource> = match camera {
+        ViewCamera::Sim => {
+            let world = ctx.world()?;
+            let none: std::sync::Arc<dyn BallTruth> = std::sync::Arc::new(|_t: f64| None);
+            // The same scene the background was learnt from, other noise.
+            let scene = world.camera_scene(ctx.seed());
+            Box::new(world.sim_camera_in_scene(
+                none,
+                n as u64,
+                ctx.seed().wrapping_add(1),
+                &scene,
+            )?)
+        }
+        ViewCamera::Live(LiveInput::Folder(dir)) => Box::new(
+            ImageFolderSource::open(dir, None, p.camera.frame_rate_hz)
+                .with_context(|| format!("--camera-dir {}", dir.display()))?
+                .last(n),
+        ),
+        ViewCamera::Live(LiveInput::Device(dev)) => Box::new(
+            CameraSource::open(
+                dev,
+                ballstriker::vision::camera::CameraRequest::from_profile(&p.camera),
+            )
+            .with_context(|| format!("--device {dev}"))?,
+        ),
+    };
+    let mut frames = Vec::with_capacity(n);
+    while frames.len() < n {
+        match source.next_frame()? {
+            Some(f) => frames.push(f.image),
+            None => break,
+        }
+    }
+    if frames.is_empty() {
+        bail!("{}: no frames", source.describe());
+    }
+    Ok(frames)
+}
+
+/// The saved background (the background step's latest record's folder)
+/// against the camera's view now; none when there is no background saved
+/// to compare.
+pub(crate) fn background_view(
+    ctx: &Ctx,
+    records: &ballstriker::checklist::Records,
+    camera: &ViewCamera,
+) -> Option<ballstriker::checklist::BackgroundView> {
+    use ballstriker::checklist::BackgroundView;
+    use ballstriker::vision::detect::BackgroundModel;
+    let dir = ballstriker::checklist::saved_background(records)?;
+    let bg = match BackgroundModel::load(&dir) {
+        Ok(bg) => bg,
+        Err(e) => return Some(BackgroundView::Unusable(format!("{}: {e}", dir.display()))),
+    };
+    let frames = match view_frames(ctx, camera) {
+        Ok(f) => f,
+        Err(e) => return Some(BackgroundView::NoCamera(format!("{e:#}"))),
+    };
+    Some(match bg.compare_view(&frames) {
+        Ok(c) => BackgroundView::Compared {
+            differs: c.differs(),
+            found: c.describe(),
+        },
+        Err(e) => BackgroundView::Unusable(e.to_string()),
+    })
 }

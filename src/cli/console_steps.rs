@@ -116,7 +116,23 @@ impl ConsoleRig {
                 controller_check(&ctx, &self.runs_dir, p, rig, progress, stop)
             }
             (Step::LaunchPoint, None) => self.launch_point(),
-            (Step::HostCheck | Step::Background | Step::CameraScale, None) => {
+            (Step::Background, None) => {
+                // Learnt as `calibrate all` learns it, beside the records;
+                // recorded (with its folder) when the result is accepted.
+                let ctx = self.ctx()?;
+                let dir = checklist::beside_records(&ctx, "background")?;
+                let out = crate::cli::vision::sim_background_unrecorded(&ctx, &dir)?;
+                let mut r = StepResult::new(format!(
+                    "background learnt from the simulated camera ({})",
+                    dir.display()
+                ));
+                r.files.push(dir.display().to_string());
+                if let Some(n) = out.json["summary"]["noise_median"].as_f64() {
+                    r = r.value("noise_median_grey_levels", n);
+                }
+                Ok(r)
+            }
+            (Step::HostCheck | Step::CameraScale, None) => {
                 let ctx = self.ctx()?;
                 let json = match checklist::run_one(&ctx, step, false, &[])? {
                     checklist::StepRun::Ran(json) => json,
@@ -124,10 +140,6 @@ impl ConsoleRig {
                 };
                 let mut r = StepResult::new(match step {
                     Step::HostCheck => "the host check passed".to_string(),
-                    Step::Background => format!(
-                        "background learnt from the simulated camera ({})",
-                        json["out"].as_str().unwrap_or("")
-                    ),
                     _ => format!(
                         "ruler read off the simulated camera: {:.2} px/m",
                         json["px_per_m"].as_f64().unwrap_or(f64::NAN)

@@ -923,3 +923,158 @@ fn calibrate_all_runs_the_checklist_and_stops_at_a_failure() {
         .clone();
     assert_eq!(row["state"], "failed", "{row}");
 }
+
+/// `n` frames of the simulated world's camera at `seed` (its scene and its
+/// noise), each moved `dx` pixels to the right, written as PNGs into `dir`.
+fn write_view(dir: &std::path::Path, seed: u64, n: u64, dx: i32) {
+    use ballstriker::vision::FrameSource;
+    use opencv::prelude::*;
+    let l = ballstriker::profile::parse(ballstriker::profile::EMBEDDED_DEFAULT, "t").unwrap();
+    let w = ballstriker::sim::world::World::perturbed(&l, seed).unwrap();
+    let none: std::sync::Arc<dyn ballstriker::sim::BallTruth> = std::sync::Arc::new(|_t: f64| None);
+    let mut cam = w.sim_camera(none, n, seed).unwrap();
+    std::fs::create_dir_all(dir).unwrap();
+    let mut i = 0;
+    while let Some(f) = cam.next_frame().unwrap() {
+        let m = Mat::from_slice_2d(&[[1.0f64, 0.0, f64::from(dx)], [0.0, 1.0, 0.0]]).unwrap();
+        let mut out = Mat::default();
+        opencv::imgproc::warp_affine(
+            &f.image,
+            &mut out,
+            &m,
+            f.image.size().unwrap(),
+            opencv::imgproc::INTER_NEAREST,
+            opencv::core::BORDER_REPLICATE,
+            opencv::core::Scalar::default(),
+        )
+        .unwrap();
+        let path = dir.join(format!("frame-{i:04}.png"));
+        assert!(opencv::imgcodecs::imwrite(
+            path.to_str().unwrap(),
+            &out,
+            &opencv::core::Vector::new()
+        )
+        .unwrap());
+        i += 1;
+    }
+}
+
+/// `calibrate status` given a camera compares the saved background (the
+/// folder its record keeps) with a few frames of the view now: the same
+/// view stays fresh; another scene, or the camera moved by two pixels, is
+/// stale with the share of pixels changed. Without a camera it says
+/// nothing of the view and opens none.
+#[test]
+fn calibrate_status_compares_the_saved_background_with_the_cameras_view() {
+    let rigs = tempfile::tempdir().unwrap();
+    let logs = tempfile::tempdir().unwrap();
+    let run = |seed: &str, args: &[&str]| {
+        let (code, v, err) = isolated(rigs.path(), logs.path(), seed, args);
+        assert_eq!(code, Some(0), "{args:?}: {err}");
+        v
+    };
+    let background = |v: &Value| {
+        let row = v["steps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["step"] == "background")
+            .unwrap()
+            .clone();
+        (
+            row["state"].as_str().unwrap().to_string(),
+            row["reason"].as_str().unwrap().to_string(),
+        )
+    };
+    // The simulated rig: the background learnt by the checklist's step.
+    run("2", &["calibrate", "all", "--only", "background"]);
+    let plain = run("2", &["calibrate", "status"]);
+    assert!(plain.get("view").is_none(), "{plain}");
+    assert_eq!(background(&plain).0, "fresh");
+    let same = run("2", &["calibrate", "status", "--sim"]);
+    assert_eq!(same["view"]["view"], "compared", "{same}");
+    assert_eq!(same["view"]["detail"]["differs"], false, "{same}");
+    assert_eq!(background(&same), background(&plain));
+    // Another seed's scene: its dirt and glints elsewhere.
+    let other = run("3", &["calibrate", "status", "--sim"]);
+    let (state, why) = background(&other);
+    assert_eq!(state, "stale", "{other}");
+    assert!(
+        why.starts_with("the view differs from the saved background: ")
+            && why.contains("% of pixels changed by more than 12 grey levels"),
+        "{why}"
+    );
+    // Only the background: the other steps are as they were.
+    let fresh = |v: &Value| {
+        v["steps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|s| s["state"] == "fresh")
+            .count()
+    };
+    assert_eq!(fresh(&other), fresh(&plain) - 1);
+    // A real rig's camera folder: learnt from it by hand, then compared.
+    let frames = rigs.path().join("frames");
+    write_view(&frames, 4, 9, 0);
+    let bg = rigs.path().join("bg");
+    let serial = ["--rig", "serial:/dev/null"];
+    let learnt = run(
+        "2",
+        &[
+            &serial[..],
+            &[
+                "calibrate",
+                "background",
+                "--input",
+                frames.to_str().unwrap(),
+                "--out",
+                bg.to_str().unwrap(),
+            ],
+        ]
+        .concat(),
+    );
+    assert!(learnt["recorded"].is_string(), "{learnt}");
+    let status = |dir: &std::path::Path| {
+        run(
+            "2",
+            &[
+                &serial[..],
+                &["calibrate", "status", "--camera-dir", dir.to_str().unwrap()],
+            ]
+            .concat(),
+        )
+    };
+    let (state, why) = background(&status(&frames));
+    assert_eq!(state, "fresh", "{why}");
+    let moved = rigs.path().join("moved");
+    write_view(&moved, 4, 5, 2);
+    let (state, why) = background(&status(&moved));
+    assert_eq!(state, "stale");
+    assert!(
+        why.starts_with("the view differs from the saved background"),
+        "{why}"
+    );
+    // The saved background gone: no background of this view.
+    std::fs::remove_dir_all(&bg).unwrap();
+    let (state, why) = background(&status(&frames));
+    assert_eq!(state, "stale");
+    assert!(
+        why.contains("does not compare with the camera's view"),
+        "{why}"
+    );
+    // A camera for the wrong rig is refused.
+    let (code, _, err) = isolated(
+        rigs.path(),
+        logs.path(),
+        "2",
+        &[
+            "calibrate",
+            "status",
+            "--camera-dir",
+            frames.to_str().unwrap(),
+        ],
+    );
+    assert_ne!(code, Some(0), "{err}");
+    assert!(err.contains("--sim"), "{err}");
+}

@@ -3,6 +3,7 @@
 
 use crate::cli::{CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
+use ballstriker::checklist::{Outcome, Step, StepRecord};
 use ballstriker::sim::BallTruth;
 use ballstriker::vision::detect::{AdaptiveConfig, BackgroundModel};
 use ballstriker::vision::source::open_input;
@@ -31,7 +32,9 @@ pub fn adaptive_of(a: &VisionArgs) -> anyhow::Result<Option<AdaptiveConfig>> {
 }
 
 /// `calibrate background`: read `frames` frames of the empty scene, learn
-/// the background, save it into `out`.
+/// the background, save it into `out`; with `record`, the checklist's
+/// background step is recorded beside the profile with `out` as its folder
+/// (what `calibrate status` compares with the camera's view).
 pub fn calibrate_background(
     ctx: &Ctx,
     input: Option<&str>,
@@ -39,6 +42,7 @@ pub fn calibrate_background(
     sim: bool,
     frames: u64,
     out: &Path,
+    record: bool,
 ) -> CmdResult {
     if !(3..=10_000).contains(&frames) {
         bail!("--frames must be in 3..=10000, got {frames}");
@@ -60,12 +64,24 @@ pub fn calibrate_background(
     let bg = BackgroundModel::learn_from_source(source.as_mut(), 31, Some(frames))
         .context("learning the background")?;
     bg.save(out)?;
+    let recorded = if record {
+        let rec = StepRecord::now(Step::Background, &ctx.global.rig, &ctx.profile, Outcome::Ok)
+            .with_file(&out.display().to_string());
+        Some(
+            ballstriker::checklist::record(ctx.profile.path.as_deref(), rec)?
+                .display()
+                .to_string(),
+        )
+    } else {
+        None
+    };
     let s = bg.summary();
     Ok(Output::new(
         json!({
             "source": description,
             "out": out.display().to_string(),
             "summary": s,
+            "recorded": recorded,
         }),
         format!(
             "background from {} frames of {description}: {}×{}, noise median {:.2} grey levels (p99 {:.2}), brightest {:.0}; saved {}",

@@ -41,7 +41,23 @@ pub enum LatencyMethod {
 pub enum CalibrateCmd {
     /// The calibration checklist: each step's state (never, fresh, stale,
     /// failed) with its reason, from the records kept beside the profile.
-    Status,
+    /// Given a camera, the saved background is compared with a few frames
+    /// of its view now, and is stale when the view has changed.
+    Status {
+        /// Compare the saved background with the simulated world's camera
+        /// (the simulated rig).
+        #[arg(long, conflicts_with_all = ["camera_dir", "device"])]
+        sim: bool,
+        /// On a rig that is not simulated: compare the saved background with
+        /// frames from this folder (another program writes the camera's
+        /// frames into it).
+        #[arg(long, value_name = "DIR", conflicts_with = "device")]
+        camera_dir: Option<PathBuf>,
+        /// On a rig that is not simulated: compare the saved background with
+        /// this webcam's frames (`/dev/videoN`, `camera:N`).
+        #[arg(long, value_name = "DEV")]
+        device: Option<String>,
+    },
     /// Run the checklist's steps in order (host check, background, camera
     /// scale, launch point, drag, latency, friction pan and tilt, controller
     /// check, test strikes), each on what the ones before it saved; stops at
@@ -504,13 +520,49 @@ fn order_warning(ctx: &Ctx, step: Step) -> Option<String> {
     Some(why)
 }
 
+/// The background step as the console runs it: learnt from the simulated
+/// camera into `out`, not recorded (the console records it when accepted).
+pub(crate) fn sim_background_unrecorded(ctx: &Ctx, out: &std::path::Path) -> CmdResult {
+    calibrate_background(ctx, None, None, true, 30, out, false)
+}
+
+/// The camera `calibrate status` compares the saved background with, if
+/// one is given: the world's (`--sim`, the simulated rig) or a real one.
+fn status_camera(
+    ctx: &Ctx,
+    sim: bool,
+    camera_dir: &Option<PathBuf>,
+    device: &Option<String>,
+) -> anyhow::Result<Option<super::checklist::ViewCamera>> {
+    use super::checklist::ViewCamera;
+    let live = super::strike::live_input(camera_dir, device);
+    match (sim, live, ctx.is_sim()) {
+        (false, None, _) => Ok(None),
+        (true, _, true) => Ok(Some(ViewCamera::Sim)),
+        (true, _, false) => bail!(
+            "--sim: the simulated rig's camera; on {} give its camera (--camera-dir DIR or --device DEV)",
+            ctx.global.rig
+        ),
+        (false, Some(_), true) => bail!(
+            "--camera-dir and --device are for a rig that is not simulated; the simulated rig's camera is the world's (--sim)"
+        ),
+        (false, Some(live), false) => Ok(Some(ViewCamera::Live(live))),
+    }
+}
+
 /// `calibrate status`.
-fn calibrate_status(ctx: &Ctx) -> CmdResult {
-    use ballstriker::checklist::{records_path, status, Records};
+fn calibrate_status(ctx: &Ctx, camera: Option<super::checklist::ViewCamera>) -> CmdResult {
+    use ballstriker::checklist::{apply_background_view, records_path, status, Records};
     let path = records_path(ctx.profile.path.as_deref())?;
     let records = Records::load(&path)?;
     let now = time::OffsetDateTime::now_utc().unix_timestamp_nanos() as f64 * 1e-9;
-    let rows = status(&ctx.profile, &records, now);
+    let mut rows = status(&ctx.profile, &records, now);
+    let view = camera
+        .as_ref()
+        .and_then(|c| super::checklist::background_view(ctx, &records, c));
+    if let Some(v) = &view {
+        apply_background_view(&mut rows, v);
+    }
     let mut text = format!(
         "calibration of {} (records {}):\n",
         ctx.profile.source,
@@ -529,6 +581,21 @@ fn calibrate_status(ctx: &Ctx) -> CmdResult {
             r.reason
         ));
     }
+    match (&camera, &view) {
+        (Some(_), None) => text.push_str(
+            "view: no saved background recorded to compare with the camera's (`calibrate background --out DIR`)\n",
+        ),
+        (_, Some(ballstriker::checklist::BackgroundView::Compared { found, differs })) => {
+            text.push_str(&format!(
+                "view: {} the saved background: {found}\n",
+                if *differs { "differs from" } else { "matches" }
+            ))
+        }
+        (_, Some(ballstriker::checklist::BackgroundView::NoCamera(why))) => text.push_str(&format!(
+            "view: the camera gave no frames to compare ({why}); the background's state is by its records only\n"
+        )),
+        _ => {}
+    }
     if let Some(next) = rows
         .iter()
         .find(|r| r.state != ballstriker::checklist::State::Fresh)
@@ -537,19 +604,28 @@ fn calibrate_status(ctx: &Ctx) -> CmdResult {
     } else {
         text.push_str("every step is fresh");
     }
-    Ok(Output::new(
-        json!({
-            "profile": ctx.profile.source,
-            "records": path.display().to_string(),
-            "steps": rows,
-        }),
-        text,
-    ))
+    let mut out = json!({
+        "profile": ctx.profile.source,
+        "records": path.display().to_string(),
+        "steps": rows,
+    });
+    if camera.is_some() {
+        // Null: no background recorded to compare.
+        out["view"] = json!(view);
+    }
+    Ok(Output::new(out, text))
 }
 
 pub fn calibrate(ctx: &Ctx, c: &CalibrateCmd) -> CmdResult {
     match c {
-        CalibrateCmd::Status => calibrate_status(ctx),
+        CalibrateCmd::Status {
+            sim,
+            camera_dir,
+            device,
+        } => {
+            let camera = status_camera(ctx, *sim, camera_dir, device)?;
+            calibrate_status(ctx, camera)
+        }
         CalibrateCmd::Report { out } => super::checklist::report(ctx, out),
         CalibrateCmd::All {
             from,
@@ -614,6 +690,7 @@ pub fn calibrate(ctx: &Ctx, c: &CalibrateCmd) -> CmdResult {
             *sim,
             *frames,
             out,
+            true,
         ),
         CalibrateCmd::LaunchPoint {
             frames,

@@ -283,6 +283,9 @@ impl App {
         for l in &p.result.run_logs {
             rec = rec.with_run_log(l);
         }
+        for f in &p.result.files {
+            rec = rec.with_file(f);
+        }
         rec.previous = previous;
         let recorded = checklist::record(saved_path.as_deref(), rec);
         self.use_profile(loaded);

@@ -27,6 +27,8 @@ pub struct StepResult {
     pub summary: String,
     /// The run folders it wrote, where it has them.
     pub run_logs: Vec<String>,
+    /// What else it wrote (the background's folder), kept in its record.
+    pub files: Vec<String>,
 }
 
 impl StepResult {
