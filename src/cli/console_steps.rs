@@ -154,6 +154,26 @@ impl ConsoleRig {
         }
     }
 
+    /// The saved background against this console's camera now (the
+    /// simulated world's, or the live one): none without a camera or a
+    /// background saved.
+    fn view(&self) -> Option<ballstriker::checklist::BackgroundView> {
+        use ballstriker::checklist::{records_path, BackgroundView, Records};
+        let camera = match (&self.sim, &self.live) {
+            (Some(_), _) => checklist::ViewCamera::Sim,
+            (None, Some(live)) => checklist::ViewCamera::Live(live.clone()),
+            (None, None) => return None,
+        };
+        let ctx = match self.ctx() {
+            Ok(c) => c,
+            Err(e) => return Some(BackgroundView::NoCamera(format!("{e:#}"))),
+        };
+        let records = records_path(ctx.profile.path.as_deref())
+            .ok()
+            .and_then(|p| Records::load(&p).ok())?;
+        checklist::background_view(&ctx, &records, &camera)
+    }
+
     /// The resting ball at the launch point, as `calibrate launch-point`.
     fn launch_point(&self) -> anyhow::Result<StepResult> {
         let ctx = self.ctx()?;
@@ -615,8 +635,9 @@ fn steps_of_each_axis(
 
 /// The console's step runner on its rig.
 pub fn runner(rig_name: String, c: ConsoleRig) -> StepRunner {
-    let (a, b, d) = (c.clone(), c.clone(), c);
-    StepRunner::new(
+    let camera = c.sim.is_some() || c.live.is_some();
+    let (a, b, d, e) = (c.clone(), c.clone(), c.clone(), c);
+    let r = StepRunner::new(
         rig_name,
         move |step| a.place(step),
         move |step, p, rig, progress, stop| {
@@ -631,7 +652,12 @@ pub fn runner(rig_name: String, c: ConsoleRig) -> StepRunner {
                 .unwrap_or("report.md")
                 .to_string())
         },
-    )
+    );
+    if camera {
+        r.with_view(move || e.view())
+    } else {
+        r
+    }
 }
 
 #[cfg(test)]
@@ -869,6 +895,46 @@ mod tests {
             let png = session.path().join(format!("{axis}.png"));
             ballstriker::export::plots::export_plot(&data, "step", &png, (800, 500)).unwrap();
             assert!(png.is_file());
+        }
+    }
+
+    /// The console's background step learns the simulated camera's view
+    /// beside the records, and its result names the folder (kept in the
+    /// record when accepted); the console's comparison finds the same view
+    /// matching, and a console on another seed (another scene) differing.
+    #[test]
+    fn the_consoles_background_is_compared_with_its_camera() {
+        use ballstriker::checklist::{BackgroundView, Outcome, StepRecord};
+        let own = tempfile::tempdir().unwrap();
+        std::env::set_var("BALLSTRIKER_RIG_PROFILES", own.path());
+        let (c, _rig) = console_rig(true, None);
+        let p = ballstriker::profile::parse(ballstriker::profile::EMBEDDED_DEFAULT, "t")
+            .unwrap()
+            .profile;
+        assert_eq!(c.view(), None, "no background saved yet");
+        let r = c
+            .run(Step::Background, &p, None, &mut |_| {}, &|| false)
+            .unwrap();
+        assert_eq!(r.files.len(), 1, "{r:?}");
+        assert!(Path::new(&r.files[0]).join("background.png").is_file());
+        let loaded = ballstriker::profile::load("rpi-2006", &[]).unwrap();
+        let mut rec = StepRecord::now(Step::Background, "sim", &loaded, Outcome::Ok);
+        for f in &r.files {
+            rec = rec.with_file(f);
+        }
+        ballstriker::checklist::record(loaded.path.as_deref(), rec).unwrap();
+        match c.view() {
+            Some(BackgroundView::Compared { differs: false, .. }) => {}
+            other => panic!("the same view: {other:?}"),
+        }
+        let mut elsewhere = c.clone();
+        elsewhere.global.seed = Some(c.global.seed.unwrap_or(loaded.profile.sim.seed) + 1);
+        match elsewhere.view() {
+            Some(BackgroundView::Compared {
+                differs: true,
+                found,
+            }) => assert!(found.contains("% of pixels changed"), "{found}"),
+            other => panic!("another scene: {other:?}"),
         }
     }
 }

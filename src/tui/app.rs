@@ -104,6 +104,7 @@ impl App {
     pub fn set_steps(&mut self, runner: Option<crate::tui::feeds::steps::StepRunner>) {
         self.steps = runner;
         self.refresh_places();
+        self.check_view();
     }
 
     /// The e-stop key (and a signal) press `switch` at once, before the
@@ -245,6 +246,11 @@ impl App {
             Action::FocusPane(p) => {
                 s.pane = p;
                 s.help = false;
+                if p == PaneId::Calibrate {
+                    // The camera's view may have changed since it was last
+                    // compared with the saved background.
+                    self.check_view();
+                }
             }
             Action::NextPane => s.pane = s.pane.next(),
             Action::PrevPane => s.pane = s.pane.prev(),

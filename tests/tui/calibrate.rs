@@ -245,3 +245,86 @@ fn a_first_save_elsewhere_into_the_shipped_profile_is_offered_from_the_rigs_own_
         "the shipped profile was edited"
     );
 }
+
+/// The console's camera compared with the saved background: a view that
+/// differs marks the background stale with the reason (said on the status
+/// line, shown in its row); one that matches leaves it fresh; a console
+/// without a camera compares nothing.
+#[test]
+fn a_view_that_no_longer_matches_the_saved_background_makes_it_stale() {
+    use ballstriker::checklist::{BackgroundView, Outcome, StepRecord};
+    let (mut h, ran, own) = harness();
+    let path = h.app.state.profile_path.clone().unwrap();
+    let loaded = ballstriker::profile::load(path.to_str().unwrap(), &[]).unwrap();
+    let bg = own.path().join("bg");
+    let rec = StepRecord::now(Step::Background, "fake", &loaded, Outcome::Ok)
+        .with_file(bg.to_str().unwrap());
+    ballstriker::checklist::record(Some(&path), rec).unwrap();
+    let background = |h: &Harness| {
+        let r = h
+            .app
+            .state
+            .calibrate
+            .rows
+            .iter()
+            .find(|r| r.step == Step::Background)
+            .unwrap();
+        (r.state.clone(), r.reason.clone())
+    };
+    // No camera: nothing compared, the record's state.
+    h.app.refresh_checklist();
+    assert_eq!(background(&h).0, StepState::Fresh);
+    assert!(!h.app.state.calibrate.view_running);
+    // A camera whose view matches, then one whose view differs.
+    let asked = Arc::new(std::sync::Mutex::new(Vec::new()));
+    for differs in [false, true] {
+        let seen = asked.clone();
+        h.app.set_steps(Some(runner(ran.clone()).with_view(move || {
+            seen.lock().unwrap().push(differs);
+            Some(BackgroundView::Compared {
+                differs,
+                found: format!(
+                    "{} % of pixels changed by more than 12 grey levels",
+                    if differs { "0.115" } else { "0.000" }
+                ),
+            })
+        })));
+        let t0 = std::time::Instant::now();
+        while h.app.state.calibrate.view_running {
+            assert!(t0.elapsed().as_secs() < 10, "the comparison did not finish");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+            h.pump();
+        }
+        let (state, why) = background(&h);
+        if differs {
+            assert_eq!(state, StepState::Stale);
+            assert_eq!(
+                why,
+                "the view differs from the saved background: 0.115 % of pixels changed by more than 12 grey levels"
+            );
+            assert!(
+                h.message().contains("background: the view differs"),
+                "{}",
+                h.message()
+            );
+            assert!(h
+                .render(160, 40)
+                .contains("the view differs from the saved"));
+        } else {
+            assert_eq!(state, StepState::Fresh, "{why}");
+        }
+    }
+    assert_eq!(*asked.lock().unwrap(), vec![false, true]);
+    // Opening the pane again compares again.
+    h.keys("1");
+    h.keys("6");
+    let t0 = std::time::Instant::now();
+    while asked.lock().unwrap().len() < 3 {
+        assert!(
+            t0.elapsed().as_secs() < 10,
+            "no comparison on opening the pane"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        h.pump();
+    }
+}

@@ -77,10 +77,28 @@ impl App {
         match records {
             Ok((p, r)) => {
                 c.rows = checklist::status(&loaded, &r, now_unix_s());
+                if let Some(v) = &c.view {
+                    checklist::apply_background_view(&mut c.rows, v);
+                }
                 c.records = Some(p);
                 c.error = None;
             }
             Err(e) => c.error = Some(format!("the calibration records: {e}")),
+        }
+    }
+
+    /// Compare the saved background with the camera's view (when this
+    /// console has a camera): on a thread, its answer marks the background
+    /// stale when the view has changed.
+    pub fn check_view(&mut self) {
+        let Some(runner) = self.steps.clone() else {
+            return;
+        };
+        if self.state.calibrate.view_running || !runner.has_view() {
+            return;
+        }
+        if runner.spawn_view(self.jobs.clone()) {
+            self.state.calibrate.view_running = true;
         }
     }
 
@@ -183,6 +201,16 @@ impl App {
                         self.record_failure(step, &why);
                     }
                 }
+            }
+            StepUpdate::View(v) => {
+                let c = &mut self.state.calibrate;
+                c.view_running = false;
+                if let Some(why) = v.as_ref().and_then(|v| v.stale_reason()) {
+                    self.state
+                        .say(Level::Warn, format!("{}: {why}", Step::Background.name()));
+                }
+                self.state.calibrate.view = v;
+                self.refresh_checklist();
             }
             StepUpdate::Report(r) => {
                 let c = &mut self.state.calibrate;
@@ -288,6 +316,11 @@ impl App {
         }
         rec.previous = previous;
         let recorded = checklist::record(saved_path.as_deref(), rec);
+        if p.step == Step::Background {
+            // A new background: compared afresh with the view.
+            self.state.calibrate.view = None;
+            self.check_view();
+        }
         self.use_profile(loaded);
         let c = &mut self.state.calibrate;
         c.pending = None;

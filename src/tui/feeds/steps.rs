@@ -63,6 +63,9 @@ pub enum StepUpdate {
     Finished(Step, Result<StepResult, CalibError>),
     /// The calibration report was written (its `report.md`), or why not.
     Report(Result<String, String>),
+    /// The saved background against the camera's view (none: nothing to
+    /// compare).
+    View(Option<crate::checklist::BackgroundView>),
 }
 
 /// Where a step runs on this console's rig.
@@ -91,6 +94,10 @@ pub type StepFn = dyn Fn(
 /// Writes the calibration report into a folder: its `report.md`.
 pub type ReportFn = dyn Fn(&Path) -> Result<String, String> + Send + Sync;
 
+/// Compares the saved background with the camera's view now (none: no
+/// background saved to compare).
+pub type ViewFn = dyn Fn() -> Option<crate::checklist::BackgroundView> + Send + Sync;
+
 /// How this console runs the checklist's steps (the binary builds it).
 #[derive(Clone)]
 pub struct StepRunner {
@@ -99,6 +106,8 @@ pub struct StepRunner {
     place: Arc<dyn Fn(Step) -> Place + Send + Sync>,
     run: Arc<StepFn>,
     report: Arc<ReportFn>,
+    /// The console's camera, when it has one to compare the background with.
+    view: Option<Arc<ViewFn>>,
 }
 
 impl std::fmt::Debug for StepRunner {
@@ -130,7 +139,42 @@ impl StepRunner {
             place: Arc::new(place),
             run: Arc::new(run),
             report: Arc::new(report),
+            view: None,
         }
+    }
+
+    /// Compare the saved background with the camera's view through `view`.
+    pub fn with_view(
+        mut self,
+        view: impl Fn() -> Option<crate::checklist::BackgroundView> + Send + Sync + 'static,
+    ) -> Self {
+        self.view = Some(Arc::new(view));
+        self
+    }
+
+    /// Whether this console has a camera to compare the background with.
+    pub fn has_view(&self) -> bool {
+        self.view.is_some()
+    }
+
+    /// Compare the saved background with the camera's view on a thread of
+    /// its own, reporting on `tx`; nothing when there is no camera.
+    pub fn spawn_view(&self, tx: crossbeam_channel::Sender<super::rig::Update>) -> bool {
+        let Some(f) = self.view.clone() else {
+            return false;
+        };
+        std::thread::Builder::new()
+            .name("calibration-view".into())
+            .spawn(move || {
+                let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f()))
+                    .unwrap_or_else(|_| {
+                        Some(crate::checklist::BackgroundView::NoCamera(
+                            "the comparison stopped on an internal error".into(),
+                        ))
+                    });
+                let _ = tx.send(super::rig::Update::Step(StepUpdate::View(r)));
+            })
+            .is_ok()
     }
 
     pub fn place(&self, step: Step) -> Place {

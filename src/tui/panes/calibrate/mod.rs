@@ -83,6 +83,11 @@ pub struct CalibrateState {
     /// A report being written, and the last one written.
     pub report_running: bool,
     pub report: Option<String>,
+    /// The saved background against the camera's view, as last compared
+    /// (none: not compared, no camera or no background saved), and whether
+    /// a comparison is running.
+    pub view: Option<crate::checklist::BackgroundView>,
+    pub view_running: bool,
 }
 
 /// Why nothing runs in a console without a step runner.
