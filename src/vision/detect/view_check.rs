@@ -70,7 +70,7 @@ impl ViewComparison {
     }
 }
 
-fn bytes<'a>(m: &'a Mat, index: usize) -> Result<&'a [u8], VisionError> {
+fn bytes(m: &Mat, index: usize) -> Result<&[u8], VisionError> {
     if m.typ() != CV_8UC3 || !m.is_continuous() {
         return Err(VisionError::BadFrame {
             index: index as u64,
