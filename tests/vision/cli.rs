@@ -169,6 +169,9 @@ fn vision_on_an_image_folder_with_timestamps_and_saving() {
     }
     let bg = dir.path().join("bg");
     let o = bin()
+        // It records the background step beside the profile: not in the
+        // technician's folder.
+        .env("BALLSTRIKER_RIG_PROFILES", dir.path().join("rigs"))
         .args(["--json", "calibrate", "background", "--input"])
         .arg(&empty)
         .arg("--out")
@@ -177,6 +180,9 @@ fn vision_on_an_image_folder_with_timestamps_and_saving() {
         .unwrap();
     let jb = json_of(&o);
     assert_eq!(jb["summary"]["frames"].as_u64(), Some(12));
+    assert!(jb["recorded"]
+        .as_str()
+        .is_some_and(|r| r.starts_with(dir.path().join("rigs").to_str().unwrap())));
     let noise = jb["summary"]["noise_median"].as_f64().unwrap();
     // The profile's sensor noise is 4 grey levels.
     assert!((noise - p.camera.noise_sigma).abs() < 1.0, "noise {noise}");

@@ -64,16 +64,20 @@ pub fn calibrate_background(
     let bg = BackgroundModel::learn_from_source(source.as_mut(), 31, Some(frames))
         .context("learning the background")?;
     bg.save(out)?;
-    let recorded = if record {
+    // The background is saved whatever becomes of its record: a record
+    // that cannot be written is said, not a failure of the command.
+    let (recorded, record_error) = if record {
         let rec = StepRecord::now(Step::Background, &ctx.global.rig, &ctx.profile, Outcome::Ok)
             .with_file(&out.display().to_string());
-        Some(
-            ballstriker::checklist::record(ctx.profile.path.as_deref(), rec)?
-                .display()
-                .to_string(),
-        )
+        match ballstriker::checklist::record(ctx.profile.path.as_deref(), rec) {
+            Ok(p) => (Some(p.display().to_string()), None),
+            Err(e) => {
+                eprintln!("warning: the background step was not recorded: {e}");
+                (None, Some(e.to_string()))
+            }
+        }
     } else {
-        None
+        (None, None)
     };
     let s = bg.summary();
     Ok(Output::new(
@@ -82,6 +86,7 @@ pub fn calibrate_background(
             "out": out.display().to_string(),
             "summary": s,
             "recorded": recorded,
+            "record_error": record_error,
         }),
         format!(
             "background from {} frames of {description}: {}×{}, noise median {:.2} grey levels (p99 {:.2}), brightest {:.0}; saved {}",

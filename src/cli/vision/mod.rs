@@ -149,7 +149,9 @@ pub enum CalibrateCmd {
     },
     /// A background for the adaptive detector: frames with no ball in view
     /// (the per-pixel median and each pixel's noise), saved into a folder
-    /// for `vision --background`.
+    /// for `vision --background`, and recorded as the checklist's
+    /// background step (the folder `calibrate status` compares with the
+    /// camera's view).
     Background {
         /// A video, image folder or camera looking at the empty scene.
         #[arg(long, conflicts_with = "sim")]
