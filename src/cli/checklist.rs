@@ -20,7 +20,7 @@ pub(crate) const SETTLE_BY_S: f64 = 1.0;
 pub(crate) const MAX_OVERSHOOT_PCT: f64 = 5.0;
 /// Test strikes, and the share of them that must strike.
 const TEST_STRIKES: &str = "10";
-const MIN_STRUCK: f64 = 0.8;
+pub(crate) const MIN_STRUCK: f64 = 0.8;
 
 /// The `--profile` each step runs with: the same file, or for a shipped
 /// profile (or the built-in copy) its name, which resolves to the rig's

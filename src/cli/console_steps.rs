@@ -90,6 +90,9 @@ impl ConsoleRig {
             Step::LaunchPoint => Place::Host,
             Step::Drag | Step::Latency => Place::Rig,
             Step::FrictionPan | Step::FrictionTilt | Step::ControllerCheck => Place::Rig,
+            // On the simulated rig as `calibrate all` runs them: a fresh
+            // simulated rig of the same world, its landings the world's.
+            Step::TestStrikes if sim => Place::Host,
             Step::TestStrikes => Place::Unavailable(
                 "strike from pane 5 (S) and judge the landings there; `calibrate all --only test-strikes` records the step".into(),
             ),
@@ -133,6 +136,30 @@ impl ConsoleRig {
                 r.files.push(dir.display().to_string());
                 if let Some(n) = out.json["summary"]["noise_median"].as_f64() {
                     r = r.value("noise_median_grey_levels", n);
+                }
+                Ok(r)
+            }
+            (Step::TestStrikes, None) => {
+                let ctx = self.ctx()?;
+                let json = match checklist::run_one(&ctx, step, false, &[])? {
+                    checklist::StepRun::Ran(json) => json,
+                    checklist::StepRun::ByHand(how) => anyhow::bail!("{how}"),
+                };
+                let num = |k: &str| json[k].as_f64().unwrap_or(f64::NAN);
+                let mut r = StepResult::new(format!(
+                    "{} of {} test strikes struck at {:.1} m; landing RMS after feedback {:.1} cm (on a fresh simulated rig of this world)",
+                    num("hits"),
+                    num("launches"),
+                    num("target_m"),
+                    num("landing_error_rms_after_feedback_m") * 100.0
+                ))
+                .value("hit_rate", num("hit_rate"))
+                .value(
+                    "landing_error_rms_after_feedback_m",
+                    num("landing_error_rms_after_feedback_m"),
+                );
+                if let Some(l) = json["log"].as_str() {
+                    r.run_logs.push(l.to_string());
                 }
                 Ok(r)
             }
@@ -757,8 +784,10 @@ mod tests {
         assert_eq!(places[0], Place::Host);
         assert_eq!(sim.place(Step::Drag), Place::Rig);
         assert_eq!(sim.place(Step::FrictionTilt), Place::Rig);
+        assert_eq!(sim.place(Step::TestStrikes), Place::Host);
+        let (serial, _) = console_rig(false, Some(LiveInput::Folder("/nowhere".into())));
         assert!(
-            matches!(sim.place(Step::TestStrikes), Place::Unavailable(w) if w.contains("pane 5"))
+            matches!(serial.place(Step::TestStrikes), Place::Unavailable(w) if w.contains("pane 5"))
         );
         let (bare, _) = console_rig(false, None);
         for s in [Step::LaunchPoint, Step::Drag, Step::Latency] {
@@ -775,6 +804,29 @@ mod tests {
         let (folder, _) = console_rig(false, Some(LiveInput::Folder("/nowhere".into())));
         assert_eq!(folder.place(Step::Latency), Place::Rig);
         assert_eq!(folder.place(Step::LaunchPoint), Place::Host);
+    }
+
+    /// The test strikes run from the console on the simulated rig (as
+    /// `calibrate all` runs them) and leave their run for the report.
+    #[test]
+    fn the_test_strikes_run_from_the_console_on_the_simulated_rig() {
+        let (c, _rig) = console_rig(true, None);
+        let p = ballstriker::profile::parse(ballstriker::profile::EMBEDDED_DEFAULT, "t")
+            .unwrap()
+            .profile;
+        let r = c
+            .run(Step::TestStrikes, &p, None, &mut |_| {}, &|| false)
+            .unwrap();
+        let v = |k: &str| r.values.iter().find(|(n, _)| n == k).unwrap().1;
+        assert!(v("hit_rate") >= checklist::MIN_STRUCK, "{r:?}");
+        assert!(r.summary.contains("test strikes struck"), "{r:?}");
+        assert_eq!(r.run_logs.len(), 1, "{r:?}");
+        assert!(
+            std::path::Path::new(&r.run_logs[0])
+                .join("manifest.json")
+                .is_file(),
+            "{r:?}"
+        );
     }
 
     /// The latency step on the console's simulated rig fixes the paddle's
