@@ -186,6 +186,15 @@ fn the_estop_cancels_a_step_and_nothing_is_saved() {
     );
 }
 
+/// A number as the shipped profile writes it (`2.0`, not `2`).
+fn fmt_num(v: f64) -> String {
+    if v.fract() == 0.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v}")
+    }
+}
+
 #[test]
 fn a_profile_changed_on_disk_is_offered_and_reloaded() {
     let (mut h, _ran, _own) = harness();
@@ -197,6 +206,16 @@ fn a_profile_changed_on_disk_is_offered_and_reloaded() {
     let text = std::fs::read_to_string(&path).unwrap();
     let edited = text.replacen("latency_s = 0.030", "latency_s = 0.025", 1);
     assert_ne!(edited, text);
+    let target_before = h.app.state.strike.target_distance_m;
+    let edited = edited.replacen(
+        &format!("target_distance_m = {}", fmt_num(target_before)),
+        "target_distance_m = 1.75",
+        1,
+    );
+    assert!(
+        edited.contains("target_distance_m = 1.75"),
+        "the profile's target line"
+    );
     ballstriker::profile::write_atomic(&path, &edited).unwrap();
     assert!(h.app.watch_profile(t0 + std::time::Duration::from_secs(2)));
     assert_eq!(h.app.state.profile_changed.as_ref(), Some(&path));
@@ -208,6 +227,8 @@ fn a_profile_changed_on_disk_is_offered_and_reloaded() {
     h.app
         .handle_key(&KeyEvent::new(KeyCode::Char('r'), KeyModifiers::CONTROL));
     assert_eq!(h.app.state.profile.camera.latency_s, 0.025);
+    // The Strike pane's target is the profile's again.
+    assert_eq!(h.app.state.strike.target_distance_m, 1.75);
     assert!(h.app.state.profile_changed.is_none());
     assert!(h.message().starts_with("reloaded"), "{}", h.message());
     // Once reloaded, the same text is no change.

@@ -408,6 +408,24 @@ impl App {
             .and_then(|p| std::fs::read_to_string(&p).ok().map(|t| (p, t)));
     }
 
+    /// A reload: the panes' fields taken from the profile (the friction
+    /// sweep's voltages, the strike's target and zone) read it again,
+    /// unless their sweep or strike is running.
+    fn refresh_fields_from_profile(&mut self) {
+        let s = &mut self.state;
+        if !s.friction.running() {
+            let (lo, hi, steps) = crate::tui::panes::friction::FrictionState::default_range(
+                &s.profile,
+                s.friction.axis,
+            );
+            (s.friction.v_min_v, s.friction.v_max_v, s.friction.steps) = (lo, hi, steps);
+        }
+        if !s.strike.strikes.running() {
+            s.strike.target_distance_m = s.profile.strike.target_distance_m;
+            s.strike.zone_height_m = s.profile.strike.zone_height_m;
+        }
+    }
+
     /// The profile file as the console knows it now (after its own saves).
     pub fn rebaseline_profile(&mut self) {
         self.watched = watched_path(self.state.profile_path.as_deref())
@@ -464,6 +482,7 @@ impl App {
             Ok(l) => {
                 let source = l.source.clone();
                 self.use_profile(l);
+                self.refresh_fields_from_profile();
                 self.refresh_checklist();
                 self.state.say(
                     Level::Ok,
