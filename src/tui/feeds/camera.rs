@@ -293,10 +293,14 @@ mod tests {
             opencv::core::Scalar::all(10.0),
         )
         .unwrap();
+        // Written then renamed into place, as a camera writer does: a frame
+        // read while it is still being written is a lost frame, and the
+        // pane needs all five.
         for i in 0..5 {
-            let path = dir.path().join(format!("f{i:07}.ppm"));
-            opencv::imgcodecs::imwrite(path.to_str().unwrap(), &img, &opencv::core::Vector::new())
+            let tmp = dir.path().join(format!(".f{i:07}.ppm.part.ppm"));
+            opencv::imgcodecs::imwrite(tmp.to_str().unwrap(), &img, &opencv::core::Vector::new())
                 .unwrap();
+            std::fs::rename(&tmp, dir.path().join(format!("f{i:07}.ppm"))).unwrap();
         }
         let mut source = None;
         let mut stats = false;
