@@ -349,7 +349,7 @@ fn friction(
     progress: &mut dyn FnMut(f64),
     stop: &dyn Fn() -> bool,
 ) -> anyhow::Result<StepResult> {
-    use crate::cli::report::{Breakaway, DirectionReport, FrictionReport};
+    use crate::cli::report::FrictionReport;
     use ballstriker::export::runlog::RunStatus;
     use ballstriker::export::telemetry::{TelemetryLog, TELEMETRY_FILE};
     use ballstriker::ident::record;
@@ -431,31 +431,17 @@ fn friction(
     };
     let ba = sweep.breakaway_v();
     let u = FrictionUpdate::from_fit(&fit, ba);
-    let report = FrictionReport {
-        axis: axis.name(),
-        positive: DirectionReport::of(&fit.positive, true),
-        negative: DirectionReport::of(&fit.negative, true),
-        breakaway_voltage_v: Breakaway {
-            positive: ba[0],
-            negative: ba[1],
-        },
-        rig_time_s: rig_s,
-        wall_time_s: wall_s,
-        speedup: if wall_s > 0.0 { rig_s / wall_s } else { 0.0 },
-        fitted: record::fitted_mask(sweep.points(), &fit)
-            .map(|mask| mask.iter().map(|&u| u8::from(u)).collect()),
-        pan_friction: None,
-        truth: None,
-        truth_note: None,
-        csv: None,
-        saved: None,
-        files: None,
-        profile_friction: match axis {
+    let report = FrictionReport::of_sweep(
+        axis,
+        &fit,
+        ba,
+        sweep.points(),
+        (rig_s, wall_s),
+        match axis {
             AxisId::Pan => p.pan.friction.clone(),
             AxisId::Tilt => p.tilt.friction.clone(),
         },
-        points: sweep.points().len(),
-    };
+    );
     log.set_result(serde_json::to_value(&report)?);
     let dir = log.finish(RunStatus::Completed)?;
     let k = |name: &str| format!("{}.friction.{name}", axis.name());

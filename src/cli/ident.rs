@@ -2,8 +2,8 @@
 //! from a recorded CSV.
 
 use super::report::{
-    Branch, Breakaway, DirectionReport, FitReport, FrictionReport, PanFrictionReport,
-    PanSensitivity, RelChange, RunFiles, Saved, Sensitivity,
+    Branch, DirectionReport, FitReport, FrictionReport, PanFrictionReport, PanSensitivity,
+    RelChange, RunFiles, Saved, Sensitivity,
 };
 use super::{make_rig, maybe_plot, start_log, CmdResult, Ctx, Output};
 use anyhow::{bail, Context};
@@ -477,26 +477,19 @@ fn friction(
         None
     };
     let mut report = FrictionReport {
-        axis: axis.name(),
-        positive: DirectionReport::of(&fit.positive, true),
-        negative: DirectionReport::of(&fit.negative, true),
-        breakaway_voltage_v: Breakaway {
-            positive: ba[0],
-            negative: ba[1],
-        },
-        rig_time_s: rig_s,
-        wall_time_s: wall_s,
-        speedup: if wall_s > 0.0 { rig_s / wall_s } else { 0.0 },
-        fitted: record::fitted_mask(sweep.points(), &fit)
-            .map(|mask| mask.iter().map(|&u| u8::from(u)).collect()),
         pan_friction,
         truth,
         truth_note: truth.map(|_| "the simulated world's friction as a voltage sweep measures it (in the profile's torque per volt)"),
         csv: csv_out.map(|p| p.display().to_string()),
         saved,
-        files: None,
-        profile_friction: axis_of(ctx, axis).friction.clone(),
-        points: points.len(),
+        ..FrictionReport::of_sweep(
+            axis,
+            &fit,
+            ba,
+            sweep.points(),
+            (rig_s, wall_s),
+            axis_of(ctx, axis).friction.clone(),
+        )
     };
     log.set_result(serde_json::to_value(&report)?);
     let dir = log.finish(RunStatus::Completed)?;

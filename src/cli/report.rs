@@ -380,6 +380,42 @@ pub struct FrictionReport {
     pub points: usize,
 }
 
+impl FrictionReport {
+    /// A sweep's fit as `ident friction` reports it, with nothing beside it
+    /// (no pan friction charged, no truth, no files): the callers add theirs.
+    pub fn of_sweep(
+        axis: ballstriker::rig::AxisId,
+        fit: &ballstriker::ident::fit::FrictionFit,
+        breakaway_v: [Option<f64>; 2],
+        points: &[ballstriker::ident::sweep::SweepPoint],
+        (rig_s, wall_s): (f64, f64),
+        profile_friction: Friction,
+    ) -> Self {
+        FrictionReport {
+            axis: axis.name(),
+            positive: DirectionReport::of(&fit.positive, true),
+            negative: DirectionReport::of(&fit.negative, true),
+            breakaway_voltage_v: Breakaway {
+                positive: breakaway_v[0],
+                negative: breakaway_v[1],
+            },
+            rig_time_s: rig_s,
+            wall_time_s: wall_s,
+            speedup: if wall_s > 0.0 { rig_s / wall_s } else { 0.0 },
+            fitted: ballstriker::ident::record::fitted_mask(points, fit)
+                .map(|mask| mask.iter().map(|&u| u8::from(u)).collect()),
+            pan_friction: None,
+            truth: None,
+            truth_note: None,
+            csv: None,
+            saved: None,
+            files: None,
+            profile_friction,
+            points: points.len(),
+        }
+    }
+}
+
 impl Report for FrictionReport {
     fn text(&self) -> String {
         let mut text = friction_text(
