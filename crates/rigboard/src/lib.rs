@@ -628,6 +628,13 @@ impl Board {
         }
         let axis = axis_from_proto(seg.axis);
         let ax = &mut self.axes[axis.index()];
+        // A segment the host sent again because its Ack was late (the host
+        // keeps one command outstanding, so a re-sent segment is the last
+        // one queued): already taken, so acknowledged again, not queued twice.
+        if ax.queue.last().is_some_and(|last| last == seg) {
+            self.ack(h, at, now, io);
+            return;
+        }
         if seg.replace {
             // The segment being followed stays until the new one starts.
             ax.queue

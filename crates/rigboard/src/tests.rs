@@ -431,6 +431,27 @@ fn commands_that_need_the_rig_armed_are_refused_disarmed_or_latched() {
 }
 
 #[test]
+fn a_segment_sent_again_is_acknowledged_and_queued_once() {
+    let mut rig = Rig::new();
+    rig.arm_and_hold();
+    let start = rig.t_us + 50_000;
+    for replace in [true, false] {
+        let at = start + u64::from(!replace) * 10_000;
+        let first = rig.segment(at, 10_000, replace);
+        assert!(matches!(first, Message::Ack(_)), "{first:?}");
+        let queued = rig.board.queued_segments(AxisId::Tilt);
+        // Its Ack was late, so the host sends the same segment again.
+        let again = rig.segment(at, 10_000, replace);
+        assert!(matches!(again, Message::Ack(_)), "re-sent: {again:?}");
+        assert_eq!(rig.board.queued_segments(AxisId::Tilt), queued);
+    }
+    assert_eq!(rig.board.queued_segments(AxisId::Tilt), 2);
+    // A different segment at the same start still overlaps: out of order.
+    rig.segment(start + 10_000, 20_000, false);
+    assert_eq!(rig.refusal().reason, RefusalReason::OutOfOrder);
+}
+
+#[test]
 fn segment_queue_holds_sixteen_per_axis_then_refuses_queue_full() {
     let mut rig = Rig::new();
     rig.arm_and_hold();
