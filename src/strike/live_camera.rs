@@ -81,13 +81,6 @@ fn trailing_number(name: &str) -> Option<u64> {
         .flatten()
 }
 
-/// CLOCK_REALTIME now, s (the clock file times are kept in).
-fn realtime_now_s() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
-
 /// How much earlier than its arrival a frame's own stamp may be and still
 /// be taken as its time, s (an older one is a file copied in with its old
 /// time kept, not a frame just written).
@@ -244,7 +237,7 @@ impl LiveFolderSource {
             return Ok(());
         }
         let listed_s = monotonic_now_s();
-        let realtime_minus_monotonic_s = realtime_now_s() - monotonic_now_s();
+        let realtime_minus_monotonic_s = crate::vision::camera::realtime_minus_monotonic_s();
         new.sort();
         for name in new {
             let index = name
@@ -536,7 +529,7 @@ mod tests {
         let path = dir.path().join("f0000000001.ppm");
         std::fs::write(&path, b"P6\n1 1\n255\n\0\0\0").unwrap();
         let listed_s = super::monotonic_now_s() + 1e-3;
-        let offset_s = super::realtime_now_s() - super::monotonic_now_s();
+        let offset_s = crate::vision::camera::realtime_minus_monotonic_s();
         let stamp = |ago: Duration| {
             std::fs::File::options()
                 .write(true)

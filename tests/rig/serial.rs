@@ -915,14 +915,29 @@ fn sim_strike_over_the_emulator_scores_each_strike_from_its_log() {
     assert!(v["hits"].as_u64().unwrap() >= 1, "{v}");
     assert_eq!(v["watchdog_trips"], 0, "{v}");
     let dir = logs.path().join(v["log"].as_str().unwrap());
-    assert!(
-        dir.join("emulator-events.jsonl").is_file(),
-        "{}",
-        dir.display()
-    );
+    let events = std::fs::read_to_string(dir.join("emulator-events.jsonl"))
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
     assert!(
         !dir.join("camera").exists(),
         "the emulator's frames are removed"
+    );
+    // One camera takes each frame once: the second launch's watch (which
+    // starts a little before its launch) never publishes again a frame the
+    // first one did, with its own stamp.
+    let mut published = std::collections::BTreeMap::new();
+    for line in events.lines() {
+        let Ok(e) = serde_json::from_str::<Value>(line) else {
+            continue;
+        };
+        if e["event"] == "camera_frame" {
+            *published.entry(e["index"].as_u64().unwrap()).or_insert(0) += 1;
+        }
+    }
+    assert!(published.len() > 40, "{} frames", published.len());
+    let twice: Vec<_> = published.iter().filter(|(_, n)| **n > 1).collect();
+    assert!(
+        twice.is_empty(),
+        "frames published more than once: {twice:?}"
     );
 }
 

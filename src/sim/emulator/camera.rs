@@ -92,6 +92,11 @@ pub(super) struct EmulatorCamera {
     scene: Option<Arc<Scene>>,
     /// The rig's ball flights, which the camera draws.
     flights: SharedFlightLog,
+    /// The next frame index to publish: one camera takes each frame once,
+    /// so a launch's watch (which starts a little before the launch) never
+    /// publishes a frame an earlier watch already did. Held while a frame
+    /// is renamed into place.
+    next_index: Arc<std::sync::Mutex<u64>>,
 }
 
 impl EmulatorCamera {
@@ -112,6 +117,7 @@ impl EmulatorCamera {
             launches: 0,
             scene: None,
             flights,
+            next_index: Arc::new(std::sync::Mutex::new(0)),
         }
     }
 
@@ -141,6 +147,7 @@ impl EmulatorCamera {
         self.launches += 1;
         let (dir, world, log) = (self.dir.clone(), self.world.clone(), self.log_tx.clone());
         let flights = self.flights.clone();
+        let next_index = self.next_index.clone();
         let seed = self.seed ^ self.launches.wrapping_mul(0x9E37_79B9_7F4A_7C15);
         let scene = self
             .scene
@@ -158,7 +165,7 @@ impl EmulatorCamera {
                     &world,
                     (seed, &scene),
                     (t_s, end_s, &flights),
-                    epoch,
+                    (epoch, &next_index),
                     &log,
                     &st,
                 ) {
@@ -201,6 +208,30 @@ impl Drop for EmulatorCamera {
     }
 }
 
+/// The wall-clock time of a past instant `t`. The two clocks cannot be
+/// read at once, and a thread preempted between the reads (this one runs at
+/// background priority beside the render workers) would move the stamp by
+/// the whole preemption, milliseconds. So the wall clock is read between two
+/// monotonic reads, a few times, and the tightest bracket's midpoint is the
+/// pair used: the stamp is then good to half that bracket.
+pub fn system_time_of(t: Instant) -> std::time::SystemTime {
+    let read = || {
+        let before = Instant::now();
+        let wall = std::time::SystemTime::now();
+        let bracket = Instant::now().saturating_duration_since(before);
+        (bracket, before + bracket / 2, wall)
+    };
+    let (_, mid, wall) =
+        (1..5)
+            .map(|_| read())
+            .fold(read(), |best, r| if r.0 < best.0 { r } else { best });
+    if t <= mid {
+        wall.checked_sub(mid - t).unwrap_or(wall)
+    } else {
+        wall.checked_add(t - mid).unwrap_or(wall)
+    }
+}
+
 fn device_us(epoch: Instant, t: Instant) -> u64 {
     t.saturating_duration_since(epoch).as_micros() as u64
 }
@@ -227,7 +258,7 @@ fn watch(
     world: &World,
     (seed, scene): (u64, &Scene),
     (t_s, end_s, flights): (f64, f64, &SharedFlightLog),
-    epoch: Instant,
+    (epoch, next_index): (Instant, &Arc<std::sync::Mutex<u64>>),
     log: &Sender<Value>,
     stop: &Arc<AtomicBool>,
 ) -> Result<(), String> {
@@ -244,15 +275,18 @@ fn watch(
         cam.view().config.height_px as usize,
     );
     let first = ((t_s - BEFORE_LAUNCH_S - first_s) / period).ceil().max(0.0) as u64;
+    // Frames the last watch already published are not taken again.
+    let first = first.max(next_index.lock().map_or(0, |n| *n));
     let last = ((end_s - first_s) / period).floor().max(0.0) as u64;
     let (tx, rx) = crossbeam_channel::bounded::<Result<Rendered, String>>(RENDER_AHEAD_FRAMES);
     let publisher = {
         let (dir, log, stop) = (dir.to_path_buf(), log.clone(), stop.clone());
+        let next_index = next_index.clone();
         std::thread::Builder::new()
             .name("emu-camera-publish".into())
             .spawn(move || {
                 crate::rig::link::request_background_priority(0);
-                publish(&dir, rx, first, epoch, &log, &stop)
+                publish(&dir, rx, (first, &next_index), epoch, &log, &stop)
             })
             .map_err(|e| format!("cannot start the publisher: {e}"))?
     };
@@ -345,7 +379,7 @@ fn watch(
 fn publish(
     dir: &Path,
     rx: crossbeam_channel::Receiver<Result<Rendered, String>>,
-    first: u64,
+    (first, next_index): (u64, &std::sync::Mutex<u64>),
     epoch: Instant,
     log: &Sender<Value>,
     stop: &AtomicBool,
@@ -384,9 +418,7 @@ fn publish(
         // Stamped with the time it was due, as a camera driver stamps its
         // buffers: a publication held up by a busy machine is late in the
         // folder, not in its stamp.
-        let stamp = std::time::SystemTime::now()
-            .checked_sub(Instant::now().saturating_duration_since(due))
-            .unwrap_or_else(std::time::SystemTime::now);
+        let stamp = system_time_of(due);
         if let Err(e) = std::fs::File::options()
             .write(true)
             .open(&f.tmp)
@@ -396,9 +428,24 @@ fn publish(
                 json!({"event": "camera_error", "detail": format!("{name}: cannot stamp: {e}")}),
             );
         }
-        if let Err(e) = std::fs::rename(&f.tmp, dir.join(&name)) {
-            let _ = log.send(json!({"event": "camera_error", "detail": format!("{name}: {e}")}));
-            continue;
+        {
+            // One publication per frame: a frame another watch has
+            // published (or passed) is dropped here.
+            let Ok(mut next) = next_index.lock() else {
+                let _ = std::fs::remove_file(&f.tmp);
+                continue;
+            };
+            if f.index < *next {
+                drop(next);
+                let _ = std::fs::remove_file(&f.tmp);
+                continue;
+            }
+            if let Err(e) = std::fs::rename(&f.tmp, dir.join(&name)) {
+                let _ =
+                    log.send(json!({"event": "camera_error", "detail": format!("{name}: {e}")}));
+                continue;
+            }
+            *next = f.index + 1;
         }
         let now = Instant::now();
         let late_us = device_us(due, now);

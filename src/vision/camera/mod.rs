@@ -187,6 +187,35 @@ pub fn frame_time_s(
     (arrival_s - latency_s, StampSource::ArrivalMinusLatency)
 }
 
+/// Reads of the clock pair in [`realtime_minus_monotonic_s`]: the one
+/// bracketed most tightly is kept.
+const CLOCK_PAIR_READS: usize = 5;
+
+/// CLOCK_REALTIME less CLOCK_MONOTONIC now, s: what turns a file's time
+/// (kept in CLOCK_REALTIME) into the monotonic clock frames are stamped on.
+///
+/// The two clocks cannot be read at once. A thread preempted between the
+/// two reads (a busy machine, a camera writer beside it) would put the
+/// whole preemption, milliseconds, into the difference and so into every
+/// stamp converted with it. So the realtime read is bracketed by two
+/// monotonic reads, a few times, and the tightest bracket's midpoint is
+/// used: its error is at most half that bracket (microseconds).
+pub fn realtime_minus_monotonic_s() -> f64 {
+    let mut best = (f64::INFINITY, 0.0);
+    for _ in 0..CLOCK_PAIR_READS {
+        let before_s = monotonic_now_s();
+        let real_s = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64());
+        let after_s = monotonic_now_s();
+        let bracket_s = after_s - before_s;
+        if bracket_s < best.0 {
+            best = (bracket_s, real_s - 0.5 * (before_s + after_s));
+        }
+    }
+    best.1
+}
+
 /// CLOCK_MONOTONIC now, s (the clock V4L2 stamps buffers with).
 pub fn monotonic_now_s() -> f64 {
     let mut ts = libc::timespec {

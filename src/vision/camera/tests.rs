@@ -196,3 +196,34 @@ fn modes_format_as_one_line() {
     assert_eq!(interval_rate_hz(1, 30), Some(30.0));
     assert_eq!(interval_rate_hz(0, 30), None);
 }
+
+/// The clock pair is read between two monotonic reads: whatever the
+/// machine does between calls, the offsets agree to well under a
+/// millisecond (a naive pair read would carry any preemption between its
+/// two reads), and they agree with a file's time set from the wall clock.
+#[test]
+fn the_realtime_offset_is_bracketed_and_steady() {
+    let offsets: Vec<f64> = (0..200)
+        .map(|_| super::realtime_minus_monotonic_s())
+        .collect();
+    let (lo, hi) = offsets
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &o| {
+            (a.min(o), b.max(o))
+        });
+    assert!(hi - lo < 2e-4, "offsets spread {} ms", (hi - lo) * 1e3);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("f");
+    std::fs::write(&path, b"x").unwrap();
+    let mono_s = super::monotonic_now_s();
+    let m = std::fs::metadata(&path).unwrap();
+    use std::os::unix::fs::MetadataExt;
+    let written_mono_s =
+        m.mtime() as f64 + m.mtime_nsec() as f64 * 1e-9 - super::realtime_minus_monotonic_s();
+    // The kernel keeps a file's time to its coarse clock (a tick behind).
+    assert!(
+        (-0.02..=0.001).contains(&(written_mono_s - mono_s)),
+        "a file written now reads {} ms off",
+        (written_mono_s - mono_s) * 1e3
+    );
+}
