@@ -119,6 +119,7 @@ pub fn strike_records(dir: &Path) -> Result<Vec<(f64, StrikeRecord)>, ExportErro
                 planned_contact_height_m: None,
                 contact: None,
                 contact_time_s: None,
+                observed_ball_time_s: None,
                 v0_est_mps: opt(v0e[k]),
                 tilt_rad: tilt[k],
                 pan_speed_rad_s: opt(pan[k]),
@@ -189,6 +190,9 @@ struct RecordDef {
     planned_contact_height_m: Option<f64>,
     contact: Option<crate::strike::contact::ObservedContact>,
     contact_time_s: Option<f64>,
+    /// Sessions recorded before it was kept have none.
+    #[serde(default)]
+    observed_ball_time_s: Option<f64>,
     v0_est_mps: Option<f64>,
     tilt_rad: f64,
     pan_speed_rad_s: Option<f64>,

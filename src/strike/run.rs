@@ -124,7 +124,8 @@ impl Feedback {
     /// Take a finished strike's errors into the corrections: the mean
     /// range error off the aim, the lateral error turned into a strike-angle
     /// change (a face turned by δ sends the ball δ·D across at D), the
-    /// timing error onto the predicted contact.
+    /// ball's timing error (seen on its incoming track, struck or missed)
+    /// onto the predicted contact.
     pub fn learn(&mut self, r: &StrikeRecord) {
         // The line-of-sight mean learns from every fitted track, struck or not.
         if let Some(b) = r.beyond_speed_fit_mps.filter(|b| b.is_finite()) {
@@ -133,6 +134,14 @@ impl Feedback {
             c.beyond_speed_mps = (c.beyond_speed_mps + (b - c.beyond_speed_mps) / f64::from(n))
                 .clamp(-MAX_BEYOND_SPEED_MPS, MAX_BEYOND_SPEED_MPS);
             c.beyond_launches = c.beyond_launches.saturating_add(1);
+        }
+        // The ball's own timing, seen on its incoming track, struck or not.
+        if let Some(dt) = r.timing_error_s() {
+            if dt.is_finite() && dt.abs() < 0.05 {
+                let c = &mut self.corrections;
+                c.timing_s = (c.timing_s + self.gain * dt)
+                    .clamp(-MAX_TIMING_CORRECTION_S, MAX_TIMING_CORRECTION_S);
+            }
         }
         let Some(e) = r.error_m else {
             return;
@@ -154,12 +163,6 @@ impl Feedback {
             if lat.is_finite() && r.target_m > 0.0 {
                 c.strike_angle_rad = (c.strike_angle_rad + g * lat / r.target_m)
                     .clamp(-MAX_ANGLE_CORRECTION_RAD, MAX_ANGLE_CORRECTION_RAD);
-            }
-        }
-        if let Some(dt) = r.timing_error_s() {
-            if dt.is_finite() && dt.abs() < 0.05 {
-                c.timing_s =
-                    (c.timing_s + g * dt).clamp(-MAX_TIMING_CORRECTION_S, MAX_TIMING_CORRECTION_S);
             }
         }
         self.strikes_learned += 1;

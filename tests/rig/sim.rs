@@ -528,6 +528,56 @@ mod strike {
         assert_eq!(fb.corrections.beyond_launches, 0);
     }
 
+    #[test]
+    fn the_timing_correction_learns_the_balls_own_time_struck_or_missed_and_settles() {
+        use ballstriker::strike::run::Feedback;
+        let p = prof(&[]);
+        let empty = Sequence::new(
+            &p,
+            SequenceConfig::from_profile(&p),
+            2.0,
+            Corrections::default(),
+        )
+        .unwrap()
+        .into_record();
+        let mut fb = Feedback::for_profile(&p);
+        let g = p.strike.feedback_gain;
+        // The ball comes 6 ms later than every plan puts it (a drag or a
+        // latency the profile has wrong); the plan's time carries the
+        // correction learnt so far.
+        let late_s = 0.006;
+        for k in 0..30 {
+            let predicted_s = 10.0 + fb.corrections.timing_s;
+            let r = ballstriker::strike::sequence::StrikeRecord {
+                predicted_strike_time_s: Some(predicted_s),
+                observed_ball_time_s: Some(10.0 + late_s),
+                // Every third ball went by the face: its incoming track
+                // still says when it came.
+                hit: k % 3 != 0,
+                error_m: (k % 3 != 0).then_some(0.01),
+                corrections: fb.corrections,
+                ..empty.clone()
+            };
+            let before = fb.corrections.timing_s;
+            fb.learn(&r);
+            let moved = fb.corrections.timing_s - before;
+            assert!(
+                (moved - g * (late_s - before)).abs() < 1e-12,
+                "strike {k}: moved {moved}"
+            );
+        }
+        // It settles on the ball's error instead of walking past it.
+        assert!((fb.corrections.timing_s - late_s).abs() < 1e-4);
+        // No incoming track (the camera lost the ball): nothing learnt.
+        let before = fb.corrections.timing_s;
+        fb.learn(&ballstriker::strike::sequence::StrikeRecord {
+            predicted_strike_time_s: Some(10.0),
+            observed_ball_time_s: None,
+            ..empty.clone()
+        });
+        assert_eq!(fb.corrections.timing_s, before);
+    }
+
     /// Step the strike to its end, the landing measured by an exact tape
     /// once the world has it; what the world knew of the strike.
     fn drive(rig: &mut SimRig, cam: &mut dyn StrikeCamera, d: &mut StrikeDriver) -> StrikeTruth {

@@ -186,6 +186,7 @@ impl Sequence {
                 planned_contact_height_m: None,
                 contact: None,
                 contact_time_s: None,
+                observed_ball_time_s: None,
                 v0_est_mps: None,
                 tilt_rad: choice.tilt_rad,
                 pan_speed_rad_s: None,
@@ -560,6 +561,11 @@ impl Sequence {
         let points = self.frame_clock_points();
         let (incoming, outgoing) = self.split_tracks(&points);
         let planned = self.record.planned_contact_height_m;
+        self.record.observed_ball_time_s = incoming
+            .as_ref()
+            .zip(planned)
+            .and_then(|(track, h)| track.time_at_height(h))
+            .map(|t| t - self.cfg.camera_latency_s);
         if let Some(track) = incoming.as_ref() {
             if outgoing.len() >= 2 {
                 let contact =

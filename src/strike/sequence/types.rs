@@ -197,6 +197,9 @@ pub struct StrikeRecord {
     /// The observed contact in rig time (its camera stamp less the
     /// profile's camera latency), s.
     pub contact_time_s: Option<f64>,
+    /// When the camera saw the incoming ball pass the planned contact
+    /// height (its incoming track, struck or not), rig time, s.
+    pub observed_ball_time_s: Option<f64>,
     pub v0_est_mps: Option<f64>,
     pub tilt_rad: f64,
     pub pan_speed_rad_s: Option<f64>,
@@ -342,14 +345,18 @@ pub fn check_typed_lateral(lateral_m: f64) -> Result<f64, TypedLandingError> {
 }
 
 impl StrikeRecord {
-    /// How late the face met the ball, from what the camera saw: the ball's
-    /// height at the observed contact against the height the plan meant to
-    /// meet it at, over its fall speed there (negative: the ball was met
-    /// below the plan, so the face came late and the next plan is earlier).
+    /// How late the ball came against the plan, from what the camera saw:
+    /// when its incoming track passed the height the plan meant to meet it
+    /// at, less when the plan (with its timing correction) put it there
+    /// (positive: the ball came late, so the next plan waits longer).
+    ///
+    /// The ball's own time, not the height the face met it at: the face is
+    /// a disc swept across the ball's fall, so a face early or late by δ
+    /// meets the ball only about a quarter of δ higher or lower (the face's
+    /// sweep along its tilt against the fall), and a correction learnt from
+    /// those heights walks far past the ball's real error without settling.
     pub fn timing_error_s(&self) -> Option<f64> {
-        let c = self.contact?;
-        let planned = self.planned_contact_height_m?;
-        (c.fall_speed_mps > 0.1).then(|| (c.height_m - planned) / c.fall_speed_mps)
+        Some(self.observed_ball_time_s? - self.predicted_strike_time_s?)
     }
 
     /// The swing went by and the ball was not seen to pass the face (a
