@@ -72,6 +72,12 @@ pub struct EmulateArgs {
     /// `calibrate launch-point --rig serial:PTY --camera-dir DIR`.
     #[arg(long, value_name = "N", requires = "camera_dir", allow_negative_numbers = true, value_parser = crate::cli::parse_u64)]
     pub resting_ball_frames: Option<u64>,
+    /// Before the run, the scene is cleared: the camera sees its empty
+    /// scene for this many frames (written into --camera-dir's
+    /// `empty-scene/` folder as `e<N>.ppm`), for `calibrate background
+    /// --input DIR/empty-scene` and the adaptive detector.
+    #[arg(long, value_name = "N", requires = "camera_dir", allow_negative_numbers = true, value_parser = crate::cli::parse_u64)]
+    pub empty_scene_frames: Option<u64>,
     /// A marker (a ball) is fixed on the paddle's face: the camera sees it
     /// wherever the paddle is, from each arming until a ball is launched,
     /// for `calibrate latency --rig serial:PTY --camera-dir DIR` (which
@@ -130,6 +136,13 @@ pub fn emulate(ctx: &Ctx, a: &EmulateArgs) -> CmdResult {
         None => None,
     };
     let world = ctx.world()?;
+    if let (Some(n), Some(dir)) = (a.empty_scene_frames, &a.camera_dir) {
+        if !(3..=10_000).contains(&n) {
+            bail!("--empty-scene-frames must be in 3..=10000, got {n}");
+        }
+        ballstriker::sim::emulator::write_empty_scene(dir, &world, n, ctx.seed())
+            .map_err(|e| anyhow::anyhow!("--empty-scene-frames: {e}"))?;
+    }
     if let (Some(n), Some(dir)) = (a.resting_ball_frames, &a.camera_dir) {
         if !(1..=10_000).contains(&n) {
             bail!("--resting-ball-frames must be in 1..=10000, got {n}");

@@ -8,6 +8,7 @@
 //! only in the emulator's process.
 
 use super::strike::SimStrikeArgs;
+use super::vision::DetectorKind;
 use super::{open_serial, start_log, CmdResult, Ctx};
 use anyhow::{bail, Context};
 use ballstriker::export::session::STRIKE_COLUMNS;
@@ -19,6 +20,8 @@ use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use ballstriker::strike::run::{run_strike, Feedback, StrikeDriver};
 use ballstriker::strike::sequence::{Sequence, SequenceConfig, StrikeState};
 use ballstriker::strike::Planner;
+use ballstriker::vision::detect::BackgroundModel;
+use ballstriker::vision::source::ImageFolderSource;
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader, Read, Seek};
 use std::path::{Path, PathBuf};
@@ -106,6 +109,11 @@ fn spawn(
         .args(["--drop-rate", &a.drop_rate.to_string()])
         .args(["--corrupt-rate", &a.corrupt_rate.to_string()])
         .args(["--latency-ms", &a.latency_ms.to_string()]);
+    if a.detector == DetectorKind::Adaptive {
+        // The scene cleared before the run, for the adaptive detector's
+        // background (as `calibrate background` learns it on a rig).
+        cmd.args(["--empty-scene-frames", &BACKGROUND_FRAMES.to_string()]);
+    }
     if a.calibrate {
         // A ball rests on the tube's mouth for the launch point's frames.
         // And a marker is on the paddle for the latency, until the first launch.
@@ -150,6 +158,9 @@ fn spawn(
 /// Frames of the resting ball for the launch point, and launches for the
 /// drag, in `--calibrate`.
 const CALIBRATION_REST_FRAMES: u64 = 30;
+/// Frames of the empty scene the adaptive detector's background is learnt
+/// from (as `calibrate background` takes by default).
+const BACKGROUND_FRAMES: u64 = 31;
 const CALIBRATION_LAUNCHES: u32 = 10;
 /// Paddle sweeps for the latency in `--calibrate`.
 const CALIBRATION_SWEEPS: u32 = 5;
@@ -165,10 +176,10 @@ fn calibrate_over_link(
     p: &mut ballstriker::profile::Profile,
     rig: &mut dyn Rig,
     camera_dir: &Path,
+    background: Option<&BackgroundModel>,
 ) -> anyhow::Result<Value> {
     use ballstriker::strike::calibrate::{drag_from, observe_launches};
     use ballstriker::vision::calib::resting::read_resting_ball;
-    use ballstriker::vision::source::ImageFolderSource;
     let truth = ctx.world()?.report();
     let world = |key: &str| {
         truth
@@ -189,7 +200,7 @@ fn calibrate_over_link(
             p,
             LiveInput::Folder(camera_dir.to_path_buf()),
             rig.host_clock(),
-            None,
+            background.cloned(),
         )?;
         let obs = observe_launches(
             p,
@@ -209,7 +220,7 @@ fn calibrate_over_link(
             p,
             LiveInput::Folder(camera_dir.to_path_buf()),
             rig.host_clock(),
-            None,
+            background.cloned(),
         )?;
         let sweeps = observe_marker_sweeps(
             p,
@@ -276,6 +287,22 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
         .with_context(|| format!("creating {}", camera_dir.display()))?;
     let events_path = log.dir().join("emulator-events.jsonl");
     let (emu, pty) = spawn(ctx, a, &camera_dir, &events_path)?;
+    // The adaptive detector's background, from the emulator's frames of
+    // the cleared scene (the fixed detector needs none).
+    let background = if a.detector == DetectorKind::Adaptive {
+        let dir = camera_dir.join(ballstriker::sim::emulator::EMPTY_SCENE_DIR);
+        let mut src = ImageFolderSource::open(&dir, None, calibrated.camera.frame_rate_hz)?;
+        Some(
+            BackgroundModel::learn_from_source(
+                &mut src,
+                BACKGROUND_FRAMES as usize,
+                Some(BACKGROUND_FRAMES),
+            )
+            .context("the background from the emulator's empty scene")?,
+        )
+    } else {
+        None
+    };
     let mut rig: Box<dyn Rig> = Box::new(open_serial(&pty, &calibrated)?);
     let calibration = if a.calibrate {
         Some(calibrate_over_link(
@@ -283,6 +310,7 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
             &mut calibrated,
             rig.as_mut(),
             &camera_dir,
+            background.as_ref(),
         )?)
     } else {
         None
@@ -311,7 +339,7 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
             p,
             LiveInput::Folder(camera_dir.clone()),
             rig.host_clock(),
-            None,
+            background.clone(),
         )?;
         let corrections = if a.no_feedback {
             Default::default()

@@ -70,6 +70,44 @@ pub fn write_resting_ball(
     Ok(n)
 }
 
+/// The folder, under the camera's, that [`write_empty_scene`] fills.
+pub const EMPTY_SCENE_DIR: &str = "empty-scene";
+
+/// The technician clears the scene before the run (no ball, no hand in
+/// view): the world's camera sees its empty scene — the launches' own
+/// background, dirt and glints — for `frames` frames, written into
+/// `dir/empty-scene/` (named `e<index>.ppm`, each under a hidden name and
+/// renamed into place), for `calibrate background --input` to learn from.
+/// The frames written.
+pub fn write_empty_scene(dir: &Path, world: &World, frames: u64, seed: u64) -> Result<u64, String> {
+    use opencv::prelude::{MatTraitConst, MatTraitConstManual};
+    let out = dir.join(EMPTY_SCENE_DIR);
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let none: Arc<dyn BallTruth> = Arc::new(|_t: f64| None);
+    let cam = world
+        .sim_camera_in_scene(
+            none,
+            frames,
+            seed ^ EMPTY_SCENE_KEY,
+            &world.camera_scene(seed),
+        )
+        .map_err(|e| e.to_string())?;
+    let images = cam.empty_scene(frames).map_err(|e| e.to_string())?;
+    for (i, image) in images.iter().enumerate() {
+        let (w, h) = (image.cols() as usize, image.rows() as usize);
+        let data = image.data_bytes().map_err(|e| e.to_string())?;
+        let name = format!("e{i:010}.ppm");
+        let tmp = out.join(format!(".{name}.part"));
+        std::fs::write(&tmp, encode_ppm(data, w, h))
+            .map_err(|e| format!("{}: {e}", tmp.display()))?;
+        std::fs::rename(&tmp, out.join(&name)).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    }
+    Ok(images.len() as u64)
+}
+
+/// What tells the empty scene's sensor noise from the launches'.
+const EMPTY_SCENE_KEY: u64 = 0xE3E3_E3E3_0000_0001;
+
 /// The camera's worker for one launch.
 struct Watch {
     stop: Arc<AtomicBool>,
@@ -221,10 +259,9 @@ pub fn system_time_of(t: Instant) -> std::time::SystemTime {
         let bracket = Instant::now().saturating_duration_since(before);
         (bracket, before + bracket / 2, wall)
     };
-    let (_, mid, wall) =
-        (1..5)
-            .map(|_| read())
-            .fold(read(), |best, r| if r.0 < best.0 { r } else { best });
+    let (_, mid, wall) = (1..5)
+        .map(|_| read())
+        .fold(read(), |best, r| if r.0 < best.0 { r } else { best });
     if t <= mid {
         wall.checked_sub(mid - t).unwrap_or(wall)
     } else {

@@ -32,7 +32,7 @@ mod clock;
 mod faults;
 mod wire;
 
-pub use camera::write_resting_ball;
+pub use camera::{write_empty_scene, write_resting_ball, EMPTY_SCENE_DIR};
 
 use self::board::Shell;
 use self::clock::DeviceClock;
