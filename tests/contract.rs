@@ -7,18 +7,6 @@
 
 use std::path::{Path, PathBuf};
 
-/// Console files that still hold the launch calibrations, which run only
-/// on the simulated rig until they run over a serial rig as well: the one
-/// remaining exception, each named.
-const NOT_YET: [&str; 6] = [
-    "src/tui/app.rs",
-    "src/tui/app/calibrate.rs",
-    "src/tui/effect.rs",
-    "src/tui/feeds/calibrate.rs",
-    "src/tui/panes/vision/mod.rs",
-    "src/tui/panes/vision/view.rs",
-];
-
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {
         let p = e.unwrap().path();
@@ -49,7 +37,6 @@ fn no_module_outside_the_simulated_world_and_the_cli_names_it() {
             || rel == "src/lib.rs"
             // A module's tests may build a world to check against.
             || rel.ends_with("/tests.rs")
-            || NOT_YET.contains(&rel.as_str())
         {
             continue;
         }
@@ -73,12 +60,4 @@ fn no_module_outside_the_simulated_world_and_the_cli_names_it() {
         "the simulated world named outside its floor:\n{}",
         offenders.join("\n")
     );
-    // The exceptions still need it (else they go from the list).
-    for f in NOT_YET {
-        let text = std::fs::read_to_string(root.join(f)).unwrap();
-        assert!(
-            text.contains("crate::sim::"),
-            "{f} no longer names the world: drop it from NOT_YET"
-        );
-    }
 }

@@ -900,8 +900,8 @@ mod tests {
     #[test]
     fn a_friction_step_in_the_console_leaves_a_run_folder_the_report_plots() {
         use ballstriker::checklist::{Outcome, Records, StepRecord};
-        use ballstriker::tui::feeds::calibrate::CalibCancel;
         use ballstriker::tui::feeds::rig::Update;
+        use ballstriker::tui::feeds::steps::CalibCancel;
         use ballstriker::tui::feeds::steps::StepUpdate;
         let own = tempfile::tempdir().unwrap();
         std::env::set_var("BALLSTRIKER_RIG_PROFILES", own.path());

@@ -275,15 +275,6 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         )),
         (Some(_), None) => None,
     };
-    // Calibrations need the rig's launch events with tracked footage: the
-    // simulated world's.
-    let calibrator = (ctx.global.rig == "sim").then(|| {
-        ballstriker::tui::feeds::calibrate::Calibrator::simulated(
-            world.clone(),
-            ctx.seed(),
-            ballstriker::tui::feeds::calibrate::CONSOLE_LAUNCHES,
-        )
-    });
     // The Calibrate pane's steps, on this console's rig and its camera.
     let steps = Some(super::console_steps::runner(
         ctx.global.rig.clone(),
@@ -320,7 +311,6 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
         redraw_hz: fps,
         replay: None,
         strikes,
-        calibrator,
         steps,
     })?;
     let text = match &log_dir {
@@ -377,7 +367,6 @@ fn run_replay(ctx: &Ctx, a: &TuiArgs, control: ReplayControl, theme: Theme, fps:
         redraw_hz: fps,
         replay: Some(control),
         strikes: None,
-        calibrator: None,
         steps: None,
     })?;
     Ok(Output::new(

@@ -127,12 +127,11 @@ pub enum Action {
     // ---- vision
     /// The adaptive detector learns a new background from the next frames.
     RelearnBackground,
-    /// Calibrate the camera's latency from tracked launches.
+    /// The checklist's camera latency step, on the Calibrate pane.
     CalibrateLatency,
-    /// Calibrate the ball's drag coefficient (and the camera's distance).
+    /// The checklist's drag step (the ball's drag coefficient and the
+    /// camera's distance), on the Calibrate pane.
     CalibrateDrag,
-    /// Save the finished calibration into the profile (asks first).
-    SaveCalibration,
     // ---- friction
     StartSweep,
     CancelSweep,
@@ -193,9 +192,7 @@ impl Action {
             | CursorStep(_) | CursorJump(_) | MarkA | MarkB | ClearMarks | ToggleStats => {
                 Some(PaneId::Encoders)
             }
-            RelearnBackground | CalibrateLatency | CalibrateDrag | SaveCalibration => {
-                Some(PaneId::Vision)
-            }
+            RelearnBackground | CalibrateLatency | CalibrateDrag => Some(PaneId::Vision),
             StartSweep | CancelSweep | SaveFriction => Some(PaneId::Friction),
             ApplyGains | Undo | ToggleDiff | ToggleDesign | RevertDraft | SaveGains => {
                 Some(PaneId::Gains)

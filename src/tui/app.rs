@@ -3,21 +3,20 @@
 //! workers report. `App` keeps the global arms (quit, e-stop, arm and disarm,
 //! focus, help, questions) and hands the rest to the pane that owns it; text
 //! entry (`input`), exports (`export`), replay playback (`replay`) and the
-//! calibration jobs (`calibrate`) have their own modules. Panes answer with
+//! Calibrate pane's steps (`checklist`) have their own modules. Panes answer with
 //! [`Effect`]s, which only `App` carries out. Rig commands leave through the rig worker's request
 //! channel; nothing here blocks or does terminal I/O.
 
 use super::action::{Action, PaneId};
 use super::effect::{Confirm, Effect, Level};
-use super::feeds::calibrate::{CalibCancel, Calibrator};
 use super::feeds::export::Exporter;
 use super::feeds::replay::{ReplayControl, READ_ONLY};
 use super::feeds::rig::{Request, Update};
+use super::feeds::steps::CalibCancel;
 use super::keymap::Keymap;
 use super::panes::gains::Designer;
 use super::state::State;
 
-mod calibrate;
 pub mod checklist;
 pub mod export;
 mod ingest;
@@ -46,10 +45,6 @@ pub struct App {
     /// The e-stop's own path to the rig's loop (the rig worker is told too,
     /// to stop a sweep or strike, but the latch does not wait for it).
     estop: Option<crate::rig::EStopSwitch>,
-    /// Runs the Vision pane's launch calibrations (none: this rig cannot).
-    calibrator: Option<Calibrator>,
-    /// Stops the calibration job last started (the e-stop presses it).
-    calibration: Option<CalibCancel>,
     /// Runs the Calibrate pane's steps (none: no step runs here).
     steps: Option<crate::tui::feeds::steps::StepRunner>,
     /// Stops the checklist step running now (the e-stop presses it).
@@ -80,8 +75,6 @@ impl App {
             replay: None,
             dirty: true,
             estop: None,
-            calibrator: None,
-            calibration: None,
             steps: None,
             step_cancel: None,
             watched: None,
@@ -114,12 +107,6 @@ impl App {
         self
     }
 
-    /// The Vision pane's calibrations run with `calibrator`.
-    pub fn with_calibrator(mut self, calibrator: Option<Calibrator>) -> Self {
-        self.calibrator = calibrator;
-        self
-    }
-
     fn request(&mut self, r: Request) {
         if self.requests.send(r).is_err() {
             self.state.say(
@@ -134,7 +121,6 @@ impl App {
             if let Some(switch) = &self.estop {
                 switch.press();
             }
-            self.cancel_calibration();
             self.cancel_step();
         }
         self.request(Request::Rig(c));
@@ -150,7 +136,7 @@ impl App {
                 Effect::Input(i) => self.state.input = Some(i),
                 Effect::Say(level, text) => self.state.say(level, text),
                 Effect::ResetTrack => self.state.vision.reset_track(),
-                Effect::Calibrate(kind) => self.start_calibration(kind),
+                Effect::OpenStep(step) => self.open_step(step),
                 Effect::RunStep(step) => self.start_step(step),
                 Effect::AcceptStep => self.accept_step(),
                 Effect::UndoStep => self.undo_step(),
@@ -226,16 +212,10 @@ impl App {
                     }
                     Confirm::SaveGains => s.gains.save(path.as_deref()),
                     Confirm::SaveFriction => s.friction.save(path.as_deref(), &mut s.profile),
-                    Confirm::SaveCalibration(_) => {
-                        s.vision.save_calibration(path.as_deref(), &mut s.profile)
-                    }
                     Confirm::Strike => s.strike.start_strike(),
                     Confirm::RunStep(step) => vec![Effect::RunStep(step)],
                 };
-                let saves = matches!(
-                    c,
-                    Confirm::SaveGains | Confirm::SaveFriction | Confirm::SaveCalibration(_)
-                );
+                let saves = matches!(c, Confirm::SaveGains | Confirm::SaveFriction);
                 self.run(effects);
                 if saves {
                     // The console's own save is not a change on disk to offer.
@@ -340,17 +320,7 @@ impl App {
         let (p, d) = (&s.profile, &self.designer);
         match action.owner().unwrap_or(s.pane) {
             PaneId::Encoders => s.encoders.update(action, armed),
-            PaneId::Vision => {
-                let gate = crate::tui::panes::vision::CalibGate {
-                    unavailable: self
-                        .calibrator
-                        .is_none()
-                        .then_some(crate::sim::launch_calib::NEEDS_SIM_RIG),
-                    armed,
-                    latched: s.status.latched.as_ref(),
-                };
-                s.vision.update(action, gate)
-            }
+            PaneId::Vision => s.vision.update(action),
             PaneId::Friction => s.friction.update(action, p, armed),
             PaneId::Gains => s.gains.update(action, p, d),
             PaneId::Strike => s.strike.update(action, p, armed),

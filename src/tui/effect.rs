@@ -5,7 +5,6 @@
 use super::action::PaneId;
 use super::feeds::rig::Request;
 use crate::rig::{AxisId, Command};
-use crate::sim::launch_calib::LaunchCalibKind;
 
 /// How serious a status-line message is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,8 +27,6 @@ pub enum Confirm {
     Quit,
     SaveGains,
     SaveFriction,
-    /// The Vision pane's finished calibration.
-    SaveCalibration(LaunchCalibKind),
     Strike,
     /// Run a checklist step that arms and moves the rig.
     RunStep(crate::checklist::Step),
@@ -41,12 +38,6 @@ impl Confirm {
             Confirm::Quit => "The rig is armed. Disarm and quit?",
             Confirm::SaveGains => "Write the live gains into the profile file?",
             Confirm::SaveFriction => "Write the fitted friction into the profile file?",
-            Confirm::SaveCalibration(LaunchCalibKind::Latency) => {
-                "Write the calibrated camera latency (camera.latency_s) into the profile file?"
-            }
-            Confirm::SaveCalibration(LaunchCalibKind::Drag) => {
-                "Write the calibrated drag (ball.drag_coefficient, camera.distance_m) into the profile file?"
-            }
             Confirm::Strike => {
                 "The rig will arm, move the face to the strike's angle and launch a ball. Strike?"
             }
@@ -118,8 +109,9 @@ pub enum Effect {
     Say(Level, String),
     /// Forget the camera's track and fit (a new launch starts).
     ResetTrack,
-    /// Start a calibration job (the pane checked it may).
-    Calibrate(LaunchCalibKind),
+    /// Open the Calibrate pane on a checklist step and start it there (as
+    /// its `Enter` does).
+    OpenStep(crate::checklist::Step),
     /// Run a checklist step (the pane checked it may, and asked).
     RunStep(crate::checklist::Step),
     /// Save the Calibrate pane's result into the profile.

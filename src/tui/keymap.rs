@@ -244,17 +244,12 @@ impl Default for Keymap {
             bind(
                 &[Key::ch('L')],
                 A::CalibrateLatency,
-                "calibrate the camera latency (10 launches, rig armed)",
+                "the checklist's camera latency step, on pane 6 (asks first)",
             ),
             bind(
                 &[Key::ch('C')],
                 A::CalibrateDrag,
-                "calibrate the drag coefficient (10 launches, rig armed)",
-            ),
-            bind(
-                &[Key::ch('s')],
-                A::SaveCalibration,
-                "save the calibration to the profile (asks first)",
+                "the checklist's drag step, on pane 6 (asks first)",
             ),
         ];
         let mut friction = form();

@@ -17,7 +17,8 @@
 //!   routes pane actions and reports to the panes and carries out their
 //!   effects. `app/ingest` takes the workers' reports, `app/input` text
 //!   entry, `app/export` exports, `app/replay` the replay keys and
-//!   `app/calibrate` the calibration jobs (which the e-stop cancels).
+//!   `app/checklist` the Calibrate pane's steps (which the e-stop cancels;
+//!   Vision's `L` and `C` start its latency and drag steps).
 //! - `panes/<pane>/`: one folder per pane — its state, its update (actions
 //!   in, `effect::Effect`s out) and its view, with their tests. Panes never
 //!   use `app` or `state`; views read their own state and a `panes::ViewCtx`.
@@ -82,8 +83,6 @@ pub struct ConsoleConfig {
     pub replay: Option<feeds::replay::ReplayControl>,
     /// Builds strikes on this rig (a rig with a strike camera).
     pub strikes: Option<feeds::strike::StrikeFactory>,
-    /// Runs the Vision pane's launch calibrations on this rig.
-    pub calibrator: Option<feeds::calibrate::Calibrator>,
     /// Runs the Calibrate pane's checklist steps on this rig.
     pub steps: Option<feeds::steps::StepRunner>,
 }
@@ -176,7 +175,6 @@ pub fn run(cfg: ConsoleConfig) -> Result<(), TuiError> {
         redraw_hz,
         replay,
         strikes,
-        calibrator,
         steps,
     } = cfg;
     let (req_tx, req_rx) = unbounded::<Request>();
@@ -214,10 +212,7 @@ pub fn run(cfg: ConsoleConfig) -> Result<(), TuiError> {
         app = app.with_replay(c);
     }
     let estop = worker_estop;
-    let app = app
-        .with_estop(estop)
-        .with_calibrator(calibrator)
-        .with_steps(steps);
+    let app = app.with_estop(estop).with_steps(steps);
     let result = {
         let (stop_tx, stop_rx) = unbounded::<()>();
         let (fwd_tx, fwd_rx) = tokio::sync::mpsc::unbounded_channel::<Update>();

@@ -14,15 +14,15 @@ use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-/// A runner whose latency step arms the lent rig, grants it rig time and
-/// reports progress, then gives a fixed fit (the pane's plumbing is under
-/// test here; the fits have their own tests). `ran_on_rig` is set when the
-/// step was handed a rig.
+/// A runner whose latency and drag steps arm the lent rig, grant it rig
+/// time and report progress, then give a fixed fit (the pane's plumbing is
+/// under test here; the fits have their own tests). `ran_on_rig` is set
+/// when the step was handed a rig.
 fn runner(ran_on_rig: Arc<AtomicBool>) -> StepRunner {
     StepRunner::new(
         "fake",
         |step| match step {
-            Step::Latency => Place::Rig,
+            Step::Latency | Step::Drag => Place::Rig,
             Step::HostCheck => Place::Host,
             _ => Place::Unavailable("not in this test".into()),
         },
@@ -30,7 +30,7 @@ fn runner(ran_on_rig: Arc<AtomicBool>) -> StepRunner {
             let Some(rig) = rig else {
                 return Ok(StepResult::new("host ok"));
             };
-            assert_eq!(step, Step::Latency);
+            assert!(matches!(step, Step::Latency | Step::Drag), "{step:?}");
             ran_on_rig.store(true, Ordering::SeqCst);
             rig.send(Command::Arm).map_err(|e| e.to_string())?;
             for i in 0..5 {
@@ -40,9 +40,14 @@ fn runner(ran_on_rig: Arc<AtomicBool>) -> StepRunner {
                 rig.run_for(0.01).map_err(|e| e.to_string())?;
                 progress(f64::from(i + 1) / 5.0);
             }
-            Ok(StepResult::new("latency 22.60 ms")
-                .value("camera.latency_s", 0.0226)
-                .ci("camera.latency_s", [0.0221, 0.0231]))
+            Ok(match step {
+                Step::Drag => StepResult::new("drag coefficient 0.4727")
+                    .value("ball.drag_coefficient", 0.4727)
+                    .ci("ball.drag_coefficient", [0.4692, 0.4762]),
+                _ => StepResult::new("latency 22.60 ms")
+                    .value("camera.latency_s", 0.0226)
+                    .ci("camera.latency_s", [0.0221, 0.0231]),
+            })
         },
         |dir| Ok(dir.join("report.md").display().to_string()),
     )
@@ -184,6 +189,81 @@ fn the_estop_cancels_a_step_and_nothing_is_saved() {
         "{}",
         h.message()
     );
+}
+
+/// Vision's `L` is the checklist's latency step and `C` its drag step: the
+/// key opens pane 6 on the step, asks as pane 6's `Enter` does, and the step
+/// runs on the console's rig (the rig worker lends it); its result waits in
+/// pane 6 for `s` (saved as pane 6 saves) or `x`, a second key meanwhile is
+/// refused as pane 6 refuses it, and the e-stop cancels the step.
+#[test]
+fn l_and_c_on_the_vision_pane_run_the_checklists_steps_on_the_consoles_rig() {
+    let (mut h, ran, _own) = harness();
+    let path = h.app.state.profile_path.clone().unwrap();
+    let before = latency_in(&path);
+    h.keys("2");
+    assert_eq!(h.app.state.pane, PaneId::Vision);
+    h.keys("L");
+    assert_eq!(h.app.state.pane, PaneId::Calibrate);
+    assert_eq!(h.app.state.calibrate.selected_step(), Step::Latency);
+    // It drives the rig: asked first, nothing started yet.
+    assert_eq!(h.app.state.confirm, Some(Confirm::RunStep(Step::Latency)));
+    assert!(h.app.state.calibrate.running.is_none());
+    assert!(!ran.load(Ordering::SeqCst));
+    h.keys("y");
+    assert_eq!(
+        h.app.state.calibrate.running.as_ref().map(|r| r.step),
+        Some(Step::Latency)
+    );
+    h.pump();
+    assert!(ran.load(Ordering::SeqCst), "the step was not lent the rig");
+    let c = &h.app.state.calibrate;
+    assert!(c.running.is_none());
+    let p = c.pending.as_ref().expect("a result to accept");
+    assert_eq!(p.step, Step::Latency);
+    assert_eq!(
+        p.saved,
+        vec![("camera.latency_s".to_string(), Some(before))]
+    );
+    // While the result waits, C is refused as pane 6 refuses a new step.
+    h.keys("2");
+    h.keys("C");
+    assert_eq!(h.app.state.pane, PaneId::Calibrate);
+    assert!(h.app.state.confirm.is_none());
+    assert!(
+        h.message().contains("latency: accept (s) or reject (x)"),
+        "{}",
+        h.message()
+    );
+    // s on pane 6 saves it.
+    h.keys("s");
+    assert_eq!(latency_in(&path), 0.0226, "{}", h.message());
+    // C: the drag step, asked, started, then cancelled by the e-stop before
+    // the worker lends it the rig; nothing saved.
+    ran.store(false, Ordering::SeqCst);
+    let saved = std::fs::read_to_string(&path).unwrap();
+    h.keys("2");
+    h.keys("C");
+    assert_eq!(h.app.state.calibrate.selected_step(), Step::Drag);
+    assert_eq!(h.app.state.confirm, Some(Confirm::RunStep(Step::Drag)));
+    h.keys("y");
+    assert_eq!(
+        h.app.state.calibrate.running.as_ref().map(|r| r.step),
+        Some(Step::Drag)
+    );
+    h.keys(" ");
+    h.pump();
+    let c = &h.app.state.calibrate;
+    assert!(c.running.is_none() && c.pending.is_none());
+    assert!(
+        c.note
+            .as_ref()
+            .is_some_and(|(_, t)| t.contains("drag: cancelled")),
+        "{:?}",
+        c.note
+    );
+    assert!(!ran.load(Ordering::SeqCst));
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), saved);
 }
 
 /// A number as the shipped profile writes it (`2.0`, not `2`).

@@ -11,8 +11,7 @@ use super::App;
 use crate::checklist::{self, Outcome, Step, StepRecord};
 use crate::profile::{self, LoadedProfile, ProfileEdit};
 use crate::tui::effect::Level;
-use crate::tui::feeds::calibrate::{CalibCancel, CalibError};
-use crate::tui::feeds::steps::{Place, StepUpdate};
+use crate::tui::feeds::steps::{CalibCancel, CalibError, Place, StepUpdate};
 use crate::tui::panes::calibrate::{Pending, Undo};
 use std::path::{Path, PathBuf};
 
@@ -100,6 +99,19 @@ impl App {
         if runner.spawn_view(self.jobs.clone()) {
             self.state.calibrate.view_running = true;
         }
+    }
+
+    /// Another pane's key for a checklist step (Vision's `L` and `C`): the
+    /// Calibrate pane opens with `step` selected and starts it as its own
+    /// `Enter` does (asked first when it drives the rig; refused while a
+    /// step runs or a result waits, or where it cannot run here), so it runs
+    /// on this console's rig and its result is accepted or rejected there.
+    pub(super) fn open_step(&mut self, step: Step) {
+        self.apply(crate::tui::action::Action::FocusPane(
+            crate::tui::action::PaneId::Calibrate,
+        ));
+        let effects = self.state.calibrate.run(step);
+        self.run(effects);
     }
 
     /// Run `step` (the pane allowed it and, for the rig, asked).

@@ -151,11 +151,6 @@ impl App {
                 let effects = s.strike.on_strike(*u);
                 self.run(effects);
             }
-            Update::Calibration(u) => {
-                if let Some(e) = s.vision.on_calibration(u) {
-                    self.run(vec![e]);
-                }
-            }
             Update::Step(u) => self.on_step(u),
             Update::StrikeRefused(why) => s.say(Level::Error, format!("no strike: {why}")),
             Update::RigGone(why) => {

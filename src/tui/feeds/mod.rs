@@ -2,12 +2,11 @@
 //! worker (`rig`: telemetry in, commands out, the sweep runner driven from
 //! it), the friction sweep itself (`sweep`), the camera pipeline (`camera`,
 //! reporting the `vision` values the panes show),
-//! plot exports (`export`), the Vision pane's launch calibrations
-//! (`calibrate`), the Calibrate pane's steps (`steps`), the console's run log (`runlog`) and the playback
+//! plot exports (`export`), the Calibrate pane's steps (`steps`, which the
+//! Vision pane's `L` and `C` start too), the console's run log (`runlog`) and the playback
 //! of a recorded session (`replay`). Feeds know nothing of the panes or the
 //! app; they speak in `rig::Update`s and take `rig::Request`s.
 
-pub mod calibrate;
 pub mod camera;
 pub mod export;
 pub mod replay;

@@ -63,8 +63,6 @@ pub enum Update {
     Strike(Box<super::strike::StrikeUpdate>),
     /// A strike could not start.
     StrikeRefused(String),
-    /// A launch calibration's progress or result.
-    Calibration(super::calibrate::CalibUpdate),
     /// A checklist step's progress or result.
     Step(super::steps::StepUpdate),
 }
@@ -580,7 +578,7 @@ struct JobRig<'a> {
     taps: &'a mut Vec<Box<dyn TelemetryTap>>,
     out: &'a Sender<Update>,
     requests: &'a Receiver<Request>,
-    cancel: &'a super::calibrate::CalibCancel,
+    cancel: &'a super::steps::CalibCancel,
     pending: Vec<Sample>,
     last_flush: Instant,
     last_health: Instant,
@@ -767,17 +765,10 @@ impl Drop for Farewell {
     }
 }
 
-impl super::calibrate::CalibSink for crossbeam_channel::Sender<Update> {
-    fn report(&self, update: super::calibrate::CalibUpdate) {
-        let _ = self.send(Update::Calibration(update));
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tui::feeds::calibrate::CalibCancel;
-    use crate::tui::feeds::steps::RigJob;
+    use crate::tui::feeds::steps::{CalibCancel, RigJob};
     use std::sync::{Arc, Mutex};
 
     /// A rig that records what it is sent and streams a sample per grant.

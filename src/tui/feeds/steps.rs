@@ -7,14 +7,42 @@
 //! as `calibrate all`); this module only carries the jobs and their
 //! reports (`StepUpdate`) back to the console.
 
-use super::calibrate::{CalibCancel, CalibError};
 use crate::checklist::Step;
 use crate::profile::Profile;
 use crate::rig::Rig;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
+
+/// Why a step job has no result.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibError {
+    /// The step itself failed (its message).
+    #[error("{0}")]
+    Failed(String),
+    /// The e-stop (or `Esc`) stopped it.
+    #[error("cancelled by e-stop")]
+    Cancelled,
+    /// It panicked.
+    #[error("the calibration stopped on an internal error")]
+    Internal,
+}
+
+/// Stops a running step job (the e-stop, `Esc`).
+#[derive(Debug, Clone, Default)]
+pub struct CalibCancel(Arc<AtomicBool>);
+
+impl CalibCancel {
+    pub fn cancel(&self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+
+    pub fn is_cancelled(&self) -> bool {
+        self.0.load(Ordering::SeqCst)
+    }
+}
 
 /// What a finished step measured.
 #[derive(Debug, Clone, PartialEq, Default)]

@@ -179,6 +179,13 @@ impl CalibrateState {
         Vec::new()
     }
 
+    /// Select `step` and ask to run it, as `Enter` on it does (another
+    /// pane's key for it).
+    pub fn run(&mut self, step: Step) -> Vec<Effect> {
+        self.selected = Step::ALL.iter().position(|x| *x == step).unwrap_or(0);
+        self.start(step)
+    }
+
     /// Ask to run `step`: refused while another runs or a result waits, or
     /// where it cannot run; asked first when it drives the rig.
     fn start(&mut self, step: Step) -> Vec<Effect> {

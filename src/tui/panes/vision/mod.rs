@@ -1,18 +1,15 @@
 //! Pane 2, Vision: what the camera pipeline reports (source, stats, preview,
-//! the track of the ball and its launch fit, errors).
+//! the track of the ball and its launch fit, errors). Its `L` and `C` open
+//! the Calibrate pane on the checklist's latency and drag steps.
 
 pub mod view;
 
 use super::super::action::Action;
-use super::super::effect::{Confirm, Effect, Level};
-use super::super::feeds::calibrate::{CalibError, CalibUpdate};
+use super::super::effect::{Effect, Level};
 use super::super::feeds::vision::{
     Bitmap, DetectorView, LaunchFit, TrackPoint, VisionControl, VisionStats, VisionUpdate,
 };
-use crate::profile::Profile;
-use crate::rig::Trip;
-use crate::sim::launch_calib::{LaunchCalibKind, LaunchCalibration};
-use std::path::Path;
+use crate::checklist::Step;
 
 pub use view::{render, render_track};
 
@@ -28,60 +25,6 @@ pub struct VisionState {
     pub detector: Option<DetectorView>,
     /// The pipeline's control, when there is a live one.
     pub control: Option<VisionControl>,
-    /// The last launch calibration (running, finished or failed).
-    pub calibration: Option<CalibJob>,
-}
-
-/// A launch calibration started from this pane.
-#[derive(Debug, Clone, PartialEq)]
-pub enum CalibJob {
-    /// `done` of `of` launches tracked so far.
-    Running {
-        kind: LaunchCalibKind,
-        done: u32,
-        of: u32,
-    },
-    /// The result; `saved` once it is in the profile file.
-    Done {
-        result: LaunchCalibration,
-        saved: bool,
-    },
-    Failed {
-        kind: LaunchCalibKind,
-        error: String,
-    },
-    /// The e-stop stopped it.
-    Cancelled { kind: LaunchCalibKind },
-}
-
-/// What the pane needs to know to start a calibration.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CalibGate<'a> {
-    /// Why this rig cannot run one at all (`None`: it can).
-    pub unavailable: Option<&'a str>,
-    pub armed: bool,
-    pub latched: Option<&'a Trip>,
-}
-
-/// The status-line text of a finished calibration.
-pub fn result_text(r: &LaunchCalibration) -> String {
-    match r {
-        LaunchCalibration::Latency(l) => format!(
-            "camera latency {:.2} ms ± {:.2} ms from {} launches (profile {:.2} ms; simulated world's truth {:.2} ms)",
-            l.fit.latency_s * 1e3,
-            l.fit.latency_sigma_s * 1e3,
-            l.fit.launches_used,
-            l.profile_latency_s * 1e3,
-            l.truth_latency_s * 1e3
-        ),
-        LaunchCalibration::Drag(d) => {
-            let [lo, hi] = d.ci95();
-            format!(
-                "drag coefficient {:.4} (95 % CI {lo:.4}–{hi:.4}) from {} launches (profile {:.4}; simulated world's truth {:.4})",
-                d.drag_coefficient, d.fit.launches_used, d.profile_drag_coefficient, d.truth_drag_coefficient
-            )
-        }
-    }
 }
 
 impl VisionState {
@@ -109,34 +52,13 @@ impl VisionState {
         None
     }
 
-    /// Is a calibration running?
-    pub fn calibrating(&self) -> bool {
-        matches!(self.calibration, Some(CalibJob::Running { .. }))
-    }
-
     /// The pane's own keys.
-    pub fn update(&mut self, action: &Action, gate: CalibGate) -> Vec<Effect> {
+    pub fn update(&mut self, action: &Action) -> Vec<Effect> {
         match action {
-            Action::CalibrateLatency => self.request_calibration(LaunchCalibKind::Latency, gate),
-            Action::CalibrateDrag => self.request_calibration(LaunchCalibKind::Drag, gate),
-            Action::SaveCalibration => match &self.calibration {
-                Some(CalibJob::Done {
-                    result,
-                    saved: false,
-                }) => vec![Effect::Confirm(Confirm::SaveCalibration(result.kind()))],
-                Some(CalibJob::Done { saved: true, .. }) => vec![Effect::say(
-                    Level::Info,
-                    "the calibration is already in the profile",
-                )],
-                Some(CalibJob::Running { .. }) => vec![Effect::say(
-                    Level::Warn,
-                    "the calibration is still running: save it when it has finished",
-                )],
-                _ => vec![Effect::say(
-                    Level::Info,
-                    "no calibration to save: L calibrates the latency, C the drag",
-                )],
-            },
+            // The camera's latency and the drag are checklist steps: they
+            // run on the Calibrate pane, on this console's rig and camera.
+            Action::CalibrateLatency => vec![Effect::OpenStep(Step::Latency)],
+            Action::CalibrateDrag => vec![Effect::OpenStep(Step::Drag)],
             Action::RelearnBackground => match &self.control {
                 Some(c) => {
                     c.request_relearn();
@@ -152,97 +74,6 @@ impl VisionState {
                 )],
             },
             _ => Vec::new(),
-        }
-    }
-
-    /// May a calibration of `kind` start? The effect that starts it, or why not.
-    fn request_calibration(&mut self, kind: LaunchCalibKind, gate: CalibGate) -> Vec<Effect> {
-        let refuse = |why: String| vec![Effect::Say(Level::Warn, why)];
-        if let Some(CalibJob::Running { kind: k, done, of }) = &self.calibration {
-            return refuse(format!(
-                "a {} calibration is running (launch {} of {of}): wait for it to finish",
-                k.name(),
-                (done + 1).min(*of)
-            ));
-        }
-        if let Some(why) = gate.unavailable {
-            return refuse(format!("no {} calibration: {why}", kind.name()));
-        }
-        if let Some(t) = gate.latched {
-            return refuse(format!(
-                "no {} calibration: the rig is e-stopped ({}); R clears the latch, then A arms",
-                kind.name(),
-                t.reason.describe()
-            ));
-        }
-        if !gate.armed {
-            return refuse(format!(
-                "no {} calibration: the rig is disarmed and a calibration fires the launcher; A arms it",
-                kind.name()
-            ));
-        }
-        vec![Effect::Calibrate(kind)]
-    }
-
-    /// The job for `kind` has started on `of` launches.
-    pub fn calibration_started(&mut self, kind: LaunchCalibKind, of: u32) {
-        self.calibration = Some(CalibJob::Running { kind, done: 0, of });
-    }
-
-    /// A report from the calibration job: a message for the status line
-    /// when it finished.
-    pub fn on_calibration(&mut self, u: CalibUpdate) -> Option<Effect> {
-        match u {
-            CalibUpdate::Progress { kind, done, of } => {
-                self.calibration = Some(CalibJob::Running { kind, done, of });
-                None
-            }
-            CalibUpdate::Finished(_, Ok(result)) => {
-                let text = format!("{}: s saves it into the profile", result_text(&result));
-                self.calibration = Some(CalibJob::Done {
-                    result,
-                    saved: false,
-                });
-                Some(Effect::Say(Level::Ok, text))
-            }
-            CalibUpdate::Finished(kind, Err(CalibError::Cancelled)) => {
-                self.calibration = Some(CalibJob::Cancelled { kind });
-                Some(Effect::Say(
-                    Level::Warn,
-                    format!("{} calibration {}", kind.name(), CalibError::Cancelled),
-                ))
-            }
-            CalibUpdate::Finished(kind, Err(error)) => {
-                let error = error.to_string();
-                let text = format!("{} calibration failed: {error}", kind.name());
-                self.calibration = Some(CalibJob::Failed { kind, error });
-                Some(Effect::Say(Level::Error, text))
-            }
-        }
-    }
-
-    /// Write the finished calibration into the profile file at `path`
-    /// (comments kept, atomic; the operator said yes) and into `profile`.
-    pub fn save_calibration(&mut self, path: Option<&Path>, profile: &mut Profile) -> Vec<Effect> {
-        let Some(CalibJob::Done { result, saved }) = &mut self.calibration else {
-            return vec![Effect::say(Level::Warn, "no calibration to save")];
-        };
-        let values = result.values();
-        match crate::profile::ProfileEdit::new()
-            .set_all(values.iter().copied())
-            .noting(format!(
-                "{} calibration in the console, {}",
-                result.kind().name(),
-                crate::export::runlog::local_date()
-            ))
-            .save(path)
-        {
-            Ok(edited) => {
-                *saved = true;
-                result.apply_to(profile);
-                vec![Effect::say(Level::Ok, edited.describe())]
-            }
-            Err(e) => vec![Effect::say(Level::Error, format!("not saved: {e}"))],
         }
     }
 

@@ -4,9 +4,8 @@
 //! half-block characters.
 
 use super::super::ViewCtx;
-use super::{CalibJob, VisionState};
+use super::VisionState;
 use crate::model::ball::BallModel;
-use crate::sim::launch_calib::{LaunchCalibKind, LaunchCalibration};
 use crate::tui::feeds::vision::{Bitmap, DetectorView, PixelRect};
 use crate::tui::theme::Theme;
 use crate::tui::widgets::{block, num, opt, padded, HalfBlocks};
@@ -107,175 +106,7 @@ fn short_stats_lines<'a>(s: &VisionState, theme: &Theme) -> Vec<Line<'a>> {
         third.extend(swatch_spans(d, theme, true));
         lines.push(Line::from(third));
     }
-    if let Some(j) = &s.calibration {
-        lines.push(Line::from(short_calibration_spans(j, theme)));
-    }
     lines
-}
-
-fn kind_label(k: LaunchCalibKind) -> &'static str {
-    match k {
-        LaunchCalibKind::Latency => "latency",
-        LaunchCalibKind::Drag => "drag",
-    }
-}
-
-/// Which launch a running calibration is on.
-fn progress_text(kind: LaunchCalibKind, done: u32, of: u32) -> String {
-    if done >= of {
-        format!("{}: fitting {of} launches", kind_label(kind))
-    } else {
-        format!("{}: launch {} of {of}", kind_label(kind), done + 1)
-    }
-}
-
-fn save_hint<'a>(saved: bool, theme: &Theme) -> Span<'a> {
-    if saved {
-        Span::styled(" · saved", theme.ok)
-    } else {
-        Span::styled(" · s saves", theme.muted)
-    }
-}
-
-/// The calibration in one line (small terminals).
-fn short_calibration_spans<'a>(j: &CalibJob, theme: &Theme) -> Vec<Span<'a>> {
-    match j {
-        CalibJob::Running { kind, done, of } => vec![
-            Span::styled("calibrating ", theme.muted),
-            Span::styled(progress_text(*kind, *done, *of), theme.accent),
-        ],
-        CalibJob::Failed { kind, error } => vec![Span::styled(
-            format!("{} calibration failed: {error}", kind_label(*kind)),
-            theme.error,
-        )],
-        CalibJob::Cancelled { kind } => vec![Span::styled(
-            format!("{} calibration cancelled by e-stop", kind_label(*kind)),
-            theme.warn,
-        )],
-        CalibJob::Done { result, saved } => {
-            let text = match result {
-                LaunchCalibration::Latency(l) => format!(
-                    "latency {:.2} ± {:.2} ms · truth {:.2} · profile {:.2}",
-                    l.fit.latency_s * 1e3,
-                    l.fit.latency_sigma_s * 1e3,
-                    l.truth_latency_s * 1e3,
-                    l.profile_latency_s * 1e3
-                ),
-                LaunchCalibration::Drag(d) => {
-                    let [lo, hi] = d.ci95();
-                    format!(
-                        "Cd {:.4} (CI {lo:.4}–{hi:.4}) · truth {:.4} · profile {:.4}",
-                        d.drag_coefficient, d.truth_drag_coefficient, d.profile_drag_coefficient
-                    )
-                }
-            };
-            vec![Span::styled(text, theme.accent), save_hint(*saved, theme)]
-        }
-    }
-}
-
-/// The calibration as key-value rows (the statistics box).
-fn calibration_lines<'a>(j: &CalibJob, theme: &Theme) -> Vec<Line<'a>> {
-    let kv = |k: &str, val: String, style: Style| {
-        Line::from(vec![
-            Span::styled(format!("{k:<16}"), theme.muted),
-            Span::styled(val, style),
-        ])
-    };
-    match j {
-        CalibJob::Running { kind, done, of } => {
-            vec![kv(
-                "calibrating",
-                progress_text(*kind, *done, *of),
-                theme.accent,
-            )]
-        }
-        CalibJob::Failed { kind, error } => vec![
-            kv(
-                "calibration",
-                format!("{} failed", kind_label(*kind)),
-                theme.error,
-            ),
-            Line::from(Span::styled(error.clone(), theme.error)),
-        ],
-        CalibJob::Cancelled { kind } => vec![
-            kv(
-                "calibration",
-                format!("{} cancelled", kind_label(*kind)),
-                theme.warn,
-            ),
-            Line::from(Span::styled("cancelled by e-stop", theme.warn)),
-        ],
-        CalibJob::Done { result, saved } => {
-            let mut lines = match result {
-                LaunchCalibration::Latency(l) => vec![
-                    kv(
-                        "latency",
-                        format!(
-                            "{:.2} ± {:.2} ms",
-                            l.fit.latency_s * 1e3,
-                            l.fit.latency_sigma_s * 1e3
-                        ),
-                        theme.accent,
-                    ),
-                    kv(
-                        "  from",
-                        format!(
-                            "{} launches, spread {:.2} ms",
-                            l.fit.launches_used,
-                            l.fit.per_launch_spread_s * 1e3
-                        ),
-                        theme.base,
-                    ),
-                    kv(
-                        "  world truth",
-                        format!("{:.2} ms", l.truth_latency_s * 1e3),
-                        theme.base,
-                    ),
-                    kv(
-                        "  profile",
-                        format!("{:.2} ms", l.profile_latency_s * 1e3),
-                        theme.base,
-                    ),
-                ],
-                LaunchCalibration::Drag(d) => {
-                    let [lo, hi] = d.ci95();
-                    vec![
-                        kv(
-                            "drag Cd",
-                            format!(
-                                "{:.4} ({} launches)",
-                                d.drag_coefficient, d.fit.launches_used
-                            ),
-                            theme.accent,
-                        ),
-                        kv("  95 % CI", format!("{lo:.4}–{hi:.4}"), theme.base),
-                        kv(
-                            "  world truth",
-                            format!("{:.4}", d.truth_drag_coefficient),
-                            theme.base,
-                        ),
-                        kv(
-                            "  profile",
-                            format!("{:.4}", d.profile_drag_coefficient),
-                            theme.base,
-                        ),
-                        kv(
-                            "  camera dist",
-                            format!("{:.4} m", d.camera_distance_m),
-                            theme.base,
-                        ),
-                    ]
-                }
-            };
-            lines.push(if *saved {
-                Line::from(Span::styled("saved to the profile", theme.ok))
-            } else {
-                Line::from(Span::styled("s saves it to the profile", theme.muted))
-            });
-            lines
-        }
-    }
 }
 
 /// The background model in words.
@@ -406,9 +237,6 @@ fn stats_lines<'a>(s: &VisionState, cx: &ViewCtx, theme: &Theme) -> Vec<Line<'a>
         lines.push(Line::from(colour));
         lines.push(kv("colour from", colour_source(d)));
         lines.push(kv("roi (px)", rect_text(d.roi_px)));
-    }
-    if let Some(j) = &v.calibration {
-        lines.extend(calibration_lines(j, theme));
     }
     if let Some(e) = &v.error {
         lines.push(Line::from(Span::styled(e.clone(), theme.error)));
