@@ -21,6 +21,7 @@ use ballstriker::strike::calibrate::{drag_from, observe_launches};
 use ballstriker::strike::camera::StrikeCamera;
 use ballstriker::strike::live_camera::{LiveInput, LiveStrikeCamera};
 use ballstriker::tui::feeds::steps::{Place, StepResult, StepRunner};
+use ballstriker::tui::feeds::turn::{CameraTurn, TurnGuard, TURN_WAIT};
 use serde_json::json;
 use std::path::Path;
 use std::sync::Arc;
@@ -48,6 +49,9 @@ pub struct ConsoleRig {
     /// console's session folder), as `ident friction` and `step` write
     /// theirs into the logs folder.
     pub runs_dir: std::path::PathBuf,
+    /// A webcam the Vision pane's feed also shows: a step that reads the
+    /// camera, and the background comparison, take their turn with it.
+    pub turn: Option<CameraTurn>,
 }
 
 impl ConsoleRig {
@@ -99,6 +103,19 @@ impl ConsoleRig {
         }
     }
 
+    /// A turn with the webcam the Vision pane shows, for a step that reads
+    /// the camera (none without a shared webcam).
+    fn camera_turn(&self, step: Step) -> Option<TurnGuard> {
+        let reads_camera = matches!(
+            step,
+            Step::Background | Step::CameraScale | Step::LaunchPoint | Step::Drag | Step::Latency
+        );
+        self.turn
+            .as_ref()
+            .filter(|_| reads_camera)
+            .map(|t| t.take(TURN_WAIT))
+    }
+
     fn run(
         &self,
         step: Step,
@@ -107,6 +124,7 @@ impl ConsoleRig {
         progress: &mut dyn FnMut(f64),
         stop: &dyn Fn() -> bool,
     ) -> anyhow::Result<StepResult> {
+        let _turn = self.camera_turn(step);
         match (step, rig) {
             (Step::Latency, Some(rig)) => self.paddle_latency(p, rig, progress, stop),
             (Step::Drag, Some(rig)) => self.launches(p, rig, progress, stop),
@@ -202,6 +220,7 @@ impl ConsoleRig {
         let records = records_path(ctx.profile.path.as_deref())
             .ok()
             .and_then(|p| Records::load(&p).ok())?;
+        let _turn = self.turn.as_ref().map(|t| t.take(TURN_WAIT));
         checklist::background_view(&ctx, &records, &camera)
     }
 
@@ -751,6 +770,7 @@ mod tests {
             live,
             marker: sim.then(|| rig.paddle_marker()),
             runs_dir: std::env::temp_dir().join("ballstriker-console-steps-unused"),
+            turn: None,
         };
         (c, rig)
     }

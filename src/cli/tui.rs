@@ -243,10 +243,23 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
             Err(e) => state.vision.error = Some(format!("no camera: {e}")),
         }
     }
-    // A rig that is not simulated, with a camera folder: the Vision pane
-    // shows that live camera.
-    if let (Some(_), Some(LiveInput::Folder(dir)), false) = (&serial, &live, a.no_camera) {
-        match ballstriker::tui::feeds::camera::WorkerFeed::live_folder(p, dir) {
+    // A rig that is not simulated, with a camera folder or a webcam: the
+    // Vision pane shows that live camera. A webcam streams to one reader at
+    // a time, so the pane's feed holds it in turn with the strikes and the
+    // calibration steps.
+    let mut turn = None;
+    if let (Some(_), Some(input), false) = (&serial, &live, a.no_camera) {
+        let feed = match input {
+            LiveInput::Folder(dir) => {
+                ballstriker::tui::feeds::camera::WorkerFeed::live_folder(p, dir)
+            }
+            LiveInput::Device(dev) => {
+                let t = ballstriker::tui::feeds::turn::CameraTurn::default();
+                turn = Some(t.clone());
+                ballstriker::tui::feeds::camera::WorkerFeed::live_device(p, dev, t)
+            }
+        };
+        match feed {
             Ok(v) => {
                 state.vision.control = Some(v.control());
                 vision = Some(Box::new(v));
@@ -272,6 +285,7 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
             rig.host_clock(),
             rig.command_lead_s(),
             background,
+            turn.clone(),
         )),
         (Some(_), None) => None,
     };
@@ -291,6 +305,7 @@ pub fn run(ctx: &Ctx, a: &TuiArgs) -> CmdResult {
             runs_dir: log_dir
                 .as_ref()
                 .map_or_else(default_logs_dir, |d| d.join(STEP_RUNS_DIR)),
+            turn,
         },
     ));
     let export_dir = a

@@ -83,6 +83,44 @@ impl WorkerFeed {
         Self::adaptive(p, Box::new(source), stop)
     }
 
+    /// A webcam (`--device /dev/videoN`, a rig that is not simulated),
+    /// held in turn with the strikes and the calibration steps (`turn`: a
+    /// V4L2 camera streams to one reader at a time): the pane's frames
+    /// pause while one of them has the camera. Its frames are stamped as
+    /// the CLI's webcam source stamps them.
+    pub fn live_device(
+        p: &crate::profile::Profile,
+        device: &str,
+        turn: super::turn::CameraTurn,
+    ) -> Result<Self, crate::vision::VisionError> {
+        use crate::vision::camera::CameraRequest;
+        use crate::vision::source::CameraSource;
+        // A device that cannot be opened at all says so now, not as the
+        // pane's first frame.
+        crate::vision::camera::camera_node(device).ok_or_else(|| {
+            crate::vision::VisionError::CameraNotFound {
+                device: device.into(),
+            }
+        })?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let req = CameraRequest::from_profile(&p.camera);
+        let dev = device.to_string();
+        let source = super::turn::TurnTakingSource::new(
+            crate::strike::live_camera::LiveInput::Device(device.into()).describe(),
+            turn,
+            stop.clone(),
+            move || {
+                let s = CameraSource::open(&dev, req.clone())?;
+                let epoch_s = s.epoch_monotonic_s();
+                Ok((
+                    Box::new(s) as Box<dyn crate::vision::source::FrameSource + Send>,
+                    epoch_s,
+                ))
+            },
+        );
+        Self::adaptive(p, Box::new(source), stop)
+    }
+
     /// The console's handle on the pipeline (re-learn the background).
     pub fn control(&self) -> super::vision::VisionControl {
         super::vision::VisionControl::new(self.worker.relearn_flag())
@@ -272,6 +310,45 @@ pub fn detector_view(f: &crate::vision::worker::FrameResult) -> Option<DetectorV
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A webcam given with `--device` feeds the Vision pane through the
+    /// same pipeline as a live folder: it names the camera, and a camera
+    /// that is not there says so on the pane (no webcam on the test host;
+    /// the turn-taking with strikes and steps is `turn`'s tests).
+    #[test]
+    fn a_webcam_feeds_the_vision_pane_and_a_missing_one_says_so() {
+        let loaded = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "<embedded>").unwrap();
+        let p = loaded.profile;
+        assert!(matches!(
+            WorkerFeed::live_device(&p, "not-a-camera", Default::default()),
+            Err(crate::vision::VisionError::CameraNotFound { .. })
+        ));
+        let turn = super::super::turn::CameraTurn::default();
+        let feed = WorkerFeed::live_device(&p, "/dev/video97", turn.clone()).unwrap();
+        let (tx, rx) = crossbeam_channel::unbounded();
+        let stop = Arc::new(AtomicBool::new(false));
+        let st = stop.clone();
+        let runner = std::thread::spawn(move || Box::new(feed).run(tx, st));
+        let mut source = None;
+        let mut error = None;
+        let until = Instant::now() + Duration::from_secs(20);
+        while Instant::now() < until && error.is_none() {
+            if let Ok(Update::Vision(u)) = rx.recv_timeout(Duration::from_millis(100)) {
+                match u {
+                    VisionUpdate::Source(s) => source = Some(s),
+                    VisionUpdate::Error(e) => error = Some(e),
+                    _ => {}
+                }
+            }
+        }
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        runner.join().unwrap();
+        assert_eq!(source.as_deref(), Some("camera /dev/video97"));
+        let error = error.expect("no error for a missing camera");
+        assert!(error.contains("/dev/video97"), "{error}");
+        // It let the camera go: a turn is not kept waiting.
+        assert!(!turn.feed_open());
+    }
 
     /// A live camera folder as the console's vision feed: it names the
     /// folder, takes the frames written into it after it opened, and stops

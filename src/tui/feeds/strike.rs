@@ -194,13 +194,16 @@ impl ConsoleStrike {
 /// each strike (a folder's earlier files are not taken) on the rig's clock
 /// (`clock`: `Rig::host_clock`), the swing started `command_lead_s` ahead
 /// (`Rig::command_lead_s`). With `background` the adaptive detector runs
-/// on it, else the report's fixed threshold.
+/// on it, else the report's fixed threshold. With `turn` (a webcam the
+/// Vision pane's feed also shows) each strike takes its turn with the
+/// camera before opening it and gives it back when its camera is dropped.
 pub fn live_factory(
     p: crate::profile::Profile,
     input: LiveInput,
     clock: HostClock,
     command_lead_s: f64,
     background: Option<crate::vision::detect::BackgroundModel>,
+    turn: Option<super::turn::CameraTurn>,
 ) -> StrikeFactory {
     use crate::strike::sequence::SequenceConfig;
     Box::new(move |order: StrikeOrder| {
@@ -212,11 +215,16 @@ pub fn live_factory(
             ..SequenceConfig::from_profile(&p)
         };
         let seq = Sequence::new(&p, cfg, order.target_m, order.corrections)?;
+        let held = turn.as_ref().map(|t| t.take(super::turn::TURN_WAIT));
         let cam =
             LiveStrikeCamera::open_with(&p, input.clone(), clock.clone(), background.clone())?;
+        let camera: Box<dyn StrikeCamera + Send> = match held {
+            Some(t) => Box::new(super::turn::WithTurn::new(cam, t)),
+            None => Box::new(cam),
+        };
         Ok(StrikeSetup {
             seq,
-            camera: Box::new(cam),
+            camera,
             landing: None,
         })
     })
