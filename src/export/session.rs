@@ -121,6 +121,8 @@ pub fn strike_records(dir: &Path) -> Result<Vec<(f64, StrikeRecord)>, ExportErro
                 contact_time_s: None,
                 observed_ball_time_s: None,
                 v0_est_mps: opt(v0e[k]),
+                fit_residual_rms_m: None,
+                fit_points: None,
                 tilt_rad: tilt[k],
                 pan_speed_rad_s: opt(pan[k]),
                 plan: None,
@@ -194,6 +196,10 @@ struct RecordDef {
     #[serde(default)]
     observed_ball_time_s: Option<f64>,
     v0_est_mps: Option<f64>,
+    #[serde(default)]
+    fit_residual_rms_m: Option<f64>,
+    #[serde(default)]
+    fit_points: Option<usize>,
     tilt_rad: f64,
     pan_speed_rad_s: Option<f64>,
     plan: Option<SwingPlan>,

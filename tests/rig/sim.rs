@@ -1082,6 +1082,55 @@ mod strike {
         }
     }
 
+    /// A rig whose commands take a while to reach its loop (the serial
+    /// link's lead) starts the swing that much after the plan: the plan
+    /// comes that much earlier, so the swing keeps the profile's time and
+    /// the landing its accuracy.
+    #[test]
+    fn a_command_lead_moves_the_plan_earlier_and_keeps_the_swings_time() {
+        let p = prof(&[]);
+        let world = Arc::new(World::exact(&p));
+        let lead_s = 0.06;
+        let mut swing_s = Vec::new();
+        for start_lead_s in [0.0, lead_s] {
+            let mut rig = SimRig::with_world(&p, &world, SimOptions::simulated(1)).unwrap();
+            let mut cam = SimStrikeCamera::new(&p, world.clone(), false, 1, rig.flights()).unwrap();
+            let cfg = SequenceConfig {
+                start_lead_s,
+                ..SequenceConfig::from_profile(&p)
+            };
+            let seq = Sequence::new(&p, cfg, 2.0, Corrections::default()).unwrap();
+            let mut d = StrikeDriver::new(seq);
+            let truth = drive(&mut rig, &mut cam, &mut d);
+            let r = d.seq.record();
+            assert!(truth.struck, "lead {start_lead_s}: {r:?}");
+            let planned_s = r
+                .states
+                .iter()
+                .find(|(s, _)| *s == StrikeState::Planned)
+                .map(|(_, t)| *t)
+                .unwrap();
+            let lead = r.predicted_strike_time_s.unwrap() - planned_s;
+            // The plan's lead is the profile's plus the command lead (less
+            // at most a frame: it plans on the frame that crosses it).
+            let want = p.strike.plan_lead_s + start_lead_s;
+            assert!(
+                lead > want - 1.0 / p.camera.frame_rate_hz - 0.02 && lead < want + 0.1,
+                "lead {start_lead_s}: planned {lead:.3} s ahead, want about {want:.3}"
+            );
+            swing_s.push(lead - start_lead_s);
+            assert!(
+                r.error_m.unwrap().abs() < 0.25,
+                "lead {start_lead_s}: {r:?}"
+            );
+        }
+        // The swing itself (from its start to the contact) is as long.
+        assert!(
+            (swing_s[0] - swing_s[1]).abs() < 1.0 / p.camera.frame_rate_hz + 0.005,
+            "swings of {swing_s:?} s"
+        );
+    }
+
     /// A landing typed with its lateral offset reaches the record and the
     /// feedback: the distance error is the straight distance's, and a
     /// square strike's lateral error turns the learned strike angle.

@@ -188,6 +188,8 @@ impl Sequence {
                 contact_time_s: None,
                 observed_ball_time_s: None,
                 v0_est_mps: None,
+                fit_residual_rms_m: None,
+                fit_points: None,
                 tilt_rad: choice.tilt_rad,
                 pan_speed_rad_s: None,
                 plan: None,
@@ -391,16 +393,23 @@ impl Sequence {
         // taken back to get rig time.
         let t_zone = strike.time_s - self.cfg.camera_latency_s;
         let lead_s = t_zone - now_s;
-        if lead_s > self.cfg.plan_lead_s + EARLY_PLAN_WINDOW_S + REST_MOVE_S
-            && lead_s <= self.cfg.plan_lead_s + EARLY_PLAN_WINDOW_S + REST_MOVE_S + 0.2
+        // On a rig whose commands take a while to reach its loop, the swing
+        // starts that much after the plan: the plan comes that much earlier,
+        // so the swing has the time the profile's lead gives it. (Planned
+        // at the profile's lead alone, the swing over the serial link had
+        // 60 ms less: harder, and the landing RMS on seed 4 went from 0.9
+        // to 12.9 cm in process with the same lead.)
+        let plan_lead_s = self.cfg.plan_lead_s + self.cfg.start_lead_s.max(0.0);
+        if lead_s > plan_lead_s + EARLY_PLAN_WINDOW_S + REST_MOVE_S
+            && lead_s <= plan_lead_s + EARLY_PLAN_WINDOW_S + REST_MOVE_S + 0.2
             && !self.rest_moved
         {
             return self.move_rest(t_zone, strike.speed_mps, now_s);
         }
-        if lead_s > self.cfg.plan_lead_s {
+        if lead_s > plan_lead_s {
             // Early only if waiting a frame would leave the pan too little
             // time for this swing.
-            if lead_s <= self.cfg.plan_lead_s + EARLY_PLAN_WINDOW_S {
+            if lead_s <= plan_lead_s + EARLY_PLAN_WINDOW_S {
                 let next_s = now_s + self.frame_period_s;
                 return self.plan(&fit, t_zone, strike.speed_mps, now_s, started, Some(next_s));
             }

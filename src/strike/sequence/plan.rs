@@ -116,6 +116,8 @@ impl Sequence {
     ) -> Vec<Command> {
         let kept = unless_feasible_at_s.map(|_| self.record.clone());
         self.record.v0_est_mps = Some(fit.v0_mps);
+        self.record.fit_residual_rms_m = Some(fit.residual_rms_m);
+        self.record.fit_points = Some(fit.points_used);
 
         let mut at = self.seen_at_zone(t_zone_s, fall_speed_mps);
         let unread = at;

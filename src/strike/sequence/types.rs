@@ -201,6 +201,10 @@ pub struct StrikeRecord {
     /// height (its incoming track, struck or not), rig time, s.
     pub observed_ball_time_s: Option<f64>,
     pub v0_est_mps: Option<f64>,
+    /// The plan's track fit: its points' RMS about the fitted flight, m,
+    /// and how many points it kept.
+    pub fit_residual_rms_m: Option<f64>,
+    pub fit_points: Option<usize>,
     pub tilt_rad: f64,
     pub pan_speed_rad_s: Option<f64>,
     pub plan: Option<SwingPlan>,
