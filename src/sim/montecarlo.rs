@@ -249,7 +249,15 @@ pub fn monte_carlo(
             .seed
             .wrapping_mul(0x9E37_79B9_7F4A_7C15)
             .wrapping_add(u64::from(i) + 1);
-        let mut rig = SimRig::with_world(p, &world, SimOptions::simulated(seed))?;
+        // Each launch on its own rig, as if made 7.3 s after the last (as
+        // the world's own launches are): each meets its own gusts. With
+        // every rig's clock at 0, every launch met the same moment of the
+        // draught, which the line-of-sight mean then learnt away.
+        let options = SimOptions {
+            wind_clock_offset_s: 7.3 * f64::from(i),
+            ..SimOptions::simulated(seed)
+        };
+        let mut rig = SimRig::with_world(p, &world, options)?;
         let flights = rig.flights();
         let mut camera: Box<dyn StrikeCamera> = if two {
             Box::new(

@@ -102,6 +102,10 @@ pub fn observe_launches(
     out
 }
 
+/// Launch events that may be lost (and their launches made again) in one
+/// run: more means a link too poor to calibrate over.
+const MAX_LOST_LAUNCH_EVENTS: u32 = 3;
+
 fn run_launches(
     p: &Profile,
     rig: &mut dyn Rig,
@@ -116,7 +120,11 @@ fn run_launches(
     let mut out = Vec::new();
     let mut obs: Vec<Observation> = Vec::new();
     let tilt_rad = latest_tilt_rad(rig)?;
-    for i in 0..launches {
+    // Launches whose launch event never came (its telemetry lost on the
+    // link): the ball flew untimed, so it is let fall and launched again.
+    let mut lost = 0u32;
+    let mut i = 0u32;
+    while i < launches {
         let failed = |reason: String| LaunchCalibError::Launch {
             launch: i + 1,
             reason,
@@ -175,9 +183,7 @@ fn run_launches(
             }
             let Some(launch_s) = event_s else {
                 if now - asked_s > LAUNCH_EVENT_TIMEOUT_S {
-                    return Err(failed(format!(
-                        "no launch event from the rig {LAUNCH_EVENT_TIMEOUT_S} s after the command"
-                    )));
+                    break;
                 }
                 continue;
             };
@@ -212,7 +218,20 @@ fn run_launches(
         }
         camera.done();
         let Some(launch_event_s) = event_s else {
-            unreachable!("the loop leaves only with a launch event")
+            if lost >= MAX_LOST_LAUNCH_EVENTS {
+                return Err(failed(format!(
+                    "no launch event from the rig {LAUNCH_EVENT_TIMEOUT_S} s after the command \
+                     ({} launches' events lost)",
+                    lost + 1
+                )));
+            }
+            lost += 1;
+            tracing::warn!(
+                "launch {}: no launch event from the rig; launching again",
+                i + 1
+            );
+            rig.send(Command::Disarm)?;
+            continue;
         };
         let points = tracker.tracks().last().cloned().unwrap_or_default();
         out.push(ObservedLaunch {
@@ -224,7 +243,8 @@ fn run_launches(
         });
         // The ball is down; disarm while the next is loaded.
         rig.send(Command::Disarm)?;
-        progress(i + 1, launches);
+        i += 1;
+        progress(i, launches);
     }
     Ok(out)
 }

@@ -65,6 +65,8 @@ pub enum MarkerError {
     Vision(#[from] VisionError),
     #[error("sweep {sweep}: {reason}")]
     Sweep { sweep: u32, reason: String },
+    #[error("sweep {sweep}: the rig tripped: {reason}")]
+    Tripped { sweep: u32, reason: String },
     #[error("stopped after {done} of {of} sweeps")]
     Stopped { done: u32, of: u32 },
     #[error("{0}")]
@@ -145,6 +147,9 @@ pub fn observe_marker_sweeps(
     out
 }
 
+/// Sweeps the rig tripped in that are swept again, at most, per run.
+const MAX_SWEEP_RETRIES: u32 = 2;
+
 /// A move of the pan from `from` to `to` in `t` s, at rest at both ends.
 fn glide(from_rad: f64, to_rad: f64, t_s: f64) -> Trajectory {
     let q = Quintic::join(0.0, t_s, [from_rad, 0.0, 0.0], [to_rad, 0.0, 0.0]);
@@ -175,9 +180,9 @@ fn run_keep(
                 })
             }
             Telemetry::Trip(tr) => {
-                return Err(MarkerError::Sweep {
+                return Err(MarkerError::Tripped {
                     sweep,
-                    reason: format!("the rig tripped: {}", tr.reason.describe()),
+                    reason: tr.reason.describe().to_string(),
                 })
             }
             _ => {}
@@ -199,7 +204,9 @@ fn run_sweeps(
     let lead_s = rig.command_lead_s().max(0.0);
     let mut out = Vec::new();
     let mut obs: Vec<Observation> = Vec::new();
-    for i in 0..sweeps {
+    // A sweep the rig tripped in (a host stall the board's watchdog
+    // caught, say) is swept again from the start, a few times at most.
+    let mut one = |i: u32| -> Result<MarkerSweep, MarkerError> {
         let n = i + 1;
         let stopped = || MarkerError::Stopped {
             done: i,
@@ -271,14 +278,31 @@ fn run_sweeps(
             }
         }
         camera.done();
-        out.push(MarkerSweep {
+        Ok(MarkerSweep {
             t0_s,
             shape,
             samples,
             frame_stamps,
             frames,
-        });
-        progress(n, sweeps);
+        })
+    };
+    let mut retries = 0;
+    let mut i = 0;
+    while i < sweeps {
+        match one(i) {
+            Ok(sweep) => {
+                out.push(sweep);
+                i += 1;
+                progress(i, sweeps);
+            }
+            Err(MarkerError::Tripped { sweep, reason }) if retries < MAX_SWEEP_RETRIES => {
+                retries += 1;
+                tracing::warn!(
+                    "latency sweep {sweep}: the rig tripped ({reason}); sweeping it again"
+                );
+            }
+            Err(e) => return Err(e),
+        }
     }
     // Back to rest.
     let mut tail = Vec::new();

@@ -1131,6 +1131,57 @@ mod strike {
         );
     }
 
+    /// A rig whose link lost the launch event of the first launch (its
+    /// telemetry batch dropped): the calibration lets that ball fall
+    /// untimed and launches again, rather than failing the whole run.
+    #[test]
+    fn a_calibration_launch_whose_event_was_lost_is_made_again() {
+        use ballstriker::rig::{Health, RigError};
+        use ballstriker::strike::calibrate::observe_launches;
+        /// The simulated rig, less its first launch event.
+        struct LosesFirstLaunch {
+            rig: SimRig,
+            lost: u32,
+        }
+        impl Rig for LosesFirstLaunch {
+            fn name(&self) -> String {
+                self.rig.name()
+            }
+            fn is_realtime(&self) -> bool {
+                false
+            }
+            fn send(&self, cmd: Command) -> Result<(), RigError> {
+                self.rig.send(cmd)
+            }
+            fn telemetry(&self) -> &crossbeam_channel::Receiver<Telemetry> {
+                self.rig.telemetry()
+            }
+            fn run_for(&mut self, dt_s: f64) -> Result<Vec<Telemetry>, RigError> {
+                let mut tel = self.rig.run_for(dt_s)?;
+                if self.lost == 0 {
+                    let before = tel.len();
+                    tel.retain(|t| !matches!(t, Telemetry::Ball(BallEvent::Launched { .. })));
+                    self.lost = u32::from(tel.len() < before);
+                }
+                Ok(tel)
+            }
+            fn health(&self) -> Health {
+                self.rig.health()
+            }
+        }
+        let p = prof(&[]);
+        let world = Arc::new(World::exact(&p));
+        let sim = SimRig::with_world(&p, &world, SimOptions::simulated(2)).unwrap();
+        let mut cam = SimStrikeCamera::new(&p, world, false, 2, sim.flights()).unwrap();
+        let mut rig = LosesFirstLaunch { rig: sim, lost: 0 };
+        let obs = observe_launches(&p, &mut rig, &mut cam, 3, &mut |_, _| {}, &|| false).unwrap();
+        assert_eq!(rig.lost, 1, "no launch event was lost");
+        assert_eq!(obs.len(), 3);
+        for o in &obs {
+            assert!(o.points.len() >= 10, "{} points", o.points.len());
+        }
+    }
+
     /// A landing typed with its lateral offset reaches the record and the
     /// feedback: the distance error is the straight distance's, and a
     /// square strike's lateral error turns the learned strike angle.

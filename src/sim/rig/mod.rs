@@ -45,6 +45,10 @@ pub struct SimOptions {
     /// calibration by the paddle swung through the view), until the first
     /// launch (the technician takes it off before launching).
     pub paddle_marker: bool,
+    /// Added to the clock the draught's gusts run on, s: rigs started
+    /// afresh for each launch (the Monte Carlo) meet the gusts as launches
+    /// made apart do, each its own, rather than all the same moment of them.
+    pub wind_clock_offset_s: f64,
 }
 
 impl SimOptions {
@@ -55,6 +59,7 @@ impl SimOptions {
             start_rad: [0.0, 0.0],
             designs_from_host: false,
             paddle_marker: false,
+            wind_clock_offset_s: 0.0,
         }
     }
     pub fn realtime(seed: u64) -> Self {

@@ -62,6 +62,8 @@ pub(super) struct Plant {
     pub(super) marker: std::sync::Arc<std::sync::atomic::AtomicBool>,
     /// The marker's path is being written into the flights.
     pub(super) marker_live: bool,
+    /// Added to the rig's clock for the draught's gusts (`SimOptions`), s.
+    pub(super) wind_clock_offset_s: f64,
 }
 
 impl Plant {
@@ -244,7 +246,8 @@ impl Plant {
             (t_s, dt)
         };
         let p0 = b.s.position_m;
-        self.ball_physics.step(t0, h, &mut b.s);
+        self.ball_physics
+            .step(t0 + self.wind_clock_offset_s, h, &mut b.s);
         let mut event = None;
         let zone = self.p.strike.zone_height_m;
         if !b.crossed_zone

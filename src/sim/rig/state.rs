@@ -100,6 +100,7 @@ impl LoopState {
                 period_s: p.servo.period_s,
                 p: wp.clone(),
                 marker: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(opts.paddle_marker)),
+                wind_clock_offset_s: opts.wind_clock_offset_s,
                 marker_live: false,
             },
             servo,
