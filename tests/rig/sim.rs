@@ -483,6 +483,21 @@ mod strike {
         (p, rig, cam, StrikeDriver::new(seq))
     }
 
+    /// The record of a strike not yet started: the base the feedback tests
+    /// fill in.
+    fn empty_record(
+        p: &ballstriker::profile::Profile,
+    ) -> ballstriker::strike::sequence::StrikeRecord {
+        Sequence::new(
+            p,
+            SequenceConfig::from_profile(p),
+            2.0,
+            Corrections::default(),
+        )
+        .unwrap()
+        .into_record()
+    }
+
     /// The line-of-sight mean learns from every fitted track, struck or
     /// not (a mean of the readings, then a moving one), and a reset clears it.
     #[test]
@@ -490,14 +505,7 @@ mod strike {
         use ballstriker::strike::run::Feedback;
         use ballstriker::strike::BEYOND_MEAN_WINDOW;
         let p = prof(&[]);
-        let empty = Sequence::new(
-            &p,
-            SequenceConfig::from_profile(&p),
-            2.0,
-            Corrections::default(),
-        )
-        .unwrap()
-        .into_record();
+        let empty = empty_record(&p);
         let mut fb = Feedback::for_profile(&p);
         let readings = [0.12, 0.10, 0.14, 0.11];
         for b in readings {
@@ -532,14 +540,7 @@ mod strike {
     fn the_timing_correction_learns_the_balls_own_time_struck_or_missed_and_settles() {
         use ballstriker::strike::run::Feedback;
         let p = prof(&[]);
-        let empty = Sequence::new(
-            &p,
-            SequenceConfig::from_profile(&p),
-            2.0,
-            Corrections::default(),
-        )
-        .unwrap()
-        .into_record();
+        let empty = empty_record(&p);
         let mut fb = Feedback::for_profile(&p);
         let g = p.strike.feedback_gain;
         // The ball comes 6 ms later than every plan puts it (a drag or a
