@@ -167,12 +167,14 @@ impl Step {
                 "camera.height_px",
                 "camera.horizontal_fov_deg",
             ],
-            // The resting ball reads near zero height whatever the scale:
-            // the camera's distance does not move it to first order.
+            // The resting ball's row is an angle below the image centre:
+            // the centre's height is that angle times the camera's distance.
+            // (A drag that refits the distance carries it along: `carry`.)
             Step::LaunchPoint => &[
                 "camera.width_px",
                 "camera.height_px",
                 "camera.horizontal_fov_deg",
+                "camera.distance_m",
             ],
             Step::Drag => &[
                 "camera.horizontal_fov_deg",
@@ -286,6 +288,10 @@ pub struct StepRecord {
     /// ruler's file): the background's is compared with the camera's view.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub files: Vec<String>,
+    /// Not measured but carried from an earlier run by another step's save
+    /// (the launch point to the drag's new camera distance): how.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub carried: Option<String>,
 }
 
 impl StepRecord {
@@ -309,6 +315,7 @@ impl StepRecord {
             inputs,
             run_logs: Vec::new(),
             files: Vec::new(),
+            carried: None,
         }
     }
 
@@ -470,6 +477,117 @@ pub fn add_run_logs(
     Ok(true)
 }
 
+/// The launch point carried to a new camera distance.
+///
+/// The launch point reads the resting ball's row: an angle below the image
+/// centre, which the profile's camera distance turns into the centre's
+/// height (`camera.center_height_m`). A drag that refits the distance by a
+/// ratio moves that height by the same ratio, and with it saved the
+/// resting ball still reads zero: the launch point's measurement, at the
+/// new distance, without a new run. (Left behind, a 1.7 % distance change
+/// reads every height about 19 mm off.)
+#[derive(Debug, Clone, PartialEq)]
+pub struct Carry {
+    pub distance_m: [f64; 2],
+    pub center_height_m: [f64; 2],
+    /// The launch point's run it carries (its interval and logs).
+    from: StepRecord,
+}
+
+/// The image centre's height read at `from_distance_m`, at `to_distance_m`:
+/// the resting ball's angle below the centre is what was measured.
+pub fn center_height_at(center_height_m: f64, from_distance_m: f64, to_distance_m: f64) -> f64 {
+    center_height_m * to_distance_m / from_distance_m
+}
+
+/// The key the launch point writes and a carry moves.
+const CENTER_HEIGHT_KEY: &str = "camera.center_height_m";
+
+impl Carry {
+    /// The carry a save of `new_distance_m` into `loaded` brings, when the
+    /// profile's centre height is still the launch point's own (its latest
+    /// run went well and saved the value the profile holds). `None` when
+    /// the distance does not change, the launch point never ran, or the
+    /// height was set some other way since (by hand, it is not an angle).
+    pub fn for_distance(
+        loaded: &LoadedProfile,
+        records: &Records,
+        new_distance_m: f64,
+    ) -> Option<Carry> {
+        let cam = &loaded.profile.camera;
+        let last = records.latest(Step::LaunchPoint)?;
+        let saved = *last.values.get(CENTER_HEIGHT_KEY)?;
+        let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1.0);
+        if last.outcome != Outcome::Ok
+            || !same(saved, cam.center_height_m)
+            || !(new_distance_m.is_finite() && new_distance_m > 0.0 && cam.distance_m > 0.0)
+            || same(new_distance_m, cam.distance_m)
+        {
+            return None;
+        }
+        Some(Carry {
+            distance_m: [cam.distance_m, new_distance_m],
+            center_height_m: [
+                cam.center_height_m,
+                center_height_at(cam.center_height_m, cam.distance_m, new_distance_m),
+            ],
+            from: last.clone(),
+        })
+    }
+
+    /// The carry `step`'s save of `values` brings: one that writes the
+    /// camera distance (the drag) moves a launch point measured at the old.
+    pub fn for_save<'a>(
+        step: Step,
+        loaded: &LoadedProfile,
+        records: &Records,
+        mut values: impl Iterator<Item = (&'a str, f64)>,
+    ) -> Option<Carry> {
+        if step == Step::LaunchPoint {
+            return None;
+        }
+        let (_, d) = values.find(|(k, _)| *k == "camera.distance_m")?;
+        Carry::for_distance(loaded, records, d)
+    }
+
+    /// The value to save with the distance.
+    pub fn value(&self) -> (&'static str, f64) {
+        (CENTER_HEIGHT_KEY, self.center_height_m[1])
+    }
+
+    /// How, in a line.
+    pub fn describe(&self) -> String {
+        format!(
+            "launch point carried to camera.distance_m {:.4} m: camera.center_height_m {:.4} → {:.4} m",
+            self.distance_m[1], self.center_height_m[0], self.center_height_m[1]
+        )
+    }
+
+    /// The launch point's record for the carried value, against the profile
+    /// as saved: record it before the step whose save carried it, so that
+    /// step is not older than what it rests on.
+    pub fn record(&self, rig: &str, saved: &LoadedProfile, by: Step) -> StepRecord {
+        let ratio = self.center_height_m[1] / self.center_height_m[0];
+        let mut rec = StepRecord::now(Step::LaunchPoint, rig, saved, Outcome::Ok)
+            .with_values([(CENTER_HEIGHT_KEY, self.center_height_m[1])]);
+        if let Some([lo, hi]) = self.from.ci95.get(CENTER_HEIGHT_KEY) {
+            let (a, b) = (lo * ratio, hi * ratio);
+            rec = rec.with_ci95(CENTER_HEIGHT_KEY, [a.min(b), a.max(b)]);
+        }
+        rec.previous
+            .insert(CENTER_HEIGHT_KEY.to_string(), self.center_height_m[0]);
+        rec.run_logs = self.from.run_logs.clone();
+        rec.carried = Some(format!(
+            "carried by {} from camera.distance_m {:.4} to {:.4} m (measured {})",
+            by.name(),
+            self.distance_m[0],
+            self.distance_m[1],
+            self.from.ran_at
+        ));
+        rec
+    }
+}
+
 /// A step's state.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -548,9 +666,13 @@ pub fn status(loaded: &LoadedProfile, records: &Records, now_unix_s: f64) -> Vec
             ));
         }
         if reasons.is_empty() {
+            let ran = format!("ran {} on {}", last.ran_at, last.rig);
             out.push(row(
                 State::Fresh,
-                format!("ran {} on {}", last.ran_at, last.rig),
+                match &last.carried {
+                    Some(how) => format!("{ran}, {how}"),
+                    None => ran,
+                },
             ));
         } else {
             out.push(row(State::Stale, reasons.join("; ")));
@@ -687,7 +809,7 @@ mod tests {
             .filter(|r| r.state == State::Stale)
             .map(|r| r.step)
             .collect();
-        assert_eq!(stale, [Step::Drag, Step::TestStrikes]);
+        assert_eq!(stale, [Step::LaunchPoint, Step::Drag, Step::TestStrikes]);
         let drag = rows.iter().find(|r| r.step == Step::Drag).unwrap();
         assert!(
             drag.reason
@@ -703,15 +825,7 @@ mod tests {
         );
         assert!(rows
             .iter()
-            .filter(|r| {
-                [
-                    Step::FrictionPan,
-                    Step::LaunchPoint,
-                    Step::CameraScale,
-                    Step::Latency,
-                ]
-                .contains(&r.step)
-            })
+            .filter(|r| { [Step::FrictionPan, Step::CameraScale, Step::Latency].contains(&r.step) })
             .all(|r| r.state == State::Fresh));
     }
 
@@ -816,5 +930,116 @@ mod tests {
         let mut rows = status(&l, &Records::default(), 0.0);
         apply_background_view(&mut rows, &BackgroundView::Unusable("gone".into()));
         assert_eq!(state(&rows, Step::Background).0, State::Never);
+    }
+
+    #[test]
+    fn a_drag_that_moves_the_camera_distance_carries_the_launch_point_and_leaves_it_fresh() {
+        let before = loaded(&["camera.center_height_m=1.1", "camera.distance_m=3.5"]);
+        let mut recs = all_fresh(&before);
+        // The launch point's run saved the height the profile holds.
+        let mut lp = StepRecord::now(Step::LaunchPoint, "sim", &before, Outcome::Ok)
+            .with_values([("camera.center_height_m", 1.1)])
+            .with_ci95("camera.center_height_m", [1.08, 1.12]);
+        lp.ran_at_unix_s = 1003.5;
+        recs.push(lp);
+        let drag = [("ball.drag_coefficient", 0.5), ("camera.distance_m", 3.57)];
+        let carry = Carry::for_save(Step::Drag, &before, &recs, drag.into_iter()).unwrap();
+        assert_eq!(carry.distance_m, [3.5, 3.57]);
+        assert!((carry.center_height_m[1] - 1.1 * 3.57 / 3.5).abs() < 1e-12);
+        assert_eq!(carry.value().0, "camera.center_height_m");
+        // Saved: the distance and the carried height; the carry's record
+        // first, then the drag's.
+        let h = format!("camera.center_height_m={}", carry.center_height_m[1]);
+        let saved = loaded(&[&h, "camera.distance_m=3.57", "ball.drag_coefficient=0.5"]);
+        let mut rec = carry.record("sim", &saved, Step::Drag);
+        rec.ran_at_unix_s = 3000.0;
+        assert_eq!(rec.previous["camera.center_height_m"], 1.1);
+        let [lo, hi] = rec.ci95["camera.center_height_m"];
+        assert!((lo - 1.08 * 1.02).abs() < 1e-12 && (hi - 1.12 * 1.02).abs() < 1e-12);
+        recs.push(rec);
+        let mut d = StepRecord::now(Step::Drag, "sim", &saved, Outcome::Ok);
+        d.ran_at_unix_s = 3000.0;
+        recs.push(d);
+        let rows = status(&saved, &recs, 3001.0);
+        let st = |s: Step| rows.iter().find(|r| r.step == s).unwrap().clone();
+        assert_eq!(st(Step::LaunchPoint).state, State::Fresh, "{rows:#?}");
+        assert!(st(Step::LaunchPoint)
+            .reason
+            .contains("carried by drag from camera.distance_m 3.5000 to 3.5700 m"));
+        assert_eq!(st(Step::Drag).state, State::Fresh, "{rows:#?}");
+        // What rests on them was not redone: it goes stale, saying why.
+        assert_eq!(st(Step::TestStrikes).state, State::Stale);
+        // Saved without the carry, the launch point goes stale by the key.
+        let bare = loaded(&["camera.center_height_m=1.1", "camera.distance_m=3.57"]);
+        let mut recs2 = all_fresh(&before);
+        let mut d = StepRecord::now(Step::Drag, "sim", &bare, Outcome::Ok);
+        d.ran_at_unix_s = 3000.0;
+        recs2.push(d);
+        let rows = status(&bare, &recs2, 3001.0);
+        let lp = rows.iter().find(|r| r.step == Step::LaunchPoint).unwrap();
+        assert_eq!(lp.state, State::Stale);
+        assert!(
+            lp.reason.contains("camera.distance_m changed"),
+            "{}",
+            lp.reason
+        );
+        // The records read back with the carry.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rig.calibration.json");
+        recs.save(&path).unwrap();
+        assert_eq!(Records::load(&path).unwrap(), recs);
+    }
+
+    #[test]
+    fn no_carry_without_a_launch_point_of_the_profiles_height_or_a_new_distance() {
+        let l = loaded(&["camera.center_height_m=1.1", "camera.distance_m=3.5"]);
+        let drag = [("camera.distance_m", 3.6)];
+        // Never run (all_fresh's launch point saved no height value).
+        assert_eq!(
+            Carry::for_save(Step::Drag, &l, &Records::default(), drag.into_iter()),
+            None
+        );
+        let mut recs = all_fresh(&l);
+        assert_eq!(
+            Carry::for_save(Step::Drag, &l, &recs, drag.into_iter()),
+            None
+        );
+        // A launch point whose height was edited by hand since.
+        recs.push(
+            StepRecord::now(Step::LaunchPoint, "sim", &l, Outcome::Ok)
+                .with_values([("camera.center_height_m", 1.05)]),
+        );
+        assert_eq!(
+            Carry::for_save(Step::Drag, &l, &recs, drag.into_iter()),
+            None
+        );
+        // A failed launch point.
+        recs.push(StepRecord::now(
+            Step::LaunchPoint,
+            "sim",
+            &l,
+            Outcome::Failed("no ball".into()),
+        ));
+        assert_eq!(
+            Carry::for_save(Step::Drag, &l, &recs, drag.into_iter()),
+            None
+        );
+        // Its own height and the same distance: nothing moves.
+        recs.push(
+            StepRecord::now(Step::LaunchPoint, "sim", &l, Outcome::Ok)
+                .with_values([("camera.center_height_m", 1.1)]),
+        );
+        let same = [("camera.distance_m", 3.5)];
+        assert_eq!(
+            Carry::for_save(Step::Drag, &l, &recs, same.into_iter()),
+            None
+        );
+        assert!(Carry::for_save(Step::Drag, &l, &recs, drag.into_iter()).is_some());
+        // Only a save that writes the distance carries.
+        let lat = [("camera.latency_s", 0.03)];
+        assert_eq!(
+            Carry::for_save(Step::Latency, &l, &recs, lat.into_iter()),
+            None
+        );
     }
 }

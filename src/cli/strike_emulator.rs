@@ -241,10 +241,17 @@ fn calibrate_over_link(
     )
     .context("--calibrate: the drag fit")?;
     p.ball.drag_coefficient = drag.drag_coefficient;
+    // The launch point, read at the old distance, carried to the new.
+    p.camera.center_height_m = ballstriker::checklist::center_height_at(
+        p.camera.center_height_m,
+        p.camera.distance_m,
+        drag.camera_distance_m,
+    );
     p.camera.distance_m = drag.camera_distance_m;
     Ok(json!({
         "camera.center_height_m": {
-            "value": lp.center_height_m, "profile": before.camera.center_height_m,
+            "value": p.camera.center_height_m, "read": lp.center_height_m,
+            "profile": before.camera.center_height_m,
             "world": world("camera.center_height_m"), "frames": lp.frames, "detected": lp.detected,
         },
         "ball.drag_coefficient": {

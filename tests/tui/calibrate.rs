@@ -43,7 +43,8 @@ fn runner(ran_on_rig: Arc<AtomicBool>) -> StepRunner {
             Ok(match step {
                 Step::Drag => StepResult::new("drag coefficient 0.4727")
                     .value("ball.drag_coefficient", 0.4727)
-                    .ci("ball.drag_coefficient", [0.4692, 0.4762]),
+                    .ci("ball.drag_coefficient", [0.4692, 0.4762])
+                    .value("camera.distance_m", 3.57),
                 _ => StepResult::new("latency 22.60 ms")
                     .value("camera.latency_s", 0.0226)
                     .ci("camera.latency_s", [0.0221, 0.0231]),
@@ -158,6 +159,75 @@ fn a_step_runs_on_the_consoles_rig_and_is_accepted_then_undone() {
     h.keys("x");
     assert!(h.app.state.calibrate.pending.is_none());
     assert_eq!(row(&h, Step::HostCheck), StepState::Never);
+}
+
+/// A drag accepted with a new camera distance carries the launch point
+/// (read at the old distance) with it: the centre height saved in the same
+/// proportion, and the launch point recorded as carried, still fresh.
+#[test]
+fn an_accepted_drag_carries_the_launch_point_to_its_camera_distance() {
+    use ballstriker::checklist::{Outcome, StepRecord};
+    let (mut h, _ran, _own) = harness();
+    let path = h.app.state.profile_path.clone().unwrap();
+    let loaded = ballstriker::profile::load(path.to_str().unwrap(), &[]).unwrap();
+    let (c0, d0) = (
+        loaded.profile.camera.center_height_m,
+        loaded.profile.camera.distance_m,
+    );
+    let lp = StepRecord::now(Step::LaunchPoint, "fake", &loaded, Outcome::Ok)
+        .with_values([("camera.center_height_m", c0)]);
+    ballstriker::checklist::record(Some(&path), lp).unwrap();
+    h.keys("jjjj");
+    assert_eq!(h.app.state.calibrate.selected_step(), Step::Drag);
+    h.press(KeyCode::Enter);
+    h.keys("y");
+    h.pump();
+    assert!(h.app.state.calibrate.pending.is_some(), "{}", h.message());
+    h.keys("s");
+    let cam = ballstriker::profile::load(path.to_str().unwrap(), &[])
+        .unwrap()
+        .profile
+        .camera;
+    assert_eq!(cam.distance_m, 3.57);
+    assert!(
+        (cam.center_height_m - c0 * 3.57 / d0).abs() < 1e-9,
+        "{} {}",
+        cam.center_height_m,
+        h.message()
+    );
+    assert!(
+        h.message().contains("launch point carried"),
+        "{}",
+        h.message()
+    );
+    let records = Records::load(&path.parent().unwrap().join("rig.calibration.json")).unwrap();
+    let rec = records.latest(Step::LaunchPoint).unwrap();
+    assert!(rec
+        .carried
+        .as_deref()
+        .is_some_and(|c| c.contains("carried by drag")));
+    let row = |s: Step| {
+        h.app
+            .state
+            .calibrate
+            .rows
+            .iter()
+            .find(|r| r.step == s)
+            .unwrap()
+            .clone()
+    };
+    assert_eq!(
+        row(Step::LaunchPoint).state,
+        StepState::Fresh,
+        "{:?}",
+        row(Step::LaunchPoint)
+    );
+    assert_eq!(
+        row(Step::Drag).state,
+        StepState::Fresh,
+        "{:?}",
+        row(Step::Drag)
+    );
 }
 
 #[test]

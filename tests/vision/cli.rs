@@ -852,6 +852,27 @@ fn calibrate_all_runs_the_checklist_and_stops_at_a_failure() {
     let (_, st, _) = run(&["calibrate", "status"]);
     let rows = st["steps"].as_array().unwrap();
     assert!(rows.iter().all(|r| r["state"] == "fresh"), "{st}");
+    // The drag moved the camera's distance, and carried the launch point
+    // (read at the old distance) with it: saved, recorded, still fresh.
+    let drag = steps.iter().find(|s| s["step"] == "drag").unwrap();
+    let carried = &drag["result"]["saved"]["carried"];
+    let pair = |k: &str| {
+        let v = carried[k].as_array().unwrap_or_else(|| panic!("{drag}"));
+        (v[0].as_f64().unwrap(), v[1].as_f64().unwrap())
+    };
+    let ((d0, d1), (c0, c1)) = (pair("camera.distance_m"), pair("camera.center_height_m"));
+    assert!(d0 != d1 && (c1 - c0 * d1 / d0).abs() < 1e-12, "{carried}");
+    let saved =
+        ballstriker::profile::load(rigs.path().join("rpi-2006.toml").to_str().unwrap(), &[])
+            .unwrap()
+            .profile
+            .camera;
+    assert_eq!((saved.distance_m, saved.center_height_m), (d1, c1));
+    let lp = rows.iter().find(|r| r["step"] == "launch-point").unwrap();
+    assert!(
+        lp["reason"].as_str().unwrap().contains("carried by drag"),
+        "{lp}"
+    );
     // The lab book's report: every step's row, the values old beside new,
     // and the runs' plots, each a PNG that decodes at its size.
     let rep = tempfile::tempdir().unwrap();

@@ -191,7 +191,9 @@ pub enum CalibrateCmd {
         #[arg(long, default_value_t = 10, allow_negative_numbers = true, value_parser = crate::cli::parse_u32)]
         launches: u32,
         /// Write ball.drag_coefficient and camera.distance_m into the
-        /// profile (atomic, comments kept).
+        /// profile (atomic, comments kept), and camera.center_height_m in
+        /// proportion to the distance when the launch point set it (the
+        /// launch point carried to the new distance).
         #[arg(long)]
         save: bool,
         #[command(flatten)]
@@ -371,13 +373,36 @@ fn save_profile_values(
         ctx.global.rig,
         ballstriker::export::runlog::local_date()
     );
+    // A new camera distance carries the launch point measured at the old.
+    let records_before = ballstriker::checklist::records_path(ctx.profile.path.as_deref())
+        .ok()
+        .and_then(|p| ballstriker::checklist::Records::load(&p).ok())
+        .unwrap_or_default();
+    let carry = ballstriker::checklist::Carry::for_save(
+        step,
+        &ctx.profile,
+        &records_before,
+        values.iter().copied(),
+    );
     let edited = ballstriker::profile::ProfileEdit::new()
-        .set_all(values.iter().copied())
+        .set_all(
+            values
+                .iter()
+                .copied()
+                .chain(carry.as_ref().map(|c| c.value())),
+        )
         .noting(note)
         .save(ctx.profile.path.as_deref())?;
     eprintln!("{}", edited.describe());
     // The step's record beside the profile, against the file as saved.
     let saved = ballstriker::profile::load(&edited.path.display().to_string(), &[])?;
+    if let Some(c) = &carry {
+        eprintln!("{}", c.describe());
+        ballstriker::checklist::record(
+            Some(&edited.path),
+            c.record(&ctx.global.rig, &saved, step),
+        )?;
+    }
     let mut rec = StepRecord::now(step, &ctx.global.rig, &saved, Outcome::Ok)
         .with_values(values.iter().copied());
     for (k, ci) in ci95 {
@@ -396,6 +421,13 @@ fn save_profile_values(
     let mut out = edited.to_json();
     out["values"] = Value::Object(saved_values);
     out["records"] = json!(records.display().to_string());
+    if let Some(c) = &carry {
+        out["carried"] = json!({
+            "step": Step::LaunchPoint.name(),
+            "camera.distance_m": c.distance_m,
+            "camera.center_height_m": c.center_height_m,
+        });
+    }
     Ok(out)
 }
 
@@ -532,7 +564,7 @@ fn calibrate_drag(ctx: &Ctx, launches: u32, save: bool) -> CmdResult {
         fit.residual_rms_m * 1e3,
         p.ball.drag_coefficient,
         cal.truth_drag_coefficient,
-        if save { "; saved ball.drag_coefficient and camera.distance_m" } else { "" }
+        if save { "; saved ball.drag_coefficient and camera.distance_m (and the launch point carried, when it set the height)" } else { "" }
     );
     Ok(Output::new(out, text))
 }

@@ -274,12 +274,29 @@ impl App {
         let path = self.state.profile_path.clone();
         let mut previous = std::collections::BTreeMap::new();
         let mut undo = None;
+        // A new camera distance carries the launch point measured at the old.
+        let carry = load_from(path.as_deref()).ok().and_then(|l| {
+            let records = checklist::records_path(path.as_deref())
+                .ok()
+                .and_then(|r| checklist::Records::load(&r).ok())
+                .unwrap_or_default();
+            checklist::Carry::for_save(
+                p.step,
+                &l,
+                &records,
+                writes.iter().map(|(k, v)| (k.as_str(), *v)),
+            )
+        });
         let (saved_path, said) = if writes.is_empty() {
             (path.clone(), format!("{}: recorded as done", p.step.name()))
         } else {
             let edit = ProfileEdit::new()
                 .add_missing()
                 .set_all(writes.iter().map(|(k, v)| (k.clone(), *v)))
+                .set_all(carry.as_ref().map(|c| {
+                    let (k, v) = c.value();
+                    (k.to_string(), v)
+                }))
                 .noting(format!(
                     "calibrate {} in the console on {rig}, {}",
                     p.step.name(),
@@ -315,6 +332,18 @@ impl App {
                 )
             }
         };
+        let mut said = said;
+        if let Some(c) = &carry {
+            said = format!("{said}; {}", c.describe());
+            if let Err(e) =
+                checklist::record(saved_path.as_deref(), c.record(&rig, &loaded, p.step))
+            {
+                self.state.say(
+                    Level::Error,
+                    format!("the launch point's carry was not recorded: {e}"),
+                );
+            }
+        }
         let mut rec = StepRecord::now(p.step, &rig, &loaded, Outcome::Ok)
             .with_values(p.result.values.iter().map(|(k, v)| (k.as_str(), *v)));
         for (k, ci) in &p.result.ci95 {
