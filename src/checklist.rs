@@ -176,7 +176,10 @@ impl Step {
                 "camera.horizontal_fov_deg",
                 "camera.distance_m",
             ],
+            // Its fit scales the heights about the image centre's height
+            // (and its save carries that height to the distance it fits).
             Step::Drag => &[
+                "camera.center_height_m",
                 "camera.horizontal_fov_deg",
                 "camera.frame_rate_hz",
                 "ball.mass_kg",
