@@ -40,6 +40,10 @@ pub enum TruthEvent {
         /// paddle's radius and its swing at the strike angle, m.
         radial_offset_m: f64,
         swing_offset_m: f64,
+        /// The pan's and the tilt's speeds at contact, rad/s (the swing's
+        /// state as the paddle met the ball).
+        pan_velocity_rad_s: f64,
+        tilt_velocity_rad_s: f64,
     },
     /// On the floor, `distance_m` from the launch point: `range_m` of it
     /// along the swing direction at the strike angle, `lateral_m` along the
@@ -79,6 +83,8 @@ impl TruthEvent {
                 height_m: n,
                 radial_offset_m: n,
                 swing_offset_m: n,
+                pan_velocity_rad_s: n,
+                tilt_velocity_rad_s: n,
             },
             TruthEvent::Landed {
                 range_m, lateral_m, ..
@@ -116,6 +122,10 @@ pub struct StrikeTruth {
     pub contact_time_s: Option<f64>,
     pub contact_height_m: Option<f64>,
     pub face_offset_m: Option<f64>,
+    /// The contact point's speed, and the pan's and tilt's, at contact.
+    pub paddle_speed_mps: Option<f64>,
+    pub pan_velocity_rad_s: Option<f64>,
+    pub tilt_velocity_rad_s: Option<f64>,
     /// Where it came down: range along the target line and across it, m.
     pub landing_range_m: Option<f64>,
     pub landing_lateral_m: Option<f64>,
@@ -150,8 +160,15 @@ impl StrikeTruth {
                 height_m,
                 radial_offset_m,
                 swing_offset_m,
+                paddle_speed_mps,
+                pan_velocity_rad_s,
+                tilt_velocity_rad_s,
                 ..
             } => {
+                let known = |v: f64| v.is_finite().then_some(v);
+                self.paddle_speed_mps = known(paddle_speed_mps);
+                self.pan_velocity_rad_s = known(pan_velocity_rad_s);
+                self.tilt_velocity_rad_s = known(tilt_velocity_rad_s);
                 self.struck = true;
                 self.contact_time_s = Some(t_s);
                 self.contact_height_m = Some(height_m);
@@ -242,6 +259,9 @@ impl TruthEvent {
                 height_m: f("height_m")?,
                 radial_offset_m: f("radial_offset_m")?,
                 swing_offset_m: f("swing_offset_m")?,
+                // Logs from before these were kept have none.
+                pan_velocity_rad_s: f("pan_velocity_rad_s").unwrap_or(f64::NAN),
+                tilt_velocity_rad_s: f("tilt_velocity_rad_s").unwrap_or(f64::NAN),
             },
             "ball_landed" => TruthEvent::Landed {
                 t_s,

@@ -318,6 +318,8 @@ impl Plant {
                         face_offset_m: (on_face - normal * on_face.dot(&normal)).norm(),
                         radial_offset_m,
                         swing_offset_m,
+                        pan_velocity_rad_s: w1,
+                        tilt_velocity_rad_s: w2,
                     });
                 }
             }
