@@ -100,6 +100,11 @@ fn spawn(
     for s in &ctx.global.set {
         cmd.args(["--set", s]);
     }
+    // The world's effects as set for this run: the emulator's world is the
+    // one the scorer reports.
+    for s in &ctx.global.world_set {
+        cmd.args(["--world-set", s]);
+    }
     cmd.args(["--seed", &ctx.seed().to_string(), "emulate", "--pty"])
         .arg("--camera-dir")
         .arg(camera_dir)

@@ -255,6 +255,11 @@ pub fn monte_carlo(
         // draught, which the line-of-sight mean then learnt away.
         let options = SimOptions {
             wind_clock_offset_s: 7.3 * f64::from(i),
+            // Its own shot of the launcher: its own fire delay, spin and
+            // ball. (Every fresh rig's first shot was the world's first:
+            // the same spin every launch, a line-of-sight lean the mean
+            // then learnt away, as with the gusts.)
+            first_shot: u64::from(i),
             ..SimOptions::simulated(seed)
         };
         let mut rig = SimRig::with_world(p, &world, options)?;

@@ -885,6 +885,9 @@ fn sim_strike_over_the_emulator_scores_each_strike_from_its_log() {
             "emulator",
             "--seed",
             "2",
+            // The world's effects as set reach the emulator's world.
+            "--world-set",
+            "launcher.fire_delay_s=0.011",
             "sim",
             "strike",
             "--launches",
@@ -931,14 +934,29 @@ fn sim_strike_over_the_emulator_scores_each_strike_from_its_log() {
     // starts a little before its launch) never publishes again a frame the
     // first one did, with its own stamp.
     let mut published = std::collections::BTreeMap::new();
+    let (mut booted, mut with_ball) = (None, 0);
     for line in events.lines() {
         let Ok(e) = serde_json::from_str::<Value>(line) else {
             continue;
         };
         if e["event"] == "camera_frame" {
             *published.entry(e["index"].as_u64().unwrap()).or_insert(0) += 1;
+            // The scorer's view of the ball in each frame it is out of
+            // the tube in.
+            if e["ball_m"].as_array().is_some_and(|b| b.len() == 3) {
+                with_ball += 1;
+            }
+        }
+        if e["event"] == "boot" {
+            booted = Some(e);
         }
     }
+    assert!(with_ball > 40, "{with_ball} frames with the ball's truth");
+    let boot = booted.expect("the emulator logs its boot");
+    assert_eq!(
+        boot["world_effects"]["launcher.fire_delay_s"], 0.011,
+        "{boot}"
+    );
     assert!(published.len() > 40, "{} frames", published.len());
     let twice: Vec<_> = published.iter().filter(|(_, n)| **n > 1).collect();
     assert!(

@@ -285,6 +285,9 @@ struct Rendered {
     /// Capture (mid-exposure) and capture + the world's latency, device s.
     t_mid_s: f64,
     t_host_s: f64,
+    /// The world's ball at mid-exposure (across the image, up from the
+    /// launch point, beyond the launch plane), m: for the scorer.
+    ball_m: Option<[f64; 3]>,
 }
 
 /// Render and write one launch's frames on two workers, up to
@@ -369,11 +372,16 @@ fn watch(
                             let tmp = dir.join(format!(".{}.part", frame_name(index)));
                             std::fs::write(&tmp, &bytes)
                                 .map_err(|e| format!("{}: {e}", tmp.display()))?;
+                            let t_mid_s = cam.view().t_mid_s(index);
+                            let truth = cam.truth();
                             Ok(Rendered {
                                 index,
                                 tmp,
-                                t_mid_s: cam.view().t_mid_s(index),
+                                t_mid_s,
                                 t_host_s,
+                                ball_m: truth
+                                    .position_m(t_mid_s)
+                                    .map(|(a, u)| [a, u, truth.beyond_plane_m(t_mid_s)]),
                             })
                         });
                         render_s += (t1 - t0).as_secs_f64();
@@ -495,6 +503,7 @@ fn publish(
             "t_us": device_us(epoch, now), "event": "camera_frame", "index": f.index,
             "capture_us": (f.t_mid_s * 1e6).round() as u64,
             "due_us": (f.t_host_s * 1e6).round() as u64,
+            "ball_m": f.ball_m,
         }));
     }
     // Frames a stop left behind.

@@ -310,9 +310,18 @@ pub fn run(
             .name("emu-tx".into())
             .spawn(move || writer_thread(port, out_rx, stop))?
     };
+    // The world it runs (its effects' values): the log says which world
+    // its truth is of.
+    let world_effects: serde_json::Map<String, serde_json::Value> = world
+        .report()
+        .effects
+        .iter()
+        .map(|e| (e.key.clone(), json!(e.world)))
+        .collect();
     log_event(
         &mut d.shell.log,
         json!({"t_us": 0, "event": "boot", "seed": opts.seed, "drop_rate": opts.drop_rate,
+               "world_effects": world_effects,
                "corrupt_rate": opts.corrupt_rate, "latency_ms": opts.latency_s * 1e3,
                "realtime_priority": realtime_priority,
                "watchdog_us": (opts.watchdog_s * 1e6) as u64, "watchdog_trip_us": (watchdog_trip_s * 1e6) as u64}),

@@ -49,6 +49,11 @@ pub struct SimOptions {
     /// afresh for each launch (the Monte Carlo) meet the gusts as launches
     /// made apart do, each its own, rather than all the same moment of them.
     pub wind_clock_offset_s: f64,
+    /// The launcher's first shot's number: each shot draws its own fire
+    /// delay, spin and ball ([`crate::sim::ball::ShotEffects`]). Rigs
+    /// started afresh for each launch (the Monte Carlo) number their shots
+    /// on from the launch's, or every ball would be the world's first.
+    pub first_shot: u64,
 }
 
 impl SimOptions {
@@ -60,6 +65,7 @@ impl SimOptions {
             designs_from_host: false,
             paddle_marker: false,
             wind_clock_offset_s: 0.0,
+            first_shot: 0,
         }
     }
     pub fn realtime(seed: u64) -> Self {

@@ -22,9 +22,9 @@ use rand_distr::{Distribution, Normal};
 pub(super) struct BallSim {
     /// Position, velocity, spin (rad/s: the launch's, plus the paddle's
     /// tangential impulse) and this ball's own drag.
-    s: BallState,
+    pub(super) s: BallState,
     /// Rig time the ball leaves the tube (the firing, plus the launcher's delay).
-    exit_s: f64,
+    pub(super) exit_s: f64,
     struck: bool,
     crossed_zone: bool,
     last_face_distance_m: f64,

@@ -77,7 +77,7 @@ impl LoopState {
                 state,
                 ball_physics: crate::sim::ball::BallPhysics::of_world(wp, world.effects()),
                 effects: world.effects().clone(),
-                shots: 0,
+                shots: opts.first_shot,
                 amplifier_torque_nm: [0.0; 2],
                 impact: ImpactModel::from_profile(wp),
                 rng: ChaCha8Rng::seed_from_u64(opts.seed),
@@ -295,5 +295,39 @@ mod tests {
         assert_eq!(a, base, "backlash is between the motor and the face");
         let gap = (face - motor).abs();
         assert!(gap > 0.25 * b && gap <= 0.5 * b + 1e-12, "{gap}");
+    }
+
+    /// A rig's shots are numbered on from `first_shot`: each draws its own
+    /// fire delay, spin and ball, so fresh rigs (one per launch) do not all
+    /// fly the world's first ball.
+    #[test]
+    fn a_rig_numbers_its_shots_from_its_first() {
+        use crate::sim::ball::ShotEffects;
+        let loaded = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap();
+        let world = SimWorld::build(&loaded, &crate::sim::world::WorldSpec::Perturbed, 3).unwrap();
+        let launch = |first_shot: u64| {
+            let (tx, _rx) = crossbeam_channel::unbounded();
+            let opts = SimOptions {
+                first_shot,
+                ..SimOptions::simulated(1)
+            };
+            let mut s = LoopState::new(&loaded.profile, &world, &opts, tx, FlightLog::shared());
+            s.plant.launch(1.0, None);
+            let b = s.plant.ball.as_ref().unwrap();
+            (
+                s.plant.shots,
+                b.exit_s - 1.0,
+                b.s.spin_rad_s,
+                b.s.drag_scale,
+            )
+        };
+        for k in [0u64, 1, 7] {
+            let want = ShotEffects::draw(world.effects(), k);
+            let (shots, delay, spin, drag) = launch(k);
+            assert_eq!(shots, k + 1);
+            assert!((delay - want.fire_delay_s).abs() < 1e-12, "{k}: {delay}");
+            assert_eq!((spin, drag), (want.spin_rad_s, want.drag_scale), "{k}");
+        }
+        assert_ne!(launch(0).3, launch(1).3, "each shot its own ball");
     }
 }
