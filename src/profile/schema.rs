@@ -208,6 +208,14 @@ pub struct Ball {
     pub diameter_m: f64,
     pub drag_coefficient: f64,
     pub air_density_kg_m3: f64,
+    /// One σ of a ball's own drag about `drag_coefficient`, relative: the
+    /// one-camera track fit's prior on it (0 holds every ball to it).
+    #[serde(default = "default_drag_spread_sigma")]
+    pub drag_spread_sigma: f64,
+}
+
+pub(super) fn default_drag_spread_sigma() -> f64 {
+    0.02
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

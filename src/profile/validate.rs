@@ -454,6 +454,7 @@ fn check_ball(p: &Profile) -> Check {
     positive_up_to("ball.mass_kg", p.ball.mass_kg, 1e-4, 10.0, "kg")?;
     positive_up_to("ball.diameter_m", p.ball.diameter_m, 1e-3, 1.0, "m")?;
     in_range("ball.drag_coefficient", p.ball.drag_coefficient, 0.0, 10.0)?;
+    in_range("ball.drag_spread_sigma", p.ball.drag_spread_sigma, 0.0, 0.5)?;
     in_range_unit(
         "ball.air_density_kg_m3",
         p.ball.air_density_kg_m3,

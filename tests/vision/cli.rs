@@ -817,10 +817,15 @@ fn saves_make_the_rigs_own_profile_and_never_touch_the_shipped_one() {
     assert_eq!(second["saved"]["profile"], own.display().to_string());
     let backup = second["saved"]["backup"].as_str().unwrap();
     assert_eq!(std::fs::read_to_string(backup).unwrap(), text);
+    // The drag's new camera distance carried the launch point with it.
     let now = ballstriker::profile::load(own.to_str().unwrap(), &[]).unwrap();
-    assert_eq!(
-        now.profile.camera.center_height_m,
-        first["camera_center_height_m"].as_f64().unwrap()
+    let d = &second["saved"]["carried"]["camera.distance_m"];
+    let ratio = d[1].as_f64().unwrap() / d[0].as_f64().unwrap();
+    let read = first["camera_center_height_m"].as_f64().unwrap();
+    assert!(
+        (now.profile.camera.center_height_m - read * ratio).abs() < 1e-9,
+        "{} against {read} × {ratio}",
+        now.profile.camera.center_height_m
     );
     assert_eq!(
         std::fs::read(&shipped).unwrap(),

@@ -144,6 +144,7 @@ impl Sequence {
                 // The points' noise at the launch plane, as the fit assumes it.
                 point_sigma_m: LINE_OF_SIGHT_POINT_SIGMA_PX * p.camera.distance_m
                     / PlaneCamera::from_profile(&p.camera).map_or(f64::NAN, |c| c.intrinsics.fy_px),
+                drag_spread_sigma: p.ball.drag_spread_sigma,
             });
         }
         Ok(Self {

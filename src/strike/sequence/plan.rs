@@ -115,6 +115,12 @@ impl Sequence {
         unless_feasible_at_s: Option<f64>,
     ) -> Vec<Command> {
         let kept = unless_feasible_at_s.map(|_| self.record.clone());
+        // The ball's own drag, where the track told it: it flies the struck
+        // ball's way to the target too.
+        self.planner.ball = crate::vision::track::with_drag_scale(
+            &self.ball_model,
+            fit.beyond.map_or(0.0, |b| b.drag_scale),
+        );
         self.record.v0_est_mps = Some(fit.v0_mps);
         self.record.fit_residual_rms_m = Some(fit.residual_rms_m);
         self.record.fit_points = Some(fit.points_used);

@@ -4,7 +4,7 @@
 use super::{median, TimestampModel};
 use crate::model::ball::BallModel;
 use crate::vision::VisionError;
-use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 use serde::Serialize;
 
 /// One measured ball height.
@@ -56,6 +56,11 @@ pub struct Perspective {
     /// also holds the calibration's errors: those are the same for every
     /// launch, and a learned mean takes them out).
     pub point_sigma_m: f64,
+    /// Balls differ in drag (seams, dents, wear): one σ of a ball's own
+    /// drag about the profile's, relative. Fitted with the drift under that
+    /// prior, since a ball of more drag bends its track much as a drift
+    /// towards the camera does; 0 holds every ball to the profile's drag.
+    pub drag_spread_sigma: f64,
 }
 
 /// The ball's drift along the camera's line of sight, from perspective.
@@ -65,6 +70,8 @@ pub struct BeyondFit {
     /// negative), m/s; the drift decays with drag as the sideways drift does.
     pub speed_mps: f64,
     pub speed_sigma_mps: f64,
+    /// This ball's drag against the profile's, relative (0 when held).
+    pub drag_scale: f64,
 }
 
 impl BeyondFit {
@@ -402,20 +409,32 @@ pub struct HeightFit {
     pub iterations: usize,
 }
 
+/// `m` for a ball whose drag is `1 + scale` times the profile's.
+pub fn with_drag_scale(m: &BallModel, scale: f64) -> BallModel {
+    BallModel {
+        k_per_m: m.k_per_m * (1.0 + scale),
+        ..*m
+    }
+}
+
 /// The heights the camera sees on the launch plane of a ball launched at
-/// `p = (v0, t_launch, beyond speed)`: perspective about the camera's
-/// height, the drift per m/s `u` precomputed per point.
-fn seen_height(m: &BallModel, c: &Perspective, p: &Vector3<f64>, t: f64, u: f64) -> f64 {
-    let h = height_at(m, p[0], t - p[1]);
+/// `p = (v0, t_launch, beyond speed, drag scale)`: perspective about the
+/// camera's height, the drift per m/s `u` precomputed per point.
+fn seen_height(m: &BallModel, c: &Perspective, p: &Vector4<f64>, t: f64, u: f64) -> f64 {
+    let h = height_at(&with_drag_scale(m, p[3]), p[0], t - p[1]);
     c.center_height_m + (h - c.center_height_m) * c.distance_m / (c.distance_m + p[2] * u)
 }
 
+/// The step the drag scale's derivative is taken over.
+const DRAG_SCALE_STEP: f64 = 1e-4;
+
 /// Refine `(v0, t_launch)` jointly with the drift along the line of sight
-/// (Levenberg–Marquardt on the selected points, from the in-plane fit),
-/// the drift held to the launcher's spread by a prior: one more residual,
-/// the drift speed in units of its σ times the points' own σ
-/// (`point_sigma_m`). Returns the parameters, JᵀJ and the residual sum of
-/// squares of the points alone.
+/// and the ball's own drag (Levenberg–Marquardt on the selected points,
+/// from the in-plane fit), each held by a prior: the drift to the
+/// launcher's spread, the drag to the balls' (`drag_spread_sigma`; held at
+/// the profile's when 0). A prior is one more residual, the parameter in
+/// units of its σ times the points' own σ (`point_sigma_m`). Returns the
+/// parameters, JᵀJ and the residual sum of squares of the points alone.
 fn fit_beyond(
     m: &BallModel,
     c: &Perspective,
@@ -424,42 +443,67 @@ fn fit_beyond(
     sel: &[bool],
     u: &[f64],
     start: Vector2<f64>,
-) -> Option<(Vector3<f64>, Matrix3<f64>, f64)> {
+) -> Option<(Vector4<f64>, Matrix4<f64>, f64)> {
     let prior_gain = c.point_sigma_m.max(1e-6) / c.beyond_speed_sigma_mps.max(1e-9);
     let mean = c.beyond_speed_mean_mps;
+    // A drag held (σ 0) keeps a zero derivative and a unit prior: its step
+    // is always 0.
+    let free_drag = c.drag_spread_sigma > 0.0;
+    let drag_gain = if free_drag {
+        c.point_sigma_m.max(1e-6) / c.drag_spread_sigma
+    } else {
+        1.0
+    };
     let idx: Vec<usize> = (0..t.len()).filter(|&i| sel[i]).collect();
-    let eval = |p: &Vector3<f64>| -> (f64, Matrix3<f64>, Vector3<f64>) {
+    let eval = |p: &Vector4<f64>| -> (f64, Matrix4<f64>, Vector4<f64>) {
         let mut rss = 0.0;
-        let mut jtj = Matrix3::zeros();
-        let mut jtr = Vector3::zeros();
+        let mut jtj = Matrix4::zeros();
+        let mut jtr = Vector4::zeros();
+        let ball = with_drag_scale(m, p[3]);
+        let (up, down) = (
+            with_drag_scale(m, p[3] + DRAG_SCALE_STEP),
+            with_drag_scale(m, p[3] - DRAG_SCALE_STEP),
+        );
         for &i in &idx {
             // seen = hc + (h − hc)·s with s = D / (D + b·u); ∂h/∂t_launch
             // is −v.
             let scale = c.distance_m / (c.distance_m + p[2] * u[i]);
-            let (h0, dh_dv0, v) = height_partials_at(m, p[0], t[i] - p[1]);
+            let tau = t[i] - p[1];
+            let (h0, dh_dv0, v) = height_partials_at(&ball, p[0], tau);
+            let dh_ds = if free_drag {
+                (height_at(&up, p[0], tau) - height_at(&down, p[0], tau)) / (2.0 * DRAG_SCALE_STEP)
+            } else {
+                0.0
+            };
             let r = h[i] - (c.center_height_m + (h0 - c.center_height_m) * scale);
-            let j = Vector3::new(
+            let j = Vector4::new(
                 -dh_dv0 * scale,
                 v * scale,
                 (h0 - c.center_height_m) * scale * scale * u[i] / c.distance_m,
+                -dh_ds * scale,
             );
             rss += r * r;
             jtj += j * j.transpose();
             jtr += j * r;
         }
-        // The prior: residual −gain·(b − mean), model derivative gain.
-        let jp = Vector3::new(0.0, 0.0, prior_gain);
+        // The priors: residual −gain·(x − its mean), model derivative gain.
+        let jp = Vector4::new(0.0, 0.0, prior_gain, 0.0);
         jtj += jp * jp.transpose();
         jtr += jp * (-prior_gain * (p[2] - mean));
+        let jd = Vector4::new(0.0, 0.0, 0.0, drag_gain);
+        jtj += jd * jd.transpose();
+        jtr += jd * (-drag_gain * p[3]);
         (rss, jtj, jtr)
     };
-    let objective = |rss: f64, p: &Vector3<f64>| rss + (prior_gain * (p[2] - mean)).powi(2);
-    let mut p = Vector3::new(start[0], start[1], mean);
+    let objective = |rss: f64, p: &Vector4<f64>| {
+        rss + (prior_gain * (p[2] - mean)).powi(2) + (drag_gain * p[3]).powi(2)
+    };
+    let mut p = Vector4::new(start[0], start[1], mean, 0.0);
     let (mut rss, mut jtj, mut jtr) = eval(&p);
     let mut lambda = 1e-3;
     for _ in 0..100 {
         let mut damped = jtj;
-        for k in 0..3 {
+        for k in 0..4 {
             damped[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
         }
         let Some(step) = damped.lu().solve(&(-jtr)) else {
@@ -471,7 +515,8 @@ fn fit_beyond(
         if c_rss.is_finite() && objective(c_rss, &cand) <= objective(rss, &p) {
             let done = step[0].abs() < 1e-10 * p[0].abs().max(1.0)
                 && step[1].abs() < 1e-12
-                && step[2].abs() < 1e-9;
+                && step[2].abs() < 1e-9
+                && step[3].abs() < 1e-9;
             (p, rss, jtj, jtr) = (cand, c_rss, c_jtj, c_jtr);
             lambda = (lambda / 3.0).max(1e-12);
             if done {
@@ -570,6 +615,7 @@ pub fn fit_track(
                 beyond = Some(BeyondFit {
                     speed_mps: p[2],
                     speed_sigma_mps: c3[(2, 2)].max(0.0).sqrt(),
+                    drag_scale: p[3],
                 });
             }
         }
@@ -605,6 +651,9 @@ pub fn fit_track(
     } else {
         0.0
     };
+    // The ball's own drag, where the fit found it.
+    let ball = with_drag_scale(m, beyond.map_or(0.0, |b| b.drag_scale));
+    let m = &ball;
     let strike = match opts.strike_height_m {
         Some(zone) => match m.predict(v0, zone) {
             Ok(p) => {

@@ -20,8 +20,8 @@ mod tests;
 mod tracker;
 
 pub use fit::{
-    drift_per_speed, drifts_per_speed, fit_heights, fit_track, BeyondFit, FitOptions, HeightFit,
-    LaunchFit, Perspective, StrikePrediction, TrackPoint,
+    drift_per_speed, drifts_per_speed, fit_heights, fit_track, with_drag_scale, BeyondFit,
+    FitOptions, HeightFit, LaunchFit, Perspective, StrikePrediction, TrackPoint,
 };
 pub use joint::{fit_drag, fit_latency, DragFit, LatencyFit, TimedTrack};
 pub use tracker::{Tracker, CLOCK_WINDOW_FRAMES};

@@ -141,6 +141,7 @@ fn the_perspective_fit_reads_the_drift_along_the_line_of_sight() {
         beyond_speed_sigma_mps: 0.048,
         beyond_speed_mean_mps: 0.0,
         point_sigma_m: 0.0008,
+        drag_spread_sigma: 0.0,
     };
     let opts = FitOptions {
         perspective: Some(persp),
@@ -185,6 +186,63 @@ fn the_perspective_fit_reads_the_drift_along_the_line_of_sight() {
     assert!(f.beyond.unwrap().speed_mps.abs() < 1e-4);
 }
 
+/// A ball of more drag than the profile's bends its track much as a drift
+/// towards the camera does: held to the profile's drag, the fit reads the
+/// one as the other; with the balls' drag spread as a prior it finds most
+/// of the drag and leaves the drift near its truth, and the strike's
+/// prediction uses the ball's own drag.
+#[test]
+fn a_ball_of_its_own_drag_is_not_read_as_a_drift() {
+    let m = BallModel::new(0.0027, 0.040, 0.45, 1.2, 9.807);
+    let heavy = with_drag_scale(&m, 0.03);
+    let (v0, tl) = (6.8, 0.213);
+    let t: Vec<f64> = (7..32).map(|i| f64::from(i) / 30.0).collect();
+    let vb = 0.02;
+    let points: Vec<TrackPoint> = t
+        .iter()
+        .zip(seen_through_perspective(&heavy, v0, tl, vb, 3.5, 1.1, &t))
+        .enumerate()
+        .map(|(i, (&t_s, height_m))| TrackPoint {
+            index: i as u64,
+            t_s,
+            height_m,
+        })
+        .collect();
+    let fit = |drag_spread_sigma: f64| {
+        let opts = FitOptions {
+            perspective: Some(Perspective {
+                distance_m: 3.5,
+                center_height_m: 1.1,
+                beyond_speed_sigma_mps: 0.048,
+                beyond_speed_mean_mps: 0.0,
+                point_sigma_m: 0.0003,
+                drag_spread_sigma,
+            }),
+            strike_height_m: Some(0.5),
+            ..FitOptions::default()
+        };
+        fit_track(&m, &points, None, &opts).unwrap()
+    };
+    let held = fit(0.0);
+    let free = fit(0.02);
+    let (bh, bf) = (held.beyond.unwrap(), free.beyond.unwrap());
+    assert_eq!(bh.drag_scale, 0.0);
+    assert!(
+        (bf.speed_mps - vb).abs() < 0.5 * (bh.speed_mps - vb).abs(),
+        "held {bh:?}, free {bf:?}, truth {vb}"
+    );
+    assert!(bf.drag_scale > 0.015 && bf.drag_scale < 0.045, "{bf:?}");
+    // The zone crossing of the ball that flew, against the two fits'.
+    let truth = tl + heavy.predict(v0, 0.5).unwrap().strike_time_s;
+    let err = |f: &LaunchFit| (f.strike.unwrap().time_s - truth).abs();
+    assert!(
+        err(&free) < 0.5 * err(&held),
+        "{} {}",
+        err(&free),
+        err(&held)
+    );
+}
+
 #[test]
 fn an_implausible_line_of_sight_drift_is_refused() {
     let m = BallModel::new(0.0027, 0.040, 0.45, 1.2, 9.807);
@@ -208,6 +266,7 @@ fn an_implausible_line_of_sight_drift_is_refused() {
             beyond_speed_sigma_mps: 0.048,
             beyond_speed_mean_mps: 0.0,
             point_sigma_m: 1e-5,
+            drag_spread_sigma: 0.0,
         }),
         ..FitOptions::default()
     };
