@@ -129,6 +129,19 @@ fn seen_through_perspective(
         .collect()
 }
 
+/// Frames `0..` at times `t` with these heights.
+fn track_points(t: &[f64], heights: Vec<f64>) -> Vec<TrackPoint> {
+    t.iter()
+        .zip(heights)
+        .enumerate()
+        .map(|(i, (&t_s, height_m))| TrackPoint {
+            index: i as u64,
+            t_s,
+            height_m,
+        })
+        .collect()
+}
+
 #[test]
 fn the_perspective_fit_reads_the_drift_along_the_line_of_sight() {
     let m = BallModel::new(0.0027, 0.040, 0.45, 1.2, 9.807);
@@ -148,16 +161,7 @@ fn the_perspective_fit_reads_the_drift_along_the_line_of_sight() {
         ..FitOptions::default()
     };
     for vb in [-0.06, 0.04] {
-        let points: Vec<TrackPoint> = t
-            .iter()
-            .zip(seen_through_perspective(&m, v0, tl, vb, 3.5, 1.1, &t))
-            .enumerate()
-            .map(|(i, (&t_s, height_m))| TrackPoint {
-                index: i as u64,
-                t_s,
-                height_m,
-            })
-            .collect();
+        let points = track_points(&t, seen_through_perspective(&m, v0, tl, vb, 3.5, 1.1, &t));
         let f = fit_track(&m, &points, None, &opts).unwrap();
         let b = f.beyond.unwrap();
         // Noise-free points: the prior's pull is all that is left (a few %).
@@ -198,16 +202,10 @@ fn a_ball_of_its_own_drag_is_not_read_as_a_drift() {
     let (v0, tl) = (6.8, 0.213);
     let t: Vec<f64> = (7..32).map(|i| f64::from(i) / 30.0).collect();
     let vb = 0.02;
-    let points: Vec<TrackPoint> = t
-        .iter()
-        .zip(seen_through_perspective(&heavy, v0, tl, vb, 3.5, 1.1, &t))
-        .enumerate()
-        .map(|(i, (&t_s, height_m))| TrackPoint {
-            index: i as u64,
-            t_s,
-            height_m,
-        })
-        .collect();
+    let points = track_points(
+        &t,
+        seen_through_perspective(&heavy, v0, tl, vb, 3.5, 1.1, &t),
+    );
     let fit = |drag_spread_sigma: f64| {
         let opts = FitOptions {
             perspective: Some(Perspective {
@@ -249,16 +247,7 @@ fn an_implausible_line_of_sight_drift_is_refused() {
     let (v0, tl) = (6.8, 0.213);
     let t: Vec<f64> = (7..32).map(|i| f64::from(i) / 30.0).collect();
     // A lean of 1.5 m/s along the line of sight: 30 σ of this launcher.
-    let points: Vec<TrackPoint> = t
-        .iter()
-        .zip(seen_through_perspective(&m, v0, tl, 1.5, 3.5, 1.1, &t))
-        .enumerate()
-        .map(|(i, (&t_s, height_m))| TrackPoint {
-            index: i as u64,
-            t_s,
-            height_m,
-        })
-        .collect();
+    let points = track_points(&t, seen_through_perspective(&m, v0, tl, 1.5, 3.5, 1.1, &t));
     let opts = FitOptions {
         perspective: Some(Perspective {
             distance_m: 3.5,
