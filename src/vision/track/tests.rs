@@ -129,6 +129,19 @@ fn seen_through_perspective(
         .collect()
 }
 
+/// The tests' camera: 3.5 m from the launch plane, looking at 1.1 m,
+/// with the launcher's drift prior about 0.
+fn camera_3_5_m(point_sigma_m: f64, drag_spread_sigma: f64) -> Perspective {
+    Perspective {
+        distance_m: 3.5,
+        center_height_m: 1.1,
+        beyond_speed_sigma_mps: 0.048,
+        beyond_speed_mean_mps: 0.0,
+        point_sigma_m,
+        drag_spread_sigma,
+    }
+}
+
 /// Frames `0..` at times `t` with these heights.
 fn track_points(t: &[f64], heights: Vec<f64>) -> Vec<TrackPoint> {
     t.iter()
@@ -148,14 +161,7 @@ fn the_perspective_fit_reads_the_drift_along_the_line_of_sight() {
     let (v0, tl) = (6.8, 0.213);
     // Up to 0.85 s: what the strike's plan has seen.
     let t: Vec<f64> = (7..32).map(|i| f64::from(i) / 30.0).collect();
-    let persp = Perspective {
-        distance_m: 3.5,
-        center_height_m: 1.1,
-        beyond_speed_sigma_mps: 0.048,
-        beyond_speed_mean_mps: 0.0,
-        point_sigma_m: 0.0008,
-        drag_spread_sigma: 0.0,
-    };
+    let persp = camera_3_5_m(0.0008, 0.0);
     let opts = FitOptions {
         perspective: Some(persp),
         ..FitOptions::default()
@@ -208,14 +214,7 @@ fn a_ball_of_its_own_drag_is_not_read_as_a_drift() {
     );
     let fit = |drag_spread_sigma: f64| {
         let opts = FitOptions {
-            perspective: Some(Perspective {
-                distance_m: 3.5,
-                center_height_m: 1.1,
-                beyond_speed_sigma_mps: 0.048,
-                beyond_speed_mean_mps: 0.0,
-                point_sigma_m: 0.0003,
-                drag_spread_sigma,
-            }),
+            perspective: Some(camera_3_5_m(0.0003, drag_spread_sigma)),
             strike_height_m: Some(0.5),
             ..FitOptions::default()
         };
@@ -249,14 +248,7 @@ fn an_implausible_line_of_sight_drift_is_refused() {
     // A lean of 1.5 m/s along the line of sight: 30 σ of this launcher.
     let points = track_points(&t, seen_through_perspective(&m, v0, tl, 1.5, 3.5, 1.1, &t));
     let opts = FitOptions {
-        perspective: Some(Perspective {
-            distance_m: 3.5,
-            center_height_m: 1.1,
-            beyond_speed_sigma_mps: 0.048,
-            beyond_speed_mean_mps: 0.0,
-            point_sigma_m: 1e-5,
-            drag_spread_sigma: 0.0,
-        }),
+        perspective: Some(camera_3_5_m(1e-5, 0.0)),
         ..FitOptions::default()
     };
     let f = fit_track(&m, &points, None, &opts).unwrap();
