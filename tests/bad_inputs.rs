@@ -1588,7 +1588,7 @@ fn exports_of_damaged_runs_and_onto_special_files() {
 
 #[test]
 fn a_grid_fit_that_cannot_be_right_is_refused() {
-    use opencv::core::{Mat, Scalar, Vector, BORDER_CONSTANT};
+    use opencv::core::{Mat, Scalar, BORDER_CONSTANT};
     use opencv::prelude::*;
     let tmp = tempfile::tempdir().unwrap();
     let src = fixture("vision/grid");
@@ -1602,7 +1602,7 @@ fn a_grid_fit_that_cannot_be_right_is_refused() {
     // there, so the fit's reprojection error is large.
     for p in names.iter() {
         let img =
-            opencv::imgcodecs::imread(p.to_str().unwrap(), opencv::imgcodecs::IMREAD_GRAYSCALE)
+            ballstriker::vision::image_io::read(p, ballstriker::vision::image_io::Pixels::Grey)
                 .unwrap();
         let (w, h) = (img.cols(), img.rows());
         let mut map_x =
@@ -1630,7 +1630,7 @@ fn a_grid_fit_that_cannot_be_right_is_refused() {
         )
         .unwrap();
         let to = tmp.path().join(p.file_name().unwrap());
-        assert!(opencv::imgcodecs::imwrite(to.to_str().unwrap(), &out, &Vector::new()).unwrap());
+        ballstriker::vision::image_io::write(&to, &out).unwrap();
     }
     let out = tmp.path().join("cal.toml");
     let c = case(

@@ -1006,7 +1006,7 @@ mod tests {
         let image = ballstriker::vision::frame_file::read_image_file(
             &png,
             &ballstriker::vision::frame_file::FrameRule::default(),
-            opencv::imgcodecs::IMREAD_COLOR,
+            ballstriker::vision::image_io::Pixels::Color,
         )
         .unwrap();
         use opencv::prelude::MatTraitConst;

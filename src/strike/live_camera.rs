@@ -585,8 +585,7 @@ mod tests {
         let img = small_image();
         let write = |name: &str| {
             let path = dir.path().join(name);
-            opencv::imgcodecs::imwrite(path.to_str().unwrap(), &img, &opencv::core::Vector::new())
-                .unwrap();
+            crate::vision::image_io::write(&path, &img).unwrap();
         };
         // There before it opened: never taken, never removed.
         write("f0000000.ppm");
@@ -614,12 +613,7 @@ mod tests {
         let img = small_image();
         let write = |name: &str| {
             let tmp = dir.path().join(format!(".{name}.part"));
-            opencv::imgcodecs::imwrite(
-                tmp.with_extension("ppm").to_str().unwrap(),
-                &img,
-                &opencv::core::Vector::new(),
-            )
-            .unwrap();
+            crate::vision::image_io::write(&tmp.with_extension("ppm"), &img).unwrap();
             std::fs::rename(tmp.with_extension("ppm"), dir.path().join(name)).unwrap();
         };
         write("f0000001.ppm");
@@ -657,8 +651,7 @@ mod tests {
         )
         .unwrap();
         let tmp = dir.join(format!(".{name}"));
-        opencv::imgcodecs::imwrite(tmp.to_str().unwrap(), &img, &opencv::core::Vector::new())
-            .unwrap();
+        crate::vision::image_io::write(&tmp, &img).unwrap();
         std::fs::rename(tmp, dir.join(name)).unwrap();
     }
 
@@ -763,8 +756,7 @@ mod tests {
             )
             .unwrap();
             let tmp = d.join(".g0000000001.ppm");
-            opencv::imgcodecs::imwrite(tmp.to_str().unwrap(), &img, &opencv::core::Vector::new())
-                .unwrap();
+            crate::vision::image_io::write(&tmp, &img).unwrap();
             std::fs::rename(tmp, d.join("g0000000001.ppm")).unwrap();
         };
         let small = |d: &Path| sized(d, 320, 240);
@@ -831,12 +823,7 @@ mod tests {
                 let (img, _) = camera.render(i).unwrap();
                 let name = format!("f{i:010}.ppm");
                 let tmp = dir.path().join(format!(".{name}"));
-                opencv::imgcodecs::imwrite(
-                    tmp.to_str().unwrap(),
-                    &img,
-                    &opencv::core::Vector::new(),
-                )
-                .unwrap();
+                crate::vision::image_io::write(&tmp, &img).unwrap();
                 std::fs::rename(tmp, dir.path().join(name)).unwrap();
             }
             // The camera's thread reads and detects them as they come.

@@ -4,9 +4,10 @@
 //! checked before anything is decoded (its format, and its size against the
 //! camera's profile when a live camera reads it: a header claiming
 //! 30000×30000 is refused from its first bytes), the read bounded by what
-//! that size can take, and the decoding done by OpenCV from memory with its
-//! own logging silenced and its errors turned into one line of ours.
+//! that size can take, and the decoding done from memory
+//! ([`super::image_io`]) with its errors turned into one line of ours.
 
+pub use super::image_io::Pixels;
 use super::VisionError;
 use crate::inputs::{InputFile, PathError};
 use opencv::core::Mat;
@@ -335,80 +336,6 @@ impl FrameRule {
     }
 }
 
-/// OpenCV's error as one line: its message without the source path it
-/// starts with, whitespace folded, at a readable length.
-pub fn opencv_reason(e: &opencv::Error) -> String {
-    let m = e.message.as_str();
-    // "OpenCV(4.6.0) /path/loadsave.cpp:77: error: (-215:Assertion failed) ..."
-    let m = m.find("error: ").map_or(m, |i| &m[i + "error: ".len()..]);
-    let folded = m.split_whitespace().collect::<Vec<_>>().join(" ");
-    crate::inputs::clip_to(&folded, 200)
-}
-
-/// Text another library printed, as one line: OpenCV's "can't read data:
-/// OpenCV(4.x) /path/file.cpp:N: error:" prefixes cut, whitespace folded,
-/// at a readable length.
-fn fold_lines(text: &str) -> String {
-    let t = text.trim();
-    let t = t.rfind("error: ").map_or(t, |i| &t[i + "error: ".len()..]);
-    crate::inputs::clip_to(&t.split_whitespace().collect::<Vec<_>>().join(" "), 200)
-}
-
-static STDERR_CAPTURE: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-thread_local! {
-    /// Each thread's capture file, reused frame after frame.
-    static CAPTURE_FILE: std::cell::RefCell<Option<std::fs::File>> =
-        const { std::cell::RefCell::new(None) };
-}
-
-/// Run `f` with the process's stderr (fd 2) sent to a scratch file, and
-/// return what was written there: the lines a C library prints while it
-/// decodes. One capture at a time (fd 2 is the process's); a line another
-/// thread prints meanwhile lands in the capture (and so in the message).
-/// Without a scratch file, `f` runs with stderr as it was.
-pub fn capture_stderr<T>(f: impl FnOnce() -> T) -> (T, String) {
-    use std::io::{Read, Seek, Write};
-    use std::os::unix::io::AsRawFd;
-    let Ok(_one) = STDERR_CAPTURE.lock() else {
-        return (f(), String::new());
-    };
-    CAPTURE_FILE.with(|cell| {
-        let mut slot = cell.borrow_mut();
-        if slot.is_none() {
-            *slot = tempfile::tempfile().ok();
-        }
-        let Some(file) = slot.as_mut() else {
-            return (f(), String::new());
-        };
-        if file.set_len(0).is_err() || file.rewind().is_err() {
-            return (f(), String::new());
-        }
-        let _ = std::io::stderr().flush();
-        // SAFETY: dup and dup2 on descriptors this process holds; fd 2 is
-        // restored from the saved copy before it is closed.
-        let saved = unsafe { libc::dup(2) };
-        if saved < 0 {
-            return (f(), String::new());
-        }
-        if unsafe { libc::dup2(file.as_raw_fd(), 2) } < 0 {
-            unsafe { libc::close(saved) };
-            return (f(), String::new());
-        }
-        let out = f();
-        let _ = std::io::stderr().flush();
-        unsafe {
-            libc::dup2(saved, 2);
-            libc::close(saved);
-        }
-        let mut bytes = Vec::new();
-        if file.rewind().is_ok() {
-            let _ = (&mut *file).take(64 << 10).read_to_end(&mut bytes);
-        }
-        (out, String::from_utf8_lossy(&bytes).into_owned())
-    })
-}
-
 fn refused(path: &Path, message: String) -> VisionError {
     VisionError::Frame {
         path: path.into(),
@@ -472,14 +399,15 @@ pub fn read_header(path: &Path) -> Result<FrameHeader, VisionError> {
 /// ([`VisionError::Frame`], naming the file): what is not a regular file,
 /// a header that cannot be right or breaks the rule, a file larger than
 /// its header's size can take, pixels that decode to another size. Not an
-/// image, or pixels OpenCV cannot decode (a file cut short): `Unreadable`.
+/// image, or pixels that cannot be decoded (a file cut short): `Unreadable`.
 pub fn read_frame(path: &Path, rule: &FrameRule) -> Result<Mat, VisionError> {
-    read_image_file(path, rule, opencv::imgcodecs::IMREAD_COLOR)
+    read_image_file(path, rule, Pixels::Color)
 }
 
-/// [`read_frame`] with OpenCV's `imdecode` flags (`IMREAD_UNCHANGED` for a
-/// 16-bit grey image a background keeps its noise in).
-pub fn read_image_file(path: &Path, rule: &FrameRule, flags: i32) -> Result<Mat, VisionError> {
+/// [`read_frame`] with the pixels taken as `pixels` says
+/// ([`Pixels::Unchanged`] for the 16-bit grey image a background keeps its
+/// noise in).
+pub fn read_image_file(path: &Path, rule: &FrameRule, pixels: Pixels) -> Result<Mat, VisionError> {
     let mut file = InputFile::open(path).map_err(|e| match e {
         PathError::NotFound { .. } => VisionError::NotFound { path: path.into() },
         PathError::Io { reason, .. } => VisionError::Unreadable {
@@ -530,30 +458,13 @@ pub fn read_image_file(path: &Path, rule: &FrameRule, flags: i32) -> Result<Mat,
         ),
         other => unreadable(other.reason()),
     })?;
-    let buf = opencv::core::Vector::<u8>::from_slice(&bytes);
-    // OpenCV's decoders (and the libraries under them) print to stderr
-    // whatever their log level; those lines are taken into our message.
-    let (decoded, said) =
-        capture_stderr(|| super::source::quiet_opencv(|| opencv::imgcodecs::imdecode(&buf, flags)));
-    let said = fold_lines(&said);
-    let img = decoded
-        .map_err(|e| unreadable(format!("OpenCV cannot decode it: {}", opencv_reason(&e))))?;
-    if img.empty() {
-        return Err(unreadable(if said.is_empty() {
-            format!(
-                "not a {} OpenCV can decode (cut short or damaged)",
-                header.format.name()
-            )
-        } else {
-            format!(
-                "not a {} OpenCV can decode (cut short or damaged): {said}",
-                header.format.name()
-            )
-        }));
-    }
-    if !said.is_empty() {
-        tracing::warn!("{}: decoded, with OpenCV saying: {said}", path.display());
-    }
+    let img = super::image_io::decode(&bytes, pixels).map_err(|e| {
+        unreadable(format!(
+            "not a {} that can be decoded (cut short or damaged): {}",
+            header.format.name(),
+            crate::inputs::clip_to(&e, 200)
+        ))
+    })?;
     if (img.cols(), img.rows()) != (header.width_px as i32, header.height_px as i32) {
         return Err(refused(
             path,
@@ -693,12 +604,7 @@ mod tests {
         .unwrap();
         for ext in ["png", "jpg", "bmp", "tif", "ppm"] {
             let f = dir.path().join(format!("f.{ext}"));
-            assert!(opencv::imgcodecs::imwrite(
-                f.to_str().unwrap(),
-                &img,
-                &opencv::core::Vector::new()
-            )
-            .unwrap());
+            crate::vision::image_io::write(&f, &img).unwrap();
             let rule = FrameRule {
                 size_px: Some((640, 480)),
                 eight_bit: true,

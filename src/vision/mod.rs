@@ -8,8 +8,10 @@
 
 pub mod calib;
 pub mod camera;
+pub mod capture;
 pub mod detect;
 pub mod frame_file;
+pub mod image_io;
 pub mod saver;
 pub mod source;
 pub mod track;

@@ -7,7 +7,7 @@
 use super::detect::Detection;
 use super::VisionError;
 use crossbeam_channel::{bounded, Sender, TrySendError};
-use opencv::core::{Mat, Point, Rect, Scalar, Vector};
+use opencv::core::{Mat, Point, Rect, Scalar};
 use opencv::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -79,18 +79,7 @@ impl FrameSink for PngSink {
     ) -> Result<(), VisionError> {
         draw_detection(&mut image, detection)?;
         let path = self.dir.join(format!("frame_{index:06}.png"));
-        let name = path.to_str().ok_or_else(|| VisionError::Write {
-            path: path.clone(),
-            reason: "path is not valid UTF-8".into(),
-        })?;
-        let ok = opencv::imgcodecs::imwrite(name, &image, &Vector::new())?;
-        if !ok {
-            return Err(VisionError::Write {
-                path,
-                reason: "imwrite failed".into(),
-            });
-        }
-        Ok(())
+        super::image_io::write(&path, &image).map_err(|reason| VisionError::Write { path, reason })
     }
 }
 

@@ -1,13 +1,12 @@
 //! Frame sources behind one trait: a V4L2 webcam (through OpenCV
-//! `VideoCapture`, with a capture thread where the newest frame wins so the
-//! pipeline never works on a stale frame, stamped at capture), a video file,
-//! and a folder of images (sorted by name) with an optional timestamps CSV.
+//! `VideoCapture` in the capture helper, with a reader thread where the
+//! newest frame wins so the pipeline never works on a stale frame, stamped
+//! at capture), a video file (decoded in the same helper), and a folder of
+//! images (sorted by name) with an optional timestamps CSV.
 //! The simulated camera (`sim_camera`) implements the same trait.
 
 use super::{Frame, VisionError};
 use opencv::core::Mat;
-use opencv::prelude::*;
-use opencv::videoio::{self, VideoCapture};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -360,17 +359,20 @@ impl FrameSource for ImageFolderSource {
     }
 }
 
-/// A video file read through OpenCV; frame times are the container's
-/// timestamps (`CAP_PROP_POS_MSEC`, so a variable-rate recording keeps its
-/// real spacing), or index / the file's frame rate (or the fallback rate)
-/// where the container gives none or they do not go forward.
+/// A video file, decoded by OpenCV in the capture helper
+/// ([`super::capture`]); frame times are the container's timestamps
+/// (`CAP_PROP_POS_MSEC`, so a variable-rate recording keeps its real
+/// spacing), or index / the file's frame rate (or the fallback rate) where
+/// the container gives none or they do not go forward.
 pub struct VideoFileSource {
     path: PathBuf,
-    cap: VideoCapture,
+    helper: Helper,
     index: u64,
     period_s: f64,
+    size_px: Option<(u32, u32)>,
     /// The last frame's time, for the going-forward check.
     last_t_s: Option<f64>,
+    ended: bool,
     /// Frames whose container timestamp was missing or went backwards.
     pub stamp_fallbacks: u64,
 }
@@ -387,24 +389,28 @@ impl VideoFileSource {
             });
         }
         std::fs::File::open(path).map_err(|e| io_error(path, e))?;
-        let name = path.to_str().ok_or_else(|| VisionError::Unreadable {
-            path: path.into(),
-            reason: "path is not valid UTF-8".into(),
-        })?;
-        // FFmpeg when OpenCV has it: the GStreamer backend prints GLib
-        // criticals to stderr when it is handed a file it cannot parse.
-        let api = match videoio::has_backend(videoio::VideoCaptureAPIs::CAP_FFMPEG) {
-            Ok(true) => videoio::CAP_FFMPEG,
-            _ => videoio::CAP_ANY,
-        };
-        let cap = quiet_opencv(|| VideoCapture::from_file(name, api))?;
-        if !cap.is_opened()? {
+        if path.to_str().is_none() {
             return Err(VisionError::Unreadable {
                 path: path.into(),
-                reason: "not a video OpenCV can open".into(),
+                reason: "path is not valid UTF-8".into(),
             });
         }
-        let fps = cap.get(videoio::CAP_PROP_FPS)?;
+        let unreadable = |reason: String| VisionError::Unreadable {
+            path: path.into(),
+            reason,
+        };
+        let (helper, reply) =
+            Helper::start(&HelperRequest::Video { path: path.into() }).map_err(unreadable)?;
+        let (fps, w, h) = match reply {
+            OpenReply::Video {
+                fps,
+                width_px,
+                height_px,
+            } => (fps, width_px, height_px),
+            OpenReply::NotOpened => return Err(unreadable("not a video OpenCV can open".into())),
+            OpenReply::Error { message } => return Err(VisionError::OpenCv(message)),
+            other => return Err(unreadable(format!("the capture helper opened {other:?}"))),
+        };
         let rate = if fps.is_finite() && fps > 0.0 && fps < 10_000.0 {
             fps
         } else {
@@ -418,10 +424,12 @@ impl VideoFileSource {
         }
         Ok(Self {
             path: path.into(),
-            cap,
+            helper,
             index: 0,
             period_s: 1.0 / rate,
+            size_px: (w >= 1.0 && h >= 1.0 && w < 1e6 && h < 1e6).then_some((w as u32, h as u32)),
             last_t_s: None,
+            ended: false,
             stamp_fallbacks: 0,
         })
     }
@@ -429,21 +437,47 @@ impl VideoFileSource {
 
 impl FrameSource for VideoFileSource {
     fn next_frame(&mut self) -> Result<Option<Frame>, VisionError> {
-        let mut image = Mat::default();
-        if !self.cap.read(&mut image)? || image.empty() {
-            if self.index == 0 {
-                return Err(VisionError::Unreadable {
-                    path: self.path.clone(),
-                    reason: "no frame could be decoded".into(),
-                });
-            }
+        if self.ended {
             return Ok(None);
         }
+        let record = self
+            .helper
+            .next_record()
+            .map_err(|reason| VisionError::Unreadable {
+                path: self.path.clone(),
+                reason,
+            });
+        let f = match record {
+            Ok(Record::Frame(f)) => f,
+            Ok(Record::End(why)) => {
+                self.ended = true;
+                if let Some(m) = why {
+                    return Err(VisionError::OpenCv(m));
+                }
+                if self.index == 0 {
+                    return Err(VisionError::Unreadable {
+                        path: self.path.clone(),
+                        reason: "no frame could be decoded".into(),
+                    });
+                }
+                return Ok(None);
+            }
+            Ok(other) => {
+                self.ended = true;
+                return Err(VisionError::Unreadable {
+                    path: self.path.clone(),
+                    reason: format!("the capture helper sent {other:?} mid-stream"),
+                });
+            }
+            Err(e) => {
+                self.ended = true;
+                return Err(e);
+            }
+        };
         let i = self.index;
         self.index += 1;
         // The container's time of the frame just read.
-        let ms = self.cap.get(videoio::CAP_PROP_POS_MSEC).unwrap_or(f64::NAN);
-        let stamp = ms * 1e-3;
+        let stamp = f.stamp_ms * 1e-3;
         let t_s = if stamp.is_finite()
             && stamp >= 0.0
             && self.last_t_s.is_none_or(|l| stamp > l)
@@ -460,7 +494,7 @@ impl FrameSource for VideoFileSource {
         };
         self.last_t_s = Some(t_s);
         Ok(Some(Frame {
-            image,
+            image: f.image,
             t_s,
             index: i,
         }))
@@ -472,17 +506,16 @@ impl FrameSource for VideoFileSource {
         format!("video {}", self.path.display())
     }
     fn frame_size_px(&self) -> Option<(u32, u32)> {
-        let w = self.cap.get(videoio::CAP_PROP_FRAME_WIDTH).ok()?;
-        let h = self.cap.get(videoio::CAP_PROP_FRAME_HEIGHT).ok()?;
-        (w >= 1.0 && h >= 1.0 && w < 1e6 && h < 1e6).then_some((w as u32, h as u32))
+        self.size_px
     }
 }
 
 pub use super::camera::CameraRequest;
 use super::camera::{
-    camera_node, enumerate_modes, fault_error, fourcc_code, frame_time_s, monotonic_now_s,
-    probe_node, BufferPolicy, CameraGrant, Readback, StampSource, V4L2_EXPOSURE_UNIT_S,
+    camera_node, enumerate_modes, fault_error, frame_time_s, monotonic_now_s, probe_node,
+    CameraGrant, StampSource,
 };
+use super::capture::{ChildGuard, Helper, HelperRequest, HelperStream, OpenReply, Record};
 
 struct Slot {
     frame: Option<Frame>,
@@ -500,19 +533,22 @@ struct Shared {
     drained: AtomicU64,
 }
 
-/// A V4L2 webcam. The profile's requests (size, rate, pixel format,
+/// A V4L2 webcam, captured by OpenCV in the capture helper
+/// ([`super::capture`]). The profile's requests (size, rate, pixel format,
 /// exposure, a one-frame driver queue) are set through OpenCV's capture
-/// properties and read back (`grant`). A capture thread grabs frames as
-/// fast as the camera gives them and keeps only the newest: a consumer that
-/// falls behind skips frames (counted) rather than processing stale ones;
-/// where the backend keeps a deeper queue the thread grab-drains it. Each
-/// frame is stamped with the driver's buffer time where it gives one, else
-/// at arrival minus the calibrated latency (seconds since the source opened,
-/// host monotonic clock).
+/// properties and read back (`grant`). The helper grabs frames as fast as
+/// the camera gives them (grab-draining a backend's deeper queue) and
+/// stamps each at arrival; a reader thread here keeps only the newest: a
+/// consumer that falls behind skips frames (counted) rather than processing
+/// stale ones. Each frame's time is the driver's buffer time where it gives
+/// one, else arrival minus the calibrated latency (seconds since the source
+/// opened, host monotonic clock).
 pub struct CameraSource {
     device: String,
     shared: Arc<Shared>,
     thread: Option<std::thread::JoinHandle<()>>,
+    /// The helper: dropped (killed) to end the reader thread's stream.
+    helper: Option<ChildGuard>,
     period_s: f64,
     timeout: Duration,
     grant: CameraGrant,
@@ -524,10 +560,6 @@ pub fn is_camera(input: &str) -> bool {
     input.starts_with("/dev/video") || input.starts_with("camera:")
 }
 
-fn read_prop(cap: &VideoCapture, prop: i32) -> Option<f64> {
-    cap.get(prop).ok()
-}
-
 impl CameraSource {
     pub fn open(device: &str, req: CameraRequest) -> Result<Self, VisionError> {
         let (index, node) = camera_node(device).ok_or_else(|| VisionError::CameraNotFound {
@@ -536,51 +568,34 @@ impl CameraSource {
         // Missing, permission (access()), busy (an exclusive holder): from
         // the node itself, before OpenCV hides the errno.
         probe_node(&node).map_err(|f| fault_error(device, f))?;
-        let mut cap =
-            quiet_opencv(|| VideoCapture::new(index, videoio::CAP_V4L2)).map_err(|e| {
-                VisionError::CameraOpen {
-                    device: device.into(),
-                    reason: e.message,
-                }
-            })?;
-        if !cap.is_opened()? {
+        let open_err = |reason: String| VisionError::CameraOpen {
+            device: device.into(),
+            reason,
+        };
+        let (helper, reply) = Helper::start(&HelperRequest::Camera {
+            device: device.into(),
+            index,
+            request: req.clone(),
+        })
+        .map_err(open_err)?;
+        let rb = match reply {
+            OpenReply::Camera { readback } => readback,
+            OpenReply::Error { message } => return Err(open_err(message)),
             // The node opens, but the driver would not set up capture: not a
             // capture node (a webcam's second node carries metadata), or
             // another program is streaming from it (VIDIOC_REQBUFS: EBUSY).
-            return Err(match enumerate_modes(&node) {
-                Ok(m) if !m.capture => VisionError::CameraOpen {
-                    device: device.into(),
-                    reason: "not a video capture node (a webcam's second node carries metadata; try the one before it)".into(),
-                },
-                _ => VisionError::CameraBusy {
-                    device: device.into(),
-                },
-            });
-        }
-        // The requests; a camera that does not offer one keeps its own, and
-        // the readback says what it granted.
-        if let Some(code) = req.pixel_format.as_deref().and_then(fourcc_code) {
-            let _ = cap.set(videoio::CAP_PROP_FOURCC, f64::from(code));
-        }
-        let _ = cap.set(videoio::CAP_PROP_FRAME_WIDTH, f64::from(req.width_px));
-        let _ = cap.set(videoio::CAP_PROP_FRAME_HEIGHT, f64::from(req.height_px));
-        let _ = cap.set(videoio::CAP_PROP_FPS, req.frame_rate_hz);
-        if let Some(e) = req.exposure_s {
-            // V4L2_EXPOSURE_MANUAL = 1, then the absolute exposure in 100 µs.
-            let _ = cap.set(videoio::CAP_PROP_AUTO_EXPOSURE, 1.0);
-            let _ = cap.set(videoio::CAP_PROP_EXPOSURE, e / V4L2_EXPOSURE_UNIT_S);
-        }
-        let buffer_set_ok = cap
-            .set(videoio::CAP_PROP_BUFFERSIZE, f64::from(req.buffer_frames))
-            .unwrap_or(false);
-        let rb = Readback {
-            width_px: read_prop(&cap, videoio::CAP_PROP_FRAME_WIDTH),
-            height_px: read_prop(&cap, videoio::CAP_PROP_FRAME_HEIGHT),
-            frame_rate_hz: read_prop(&cap, videoio::CAP_PROP_FPS),
-            fourcc: read_prop(&cap, videoio::CAP_PROP_FOURCC),
-            exposure_raw: read_prop(&cap, videoio::CAP_PROP_EXPOSURE),
-            buffer_frames: read_prop(&cap, videoio::CAP_PROP_BUFFERSIZE),
-            buffer_set_ok,
+            OpenReply::NotOpened => {
+                return Err(match enumerate_modes(&node) {
+                    Ok(m) if !m.capture => VisionError::CameraOpen {
+                        device: device.into(),
+                        reason: "not a video capture node (a webcam's second node carries metadata; try the one before it)".into(),
+                    },
+                    _ => VisionError::CameraBusy {
+                        device: device.into(),
+                    },
+                })
+            }
+            other => return Err(open_err(format!("the capture helper opened {other:?}"))),
         };
         let grant = CameraGrant::from_readback(device, &req, &rb);
         let period_s = 1.0 / grant.frame_rate_hz;
@@ -597,12 +612,12 @@ impl CameraSource {
         });
         let sh = Arc::clone(&shared);
         let dev = device.to_string();
-        let policy = grant.buffer;
         let latency_s = req.latency_s;
-        let epoch = (Instant::now(), monotonic_now_s());
+        let epoch_monotonic_s = monotonic_now_s();
+        let (process, stream) = helper.split();
         let thread = std::thread::Builder::new()
             .name("vision-capture".into())
-            .spawn(move || capture_loop(cap, sh, dev, policy, period_s, latency_s, epoch))
+            .spawn(move || read_loop(stream, sh, dev, latency_s, epoch_monotonic_s))
             .map_err(|e| VisionError::CameraOpen {
                 device: device.into(),
                 reason: format!("cannot start the capture thread: {e}"),
@@ -611,10 +626,11 @@ impl CameraSource {
             device: device.into(),
             shared,
             thread: Some(thread),
+            helper: Some(process),
             period_s,
             timeout: Duration::from_secs_f64(req.timeout_s.clamp(0.1, 600.0)),
             grant,
-            epoch_monotonic_s: epoch.1,
+            epoch_monotonic_s,
         })
     }
 
@@ -640,59 +656,61 @@ impl CameraSource {
     }
 }
 
-fn capture_loop(
-    mut cap: VideoCapture,
+/// The reader thread: each frame from the helper, stamped, into the slot
+/// (the newest wins), until the helper's stream ends or the source stops.
+fn read_loop(
+    mut helper: HelperStream,
     sh: Arc<Shared>,
     device: String,
-    policy: BufferPolicy,
-    period_s: f64,
     latency_s: f64,
-    (epoch, epoch_monotonic_s): (Instant, f64),
+    epoch_monotonic_s: f64,
 ) {
     let mut index = 0u64;
     while !sh.stop.load(Ordering::Relaxed) {
-        let mut drained = 0u32;
-        let mut grabbed;
-        loop {
-            let start = Instant::now();
-            grabbed = cap.grab();
-            let grab_s = start.elapsed().as_secs_f64();
-            if !matches!(grabbed, Ok(true)) || !policy.should_drain(grab_s, period_s, drained) {
-                break;
-            }
-            drained += 1;
-            sh.drained.fetch_add(1, Ordering::Relaxed);
-        }
-        let arrival_s = epoch.elapsed().as_secs_f64();
-        let driver_ms = cap.get(videoio::CAP_PROP_POS_MSEC).ok();
-        let (t_s, stamps) = frame_time_s(driver_ms, arrival_s, epoch_monotonic_s, latency_s);
-        let mut image = Mat::default();
-        let ok = match grabbed {
-            Ok(true) => cap.retrieve(&mut image, 0).unwrap_or(false) && !image.empty(),
-            _ => false,
-        };
+        let record = helper.next_record();
         let Ok(mut slot) = sh.slot.lock() else {
             return;
         };
-        if !ok {
-            slot.ended = Some(if index == 0 {
-                // Opened, but not one frame: another program is streaming.
-                VisionError::CameraBusy {
-                    device: device.clone(),
+        let f = match record {
+            Ok(Record::Frame(f)) => f,
+            other => {
+                if sh.stop.load(Ordering::Relaxed) {
+                    return;
                 }
-            } else {
-                VisionError::CameraOpen {
-                    device: device.clone(),
-                    reason: "the camera stopped delivering frames".into(),
-                }
-            });
-            sh.ready.notify_all();
-            return;
-        }
+                slot.ended = Some(if index == 0 {
+                    // Opened, but not one frame: another program is streaming.
+                    VisionError::CameraBusy {
+                        device: device.clone(),
+                    }
+                } else {
+                    VisionError::CameraOpen {
+                        device: device.clone(),
+                        reason: match other {
+                            Ok(Record::End(Some(why))) => {
+                                format!("the camera stopped delivering frames: {why}")
+                            }
+                            Err(why) => format!("the camera stopped delivering frames: {why}"),
+                            _ => "the camera stopped delivering frames".into(),
+                        },
+                    }
+                });
+                sh.ready.notify_all();
+                return;
+            }
+        };
+        sh.drained
+            .fetch_add(u64::from(f.drained), Ordering::Relaxed);
+        let arrival_s = f.arrival_monotonic_s - epoch_monotonic_s;
+        let driver_ms = f.stamp_ms.is_finite().then_some(f.stamp_ms);
+        let (t_s, stamps) = frame_time_s(driver_ms, arrival_s, epoch_monotonic_s, latency_s);
         if slot.frame.is_some() {
             sh.overwritten.fetch_add(1, Ordering::Relaxed);
         }
-        slot.frame = Some(Frame { image, t_s, index });
+        slot.frame = Some(Frame {
+            image: f.image,
+            t_s,
+            index,
+        });
         slot.stamps = Some(stamps);
         index += 1;
         sh.ready.notify_all();
@@ -755,6 +773,9 @@ impl FrameSource for CameraSource {
 impl Drop for CameraSource {
     fn drop(&mut self) {
         self.shared.stop.store(true, Ordering::Relaxed);
+        // Ending the helper ends its stream, so the reader thread's read
+        // returns and it sees the stop.
+        drop(self.helper.take());
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }

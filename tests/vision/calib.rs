@@ -9,7 +9,7 @@ use ballstriker::vision::calib::{
     calibrate_grid_folder, Calibration, GridOptions, Intrinsics, PlaneCamera,
 };
 use nalgebra::{Matrix3, Rotation3, Vector3};
-use opencv::core::{Mat, Scalar, Vector, CV_8UC1};
+use opencv::core::{Mat, Scalar, CV_8UC1};
 use opencv::prelude::*;
 use std::path::Path;
 
@@ -151,9 +151,8 @@ fn write_images(dir: &Path) -> Vec<PlaneCamera> {
             let cam = plane_camera(&k, p);
             let img = render(&cam);
             let path = dir.join(format!("grid_{i:02}.png"));
-            assert!(
-                opencv::imgcodecs::imwrite(path.to_str().unwrap(), &img, &Vector::new()).unwrap()
-            );
+
+            ballstriker::vision::image_io::write(&path, &img).unwrap();
             cam
         })
         .collect()
@@ -269,19 +268,9 @@ fn too_few_grid_images_is_an_error() {
     let dir = tempfile::tempdir().unwrap();
     let k = true_intrinsics();
     let img = render(&plane_camera(&k, &poses()[0]));
-    opencv::imgcodecs::imwrite(
-        dir.path().join("a.png").to_str().unwrap(),
-        &img,
-        &Vector::new(),
-    )
-    .unwrap();
+    ballstriker::vision::image_io::write(&dir.path().join("a.png"), &img).unwrap();
     let blank = Mat::new_rows_cols_with_default(H, W, CV_8UC1, Scalar::all(200.0)).unwrap();
-    opencv::imgcodecs::imwrite(
-        dir.path().join("b.png").to_str().unwrap(),
-        &blank,
-        &Vector::new(),
-    )
-    .unwrap();
+    ballstriker::vision::image_io::write(&dir.path().join("b.png"), &blank).unwrap();
     let opts = GridOptions {
         cols: COLS,
         rows: ROWS,

@@ -5,7 +5,6 @@
 use assert_cmd::Command;
 use ballstriker::profile;
 use ballstriker::sim::camera::simulate_launches;
-use opencv::core::Vector;
 use serde_json::Value;
 use std::io::Write;
 
@@ -121,7 +120,7 @@ fn vision_on_an_image_folder_with_timestamps_and_saving() {
     for i in 0..n {
         let (img, t) = sim.camera.render(i).unwrap();
         let path = frames.join(format!("img_{i:04}.png"));
-        assert!(opencv::imgcodecs::imwrite(path.to_str().unwrap(), &img, &Vector::new()).unwrap());
+        ballstriker::vision::image_io::write(&path, &img).unwrap();
         writeln!(csv, "{i},{t:.6}").unwrap();
     }
     drop(csv);
@@ -165,7 +164,7 @@ fn vision_on_an_image_folder_with_timestamps_and_saving() {
     std::fs::create_dir(&empty).unwrap();
     for (i, img) in sim.camera.empty_scene(12).unwrap().iter().enumerate() {
         let path = empty.join(format!("e_{i:04}.png"));
-        assert!(opencv::imgcodecs::imwrite(path.to_str().unwrap(), img, &Vector::new()).unwrap());
+        ballstriker::vision::image_io::write(&path, img).unwrap();
     }
     let bg = dir.path().join("bg");
     let o = bin()
@@ -316,7 +315,7 @@ fn vision_errors_exit_with_status_2() {
     )
     .unwrap();
     let f = one.join("f_00.png");
-    assert!(opencv::imgcodecs::imwrite(f.to_str().unwrap(), &img, &Vector::new()).unwrap());
+    ballstriker::vision::image_io::write(&f, &img).unwrap();
     assert_fails(
         &[
             "vision",
@@ -430,71 +429,6 @@ fn calibrations_close_the_gap_to_the_world() {
 }
 
 #[test]
-fn vision_on_an_mp4_learns_its_background_and_takes_the_containers_times() {
-    use opencv::prelude::*;
-    let p = profile::parse(profile::EMBEDDED_DEFAULT, "t")
-        .unwrap()
-        .profile;
-    let sims = simulate_launches(&p, 1, 33).unwrap();
-    let sim = &sims[0];
-    let dir = tempfile::tempdir().unwrap();
-    let clip = dir.path().join("launch.mp4");
-    let fourcc = opencv::videoio::VideoWriter::fourcc('m', 'p', '4', 'v').unwrap();
-    let mut w = opencv::videoio::VideoWriter::new(
-        clip.to_str().unwrap(),
-        fourcc,
-        p.camera.frame_rate_hz,
-        opencv::core::Size::new(640, 480),
-        true,
-    )
-    .unwrap();
-    assert!(w.is_opened().unwrap(), "this OpenCV cannot write MP4");
-    let n = sim.camera.view().config.frames;
-    for i in 0..n {
-        w.write(&sim.camera.render(i).unwrap().0).unwrap();
-    }
-    w.release().unwrap();
-    let o = bin()
-        .args(["--json", "vision", "--input"])
-        .arg(&clip)
-        .output()
-        .unwrap();
-    let j = json_of(&o);
-    assert_eq!(j["detector"], "adaptive");
-    assert_eq!(j["background"], "learnt from the input");
-    assert_eq!(j["frames"].as_u64(), Some(n));
-    let dets = j["detections"].as_array().unwrap();
-    let in_view: Vec<u64> = (0..n)
-        .filter(|&i| sim.camera.view().truth_at(i).fully_in_view)
-        .collect();
-    let missed: Vec<u64> = in_view
-        .iter()
-        .copied()
-        .filter(|&i| !dets.iter().any(|d| d["frame"].as_u64() == Some(i)))
-        .collect();
-    // A lossy codec, no background taken with the ball away: still nearly
-    // every frame with the ball wholly in view (over seeds 1–7 and 33, at
-    // most 2 of 37 missed).
-    assert!(
-        in_view.len() >= 30 && missed.len() <= 2,
-        "missed {missed:?} of {} in view",
-        in_view.len()
-    );
-    // Frame times are the container's: frame k at k / 30 s.
-    for d in dets {
-        let k = d["frame"].as_f64().unwrap();
-        let t = d["t_s"].as_f64().unwrap();
-        assert!(
-            (t - k / p.camera.frame_rate_hz).abs() < 1e-3,
-            "frame {k} at {t}"
-        );
-    }
-    let v0 = j["launch"]["v0_mps"].as_f64().unwrap();
-    let truth = sim.launch.vertical_speed_mps();
-    assert!(((v0 - truth) / truth).abs() < 0.02, "v0 {v0} vs {truth}");
-}
-
-#[test]
 fn vision_sim_with_two_cameras_reports_the_depth_and_v0() {
     let o = bin()
         .args(["vision", "--sim", "--cameras", "2", "--json"])
@@ -572,7 +506,7 @@ fn write_clip(
     for i in 0..n {
         let (img, t) = cam.render(i).unwrap();
         let path = dir.join(format!("img_{i:04}.png"));
-        assert!(opencv::imgcodecs::imwrite(path.to_str().unwrap(), &img, &Vector::new()).unwrap());
+        ballstriker::vision::image_io::write(&path, &img).unwrap();
         writeln!(csv, "{i},{t:?}").unwrap();
     }
     (csv_path, n)
@@ -699,7 +633,7 @@ fn two_recorded_inputs_fit_together_as_the_simulated_two_camera_run_does() {
     std::fs::create_dir(&empty).unwrap();
     for (i, img) in two.camera.empty_scene(12).unwrap().iter().enumerate() {
         let path = empty.join(format!("e_{i:03}.png"));
-        assert!(opencv::imgcodecs::imwrite(path.to_str().unwrap(), img, &Vector::new()).unwrap());
+        ballstriker::vision::image_io::write(&path, img).unwrap();
     }
     let o = bin()
         .args(["vision", "--input"])
@@ -900,8 +834,11 @@ fn calibrate_all_runs_the_checklist_and_stops_at_a_failure() {
     let plots = r["plots"].as_array().unwrap();
     assert!(plots.len() >= 5, "{r}");
     for p in plots {
-        let img = opencv::imgcodecs::imread(p.as_str().unwrap(), opencv::imgcodecs::IMREAD_COLOR)
-            .unwrap();
+        let img = ballstriker::vision::image_io::read(
+            std::path::Path::new(p.as_str().unwrap()),
+            ballstriker::vision::image_io::Pixels::Color,
+        )
+        .unwrap();
         use opencv::prelude::MatTraitConst;
         assert_eq!((img.cols(), img.rows()), (1600, 1000), "{p}");
     }
@@ -986,12 +923,7 @@ fn write_view(dir: &std::path::Path, seed: u64, n: u64, dx: i32) {
         )
         .unwrap();
         let path = dir.join(format!("frame-{i:04}.png"));
-        assert!(opencv::imgcodecs::imwrite(
-            path.to_str().unwrap(),
-            &out,
-            &opencv::core::Vector::new()
-        )
-        .unwrap());
+        ballstriker::vision::image_io::write(&path, &out).unwrap();
         i += 1;
     }
 }

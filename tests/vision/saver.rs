@@ -111,7 +111,8 @@ fn png_saver_writes_frames_with_the_detection_drawn() {
     assert_eq!((stats.saved, stats.dropped, stats.errors), (2, 0, 0));
     let path = out.join("frame_000007.png");
     let back =
-        opencv::imgcodecs::imread(path.to_str().unwrap(), opencv::imgcodecs::IMREAD_COLOR).unwrap();
+        ballstriker::vision::image_io::read(&path, ballstriker::vision::image_io::Pixels::Color)
+            .unwrap();
     assert_eq!((back.cols(), back.rows()), (200, 120));
     // The rectangle (green) two pixels outside the particle's box.
     let edge = back.at_2d::<Vec3b>(49, 100).unwrap();

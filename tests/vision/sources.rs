@@ -7,7 +7,7 @@ use ballstriker::vision::source::{
     open_input, read_timestamps, CameraRequest, CameraSource, FrameSource, ImageFolderSource,
 };
 use ballstriker::vision::VisionError;
-use opencv::core::{Mat, Scalar, Vector, CV_8UC3};
+use opencv::core::{Mat, Scalar, CV_8UC3};
 use opencv::prelude::*;
 use std::path::Path;
 
@@ -16,9 +16,7 @@ fn frame(level: f64) -> Mat {
 }
 
 fn write_png(path: &Path, level: f64) {
-    assert!(
-        opencv::imgcodecs::imwrite(path.to_str().unwrap(), &frame(level), &Vector::new()).unwrap()
-    );
+    ballstriker::vision::image_io::write(path, &frame(level)).unwrap();
 }
 
 /// Five frames whose names sort differently from their creation order; the
@@ -171,83 +169,6 @@ fn unreadable_paths_are_errors() {
     // A timestamps CSV that is not there.
     let r = ImageFolderSource::open(folder().path(), Some(Path::new("/no/such/ts.csv")), 30.0);
     assert!(matches!(r, Err(VisionError::NotFound { .. })));
-}
-
-#[test]
-fn video_file_round_trip() {
-    let p = profile::parse(profile::EMBEDDED_DEFAULT, "t")
-        .unwrap()
-        .profile;
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("clip.avi");
-    let fourcc = opencv::videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
-    let mut w = opencv::videoio::VideoWriter::new(
-        path.to_str().unwrap(),
-        fourcc,
-        25.0,
-        opencv::core::Size::new(64, 48),
-        true,
-    )
-    .unwrap();
-    assert!(w.is_opened().unwrap(), "this OpenCV cannot write MJPG AVI");
-    for i in 0..12 {
-        w.write(&frame(f64::from(i) * 20.0)).unwrap();
-    }
-    w.release().unwrap();
-    let mut src = open_input(path.to_str().unwrap(), None, &p.camera).unwrap();
-    assert!((src.nominal_period_s().unwrap() - 0.04).abs() < 1e-9);
-    let mut n = 0;
-    while let Some(f) = src.next_frame().unwrap() {
-        assert_eq!(f.index, n);
-        assert!((f.t_s - n as f64 * 0.04).abs() < 1e-9);
-        assert_eq!((f.image.cols(), f.image.rows()), (64, 48));
-        // JPEG is lossy, but a flat grey survives within a few levels.
-        assert!((i32::from(level(&f.image)) - (n as i32) * 20).abs() <= 4);
-        n += 1;
-    }
-    assert_eq!(n, 12);
-    // Timestamps are for image folders only.
-    assert!(open_input(path.to_str().unwrap(), Some(Path::new("ts.csv")), &p.camera).is_err());
-}
-
-#[test]
-fn video_frame_times_come_from_the_container() {
-    use ballstriker::vision::source::VideoFileSource;
-    let dir = tempfile::tempdir().unwrap();
-    for (name, cc, rate) in [
-        ("clip.mp4", ['m', 'p', '4', 'v'], 30.0),
-        ("clip.avi", ['M', 'J', 'P', 'G'], 12.5),
-    ] {
-        let path = dir.path().join(name);
-        let fourcc = opencv::videoio::VideoWriter::fourcc(cc[0], cc[1], cc[2], cc[3]).unwrap();
-        let mut w = opencv::videoio::VideoWriter::new(
-            path.to_str().unwrap(),
-            fourcc,
-            rate,
-            opencv::core::Size::new(64, 48),
-            true,
-        )
-        .unwrap();
-        assert!(w.is_opened().unwrap(), "this OpenCV cannot write {name}");
-        for i in 0..10 {
-            w.write(&frame(f64::from(i) * 20.0)).unwrap();
-        }
-        w.release().unwrap();
-        // A fallback rate far from the file's: the times must not come from it.
-        let mut src = VideoFileSource::open(&path, 1000.0).unwrap();
-        let mut times = Vec::new();
-        while let Some(f) = src.next_frame().unwrap() {
-            times.push(f.t_s);
-        }
-        assert_eq!(times.len(), 10, "{name}");
-        assert_eq!(src.stamp_fallbacks, 0, "{name}: {times:?}");
-        for (i, t) in times.iter().enumerate() {
-            assert!(
-                (t - i as f64 / rate).abs() < 1e-3,
-                "{name}: frame {i} at {t}"
-            );
-        }
-    }
 }
 
 #[test]

@@ -375,8 +375,7 @@ mod tests {
         // pane needs all five.
         for i in 0..5 {
             let tmp = dir.path().join(format!(".f{i:07}.ppm.part.ppm"));
-            opencv::imgcodecs::imwrite(tmp.to_str().unwrap(), &img, &opencv::core::Vector::new())
-                .unwrap();
+            crate::vision::image_io::write(&tmp, &img).unwrap();
             std::fs::rename(&tmp, dir.path().join(format!("f{i:07}.ppm"))).unwrap();
         }
         let mut source = None;

@@ -18,10 +18,10 @@ pub use v4l2::{
     VIDIOC_ENUM_FMT, VIDIOC_ENUM_FRAMEINTERVALS, VIDIOC_ENUM_FRAMESIZES, VIDIOC_QUERYCAP,
 };
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// What is asked of a webcam (from the profile's `[camera]` section).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CameraRequest {
     pub width_px: u32,
     pub height_px: u32,
@@ -90,7 +90,7 @@ pub struct PropertyGrant {
 
 /// The camera's replies to the requests, read back after setting them
 /// (`None`: the backend does not report that property).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Readback {
     pub width_px: Option<f64>,
     pub height_px: Option<f64>,

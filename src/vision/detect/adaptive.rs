@@ -485,15 +485,7 @@ impl BackgroundModel {
         std::fs::create_dir_all(dir).map_err(|e| werr(dir.into(), e.to_string()))?;
         let write = |name: &str, m: &Mat| -> Result<(), VisionError> {
             let path = dir.join(name);
-            let s = path
-                .to_str()
-                .ok_or_else(|| werr(path.clone(), "path is not valid UTF-8".into()))?;
-            let ok = opencv::imgcodecs::imwrite(s, m, &opencv::core::Vector::new())?;
-            if ok {
-                Ok(())
-            } else {
-                Err(werr(path.clone(), "OpenCV could not write it".into()))
-            }
+            crate::vision::image_io::write(&path, m).map_err(|e| werr(path.clone(), e))
         };
         write(BACKGROUND_IMAGE, &self.mean_image()?)?;
         let q: Vec<u16> = self
@@ -518,15 +510,16 @@ impl BackgroundModel {
         }
         // Through the frame reader: a FIFO or a device under the name is
         // refused unopened, the header checked before decoding.
-        let read = |name: &str, flags: i32| -> Result<Mat, VisionError> {
-            crate::vision::frame_file::read_image_file(
-                &dir.join(name),
-                &crate::vision::frame_file::FrameRule::default(),
-                flags,
-            )
-        };
-        let mean = read(BACKGROUND_IMAGE, opencv::imgcodecs::IMREAD_COLOR)?;
-        let noise = read(NOISE_IMAGE, opencv::imgcodecs::IMREAD_UNCHANGED)?;
+        let read =
+            |name: &str, pixels: crate::vision::image_io::Pixels| -> Result<Mat, VisionError> {
+                crate::vision::frame_file::read_image_file(
+                    &dir.join(name),
+                    &crate::vision::frame_file::FrameRule::default(),
+                    pixels,
+                )
+            };
+        let mean = read(BACKGROUND_IMAGE, crate::vision::image_io::Pixels::Color)?;
+        let noise = read(NOISE_IMAGE, crate::vision::image_io::Pixels::Unchanged)?;
         let bad = |reason: String| VisionError::Unreadable {
             path: dir.join(NOISE_IMAGE),
             reason,
