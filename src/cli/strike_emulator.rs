@@ -469,7 +469,7 @@ pub fn campaign(ctx: &Ctx, a: &SimStrikeArgs, target_m: f64) -> CmdResult {
         if rec.abort_reason.is_some() {
             let _ = rig.send(ballstriker::rig::Command::Rearm);
         }
-        strikes.push(ScoredStrike { record: rec, truth });
+        strikes.push(ScoredStrike::new(rec, truth));
     }
     let _ = rig.send(ballstriker::rig::Command::Disarm);
     drop(rig);

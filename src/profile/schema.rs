@@ -272,6 +272,10 @@ pub struct Strike {
     /// square at the strike angle before the strike angle turns to it.
     #[serde(default = "default_face_square_fraction")]
     pub face_square_fraction: f64,
+    /// Per ball, the face is used square only as far as keeps the contact
+    /// this many σ of the offsets' uncertainty inside its edge.
+    #[serde(default = "default_face_edge_sigmas")]
+    pub face_edge_sigmas: f64,
     /// The face angle counts as set within this of the chosen tilt, rad.
     #[serde(default = "default_tilt_ready_tolerance_rad")]
     pub tilt_ready_tolerance_rad: f64,
@@ -289,7 +293,11 @@ pub(super) fn default_landing_tape_sigma_m() -> f64 {
 }
 
 pub(super) fn default_face_square_fraction() -> f64 {
-    0.0
+    0.9
+}
+
+pub(super) fn default_face_edge_sigmas() -> f64 {
+    2.0
 }
 
 pub(super) fn default_swing_controller() -> rigloop::ControllerKind {

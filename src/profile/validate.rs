@@ -595,6 +595,7 @@ fn check_strike(p: &Profile) -> Check {
         0.95,
         "",
     )?;
+    in_range_unit("strike.face_edge_sigmas", st.face_edge_sigmas, 0.0, 5.0, "")?;
     positive_up_to(
         "strike.tilt_ready_tolerance_rad",
         st.tilt_ready_tolerance_rad,

@@ -138,6 +138,11 @@ pub struct MonteCarloReport {
     pub landing_error_rms_after_feedback_m: Option<f64>,
     pub landing_error_p95_m: Option<f64>,
     pub lateral_error_rms_m: Option<f64>,
+    /// The landings' distances from the target point (range and lateral
+    /// together), RMS over the strikes after the learning ones, and the
+    /// 95th percentile over all, m.
+    pub landing_error_2d_rms_after_feedback_m: Option<f64>,
+    pub landing_error_2d_p95_m: Option<f64>,
     /// The true contact against the plan's, RMS, ms.
     pub timing_error_rms_ms: Option<f64>,
     /// Strikes whose contact the camera saw (the ball leaving the face).
@@ -174,9 +179,26 @@ pub struct ScoredStrike {
     #[serde(flatten)]
     pub record: StrikeRecord,
     pub truth: StrikeTruth,
+    /// The world's landing's distance from the target point (on the
+    /// target line, `target_m` from the launch point), m: struck balls.
+    pub landing_error_2d_m: Option<f64>,
 }
 
 impl ScoredStrike {
+    /// A strike's record beside its truth.
+    pub fn new(record: StrikeRecord, truth: StrikeTruth) -> Self {
+        let landing_error_2d_m =
+            match (truth.struck, truth.landing_range_m, truth.landing_lateral_m) {
+                (true, Some(r), Some(l)) => Some((r - record.target_m).hypot(l)),
+                _ => None,
+            };
+        Self {
+            record,
+            truth,
+            landing_error_2d_m,
+        }
+    }
+
     /// The world's landing distance less the target, m (struck balls).
     pub fn error_m(&self) -> Option<f64> {
         self.truth
@@ -318,7 +340,7 @@ pub fn monte_carlo(
         if o.feedback {
             feedback.learn(&rec);
         }
-        strikes.push(ScoredStrike { record: rec, truth });
+        strikes.push(ScoredStrike::new(rec, truth));
     }
     let mut report = summarise(
         p,
@@ -482,6 +504,15 @@ pub fn summarise(
         .filter_map(|s| s.error_m())
         .collect();
     let abs: Vec<f64> = errors.iter().map(|e| e.abs()).collect();
+    let errors_2d: Vec<f64> = strikes
+        .iter()
+        .filter_map(|s| s.landing_error_2d_m)
+        .collect();
+    let after_2d: Vec<f64> = strikes
+        .iter()
+        .skip(o.learn_strikes as usize)
+        .filter_map(|s| s.landing_error_2d_m)
+        .collect();
     let lateral: Vec<f64> = strikes
         .iter()
         .filter(|s| s.truth.struck)
@@ -537,6 +568,8 @@ pub fn summarise(
         landing_error_rms_after_feedback_m: rms(&after),
         landing_error_p95_m: percentile(&abs, 0.95),
         lateral_error_rms_m: rms(&lateral),
+        landing_error_2d_rms_after_feedback_m: rms(&after_2d),
+        landing_error_2d_p95_m: percentile(&errors_2d, 0.95),
         timing_error_rms_ms: rms(&timing),
         contacts_observed: seen,
         contact_estimate_error_ms: MeanSigma::of(&contact_errors),

@@ -228,10 +228,21 @@ pub struct Planner {
     pub launch_offset_sigma_m: f64,
     pub line_of_sight: LineOfSight,
     /// How far up or down the face (a fraction of its radius) a ball offset
-    /// along the swing may be met square at the strike angle; beyond it
-    /// the strike angle turns towards the ball.
+    /// along the swing may at most be met square at the strike angle;
+    /// beyond it the strike angle turns towards the ball.
     pub face_use: f64,
+    /// Per ball, the face used square is what the offsets' uncertainty
+    /// leaves: the contact is kept this many σ of the unseen offset (and
+    /// of the seen one) inside the face's edge.
+    pub face_edge_sigmas: f64,
+    /// One σ of this ball's offset along the camera's line of sight (the
+    /// unseen one), m: the launch spread until a reading says better.
+    pub unseen_sigma_m: f64,
 }
+
+/// One σ of a ball's offset across the camera's image at the zone, m: the
+/// track reads it to a millimetre or two.
+pub const SEEN_OFFSET_SIGMA_M: f64 = 0.002;
 
 impl Planner {
     pub fn from_profile(p: &Profile) -> Result<Self, PlanError> {
@@ -278,6 +289,8 @@ impl Planner {
             launch_offset_sigma_m: radial_sigma_m,
             line_of_sight: p.strike.camera_line_of_sight,
             face_use: p.strike.face_square_fraction,
+            face_edge_sigmas: p.strike.face_edge_sigmas,
+            unseen_sigma_m: radial_sigma_m,
         })
     }
 
@@ -287,6 +300,7 @@ impl Planner {
     pub fn with_radial_measured(self) -> Self {
         Self {
             radial_sigma_m: MEASURED_OFFSET_SIGMA_M,
+            unseen_sigma_m: MEASURED_OFFSET_SIGMA_M,
             ..self
         }
     }
@@ -296,6 +310,33 @@ impl Planner {
         let r_hat = Vector3::new(a.cos(), a.sin(), 0.0);
         let t_hat = Vector3::new(-a.sin(), a.cos(), 0.0);
         (r_hat * self.paddle_radius_m, r_hat, t_hat)
+    }
+
+    /// How far up or down the face a ball at `ball_xy` may be met square at
+    /// the strike angle `th1_rad`, m: the room the face's edge leaves once
+    /// the ball's offset along the arm (where on the face it lands across)
+    /// and `face_edge_sigmas` of each offset's uncertainty are taken from
+    /// it, at most `face_use` of the face's radius. A ball met further up
+    /// or down turns the strike angle towards it (and its flight with it);
+    /// one met square flies along the target line.
+    pub fn square_reach_m(&self, ball_xy: &Vector3<f64>, th1_rad: f64, sin_tilt: f64) -> f64 {
+        let cap = self.face_use * self.face_radius_m;
+        if cap <= 0.0 {
+            return 0.0;
+        }
+        let r1 = Vector3::new(th1_rad.cos(), th1_rad.sin(), 0.0);
+        let across_m = ball_xy.dot(&r1) - self.paddle_radius_m;
+        let (sigma_across_m, sigma_up_m) = match self.line_of_sight {
+            LineOfSight::Radial => (self.unseen_sigma_m, SEEN_OFFSET_SIGMA_M / sin_tilt),
+            LineOfSight::Swing => (SEEN_OFFSET_SIGMA_M, self.unseen_sigma_m / sin_tilt),
+        };
+        let k = self.face_edge_sigmas;
+        let across_extent_m = across_m.abs() + k * sigma_across_m;
+        let room_m = (self.face_radius_m.powi(2) - across_extent_m.powi(2))
+            .max(0.0)
+            .sqrt()
+            - k * sigma_up_m;
+        room_m.clamp(0.0, cap)
     }
 
     /// The model's outcome of one swing. The face meets the ball square
@@ -325,7 +366,7 @@ impl Planner {
         let mut th1 = self.strike_angle_rad + angle_offset_rad;
         let along = |th: f64| ball_xy.dot(&Vector3::new(-th.sin(), th.cos(), 0.0));
         let u_of = |th: f64| (self.ball_radius_m * c2 - along(th)) / s2;
-        let u_max = self.face_use * self.face_radius_m;
+        let u_max = self.square_reach_m(&ball_xy, th1, s2);
         let u0 = u_of(th1);
         if u0.abs() > u_max {
             // Too far along the swing to be met square: turn the strike
@@ -409,7 +450,30 @@ impl Planner {
 
     /// The swing speed that sends the ball `target_m` with the face at
     /// `tilt_rad` (the range grows with the speed: regula falsi, Illinois).
+    ///
+    /// A ball met square up or down the face that no swing speed sends to
+    /// the target is met at the face's centre instead, its strike angle
+    /// turned towards it: off the target line, but struck.
     pub fn solve_speed(
+        &self,
+        at: &BallAtZone,
+        tilt_rad: f64,
+        target_m: f64,
+        angle_offset_rad: f64,
+    ) -> Result<SwingPlan, PlanError> {
+        let squared = self.solve_speed_as_met(at, tilt_rad, target_m, angle_offset_rad);
+        match squared {
+            Err(PlanError::NoSpeed { .. }) if self.face_use > 0.0 => Planner {
+                face_use: 0.0,
+                ..*self
+            }
+            .solve_speed_as_met(at, tilt_rad, target_m, angle_offset_rad)
+            .or(squared),
+            other => other,
+        }
+    }
+
+    fn solve_speed_as_met(
         &self,
         at: &BallAtZone,
         tilt_rad: f64,
@@ -506,6 +570,12 @@ impl Planner {
     /// corner of the launch spread: slow and fast, offset either way along
     /// the swing and across it.
     fn reaches_across_spread(&self, tilt_rad: f64, target_m: f64) -> bool {
+        // Met at the face's centre: a squared ball that cannot be sent
+        // there is met so (`solve_speed`).
+        let centred = Planner {
+            face_use: 0.0,
+            ..*self
+        };
         let (slow, fast) = self.fall_speed_spread_mps;
         let o = ROBUST_SIGMAS * self.launch_offset_sigma_m;
         // Across the swing only as far as half the face's radius: beyond
@@ -520,7 +590,7 @@ impl Planner {
                         radial_offset_m,
                         ..BallAtZone::vertical(fall_speed_mps)
                     };
-                    match self.range_span_m(&at, tilt_rad) {
+                    match centred.range_span_m(&at, tilt_rad) {
                         Some((lo, hi)) if lo <= target_m && target_m <= hi => {}
                         _ => return false,
                     }
@@ -540,6 +610,17 @@ impl Planner {
     /// second camera the offset is measured and the choice is the same rule
     /// with what remains unmeasured.
     pub fn choose_tilt(&self, target_m: f64) -> Result<TiltChoice, PlanError> {
+        // The face angle is chosen for balls met at the face's centre: its
+        // reach across the launch spread is the face's whole radius, and a
+        // ball met square up or down the face is a choice made per ball.
+        Planner {
+            face_use: 0.0,
+            ..*self
+        }
+        .choose_tilt_met_at_centre(target_m)
+    }
+
+    fn choose_tilt_met_at_centre(&self, target_m: f64) -> Result<TiltChoice, PlanError> {
         let at = BallAtZone::vertical(self.nominal_fall_speed_mps);
         let mut candidates: Vec<TiltChoice> = Vec::with_capacity(TILT_GRID);
         let d = 0.005;
@@ -728,6 +809,7 @@ mod tests {
     fn met_square_at_the_strike_angle_the_flight_stays_on_the_target_line() {
         let mut pl = planner();
         pl.face_use = 0.6;
+        pl.face_edge_sigmas = 0.0;
         let at = BallAtZone::vertical(pl.nominal_fall_speed_mps);
         let c = pl.choose_tilt(2.0).unwrap();
         let s = pl.solve_speed(&at, c.tilt_rad, 2.0, 0.0).unwrap();
@@ -746,6 +828,49 @@ mod tests {
         assert!(t.contact_height_m < s.contact_height_m - 0.01, "{t:?}");
         assert!((t.predicted_range_m - 2.0).abs() < 1e-3);
         assert!(t.predicted_lateral_m.abs() < 0.05, "{t:?}");
+    }
+
+    #[test]
+    fn the_face_is_used_square_as_far_as_the_offsets_uncertainty_leaves() {
+        let mut pl = planner();
+        pl.face_use = 0.9;
+        pl.face_edge_sigmas = 2.0;
+        let s2 = 1.04f64.sin();
+        let on_arm = |across_m: f64| Vector3::new(pl.paddle_radius_m + across_m, 0.0, 0.0);
+        // A ball on the arm's line, its unseen offset known to 2 mm: nearly
+        // the cap; known to 3 cm, the 6 cm kept from the edge leaves 4.5 cm.
+        pl.unseen_sigma_m = 0.002;
+        let sure = pl.square_reach_m(&on_arm(0.0), 0.0, s2);
+        assert!((sure - 0.9 * pl.face_radius_m).abs() < 1e-12, "{sure}");
+        pl.unseen_sigma_m = 0.03;
+        let unsure = pl.square_reach_m(&on_arm(0.0), 0.0, s2);
+        let want = (0.075f64.powi(2) - 0.06f64.powi(2)).sqrt() - 2.0 * 0.002 / s2;
+        assert!((unsure - want).abs() < 1e-9, "{unsure} vs {want}");
+        // A ball seen 2 cm out along the arm leaves less; one whose
+        // uncertainty reaches past the edge, none: it is met at its centre.
+        assert!(pl.square_reach_m(&on_arm(0.02), 0.0, s2) < unsure);
+        pl.unseen_sigma_m = 0.04;
+        assert_eq!(pl.square_reach_m(&on_arm(0.0), 0.0, s2), 0.0);
+        // More σ kept from the edge, less face used: the trade against
+        // balls lost at the edge.
+        pl.unseen_sigma_m = 0.02;
+        pl.face_edge_sigmas = 1.0;
+        let bold = pl.square_reach_m(&on_arm(0.0), 0.0, s2);
+        pl.face_edge_sigmas = 3.0;
+        assert!(pl.square_reach_m(&on_arm(0.0), 0.0, s2) < bold);
+        // Squared, the ball 3 cm ahead flies on the target line; met at its
+        // centre (no face used square), it flies off it.
+        let at = BallAtZone {
+            swing_offset_m: 0.03,
+            ..BallAtZone::vertical(pl.nominal_fall_speed_mps)
+        };
+        pl.unseen_sigma_m = 0.01;
+        let c = pl.choose_tilt(2.0).unwrap();
+        let squared = pl.solve_speed(&at, c.tilt_rad, 2.0, 0.0).unwrap();
+        pl.face_use = 0.0;
+        let turned = pl.solve_speed(&at, c.tilt_rad, 2.0, 0.0).unwrap();
+        assert!(squared.predicted_lateral_m.abs() < 0.05, "{squared:?}");
+        assert!(turned.predicted_lateral_m.abs() > 0.15, "{turned:?}");
     }
 
     #[test]

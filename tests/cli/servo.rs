@@ -578,6 +578,8 @@ fn sim_strike_reports_the_monte_carlo() {
         "landing_error_rms_after_feedback_m",
         "landing_error_p95_m",
         "lateral_error_rms_m",
+        "landing_error_2d_rms_after_feedback_m",
+        "landing_error_2d_p95_m",
         "timing_error_rms_ms",
         "plan_latency_ms",
         "aborts",
@@ -595,6 +597,32 @@ fn sim_strike_reports_the_monte_carlo() {
     assert!(v["plan_latency_ms"]["median"].is_number());
     let g = v["geometric_bound"].as_f64().unwrap();
     assert!(g > 0.5 && g < 1.0, "{g}");
+    // Each struck ball's 2-D error is its landing's distance from the
+    // target point, from the world's range and lateral landing; the RMS
+    // after the learning strikes is of those.
+    let mut after = Vec::new();
+    for (i, s) in v["strikes"].as_array().unwrap().iter().enumerate() {
+        let t = &s["truth"];
+        match (
+            t["struck"].as_bool(),
+            t["landing_range_m"].as_f64(),
+            t["landing_lateral_m"].as_f64(),
+        ) {
+            (Some(true), Some(r), Some(l)) => {
+                let e = s["landing_error_2d_m"].as_f64().unwrap();
+                assert!((e - (r - 1.5).hypot(l)).abs() < 1e-9, "{s}");
+                if i >= 2 {
+                    after.push(e);
+                }
+            }
+            _ => assert!(s["landing_error_2d_m"].is_null(), "{s}"),
+        }
+    }
+    if !after.is_empty() {
+        let rms = (after.iter().map(|e| e * e).sum::<f64>() / after.len() as f64).sqrt();
+        let got = v["landing_error_2d_rms_after_feedback_m"].as_f64().unwrap();
+        assert!((got - rms).abs() < 1e-9, "{got} vs {rms}");
+    }
 }
 
 #[test]

@@ -127,6 +127,10 @@ impl Sequence {
 
         let mut at = self.seen_at_zone(t_zone_s, fall_speed_mps);
         let unread = at;
+        // The unseen offset's σ, for how much of the face a ball may be met
+        // square on: the launch spread (or the second camera's reading's)
+        // until this track's reading says better.
+        self.planner.unseen_sigma_m = self.planner.radial_sigma_m;
         let tau_zone = fit.strike.map(|s| s.time_s - fit.t_launch_s);
         let second = tau_zone.and_then(|tau| self.second_reading(fit.v0_mps, tau));
         if let (None, Some(b), Some(tau)) = (second, fit.beyond, tau_zone) {
@@ -151,11 +155,15 @@ impl Sequence {
                 .perspective
                 .map_or(0.0, |c| c.beyond_speed_sigma_mps);
             self.record.estimated_offset_m = Some(d);
-            self.record.estimated_offset_sigma_m = Some(
-                u * (b.speed_sigma_mps.powi(2) + spread.powi(2) / n.max(1e-9))
+            let sigma_m = u
+                * (b.speed_sigma_mps.powi(2) + spread.powi(2) / n.max(1e-9))
                     .sqrt()
-                    .min(spread),
-            );
+                    .min(spread);
+            self.record.estimated_offset_sigma_m = Some(sigma_m);
+            if sigma_m.is_finite() && sigma_m > 0.0 {
+                self.planner.unseen_sigma_m =
+                    sigma_m.max(crate::strike::planner::SEEN_OFFSET_SIGMA_M);
+            }
             // A ball read just beyond the face's reach may well be within
             // it (the reading's σ is ~1 cm): it is met as near its reading
             // as the face reaches.
