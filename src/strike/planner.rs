@@ -238,7 +238,17 @@ pub struct Planner {
     /// One σ of this ball's offset along the camera's line of sight (the
     /// unseen one), m: the launch spread until a reading says better.
     pub unseen_sigma_m: f64,
+    /// What `unseen_sigma_m` starts each plan at, m: the launch spread, or
+    /// with a second camera its reading's error.
+    pub unseen_prior_sigma_m: f64,
 }
+
+/// One σ of the second camera's reading of the radial offset at the zone,
+/// as the face's use sees it, m: 7.8 and 8.0 mm RMS against the world's on
+/// seeds 1 and 2 (`sim strike --cameras 2 --launches 200 --target-m 2.0
+/// --json`, `measured_offset_m` against `truth.radial_offset_m`). The
+/// face-angle choice keeps `MEASURED_OFFSET_SIGMA_M`.
+pub const SECOND_READING_SIGMA_M: f64 = 0.008;
 
 /// One σ of a ball's offset across the camera's image at the zone, m: the
 /// track reads it to a millimetre or two.
@@ -291,6 +301,7 @@ impl Planner {
             face_use: p.strike.face_square_fraction,
             face_edge_sigmas: p.strike.face_edge_sigmas,
             unseen_sigma_m: radial_sigma_m,
+            unseen_prior_sigma_m: radial_sigma_m,
         })
     }
 
@@ -300,7 +311,8 @@ impl Planner {
     pub fn with_radial_measured(self) -> Self {
         Self {
             radial_sigma_m: MEASURED_OFFSET_SIGMA_M,
-            unseen_sigma_m: MEASURED_OFFSET_SIGMA_M,
+            unseen_sigma_m: SECOND_READING_SIGMA_M,
+            unseen_prior_sigma_m: SECOND_READING_SIGMA_M,
             ..self
         }
     }

@@ -130,7 +130,7 @@ impl Sequence {
         // The unseen offset's σ, for how much of the face a ball may be met
         // square on: the launch spread (or the second camera's reading's)
         // until this track's reading says better.
-        self.planner.unseen_sigma_m = self.planner.radial_sigma_m;
+        self.planner.unseen_sigma_m = self.planner.unseen_prior_sigma_m;
         let tau_zone = fit.strike.map(|s| s.time_s - fit.t_launch_s);
         let second = tau_zone.and_then(|tau| self.second_reading(fit.v0_mps, tau));
         if let (None, Some(b), Some(tau)) = (second, fit.beyond, tau_zone) {
