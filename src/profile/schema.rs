@@ -276,6 +276,10 @@ pub struct Strike {
     /// this many σ of the offsets' uncertainty inside its edge.
     #[serde(default = "default_face_edge_sigmas")]
     pub face_edge_sigmas: f64,
+    /// A ball the plan would send further across the target line than this
+    /// is let go rather than struck, m (0: every ball within reach is struck).
+    #[serde(default)]
+    pub lateral_limit_m: f64,
     /// The face angle counts as set within this of the chosen tilt, rad.
     #[serde(default = "default_tilt_ready_tolerance_rad")]
     pub tilt_ready_tolerance_rad: f64,

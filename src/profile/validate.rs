@@ -596,6 +596,7 @@ fn check_strike(p: &Profile) -> Check {
         "",
     )?;
     in_range_unit("strike.face_edge_sigmas", st.face_edge_sigmas, 0.0, 5.0, "")?;
+    in_range_unit("strike.lateral_limit_m", st.lateral_limit_m, 0.0, 10.0, "m")?;
     positive_up_to(
         "strike.tilt_ready_tolerance_rad",
         st.tilt_ready_tolerance_rad,

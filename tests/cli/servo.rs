@@ -625,6 +625,55 @@ fn sim_strike_reports_the_monte_carlo() {
     }
 }
 
+/// `strike.lateral_limit_m` lets go the balls the plan would send further
+/// across the target line than it: each is an `off_line` abort that says
+/// how far, and no strike is planned beyond it.
+#[test]
+fn a_lateral_limit_lets_go_the_balls_the_face_cannot_square() {
+    let v = run_json(&[
+        "sim",
+        "strike",
+        "--launches",
+        "30",
+        "--target-m",
+        "2.0",
+        "--no-render",
+        "--set",
+        "strike.lateral_limit_m=0.1",
+    ]);
+    let strikes = v["strikes"].as_array().unwrap();
+    let mut let_go = 0;
+    for s in strikes {
+        if s["abort_kind"] == "off_line" {
+            let_go += 1;
+            let why = s["abort_reason"].to_string();
+            assert!(
+                why.contains("off the target line") && why.contains("10 cm"),
+                "{why}"
+            );
+        } else if let Some(l) = s["plan"]["predicted_lateral_m"].as_f64() {
+            assert!(l.abs() <= 0.1, "{s}");
+        }
+    }
+    assert_eq!(
+        v["aborts"]["off_line"].as_u64(),
+        Some(let_go),
+        "{}",
+        v["aborts"]
+    );
+    assert!(let_go > 0, "no ball let go in 30 launches: {}", v["aborts"]);
+    // Refused out of its range, naming the key.
+    let out = Command::cargo_bin("ballstriker")
+        .unwrap()
+        .args(["sim", "strike", "--launches", "1", "--no-render"])
+        .args(["--set", "strike.lateral_limit_m=-1"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("strike.lateral_limit_m"), "{err}");
+}
+
 #[test]
 fn log_level_traces_to_stderr_and_refuses_unknown_levels() {
     let out = Command::cargo_bin("ballstriker")

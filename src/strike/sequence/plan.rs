@@ -283,6 +283,22 @@ impl Sequence {
                 return self.abort(reason, now_s);
             }
         };
+        // A ball that would fly too far off the line is let go, as the
+        // profile asks: its strike would only spoil the landing figures.
+        let limit_m = self.cfg.lateral_limit_m;
+        if limit_m > 0.0 && plan.predicted_lateral_m.abs() > limit_m {
+            if let Some(k) = kept {
+                self.record = k;
+                return Vec::new();
+            }
+            return self.abort(
+                AbortReason::OffLine {
+                    lateral_m: plan.predicted_lateral_m,
+                    limit_m,
+                },
+                now_s,
+            );
+        }
         // The paddle arrives when the ball is `contact_height` above the zone.
         let contact_s =
             t_zone_s - plan.contact_height_m / fall_speed_mps + self.corrections.timing_s;

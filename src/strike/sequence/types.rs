@@ -54,6 +54,12 @@ pub enum AbortReason {
     OutOfReach,
     /// No swing within the pan's limits meets the ball in time.
     PlanInfeasible(String),
+    /// The plan would send the ball further across the target line than
+    /// the profile's `strike.lateral_limit_m` allows.
+    OffLine {
+        lateral_m: f64,
+        limit_m: f64,
+    },
     /// The target is beyond what the rig reaches.
     Unreachable(String),
     EStop,
@@ -75,6 +81,7 @@ impl AbortReason {
             AbortReason::NoFit(_) => "no_fit",
             AbortReason::OutOfReach => "out_of_reach",
             AbortReason::PlanInfeasible(_) => "plan_infeasible",
+            AbortReason::OffLine { .. } => "off_line",
             AbortReason::Unreachable(_) => "unreachable",
             AbortReason::EStop => "estop",
             AbortReason::Trip(_) => "trip",
@@ -90,6 +97,11 @@ impl AbortReason {
             AbortReason::NoFit(e) => format!("no track fit: {e}"),
             AbortReason::OutOfReach => "the ball falls outside the paddle face's reach".into(),
             AbortReason::PlanInfeasible(e) => format!("no feasible swing: {e}"),
+            AbortReason::OffLine { lateral_m, limit_m } => format!(
+                "let go: the ball would land {:.0} cm off the target line (strike.lateral_limit_m {:.0} cm)",
+                lateral_m * 100.0,
+                limit_m * 100.0
+            ),
             AbortReason::Unreachable(e) => e.clone(),
             AbortReason::EStop => "e-stop".into(),
             AbortReason::Trip(e) => format!("trip: {e}"),
@@ -135,6 +147,9 @@ pub struct SequenceConfig {
     /// `command_lead_s` (0 in-process; a serial rig's trajectory must reach
     /// the board before its start time).
     pub start_lead_s: f64,
+    /// A ball the plan sends further than this across the target line is
+    /// let go (`strike.lateral_limit_m`; 0: none is), m.
+    pub lateral_limit_m: f64,
 }
 
 impl SequenceConfig {
@@ -159,6 +174,7 @@ impl SequenceConfig {
                 .map_or(p.camera.latency_s, |c| c.latency_s),
             second_camera: false,
             start_lead_s: 0.0,
+            lateral_limit_m: p.strike.lateral_limit_m,
         }
     }
 }
