@@ -35,22 +35,33 @@ fn json_of(o: &std::process::Output) -> Value {
     serde_json::from_str(&String::from_utf8(o.stdout.clone()).unwrap()).unwrap()
 }
 
-/// Twelve frames of rising grey as an MJPG AVI at 25 fps.
-fn write_avi(path: &Path) {
-    let fourcc = opencv::videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
-    let mut w = opencv::videoio::VideoWriter::new(
-        path.to_str().unwrap(),
-        fourcc,
-        25.0,
-        opencv::core::Size::new(64, 48),
-        true,
-    )
-    .unwrap();
-    assert!(w.is_opened().unwrap(), "this OpenCV cannot write MJPG AVI");
-    for i in 0..12 {
-        w.write(&frame(f64::from(i) * 20.0)).unwrap();
+/// `frames` written to `path` with the codec `cc` at `rate_hz`.
+fn write_video(path: &Path, cc: [char; 4], rate_hz: f64, frames: impl IntoIterator<Item = Mat>) {
+    let fourcc = opencv::videoio::VideoWriter::fourcc(cc[0], cc[1], cc[2], cc[3]).unwrap();
+    let mut frames = frames.into_iter().peekable();
+    let first = frames.peek().expect("a video of no frames");
+    let size = opencv::core::Size::new(first.cols(), first.rows());
+    let mut w =
+        opencv::videoio::VideoWriter::new(path.to_str().unwrap(), fourcc, rate_hz, size, true)
+            .unwrap();
+    assert!(
+        w.is_opened().unwrap(),
+        "this OpenCV cannot write {cc:?} to {path:?}"
+    );
+    for f in frames {
+        w.write(&f).unwrap();
     }
     w.release().unwrap();
+}
+
+/// Twelve frames of rising grey as an MJPG AVI at 25 fps.
+fn write_avi(path: &Path) {
+    write_video(
+        path,
+        ['M', 'J', 'P', 'G'],
+        25.0,
+        (0..12).map(|i| frame(f64::from(i) * 20.0)),
+    );
 }
 
 /// A camera folder's reader and a video's share one frame stream: a
@@ -129,20 +140,7 @@ fn video_frame_times_come_from_the_container() {
         ("clip.avi", ['M', 'J', 'P', 'G'], 12.5),
     ] {
         let path = dir.path().join(name);
-        let fourcc = opencv::videoio::VideoWriter::fourcc(cc[0], cc[1], cc[2], cc[3]).unwrap();
-        let mut w = opencv::videoio::VideoWriter::new(
-            path.to_str().unwrap(),
-            fourcc,
-            rate,
-            opencv::core::Size::new(64, 48),
-            true,
-        )
-        .unwrap();
-        assert!(w.is_opened().unwrap(), "this OpenCV cannot write {name}");
-        for i in 0..10 {
-            w.write(&frame(f64::from(i) * 20.0)).unwrap();
-        }
-        w.release().unwrap();
+        write_video(&path, cc, rate, (0..10).map(|i| frame(f64::from(i) * 20.0)));
         // A fallback rate far from the file's: the times must not come from it.
         let mut src = VideoFileSource::open(&path, 1000.0).unwrap();
         let mut times = Vec::new();
@@ -162,7 +160,6 @@ fn video_frame_times_come_from_the_container() {
 
 #[test]
 fn vision_on_an_mp4_learns_its_background_and_takes_the_containers_times() {
-    use opencv::prelude::*;
     let p = profile::parse(profile::EMBEDDED_DEFAULT, "t")
         .unwrap()
         .profile;
@@ -170,21 +167,13 @@ fn vision_on_an_mp4_learns_its_background_and_takes_the_containers_times() {
     let sim = &sims[0];
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("launch.mp4");
-    let fourcc = opencv::videoio::VideoWriter::fourcc('m', 'p', '4', 'v').unwrap();
-    let mut w = opencv::videoio::VideoWriter::new(
-        clip.to_str().unwrap(),
-        fourcc,
-        p.camera.frame_rate_hz,
-        opencv::core::Size::new(640, 480),
-        true,
-    )
-    .unwrap();
-    assert!(w.is_opened().unwrap(), "this OpenCV cannot write MP4");
     let n = sim.camera.view().config.frames;
-    for i in 0..n {
-        w.write(&sim.camera.render(i).unwrap().0).unwrap();
-    }
-    w.release().unwrap();
+    write_video(
+        &clip,
+        ['m', 'p', '4', 'v'],
+        p.camera.frame_rate_hz,
+        (0..n).map(|i| sim.camera.render(i).unwrap().0),
+    );
     let o = bin()
         .args(["--json", "vision", "--input"])
         .arg(&clip)
