@@ -46,20 +46,6 @@ pub trait FrameSource: Send {
     }
 }
 
-/// Run `f` with OpenCV's own logging silenced (its backends print probing
-/// warnings to stderr when a file or device does not open; the typed error
-/// says what went wrong instead), then restore the previous level.
-pub fn quiet_opencv<T>(f: impl FnOnce() -> T) -> T {
-    let previous = opencv::core::set_log_level(opencv::core::LogLevel::LOG_LEVEL_SILENT).ok();
-    let out = f();
-    if let Some(level) = previous {
-        let _ = opencv::core::set_log_level(level);
-    }
-    out
-}
-
-const IMAGE_EXTENSIONS: [&str; 8] = ["png", "jpg", "jpeg", "bmp", "tif", "tiff", "ppm", "pgm"];
-
 fn io_error(path: &Path, e: std::io::Error) -> VisionError {
     if e.kind() == std::io::ErrorKind::NotFound {
         VisionError::NotFound { path: path.into() }
