@@ -46,6 +46,8 @@ pub trait FrameSource: Send {
     }
 }
 
+const IMAGE_EXTENSIONS: [&str; 8] = ["png", "jpg", "jpeg", "bmp", "tif", "tiff", "ppm", "pgm"];
+
 fn io_error(path: &Path, e: std::io::Error) -> VisionError {
     if e.kind() == std::io::ErrorKind::NotFound {
         VisionError::NotFound { path: path.into() }
