@@ -50,7 +50,13 @@ pub struct StrikeReport {
     #[serde(flatten)]
     pub record: StrikeRecord,
     pub learned_corrections: Corrections,
+    /// One σ of each learned bias after this strike (none: the fixed filter).
+    pub learned_sigma: Option<ballstriker::strike::run::BiasSigmas>,
     pub corrections_file: String,
+    /// Strikes the corrections file held from another rig (its profile
+    /// saved since), forgotten before this strike.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub forgotten_strikes: u32,
     /// The simulated world's truth about the strike, for the report only
     /// (nothing above learned from it).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -67,6 +73,10 @@ pub struct StrikeReport {
     pub plot: Option<String>,
 }
 
+fn is_zero(n: &u32) -> bool {
+    *n == 0
+}
+
 fn fmt_m(v: Option<f64>) -> String {
     v.map_or("-".into(), |x| format!("{x:.3} m"))
 }
@@ -75,7 +85,7 @@ impl Report for StrikeReport {
     fn text(&self) -> String {
         let r = &self.record;
         let target_m = r.target_m;
-        match &r.abort_reason {
+        let head = match &r.abort_reason {
             Some(reason) => format!(
                 "strike at {target_m:.2} m aborted in {}: {}",
                 r.aborted_in.map_or("?", |s| s.name()),
@@ -97,7 +107,31 @@ impl Report for StrikeReport {
                 r.plan_latency_ms.map_or("-".into(), |w| format!("{w:.3}")),
                 self.log.as_deref().unwrap_or("-")
             ),
+        };
+        let c = &self.learned_corrections;
+        let pm = |v: f64, s: Option<f64>, scale: f64, unit: &str| match s {
+            Some(s) => format!("{:+.1} ± {:.1} {unit}", v * scale, s * scale),
+            None => format!("{:+.1} {unit}", v * scale),
+        };
+        let sig = self.learned_sigma;
+        let mut out = format!(
+            "{head}\nlearned: range {}, lateral {} at {target_m:.2} m, timing {}",
+            pm(c.range_m, sig.map(|s| s.range_m), 100.0, "cm"),
+            pm(
+                c.strike_angle_rad * target_m,
+                sig.map(|s| s.strike_angle_rad * target_m),
+                100.0,
+                "cm"
+            ),
+            pm(c.timing_s, sig.map(|s| s.timing_s), 1e3, "ms"),
+        );
+        if self.forgotten_strikes > 0 {
+            out.push_str(&format!(
+                "\n{} strikes learnt on another rig (its profile has changed since) were forgotten",
+                self.forgotten_strikes
+            ));
         }
+        out
     }
 }
 

@@ -411,7 +411,9 @@ pub fn strike(ctx: &Ctx, a: &StrikeArgs) -> CmdResult {
         outcome: StrikeOutcome::of(&rec),
         record: rec.clone(),
         learned_corrections: fb.corrections,
+        learned_sigma: fb.sigma,
         corrections_file: path.display().to_string(),
+        forgotten_strikes: fb.forgotten_strikes,
         landing_typed_ignored: (ctx.is_sim() && a.landing_m.is_some()).then_some(
             "on the simulated rig the lab's technician measures the landing; --landing-m is for a real rig",
         ),

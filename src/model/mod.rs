@@ -2,3 +2,4 @@
 pub mod ball;
 pub mod dynamics;
 pub mod impact;
+pub mod struck_flight;

@@ -212,6 +212,13 @@ pub struct Ball {
     /// one-camera track fit's prior on it (0 holds every ball to it).
     #[serde(default = "default_drag_spread_sigma")]
     pub drag_spread_sigma: f64,
+    /// The model's Magnus lift coefficient C_L of a struck, spinning ball
+    /// (lift = ½ρA·C_L·|v|², along ω × v), held constant (0: no lift).
+    #[serde(default)]
+    pub lift_coefficient: f64,
+    /// The model's spin decay after the strike: dω/dt = −rate·ω, 1/s.
+    #[serde(default)]
+    pub spin_decay_per_s: f64,
 }
 
 pub(super) fn default_drag_spread_sigma() -> f64 {
@@ -262,9 +269,27 @@ pub struct Strike {
     /// How long before the predicted strike the plan is made, s.
     #[serde(default = "default_plan_lead_s")]
     pub plan_lead_s: f64,
-    /// Fraction of each observed error taken into the learned correction.
+    /// How each strike's errors move the learned corrections: `bayes` (a
+    /// Kalman filter per bias, from the priors below) or `fixed` (a fixed
+    /// share of each error, `feedback_gain`).
+    #[serde(default)]
+    pub feedback_filter: FeedbackFilterKind,
+    /// With `feedback_filter = "fixed"`: the share of each observed error
+    /// taken into the learned correction.
     #[serde(default = "default_feedback_gain")]
     pub feedback_gain: f64,
+    /// The range bias (landing distance less target): its prior σ before
+    /// any strike, one strike's scatter about it, its drift per strike, m.
+    #[serde(default = "default_feedback_range_m")]
+    pub feedback_range_m: BiasPrior,
+    /// The lateral bias as a strike-angle error (a lateral error at D is
+    /// D·angle), rad.
+    #[serde(default = "default_feedback_angle_rad")]
+    pub feedback_angle_rad: BiasPrior,
+    /// The ball's timing bias (the camera's latency and the zone
+    /// prediction's), s.
+    #[serde(default = "default_feedback_timing_s")]
+    pub feedback_timing_s: BiasPrior,
     /// Where the camera looks from, relative to the paddle's swing.
     #[serde(default)]
     pub camera_line_of_sight: LineOfSight,
@@ -290,6 +315,53 @@ pub struct Strike {
     /// The pan's controller for the swing: "lqg" or "model" (or "pid").
     #[serde(default = "default_swing_controller")]
     pub swing_controller: rigloop::ControllerKind,
+}
+
+/// How the learned corrections take each strike's error in.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum FeedbackFilterKind {
+    /// A scalar Kalman filter per bias: each strike weighed by how much
+    /// the estimate knows against how much one strike says.
+    #[default]
+    Bayes,
+    /// A fixed share (`feedback_gain`) of each error.
+    Fixed,
+}
+
+/// What the feedback assumes of one bias: its σ before any strike, one
+/// strike's scatter about it (before the tape's error), and how far it may
+/// wander from one strike to the next (one σ), in the bias's unit.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct BiasPrior {
+    pub prior: f64,
+    pub strike: f64,
+    pub drift: f64,
+}
+
+pub(super) fn default_feedback_range_m() -> BiasPrior {
+    BiasPrior {
+        prior: 0.06,
+        strike: 0.06,
+        drift: 0.005,
+    }
+}
+
+pub(super) fn default_feedback_angle_rad() -> BiasPrior {
+    BiasPrior {
+        prior: 0.03,
+        strike: 0.05,
+        drift: 0.002,
+    }
+}
+
+pub(super) fn default_feedback_timing_s() -> BiasPrior {
+    BiasPrior {
+        prior: 0.015,
+        strike: 0.004,
+        drift: 0.0005,
+    }
 }
 
 pub(super) fn default_landing_tape_sigma_m() -> f64 {

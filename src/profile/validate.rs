@@ -455,6 +455,14 @@ fn check_ball(p: &Profile) -> Check {
     positive_up_to("ball.diameter_m", p.ball.diameter_m, 1e-3, 1.0, "m")?;
     in_range("ball.drag_coefficient", p.ball.drag_coefficient, 0.0, 10.0)?;
     in_range("ball.drag_spread_sigma", p.ball.drag_spread_sigma, 0.0, 0.5)?;
+    in_range("ball.lift_coefficient", p.ball.lift_coefficient, 0.0, 1.0)?;
+    in_range_unit(
+        "ball.spin_decay_per_s",
+        p.ball.spin_decay_per_s,
+        0.0,
+        100.0,
+        "1/s",
+    )?;
     in_range_unit(
         "ball.air_density_kg_m3",
         p.ball.air_density_kg_m3,
@@ -581,6 +589,20 @@ fn check_strike(p: &Profile) -> Check {
     )?;
     positive_up_to("strike.plan_lead_s", st.plan_lead_s, 0.05, 5.0, "s")?;
     in_range_unit("strike.feedback_gain", st.feedback_gain, 0.0, 1.0, "")?;
+    for (key, b, max, unit) in [
+        ("strike.feedback_range_m", &st.feedback_range_m, 1.0, "m"),
+        (
+            "strike.feedback_angle_rad",
+            &st.feedback_angle_rad,
+            0.5,
+            "rad",
+        ),
+        ("strike.feedback_timing_s", &st.feedback_timing_s, 0.1, "s"),
+    ] {
+        positive_up_to(&format!("{key}.prior"), b.prior, 1e-6, max, unit)?;
+        positive_up_to(&format!("{key}.strike"), b.strike, 1e-6, max, unit)?;
+        in_range_unit(&format!("{key}.drift"), b.drift, 0.0, max, unit)?;
+    }
     in_range_unit(
         "strike.landing_tape_sigma_m",
         st.landing_tape_sigma_m,

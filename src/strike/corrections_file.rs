@@ -33,7 +33,7 @@ pub enum CorrectionsFileError {
     DanglingLink { path: PathBuf },
     #[error("{}: no such folder for the corrections file {}", dir.display(), path.display())]
     NoFolder { path: PathBuf, dir: PathBuf },
-    #[error("{}: corrections.{key} is not a finite number", path.display())]
+    #[error("{}: {key} is not a finite number (a σ also not negative)", path.display())]
     NotFinite { path: PathBuf, key: &'static str },
     #[error(
         "{}: corrections.{key} = {} {unit} is beyond what strikes learn (at most ±{max} {unit}); the file is not used",
@@ -94,10 +94,10 @@ pub fn load_feedback(path: &Path, p: &Profile) -> Result<Feedback, CorrectionsFi
         })?;
     let c = fb.corrections;
     for (key, v) in [
-        ("range_m", c.range_m),
-        ("strike_angle_rad", c.strike_angle_rad),
-        ("timing_s", c.timing_s),
-        ("beyond_speed_mps", c.beyond_speed_mps),
+        ("corrections.range_m", c.range_m),
+        ("corrections.strike_angle_rad", c.strike_angle_rad),
+        ("corrections.timing_s", c.timing_s),
+        ("corrections.beyond_speed_mps", c.beyond_speed_mps),
     ] {
         if !v.is_finite() {
             return Err(CorrectionsFileError::NotFinite {
@@ -118,8 +118,39 @@ pub fn load_feedback(path: &Path, p: &Profile) -> Result<Feedback, CorrectionsFi
             });
         }
     }
+    let fresh = Feedback::for_profile(p);
+    if fb.rig_digest.is_some_and(|d| Some(d) != fresh.rig_digest) {
+        // Learnt on another rig (its profile saved since, a calibration
+        // redone): those strikes say nothing of this one.
+        return Ok(Feedback {
+            forgotten_strikes: fb.strikes_learned.max(1),
+            ..fresh
+        });
+    }
     fb.gain = p.strike.feedback_gain;
     fb.strike_angle_rad = p.strike.pan_strike_angle_rad;
+    fb.filter = fresh.filter;
+    fb.rig_digest = fresh.rig_digest;
+    fb.sigma = match (fresh.sigma, fb.sigma) {
+        (None, _) => None,
+        // A file of the fixed filter's, or one without them: the priors.
+        (Some(prior), None) => Some(prior),
+        (Some(_), Some(s)) => Some(s),
+    };
+    if let Some(s) = fb.sigma {
+        for (key, v) in [
+            ("sigma.range_m", s.range_m),
+            ("sigma.strike_angle_rad", s.strike_angle_rad),
+            ("sigma.timing_s", s.timing_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(CorrectionsFileError::NotFinite {
+                    path: path.to_path_buf(),
+                    key,
+                });
+            }
+        }
+    }
     Ok(fb)
 }
 
@@ -180,6 +211,48 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names, [CORRECTIONS_FILE]);
+    }
+
+    /// Corrections learnt on one profile are forgotten under another (a
+    /// save, a calibration redone), kept under the same, and a file of the
+    /// fixed filter's (no σ) starts the Bayesian one from its priors.
+    #[test]
+    fn strikes_learnt_on_another_rig_are_forgotten_and_sigmas_load_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = profile();
+        let path = dir.path().join(CORRECTIONS_FILE);
+        let mut fb = Feedback::for_profile(&p);
+        fb.corrections.range_m = 0.04;
+        fb.strikes_learned = 5;
+        fb.sigma = Some(super::super::run::BiasSigmas {
+            range_m: 0.02,
+            strike_angle_rad: 0.01,
+            timing_s: 0.002,
+        });
+        save_feedback(&path, &fb).unwrap();
+        let same = load_feedback(&path, &p).unwrap();
+        assert_eq!(same, fb);
+        assert_eq!(same.forgotten_strikes, 0);
+        // The drag calibrated again: another rig.
+        let mut q = p.clone();
+        q.ball.drag_coefficient = 0.47;
+        let other = load_feedback(&path, &q).unwrap();
+        assert_eq!(other.forgotten_strikes, 5);
+        assert_eq!(other.corrections, Default::default());
+        assert_eq!(other.strikes_learned, 0);
+        assert_eq!(other.sigma, Feedback::for_profile(&q).sigma);
+        // A file with neither σ nor digest (written before either).
+        let old = r#"{"corrections": {"range_m": 0.02, "strike_angle_rad": 0, "timing_s": 0.001}, "gain": 0.3, "strikes_learned": 3}"#;
+        std::fs::write(&path, old).unwrap();
+        let fb = load_feedback(&path, &p).unwrap();
+        assert_eq!(fb.corrections.range_m, 0.02);
+        assert_eq!(fb.sigma, Feedback::for_profile(&p).sigma);
+        assert_eq!(fb.rig_digest, Feedback::for_profile(&p).rig_digest);
+        // A negative σ is refused, naming it.
+        let bad = r#"{"corrections": {"range_m": 0, "strike_angle_rad": 0, "timing_s": 0}, "gain": 0.3, "strikes_learned": 1, "sigma": {"range_m": -0.01, "strike_angle_rad": 0.01, "timing_s": 0.001}}"#;
+        std::fs::write(&path, bad).unwrap();
+        let e = load_feedback(&path, &p).unwrap_err().to_string();
+        assert!(e.contains("sigma.range_m"), "{e}");
     }
 
     #[test]

@@ -16,6 +16,7 @@
 
 use crate::model::ball::{flight_single_pass, BallModel};
 use crate::model::impact::ImpactModel;
+use crate::model::struck_flight::{self, Lift};
 use crate::profile::{LineOfSight, Profile};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -206,6 +207,8 @@ pub struct TiltChoice {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Planner {
     pub ball: BallModel,
+    /// The struck ball's Magnus lift (the spin from the impact's tangential impulse).
+    pub lift: Lift,
     pub impact: ImpactModel,
     pub paddle_radius_m: f64,
     pub face_radius_m: f64,
@@ -284,6 +287,7 @@ impl Planner {
         let fall_speed_spread_mps = (fall((v0 - dv).max(0.1)), fall(v0 + dv));
         Ok(Self {
             ball,
+            lift: Lift::from_profile(p),
             impact: ImpactModel::from_profile(p),
             paddle_radius_m: r,
             face_radius_m: p.paddle.face_radius_m,
@@ -415,9 +419,27 @@ impl Planner {
         }
         let speed = v_out.norm();
         let elev = v_out.z.atan2(h_len).to_degrees();
-        let height = (self.zone_height_m + h + self.floor_below_launch_m).max(0.0);
-        let f = flight_single_pass(&self.ball, speed, elev, height, PLAN_STEP_S).ok()?;
-        let land = ball.xy() + hv / h_len * f.range_m - launch.xy();
+        let floor_z_m = -(self.zone_height_m + self.floor_below_launch_m);
+        let land = if self.lift.lift_coefficient > 0.0 {
+            // The spin the face's tangential impulse gives the ball, and
+            // its Magnus lift on the way to the floor.
+            let spin = struck_flight::spin_from_impulse(&n, &(v_out - v_in), self.ball_radius_m);
+            let l = struck_flight::fly(
+                &self.ball,
+                &self.lift,
+                ball,
+                v_out,
+                spin,
+                floor_z_m,
+                PLAN_STEP_S,
+            )
+            .ok()?;
+            l.position_m.xy() - launch.xy()
+        } else {
+            let height = (h - floor_z_m).max(0.0);
+            let f = flight_single_pass(&self.ball, speed, elev, height, PLAN_STEP_S).ok()?;
+            ball.xy() + hv / h_len * f.range_m - launch.xy()
+        };
         Some(Outcome {
             range_m: land.norm(),
             lateral_m: land.dot(&r_hat.xy()),
@@ -795,6 +817,53 @@ mod tests {
         let one = planner();
         let c = one.choose_tilt(2.0).unwrap();
         assert!(c.headroom >= MIN_HEADROOM, "{c:?}");
+    }
+
+    /// The struck ball's spin (the impact's tangential impulse) and its
+    /// Magnus lift are in the plan: at the profile's face angle the face
+    /// gives the ball topspin, whose lift shortens the flight, so the
+    /// swing is faster than a plan without lift; and without lift the
+    /// plan is the 2-D drag flight's.
+    #[test]
+    fn the_plan_flies_the_struck_ball_with_its_spin_and_lift() {
+        // The ball's offsets known: met square at the strike angle.
+        let pl = Planner {
+            unseen_sigma_m: 0.0,
+            ..planner()
+        };
+        assert!(pl.lift.lift_coefficient > 0.0);
+        let at = BallAtZone::vertical(pl.nominal_fall_speed_mps);
+        let tilt = pl.choose_tilt(2.0).unwrap().tilt_rad;
+        let with = pl.solve_speed(&at, tilt, 2.0, 0.0).unwrap();
+        let none = Planner {
+            lift: Lift::none(),
+            ..pl
+        };
+        let without = none.solve_speed(&at, tilt, 2.0, 0.0).unwrap();
+        assert!((with.predicted_range_m - 2.0).abs() < 1e-3, "{with:?}");
+        assert!(
+            with.pan_speed_rad_s > without.pan_speed_rad_s * 1.02,
+            "{with:?} {without:?}"
+        );
+        // The same swing without lift flies further: by the lift's share.
+        let o = none.outcome(&at, tilt, with.pan_speed_rad_s, 0.0).unwrap();
+        assert!(o.range_m > 2.03 && o.range_m < 2.5, "{o:?}");
+        // Re-flown by hand from the face: the impact's spin, then the flight.
+        let (launch, _, _) = pl.frame();
+        let (s2, c2) = tilt.sin_cos();
+        let n = Vector3::new(0.0, c2, s2);
+        let h = pl.ball_radius_m / s2;
+        let ball = launch + Vector3::z() * h;
+        let contact = ball - n * pl.ball_radius_m;
+        let v_paddle = Vector3::z().cross(&contact) * with.pan_speed_rad_s;
+        let v_in = -Vector3::z() * at.fall_speed_mps;
+        let v_out = pl.impact.outgoing_velocity(v_in, v_paddle, n).unwrap();
+        let spin = struck_flight::spin_from_impulse(&n, &(v_out - v_in), pl.ball_radius_m);
+        assert!(spin.cross(&v_out).z < 0.0, "topspin: {spin}");
+        let floor = -(pl.zone_height_m + pl.floor_below_launch_m);
+        let l = struck_flight::fly(&pl.ball, &pl.lift, ball, v_out, spin, floor, 1e-4).unwrap();
+        let d = (l.position_m.xy() - launch.xy()).norm();
+        assert!((d - with.predicted_range_m).abs() < 2e-3, "{d} {with:?}");
     }
 
     #[test]

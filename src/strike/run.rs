@@ -36,15 +36,114 @@ pub enum StrikeError {
     BadInput(String),
 }
 
-/// Learned corrections and how they move.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+/// Learned corrections and how they move. Two are equal when what their
+/// file keeps is (the filter's model is the profile's, not the file's).
+#[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]
 pub struct Feedback {
     pub corrections: Corrections,
+    /// With the fixed filter: the share of each error taken in.
     pub gain: f64,
     pub strikes_learned: u32,
     /// The profile's strike angle (where an uncorrected square strike meets the ball).
     #[serde(default)]
     pub strike_angle_rad: f64,
+    /// One σ of each learned bias, as the Bayesian filter has it now
+    /// (none: the fixed filter, which keeps no uncertainty; a file
+    /// without them starts from the profile's priors).
+    #[serde(default)]
+    pub sigma: Option<BiasSigmas>,
+    /// Which rig the corrections were learnt on: a digest of its profile
+    /// ([`rig_digest`]). A file learnt on another (a profile saved since, a
+    /// calibration redone) is forgotten when it is read.
+    #[serde(default)]
+    pub rig_digest: Option<u64>,
+    /// What the filter assumes of each bias (the profile's, never saved).
+    #[serde(skip)]
+    pub filter: FilterModel,
+    /// When read from a file learnt on another rig: how many strikes
+    /// were forgotten (never saved).
+    #[serde(skip)]
+    pub forgotten_strikes: u32,
+}
+
+impl PartialEq for Feedback {
+    fn eq(&self, o: &Self) -> bool {
+        self.corrections == o.corrections
+            && self.gain == o.gain
+            && self.strikes_learned == o.strikes_learned
+            && self.strike_angle_rad == o.strike_angle_rad
+            && self.sigma == o.sigma
+            && self.rig_digest == o.rig_digest
+    }
+}
+
+/// One σ of each learned bias.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct BiasSigmas {
+    pub range_m: f64,
+    pub strike_angle_rad: f64,
+    pub timing_s: f64,
+}
+
+/// What the feedback assumes of the biases it learns (the profile's
+/// `strike.feedback_*`), and the tape's error on a typed landing.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FilterModel {
+    pub kind: crate::profile::FeedbackFilterKind,
+    pub range_m: crate::profile::BiasPrior,
+    pub angle_rad: crate::profile::BiasPrior,
+    pub timing_s: crate::profile::BiasPrior,
+    pub tape_sigma_m: f64,
+}
+
+impl FilterModel {
+    pub fn from_profile(p: &crate::profile::Profile) -> Self {
+        let s = &p.strike;
+        Self {
+            kind: s.feedback_filter,
+            range_m: s.feedback_range_m,
+            angle_rad: s.feedback_angle_rad,
+            timing_s: s.feedback_timing_s,
+            tape_sigma_m: s.landing_tape_sigma_m,
+        }
+    }
+
+    /// Each bias's σ before any strike (none with the fixed filter).
+    pub fn priors(&self) -> Option<BiasSigmas> {
+        (self.kind == crate::profile::FeedbackFilterKind::Bayes).then_some(BiasSigmas {
+            range_m: self.range_m.prior,
+            strike_angle_rad: self.angle_rad.prior,
+            timing_s: self.timing_s.prior,
+        })
+    }
+}
+
+/// A digest of the rig's profile, every value in it: corrections learnt
+/// under one digest are forgotten under another.
+pub fn rig_digest(p: &crate::profile::Profile) -> u64 {
+    use sha2::{Digest, Sha256};
+    let text = serde_json::to_string(p).unwrap_or_default();
+    let d = Sha256::digest(text.as_bytes());
+    u64::from_le_bytes(d[..8].try_into().unwrap_or([0; 8]))
+}
+
+/// One scalar Kalman step: the bias's estimate `c` with σ `sigma` drifts
+/// by `drift` (one σ), then takes in `innovation` (the observed error
+/// less the estimate) of one strike whose own scatter is `noise` (σ).
+/// Returns the gain used.
+fn kalman_step(
+    c: &mut f64,
+    sigma: &mut f64,
+    innovation: f64,
+    noise: f64,
+    drift: f64,
+    max: f64,
+) -> f64 {
+    let p = *sigma * *sigma + drift * drift;
+    let k = p / (p + noise * noise);
+    *c = (*c + k * innovation).clamp(-max, max);
+    *sigma = ((1.0 - k) * p).sqrt();
+    k
 }
 
 /// The learned strike-angle correction stays within this, rad.
@@ -99,33 +198,82 @@ pub const CORRECTION_BOUNDS: [CorrectionBound; 4] = [
 ];
 
 impl Feedback {
+    /// The fixed filter with gain `gain` (the Bayesian one needs a profile's priors).
     pub fn new(gain: f64) -> Self {
         Self {
             corrections: Corrections::default(),
             gain,
             strikes_learned: 0,
             strike_angle_rad: 0.0,
+            sigma: None,
+            rig_digest: None,
+            filter: FilterModel {
+                kind: crate::profile::FeedbackFilterKind::Fixed,
+                ..FilterModel::default()
+            },
+            forgotten_strikes: 0,
         }
     }
 
-    /// For a profile whose strike angle is not zero.
+    /// Nothing learnt yet, on the rig of profile `p`.
     pub fn for_profile(p: &crate::profile::Profile) -> Self {
+        let filter = FilterModel::from_profile(p);
         Self {
             strike_angle_rad: p.strike.pan_strike_angle_rad,
+            sigma: filter.priors(),
+            rig_digest: Some(rig_digest(p)),
+            filter,
             ..Self::new(p.strike.feedback_gain)
         }
     }
 
+    /// Forget every strike: the corrections back to none, each σ to its prior.
     pub fn reset(&mut self) {
         self.corrections = Corrections::default();
         self.strikes_learned = 0;
+        self.sigma = self.filter.priors();
     }
 
-    /// Take a finished strike's errors into the corrections: the mean
-    /// range error off the aim, the lateral error turned into a strike-angle
+    /// The learned lateral bias at `target_m` and its σ (none with the
+    /// fixed filter), m: the strike-angle correction's lateral at the target.
+    pub fn lateral_bias_m(&self, target_m: f64) -> (f64, Option<f64>) {
+        (
+            self.corrections.strike_angle_rad * target_m,
+            self.sigma.map(|s| s.strike_angle_rad * target_m),
+        )
+    }
+
+    /// Take `innovation` into one bias: a Kalman step with the Bayesian
+    /// filter, a fixed share with the fixed one.
+    fn take(&mut self, which: Bias, innovation: f64, extra_noise: f64) {
+        let (c, max) = match which {
+            Bias::Range => (&mut self.corrections.range_m, MAX_RANGE_CORRECTION_M),
+            Bias::Angle => (
+                &mut self.corrections.strike_angle_rad,
+                MAX_ANGLE_CORRECTION_RAD,
+            ),
+            Bias::Timing => (&mut self.corrections.timing_s, MAX_TIMING_CORRECTION_S),
+        };
+        match self.sigma.as_mut() {
+            Some(sig) => {
+                let (sigma, b) = match which {
+                    Bias::Range => (&mut sig.range_m, self.filter.range_m),
+                    Bias::Angle => (&mut sig.strike_angle_rad, self.filter.angle_rad),
+                    Bias::Timing => (&mut sig.timing_s, self.filter.timing_s),
+                };
+                let noise = b.strike.hypot(extra_noise);
+                kalman_step(c, sigma, innovation, noise, b.drift, max);
+            }
+            None => *c = (*c + self.gain * innovation).clamp(-max, max),
+        }
+    }
+
+    /// Take a finished strike's errors into the corrections: the range
+    /// error off the aim, the lateral error turned into a strike-angle
     /// change (a face turned by δ sends the ball δ·D across at D), the
     /// ball's timing error (seen on its incoming track, struck or missed)
-    /// onto the predicted contact.
+    /// onto the predicted contact. Each error is what a real rig reports:
+    /// the typed landing and the camera's track.
     pub fn learn(&mut self, r: &StrikeRecord) {
         // The line-of-sight mean learns from every fitted track, struck or not.
         if let Some(b) = r.beyond_speed_fit_mps.filter(|b| b.is_finite()) {
@@ -138,9 +286,7 @@ impl Feedback {
         // The ball's own timing, seen on its incoming track, struck or not.
         if let Some(dt) = r.timing_error_s() {
             if dt.is_finite() && dt.abs() < 0.05 {
-                let c = &mut self.corrections;
-                c.timing_s = (c.timing_s + self.gain * dt)
-                    .clamp(-MAX_TIMING_CORRECTION_S, MAX_TIMING_CORRECTION_S);
+                self.take(Bias::Timing, dt, 0.0);
             }
         }
         let Some(e) = r.error_m else {
@@ -149,9 +295,8 @@ impl Feedback {
         if !r.hit || !e.is_finite() || e.abs() > r.target_m {
             return;
         }
-        let g = self.gain;
-        let c = &mut self.corrections;
-        c.range_m = (c.range_m + g * e).clamp(-MAX_RANGE_CORRECTION_M, MAX_RANGE_CORRECTION_M);
+        let tape_m = self.filter.tape_sigma_m;
+        self.take(Bias::Range, e, tape_m);
         // The strike-angle correction acts only on balls met square at the
         // strike angle (others are met where the face reaches them), so it
         // learns only from those.
@@ -161,12 +306,18 @@ impl Feedback {
         });
         if let (Some(lat), true) = (r.lateral_error_m, square) {
             if lat.is_finite() && r.target_m > 0.0 {
-                c.strike_angle_rad = (c.strike_angle_rad + g * lat / r.target_m)
-                    .clamp(-MAX_ANGLE_CORRECTION_RAD, MAX_ANGLE_CORRECTION_RAD);
+                self.take(Bias::Angle, lat / r.target_m, tape_m / r.target_m);
             }
         }
         self.strikes_learned += 1;
     }
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Bias {
+    Range,
+    Angle,
+    Timing,
 }
 
 /// One telemetry message to the sequence; a launch also to the camera,

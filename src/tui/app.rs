@@ -52,6 +52,9 @@ pub struct App {
     /// The profile file and its text as the console last read or wrote it.
     watched: Option<(PathBuf, String)>,
     last_watch: Option<std::time::Instant>,
+    /// The digest of the profile file's values when last seen (the strike
+    /// corrections are forgotten when it changes).
+    rig_file_digest: Option<u64>,
 }
 
 impl App {
@@ -79,6 +82,7 @@ impl App {
             step_cancel: None,
             watched: None,
             last_watch: None,
+            rig_file_digest: None,
         };
         let s = &mut app.state;
         s.gains.redesign(&s.profile, &app.designer);

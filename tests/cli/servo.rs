@@ -515,7 +515,12 @@ fn strike_reports_one_strike_and_learns_from_it() {
     assert_eq!(saved["strikes_learned"], 1);
     let e = v["error_m"].as_f64().unwrap();
     let learned = saved["corrections"]["range_m"].as_f64().unwrap();
-    assert!((learned - 0.3 * e).abs() < 1e-9, "{learned} vs {e}");
+    let k = crate::support::first_range_gain(&crate::support::embedded_profile());
+    assert!((learned - k * e).abs() < 1e-9, "{learned} vs {e}");
+    assert!(
+        saved["sigma"]["range_m"].as_f64().unwrap() < 0.06,
+        "{saved}"
+    );
     let (_, again, _) = strike(&[]);
     assert_eq!(again["corrections"], saved["corrections"], "{again}");
     let (_, reset, _) = strike(&["--reset-corrections"]);

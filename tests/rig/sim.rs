@@ -539,7 +539,8 @@ mod strike {
     #[test]
     fn the_timing_correction_learns_the_balls_own_time_struck_or_missed_and_settles() {
         use ballstriker::strike::run::Feedback;
-        let p = prof(&[]);
+        // The fixed filter: a fixed share of each error.
+        let p = prof(&["strike.feedback_filter=\"fixed\""]);
         let empty = empty_record(&p);
         let mut fb = Feedback::for_profile(&p);
         let g = p.strike.feedback_gain;
@@ -577,6 +578,58 @@ mod strike {
             ..empty.clone()
         });
         assert_eq!(fb.corrections.timing_s, before);
+    }
+
+    /// The Bayesian filter on a ball 6 ms late with 4 ms of scatter: its
+    /// first step takes most of the error (the prior is wide against one
+    /// strike), its σ shrinks with each strike to its drift's floor, and
+    /// it settles on the ball's error within its σ.
+    #[test]
+    fn the_bayesian_timing_estimate_settles_with_its_sigma() {
+        use ballstriker::strike::run::Feedback;
+        use rand::SeedableRng;
+        use rand_distr::Distribution;
+        let p = prof(&[]);
+        let empty = empty_record(&p);
+        let b = p.strike.feedback_timing_s;
+        let late_s = 0.006;
+        let noise = rand_distr::Normal::new(0.0, b.strike).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut settled = Vec::new();
+        for seed in 0..20u64 {
+            let mut fb = Feedback::for_profile(&p);
+            let mut last_sigma = fb.sigma.unwrap().timing_s;
+            assert_eq!(last_sigma, b.prior);
+            for k in 0..12 {
+                let observed = 10.0 + late_s + noise.sample(&mut rng);
+                let predicted_s = 10.0 + fb.corrections.timing_s;
+                let before = fb.corrections.timing_s;
+                fb.learn(&ballstriker::strike::sequence::StrikeRecord {
+                    predicted_strike_time_s: Some(predicted_s),
+                    observed_ball_time_s: Some(observed),
+                    corrections: fb.corrections,
+                    ..empty.clone()
+                });
+                let sigma = fb.sigma.unwrap().timing_s;
+                let prior = last_sigma.powi(2) + b.drift.powi(2);
+                let gain = prior / (prior + b.strike.powi(2));
+                let moved = fb.corrections.timing_s - before;
+                assert!(
+                    (moved - gain * (observed - predicted_s)).abs() < 1e-12,
+                    "seed {seed} strike {k}"
+                );
+                assert!(sigma < last_sigma, "seed {seed} strike {k}: σ {sigma}");
+                if k == 0 {
+                    assert!(gain > 0.9, "the first strike's gain {gain}");
+                }
+                last_sigma = sigma;
+            }
+            assert!(last_sigma > b.drift && last_sigma < b.strike / 2.0);
+            settled.push((fb.corrections.timing_s - late_s) / last_sigma);
+        }
+        // The σ it reports is the spread it has: the z-scores' RMS near 1.
+        let rms = (settled.iter().map(|z| z * z).sum::<f64>() / settled.len() as f64).sqrt();
+        assert!((0.6..1.5).contains(&rms), "z RMS {rms}: {settled:?}");
     }
 
     /// Step the strike to its end, the landing measured by an exact tape
@@ -1218,12 +1271,28 @@ mod strike {
         }
         let mut fb = Feedback::for_profile(&p);
         fb.learn(&r);
-        let want = p.strike.feedback_gain * 0.3 / 2.0;
+        // The Bayesian filter's first step on the strike angle: the prior
+        // against one strike's scatter and the tape's, as angles at 2 m.
+        let b = p.strike.feedback_angle_rad;
+        let prior = b.prior.powi(2) + b.drift.powi(2);
+        let tape = p.strike.landing_tape_sigma_m / 2.0;
+        let k = prior / (prior + b.strike.powi(2) + tape.powi(2));
+        let want = k * 0.3 / 2.0;
         assert!(
             (fb.corrections.strike_angle_rad - want).abs() < 1e-12,
             "{:?}",
             fb.corrections
         );
+        let (lat, sigma) = fb.lateral_bias_m(2.0);
+        assert!((lat - k * 0.3).abs() < 1e-12);
+        assert!(sigma.unwrap() < 2.0 * b.prior);
+        // The fixed filter takes its gain's share.
+        let fixed = prof(&["strike.feedback_filter=\"fixed\""]);
+        let mut fb = Feedback::for_profile(&fixed);
+        fb.learn(&r);
+        let want = fixed.strike.feedback_gain * 0.3 / 2.0;
+        assert!((fb.corrections.strike_angle_rad - want).abs() < 1e-12);
+        assert_eq!(fb.sigma, None);
     }
 
     #[test]

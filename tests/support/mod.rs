@@ -108,3 +108,19 @@ pub fn wall_clock_lock() -> std::sync::MutexGuard<'static, ()> {
     static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
     ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
+
+/// The Bayesian feedback's first step on the range bias under profile `p`:
+/// the prior's variance (and a strike's drift) against one strike's
+/// scatter and the tape's (what a first landing error is multiplied by).
+pub fn first_range_gain(p: &ballstriker::profile::Profile) -> f64 {
+    let b = p.strike.feedback_range_m;
+    let prior = b.prior.powi(2) + b.drift.powi(2);
+    prior / (prior + b.strike.powi(2) + p.strike.landing_tape_sigma_m.powi(2))
+}
+
+/// The embedded profile, as the CLI reads it with no `--profile`.
+pub fn embedded_profile() -> ballstriker::profile::Profile {
+    ballstriker::profile::parse(ballstriker::profile::EMBEDDED_DEFAULT, "<embedded>")
+        .unwrap()
+        .profile
+}

@@ -635,14 +635,27 @@ fn gains_save_writes_the_profile_after_confirmation() {
     h.keys("s");
     assert_eq!(h.app.state.confirm, Some(Confirm::SaveGains));
     assert!(h.render(120, 40).contains("Write the live gains"));
+    // Strikes learnt on the rig as it was.
+    let fb = &mut h.app.state.strike.strikes.feedback;
+    fb.corrections.range_m = 0.05;
+    fb.strikes_learned = 3;
     h.keys("n");
     assert_eq!(
         std::fs::read_to_string(&path).unwrap(),
         profile::EMBEDDED_DEFAULT
     );
+    assert_eq!(h.app.state.strike.strikes.feedback.strikes_learned, 3);
     h.keys("s");
     h.keys("y");
     assert!(h.message().contains("saved"), "{}", h.message());
+    // The saved profile is another rig: those strikes are forgotten.
+    let fb = &h.app.state.strike.strikes.feedback;
+    assert_eq!((fb.strikes_learned, fb.corrections.range_m), (0, 0.0));
+    assert!(
+        h.message().contains("3 learned strikes forgotten"),
+        "{}",
+        h.message()
+    );
     let text = std::fs::read_to_string(&path).unwrap();
     assert!(text.contains("kp_nm_per_rad = 12.0"), "{text}");
     // The changed value says where it came from now; the others keep theirs.

@@ -110,7 +110,7 @@ fn the_console_asks_for_a_landing_the_rig_cannot_see() {
     assert!(h[0].hit);
     assert_eq!(app.state.strike.strikes.feedback.strikes_learned, 1);
     let learned_m = app.state.strike.strikes.feedback.corrections.range_m;
-    assert!((learned_m - p.strike.feedback_gain * 0.08).abs() < 1e-9);
+    assert!((learned_m - crate::support::first_range_gain(&p) * 0.08).abs() < 1e-9);
     let screen = render_state(&app, &theme, 160, 40);
     assert!(screen.contains("2.080"), "{screen}");
     // The next one skipped: in the history, nothing learned.

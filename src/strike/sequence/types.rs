@@ -379,6 +379,15 @@ impl StrikeRecord {
         Some(self.observed_ball_time_s? - self.predicted_strike_time_s?)
     }
 
+    /// How far from the target point the ball landed, m, from the landing
+    /// as typed: the range along the target line and the lateral offset
+    /// (none without a lateral; the range alone is `error_m`).
+    pub fn error_2d_m(&self) -> Option<f64> {
+        let (d, lat) = (self.landing_m?, self.lateral_error_m?);
+        let range_m = (d * d - lat * lat).max(0.0).sqrt();
+        Some((range_m - self.target_m).hypot(lat))
+    }
+
     /// The swing went by and the ball was not seen to pass the face (a
     /// ball the camera saw fall past it never enters `Struck`), nothing
     /// aborted, and no landing was typed: only a landing measured by hand

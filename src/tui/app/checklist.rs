@@ -447,6 +447,7 @@ impl App {
         s.profile_changed = None;
         self.watched = watched_path(s.profile_path.as_deref())
             .and_then(|p| std::fs::read_to_string(&p).ok().map(|t| (p, t)));
+        self.note_rig_file();
     }
 
     /// A reload: the panes' fields taken from the profile (the friction
@@ -471,6 +472,35 @@ impl App {
     pub fn rebaseline_profile(&mut self) {
         self.watched = watched_path(self.state.profile_path.as_deref())
             .and_then(|p| std::fs::read_to_string(&p).ok().map(|t| (p, t)));
+        self.note_rig_file();
+    }
+
+    /// The profile file as it is now: when its values differ from the
+    /// last seen (a save, a calibration redone, a reload), the strikes
+    /// learnt before are forgotten.
+    fn note_rig_file(&mut self) {
+        let Some((path, _)) = &self.watched else {
+            return;
+        };
+        let Ok(loaded) = load_from(Some(path)) else {
+            return;
+        };
+        let digest = crate::strike::run::rig_digest(&loaded.profile);
+        if let Some(old) = self.rig_file_digest.replace(digest) {
+            if old != digest {
+                let (said, effects) = self.state.strike.strikes.rig_changed(&loaded.profile);
+                if let Some(text) = said {
+                    // Beside what the save or reload said.
+                    let s = &mut self.state;
+                    let (level, text) = match s.message.take() {
+                        Some(m) => (m.level, format!("{}; {text}", m.text)),
+                        None => (Level::Info, text),
+                    };
+                    s.say(level, text);
+                }
+                self.run(effects);
+            }
+        }
     }
 
     /// Look at the profile file (at most every `PROFILE_WATCH_S`): changed

@@ -81,6 +81,14 @@ impl Strikes {
             Ok(fb) => {
                 self.feedback = fb;
                 let msg = match fb.strikes_learned {
+                    0 if fb.forgotten_strikes > 0 => said(
+                        Level::Warn,
+                        format!(
+                            "{}: {} strikes learnt on another rig (the profile has changed since) forgotten; the corrections start again",
+                            path.display(),
+                            fb.forgotten_strikes
+                        ),
+                    ),
                     0 => said(
                         Level::Info,
                         format!("learned strike corrections are kept in {}", path.display()),
@@ -111,6 +119,25 @@ impl Strikes {
             save_error: None,
         });
         msg
+    }
+
+    /// The rig's profile was saved (or reloaded) and changed: the strikes
+    /// learnt on it say nothing of the new one, so they are forgotten and
+    /// the corrections start from the new profile's priors.
+    /// Returns what to add to the message line (none when nothing was
+    /// learnt), and what a failed save says.
+    pub fn rig_changed(&mut self, p: &Profile) -> (Option<String>, Vec<Effect>) {
+        let before = self.feedback;
+        let learned = before.strikes_learned;
+        self.feedback = Feedback::for_profile(p);
+        let said = (learned > 0 || before.corrections != self.feedback.corrections).then(|| {
+            format!("the profile changed: {learned} learned strikes forgotten, the strike corrections start again")
+        });
+        let mut out = Vec::new();
+        if self.feedback != before {
+            out.extend(self.save_corrections());
+        }
+        (said, out)
     }
 
     /// The corrections changed: into their file, if they are kept in one

@@ -221,9 +221,14 @@ fn an_unseen_landing_is_asked_for_and_scores_the_strike_as_the_cli_does() {
     want.learn(r);
     assert_eq!(st.strikes.feedback, want);
     assert_eq!(st.strikes.feedback.strikes_learned, 1);
-    assert!(
-        (st.strikes.feedback.corrections.range_m - p.strike.feedback_gain * 0.12).abs() < 1e-12
-    );
+    // The Bayesian filter's first step: the prior's variance (and a
+    // strike's drift) against one strike's scatter and the tape's.
+    let b = p.strike.feedback_range_m;
+    let prior = b.prior.powi(2) + b.drift.powi(2);
+    let k = prior / (prior + b.strike.powi(2) + p.strike.landing_tape_sigma_m.powi(2));
+    assert!((st.strikes.feedback.corrections.range_m - k * 0.12).abs() < 1e-12);
+    let sigma = st.strikes.feedback.sigma.unwrap().range_m;
+    assert!((sigma - ((1.0 - k) * prior).sqrt()).abs() < 1e-12 && sigma < b.prior);
     // Nothing waits now.
     assert!(matches!(
         st.commit_landing(TypedLanding::range(2.0))

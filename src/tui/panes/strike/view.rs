@@ -414,10 +414,12 @@ fn strike_lines<'a>(s: &StrikeState, theme: &Theme) -> Vec<Line<'a>> {
             "outcome",
             if r.hit {
                 format!(
-                    "landed {} m: {}, lateral {}",
+                    "landed {} m: {}, lateral {}, {} from the target point",
                     opt(r.landing_m, 3),
                     cm(r.error_m),
-                    cm(r.lateral_error_m)
+                    cm(r.lateral_error_m),
+                    r.error_2d_m()
+                        .map_or("—".into(), |x| format!("{:.1} cm", x * 100.0))
                 )
             } else {
                 "missed".into()
@@ -425,15 +427,30 @@ fn strike_lines<'a>(s: &StrikeState, theme: &Theme) -> Vec<Line<'a>> {
             state_style,
         ));
     }
-    let c = s.strikes.feedback.corrections;
+    let fb = &s.strikes.feedback;
+    let c = fb.corrections;
+    let sig = fb.sigma;
+    let pm = |v: f64, sigma: Option<f64>, scale: f64, unit: &str| match sigma {
+        Some(x) => format!("{:+.1} ± {:.1} {unit}", v * scale, x * scale),
+        None => format!("{:+.1} {unit}", v * scale),
+    };
+    let (lat, lat_sigma) = fb.lateral_bias_m(s.target_distance_m);
     lines.push(kv(
         "learned",
         format!(
-            "range {}, timing {:+.1} ms, line of sight {:+.3} m/s ({} strikes; z resets)",
-            cm(Some(c.range_m)),
-            c.timing_s * 1e3,
+            "range {}, lateral {}",
+            pm(c.range_m, sig.map(|x| x.range_m), 100.0, "cm"),
+            pm(lat, lat_sigma, 100.0, "cm"),
+        ),
+        theme.muted,
+    ));
+    lines.push(kv(
+        "",
+        format!(
+            "timing {}, line of sight {:+.3} m/s ({} strikes; z resets)",
+            pm(c.timing_s, sig.map(|x| x.timing_s), 1e3, "ms"),
             c.beyond_speed_mps,
-            s.strikes.feedback.strikes_learned
+            fb.strikes_learned
         ),
         theme.muted,
     ));
@@ -463,6 +480,10 @@ fn render_strike_history(f: &mut Frame, area: Rect, s: &StrikeState, theme: &The
                 Cell::from(opt(r.landing_m, 3)),
                 Cell::from(cm(r.error_m)),
                 Cell::from(cm(r.lateral_error_m)),
+                Cell::from(
+                    r.error_2d_m()
+                        .map_or("—".into(), |x| format!("{:.1} cm", x * 100.0)),
+                ),
                 Cell::from(num(r.tilt_rad, 3)),
                 Cell::from(opt(r.pan_speed_rad_s, 3)),
                 Cell::from(cm(Some(r.corrections.range_m))),
@@ -476,6 +497,7 @@ fn render_strike_history(f: &mut Frame, area: Rect, s: &StrikeState, theme: &The
         Constraint::Length(7),
         Constraint::Length(9),
         Constraint::Length(9),
+        Constraint::Length(8),
         Constraint::Length(6),
         Constraint::Length(7),
         Constraint::Length(9),
@@ -483,7 +505,8 @@ fn render_strike_history(f: &mut Frame, area: Rect, s: &StrikeState, theme: &The
     let table = Table::new(rows, widths)
         .header(
             Row::new([
-                "#", "target", "outcome", "land m", "error", "lateral", "tilt", "pan", "learned",
+                "#", "target", "outcome", "land m", "error", "lateral", "2-D", "tilt", "pan",
+                "learned",
             ])
             .style(theme.title),
         )
