@@ -31,7 +31,7 @@ pub const SWEEPS_KEY: &str = "sweeps";
 
 /// The columns of a strike's row: a `strike` or `sim strike` run's
 /// `data.csv` and a console session's [`STRIKES_FILE`].
-pub const STRIKE_COLUMNS: [&str; 14] = [
+pub const STRIKE_COLUMNS: [&str; 15] = [
     "strike",
     "hit",
     "landing_m",
@@ -46,11 +46,12 @@ pub const STRIKE_COLUMNS: [&str; 14] = [
     "correction_range_m",
     "target_m",
     "done_t_s",
+    "met_square",
 ];
 
 /// Strike number `i` (from 0) as a row of [`STRIKE_COLUMNS`]; what was not
 /// measured is NaN.
-pub fn strike_row(i: usize, r: &StrikeRecord) -> [f64; 14] {
+pub fn strike_row(i: usize, r: &StrikeRecord) -> [f64; 15] {
     let o = |v: Option<f64>| v.unwrap_or(f64::NAN);
     [
         i as f64,
@@ -67,6 +68,7 @@ pub fn strike_row(i: usize, r: &StrikeRecord) -> [f64; 14] {
         r.corrections.range_m,
         r.target_m,
         o(r.states.last().map(|(_, t)| *t)),
+        o(r.plan.map(|p| if p.met_square { 1.0 } else { 0.0 })),
     ]
 }
 

@@ -161,6 +161,9 @@ pub struct Outcome {
     pub contact_height_m: f64,
     /// How far from the face's centre the ball touches it, m.
     pub face_offset_m: f64,
+    /// The face met the ball square at the strike angle (its flight on the
+    /// target line), not turned towards a ball beyond the face's room.
+    pub met_square: bool,
 }
 
 /// A swing.
@@ -182,6 +185,10 @@ pub struct SwingPlan {
     /// The model's ball speed and elevation just after the impact.
     pub launch_speed_mps: f64,
     pub launch_elevation_deg: f64,
+    /// Met square at the strike angle (the face squared to the target),
+    /// not turned towards the ball.
+    #[serde(default)]
+    pub met_square: bool,
 }
 
 /// The choice of face angle for a target, made before the launch.
@@ -384,7 +391,8 @@ impl Planner {
         let u_of = |th: f64| (self.ball_radius_m * c2 - along(th)) / s2;
         let u_max = self.square_reach_m(&ball_xy, th1, s2);
         let u0 = u_of(th1);
-        if u0.abs() > u_max {
+        let met_square = u0.abs() <= u_max;
+        if !met_square {
             // Too far along the swing to be met square: turn the strike
             // angle towards the ball until it is met within the face.
             let rho = ball_xy.xy().norm();
@@ -449,6 +457,7 @@ impl Planner {
             contact_radius_m: contact.xy().norm(),
             contact_height_m: h,
             face_offset_m,
+            met_square,
         })
     }
 
@@ -471,6 +480,7 @@ impl Planner {
             predicted_lateral_m: o.lateral_m,
             launch_speed_mps: o.speed_mps,
             launch_elevation_deg: o.elevation_deg,
+            met_square: o.met_square,
         })
     }
 

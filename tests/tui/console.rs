@@ -1956,7 +1956,19 @@ fn strike_from_the_console_runs_the_sequence_and_keeps_its_history() {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     let jobs = jobs.lock().unwrap();
-    assert_eq!(jobs.last().map(|j| j.kind.as_str()), Some("strikes"));
+    let job = jobs.last().unwrap();
+    assert_eq!(job.kind, "strikes");
+    // With each strike's face-squaring choice, for the scatter around the target.
+    let col = |n: &str| job.columns.iter().find(|(c, _)| c == n).map(|(_, v)| v.clone());
+    let square = col("met_square").expect("the face-squaring column");
+    let plans = app.state.strike.strikes.history.iter().map(|r| r.plan);
+    for (v, plan) in square.iter().zip(plans) {
+        match plan {
+            Some(p) => assert_eq!(*v, if p.met_square { 1.0 } else { 0.0 }),
+            None => assert!(v.is_nan()),
+        }
+    }
+    assert!(col("landing_m").is_some());
     // z forgets the correction.
     drop(jobs);
     app.apply(Action::ResetCorrections);

@@ -83,11 +83,18 @@ fn strikes_job(s: &State, path: PathBuf) -> Result<ExportJob, NothingToExport> {
             ("error_m".into(), col(&|r| r.error_m)),
             ("target_m".into(), col(&|r| Some(r.target_m))),
             ("lateral_error_m".into(), col(&|r| r.lateral_error_m)),
+            ("landing_m".into(), col(&|r| r.landing_m)),
             (
                 "correction_range_m".into(),
                 col(&|r| Some(r.corrections.range_m)),
             ),
+            (
+                "met_square".into(),
+                col(&|r| r.plan.map(|p| if p.met_square { 1.0 } else { 0.0 })),
+            ),
         ],
+        // What the session's folder holds too: `export --plot strikes`
+        // from it draws the same figure.
         result: json!({}),
         caption: Default::default(),
         path,
