@@ -1959,7 +1959,12 @@ fn strike_from_the_console_runs_the_sequence_and_keeps_its_history() {
     let job = jobs.last().unwrap();
     assert_eq!(job.kind, "strikes");
     // With each strike's face-squaring choice, for the scatter around the target.
-    let col = |n: &str| job.columns.iter().find(|(c, _)| c == n).map(|(_, v)| v.clone());
+    let col = |n: &str| {
+        job.columns
+            .iter()
+            .find(|(c, _)| c == n)
+            .map(|(_, v)| v.clone())
+    };
     let square = col("met_square").expect("the face-squaring column");
     let plans = app.state.strike.strikes.history.iter().map(|r| r.plan);
     for (v, plan) in square.iter().zip(plans) {

@@ -306,6 +306,26 @@ impl Plant {
                     let dv = v_out - b.s.velocity_mps;
                     let dv_t = dv - normal * dv.dot(&normal);
                     b.s.spin_rad_s += -normal.cross(&dv_t) * (1.5 / radius);
+                    // The ball pushes back on the face: its impulse −m·Δv
+                    // at the contact point, as generalised impulses on the
+                    // pan (the point moves ẑ × c per unit pan speed) and the
+                    // tilt (r̂ × (c − centre) per unit tilt speed), changes
+                    // the joints' speeds by M⁻¹·[τ₁, τ₂] (what the pan
+                    // encoder can feel of a contact).
+                    let impulse = -dv * self.p.ball.mass_kg;
+                    let tau = nalgebra::Vector2::new(
+                        Vector3::z().cross(&contact).dot(&impulse),
+                        radial.cross(&(contact - centre)).dot(&impulse),
+                    );
+                    if let Some(m_inv) = self
+                        .model
+                        .mass_matrix(self.state.position_rad[1])
+                        .try_inverse()
+                    {
+                        let dq = m_inv * tau;
+                        self.state.velocity_rad_s[0] += dq[0];
+                        self.state.velocity_rad_s[1] += dq[1];
+                    }
                     b.s.velocity_mps = v_out;
                     b.struck = true;
                     let on_face = contact - centre;
@@ -344,5 +364,71 @@ impl Plant {
         self.flights.record(t_s + dt, Some(b.s.position_m));
         self.ball = Some(b);
         event
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::flight::FlightLog;
+    use crate::sim::rig::SimOptions;
+
+    /// The ball pushes back on the face: what the paddle loses of its
+    /// angular momentum about the pan axis the ball gains, so the swing
+    /// slows by a little (about a tenth of a rad/s on the report's arm).
+    #[test]
+    fn the_ball_pushes_back_on_the_face() {
+        let loaded = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap();
+        let world = crate::sim::world::World::exact(&loaded.profile);
+        let (tx, _rx) = crossbeam_channel::unbounded();
+        let mut s = super::super::state::LoopState::new(
+            &loaded.profile,
+            &world,
+            &SimOptions::simulated(1),
+            tx,
+            FlightLog::shared(),
+        );
+        let plant = &mut s.plant;
+        let tilt = 1.0_f64;
+        plant.state.position_rad = [0.0, tilt];
+        plant.state.velocity_rad_s = [3.0, 0.0];
+        let zone = plant.p.strike.zone_height_m;
+        let radius = plant.p.ball.diameter_m / 2.0;
+        let centre = Vector3::new(plant.p.paddle.radius_from_pan_axis_m, 0.0, zone);
+        let normal = Vector3::new(0.0, tilt.cos(), tilt.sin());
+        let v_in = Vector3::new(0.0, 0.0, -4.7);
+        plant.ball = Some(BallSim {
+            s: BallState {
+                position_m: centre + normal * (radius + 0.002),
+                velocity_mps: v_in,
+                spin_rad_s: Vector3::zeros(),
+                drag_scale: 1.0,
+            },
+            exit_s: 0.0,
+            struck: false,
+            crossed_zone: true,
+            last_face_distance_m: radius + 0.006,
+        });
+        let before = plant.state.velocity_rad_s;
+        let m = plant.model.mass_matrix(tilt);
+        let ev = plant.step_ball(1.0, 1e-3);
+        assert!(matches!(ev, Some(TruthEvent::Struck { .. })), "{ev:?}");
+        let b = plant.ball.unwrap();
+        let dv = b.s.velocity_mps - v_in;
+        let dq = nalgebra::Vector2::new(
+            plant.state.velocity_rad_s[0] - before[0],
+            plant.state.velocity_rad_s[1] - before[1],
+        );
+        // The pan slowed, by a little.
+        assert!(dq[0] < -0.02 && dq[0] > -0.5, "{dq}");
+        // Angular momentum about the pan axis: the paddle's change and the
+        // ball's (at the contact point, its centre less R·n̂) cancel.
+        let contact = b.s.position_m - normal * radius;
+        let ball_l = contact.cross(&(dv * plant.p.ball.mass_kg)).z;
+        let paddle_l = (m * dq)[0];
+        assert!(
+            (ball_l + paddle_l).abs() < 0.02 * ball_l.abs() + 1e-12,
+            "ball {ball_l}, paddle {paddle_l}"
+        );
     }
 }
