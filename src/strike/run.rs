@@ -140,7 +140,10 @@ fn kalman_step(
     max: f64,
 ) -> f64 {
     let p = *sigma * *sigma + drift * drift;
-    let k = p / (p + noise * noise);
+    let total = p + noise * noise;
+    // A model of no uncertainty at all (a feedback read without its
+    // profile's) learns nothing rather than NaN.
+    let k = if total > 0.0 { p / total } else { 0.0 };
     *c = (*c + k * innovation).clamp(-max, max);
     *sigma = ((1.0 - k) * p).sqrt();
     k
