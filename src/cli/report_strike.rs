@@ -109,10 +109,7 @@ impl Report for StrikeReport {
             ),
         };
         let c = &self.learned_corrections;
-        let pm = |v: f64, s: Option<f64>, scale: f64, unit: &str| match s {
-            Some(s) => format!("{:+.1} ± {:.1} {unit}", v * scale, s * scale),
-            None => format!("{:+.1} {unit}", v * scale),
-        };
+        let pm = ballstriker::strike::run::fmt_bias;
         let sig = self.learned_sigma;
         let mut out = format!(
             "{head}\nlearned: range {}, lateral {} at {target_m:.2} m, timing {}",

@@ -118,6 +118,15 @@ impl FilterModel {
     }
 }
 
+/// A learned bias as shown: `v`·`scale` with its σ when the filter keeps
+/// one ("+1.2 ± 0.8 cm"), else the value alone.
+pub fn fmt_bias(v: f64, sigma: Option<f64>, scale: f64, unit: &str) -> String {
+    match sigma {
+        Some(s) => format!("{:+.1} ± {:.1} {unit}", v * scale, s * scale),
+        None => format!("{:+.1} {unit}", v * scale),
+    }
+}
+
 /// A digest of the rig's profile, every value in it: corrections learnt
 /// under one digest are forgotten under another.
 pub fn rig_digest(p: &crate::profile::Profile) -> u64 {

@@ -430,10 +430,7 @@ fn strike_lines<'a>(s: &StrikeState, theme: &Theme) -> Vec<Line<'a>> {
     let fb = &s.strikes.feedback;
     let c = fb.corrections;
     let sig = fb.sigma;
-    let pm = |v: f64, sigma: Option<f64>, scale: f64, unit: &str| match sigma {
-        Some(x) => format!("{:+.1} ± {:.1} {unit}", v * scale, x * scale),
-        None => format!("{:+.1} {unit}", v * scale),
-    };
+    let pm = crate::strike::run::fmt_bias;
     let (lat, lat_sigma) = fb.lateral_bias_m(s.target_distance_m);
     lines.push(kv(
         "learned",
