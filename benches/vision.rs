@@ -54,6 +54,7 @@ fn benches(c: &mut Criterion) {
                 t_s: t,
                 height_m: m.vertical_state(6.8, t - 0.2).0
                     + 0.001 * ((i * 37 % 11) as f64 - 5.0) / 5.0,
+                row_delay_s: 0.0,
             }
         })
         .collect();

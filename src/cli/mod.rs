@@ -14,6 +14,7 @@ pub mod report;
 pub mod report_strike;
 pub mod report_vision;
 pub mod servo;
+pub mod sim_detector;
 pub mod strike;
 pub mod strike_emulator;
 pub mod tui;
@@ -89,8 +90,14 @@ impl Ctx {
         if let Some(w) = self.world.get() {
             return Ok(w.clone());
         }
+        let w = std::sync::Arc::new(self.world_at(self.seed())?);
+        Ok(self.world.get_or_init(|| w).clone())
+    }
+
+    /// The world `--world` and `--world-set` make, drawn for `seed`.
+    pub fn world_at(&self, seed: u64) -> anyhow::Result<World> {
         let spec: WorldSpec = self.global.world.parse().unwrap_or(WorldSpec::Perturbed);
-        let mut w = World::build(&self.profile, &spec, self.seed())
+        let mut w = World::build(&self.profile, &spec, seed)
             .map_err(|e| anyhow::anyhow!("--world {}: {e}", self.global.world))?;
         for set in &self.global.world_set {
             let (key, value) = set
@@ -104,8 +111,7 @@ impl Ctx {
                 .with_effect(key.trim(), value)
                 .map_err(|e| anyhow::anyhow!("--world-set {set}: {e}"))?;
         }
-        let w = std::sync::Arc::new(w);
-        Ok(self.world.get_or_init(|| w).clone())
+        Ok(w)
     }
 }
 

@@ -70,6 +70,9 @@ pub struct StrikeArgs {
 pub enum SimCmd {
     /// Monte-Carlo strikes on the simulated world.
     Strike(SimStrikeArgs),
+    /// Measure the rendered camera's detector over several worlds: what
+    /// `sim strike --no-render` draws from (`[sim.detector]`).
+    Detector(super::sim_detector::SimDetectorArgs),
 }
 
 #[derive(Args, Debug)]
@@ -465,6 +468,7 @@ fn strike_status(rec: &ballstriker::strike::sequence::StrikeRecord) -> i32 {
 pub fn run(ctx: &Ctx, c: &SimCmd) -> CmdResult {
     match c {
         SimCmd::Strike(a) => sim_strike(ctx, a),
+        SimCmd::Detector(a) => super::sim_detector::sim_detector(ctx, a),
     }
 }
 

@@ -81,11 +81,13 @@ mod tests {
                 index: 7,
                 t_s: 0.25,
                 ball: Some((0.01, 0.5)),
+                row_delay_s: 0.0,
             },
             Observation {
                 index: 8,
                 t_s: 0.2833,
                 ball: None,
+                row_delay_s: 0.0,
             },
         ];
         log.frames(1, &frames).unwrap();

@@ -435,6 +435,11 @@ pub struct Camera {
     pub noise_sigma: f64,
     pub latency_s: f64,
     pub jitter_s: f64,
+    /// Rolling shutter: the time the sensor takes to read its rows out,
+    /// top to bottom, s (0: a global shutter, every row exposed at once).
+    /// Row `y` is exposed [`Camera::row_delay_s`] after the frame's middle row.
+    #[serde(default)]
+    pub readout_s: f64,
     /// How far the camera's true frame rate may be from `frame_rate_hz`
     /// (relative, one σ): its frame clock comes from its crystal.
     #[serde(default = "default_frame_rate_tolerance")]
@@ -455,6 +460,25 @@ pub struct Camera {
     /// as soon as it is read). Files there before it opened are left.
     #[serde(default = "default_folder_keep_frames")]
     pub folder_keep_frames: u32,
+}
+
+impl Camera {
+    /// How much later than the frame's middle row the sensor exposed row
+    /// `y_px` (pixel centres at whole rows, row 0 at the top), s: rows are
+    /// read out evenly over `readout_s`, the first at −readout/2 and the
+    /// last at +readout/2. A detection's time is its frame's plus this at
+    /// its centroid's row.
+    pub fn row_delay_s(&self, y_px: f64) -> f64 {
+        row_delay_s(self.readout_s, self.height_px, y_px)
+    }
+}
+
+/// [`Camera::row_delay_s`] for a sensor of `height_px` rows read out over `readout_s`.
+pub fn row_delay_s(readout_s: f64, height_px: u32, y_px: f64) -> f64 {
+    if readout_s == 0.0 || height_px < 2 {
+        return 0.0;
+    }
+    readout_s * (y_px / f64::from(height_px - 1) - 0.5)
 }
 
 fn default_folder_keep_frames() -> u32 {
@@ -502,6 +526,49 @@ pub struct Sim {
     /// Spin decay rate: dω/dt = −rate·ω.
     #[serde(default)]
     pub spin_decay_per_s: f64,
+    /// `--no-render`'s stand-in for the rendered camera and detector.
+    #[serde(default)]
+    pub detector: SimDetector,
+}
+
+/// What `--no-render` adds to the ball's true image centroid in place of
+/// rendering and detecting it: the rendered detector's error as `ballstriker
+/// sim detector` measured it over rendered worlds (`[sim.detector]`).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimDetector {
+    /// The centroid error's mean over the worlds measured (detector −
+    /// truth), px, across (u) and down (v) the image.
+    pub bias_u_px: f64,
+    pub bias_v_px: f64,
+    /// How far one world's own mean error lies from that (one σ), px: a
+    /// world's is drawn once, as its camera's shading and lens make it.
+    pub bias_spread_u_px: f64,
+    pub bias_spread_v_px: f64,
+    /// One frame's error about its world's mean (one σ), px.
+    pub sigma_u_px: f64,
+    pub sigma_v_px: f64,
+    /// The share of frames with the ball wholly in the detector's band in
+    /// which it is not found, and of frames with a detection that is not the ball.
+    pub miss_rate: f64,
+    pub false_rate: f64,
+}
+
+impl Default for SimDetector {
+    /// An ideal camera's detector (as measured before the camera had a
+    /// webcam's effects): 0.013 and 0.010 px, no bias, nothing missed.
+    fn default() -> Self {
+        Self {
+            bias_u_px: 0.0,
+            bias_v_px: 0.0,
+            bias_spread_u_px: 0.0,
+            bias_spread_v_px: 0.0,
+            sigma_u_px: 0.013,
+            sigma_v_px: 0.010,
+            miss_rate: 0.0,
+            false_rate: 0.0,
+        }
+    }
 }
 
 /// How far the real rig may lie from one profile value: exactly one of a

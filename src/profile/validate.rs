@@ -652,6 +652,29 @@ fn check_sim(p: &Profile) -> Check {
     in_range("sim.lens_k1", p.sim.lens_k1, -1.0, 1.0)?;
     in_range("sim.camera_roll_rad", p.sim.camera_roll_rad, -0.2, 0.2)?;
     in_range("sim.camera2_lens_k1", p.sim.camera2_lens_k1, -1.0, 1.0)?;
+    let d = &p.sim.detector;
+    for (key, v, lo, hi) in [
+        ("sim.detector.bias_u_px", d.bias_u_px, -10.0, 10.0),
+        ("sim.detector.bias_v_px", d.bias_v_px, -10.0, 10.0),
+        (
+            "sim.detector.bias_spread_u_px",
+            d.bias_spread_u_px,
+            0.0,
+            10.0,
+        ),
+        (
+            "sim.detector.bias_spread_v_px",
+            d.bias_spread_v_px,
+            0.0,
+            10.0,
+        ),
+        ("sim.detector.sigma_u_px", d.sigma_u_px, 0.0, 10.0),
+        ("sim.detector.sigma_v_px", d.sigma_v_px, 0.0, 10.0),
+        ("sim.detector.miss_rate", d.miss_rate, 0.0, 0.5),
+        ("sim.detector.false_rate", d.false_rate, 0.0, 0.5),
+    ] {
+        in_range_unit(key, v, lo, hi, "")?;
+    }
     in_range("sim.camera2_roll_rad", p.sim.camera2_roll_rad, -0.2, 0.2)?;
     in_range(
         "sim.magnus_lift_coefficient",
@@ -704,6 +727,13 @@ fn check_camera(name: &str, c: &Camera) -> Check {
     in_range(&k("noise_sigma"), c.noise_sigma, 0.0, 255.0)?;
     in_range_unit(&k("latency_s"), c.latency_s, 0.0, 10.0, "s")?;
     in_range_unit(&k("jitter_s"), c.jitter_s, 0.0, 1.0, "s")?;
+    in_range_unit(
+        &k("readout_s"),
+        c.readout_s,
+        0.0,
+        1.0 / c.frame_rate_hz,
+        "s (one frame period)",
+    )?;
     if !(c.frame_rate_tolerance.is_finite()
         && c.frame_rate_tolerance > 0.0
         && c.frame_rate_tolerance <= 0.1)

@@ -321,6 +321,7 @@ pub fn score_launches_with_progress(
                     index: r.index,
                     t_s: r.t_s,
                     height_m: d.y_m,
+                    row_delay_s: r.row_delay_s,
                 })
             })
             .collect();

@@ -180,10 +180,7 @@ pub fn run_sim_two(profile: &Profile, opts: &SimRunOptions) -> Result<TwoViewSco
                     .points
                     .iter()
                     .filter_map(|pt| {
-                        let t = vb
-                            .clock
-                            .as_ref()
-                            .map_or(pt.t_s, |c| c.time_s(pt.index, pt.t_s));
+                        let t = pt.time_on(vb.clock.as_ref());
                         let truth = views2[i].truth_at(pt.index).position_m?;
                         let est = f.second_lateral.at(&model, f.v0_mps, t - f.t_launch_s[1]).0;
                         Some(est - truth.0)

@@ -72,7 +72,7 @@ pub fn tracked_launches(
         world: Some(src.world.clone()),
         roi_half_width_m: DetectorConfig::default_roi_half_width_m(p),
         threshold_low: None,
-        worker: WorkerOptions::default(),
+        worker: WorkerOptions::for_camera(&p.camera),
         // The fixed detector: the adaptive one also finds the faint streak
         // of a ball that left the tube during the exposure, whose centroid
         // is not at mid-exposure, and whole-flight drag fits feel those

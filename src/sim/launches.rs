@@ -291,7 +291,7 @@ pub fn simulate_launches_with(
         let frames = (end_s * w.camera.frame_rate_hz).ceil().max(1.0) as u64;
         let cam_seed = seed ^ (u64::from(i) + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
         let camera = SimCamera::new(
-            SimCameraConfig::from_profile(w, frames),
+            SimCameraConfig::for_world(w, e, frames),
             camera,
             launch.clone(),
             cam_seed,
@@ -325,7 +325,7 @@ pub fn simulate_launch_pairs(
         let phase_s = rng.random_range(0.0..1.0) / rate;
         let end_s = launch.landing_time_s() + 0.25;
         let frames = ((end_s - phase_s) * rate).ceil().max(1.0) as u64;
-        let mut cfg = SimCameraConfig::from_profile(second, frames);
+        let mut cfg = SimCameraConfig::for_world(second, e, frames);
         cfg.first_frame_s = phase_s;
         let cam_seed =
             (seed ^ 0xC2C2_C2C2_0000_0000) ^ (i as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);

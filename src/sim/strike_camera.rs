@@ -8,7 +8,7 @@
 
 use crate::profile::Profile;
 use crate::rig::BallEvent;
-use crate::sim::camera::{BallTruth, Scene, SimCamera};
+use crate::sim::camera::{BallTruth, Delivery, Scene, SimCamera};
 use crate::sim::flight::{FlightSeen, SharedFlightLog};
 use crate::sim::world::World;
 use crate::strike::camera::StrikeCamera;
@@ -19,18 +19,15 @@ use crate::vision::VisionError;
 use opencv::core::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
+use rand_distr::{Distribution, Normal, StandardNormal};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-/// The centroid noise `--no-render` adds, px, across and down the image:
-/// the adaptive detector's own on the world's rendered frames (`sim
-/// strike`'s `detector_measured`: σ 0.013 and 0.010 px, bias under
-/// 0.002 px, over the 4266 frames of seed 1's 200 launches at 2 m).
-pub const NO_RENDER_CENTROID_SIGMA_PX: (f64, f64) = (0.013, 0.010);
+/// Keys the draw of a world's own mean detector error under `--no-render`.
+const NO_RENDER_BIAS_KEY: &str = "sim:no_render_detector_bias";
 
 /// Frames rendered ahead of the sequence, at most, s of flight after the
 /// launch (the plan is made well before the ball falls back through the zone).
@@ -88,7 +85,9 @@ const NOT_THE_BALL_PX: f64 = 3.0;
 /// The rendered detector against the world's truth, over a run's frames.
 #[derive(Debug, Default, Clone)]
 struct DetectorScores {
-    /// Frames with the whole ball in view.
+    /// Frames scored.
+    frames: u64,
+    /// Frames with the whole ball in view, within the detector's band.
     in_view: u64,
     /// Of those, the ball found (within [`NOT_THE_BALL_PX`]): its centroid
     /// error (detector − truth), px, across and down the image.
@@ -105,7 +104,9 @@ struct DetectorScores {
 /// `detector_measured`): what `--no-render`'s noise stands for.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DetectorFigures {
-    /// Frames with the whole ball in view, and those the ball was found in.
+    /// Frames with the whole ball in view (within the band the detector
+    /// reads), and those the ball was found in; and every frame scored.
+    pub frames_scored: u64,
     pub frames_ball_in_view: u64,
     pub frames_found: u64,
     /// Detections with no part of the ball in the picture, or more than
@@ -122,8 +123,28 @@ pub struct DetectorFigures {
 }
 
 impl DetectorScores {
-    fn score(&mut self, truth: &crate::sim::camera::FrameTruth, found: Option<(f64, f64)>) {
-        let centroid = truth.centroid_px.filter(|_| truth.fully_in_view);
+    /// Score one frame: `band`, the part of the frame the detector reads
+    /// (a ball outside it is not one it could find).
+    fn score(
+        &mut self,
+        truth: &crate::sim::camera::FrameTruth,
+        band: Option<RectPx>,
+        found: Option<(f64, f64)>,
+    ) {
+        // Clear of the band's outermost pixels, as of the frame's: the
+        // detector refuses a particle touching its band's edge.
+        let in_band = match (band, truth.extent_px) {
+            (None, _) => true,
+            (Some(b), Some((l, t, r, bot))) => {
+                l >= f64::from(b.x) + 0.5
+                    && r <= f64::from(b.x + b.width) - 1.5
+                    && t >= f64::from(b.y) + 0.5
+                    && bot <= f64::from(b.y + b.height) - 1.5
+            }
+            (Some(_), None) => false,
+        };
+        self.frames += 1;
+        let centroid = truth.centroid_px.filter(|_| truth.fully_in_view && in_band);
         if centroid.is_some() {
             self.in_view += 1;
         }
@@ -152,6 +173,7 @@ impl DetectorScores {
         let mut len: Vec<f64> = e.iter().map(|x| x.0.hypot(x.1)).collect();
         len.sort_by(f64::total_cmp);
         DetectorFigures {
+            frames_scored: self.frames,
             frames_ball_in_view: self.in_view,
             frames_found: e.len() as u64,
             false_detections: self.false_detections,
@@ -161,6 +183,52 @@ impl DetectorScores {
             centroid_error_median_px: len.get(len.len() / 2).copied().unwrap_or(f64::NAN),
         }
     }
+}
+
+/// `--no-render`'s detector ([`crate::profile::SimDetector`]) from the
+/// rendered detector's figures over several worlds: the mean of their mean
+/// errors and those means' spread (each world's camera has its own), one
+/// frame's scatter about its world's mean (pooled over the frames), and the
+/// shares of balls in view missed and of frames with a false detection.
+/// `None` without a world that found the ball in two frames.
+pub fn pool_detector_figures(worlds: &[DetectorFigures]) -> Option<crate::profile::SimDetector> {
+    let used: Vec<&DetectorFigures> = worlds.iter().filter(|f| f.frames_found > 1).collect();
+    if used.is_empty() {
+        return None;
+    }
+    let k = used.len() as f64;
+    let mean = |f: fn(&DetectorFigures) -> f64| used.iter().map(|w| f(w)).sum::<f64>() / k;
+    let spread = |f: fn(&DetectorFigures) -> f64, m: f64| {
+        if used.len() < 2 {
+            return 0.0;
+        }
+        (used.iter().map(|w| (f(w) - m).powi(2)).sum::<f64>() / (k - 1.0)).sqrt()
+    };
+    let bu = mean(|w| w.centroid_bias_px.0);
+    let bv = mean(|w| w.centroid_bias_px.1);
+    let found: u64 = used.iter().map(|w| w.frames_found).sum();
+    let pooled = |f: fn(&DetectorFigures) -> f64| {
+        (used
+            .iter()
+            .map(|w| f(w).powi(2) * w.frames_found as f64)
+            .sum::<f64>()
+            / found as f64)
+            .sqrt()
+    };
+    let in_view: u64 = worlds.iter().map(|w| w.frames_ball_in_view).sum();
+    let frames: u64 = worlds.iter().map(|w| w.frames_scored).sum();
+    let found_all: u64 = worlds.iter().map(|w| w.frames_found).sum();
+    let false_all: u64 = worlds.iter().map(|w| w.false_detections).sum();
+    Some(crate::profile::SimDetector {
+        bias_u_px: bu,
+        bias_v_px: bv,
+        bias_spread_u_px: spread(|w| w.centroid_bias_px.0, bu),
+        bias_spread_v_px: spread(|w| w.centroid_bias_px.1, bv),
+        sigma_u_px: pooled(|w| w.centroid_sigma_px.0),
+        sigma_v_px: pooled(|w| w.centroid_sigma_px.1),
+        miss_rate: (1.0 - found_all as f64 / in_view.max(1) as f64).max(0.0),
+        false_rate: false_all as f64 / frames.max(1) as f64,
+    })
 }
 
 /// A [`DetectorCache`] shared by a run's strike cameras.
@@ -238,6 +306,7 @@ impl RenderPipeline {
         detectors: Vec<Detector>,
         cache: Option<SharedDetectorCache>,
         calib: &Calibration,
+        host_camera: &crate::profile::Camera,
         region: Option<RectPx>,
         (first, last): (u64, u64),
     ) -> Self {
@@ -250,12 +319,13 @@ impl RenderPipeline {
             .into_iter()
             .enumerate()
             .map(|(lane, mut det)| {
-                let (camera, tx, stop, calib, cache) = (
+                let (camera, tx, stop, calib, cache, host_camera) = (
                     camera.clone(),
                     tx.clone(),
                     stop.clone(),
                     calib.clone(),
                     cache.clone(),
+                    host_camera.clone(),
                 );
                 std::thread::spawn(move || {
                     let region = region.unwrap_or_else(|| camera.full_frame());
@@ -264,6 +334,11 @@ impl RenderPipeline {
                     let mut image = Mat::default();
                     let mut index = first + lane as u64;
                     while index <= last && !stop.load(Ordering::Relaxed) {
+                        // A frame the driver dropped never arrives.
+                        if camera.view().delivery(index).0 == Delivery::Dropped {
+                            index += lanes;
+                            continue;
+                        }
                         // The rig must have flown the ball past this
                         // frame's exposure before it can be drawn.
                         let end_s = camera.exposure_end_s(index);
@@ -277,6 +352,9 @@ impl RenderPipeline {
                                 index,
                                 t_s,
                                 ball: d.detection.map(|d| (d.x_m, d.y_m)),
+                                row_delay_s: d
+                                    .detection
+                                    .map_or(0.0, |d| host_camera.row_delay_s(d.y_px)),
                             };
                             Ok((obs, d.detection.map(|d| (d.x_px, d.y_px))))
                         });
@@ -333,14 +411,25 @@ impl Drop for RenderPipeline {
 pub struct SimStrikeCamera {
     world: Arc<World>,
     calib: Calibration,
+    /// The camera as the host's profile has it (its rolling shutter's
+    /// readout sets each detection's row time).
+    host_camera: crate::profile::Camera,
+    /// `--no-render`: the last frame's detection and its row delay (a
+    /// repeated frame hands it again).
+    last_seen: Option<((f64, f64), f64)>,
     /// The detector settings (`None`: no rendering).
     detector: Option<DetectorConfig>,
     /// The adaptive detector's background (learnt from the world camera's
     /// empty scene on the first launch) and the lanes' detectors, shared
     /// with the run's other launches ([`SimStrikeCamera::sharing_cache`]).
     cache: SharedDetectorCache,
-    /// `--no-render`'s centroid noise, across and down the image.
+    /// `--no-render`'s stand-in for the detector (the profile's
+    /// `[sim.detector]`, as `sim detector` measured it): a frame's centroid
+    /// noise across and down the image, and the world's own mean error
+    /// (drawn for the camera's scene on its first launch).
+    no_render: crate::profile::SimDetector,
     noise: (Normal<f64>, Normal<f64>),
+    world_bias_px: Option<(f64, f64)>,
     rng: ChaCha8Rng,
     /// Keys the launch's sensor noise and stamps' jitter.
     seed: u64,
@@ -405,12 +494,16 @@ impl SimStrikeCamera {
             scene_seed: world.seed(),
             world,
             calib,
+            host_camera: p.camera.clone(),
+            last_seen: None,
             detector,
             cache: SharedDetectorCache::default(),
+            no_render: p.sim.detector,
             noise: (
-                Normal::new(0.0, NO_RENDER_CENTROID_SIGMA_PX.0).expect("positive sigma"),
-                Normal::new(0.0, NO_RENDER_CENTROID_SIGMA_PX.1).expect("positive sigma"),
+                no_render_normal(p.sim.detector.sigma_u_px)?,
+                no_render_normal(p.sim.detector.sigma_v_px)?,
             ),
+            world_bias_px: None,
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5354_5249_4b45),
             seed,
             camera: None,
@@ -432,6 +525,47 @@ impl SimStrikeCamera {
     /// Stop rendering ahead (the sequence has what it needs).
     pub fn stop(&mut self) {
         self.pipeline = None;
+    }
+}
+
+/// A normal of σ `sigma_px` for `--no-render`'s centroid noise.
+fn no_render_normal(sigma_px: f64) -> Result<Normal<f64>, VisionError> {
+    Normal::new(0.0, sigma_px).map_err(|e| VisionError::Config {
+        field: "sim.detector",
+        message: format!("σ {sigma_px} px: {e}"),
+    })
+}
+
+impl SimStrikeCamera {
+    /// `--no-render`: what the measured detector would give for a frame,
+    /// and its row's delay: the true centroid with the world's mean error
+    /// and a frame's noise, missed now and then; where the ball is not
+    /// wholly in view, now and then a detection that is not the ball.
+    fn no_render_detection(
+        &mut self,
+        truth: &crate::sim::camera::FrameTruth,
+    ) -> Option<((f64, f64), f64)> {
+        use rand::Rng;
+        let d = self.no_render;
+        let (bu, bv) = self.world_bias_px.unwrap_or((0.0, 0.0));
+        let in_view = truth.centroid_px.filter(|_| truth.fully_in_view);
+        let (u, v) = match in_view {
+            Some(_) if d.miss_rate > 0.0 && self.rng.random::<f64>() < d.miss_rate => return None,
+            Some((u, v)) => (
+                u + bu + self.noise.0.sample(&mut self.rng),
+                v + bv + self.noise.1.sample(&mut self.rng),
+            ),
+            None if d.false_rate > 0.0 && self.rng.random::<f64>() < d.false_rate => {
+                let c = &self.host_camera;
+                (
+                    self.rng.random_range(0.0..f64::from(c.width_px)),
+                    self.rng.random_range(0.0..f64::from(c.height_px)),
+                )
+            }
+            None => return None,
+        };
+        let ball = self.calib.pixel_to_world(u, v)?;
+        Some((ball, self.host_camera.row_delay_s(v)))
     }
 }
 
@@ -487,8 +621,19 @@ impl StrikeCamera for SimStrikeCamera {
                 detectors,
                 adaptive.then(|| self.cache.clone()),
                 &self.calib,
+                &self.host_camera,
                 render_region(cfg),
                 (self.next_index, last),
+            ));
+        }
+        self.last_seen = None;
+        if self.world_bias_px.is_none() {
+            let d = &self.no_render;
+            let mut r = crate::sim::effects::keyed_rng(self.scene_seed, NO_RENDER_BIAS_KEY);
+            let z: (f64, f64) = (StandardNormal.sample(&mut r), StandardNormal.sample(&mut r));
+            self.world_bias_px = Some((
+                d.bias_u_px + d.bias_spread_u_px * z.0,
+                d.bias_v_px + d.bias_spread_v_px * z.1,
             ));
         }
         self.camera = Some(camera);
@@ -507,6 +652,11 @@ impl StrikeCamera for SimStrikeCamera {
                 return Ok(());
             }
             let truth = camera.view().truth_at(index);
+            if truth.delivery == Delivery::Dropped {
+                // Never delivered: the host sees its sequence number skipped.
+                self.next_index += 1;
+                continue;
+            }
             if truth.t_host_s > now_s {
                 return Ok(());
             }
@@ -517,25 +667,28 @@ impl StrikeCamera for SimStrikeCamera {
                         // lanes render them: they render ahead, and how
                         // far varies), so the figures are the run's.
                         if let Ok(mut s) = self.cache.scores.lock() {
-                            s.score(&truth, found_px);
+                            s.score(&truth, self.detector.as_ref().and_then(|c| c.roi), found_px);
                         }
                         o
                     }
                     None => return Ok(()),
                 },
                 None if self.detector.is_some() => return Ok(()),
-                None => Observation {
-                    index,
-                    t_s: truth.t_host_s,
-                    ball: truth
-                        .centroid_px
-                        .filter(|_| truth.fully_in_view)
-                        .and_then(|(u, v)| {
-                            let du = self.noise.0.sample(&mut self.rng);
-                            let dv = self.noise.1.sample(&mut self.rng);
-                            self.calib.pixel_to_world(u + du, v + dv)
-                        }),
-                },
+                None => {
+                    let seen = if truth.delivery == Delivery::Repeated {
+                        // The previous picture, so the previous detection.
+                        self.last_seen
+                    } else {
+                        self.no_render_detection(&truth)
+                    };
+                    self.last_seen = seen;
+                    Observation {
+                        index,
+                        t_s: truth.t_host_s,
+                        ball: seen.map(|s| s.0),
+                        row_delay_s: seen.map_or(0.0, |s| s.1),
+                    }
+                }
             };
             self.next_index += 1;
             self.frames += 1;
@@ -659,6 +812,94 @@ mod tests {
             o.stats.followed,
             o.stats.learning_background,
         )
+    }
+
+    fn figures(bias: (f64, f64), sigma: (f64, f64), found: u64, in_view: u64) -> DetectorFigures {
+        DetectorFigures {
+            frames_scored: 2 * in_view,
+            frames_ball_in_view: in_view,
+            frames_found: found,
+            false_detections: 1,
+            partial_detections: 0,
+            centroid_bias_px: bias,
+            centroid_sigma_px: sigma,
+            centroid_error_median_px: 0.1,
+        }
+    }
+
+    #[test]
+    fn worlds_pool_into_a_mean_a_spread_of_means_and_a_frames_scatter() {
+        let d = pool_detector_figures(&[
+            figures((0.0, -0.2), (0.1, 0.3), 100, 100),
+            figures((0.02, -0.4), (0.1, 0.1), 300, 400),
+        ])
+        .unwrap();
+        assert!((d.bias_u_px - 0.01).abs() < 1e-12 && (d.bias_v_px + 0.3).abs() < 1e-12);
+        // Two means 0.2 apart: a sample σ of 0.2/√2.
+        assert!((d.bias_spread_v_px - 0.2 / 2f64.sqrt()).abs() < 1e-12);
+        // Each world's σ weighed by its frames: √((0.09·100 + 0.01·300)/400).
+        assert!(
+            (d.sigma_v_px - (12.0f64 / 400.0).sqrt()).abs() < 1e-12,
+            "{d:?}"
+        );
+        assert!((d.sigma_u_px - 0.1).abs() < 1e-12);
+        assert!((d.miss_rate - 100.0 / 500.0).abs() < 1e-12);
+        assert!((d.false_rate - 2.0 / 1000.0).abs() < 1e-12);
+        assert!(pool_detector_figures(&[figures((0.0, 0.0), (0.1, 0.1), 0, 50)]).is_none());
+    }
+
+    #[test]
+    fn no_render_draws_the_worlds_own_mean_error_and_a_frames_noise() {
+        let loaded = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap();
+        let mut p = loaded.profile.clone();
+        p.sim.detector = crate::profile::SimDetector {
+            bias_u_px: 0.5,
+            bias_v_px: -1.0,
+            bias_spread_u_px: 0.0,
+            bias_spread_v_px: 0.0,
+            sigma_u_px: 0.2,
+            sigma_v_px: 0.2,
+            miss_rate: 0.25,
+            false_rate: 0.0,
+        };
+        let world = Arc::new(World::exact(&p));
+        let mut cam = SimStrikeCamera::with_detector(
+            &p,
+            world,
+            None,
+            1,
+            crate::sim::flight::FlightLog::shared(),
+        )
+        .unwrap();
+        cam.world_bias_px = Some((0.5, -1.0));
+        let launches = World::exact(&p).simulate_launches(1, 4).unwrap();
+        let view = launches[0].camera.view().clone();
+        let (mut du, mut dv, mut found, mut in_view) = (0.0, 0.0, 0, 0);
+        for index in 0..view.config.frames {
+            let truth = view.truth_at(index);
+            let seen = cam.no_render_detection(&truth);
+            match truth.centroid_px.filter(|_| truth.fully_in_view) {
+                Some((u, v)) => {
+                    in_view += 1;
+                    if let Some(((x, h), _)) = seen {
+                        let (su, sv) = cam.calib.world_to_pixel(x, h).unwrap();
+                        du += su - u;
+                        dv += sv - v;
+                        found += 1;
+                    }
+                }
+                None => assert!(seen.is_none(), "frame {index}"),
+            }
+        }
+        let share = f64::from(found) / f64::from(in_view);
+        assert!((0.6..0.9).contains(&share), "{found} of {in_view}");
+        let n = f64::from(found);
+        assert!(
+            (du / n - 0.5).abs() < 0.1 && (dv / n + 1.0).abs() < 0.1,
+            "{} {}",
+            du / n,
+            dv / n
+        );
     }
 
     #[test]

@@ -520,7 +520,7 @@ impl World {
         scene: &Scene,
     ) -> Result<SimCamera, VisionError> {
         SimCamera::in_scene(
-            SimCameraConfig::from_profile(&self.physics, frames),
+            SimCameraConfig::for_world(&self.physics, &self.effects, frames),
             self.plane_camera()?,
             truth,
             seed,

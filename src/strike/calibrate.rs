@@ -197,7 +197,9 @@ fn run_launches(
                     continue;
                 }
                 detections += 1;
-                tracker.add_detection(o.index, o.t_s, h_m);
+                if !tracker.add_detection(o.index, o.t_s, o.row_delay_s, h_m) {
+                    continue;
+                }
                 if h_m > top_m {
                     top_m = h_m;
                 } else if h_m < top_m - 0.05 {

@@ -12,7 +12,11 @@
 //!
 //! What this one confounds: the camera's stamp is taken as mid-exposure
 //! plus latency (as the track fits take it), and the host's estimate of the
-//! device clock. A marker off the face's centre, an encoder's zero and the
+//! device clock; with a rolling shutter, the marker's row is taken to be
+//! read the profile's `camera.readout_s` share of the way down the frame
+//! (its error moves the latency by its share of the marker rows' delay),
+//! and a streak's centroid is taken to be at mid-exposure (an exposure
+//! weighted unevenly moves it). Both are in the interval. A marker off the face's centre, an encoder's zero and the
 //! camera's scale and offset are fitted away (an offset and a scale across
 //! the image), and a latency error moves the marker the opposite way on the
 //! sine's two half-cycles, so it cannot be taken for either.
@@ -54,6 +58,16 @@ const STAMP_CLIP_SIGMAS: f64 = 3.0;
 /// and the face's backlash put the marker off the model the same way each
 /// time. [chosen] from those sizes; added to the interval in quadrature.
 const SYSTEMATIC_SIGMA_S: f64 = 0.15e-3;
+/// One σ of where in its exposure a moving marker's centroid is, as a
+/// share of the exposure: a shutter's opening can weight the exposure
+/// unevenly, so the streak's centroid is not at mid-exposure (a ramp from
+/// 1 − a to 1 + a moves it a·E/6: a = 0.25 is E/24). [chosen] Added in
+/// quadrature, as every sweep feels it alike.
+const EXPOSURE_WEIGHT_SIGMA: f64 = 0.04;
+/// One σ of the rolling shutter's readout, relative: a datasheet's line
+/// time against the driver's timing mode (as the profile's `[uncertainty]`
+/// for `camera.readout_s` says). [chosen] Times the marker rows' delay.
+const READOUT_RELATIVE_SIGMA: f64 = 0.05;
 
 #[derive(Debug, Error)]
 pub enum MarkerError {
@@ -113,6 +127,9 @@ pub struct MarkerFrame {
     pub stamp_s: f64,
     pub across_m: f64,
     pub height_m: f64,
+    /// The rolling shutter's delay at the marker's row, s: it was seen
+    /// that much after its frame's middle row.
+    pub row_delay_s: f64,
 }
 
 /// One sweep as the rig and its camera saw it.
@@ -273,6 +290,7 @@ fn run_sweeps(
                         stamp_s: o.t_s,
                         across_m,
                         height_m,
+                        row_delay_s: o.row_delay_s,
                     });
                 }
             }
@@ -415,7 +433,10 @@ fn sweep_points(p: &Profile, s: &MarkerSweep) -> Vec<(f64, f64)> {
     s.frames
         .iter()
         .filter(|f| (f.height_m - h_mid).abs() <= HEIGHT_GATE_M)
-        .map(|f| (t0 + period_s * (f.index as f64 - i0 as f64), f.across_m))
+        .map(|f| {
+            let t = t0 + period_s * (f.index as f64 - i0 as f64) + f.row_delay_s;
+            (t, f.across_m)
+        })
         // Frames of the sine itself (whatever the latency), its ramp past.
         .filter(|(t, _)| *t >= start + s.shape.ramp_s && *t <= end + SEARCH_S.1)
         .collect()
@@ -563,8 +584,17 @@ pub fn latency_from_marker(
     let mean = per.iter().sum::<f64>() / n;
     let sd = (per.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
     let spread = sd / n.sqrt();
-    let sigma = spread.hypot(SYSTEMATIC_SIGMA_S);
-    let h = (t975(per.len() - 1) * spread).hypot(1.96 * SYSTEMATIC_SIGMA_S);
+    // What moves every sweep alike: the frame clock and the encoders
+    // ([`SYSTEMATIC_SIGMA_S`]), where in its exposure the marker's
+    // centroid is, and the readout's error times the marker's rows' delay.
+    let frames: Vec<&MarkerFrame> = sweeps.iter().flat_map(|s| &s.frames).collect();
+    let row_delay_s =
+        frames.iter().map(|f| f.row_delay_s.abs()).sum::<f64>() / frames.len().max(1) as f64;
+    let systematic = SYSTEMATIC_SIGMA_S
+        .hypot(EXPOSURE_WEIGHT_SIGMA * p.camera.exposure_s)
+        .hypot(READOUT_RELATIVE_SIGMA * row_delay_s);
+    let sigma = spread.hypot(systematic);
+    let h = (t975(per.len() - 1) * spread).hypot(1.96 * systematic);
     Ok(MarkerLatencyFit {
         latency_s: mean,
         latency_sigma_s: sigma,
@@ -621,6 +651,7 @@ mod tests {
                 stamp_s: stamp,
                 across_m: 1.02 * marker_across_m(p, pan, tilt) + 0.004,
                 height_m: 0.5,
+                row_delay_s: 0.0,
             });
         }
         MarkerSweep {

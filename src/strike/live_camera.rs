@@ -302,6 +302,8 @@ struct LiveFrame {
     /// CLOCK_MONOTONIC s: the stamp convention of [`Observation`].
     stamp_host_s: f64,
     ball: Option<(f64, f64)>,
+    /// The rolling shutter's delay at the detection's row, s.
+    row_delay_s: f64,
 }
 
 /// A host camera feeding the strike sequence on the rig's clock.
@@ -378,9 +380,10 @@ impl LiveStrikeCamera {
         let (tx, rx) = unbounded();
         let worker = {
             let stop = stop.clone();
+            let camera = p.camera.clone();
             std::thread::Builder::new()
                 .name("strike-camera".into())
-                .spawn(move || detect_loop(source, detector, calib, epoch_s, latency_s, tx, stop))
+                .spawn(move || detect_loop(source, detector, calib, epoch_s, &camera, tx, stop))
                 .map_err(|e| VisionError::Config {
                     field: "camera",
                     message: format!("cannot start the camera's thread: {e}"),
@@ -434,16 +437,18 @@ fn detect_loop(
     mut detector: Detector,
     calib: Calibration,
     epoch_s: f64,
-    latency_s: f64,
+    camera: &crate::profile::Camera,
     tx: Sender<Result<LiveFrame, VisionError>>,
     stop: Arc<AtomicBool>,
 ) {
+    let latency_s = camera.latency_s;
     while !stop.load(Ordering::Relaxed) {
         let out = match source.next_frame() {
             Ok(Some(f)) => detector.detect(&f.image, &calib).map(|d| LiveFrame {
                 index: f.index,
                 stamp_host_s: epoch_s + f.t_s + latency_s,
                 ball: d.detection.map(|d| (d.x_m, d.y_m)),
+                row_delay_s: d.detection.map_or(0.0, |d| camera.row_delay_s(d.y_px)),
             }),
             Ok(None) => return,
             Err(e) => Err(e),
@@ -491,6 +496,7 @@ impl StrikeCamera for LiveStrikeCamera {
                 index: f.index,
                 t_s,
                 ball: f.ball,
+                row_delay_s: f.row_delay_s,
             });
         }
         Ok(())

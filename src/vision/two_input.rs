@@ -40,6 +40,7 @@ pub fn view_tracks(
                 index: r.index,
                 t_s: r.t_s,
                 height_m: d.y_m,
+                row_delay_s: r.row_delay_s,
             });
             tr.lateral_m.push(d.x_m);
         }

@@ -209,12 +209,7 @@ pub fn fit_lateral(
 fn taus(view: &ViewTrack, t_launch_s: f64) -> Vec<f64> {
     view.points
         .iter()
-        .map(|p| {
-            view.clock
-                .as_ref()
-                .map_or(p.t_s, |c| c.time_s(p.index, p.t_s))
-                - t_launch_s
-        })
+        .map(|p| p.time_on(view.clock.as_ref()) - t_launch_s)
         .collect()
 }
 
@@ -312,12 +307,7 @@ fn joint_fit(
         .map(|v| {
             v.points
                 .iter()
-                .map(|p| {
-                    (
-                        v.clock.as_ref().map_or(p.t_s, |c| c.time_s(p.index, p.t_s)),
-                        p.height_m,
-                    )
-                })
+                .map(|p| (p.time_on(v.clock.as_ref()), p.height_m))
                 .unzip()
         })
         .collect();
@@ -552,6 +542,7 @@ mod tests {
                 index: i,
                 t_s: t_launch_s + tau,
                 height_m: scale * h + wobble,
+                row_delay_s: 0.0,
             });
             lateral_m.push(0.002 * tau);
         }

@@ -35,6 +35,20 @@ pub struct WorkerOptions {
     pub fit: FitOptions,
     /// Seconds without the ball that separate two launches.
     pub launch_gap_s: f64,
+    /// The camera's rolling-shutter readout (the profile's
+    /// `camera.readout_s`), s: each detection's time is its frame's plus its
+    /// row's delay. 0: a global shutter.
+    pub readout_s: f64,
+}
+
+impl WorkerOptions {
+    /// The options for the camera the profile describes (its readout).
+    pub fn for_camera(camera: &crate::profile::Camera) -> Self {
+        Self {
+            readout_s: camera.readout_s,
+            ..Self::default()
+        }
+    }
 }
 
 impl Default for WorkerOptions {
@@ -46,6 +60,7 @@ impl Default for WorkerOptions {
             save_queue: 16,
             fit: FitOptions::default(),
             launch_gap_s: 0.8,
+            readout_s: 0.0,
         }
     }
 }
@@ -56,6 +71,8 @@ pub struct FrameResult {
     pub index: u64,
     pub t_s: f64,
     pub detection: Option<Detection>,
+    /// The rolling shutter's delay at the detection's row, s (0 without one).
+    pub row_delay_s: f64,
     pub stats: FrameStats,
     pub preview: Preview,
     /// The fit of the launch being tracked, once it has enough points.
@@ -331,6 +348,13 @@ fn run(
                 return;
             }
         };
+        let row_delay_s = outcome.detection.as_ref().map_or(0.0, |d| {
+            crate::profile::row_delay_s(
+                opts.readout_s,
+                u32::try_from(frame.image.rows()).unwrap_or(0),
+                d.y_px,
+            )
+        });
         if let Some(d) = &outcome.detection {
             detections += 1;
             let new_track = tracker
@@ -341,7 +365,7 @@ fn run(
             if new_track {
                 fit = None;
             }
-            tracker.add_detection(frame.index, frame.t_s, d.y_m);
+            tracker.add_detection(frame.index, frame.t_s, row_delay_s, d.y_m);
             if let Some(Ok(f)) = tracker.fit_current() {
                 fit = Some(f);
             }
@@ -360,6 +384,7 @@ fn run(
             index: frame.index,
             t_s: frame.t_s,
             detection: outcome.detection,
+            row_delay_s,
             stats: outcome.stats,
             preview,
             fit: fit.clone(),

@@ -737,6 +737,7 @@ mod strike {
                     index: self.0,
                     t_s: self.0 as f64 / 30.0,
                     ball: None,
+                    row_delay_s: 0.0,
                 });
                 self.0 += 1;
             }
@@ -1372,9 +1373,12 @@ mod strike {
             .iter()
             .all(|s| s.record.measured_offset_m.is_none()));
         // The learned mean holds the world camera's calibration error
-        // (its scale reads every launch as leaning).
+        // (its scale reads every launch as leaning): well beyond what 60
+        // launches' spread would leave in a mean (about 0.015 m/s). The
+        // webcam's own biases (the ball's shading lifts its centroid) move
+        // it too: −0.044 m/s on this world, −0.08 before the camera had them.
         assert!(
-            r.corrections.beyond_speed_mps.abs() > 0.05,
+            r.corrections.beyond_speed_mps.abs() > 0.03,
             "{:?}",
             r.corrections
         );

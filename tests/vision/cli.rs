@@ -1047,3 +1047,67 @@ fn calibrate_status_compares_the_saved_background_with_the_cameras_view() {
     assert_ne!(code, Some(0), "{err}");
     assert!(err.contains("--sim"), "{err}");
 }
+
+/// `sim detector` measures the rendered detector over worlds, pools what
+/// `--no-render` draws from, and `--save` writes it into the rig's own
+/// profile, where the profile's reader finds the same values.
+#[test]
+fn sim_detector_measures_the_rendered_detector_and_saves_what_no_render_draws() {
+    let rigs = tempfile::tempdir().unwrap();
+    let logs = tempfile::tempdir().unwrap();
+    let (code, v, err) = isolated(
+        rigs.path(),
+        logs.path(),
+        "3",
+        &[
+            "sim",
+            "detector",
+            "--worlds",
+            "2",
+            "--launches",
+            "3",
+            "--save",
+        ],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let d = &v["detector"];
+    let worlds = v["worlds"].as_array().unwrap();
+    assert_eq!(worlds.len(), 2);
+    assert_eq!(worlds[0]["seed"], 3);
+    assert_eq!(worlds[1]["seed"], 4);
+    for w in worlds {
+        assert!(w["figures"]["frames_found"].as_u64().unwrap() > 20, "{w}");
+    }
+    // A webcam's detector: tenths of a pixel, the shading's lift upwards.
+    let sigma_v = d["sigma_v_px"].as_f64().unwrap();
+    assert!((0.02..1.0).contains(&sigma_v), "{d}");
+    assert!(d["bias_v_px"].as_f64().unwrap() < -0.05, "{d}");
+    let own = rigs.path().join("rpi-2006.toml");
+    assert_eq!(v["saved_to"], own.display().to_string());
+    let saved = profile::load(&own.display().to_string(), &[])
+        .unwrap()
+        .profile;
+    let s = saved.sim.detector;
+    for (key, got) in [
+        ("bias_u_px", s.bias_u_px),
+        ("bias_v_px", s.bias_v_px),
+        ("bias_spread_v_px", s.bias_spread_v_px),
+        ("sigma_u_px", s.sigma_u_px),
+        ("sigma_v_px", s.sigma_v_px),
+        ("miss_rate", s.miss_rate),
+    ] {
+        assert!(
+            (got - d[key].as_f64().unwrap()).abs() < 1e-9,
+            "{key}: {got} vs {d}"
+        );
+    }
+    // Bad arguments are refused, naming the flag.
+    let (code, _, err) = isolated(
+        rigs.path(),
+        logs.path(),
+        "3",
+        &["sim", "detector", "--worlds", "0"],
+    );
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--worlds"), "{err}");
+}

@@ -23,7 +23,7 @@ fn opts(p: &Profile, launches: u32, seed: u64) -> SimRunOptions {
         world: None,
         roi_half_width_m: DetectorConfig::default_roi_half_width_m(p),
         threshold_low: None,
-        worker: WorkerOptions::default(),
+        worker: WorkerOptions::for_camera(&p.camera),
         adaptive: None,
         background_frames: 0,
         scene: SceneChange::default(),

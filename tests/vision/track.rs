@@ -44,6 +44,7 @@ fn synthetic(
                     index: i,
                     t_s: stamp,
                     height_m: h + noise.sample(&mut rng),
+                    row_delay_s: 0.0,
                 });
             }
         }
@@ -160,7 +161,7 @@ fn tracker_splits_launches_and_fits_each() {
             if tau > 0.0 {
                 let (h, _) = m.vertical_state(v0, tau);
                 if h > 0.0 {
-                    tr.add_detection(base + i, t, h);
+                    tr.add_detection(base + i, t, 0.0, h);
                 }
             }
         }

@@ -117,6 +117,7 @@ mod tests {
         FrameResult {
             index,
             t_s: index as f64 / 30.0,
+            row_delay_s: 0.0,
             detection: ball.then(|| Detection {
                 x_px: 320.0,
                 y_px: 400.0 - index as f64,

@@ -326,7 +326,7 @@ fn run_simulated(ctx: &Ctx, a: &VisionArgs, roi_half_width_m: f64) -> CmdResult 
         worker: WorkerOptions {
             save_frames: a.save_frames.clone(),
             save_queue: a.save_queue.max(1),
-            ..WorkerOptions::default()
+            ..WorkerOptions::for_camera(&p.camera)
         },
         adaptive: adaptive_of(a)?,
         background_frames: SIM_BACKGROUND_FRAMES,

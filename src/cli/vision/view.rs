@@ -154,7 +154,7 @@ pub fn prepare_view(
             strike_height_m: Some(p.strike.zone_height_m),
             ..FitOptions::default()
         },
-        ..WorkerOptions::default()
+        ..WorkerOptions::for_camera(&p.camera)
     };
     Ok(PreparedView {
         source,

@@ -92,6 +92,12 @@ pub struct SimCameraConfig {
     /// Static glints: small bright specular spots on the background, up to
     /// the ball's size.
     pub glints: u32,
+    /// Rolling shutter: the time the rows take to read out, top to bottom,
+    /// s (0: a global shutter). Row `y` is exposed
+    /// [`crate::profile::row_delay_s`] after the frame's middle row.
+    pub readout_s: f64,
+    /// What a real webcam's lamp, sensor, encoder and driver add (none by default).
+    pub sensor: SensorEffects,
 }
 
 impl SimCameraConfig {
@@ -114,6 +120,20 @@ impl SimCameraConfig {
             frames,
             gain: 1.0,
             glints: 0,
+            readout_s: c.readout_s,
+            sensor: SensorEffects::default(),
+        }
+    }
+
+    /// A world's camera: its physics' `[camera]` and its `camera.*` effects.
+    pub fn for_world(
+        physics: &Profile,
+        effects: &crate::sim::effects::Effects,
+        frames: u64,
+    ) -> Self {
+        Self {
+            sensor: SensorEffects::from_effects(effects),
+            ..Self::from_profile(physics, frames)
         }
     }
 
@@ -169,7 +189,16 @@ impl SimCameraConfig {
         if !(self.latency_s.is_finite() && self.first_frame_s.is_finite()) {
             return bad("camera.latency_s", "must be finite".into());
         }
-        Ok(())
+        if !(self.readout_s.is_finite()
+            && self.readout_s >= 0.0
+            && self.readout_s <= 1.0 / self.frame_rate_hz)
+        {
+            return bad(
+                "camera.readout_s",
+                format!("must be within [0, frame period], got {}", self.readout_s),
+            );
+        }
+        self.sensor.check()
     }
 
     /// Ball radiance per channel (B, G, R), in grey levels before the sensor
@@ -193,20 +222,30 @@ impl SimCameraConfig {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct FrameTruth {
     pub index: u64,
-    /// Mid-exposure time, simulation clock.
+    /// Mid-exposure time of the frame's middle row, simulation clock (of
+    /// the picture it carries: a repeated frame carries the one before's).
     pub t_mid_s: f64,
-    /// The host timestamp the frame carries (mid-exposure + latency + jitter).
+    /// When the row the ball's centre is on was exposed (its mid-exposure):
+    /// `t_mid_s` plus that row's rolling-shutter delay.
+    pub t_row_s: f64,
+    /// The host timestamp the frame carries (mid-exposure + latency +
+    /// jitter, and a late stamp's delay).
     pub t_host_s: f64,
-    /// The ball's world position at mid-exposure, when it is in the scene.
+    /// What the driver did with the frame.
+    pub delivery: Delivery,
+    /// The ball's world position at `t_row_s`, when it is in the scene.
     pub position_m: Option<(f64, f64)>,
     /// Centroid of the blurred ball's image (mean of the disc centres over
-    /// the exposure), pixels.
+    /// its row's exposure), pixels.
     pub centroid_px: Option<(f64, f64)>,
     /// The whole ball is in the picture during the whole exposure, clear of
     /// the outermost row and column of pixels.
     pub fully_in_view: bool,
     /// No part of the ball is in the picture at any time of the exposure.
     pub absent: bool,
+    /// The box the blurred ball covers over its row's exposure, pixels
+    /// (left, top, right, bottom), when it is in the scene.
+    pub extent_px: Option<(f64, f64, f64, f64)>,
 }
 
 /// The simulated camera's geometry, truth and timing: enough to compute any
@@ -219,6 +258,7 @@ pub struct SimView {
     pub seed: u64,
 }
 
+#[derive(Clone, Copy)]
 struct SubSample {
     u_px: f64,
     v_px: f64,
@@ -236,35 +276,59 @@ impl SimView {
         1.0 / self.config.frame_rate_hz
     }
 
-    /// Mid-exposure time (simulation clock) of a frame.
+    /// Mid-exposure time (simulation clock) of a frame's middle row.
     pub fn t_mid_s(&self, index: u64) -> f64 {
         self.config.first_frame_s + index as f64 * self.period_s()
     }
 
-    fn host_stamp(&self, index: u64, rng: &mut ChaCha8Rng) -> f64 {
-        let z: f64 = StandardNormal.sample(rng);
-        self.t_mid_s(index) + self.config.latency_s + self.config.jitter_s * z
+    /// What the driver did with frame `index`, and how late its stamp is, s.
+    pub fn delivery(&self, index: u64) -> (Delivery, f64) {
+        self.config.sensor.delivery(self.seed, index)
     }
 
-    fn sub_samples(&self, index: u64) -> (Vec<Option<SubSample>>, usize) {
-        let t_mid = self.t_mid_s(index);
-        let half = 0.5 * self.config.exposure_s;
+    /// The frame whose picture frame `index` carries: itself, or when the
+    /// driver repeated it the one before's (itself perhaps a repeat).
+    fn content_index(&self, index: u64) -> u64 {
+        let mut i = index;
+        while i > 0 && self.delivery(i).0 == Delivery::Repeated {
+            i -= 1;
+        }
+        i
+    }
+
+    /// How much after the frame's middle row row `y_px` is exposed, s.
+    fn row_delay(&self, y_px: f64) -> f64 {
+        crate::profile::row_delay_s(self.config.readout_s, self.config.height_px, y_px)
+    }
+
+    fn host_stamp(&self, index: u64, rng: &mut ChaCha8Rng) -> f64 {
+        let z: f64 = StandardNormal.sample(rng);
+        let late = self.delivery(index).1;
+        self.t_mid_s(index) + self.config.latency_s + self.config.jitter_s * z + late
+    }
+
+    /// The ball's image at `t`, when it is in the scene.
+    fn at(&self, t: f64) -> Option<SubSample> {
         let radius_m = 0.5 * self.config.ball_diameter_m;
-        let fx = self.camera.intrinsics.fx_px;
-        let at = |t: f64| -> Option<SubSample> {
-            let (x, h) = self.truth.position_m(t)?;
-            let beyond = self.truth.beyond_plane_m(t);
-            let (u, v) = self.camera.project_beyond(x, h, beyond)?;
-            let depth = self.camera.depth_beyond_m(x, h, beyond);
-            Some(SubSample {
-                u_px: u,
-                v_px: v,
-                r_px: fx * radius_m / depth,
-            })
-        };
+        let (x, h) = self.truth.position_m(t)?;
+        let beyond = self.truth.beyond_plane_m(t);
+        let (u, v) = self.camera.project_beyond(x, h, beyond)?;
+        let depth = self.camera.depth_beyond_m(x, h, beyond);
+        Some(SubSample {
+            u_px: u,
+            v_px: v,
+            r_px: self.camera.intrinsics.fx_px * radius_m / depth,
+        })
+    }
+
+    /// The ball over the exposure of a row exposed `delay_s` after frame
+    /// `index`'s middle row: `n` sub-samples evenly over it.
+    fn sub_samples(&self, index: u64, delay_s: f64) -> (Vec<Option<SubSample>>, usize) {
+        let t_mid = self.t_mid_s(index) + delay_s;
+        let half = 0.5 * self.config.exposure_s;
         // Enough sub-samples that consecutive discs are ≤ 0.2 px apart.
-        let a = at(t_mid - half);
-        let b = at(t_mid + half);
+        let a = self.at(t_mid - half);
+        let b = self.at(t_mid + half);
         let len = match (&a, &b) {
             (Some(a), Some(b)) => (a.u_px - b.u_px).hypot(a.v_px - b.v_px),
             _ => 50.0,
@@ -281,29 +345,72 @@ impl SimView {
                 } else {
                     t_mid - half + (i as f64 + 0.5) / n as f64 * self.config.exposure_s
                 };
-                at(t)
+                self.at(t)
             })
             .collect();
         (subs, n)
+    }
+
+    /// The row the ball's centre is on, as its rolling-shutter delay: the
+    /// row read when the ball is on it (a few fixed-point steps), and the
+    /// ball's sub-samples over that row's exposure.
+    fn centre_row(&self, index: u64) -> (f64, Vec<Option<SubSample>>, usize) {
+        let mut delay = 0.0;
+        let (mut subs, mut n) = self.sub_samples(index, delay);
+        if self.config.readout_s == 0.0 {
+            return (delay, subs, n);
+        }
+        for _ in 0..4 {
+            let present: Vec<&SubSample> = subs.iter().flatten().collect();
+            if present.is_empty() {
+                break;
+            }
+            let v = present.iter().map(|s| s.v_px).sum::<f64>() / present.len() as f64;
+            let next = self.row_delay(v);
+            if (next - delay).abs() < 1e-7 {
+                break;
+            }
+            delay = next;
+            (subs, n) = self.sub_samples(index, delay);
+        }
+        (delay, subs, n)
     }
 
     /// The truth of one frame.
     pub fn truth_at(&self, index: u64) -> FrameTruth {
         let mut rng = self.frame_rng(index);
         let t_host_s = self.host_stamp(index, &mut rng);
-        let t_mid_s = self.t_mid_s(index);
-        let (subs, n) = self.sub_samples(index);
+        let delivery = self.delivery(index).0;
+        let content = self.content_index(index);
+        let t_mid_s = self.t_mid_s(content);
+        let (delay, subs, n) = self.centre_row(content);
         let (w, h) = (
             f64::from(self.config.width_px),
             f64::from(self.config.height_px),
         );
+        let overlaps = |s: &SubSample| {
+            s.u_px + s.r_px > -0.5
+                && s.u_px - s.r_px < w - 0.5
+                && s.v_px + s.r_px > -0.5
+                && s.v_px - s.r_px < h - 0.5
+        };
         let mut sum = (0.0, 0.0);
         let mut count = 0usize;
         let mut fully = true;
         let mut any_overlap = false;
+        let mut extent = (
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        );
         for s in &subs {
             match s {
                 Some(s) => {
+                    extent.0 = extent.0.min(s.u_px - s.r_px);
+                    extent.1 = extent.1.min(s.v_px - s.r_px);
+                    extent.2 = extent.2.max(s.u_px + s.r_px);
+                    extent.3 = extent.3.max(s.v_px + s.r_px);
                     sum.0 += s.u_px;
                     sum.1 += s.v_px;
                     count += 1;
@@ -315,23 +422,34 @@ impl SimView {
                         && s.v_px - s.r_px >= 0.5
                         && s.v_px + s.r_px <= h - 1.5;
                     fully &= inside;
-                    let overlaps = s.u_px + s.r_px > -0.5
-                        && s.u_px - s.r_px < w - 0.5
-                        && s.v_px + s.r_px > -0.5
-                        && s.v_px - s.r_px < h - 0.5;
-                    any_overlap |= overlaps;
+                    any_overlap |= overlaps(s);
                 }
                 None => fully = false,
             }
         }
+        // With a rolling shutter the first and last rows see the ball at
+        // other times: it is absent only if it is in none of them.
+        if self.config.readout_s > 0.0 && !any_overlap {
+            let r = self.config.readout_s;
+            any_overlap = [-0.5 * r, 0.5 * r].iter().any(|&d| {
+                self.sub_samples(content, d)
+                    .0
+                    .iter()
+                    .flatten()
+                    .any(overlaps)
+            });
+        }
         FrameTruth {
             index,
             t_mid_s,
+            t_row_s: t_mid_s + delay,
             t_host_s,
-            position_m: self.truth.position_m(t_mid_s),
+            delivery,
+            position_m: self.truth.position_m(t_mid_s + delay),
             centroid_px: (count > 0).then(|| (sum.0 / count as f64, sum.1 / count as f64)),
             fully_in_view: fully && count == n,
             absent: !any_overlap,
+            extent_px: (count > 0).then_some(extent),
         }
     }
 }
@@ -521,8 +639,10 @@ impl SimCamera {
     }
 
     /// When frame `index`'s exposure ends, simulation clock.
+    /// (its last row's, with a rolling shutter).
     pub fn exposure_end_s(&self, index: u64) -> f64 {
-        self.view.t_mid_s(index) + 0.5 * self.view.config.exposure_s
+        let c = &self.view.config;
+        self.view.t_mid_s(index) + 0.5 * c.exposure_s + 0.5 * c.readout_s
     }
 
     /// The same camera (geometry, truth, seed) with its settings changed.
@@ -611,10 +731,19 @@ impl SimCamera {
         frame: &mut Mat,
     ) -> Result<f64, VisionError> {
         let cfg = &self.view.config;
+        let sensor = cfg.sensor;
         let (w, h) = (cfg.width_px as usize, cfg.height_px as usize);
         let mut rng = self.view.frame_rng(index);
         let t_host = self.view.host_stamp(index, &mut rng);
-        let (x0, y0, x1, y1) = clip_region(region, w, h);
+        // A repeated frame carries the picture before it, noise and all.
+        let content = self.view.content_index(index);
+        let t_mid = self.view.t_mid_s(content);
+        let (mut x0, mut y0, mut x1, mut y1) = clip_region(region, w, h);
+        if sensor.jpeg_quality > 0 && x1 > x0 && y1 > y0 {
+            // Whole MCUs, so a region compresses as the whole frame does.
+            (x0, x1) = sensor::to_mcu_grid(x0, x1, w);
+            (y0, y1) = sensor::to_mcu_grid(y0, y1, h);
+        }
         let usable = frame.typ() == CV_8UC3
             && frame.is_continuous()
             && (frame.cols() as usize, frame.rows() as usize) == (w, h);
@@ -627,65 +756,165 @@ impl SimCamera {
             .as_ref()
             .try_into()
             .map_err(|_| VisionError::Fit("the noise table has the wrong length".into()))?;
+        // Each row's light: the lamp's flicker over that row's exposure.
+        let half_exposure = 0.5 * cfg.exposure_s;
+        let light = |y: usize| -> f32 {
+            let t0 = t_mid + self.view.row_delay(y as f64) - half_exposure;
+            sensor.light(t0, cfg.exposure_s) as f32
+        };
+        let flickers = sensor.flicker_hz > 0.0 && sensor.flicker_depth > 0.0;
         // Each byte's noise on its own: its index in the frame hashed with
         // the frame's key (w·h·3 < 2³²: the size is checked).
-        let key = frame_noise_key(self.view.seed, index);
+        let key = frame_noise_key(self.view.seed, content);
         {
             let out = img.data_bytes_mut()?;
+            let mut lit = Vec::new();
             for y in y0..y1 {
                 let (q0, q1) = ((y * w + x0) * 3, (y * w + x1) * 3);
-                noisy_bytes(
-                    &mut out[q0..q1],
-                    &self.background[q0..q1],
-                    q0 as u32,
-                    key,
-                    noise,
-                );
+                let bg = &self.background[q0..q1];
+                let bg = if flickers {
+                    let g = light(y);
+                    lit.clear();
+                    lit.extend(bg.iter().map(|b| b * g));
+                    &lit[..]
+                } else {
+                    bg
+                };
+                noisy_bytes(&mut out[q0..q1], bg, q0 as u32, key, noise);
             }
         }
-        // The ball: coverage of the disc averaged over the exposure's sub-samples.
-        let (subs, n) = self.view.sub_samples(index);
-        let present: Vec<&SubSample> = subs.iter().flatten().collect();
-        if !present.is_empty() && x1 > x0 && y1 > y0 {
-            let mut bx0 = f64::INFINITY;
-            let mut bx1 = f64::NEG_INFINITY;
-            let mut by0 = f64::INFINITY;
-            let mut by1 = f64::NEG_INFINITY;
-            for s in &present {
-                bx0 = bx0.min(s.u_px - s.r_px - 1.0);
-                bx1 = bx1.max(s.u_px + s.r_px + 1.0);
-                by0 = by0.min(s.v_px - s.r_px - 1.0);
-                by1 = by1.max(s.v_px + s.r_px + 1.0);
-            }
-            // The ball's box within the rendered region (inclusive).
-            let xa = (bx0.floor().max(x0 as f64)) as usize;
-            let ya = (by0.floor().max(y0 as f64)) as usize;
-            let xb = bx1.ceil().min(x1 as f64 - 1.0);
-            let yb = by1.ceil().min(y1 as f64 - 1.0);
-            if xb >= 0.0 && yb >= 0.0 && (xa as f64) <= xb && (ya as f64) <= yb {
-                let (xb, yb) = (xb as usize, yb as usize);
-                let radiance = cfg.ball_radiance_bgr();
-                let out = img.data_bytes_mut()?;
-                for y in ya..=yb {
-                    for x in xa..=xb {
-                        let mut cov = 0.0;
-                        for s in &present {
-                            let d = (x as f64 - s.u_px).hypot(y as f64 - s.v_px);
-                            cov += disc_coverage(d, s.r_px);
-                        }
-                        let a = (cov / n as f64) as f32;
-                        if a <= 0.0 {
-                            continue;
-                        }
-                        let q = (y * w + x) * 3;
-                        for c in 0..3 {
-                            let nz = noise[noise_index(key, (q + c) as u32)];
-                            let v = self.background[q + c] * (1.0 - a) + radiance[c] * a + nz;
-                            out[q + c] = to_u8(v);
-                        }
-                    }
+        if x1 <= x0 || y1 <= y0 {
+            return Ok(t_host);
+        }
+        // Where the ball may be over the whole readout: its box.
+        let r = cfg.readout_s;
+        let mut bx0 = f64::INFINITY;
+        let mut bx1 = f64::NEG_INFINITY;
+        let mut by0 = f64::INFINITY;
+        let mut by1 = f64::NEG_INFINITY;
+        let spans: Vec<f64> = if r > 0.0 {
+            (0..9).map(|i| r * (i as f64 / 8.0 - 0.5)).collect()
+        } else {
+            vec![0.0]
+        };
+        for &d in &spans {
+            for e in [-half_exposure, 0.0, half_exposure] {
+                if let Some(s) = self.view.at(t_mid + d + e) {
+                    bx0 = bx0.min(s.u_px - s.r_px - 1.0);
+                    bx1 = bx1.max(s.u_px + s.r_px + 1.0);
+                    // A row more each way for the charge that blooms.
+                    by0 = by0.min(s.v_px - s.r_px - 2.0);
+                    by1 = by1.max(s.v_px + s.r_px + 2.0);
                 }
             }
+        }
+        // The ball's box within the rendered region (inclusive).
+        let xa = bx0.floor().max(x0 as f64);
+        let ya = by0.floor().max(y0 as f64);
+        let xb = bx1.ceil().min(x1 as f64 - 1.0);
+        let yb = by1.ceil().min(y1 as f64 - 1.0);
+        if !(xb >= 0.0 && yb >= 0.0 && xa <= xb && ya <= yb) {
+            return Ok(t_host);
+        }
+        let (xa, ya, xb, yb) = (xa as usize, ya as usize, xb as usize, yb as usize);
+        let (bw, bh) = (xb - xa + 1, yb - ya + 1);
+        let radiance = cfg.ball_radiance_bgr();
+        // The box's values before the sensor clips: the lit background and
+        // its noise, then the ball over it.
+        let mut vals = vec![0f32; bw * bh * 3];
+        for y in ya..=yb {
+            let g = light(y);
+            for x in xa..=xb {
+                let q = (y * w + x) * 3;
+                let o = ((y - ya) * bw + (x - xa)) * 3;
+                for c in 0..3 {
+                    let nz = noise[noise_index(key, (q + c) as u32)];
+                    vals[o + c] = self.background[q + c] * g + nz;
+                }
+            }
+        }
+        let mut any = false;
+        for y in ya..=yb {
+            let (subs, n) = self
+                .view
+                .sub_samples(content, self.view.row_delay(y as f64));
+            let yf = y as f64;
+            let near: Vec<(SubSample, f64)> = subs
+                .iter()
+                .enumerate()
+                .filter_map(|(i, s)| {
+                    s.filter(|s| (yf - s.v_px).abs() <= s.r_px + 1.0)
+                        .map(|s| (s, sensor.exposure_weight(i, n)))
+                })
+                .collect();
+            if near.is_empty() {
+                continue;
+            }
+            let (mut ua, mut ub) = (f64::INFINITY, f64::NEG_INFINITY);
+            for (s, _) in &near {
+                ua = ua.min(s.u_px - s.r_px - 1.0);
+                ub = ub.max(s.u_px + s.r_px + 1.0);
+            }
+            let ua = (ua.floor().max(xa as f64)) as usize;
+            let ub = ub.ceil().min(xb as f64);
+            if ub < ua as f64 {
+                continue;
+            }
+            let g = light(y);
+            for x in ua..=ub as usize {
+                let (mut cov, mut lit) = (0.0, 0.0);
+                for (s, wt) in &near {
+                    let d = (x as f64 - s.u_px).hypot(yf - s.v_px);
+                    let k = disc_coverage(d, s.r_px);
+                    if k > 0.0 {
+                        cov += wt * k;
+                        lit += wt * k * sensor.shade((yf - s.v_px) / s.r_px);
+                    }
+                }
+                let a = (cov / n as f64) as f32;
+                if a <= 0.0 {
+                    continue;
+                }
+                any = true;
+                let shade = (lit / cov) as f32;
+                let q = (y * w + x) * 3;
+                let o = ((y - ya) * bw + (x - xa)) * 3;
+                for c in 0..3 {
+                    let nz = noise[noise_index(key, (q + c) as u32)];
+                    vals[o + c] =
+                        self.background[q + c] * g * (1.0 - a) + radiance[c] * g * shade * a + nz;
+                }
+            }
+        }
+        if !any {
+            return Ok(t_host);
+        }
+        sensor::bloom(&mut vals, bw, bh, sensor.blooming);
+        let out = img.data_bytes_mut()?;
+        for y in ya..=yb {
+            for x in xa..=xb {
+                let q = (y * w + x) * 3;
+                let o = ((y - ya) * bw + (x - xa)) * 3;
+                for c in 0..3 {
+                    out[q + c] = to_u8(vals[o + c]);
+                }
+            }
+        }
+        if sensor.jpeg_quality > 0 {
+            // The blocks around the ball, one block further each way,
+            // within the (whole-block) region.
+            let (ja, jb) = sensor::to_mcu_grid(
+                xa.saturating_sub(sensor::MCU_PX),
+                xb + 1 + sensor::MCU_PX,
+                w,
+            );
+            let (ka, kb) = sensor::to_mcu_grid(
+                ya.saturating_sub(sensor::MCU_PX),
+                yb + 1 + sensor::MCU_PX,
+                h,
+            );
+            let rect = (ja.max(x0), ka.max(y0), jb.min(x1), kb.min(y1));
+            sensor::jpeg_round_trip(out, w, rect, sensor.jpeg_quality)?;
         }
         Ok(t_host)
     }
@@ -707,6 +936,15 @@ impl FrameSource for SimCamera {
         if self.next >= self.view.config.frames {
             return Ok(None);
         }
+        // A frame the driver dropped never arrives: its sequence number is skipped.
+        while self.next < self.view.config.frames
+            && self.view.delivery(self.next).0 == Delivery::Dropped
+        {
+            self.next += 1;
+        }
+        if self.next >= self.view.config.frames {
+            return Ok(None);
+        }
         let index = self.next;
         let (image, t_s) = self.render(index)?;
         self.next += 1;
@@ -724,10 +962,12 @@ impl FrameSource for SimCamera {
 }
 
 mod noise;
+pub mod sensor;
 pub use crate::sim::launches::{
     simulate_launch_pairs, simulate_launches, simulate_launches_with, SimLaunch, WorldLaunch,
 };
 use noise::{frame_noise_key, noise_index, noise_table, noisy_bytes, to_u8, NoiseTable};
+pub use sensor::{Delivery, SensorEffects};
 
 #[cfg(test)]
 mod tests;

@@ -274,3 +274,169 @@ fn a_region_render_is_the_full_render_inside_the_region() {
         .unwrap();
     assert_eq!(none.data_bytes().unwrap(), bg);
 }
+
+/// A ball rising at `speed_mps` through the middle of the view.
+fn rising(speed_mps: f64) -> Arc<dyn BallTruth> {
+    Arc::new(move |t: f64| Some((0.05, 0.2 + speed_mps * t)))
+}
+
+/// The bright pixels' centroid of a rendered frame (its row and column).
+fn bright_centroid(img: &Mat) -> (f64, f64) {
+    let (w, h) = (img.cols() as usize, img.rows() as usize);
+    let px = img.data_bytes().unwrap();
+    let (mut su, mut sv, mut n) = (0.0, 0.0, 0.0);
+    for y in 0..h {
+        for x in 0..w {
+            let g = f64::from(px[(y * w + x) * 3 + 1]);
+            if g > 60.0 {
+                su += x as f64 * g;
+                sv += y as f64 * g;
+                n += g;
+            }
+        }
+    }
+    (su / n, sv / n)
+}
+
+#[test]
+fn a_rolling_shutter_draws_each_row_at_its_own_time() {
+    let mut p = profile();
+    p.camera.noise_sigma = 0.0;
+    p.camera.dirt_specks = 0;
+    p.camera.readout_s = 0.02;
+    let camera = PlaneCamera::from_profile(&p.camera).unwrap();
+    let cfg = SimCameraConfig::from_profile(&p, 40);
+    let cam = SimCamera::new(cfg.clone(), camera, rising(4.0), 3).unwrap();
+    let mut rows_seen = Vec::new();
+    for index in [3u64, 6, 9] {
+        let t = cam.view().truth_at(index);
+        let (u, v) = t.centroid_px.unwrap();
+        // The truth's time is its row's: the frame's middle row's plus the
+        // row's delay, and the ball is where the truth says at that time.
+        let delay = p.camera.row_delay_s(v);
+        assert!((t.t_row_s - t.t_mid_s - delay).abs() < 1e-6, "{t:?}");
+        let (x, h) = t.position_m.unwrap();
+        assert!((h - (0.2 + 4.0 * t.t_row_s)).abs() < 1e-9 && x == 0.05);
+        // The drawn ball is there, not where it was at the middle row's time.
+        let (img, _) = cam.render(index).unwrap();
+        let (cu, cv) = bright_centroid(&img);
+        assert!(
+            (cu - u).abs() < 0.2 && (cv - v).abs() < 0.5,
+            "{cu},{cv} vs {u},{v}"
+        );
+        let global = cam.view().clone();
+        let mut g = global.clone();
+        g.config.readout_s = 0.0;
+        let (_, v_global) = g.truth_at(index).centroid_px.unwrap();
+        rows_seen.push((v, v_global, delay));
+    }
+    // Rising through rows below the middle the ball is read late (higher,
+    // so a smaller row); the correction is milliseconds, pixels of travel.
+    assert!(
+        rows_seen.iter().any(|r| (r.0 - r.1).abs() > 2.0),
+        "{rows_seen:?}"
+    );
+    for (v, vg, d) in rows_seen {
+        assert!((v < vg) == (d > 0.0), "{v} {vg} {d}");
+    }
+}
+
+#[test]
+fn dropped_frames_never_arrive_and_repeats_carry_the_picture_before() {
+    let p = profile();
+    let camera = PlaneCamera::from_profile(&p.camera).unwrap();
+    let mut cfg = SimCameraConfig::from_profile(&p, 400);
+    cfg.sensor.drop_rate = 0.05;
+    cfg.sensor.duplicate_rate = 0.05;
+    let mut cam = SimCamera::new(cfg, camera, rising(0.5), 11).unwrap();
+    let view = cam.view().clone();
+    let mut last: Option<Frame> = None;
+    let (mut skipped, mut repeats) = (0, 0);
+    while let Some(f) = cam.next_frame().unwrap() {
+        let (delivery, _) = view.delivery(f.index);
+        assert_ne!(delivery, Delivery::Dropped, "frame {} arrived", f.index);
+        if let Some(prev) = &last {
+            skipped += f.index - prev.index - 1;
+            let same = f.image.data_bytes().unwrap() == prev.image.data_bytes().unwrap();
+            if delivery == Delivery::Repeated && f.index == prev.index + 1 {
+                // The same picture (noise and all) under a later stamp.
+                assert!(same && f.t_s > prev.t_s, "frame {}", f.index);
+                repeats += 1;
+            } else {
+                assert!(!same, "frame {}", f.index);
+            }
+        }
+        last = Some(f);
+    }
+    assert!((8..40).contains(&skipped), "{skipped} skipped");
+    assert!(repeats >= 5, "{repeats} repeats");
+}
+
+#[test]
+fn a_webcams_sensor_and_encoder_change_the_ball_not_the_scene() {
+    let mut p = profile();
+    p.camera.readout_s = 0.0;
+    let camera = PlaneCamera::from_profile(&p.camera).unwrap();
+    let still: Arc<dyn BallTruth> = Arc::new(|_t: f64| Some((0.05, 1.0)));
+    let ideal = SimCamera::new(
+        SimCameraConfig::from_profile(&p, 2),
+        camera,
+        still.clone(),
+        5,
+    )
+    .unwrap();
+    let (a, _) = ideal.render(1).unwrap();
+    let real = ideal
+        .reconfigured(|c| {
+            c.sensor.jpeg_quality = 70;
+            c.sensor.ball_shading = 0.4;
+            c.sensor.blooming = 0.1;
+        })
+        .unwrap();
+    let (b, _) = real.render(1).unwrap();
+    let (pa, pb) = (a.data_bytes().unwrap(), b.data_bytes().unwrap());
+    let w = p.camera.width_px as usize;
+    let (u, v) = real.view().truth_at(1).centroid_px.unwrap();
+    let (mut near, mut far) = (0, 0);
+    for (i, (x, y)) in pa.iter().zip(pb).enumerate() {
+        if x != y {
+            let (px, py) = ((i / 3) % w, (i / 3) / w);
+            if (px as f64 - u).abs() < 40.0 && (py as f64 - v).abs() < 40.0 {
+                near += 1;
+            } else {
+                far += 1;
+            }
+        }
+    }
+    // Only the blocks around the ball are coded; the rest is the raw frame.
+    assert!(near > 100 && far == 0, "{near} near, {far} far");
+    // Shading lifts the bright pixels' centroid above the ball's centre.
+    let (_, va) = bright_centroid(&a);
+    let (_, vb) = bright_centroid(&b);
+    assert!(vb < va - 0.05, "{vb} vs {va}");
+}
+
+#[test]
+fn an_exact_worlds_camera_has_none_of_the_effects_and_a_perturbed_one_has_them() {
+    let loaded = crate::profile::parse(crate::profile::EMBEDDED_DEFAULT, "t").unwrap();
+    let e = crate::sim::effects::Effects::nominal(1);
+    assert_eq!(SensorEffects::from_effects(&e), SensorEffects::default());
+    let w = crate::sim::world::World::perturbed(&loaded, 1).unwrap();
+    let rows = w.report().effects;
+    for key in [
+        "camera.jpeg_quality",
+        "camera.flicker_hz",
+        "camera.frame_drop_rate",
+        "camera.frame_duplicate_rate",
+        "camera.stamp_tail_rate",
+        "camera.ball_shading",
+        "camera.blooming",
+        "camera.blur_asymmetry",
+    ] {
+        let r = rows.iter().find(|r| r.key == key).unwrap();
+        assert!(r.world > 0.0 && r.nominal == 0.0, "{r:?}");
+    }
+    let s = SensorEffects::from_effects(w.effects());
+    assert!(s.flicker_hz == 100.0 || s.flicker_hz == 120.0, "{s:?}");
+    assert!((60..=90).contains(&s.jpeg_quality), "{s:?}");
+}

@@ -45,7 +45,7 @@ pub struct Sequence {
     /// The second camera's heights, and its (frame, stamp, position
     /// across its image) of every detection, on its own clock.
     tracker2: Option<Tracker>,
-    lateral2: Vec<(u64, f64, f64)>,
+    lateral2: Vec<(u64, f64, f64, f64)>,
     launch_cmd_s: f64,
     /// The paddle has been moved to a rest nearer this ball's strike angle.
     rest_moved: bool,
@@ -59,7 +59,8 @@ pub struct Sequence {
     /// Every detection of this launch that counts (frame index, camera
     /// stamp, across, up): the incoming track, and after the swing the
     /// outgoing one.
-    points: Vec<(u64, Point)>,
+    /// The detections (frame index, (stamp, across, height), row delay).
+    points: Vec<(u64, Point, f64)>,
     /// Detections the plan was made on (the incoming track's surely).
     points_at_plan: usize,
     /// The strike zone's height above the launch point, m.
@@ -352,8 +353,13 @@ impl Sequence {
         if matches!(self.state, StrikeState::Planned | StrikeState::Swinging) {
             // After the plan: the rest of the fall, and the ball leaving the face.
             if let Some((x_m, h_m)) = o.ball {
-                if h_m >= 0.02 && !self.before_launch(o.t_s) {
-                    self.points.push((o.index, (o.t_s, x_m, h_m)));
+                let repeat = self
+                    .points
+                    .last()
+                    .is_some_and(|(i, p, _)| *i + 1 == o.index && (p.1, p.2) == (x_m, h_m));
+                if h_m >= 0.02 && !self.before_launch(o.t_s) && !repeat {
+                    self.points
+                        .push((o.index, (o.t_s, x_m, h_m), o.row_delay_s));
                 }
             }
             return Vec::new();
@@ -374,9 +380,13 @@ impl Sequence {
         if h_m < 0.02 || before_launch {
             return Vec::new();
         }
-        tracker.add_detection(o.index, o.t_s, h_m);
-        self.lateral.push((o.t_s, x_m));
-        self.points.push((o.index, (o.t_s, x_m, h_m)));
+        if !tracker.add_detection(o.index, o.t_s, o.row_delay_s, h_m) {
+            // The driver's repeat of the frame before: nothing new.
+            return Vec::new();
+        }
+        self.lateral.push((o.t_s + o.row_delay_s, x_m));
+        self.points
+            .push((o.index, (o.t_s, x_m, h_m), o.row_delay_s));
         self.last_detection_s = Some(now_s);
         self.record.detections += 1;
         if self.record.detections < self.cfg.min_points {
@@ -456,8 +466,10 @@ impl Sequence {
         if h_m < 0.02 || before_launch {
             return;
         }
-        tracker.add_detection(o.index, o.t_s, h_m);
-        self.lateral2.push((o.index, o.t_s, x_m));
+        if !tracker.add_detection(o.index, o.t_s, o.row_delay_s, h_m) {
+            return;
+        }
+        self.lateral2.push((o.index, o.t_s, o.row_delay_s, x_m));
         self.record.detections_second += 1;
     }
 
@@ -616,24 +628,42 @@ impl Sequence {
         (track, points[n_in..].to_vec())
     }
 
-    /// The detections on the camera's frame clock: each stamp replaced by
-    /// the straight line through (frame index, stamp) of all of them (a
-    /// camera's frames are evenly spaced; its host stamps jitter by
-    /// milliseconds, which at the ball's speed is centimetres).
+    /// The detections on the camera's frame clock, each at its row's time:
+    /// each stamp replaced by the tracker's frame clock (every frame's stamp,
+    /// the late ones left out), or before it has one by the straight line
+    /// through (frame index, stamp) of the detections (a camera's frames
+    /// are evenly spaced; its host stamps jitter by milliseconds, which at
+    /// the ball's speed is centimetres).
     fn frame_clock_points(&self) -> Vec<Point> {
+        let clock = self
+            .tracker
+            .as_ref()
+            .and_then(|t| t.clock())
+            .filter(|c| c.steady);
+        if let Some(c) = clock {
+            return self
+                .points
+                .iter()
+                .map(|(i, p, d)| (c.time_s(*i, p.0) + d, p.1, p.2))
+                .collect();
+        }
         let n = self.points.len() as f64;
         if self.points.len() < 3 {
-            return self.points.iter().map(|(_, p)| *p).collect();
+            return self
+                .points
+                .iter()
+                .map(|(_, p, d)| (p.0 + d, p.1, p.2))
+                .collect();
         }
         let i0 = self.points[0].0;
-        let xs: Vec<f64> = self.points.iter().map(|(i, _)| (i - i0) as f64).collect();
+        let xs: Vec<f64> = self.points.iter().map(|(i, ..)| (i - i0) as f64).collect();
         let mx = xs.iter().sum::<f64>() / n;
-        let my = self.points.iter().map(|(_, p)| p.0).sum::<f64>() / n;
+        let my = self.points.iter().map(|(_, p, _)| p.0).sum::<f64>() / n;
         let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
         let sxy: f64 = xs
             .iter()
             .zip(&self.points)
-            .map(|(x, (_, p))| (x - mx) * (p.0 - my))
+            .map(|(x, (_, p, _))| (x - mx) * (p.0 - my))
             .sum();
         let slope = if sxx > 0.0 {
             sxy / sxx
@@ -643,7 +673,7 @@ impl Sequence {
         self.points
             .iter()
             .zip(&xs)
-            .map(|((_, p), x)| (my + slope * (x - mx), p.1, p.2))
+            .map(|((_, p, d), x)| (my + slope * (x - mx) + d, p.1, p.2))
             .collect()
     }
 }

@@ -19,8 +19,8 @@ impl Sequence {
         let (taus, xs): (Vec<f64>, Vec<f64>) = self
             .lateral2
             .iter()
-            .map(|&(i, t, x)| {
-                let t = clock.as_ref().map_or(t, |c| c.time_s(i, t));
+            .map(|&(i, t, d, x)| {
+                let t = clock.as_ref().map_or(t, |c| c.time_s(i, t)) + d;
                 (t - fit.t_launch_s, x)
             })
             .unzip();

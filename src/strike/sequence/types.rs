@@ -186,6 +186,11 @@ pub struct Observation {
     pub index: u64,
     pub t_s: f64,
     pub ball: Option<(f64, f64)>,
+    /// With a rolling shutter, how much after the frame's middle row the
+    /// row of the ball's centroid was exposed (the profile's
+    /// `camera.readout_s`, [`crate::profile::Camera::row_delay_s`]), s: the
+    /// detection's time is its frame's plus this. 0 without a detection.
+    pub row_delay_s: f64,
 }
 
 /// The record of one strike.

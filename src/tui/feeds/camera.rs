@@ -47,7 +47,7 @@ impl WorkerFeed {
         let detector = Detector::new(cfg)?;
         let opts = crate::vision::worker::WorkerOptions {
             preview_width: 64,
-            ..Default::default()
+            ..crate::vision::worker::WorkerOptions::for_camera(&p.camera)
         };
         let launch_gap_s = opts.launch_gap_s;
         let worker = crate::vision::worker::VisionWorker::spawn_with(

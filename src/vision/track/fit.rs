@@ -14,6 +14,17 @@ pub struct TrackPoint {
     /// The frame's stamp as the source gave it.
     pub t_s: f64,
     pub height_m: f64,
+    /// With a rolling shutter, how much after its frame's middle row the
+    /// point's row was exposed, s ([`crate::profile::Camera::row_delay_s`]).
+    pub row_delay_s: f64,
+}
+
+impl TrackPoint {
+    /// When the ball was where the point has it: its frame's time on the
+    /// steady frame clock (the stamp without one), plus its row's delay.
+    pub fn time_on(&self, clock: Option<&TimestampModel>) -> f64 {
+        clock.map_or(self.t_s, |c| c.time_s(self.index, self.t_s)) + self.row_delay_s
+    }
 }
 
 /// Fit settings.
@@ -540,10 +551,7 @@ pub fn fit_track(
     clock: Option<&TimestampModel>,
     opts: &FitOptions,
 ) -> Result<LaunchFit, VisionError> {
-    let t: Vec<f64> = points
-        .iter()
-        .map(|p| clock.map_or(p.t_s, |c| c.time_s(p.index, p.t_s)))
-        .collect();
+    let t: Vec<f64> = points.iter().map(|p| p.time_on(clock)).collect();
     let h: Vec<f64> = points.iter().map(|p| p.height_m).collect();
     let (sol, sel) = fit_heights(m, &t, &h, opts)?;
     let used = sel.iter().filter(|s| **s).count();

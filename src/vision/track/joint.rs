@@ -39,10 +39,7 @@ pub fn fit_drag(
     use nalgebra::DVector;
     let mut data: Vec<(Vec<f64>, Vec<f64>, f64, f64)> = Vec::new();
     for (points, clock) in tracks {
-        let t: Vec<f64> = points
-            .iter()
-            .map(|p| clock.as_ref().map_or(p.t_s, |c| c.time_s(p.index, p.t_s)))
-            .collect();
+        let t: Vec<f64> = points.iter().map(|p| p.time_on(clock.as_ref())).collect();
         let h: Vec<f64> = points.iter().map(|p| p.height_m).collect();
         if let Ok((fit, sel)) = fit_heights(model, &t, &h, opts) {
             let (t, h): (Vec<f64>, Vec<f64>) = t
@@ -165,14 +162,7 @@ pub fn fit_latency(
         let (t, h): (Vec<f64>, Vec<f64>) = tr
             .points
             .iter()
-            .map(|p| {
-                (
-                    tr.clock
-                        .as_ref()
-                        .map_or(p.t_s, |c| c.time_s(p.index, p.t_s)),
-                    p.height_m,
-                )
-            })
+            .map(|p| (p.time_on(tr.clock.as_ref()), p.height_m))
             .unzip();
         if let Ok((fit, sel)) = fit_heights(model, &t, &h, opts) {
             let (t, h) = t

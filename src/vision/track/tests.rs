@@ -151,6 +151,7 @@ fn track_points(t: &[f64], heights: Vec<f64>) -> Vec<TrackPoint> {
             index: i as u64,
             t_s,
             height_m,
+            row_delay_s: 0.0,
         })
         .collect()
 }
@@ -190,6 +191,7 @@ fn the_perspective_fit_reads_the_drift_along_the_line_of_sight() {
             index: i as u64,
             t_s,
             height_m: m.vertical_state(v0, t_s - tl).0,
+            row_delay_s: 0.0,
         })
         .collect();
     let f = fit_track(&m, &in_plane, None, &opts).unwrap();
@@ -286,4 +288,50 @@ fn drifts_in_one_pass_are_each_points_own() {
     }
     // Drag slows the drift: less than the dragless τ, not by half.
     assert!(many[0] > 0.5 * 1.2345 && many[0] < 1.2345, "{}", many[0]);
+}
+
+#[test]
+fn a_repeated_picture_is_refused_and_each_point_keeps_its_rows_time() {
+    let m = BallModel::new(0.0027, 0.040, 0.45, 1.2, 9.807);
+    let mut tr = Tracker::new(m, FitOptions::default());
+    let (v0, tl) = (6.8, 0.1);
+    let readout_s = 0.02;
+    let mut repeated = 0;
+    for i in 0..30u64 {
+        let t_frame = i as f64 / 30.0;
+        tr.observe_frame(i, t_frame);
+        if t_frame <= tl {
+            continue;
+        }
+        // The ball's row moves down the image as it falls: its row's delay
+        // follows its height (rows read top to bottom over the readout).
+        let mut row_delay = 0.0;
+        let mut h = 0.0;
+        for _ in 0..5 {
+            h = m.vertical_state(v0, t_frame + row_delay - tl).0;
+            row_delay = crate::profile::row_delay_s(readout_s, 480, 480.0 * (1.0 - h / 2.4));
+        }
+        assert!(tr.add_detection(i, t_frame, row_delay, h));
+        if i % 7 == 0 {
+            // The driver hands the same picture again under the next number.
+            repeated += 1;
+            let again = tr.tracks().last().unwrap().last().copied().unwrap();
+            assert!(!tr.add_detection(i + 1, t_frame + 1.0 / 30.0, again.row_delay_s, h));
+        }
+    }
+    assert_eq!(tr.repeats(), repeated);
+    let f = tr.fit_current().unwrap().unwrap();
+    // Each point at its row's time: the launch is found to a fraction of a ms.
+    assert!((f.t_launch_s - tl).abs() < 2e-4, "{}", f.t_launch_s);
+    assert!((f.v0_mps - v0).abs() < 2e-3, "{}", f.v0_mps);
+    // The same points at their frames' times are a track of another launch.
+    let flat: Vec<TrackPoint> = tr.tracks()[0]
+        .iter()
+        .map(|p| TrackPoint {
+            row_delay_s: 0.0,
+            ..*p
+        })
+        .collect();
+    let g = fit_track(&m, &flat, tr.clock().as_ref(), &FitOptions::default()).unwrap();
+    assert!((g.t_launch_s - tl).abs() > 1e-3, "{}", g.t_launch_s);
 }

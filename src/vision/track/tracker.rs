@@ -21,6 +21,13 @@ pub struct Tracker {
     tracks: Vec<Vec<TrackPoint>>,
     /// The camera's nominal frame period and its σ, s.
     period_prior: Option<(f64, f64)>,
+    repeats: u64,
+}
+
+/// Frame `b` holds the picture of frame `a` before it again: the next
+/// sequence number, the same height to the bit.
+fn is_repeat(a: &TrackPoint, b: &TrackPoint) -> bool {
+    b.index == a.index + 1 && b.height_m.to_bits() == a.height_m.to_bits()
 }
 
 impl Tracker {
@@ -32,6 +39,7 @@ impl Tracker {
             stamps: Vec::new(),
             tracks: Vec::new(),
             period_prior: None,
+            repeats: 0,
         }
     }
 
@@ -59,17 +67,34 @@ impl Tracker {
         self.stamps.push((index, t_s));
     }
 
-    /// A ball height seen in a frame.
-    pub fn add_detection(&mut self, index: u64, t_s: f64, height_m: f64) {
+    /// A ball height seen in a frame stamped `t_s`, at a row exposed
+    /// `row_delay_s` after the frame's middle row. False when it is the
+    /// last frame's detection again to the bit (the driver handed the same
+    /// picture twice under the next sequence number: a new picture's sensor
+    /// noise never gives the same centroid), which is not taken.
+    pub fn add_detection(&mut self, index: u64, t_s: f64, row_delay_s: f64, height_m: f64) -> bool {
         let p = TrackPoint {
             index,
             t_s,
             height_m,
+            row_delay_s,
         };
         match self.tracks.last_mut() {
-            Some(tr) if tr.last().is_some_and(|l| t_s - l.t_s <= self.gap_s) => tr.push(p),
+            Some(tr) if tr.last().is_some_and(|l| t_s - l.t_s <= self.gap_s) => {
+                if tr.last().is_some_and(|l| is_repeat(l, &p)) {
+                    self.repeats += 1;
+                    return false;
+                }
+                tr.push(p)
+            }
             _ => self.tracks.push(vec![p]),
         }
+        true
+    }
+
+    /// Detections refused as a repeated picture.
+    pub fn repeats(&self) -> u64 {
+        self.repeats
     }
 
     pub fn clock(&self) -> Option<TimestampModel> {
