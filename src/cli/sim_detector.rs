@@ -29,23 +29,31 @@ pub struct SimDetectorArgs {
 }
 
 /// The `[sim.detector]` keys, in the order [`values`] gives them.
-const KEYS: [&str; 8] = [
+const KEYS: [&str; 12] = [
     "sim.detector.bias_u_px",
     "sim.detector.bias_v_px",
     "sim.detector.bias_spread_u_px",
     "sim.detector.bias_spread_v_px",
+    "sim.detector.time_shift_s",
+    "sim.detector.time_shift_spread_s",
+    "sim.detector.launch_sigma_u_px",
+    "sim.detector.launch_sigma_v_px",
     "sim.detector.sigma_u_px",
     "sim.detector.sigma_v_px",
     "sim.detector.miss_rate",
     "sim.detector.false_rate",
 ];
 
-fn values(d: &SimDetector) -> [f64; 8] {
+fn values(d: &SimDetector) -> [f64; 12] {
     [
         d.bias_u_px,
         d.bias_v_px,
         d.bias_spread_u_px,
         d.bias_spread_v_px,
+        d.time_shift_s,
+        d.time_shift_spread_s,
+        d.launch_sigma_u_px,
+        d.launch_sigma_v_px,
         d.sigma_u_px,
         d.sigma_v_px,
         d.miss_rate,
@@ -115,7 +123,7 @@ pub fn sim_detector(ctx: &Ctx, a: &SimDetectorArgs) -> CmdResult {
         a.launches
     );
     for (k, v) in KEYS.iter().zip(values(&pooled)) {
-        text += &format!("  {k} = {v:.4}\n");
+        text += &format!("  {k} = {v:.6}\n");
     }
     let mut saved = serde_json::Value::Null;
     if a.save {

@@ -84,7 +84,8 @@ pub struct SimStrikeArgs {
     /// Cameras: 1 (the profile's [camera]) or 2 (also [camera2], whose reading of the radial offset the planner uses).
     #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = super::parse_u32)]
     pub cameras: u32,
-    /// Skip rendering and detection: the true image centroid plus the detector's measured noise.
+    /// Skip rendering and detection: the true image centroid plus the rendered detector's error as
+    /// `sim detector` measured it (the profile's [sim.detector]: bias, noise, misses).
     #[arg(long)]
     pub no_render: bool,
     /// The detector rendered frames go through: `adaptive` (learnt background and colour, noise threshold, a window that follows the ball) or `fixed` (the report's per-channel threshold).

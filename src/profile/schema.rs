@@ -545,7 +545,18 @@ pub struct SimDetector {
     /// world's is drawn once, as its camera's shading and lens make it.
     pub bias_spread_u_px: f64,
     pub bias_spread_v_px: f64,
-    /// One frame's error about its world's mean (one σ), px.
+    /// The part of the error that moves with the ball: the centroid is
+    /// where the ball was this much after mid-exposure, s (mean over the
+    /// worlds), and one world's own about that (one σ).
+    pub time_shift_s: f64,
+    pub time_shift_spread_s: f64,
+    /// How far one launch's own mean error lies from its world's (one σ),
+    /// px: where its track falls on the compression's blocks, the light's
+    /// phase.
+    pub launch_sigma_u_px: f64,
+    pub launch_sigma_v_px: f64,
+    /// One frame's error about its launch's mean, the time shift taken
+    /// out (one σ), px.
     pub sigma_u_px: f64,
     pub sigma_v_px: f64,
     /// The share of frames with the ball wholly in the detector's band in
@@ -563,6 +574,10 @@ impl Default for SimDetector {
             bias_v_px: 0.0,
             bias_spread_u_px: 0.0,
             bias_spread_v_px: 0.0,
+            time_shift_s: 0.0,
+            time_shift_spread_s: 0.0,
+            launch_sigma_u_px: 0.0,
+            launch_sigma_v_px: 0.0,
             sigma_u_px: 0.013,
             sigma_v_px: 0.010,
             miss_rate: 0.0,

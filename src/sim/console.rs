@@ -162,8 +162,10 @@ impl FrameSource for LiveSimCamera {
             }
             let now = self.shared.rig_t_s();
             let first = self.camera.view().config.first_frame_s;
-            // The newest frame whose exposure has ended.
-            let half_exposure = 0.5 * self.camera.view().config.exposure_s;
+            // The newest frame whose exposure has ended (its last row's,
+            // with a rolling shutter).
+            let cfg = &self.camera.view().config;
+            let half_exposure = 0.5 * (cfg.exposure_s + cfg.readout_s);
             let newest = ((now - half_exposure - first) / self.period_s).floor();
             if newest < 0.0 {
                 std::thread::sleep(Duration::from_millis(5));
@@ -189,8 +191,12 @@ impl FrameSource for LiveSimCamera {
             } else {
                 want.max(if active { newest } else { want })
             };
-            let (image, t_s) = self.camera.render(index)?;
             self.next_index = index + 1;
+            // A frame the driver dropped never arrives.
+            if self.camera.view().delivery(index).0 == crate::sim::camera::Delivery::Dropped {
+                continue;
+            }
+            let (image, t_s) = self.camera.render(index)?;
             return Ok(Some(Frame { image, t_s, index }));
         }
     }

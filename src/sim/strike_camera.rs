@@ -91,7 +91,11 @@ struct DetectorScores {
     in_view: u64,
     /// Of those, the ball found (within [`NOT_THE_BALL_PX`]): its centroid
     /// error (detector − truth), px, across and down the image.
-    errors_px: Vec<(f64, f64)>,
+    errors_px: Vec<(f64, f64, u64)>,
+    /// The ball's image velocity in those frames (px/s; zero when unknown).
+    velocities_px_s: Vec<(f64, f64, f64, f64)>,
+    /// The launch being scored (its frames' errors carry it).
+    launch: u64,
     /// A detection with no part of the ball in the picture, or more than
     /// [`NOT_THE_BALL_PX`] from it with the whole ball in view.
     false_detections: u64,
@@ -120,6 +124,55 @@ pub struct DetectorFigures {
     pub centroid_bias_px: (f64, f64),
     pub centroid_sigma_px: (f64, f64),
     pub centroid_error_median_px: f64,
+    /// The spread of the launches' own mean errors (launches with five
+    /// frames found or more), and the frames' scatter about their
+    /// launch's mean, px, across and down.
+    pub launch_mean_sigma_px: (f64, f64),
+    pub within_launch_sigma_px: (f64, f64),
+    /// Those frames' scatter split into a core (σ from their median
+    /// absolute deviation) and a tail (the share beyond four core σ, and
+    /// its RMS), px, across and down.
+    pub core_sigma_px: (f64, f64),
+    pub tail_share: (f64, f64),
+    pub tail_rms_px: (f64, f64),
+    /// The part of the error that moves with the ball: the centroid is
+    /// where the ball was this much after mid-exposure (an exposure
+    /// weighted unevenly over its window, a streak shaded or cut), s; and
+    /// the error's σ about its mean once that is taken out, px.
+    pub time_shift_s: f64,
+    pub after_time_shift_sigma_px: (f64, f64),
+}
+
+/// The time shift τ that best explains the errors as the ball's image
+/// velocity times τ (both axes at once, each about its mean), and the
+/// errors' σ left once it is taken out: `(err_u, err_v, vel_u, vel_v)`.
+fn time_shift(e: &[(f64, f64, f64, f64)]) -> (f64, (f64, f64)) {
+    let n = e.len();
+    if n < 3 {
+        return (0.0, (0.0, 0.0));
+    }
+    let k = n as f64;
+    let m = e.iter().fold([0.0; 4], |a, x| {
+        [
+            a[0] + x.0 / k,
+            a[1] + x.1 / k,
+            a[2] + x.2 / k,
+            a[3] + x.3 / k,
+        ]
+    });
+    let (mut svv, mut sev) = (0.0, 0.0);
+    for x in e {
+        let (du, dv) = (x.2 - m[2], x.3 - m[3]);
+        svv += du * du + dv * dv;
+        sev += (x.0 - m[0]) * du + (x.1 - m[1]) * dv;
+    }
+    let tau = if svv > 0.0 { sev / svv } else { 0.0 };
+    let (mut ru, mut rv) = (0.0, 0.0);
+    for x in e {
+        ru += (x.0 - m[0] - tau * (x.2 - m[2])).powi(2);
+        rv += (x.1 - m[1] - tau * (x.3 - m[3])).powi(2);
+    }
+    (tau, ((ru / (k - 1.0)).sqrt(), (rv / (k - 1.0)).sqrt()))
 }
 
 impl DetectorScores {
@@ -151,7 +204,9 @@ impl DetectorScores {
         if let Some((x, y)) = found {
             match centroid {
                 Some((u, v)) if (x - u).hypot(y - v) <= NOT_THE_BALL_PX => {
-                    self.errors_px.push((x - u, y - v))
+                    self.errors_px.push((x - u, y - v, self.launch));
+                    let (vu, vv) = truth.velocity_px_s.unwrap_or((0.0, 0.0));
+                    self.velocities_px_s.push((x - u, y - v, vu, vv));
                 }
                 None if !truth.absent => self.partial += 1,
                 _ => self.false_detections += 1,
@@ -163,15 +218,91 @@ impl DetectorScores {
     /// the order the render lanes scored their frames in).
     fn figures(&self) -> DetectorFigures {
         let mut e = self.errors_px.clone();
-        e.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        e.sort_by(|a, b| {
+            a.2.cmp(&b.2)
+                .then(a.0.total_cmp(&b.0))
+                .then(a.1.total_cmp(&b.1))
+        });
         let n = e.len().max(1) as f64;
-        let mean = |f: fn(&(f64, f64)) -> f64| e.iter().map(f).sum::<f64>() / n;
+        let mean = |f: fn(&(f64, f64, u64)) -> f64| e.iter().map(f).sum::<f64>() / n;
         let (mu, mv) = (mean(|x| x.0), mean(|x| x.1));
-        let sd = |f: fn(&(f64, f64)) -> f64, m: f64| {
+        let sd = |f: fn(&(f64, f64, u64)) -> f64, m: f64| {
             (e.iter().map(|x| (f(x) - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt()
         };
         let mut len: Vec<f64> = e.iter().map(|x| x.0.hypot(x.1)).collect();
         len.sort_by(f64::total_cmp);
+        // Each launch's own mean error, and the frames' scatter about it:
+        // an error that holds through a launch (where its track lies in the
+        // compression's blocks, the light's phase) is not one that each
+        // frame draws anew, and a track fit feels the two differently.
+        let mut launches: BTreeMap<u64, Vec<(f64, f64)>> = BTreeMap::new();
+        for x in &e {
+            launches.entry(x.2).or_default().push((x.0, x.1));
+        }
+        let kept: Vec<&Vec<(f64, f64)>> = launches.values().filter(|v| v.len() >= 5).collect();
+        let (mut within, mut within_n) = ((0.0, 0.0), 0usize);
+        let mut means = Vec::new();
+        for v in &kept {
+            let k = v.len() as f64;
+            let m = (
+                v.iter().map(|p| p.0).sum::<f64>() / k,
+                v.iter().map(|p| p.1).sum::<f64>() / k,
+            );
+            for p in v.iter() {
+                within.0 += (p.0 - m.0).powi(2);
+                within.1 += (p.1 - m.1).powi(2);
+            }
+            within_n += v.len() - 1;
+            means.push(m);
+        }
+        let within_sigma = (
+            (within.0 / within_n.max(1) as f64).sqrt(),
+            (within.1 / within_n.max(1) as f64).sqrt(),
+        );
+        // The frames' deviations from their launch's mean: a core (σ from
+        // the median absolute deviation) and a tail beyond four core σ.
+        let mut dev: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+        for v in &kept {
+            let k = v.len() as f64;
+            let m = (
+                v.iter().map(|p| p.0).sum::<f64>() / k,
+                v.iter().map(|p| p.1).sum::<f64>() / k,
+            );
+            dev.0.extend(v.iter().map(|p| p.0 - m.0));
+            dev.1.extend(v.iter().map(|p| p.1 - m.1));
+        }
+        let core_and_tail = |d: &mut Vec<f64>| -> (f64, f64, f64) {
+            if d.is_empty() {
+                return (0.0, 0.0, 0.0);
+            }
+            let mut a: Vec<f64> = d.iter().map(|x| x.abs()).collect();
+            a.sort_by(f64::total_cmp);
+            let core = 1.4826 * a[a.len() / 2];
+            let tail: Vec<f64> = a.iter().copied().filter(|x| *x > 4.0 * core).collect();
+            let share = tail.len() as f64 / a.len() as f64;
+            let rms = if tail.is_empty() {
+                0.0
+            } else {
+                (tail.iter().map(|x| x * x).sum::<f64>() / tail.len() as f64).sqrt()
+            };
+            (core, share, rms)
+        };
+        let (cu, su, tu) = core_and_tail(&mut dev.0);
+        let (cv, sv, tv) = core_and_tail(&mut dev.1);
+        let (shift_s, shifted_sigma) = time_shift(&self.velocities_px_s);
+        let launch_sigma = if means.len() >= 2 {
+            let k = means.len() as f64;
+            let c = (
+                means.iter().map(|m| m.0).sum::<f64>() / k,
+                means.iter().map(|m| m.1).sum::<f64>() / k,
+            );
+            (
+                (means.iter().map(|m| (m.0 - c.0).powi(2)).sum::<f64>() / (k - 1.0)).sqrt(),
+                (means.iter().map(|m| (m.1 - c.1).powi(2)).sum::<f64>() / (k - 1.0)).sqrt(),
+            )
+        } else {
+            (0.0, 0.0)
+        };
         DetectorFigures {
             frames_scored: self.frames,
             frames_ball_in_view: self.in_view,
@@ -181,15 +312,25 @@ impl DetectorScores {
             centroid_bias_px: (mu, mv),
             centroid_sigma_px: (sd(|x| x.0, mu), sd(|x| x.1, mv)),
             centroid_error_median_px: len.get(len.len() / 2).copied().unwrap_or(f64::NAN),
+            launch_mean_sigma_px: launch_sigma,
+            within_launch_sigma_px: within_sigma,
+            core_sigma_px: (cu, cv),
+            tail_share: (su, sv),
+            tail_rms_px: (tu, tv),
+            time_shift_s: shift_s,
+            after_time_shift_sigma_px: shifted_sigma,
         }
     }
 }
 
 /// `--no-render`'s detector ([`crate::profile::SimDetector`]) from the
 /// rendered detector's figures over several worlds: the mean of their mean
-/// errors and those means' spread (each world's camera has its own), one
-/// frame's scatter about its world's mean (pooled over the frames), and the
-/// shares of balls in view missed and of frames with a false detection.
+/// errors and those means' spread (each world's camera has its own), the
+/// time shift the errors move with the ball by and its spread over the
+/// worlds, the spread of a launch's mean about its world's and one frame's
+/// scatter once the time shift is taken out (each pooled over the frames),
+/// and the shares of balls in view missed and of frames with a false
+/// detection.
 /// `None` without a world that found the ball in two frames.
 pub fn pool_detector_figures(worlds: &[DetectorFigures]) -> Option<crate::profile::SimDetector> {
     let used: Vec<&DetectorFigures> = worlds.iter().filter(|f| f.frames_found > 1).collect();
@@ -206,6 +347,7 @@ pub fn pool_detector_figures(worlds: &[DetectorFigures]) -> Option<crate::profil
     };
     let bu = mean(|w| w.centroid_bias_px.0);
     let bv = mean(|w| w.centroid_bias_px.1);
+    let ts = mean(|w| w.time_shift_s);
     let found: u64 = used.iter().map(|w| w.frames_found).sum();
     let pooled = |f: fn(&DetectorFigures) -> f64| {
         (used
@@ -224,8 +366,12 @@ pub fn pool_detector_figures(worlds: &[DetectorFigures]) -> Option<crate::profil
         bias_v_px: bv,
         bias_spread_u_px: spread(|w| w.centroid_bias_px.0, bu),
         bias_spread_v_px: spread(|w| w.centroid_bias_px.1, bv),
-        sigma_u_px: pooled(|w| w.centroid_sigma_px.0),
-        sigma_v_px: pooled(|w| w.centroid_sigma_px.1),
+        launch_sigma_u_px: pooled(|w| w.launch_mean_sigma_px.0),
+        launch_sigma_v_px: pooled(|w| w.launch_mean_sigma_px.1),
+        time_shift_s: ts,
+        time_shift_spread_s: spread(|w| w.time_shift_s, ts),
+        sigma_u_px: pooled(|w| w.after_time_shift_sigma_px.0),
+        sigma_v_px: pooled(|w| w.after_time_shift_sigma_px.1),
         miss_rate: (1.0 - found_all as f64 / in_view.max(1) as f64).max(0.0),
         false_rate: false_all as f64 / frames.max(1) as f64,
     })
@@ -257,6 +403,13 @@ impl DetectorCache {
     pub fn figures(&self) -> Option<DetectorFigures> {
         let s = self.scores.lock().ok()?;
         (s.in_view > 0 || s.false_detections > 0).then(|| s.figures())
+    }
+
+    /// The frames scored from now on are the next launch's.
+    fn next_launch(&self) {
+        if let Ok(mut s) = self.scores.lock() {
+            s.launch += 1;
+        }
     }
 
     /// A lane's detector back, for the next launch.
@@ -430,6 +583,10 @@ pub struct SimStrikeCamera {
     no_render: crate::profile::SimDetector,
     noise: (Normal<f64>, Normal<f64>),
     world_bias_px: Option<(f64, f64)>,
+    /// `--no-render`: this launch's own mean error about its world's.
+    launch_bias_px: (f64, f64),
+    /// `--no-render`: the world's time shift of the centroid along the ball's motion, s.
+    world_time_shift_s: f64,
     rng: ChaCha8Rng,
     /// Keys the launch's sensor noise and stamps' jitter.
     seed: u64,
@@ -504,6 +661,8 @@ impl SimStrikeCamera {
                 no_render_normal(p.sim.detector.sigma_v_px)?,
             ),
             world_bias_px: None,
+            launch_bias_px: (0.0, 0.0),
+            world_time_shift_s: 0.0,
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5354_5249_4b45),
             seed,
             camera: None,
@@ -548,13 +707,18 @@ impl SimStrikeCamera {
         use rand::Rng;
         let d = self.no_render;
         let (bu, bv) = self.world_bias_px.unwrap_or((0.0, 0.0));
+        let (bu, bv) = (bu + self.launch_bias_px.0, bv + self.launch_bias_px.1);
         let in_view = truth.centroid_px.filter(|_| truth.fully_in_view);
         let (u, v) = match in_view {
             Some(_) if d.miss_rate > 0.0 && self.rng.random::<f64>() < d.miss_rate => return None,
-            Some((u, v)) => (
-                u + bu + self.noise.0.sample(&mut self.rng),
-                v + bv + self.noise.1.sample(&mut self.rng),
-            ),
+            Some((u, v)) => {
+                let (vu, vv) = truth.velocity_px_s.unwrap_or((0.0, 0.0));
+                let tau = self.world_time_shift_s;
+                (
+                    u + bu + tau * vu + self.noise.0.sample(&mut self.rng),
+                    v + bv + tau * vv + self.noise.1.sample(&mut self.rng),
+                )
+            }
             None if d.false_rate > 0.0 && self.rng.random::<f64>() < d.false_rate => {
                 let c = &self.host_camera;
                 (
@@ -627,6 +791,15 @@ impl StrikeCamera for SimStrikeCamera {
             ));
         }
         self.last_seen = None;
+        self.cache.next_launch();
+        {
+            let d = &self.no_render;
+            let z: (f64, f64) = (
+                StandardNormal.sample(&mut self.rng),
+                StandardNormal.sample(&mut self.rng),
+            );
+            self.launch_bias_px = (d.launch_sigma_u_px * z.0, d.launch_sigma_v_px * z.1);
+        }
         if self.world_bias_px.is_none() {
             let d = &self.no_render;
             let mut r = crate::sim::effects::keyed_rng(self.scene_seed, NO_RENDER_BIAS_KEY);
@@ -635,6 +808,8 @@ impl StrikeCamera for SimStrikeCamera {
                 d.bias_u_px + d.bias_spread_u_px * z.0,
                 d.bias_v_px + d.bias_spread_v_px * z.1,
             ));
+            let z: f64 = StandardNormal.sample(&mut r);
+            self.world_time_shift_s = d.time_shift_s + d.time_shift_spread_s * z;
         }
         self.camera = Some(camera);
         Ok(())
@@ -824,6 +999,13 @@ mod tests {
             centroid_bias_px: bias,
             centroid_sigma_px: sigma,
             centroid_error_median_px: 0.1,
+            launch_mean_sigma_px: (0.5 * sigma.0, 0.5 * sigma.1),
+            within_launch_sigma_px: sigma,
+            core_sigma_px: sigma,
+            tail_share: (0.0, 0.0),
+            tail_rms_px: (0.0, 0.0),
+            time_shift_s: 0.001,
+            after_time_shift_sigma_px: sigma,
         }
     }
 
@@ -843,6 +1025,8 @@ mod tests {
             "{d:?}"
         );
         assert!((d.sigma_u_px - 0.1).abs() < 1e-12);
+        assert!((d.time_shift_s - 0.001).abs() < 1e-12 && d.time_shift_spread_s == 0.0);
+        assert!((d.launch_sigma_v_px - 0.5 * (12.0f64 / 400.0).sqrt()).abs() < 1e-12);
         assert!((d.miss_rate - 100.0 / 500.0).abs() < 1e-12);
         assert!((d.false_rate - 2.0 / 1000.0).abs() < 1e-12);
         assert!(pool_detector_figures(&[figures((0.0, 0.0), (0.1, 0.1), 0, 50)]).is_none());
@@ -857,6 +1041,10 @@ mod tests {
             bias_v_px: -1.0,
             bias_spread_u_px: 0.0,
             bias_spread_v_px: 0.0,
+            time_shift_s: 0.0,
+            time_shift_spread_s: 0.0,
+            launch_sigma_u_px: 0.0,
+            launch_sigma_v_px: 0.0,
             sigma_u_px: 0.2,
             sigma_v_px: 0.2,
             miss_rate: 0.25,

@@ -246,6 +246,9 @@ pub struct FrameTruth {
     /// The box the blurred ball covers over its row's exposure, pixels
     /// (left, top, right, bottom), when it is in the scene.
     pub extent_px: Option<(f64, f64, f64, f64)>,
+    /// How fast the ball's image moves over its row's exposure, px/s
+    /// (across, down), when it is in the scene all through it.
+    pub velocity_px_s: Option<(f64, f64)>,
 }
 
 /// The simulated camera's geometry, truth and timing: enough to compute any
@@ -450,6 +453,13 @@ impl SimView {
             fully_in_view: fully && count == n,
             absent: !any_overlap,
             extent_px: (count > 0).then_some(extent),
+            velocity_px_s: match (subs.first(), subs.last()) {
+                (Some(Some(a)), Some(Some(b))) if n > 1 && self.config.exposure_s > 0.0 => {
+                    let dt = self.config.exposure_s * (n as f64 - 1.0) / n as f64;
+                    Some(((b.u_px - a.u_px) / dt, (b.v_px - a.v_px) / dt))
+                }
+                _ => None,
+            },
         }
     }
 }

@@ -288,6 +288,8 @@ struct Rendered {
     /// The world's ball at mid-exposure (across the image, up from the
     /// launch point, beyond the launch plane), m: for the scorer.
     ball_m: Option<[f64; 3]>,
+    /// The driver dropped it: nothing is written, its number is skipped.
+    dropped: bool,
 }
 
 /// Render and write one launch's frames on two workers, up to
@@ -359,6 +361,21 @@ fn watch(
                         {
                             break;
                         }
+                        if cam.view().delivery(index).0 == crate::sim::camera::Delivery::Dropped {
+                            let skipped = Rendered {
+                                index,
+                                tmp: PathBuf::new(),
+                                t_mid_s: cam.view().t_mid_s(index),
+                                t_host_s: cam.view().truth_at(index).t_host_s,
+                                ball_m: None,
+                                dropped: true,
+                            };
+                            if tx.send(Ok(skipped)).is_err() {
+                                break;
+                            }
+                            index += RENDER_WORKERS;
+                            continue;
+                        }
                         let t0 = Instant::now();
                         let out = cam.render(index).map_err(|e| e.to_string()).and_then(
                             |(img, t_host_s)| {
@@ -382,6 +399,7 @@ fn watch(
                                 ball_m: truth
                                     .position_m(t_mid_s)
                                     .map(|(a, u)| [a, u, truth.beyond_plane_m(t_mid_s)]),
+                                dropped: false,
                             })
                         });
                         render_s += (t1 - t0).as_secs_f64();
@@ -451,6 +469,9 @@ fn publish(
             break;
         };
         expect = f.index + 1;
+        if f.dropped {
+            continue;
+        }
         let due = epoch + Duration::from_secs_f64(f.t_host_s.max(0.0));
         while !stop.load(Ordering::Relaxed) && Instant::now() < due {
             std::thread::sleep((due - Instant::now()).min(Duration::from_millis(5)));
