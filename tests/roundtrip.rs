@@ -177,6 +177,18 @@ fn a_strike_runs_folder_reads_back_its_telemetry_frames_export_and_replay() {
     for c in FRAME_COLUMNS {
         assert!(frames.column(c).is_some(), "frames.csv lacks {c}");
     }
+    // Each detection's rolling-shutter delay, within half the readout;
+    // none without a detection.
+    let (h, delay) = (
+        frames.column("h_m").unwrap(),
+        frames.column("row_delay_s").unwrap(),
+    );
+    assert!(delay.iter().all(|d| d.abs() <= 0.0105), "{delay:?}");
+    assert!(h.iter().zip(delay).all(|(h, d)| !h.is_nan() || *d == 0.0));
+    assert!(
+        h.iter().zip(delay).any(|(h, d)| !h.is_nan() && *d != 0.0),
+        "no detection carries its row's delay"
+    );
     assert_eq!(
         frames.rows() as u64,
         v["camera_frames"].as_u64().unwrap(),

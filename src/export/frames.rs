@@ -18,8 +18,10 @@ pub const FRAMES_FILE: &str = "frames.csv";
 
 /// Its columns: the camera (1: `[camera]`, 2: `[camera2]`), the frame's
 /// index and host stamp (the camera's clock, s), and the detection in the
-/// camera's plane (across the image and up from the launch point, m).
-pub const FRAME_COLUMNS: [&str; 5] = ["camera", "index", "t_host_s", "x_m", "h_m"];
+/// camera's plane (across the image and up from the launch point, m), and
+/// its row's rolling-shutter delay (s after the frame's middle row; 0
+/// without a detection): a refit takes the detection at stamp + delay.
+pub const FRAME_COLUMNS: [&str; 6] = ["camera", "index", "t_host_s", "x_m", "h_m", "row_delay_s"];
 
 /// Writes a strike's `frames.csv`.
 #[derive(Debug)]
@@ -59,7 +61,10 @@ impl FrameLog {
         let mut text = String::new();
         for o in frames {
             let (x, h) = o.ball.unwrap_or((f64::NAN, f64::NAN));
-            text.push_str(&format!("{camera},{},{:?},{x:?},{h:?}\n", o.index, o.t_s));
+            text.push_str(&format!(
+                "{camera},{},{:?},{x:?},{h:?},{:?}\n",
+                o.index, o.t_s, o.row_delay_s
+            ));
             self.rows += 1;
         }
         self.file
@@ -81,7 +86,7 @@ mod tests {
                 index: 7,
                 t_s: 0.25,
                 ball: Some((0.01, 0.5)),
-                row_delay_s: 0.0,
+                row_delay_s: 0.004,
             },
             Observation {
                 index: 8,
@@ -96,7 +101,7 @@ mod tests {
         let text = std::fs::read_to_string(dir.path().join(FRAMES_FILE)).unwrap();
         assert_eq!(
             text,
-            "camera,index,t_host_s,x_m,h_m\n1,7,0.25,0.01,0.5\n1,8,0.2833,NaN,NaN\n2,7,0.25,0.01,0.5\n"
+            "camera,index,t_host_s,x_m,h_m,row_delay_s\n1,7,0.25,0.01,0.5,0.004\n1,8,0.2833,NaN,NaN,0.0\n2,7,0.25,0.01,0.5,0.004\n"
         );
         assert_eq!(log.rows(), 3);
         // A second log in the same folder is refused, not overwritten.
