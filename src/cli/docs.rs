@@ -111,6 +111,7 @@ pub const EXAMPLES: &[(&str, &str)] = &[
     ("doctor", "ballstriker doctor --timing-s 5"),
     ("strike", "ballstriker strike --target-m 2.0"),
     ("sim", "ballstriker sim strike --launches 40 --target-m 2.0"),
+    ("sim detector", "ballstriker --seed 1 sim detector --worlds 5 --launches 40"),
     (
         "sim strike",
         "ballstriker sim strike --launches 200 --target-m 2.0 --cameras 2 --json",

@@ -483,11 +483,11 @@ fn strike_reports_one_strike_and_learns_from_it() {
         )
         .unwrap();
         let mut lines = text.lines();
-        assert_eq!(lines.next(), Some("camera,index,t_host_s,x_m,h_m"));
+        assert_eq!(lines.next(), Some("camera,index,t_host_s,x_m,h_m,row_delay_s"));
         lines
             .map(|l| {
                 let f: Vec<&str> = l.split(',').collect();
-                assert_eq!(f.len(), 5, "{l}");
+                assert_eq!(f.len(), 6, "{l}");
                 (
                     f[0].to_string(),
                     f[4].parse::<f64>().ok().filter(|h| h.is_finite()),
