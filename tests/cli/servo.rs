@@ -483,7 +483,10 @@ fn strike_reports_one_strike_and_learns_from_it() {
         )
         .unwrap();
         let mut lines = text.lines();
-        assert_eq!(lines.next(), Some("camera,index,t_host_s,x_m,h_m,row_delay_s"));
+        assert_eq!(
+            lines.next(),
+            Some("camera,index,t_host_s,x_m,h_m,row_delay_s")
+        );
         lines
             .map(|l| {
                 let f: Vec<&str> = l.split(',').collect();
