@@ -1039,16 +1039,10 @@ mod tests {
         p.sim.detector = crate::profile::SimDetector {
             bias_u_px: 0.5,
             bias_v_px: -1.0,
-            bias_spread_u_px: 0.0,
-            bias_spread_v_px: 0.0,
-            time_shift_s: 0.0,
-            time_shift_spread_s: 0.0,
-            launch_sigma_u_px: 0.0,
-            launch_sigma_v_px: 0.0,
             sigma_u_px: 0.2,
             sigma_v_px: 0.2,
             miss_rate: 0.25,
-            false_rate: 0.0,
+            ..Default::default()
         };
         let world = Arc::new(World::exact(&p));
         let mut cam = SimStrikeCamera::with_detector(
