@@ -289,25 +289,34 @@ impl SimView {
         self.config.sensor.delivery(self.seed, index)
     }
 
-    /// The frame whose picture frame `index` carries: itself, or when the
-    /// driver repeated it the one before's (itself perhaps a repeat).
-    fn content_index(&self, index: u64) -> u64 {
-        let mut i = index;
+    /// The frame whose picture frame `index` carries, given what the driver
+    /// did with it: itself, or when the driver repeated it the one before's
+    /// (itself perhaps a repeat).
+    fn content_index(&self, index: u64, delivery: Delivery) -> u64 {
+        if delivery != Delivery::Repeated {
+            return index;
+        }
+        let mut i = index - 1;
         while i > 0 && self.delivery(i).0 == Delivery::Repeated {
             i -= 1;
         }
         i
     }
 
+    /// Frame `index`'s host stamp, what the driver did with it, and the
+    /// frame whose picture it carries: the driver's draw made once.
+    fn stamp_and_content(&self, index: u64) -> (f64, Delivery, u64) {
+        let (delivery, late_s) = self.delivery(index);
+        let mut rng = self.frame_rng(index);
+        let z: f64 = StandardNormal.sample(&mut rng);
+        let t_host_s =
+            self.t_mid_s(index) + self.config.latency_s + self.config.jitter_s * z + late_s;
+        (t_host_s, delivery, self.content_index(index, delivery))
+    }
+
     /// How much after the frame's middle row row `y_px` is exposed, s.
     fn row_delay(&self, y_px: f64) -> f64 {
         crate::profile::row_delay_s(self.config.readout_s, self.config.height_px, y_px)
-    }
-
-    fn host_stamp(&self, index: u64, rng: &mut ChaCha8Rng) -> f64 {
-        let z: f64 = StandardNormal.sample(rng);
-        let late = self.delivery(index).1;
-        self.t_mid_s(index) + self.config.latency_s + self.config.jitter_s * z + late
     }
 
     /// The ball's image at `t`, when it is in the scene.
@@ -381,10 +390,7 @@ impl SimView {
 
     /// The truth of one frame.
     pub fn truth_at(&self, index: u64) -> FrameTruth {
-        let mut rng = self.frame_rng(index);
-        let t_host_s = self.host_stamp(index, &mut rng);
-        let delivery = self.delivery(index).0;
-        let content = self.content_index(index);
+        let (t_host_s, delivery, content) = self.stamp_and_content(index);
         let t_mid_s = self.t_mid_s(content);
         let (delay, subs, n) = self.centre_row(content);
         let (w, h) = (
@@ -743,10 +749,8 @@ impl SimCamera {
         let cfg = &self.view.config;
         let sensor = cfg.sensor;
         let (w, h) = (cfg.width_px as usize, cfg.height_px as usize);
-        let mut rng = self.view.frame_rng(index);
-        let t_host = self.view.host_stamp(index, &mut rng);
         // A repeated frame carries the picture before it, noise and all.
-        let content = self.view.content_index(index);
+        let (t_host, _, content) = self.view.stamp_and_content(index);
         let t_mid = self.view.t_mid_s(content);
         let (mut x0, mut y0, mut x1, mut y1) = clip_region(region, w, h);
         if sensor.jpeg_quality > 0 && x1 > x0 && y1 > y0 {
