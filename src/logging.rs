@@ -8,7 +8,9 @@ use std::fs::File;
 use std::path::Path;
 use std::sync::Mutex;
 use thiserror::Error;
-use tracing_subscriber::EnvFilter;
+use tracing_subscriber::filter::{LevelFilter, Targets};
+use tracing_subscriber::layer::SubscriberExt;
+use tracing_subscriber::util::SubscriberInitExt;
 
 /// The file a console session's trace goes to, in its run folder.
 pub const TRACE_FILE: &str = "trace.log";
@@ -38,15 +40,19 @@ pub fn check_level(level: &str) -> Result<(), LoggingError> {
     }
 }
 
-fn filter(level: &str) -> Result<EnvFilter, LoggingError> {
+fn filter(level: &str) -> Result<Targets, LoggingError> {
     check_level(level)?;
+    let level: LevelFilter = level
+        .parse()
+        .map_err(|_| LoggingError::Level(level.into()))?;
     // This crate at the asked level; dependencies only when they warn.
-    let spec = if level == "off" {
-        "off".to_string()
+    Ok(if level == LevelFilter::OFF {
+        Targets::new().with_default(LevelFilter::OFF)
     } else {
-        format!("warn,ballstriker={level}")
-    };
-    Ok(EnvFilter::new(spec))
+        Targets::new()
+            .with_default(LevelFilter::WARN)
+            .with_target("ballstriker", level)
+    })
 }
 
 /// Send the trace to `path` (created, or appended to), plain text, one
@@ -63,10 +69,11 @@ pub fn to_file(path: &Path, level: &str) -> Result<(), LoggingError> {
             source,
         })?;
     tracing_subscriber::fmt()
-        .with_env_filter(filter)
         .with_ansi(false)
         .with_target(true)
         .with_writer(Mutex::new(file))
+        .finish()
+        .with(filter)
         .try_init()
         .map_err(|_| LoggingError::AlreadySet)
 }
@@ -75,8 +82,9 @@ pub fn to_file(path: &Path, level: &str) -> Result<(), LoggingError> {
 pub fn to_stderr(level: &str) -> Result<(), LoggingError> {
     let filter = filter(level)?;
     tracing_subscriber::fmt()
-        .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .finish()
+        .with(filter)
         .try_init()
         .map_err(|_| LoggingError::AlreadySet)
 }

@@ -182,14 +182,32 @@ pub struct ValidateReport {
     pub position_peak_rad: f64,
     pub velocity_rms_rad_s: f64,
     pub velocity_peak_rad_s: f64,
+    /// The model's open-loop prediction of the rig's own record
+    /// (`model::validation`), when the record has the axis moving.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub prediction: Option<ballstriker::model::validation::PredictionResidual>,
+    /// Why there is no prediction (no motion to judge the dynamics on).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub prediction_refused: Option<String>,
+    /// The prediction's residual over its encoder floor.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub prediction_over_floor: Option<f64>,
+    /// Each model parameter scaled alone to fit the record, best first.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub explained_by: Vec<ballstriker::model::validation::ParameterFit>,
     pub trips: Vec<TripReport>,
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
     pub files: Option<RunFiles>,
 }
 
+/// A prediction within this of its floor is the encoder's, not the
+/// model's. On the simulated rig's pan step (seeds 1–10) the exact world's
+/// ratio is 0.85–1.11 and the perturbed world's 1.30–3.26.
+pub const AT_FLOOR_RATIO: f64 = 1.2;
+
 impl Report for ValidateReport {
     fn text(&self) -> String {
-        format!(
+        let mut t = format!(
             "{} {} validation on the {} rig: position RMS {:.2e} rad (peak {:.2e}), velocity RMS {:.2e} rad/s (peak {:.2e})",
             self.axis,
             self.test,
@@ -198,7 +216,37 @@ impl Report for ValidateReport {
             self.position_peak_rad,
             self.velocity_rms_rad_s,
             self.velocity_peak_rad_s
-        )
+        );
+        if let (Some(p), Some(r)) = (&self.prediction, self.prediction_over_floor) {
+            t.push_str(&format!(
+                "\nopen-loop prediction over {} windows of {:.0} ms: RMS {:.2e} rad, {:.2}× the encoder's floor ({:.2e} rad), model error {:.2e} rad",
+                p.windows,
+                p.window_s * 1e3,
+                p.rms_rad,
+                r,
+                p.floor_rad,
+                p.model_error_rad
+            ));
+            match self.explained_by.first() {
+                Some(best) if r > AT_FLOOR_RATIO => {
+                    t.push_str(&format!(
+                        ": the model differs from the rig; best explained by the {} {} ×{:.3} (RMS {:.2e} rad)",
+                        self.axis,
+                        best.parameter.replace('_', " "),
+                        best.scale,
+                        best.rms_rad
+                    ));
+                    if matches!(best.parameter, "inertia" | "torque_per_volt") {
+                        t.push_str(" (torque per volt and inertia trade against each other: the record fixes their ratio)");
+                    }
+                }
+                _ => t.push_str(": the model predicts the rig to the encoder's floor"),
+            }
+        }
+        if let Some(why) = &self.prediction_refused {
+            t.push_str(&format!("\nno open-loop prediction: {why}"));
+        }
+        t
     }
 }
 

@@ -3,3 +3,4 @@ pub mod ball;
 pub mod dynamics;
 pub mod impact;
 pub mod struck_flight;
+pub mod validation;

@@ -170,6 +170,35 @@ fn validation_on_the_simulated_rig_agrees() {
     }
 }
 
+/// Issue #24, item 5: the open-loop prediction tells a world that is not
+/// the profile from one that is. On the exact world the residual sits at
+/// the encoder's floor; on the perturbed one (same seed) its model error
+/// is more than twice the exact world's, and validate names a parameter.
+#[test]
+fn validation_tells_a_perturbed_world_from_the_exact_one() {
+    let run = |world: &str| {
+        run_json(&[
+            "--seed", "1", "--world", world, "validate", "--axis", "pan", "--test", "step",
+        ])
+    };
+    let (exact, perturbed) = (run("exact"), run("perturbed"));
+    let ratio = |v: &Value| v["prediction_over_floor"].as_f64().unwrap();
+    let error = |v: &Value| v["prediction"]["model_error_rad"].as_f64().unwrap();
+    assert!(ratio(&exact) < 1.2, "{exact}");
+    assert!(ratio(&perturbed) > 1.2, "{perturbed}");
+    assert!(
+        error(&exact) < 0.5 * error(&perturbed),
+        "{exact} {perturbed}"
+    );
+    let fits = perturbed["explained_by"].as_array().unwrap();
+    assert_eq!(fits.len(), 4, "{perturbed}");
+    let best = fits[0]["rms_rad"].as_f64().unwrap();
+    assert!(
+        best < perturbed["prediction"]["rms_rad"].as_f64().unwrap(),
+        "{perturbed}"
+    );
+}
+
 #[test]
 fn bad_servo_arguments_exit_2() {
     for args in [

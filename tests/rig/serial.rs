@@ -139,8 +139,12 @@ fn run_json(logs: &Path, args: &[&str]) -> Value {
     try_json(logs, args).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Run `args` against a fresh emulator, once. A watchdog trip fails the
-/// test like any other failure: no retry hides one.
+/// Run `args` against a fresh emulator, once. A trip fails the test like
+/// any other failure: no retry hides one. The plan tests that use it give
+/// the board [`ROOMY_WATCHDOG`]: a stall of the emulator's own board thread
+/// (which a real board's firmware never has) starves its loop of the host's
+/// heartbeats, and one of 16 ms on a busy machine tripped a real 20 ms
+/// watchdog with the host's frames arriving on time.
 fn over_emulator(
     logs: &Path,
     emu_args: &[&str],
@@ -226,7 +230,7 @@ fn step_over_a_pty_matches_the_simulated_rig() {
     // One run over the pty, against the same rig in simulated time
     // (deterministic for the seed). No retry: the emulator's stalls and the
     // run's trips are printed with a difference.
-    let (serial, emu) = over_emulator(logs.path(), &[], |rig| {
+    let (serial, emu) = over_emulator(logs.path(), &ROOMY_WATCHDOG, |rig| {
         let mut a = vec!["--rig".to_string(), rig.to_string()];
         a.extend(STEP.iter().map(|s| s.to_string()));
         a
@@ -259,7 +263,7 @@ fn track_and_friction_ident_run_over_a_pty() {
     let _one = serial_lock();
     let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
     let logs = tempfile::tempdir().unwrap();
-    let (t, emu) = over_emulator(logs.path(), &[], |rig| {
+    let (t, emu) = over_emulator(logs.path(), &ROOMY_WATCHDOG, |rig| {
         [
             "--rig",
             rig,
@@ -297,7 +301,7 @@ fn track_and_friction_ident_run_over_a_pty() {
         est - truth
     );
     drop(emu);
-    let (f, _emu) = over_emulator(logs.path(), &[], |rig| {
+    let (f, _emu) = over_emulator(logs.path(), &ROOMY_WATCHDOG, |rig| {
         [
             "--rig",
             rig,
@@ -328,7 +332,14 @@ fn lossy_link_step_completes_and_counts_errors() {
     let logs = tempfile::tempdir().unwrap();
     let (v, _emu) = over_emulator(
         logs.path(),
-        &["--drop-rate", "0.05", "--corrupt-rate", "0.05"],
+        &[
+            ROOMY_WATCHDOG[0],
+            ROOMY_WATCHDOG[1],
+            "--drop-rate",
+            "0.05",
+            "--corrupt-rate",
+            "0.05",
+        ],
         |rig| {
             let mut a = vec!["--rig".to_string(), rig.to_string()];
             a.extend(STEP.iter().map(|s| s.to_string()));

@@ -420,6 +420,8 @@ pub fn trajectory(ctx: &Ctx, a: &TrajectoryArgs) -> CmdResult {
 }
 
 pub fn validate(ctx: &Ctx, a: &ValidateArgs) -> CmdResult {
+    use ballstriker::model::dynamics::PanTiltModel;
+    use ballstriker::model::validation::{explain, prediction_residual, PredictionOptions};
     check_duration(a.duration_s)?;
     let p = &ctx.profile.profile;
     let i = a.axis.index();
@@ -529,6 +531,16 @@ pub fn validate(ctx: &Ctx, a: &ValidateArgs) -> CmdResult {
     };
     let (pr, pp) = stats(&rig_pos, &model_pos);
     let (vr, vp) = stats(&rig_vel, &model_vel);
+    // The open-loop test on the rig's own record: the rig's samples only.
+    let model = PanTiltModel::from_profile(p);
+    let opts = PredictionOptions::default();
+    let (prediction, prediction_refused, explained_by) =
+        match prediction_residual(&model, &rows.samples, i, p.sim.encoder_noise_counts, &opts)
+            .and_then(|r| Ok((r, explain(&model, &rows.samples, i, &opts)?)))
+        {
+            Ok((r, fits)) => (Some(r), None, fits),
+            Err(e) => (None, Some(e.to_string()), Vec::new()),
+        };
     let mut report = ValidateReport {
         axis: a.axis.name(),
         test: a.test.clone(),
@@ -537,6 +549,10 @@ pub fn validate(ctx: &Ctx, a: &ValidateArgs) -> CmdResult {
         position_peak_rad: pp,
         velocity_rms_rad_s: vr,
         velocity_peak_rad_s: vp,
+        prediction_over_floor: prediction.as_ref().map(|r| r.rms_rad / r.floor_rad),
+        prediction,
+        prediction_refused,
+        explained_by,
         trips: TripReport::list(&trips),
         files: None,
     };
