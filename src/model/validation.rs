@@ -174,7 +174,7 @@ fn windows<'a>(
     let mut steps: Vec<f64> = samples.windows(2).map(|w| w[1].t_s - w[0].t_s).collect();
     steps.sort_by(f64::total_cmp);
     let dt_s = steps[steps.len() / 2];
-    if !(dt_s > 0.0) {
+    if dt_s.is_nan() || dt_s <= 0.0 {
         return Err(ValidationError::Period(dt_s));
     }
     let steady: Vec<bool> = samples
@@ -297,7 +297,7 @@ impl Windows<'_> {
             let trial = [x[0] + step[0], x[1] + step[1]];
             self.residuals(model, k, trial, &mut rp);
             let e = sse(&rp);
-            if !(e < best) {
+            if e.is_nan() || e >= best {
                 break;
             }
             let gain = best - e;
