@@ -59,6 +59,10 @@ pub struct PredictionOptions {
     pub min_speed_rad_s: f64,
     /// ... and its readings span at least this many counts.
     pub min_motion_counts: f64,
+    /// At most this many windows, spread evenly over those that qualify
+    /// (a long record's windows overlap and say much the same; each costs
+    /// a fit, and [`explain`] fits them all again for each trial scale).
+    pub max_windows: usize,
 }
 
 impl Default for PredictionOptions {
@@ -68,6 +72,7 @@ impl Default for PredictionOptions {
             stride_s: 0.010,
             min_speed_rad_s: 0.5,
             min_motion_counts: 8.0,
+            max_windows: 48,
         }
     }
 }
@@ -205,6 +210,12 @@ fn windows<'a>(
                 && steady[k..k + len].iter().all(|s| *s)
         })
         .collect();
+    let keep = opts.max_windows.max(1);
+    let starts: Vec<usize> = if starts.len() > keep {
+        (0..keep).map(|i| starts[i * starts.len() / keep]).collect()
+    } else {
+        starts
+    };
     if starts.is_empty() {
         return Err(ValidationError::NoMotion {
             window_s: opts.window_s,
@@ -345,7 +356,8 @@ pub fn prediction_residual(
 }
 
 /// Each of [`PARAMETERS`] scaled alone to fit the record best (a golden
-/// section over 0.5–1.5 of the profile's value), best fit first.
+/// section over 0.5–1.5 of the profile's value, to within 0.001), best fit
+/// first.
 pub fn explain(
     model: &PanTiltModel,
     samples: &[Sample],
@@ -357,7 +369,7 @@ pub fn explain(
         .iter()
         .map(|&name| {
             let f = |s: f64| w.rms(&scaled(model, w.axis, name, s));
-            let (scale, rms_rad) = golden_min(f, 0.5, 1.5, 18);
+            let (scale, rms_rad) = golden_min(f, 0.5, 1.5, 14);
             ParameterFit {
                 parameter: name,
                 scale,
@@ -490,14 +502,24 @@ mod tests {
             prediction_residual(&model, &still, 0, 0.0, &PredictionOptions::default()),
             Err(ValidationError::NoMotion { .. })
         ));
-        // A lost frame's gap: no window spans it.
-        let opts = PredictionOptions::default();
+        // A lost frame's gap: no window spans it (every window counted).
+        let opts = PredictionOptions {
+            max_windows: usize::MAX,
+            ..PredictionOptions::default()
+        };
         let whole = prediction_residual(&model, &record(&model, 1000), 0, 0.0, &opts).unwrap();
         let mut gap = record(&model, 1000);
         gap.remove(500);
         let gapped = prediction_residual(&model, &gap, 0, 0.0, &opts).unwrap();
         assert!(gapped.windows < whole.windows, "{gapped:?} {whole:?}");
         assert!(gapped.rms_rad <= gapped.floor_rad * 1.1, "{gapped:?}");
+        let few = PredictionOptions {
+            max_windows: 5,
+            ..opts
+        };
+        let capped = prediction_residual(&model, &record(&model, 1000), 0, 0.0, &few).unwrap();
+        assert_eq!(capped.windows, 5, "{capped:?} of {whole:?}");
+        assert!(capped.rms_rad <= capped.floor_rad * 1.1, "{capped:?}");
         let mut frozen = record(&model, 200);
         for s in &mut frozen {
             s.t_s = 1.0;
