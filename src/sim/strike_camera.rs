@@ -15,6 +15,7 @@ use crate::strike::camera::StrikeCamera;
 use crate::strike::sequence::Observation;
 use crate::vision::calib::Calibration;
 use crate::vision::detect::{AdaptiveConfig, BackgroundModel, Detector, DetectorConfig, RectPx};
+use crate::vision::observe::FrameObserver;
 use crate::vision::VisionError;
 use opencv::core::Mat;
 use rand::SeedableRng;
@@ -471,15 +472,11 @@ impl RenderPipeline {
         let workers = detectors
             .into_iter()
             .enumerate()
-            .map(|(lane, mut det)| {
-                let (camera, tx, stop, calib, cache, host_camera) = (
-                    camera.clone(),
-                    tx.clone(),
-                    stop.clone(),
-                    calib.clone(),
-                    cache.clone(),
-                    host_camera.clone(),
-                );
+            .map(|(lane, det)| {
+                let (camera, tx, stop, cache) =
+                    (camera.clone(), tx.clone(), stop.clone(), cache.clone());
+                // The host's own readout time: the world's is not known to it.
+                let mut observer = FrameObserver::new(det, calib.clone(), host_camera.readout_s);
                 std::thread::spawn(move || {
                     let region = region.unwrap_or_else(|| camera.full_frame());
                     // One frame buffer per lane: only the region is drawn
@@ -500,16 +497,9 @@ impl RenderPipeline {
                         }
                         let frame = camera.render_region_into(index, region, &mut image);
                         let out = frame.and_then(|t_s| {
-                            let d = det.detect(&image, &calib)?;
-                            let obs = Observation {
-                                index,
-                                t_s,
-                                ball: d.detection.map(|d| (d.x_m, d.y_m)),
-                                row_delay_s: d
-                                    .detection
-                                    .map_or(0.0, |d| host_camera.row_delay_s(d.y_px)),
-                            };
-                            Ok((obs, d.detection.map(|d| (d.x_px, d.y_px))))
+                            let seen = observer.observe(&image, index, t_s)?;
+                            let px = seen.outcome.detection.map(|d| (d.x_px, d.y_px));
+                            Ok((seen.observation, px))
                         });
                         let failed = out.is_err();
                         if tx.send(out).is_err() || failed {
@@ -518,7 +508,7 @@ impl RenderPipeline {
                         index += lanes;
                     }
                     if let Some(cache) = cache {
-                        cache.give_back(lane, det);
+                        cache.give_back(lane, observer.into_detector());
                     }
                 })
             })

@@ -23,6 +23,7 @@ use crate::vision::calib::Calibration;
 use crate::vision::camera::{monotonic_now_s, CameraRequest};
 use crate::vision::detect::{AdaptiveConfig, BackgroundModel, Detector, DetectorConfig};
 use crate::vision::frame_file::{read_frame, FrameRule};
+use crate::vision::observe::FrameObserver;
 use crate::vision::source::{CameraSource, FrameSource};
 use crate::vision::{Frame, VisionError};
 use crossbeam_channel::{unbounded, Receiver, Sender};
@@ -434,7 +435,7 @@ impl LiveStrikeCamera {
 
 fn detect_loop(
     mut source: Box<dyn FrameSource>,
-    mut detector: Detector,
+    detector: Detector,
     calib: Calibration,
     epoch_s: f64,
     camera: &crate::profile::Camera,
@@ -442,13 +443,17 @@ fn detect_loop(
     stop: Arc<AtomicBool>,
 ) {
     let latency_s = camera.latency_s;
+    let mut observer = FrameObserver::new(detector, calib, camera.readout_s);
     while !stop.load(Ordering::Relaxed) {
         let out = match source.next_frame() {
-            Ok(Some(f)) => detector.detect(&f.image, &calib).map(|d| LiveFrame {
-                index: f.index,
-                stamp_host_s: epoch_s + f.t_s + latency_s,
-                ball: d.detection.map(|d| (d.x_m, d.y_m)),
-                row_delay_s: d.detection.map_or(0.0, |d| camera.row_delay_s(d.y_px)),
+            Ok(Some(f)) => observer.observe(&f.image, f.index, f.t_s).map(|seen| {
+                let o = seen.observation;
+                LiveFrame {
+                    index: o.index,
+                    stamp_host_s: epoch_s + o.t_s + latency_s,
+                    ball: o.ball,
+                    row_delay_s: o.row_delay_s,
+                }
             }),
             Ok(None) => return,
             Err(e) => Err(e),

@@ -12,6 +12,7 @@ pub mod capture;
 pub mod detect;
 pub mod frame_file;
 pub mod image_io;
+pub mod observe;
 pub mod saver;
 pub mod source;
 pub mod track;

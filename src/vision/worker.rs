@@ -8,6 +8,7 @@ use super::camera::{CameraGrant, StampSource};
 use super::detect::{
     BackgroundSummary, ColourModel, Detection, Detector, FrameStats, Preview, RectPx,
 };
+use super::observe::FrameObserver;
 use super::saver::{FrameSaver, SaverStats};
 use super::source::FrameSource;
 use super::track::{FitOptions, LaunchFit, TimestampModel, Tracker};
@@ -289,7 +290,7 @@ impl Drop for VisionWorker {
 #[allow(clippy::too_many_arguments)]
 fn run(
     mut source: Box<dyn FrameSource>,
-    mut detector: Detector,
+    detector: Detector,
     calibration: Calibration,
     model: BallModel,
     opts: WorkerOptions,
@@ -302,6 +303,7 @@ fn run(
     let mut detections = 0u64;
     let mut fit: Option<LaunchFit> = None;
     let mut stopped = false;
+    let mut observer = FrameObserver::new(detector, calibration, opts.readout_s).following();
     loop {
         if stop.load(Ordering::Relaxed) {
             stopped = true;
@@ -317,14 +319,16 @@ fn run(
         };
         frames += 1;
         if relearn.swap(false, Ordering::Relaxed) {
-            detector.relearn_background();
+            observer.detector_mut().relearn_background();
         }
         if frames == 1 {
             // First-use allocations happen here, not in the first timed frame.
-            let _ = detector.warm_up(frame.image.cols(), frame.image.rows(), &calibration);
+            let (cols, rows) = (frame.image.cols(), frame.image.rows());
+            let calibration = observer.calibration().clone();
+            let _ = observer.detector_mut().warm_up(cols, rows, &calibration);
         }
         tracker.observe_frame(frame.index, frame.t_s);
-        let outcome = match detector.detect_frame(&frame.image, frame.index, &calibration) {
+        let seen = match observer.observe(&frame.image, frame.index, frame.t_s) {
             Ok(o) => o,
             Err(e) => {
                 // Name the frame (and its file, for a folder) the detector refused.
@@ -348,13 +352,8 @@ fn run(
                 return;
             }
         };
-        let row_delay_s = outcome.detection.as_ref().map_or(0.0, |d| {
-            crate::profile::row_delay_s(
-                opts.readout_s,
-                u32::try_from(frame.image.rows()).unwrap_or(0),
-                d.y_px,
-            )
-        });
+        let (outcome, row_delay_s) = (seen.outcome, seen.observation.row_delay_s);
+        let detector = observer.detector();
         if let Some(d) = &outcome.detection {
             detections += 1;
             let new_track = tracker

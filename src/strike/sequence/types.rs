@@ -179,19 +179,9 @@ impl SequenceConfig {
     }
 }
 
-/// What the camera gave for one frame: its host stamp and, when the ball
-/// was found, its position in the camera's plane (across the image and up).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Observation {
-    pub index: u64,
-    pub t_s: f64,
-    pub ball: Option<(f64, f64)>,
-    /// With a rolling shutter, how much after the frame's middle row the
-    /// row of the ball's centroid was exposed (the profile's
-    /// `camera.readout_s`, [`crate::profile::Camera::row_delay_s`]), s: the
-    /// detection's time is its frame's plus this. 0 without a detection.
-    pub row_delay_s: f64,
-}
+/// What the camera gave for one frame: the vision pipeline's observation
+/// (`vision::observe`), the one form in which a detection reaches the strike.
+pub use crate::vision::observe::Observation;
 
 /// The record of one strike.
 #[derive(Debug, Clone, PartialEq, Serialize)]
