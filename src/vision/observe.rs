@@ -88,6 +88,13 @@ impl FrameObserver {
         })
     }
 
+    /// The detector's first-use allocations for `width_px`×`height_px`
+    /// frames, made before the first timed frame.
+    pub fn warm_up(&mut self, width_px: i32, height_px: i32) -> Result<(), VisionError> {
+        self.detector
+            .warm_up(width_px, height_px, &self.calibration)
+    }
+
     pub fn detector(&self) -> &Detector {
         &self.detector
     }

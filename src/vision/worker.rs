@@ -323,9 +323,7 @@ fn run(
         }
         if frames == 1 {
             // First-use allocations happen here, not in the first timed frame.
-            let (cols, rows) = (frame.image.cols(), frame.image.rows());
-            let calibration = observer.calibration().clone();
-            let _ = observer.detector_mut().warm_up(cols, rows, &calibration);
+            let _ = observer.warm_up(frame.image.cols(), frame.image.rows());
         }
         tracker.observe_frame(frame.index, frame.t_s);
         let seen = match observer.observe(&frame.image, frame.index, frame.t_s) {
