@@ -241,8 +241,10 @@ impl DetectorScores {
             launches.entry(x.2).or_default().push((x.0, x.1));
         }
         let kept: Vec<&Vec<(f64, f64)>> = launches.values().filter(|v| v.len() >= 5).collect();
+        // The frames' deviations from their launch's mean.
         let (mut within, mut within_n) = ((0.0, 0.0), 0usize);
         let mut means = Vec::new();
+        let mut dev: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
         for v in &kept {
             let k = v.len() as f64;
             let m = (
@@ -252,6 +254,8 @@ impl DetectorScores {
             for p in v.iter() {
                 within.0 += (p.0 - m.0).powi(2);
                 within.1 += (p.1 - m.1).powi(2);
+                dev.0.push(p.0 - m.0);
+                dev.1.push(p.1 - m.1);
             }
             within_n += v.len() - 1;
             means.push(m);
@@ -260,19 +264,9 @@ impl DetectorScores {
             (within.0 / within_n.max(1) as f64).sqrt(),
             (within.1 / within_n.max(1) as f64).sqrt(),
         );
-        // The frames' deviations from their launch's mean: a core (σ from
-        // the median absolute deviation) and a tail beyond four core σ.
-        let mut dev: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
-        for v in &kept {
-            let k = v.len() as f64;
-            let m = (
-                v.iter().map(|p| p.0).sum::<f64>() / k,
-                v.iter().map(|p| p.1).sum::<f64>() / k,
-            );
-            dev.0.extend(v.iter().map(|p| p.0 - m.0));
-            dev.1.extend(v.iter().map(|p| p.1 - m.1));
-        }
-        let core_and_tail = |d: &mut Vec<f64>| -> (f64, f64, f64) {
+        // Those deviations as a core (σ from their median absolute
+        // deviation) and a tail beyond four core σ.
+        let core_and_tail = |d: &[f64]| -> (f64, f64, f64) {
             if d.is_empty() {
                 return (0.0, 0.0, 0.0);
             }
@@ -288,8 +282,8 @@ impl DetectorScores {
             };
             (core, share, rms)
         };
-        let (cu, su, tu) = core_and_tail(&mut dev.0);
-        let (cv, sv, tv) = core_and_tail(&mut dev.1);
+        let (cu, su, tu) = core_and_tail(&dev.0);
+        let (cv, sv, tv) = core_and_tail(&dev.1);
         let (shift_s, shifted_sigma) = time_shift(&self.velocities_px_s);
         let launch_sigma = if means.len() >= 2 {
             let k = means.len() as f64;

@@ -314,6 +314,12 @@ impl SimView {
         (t_host_s, delivery, self.content_index(index, delivery))
     }
 
+    /// Frame `index`'s host stamp, s (as [`SimView::truth_at`] gives it,
+    /// without drawing the frame's picture).
+    pub fn host_stamp_s(&self, index: u64) -> f64 {
+        self.stamp_and_content(index).0
+    }
+
     /// How much after the frame's middle row row `y_px` is exposed, s.
     fn row_delay(&self, y_px: f64) -> f64 {
         crate::profile::row_delay_s(self.config.readout_s, self.config.height_px, y_px)

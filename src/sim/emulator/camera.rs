@@ -366,7 +366,7 @@ fn watch(
                                 index,
                                 tmp: PathBuf::new(),
                                 t_mid_s: cam.view().t_mid_s(index),
-                                t_host_s: cam.view().truth_at(index).t_host_s,
+                                t_host_s: cam.view().host_stamp_s(index),
                                 ball_m: None,
                                 dropped: true,
                             };
