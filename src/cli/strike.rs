@@ -118,7 +118,9 @@ pub struct SimStrikeArgs {
     /// With `--rig emulator`: the emulator's added link latency, ms.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub latency_ms: f64,
-    /// Calibrate over the link first (latency, launch point, drag).
+    /// Calibrate first, as `calibrate all` does (the launch point, the drag
+    /// and camera distance, the latency by the paddle), and strike on the
+    /// profile it leaves; with `--rig emulator`, over the link.
     #[arg(long)]
     pub calibrate: bool,
     /// With `--rig emulator`: the board's host watchdog, ms (a board's is 20).
@@ -499,12 +501,25 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
     if a.drop_rate != 0.0 || a.corrupt_rate != 0.0 || a.latency_ms != 0.0 {
         bail!("--drop-rate, --corrupt-rate and --latency-ms are the emulator's link faults (--rig emulator)");
     }
-    if a.calibrate {
-        bail!("--calibrate is for --rig emulator (the simulated rig's calibrations are `calibrate ...`)");
-    }
     if !ctx.is_sim() {
         bail!("sim strike runs on the simulated rig (--rig sim) or an emulator it starts (--rig emulator)");
     }
+    let world = ctx.world()?;
+    // `--calibrate`: the launch point, drag and latency first, on this
+    // world's rig, as `calibrate all` runs them; the strikes then plan on
+    // the profile they leave.
+    let calibrated = if a.calibrate {
+        let (loaded, rows) = ballstriker::sim::coverage::calibrate_for_strikes(
+            &ctx.profile,
+            world.clone(),
+            ctx.seed(),
+            &Default::default(),
+        )?;
+        Some((loaded, calibration_json(p, &rows)))
+    } else {
+        None
+    };
+    let p = calibrated.as_ref().map_or(p, |(l, _)| &l.profile);
     let mut planner = Planner::from_profile(p).map_err(unreachable_error)?;
     if a.cameras == 2 {
         planner = planner.with_radial_measured();
@@ -525,7 +540,8 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
         poison_truth: false,
         host_stall_ms: a.host_stall_ms,
     };
-    let report = monte_carlo(p, ctx.world()?, &opts, &signalled)?;
+    let mut report = monte_carlo(p, world, &opts, &signalled)?;
+    report.calibration = calibrated.map(|(_, v)| v);
     let log = start_log(
         ctx,
         "strike",
@@ -533,6 +549,34 @@ fn sim_strike(ctx: &Ctx, a: &SimStrikeArgs) -> CmdResult {
         json!({"target_m": target_m, "launches": a.launches, "rendered": opts.render, "cameras": a.cameras}),
     )?;
     finish_sim_strike(ctx, log, report, a.learn_strikes)
+}
+
+/// `--calibrate`'s values for the report: each key's value and interval
+/// beside the profile's before it and the world's (the scorer's truth).
+fn calibration_json(
+    before: &ballstriker::profile::Profile,
+    rows: &[ballstriker::sim::coverage::CoverageRow],
+) -> serde_json::Value {
+    let doc = serde_json::to_value(before).unwrap_or_default();
+    let profile_value = |key: &str| {
+        key.split('.')
+            .try_fold(&doc, |v, k| v.get(k))
+            .and_then(serde_json::Value::as_f64)
+    };
+    let map: serde_json::Map<String, serde_json::Value> = rows
+        .iter()
+        .map(|r| {
+            (
+                r.key.to_string(),
+                json!({
+                    "step": r.step.name(), "value": r.value, "ci95": r.ci95,
+                    "profile": profile_value(r.key), "world": r.truth,
+                    "error": r.value - r.truth, "covered": r.covered,
+                }),
+            )
+        })
+        .collect();
+    serde_json::Value::Object(map)
 }
 
 /// A `sim strike` run's end, in process or over the emulator: a row per

@@ -342,9 +342,46 @@ pub fn run_seed(
     steps: &[Step],
     opts: &CoverageOptions,
 ) -> Result<Vec<CoverageRow>, CoverageError> {
+    run_steps(loaded, seed, steps, opts, None).map(|(rows, _)| rows)
+}
+
+/// The steps a strike campaign rests on, in the checklist's order: the
+/// launch point, the drag (with the camera's distance, the launch point
+/// carried to it) and the latency by the paddle.
+pub const STRIKE_STEPS: [Step; 3] = [Step::LaunchPoint, Step::Drag, Step::Latency];
+
+/// The profile as a lab's calibration leaves it before a strike campaign:
+/// [`STRIKE_STEPS`] run as `calibrate all` runs them on `world` (the
+/// simulated rig of `seed`), each saved into the profile the next one
+/// runs on. Each step learns only from what the rig reports (frames,
+/// encoders, launch events); the rows set each value beside the world's,
+/// for the report.
+pub fn calibrate_for_strikes(
+    loaded: &LoadedProfile,
+    world: Arc<World>,
+    seed: u64,
+    opts: &CoverageOptions,
+) -> Result<(LoadedProfile, Vec<CoverageRow>), CoverageError> {
+    run_steps(loaded, seed, &STRIKE_STEPS, opts, Some(world)).map(|(rows, cur)| (cur, rows))
+}
+
+/// [`run_seed`]'s steps, on `world` when given (else each step's command's
+/// own world of the profile it runs on); the rows and the profile with
+/// every value saved.
+fn run_steps(
+    loaded: &LoadedProfile,
+    seed: u64,
+    steps: &[Step],
+    opts: &CoverageOptions,
+    world: Option<Arc<World>>,
+) -> Result<(Vec<CoverageRow>, LoadedProfile), CoverageError> {
     if let Some(s) = steps.iter().find(|s| !STEPS.contains(s)) {
         return Err(CoverageError::NoTruth(s.name()));
     }
+    let world_of = |cur: &LoadedProfile, seed: u64| match &world {
+        Some(w) => Ok(w.clone()),
+        None => world_of(cur, seed),
+    };
     let wants = |s: Step| steps.contains(&s);
     let mut rows = Vec::new();
     let mut cur = loaded.clone();
@@ -395,7 +432,16 @@ pub fn run_seed(
                 world_value(&world, "camera.distance_m"),
             ));
         }
-        cur = saved(&cur, &d.values()).map_err(|x| e(x.to_string()))?;
+        // As the drag's save does: the launch point, read at the old
+        // distance, carried to the new one.
+        let carried = crate::checklist::center_height_at(
+            cur.profile.camera.center_height_m,
+            cur.profile.camera.distance_m,
+            d.camera_distance_m,
+        );
+        let mut values = d.values();
+        values.push(("camera.center_height_m", carried));
+        cur = saved(&cur, &values).map_err(|x| e(x.to_string()))?;
     }
     if wants(Step::Latency) {
         // By the paddle, as `calibrate latency` runs it: a marker on the
@@ -442,6 +488,7 @@ pub fn run_seed(
             Some(l.ci95_s),
             world.truth(p).camera_latency_s,
         ));
+        cur = saved(&cur, &[("camera.latency_s", l.latency_s)]).map_err(|x| e(x.to_string()))?;
     }
     if wants(Step::FrictionPan) || wants(Step::FrictionTilt) {
         // Both sweeps run on the profile as the launch steps left it (they
@@ -487,5 +534,5 @@ pub fn run_seed(
             ));
         }
     }
-    Ok(rows)
+    Ok((rows, cur))
 }

@@ -119,3 +119,96 @@ fn full_run_at_calibrate_alls_settings() {
         assert_covers(step, &opts, 0.15);
     }
 }
+
+/// The world is the rig as built: saving what a calibration found into the
+/// profile (every key `sim strike --calibrate` saves, moved well away)
+/// leaves each seed's world where it was, so a campaign calibrated first
+/// is scored against the same world as one that is not.
+#[test]
+fn saved_calibrations_leave_the_world_where_it_was() {
+    use ballstriker::sim::coverage::STRIKE_STEPS;
+    use ballstriker::sim::world::World;
+    let p = profile();
+    let saved = parse_with_overrides(
+        EMBEDDED_DEFAULT,
+        "<embedded>",
+        &[
+            "camera.center_height_m=1.05".into(),
+            "camera.distance_m=3.3".into(),
+            "camera.latency_s=0.055".into(),
+            "ball.drag_coefficient=0.41".into(),
+        ],
+    )
+    .unwrap();
+    let written: Vec<&str> = STRIKE_STEPS
+        .iter()
+        .flat_map(|s| s.writes_keys().iter().copied())
+        .collect();
+    for key in [
+        "camera.center_height_m",
+        "camera.distance_m",
+        "camera.latency_s",
+        "ball.drag_coefficient",
+    ] {
+        assert!(
+            written.contains(&key),
+            "{key} is not a strike step's key: {written:?}"
+        );
+    }
+    for seed in [1, 101, 117] {
+        let world = |l: &LoadedProfile| {
+            let r = World::perturbed(l, seed).unwrap().report();
+            let values: Vec<(String, u64)> = r
+                .parameters
+                .iter()
+                .map(|q| (q.key.clone(), q.world.to_bits()))
+                .collect();
+            (values, serde_json::to_string(&r.effects).unwrap())
+        };
+        assert_eq!(world(&p), world(&saved), "seed {seed}");
+    }
+}
+
+/// `calibrate_for_strikes` saves each step's value into the profile the
+/// strikes then plan on, the launch point carried to the drag's distance,
+/// and each value lands near the world's.
+#[test]
+fn the_strike_calibration_saves_what_each_step_found() {
+    use ballstriker::sim::coverage::calibrate_for_strikes;
+    use ballstriker::sim::world::World;
+    let p = profile();
+    let seed = 103;
+    let world = std::sync::Arc::new(World::perturbed(&p, seed).unwrap());
+    let opts = CoverageOptions {
+        launches: 4,
+        ..CoverageOptions::default()
+    };
+    let (cal, rows) = calibrate_for_strikes(&p, world, seed, &opts).unwrap();
+    let row = |key: &str| rows.iter().find(|r| r.key == key).unwrap();
+    let c = &cal.profile;
+    assert_eq!(c.camera.latency_s, row("camera.latency_s").value);
+    assert_eq!(c.ball.drag_coefficient, row("ball.drag_coefficient").value);
+    assert_eq!(c.camera.distance_m, row("camera.distance_m").value);
+    // The launch point read at the profile's distance, carried to the drag's.
+    let carried = ballstriker::checklist::center_height_at(
+        row("camera.center_height_m").value,
+        p.profile.camera.distance_m,
+        c.camera.distance_m,
+    );
+    assert!(
+        (c.camera.center_height_m - carried).abs() < 1e-12,
+        "{} vs {carried}",
+        c.camera.center_height_m
+    );
+    let lat = row("camera.latency_s");
+    assert!(
+        (lat.value - lat.truth).abs() < 0.003,
+        "latency {} against the world's {}",
+        lat.value,
+        lat.truth
+    );
+    assert!(
+        (p.profile.camera.latency_s - lat.truth).abs() > 0.003,
+        "the profile's latency already was the world's"
+    );
+}

@@ -787,3 +787,39 @@ fn strike_runs_write_the_plot_asked_for() {
         assert!(len > 0, "{args:?}: no plot written");
     }
 }
+
+/// `sim strike --calibrate` in process: the launch point, drag and latency
+/// run first on the world's rig, and the report gives each value beside
+/// the profile's and the world's.
+#[test]
+fn sim_strike_calibrates_first_in_process() {
+    let v = run_json(&[
+        "--seed",
+        "104",
+        "sim",
+        "strike",
+        "--launches",
+        "1",
+        "--no-render",
+        "--calibrate",
+    ]);
+    let cal = &v["calibration"];
+    for key in [
+        "camera.center_height_m",
+        "camera.distance_m",
+        "camera.latency_s",
+        "ball.drag_coefficient",
+    ] {
+        let row = &cal[key];
+        for f in ["value", "profile", "world", "error"] {
+            assert!(row[f].is_number(), "{key}.{f}: {cal}");
+        }
+    }
+    let lat = &cal["camera.latency_s"];
+    assert!(lat["error"].as_f64().unwrap().abs() < 0.003, "{lat}");
+    assert!(
+        (lat["profile"].as_f64().unwrap() - lat["world"].as_f64().unwrap()).abs() > 0.003,
+        "the profile already had the world's latency: {lat}"
+    );
+    assert_eq!(v["launches"].as_u64(), Some(1), "{v}");
+}

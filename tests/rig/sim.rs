@@ -537,26 +537,27 @@ mod strike {
     }
 
     #[test]
-    fn the_timing_correction_learns_the_balls_own_time_struck_or_missed_and_settles() {
+    fn the_timing_correction_learns_the_observed_contact_or_the_balls_own_time_and_settles() {
         use ballstriker::strike::run::Feedback;
         // The fixed filter: a fixed share of each error.
         let p = prof(&["strike.feedback_filter=\"fixed\""]);
         let empty = empty_record(&p);
         let mut fb = Feedback::for_profile(&p);
         let g = p.strike.feedback_gain;
-        // The ball comes 6 ms later than every plan puts it (a drag or a
-        // latency the profile has wrong); the plan's time carries the
+        // The ball passes the planned height 6 ms later than every plan puts
+        // it (a drag the profile has wrong), and the face, a little lower
+        // than the camera's frame puts it, meets it 4 ms after that: the
+        // camera sees the contact at 10 ms. The plan's time carries the
         // correction learnt so far.
-        let late_s = 0.006;
+        let (late_s, contact_s) = (0.006, 0.010);
         for k in 0..30 {
             let predicted_s = 10.0 + fb.corrections.timing_s;
             let r = ballstriker::strike::sequence::StrikeRecord {
                 predicted_strike_time_s: Some(predicted_s),
                 observed_ball_time_s: Some(10.0 + late_s),
-                // Every third ball went by the face: its incoming track
-                // still says when it came.
-                hit: k % 3 != 0,
-                error_m: (k % 3 != 0).then_some(0.01),
+                contact_time_s: Some(10.0 + contact_s),
+                hit: true,
+                error_m: Some(0.01),
                 corrections: fb.corrections,
                 ..empty.clone()
             };
@@ -564,12 +565,26 @@ mod strike {
             fb.learn(&r);
             let moved = fb.corrections.timing_s - before;
             assert!(
-                (moved - g * (late_s - before)).abs() < 1e-12,
+                (moved - g * (contact_s - before)).abs() < 1e-12,
                 "strike {k}: moved {moved}"
             );
         }
-        // It settles on the ball's error instead of walking past it.
-        assert!((fb.corrections.timing_s - late_s).abs() < 1e-4);
+        // It settles on the contact instead of walking past it.
+        assert!((fb.corrections.timing_s - contact_s).abs() < 1e-4);
+        // A ball that went by the face (no contact seen): its incoming
+        // track still says when it came.
+        let before = fb.corrections.timing_s;
+        fb.learn(&ballstriker::strike::sequence::StrikeRecord {
+            predicted_strike_time_s: Some(10.0 + before),
+            observed_ball_time_s: Some(10.0 + late_s),
+            corrections: fb.corrections,
+            ..empty.clone()
+        });
+        let moved = fb.corrections.timing_s - before;
+        assert!(
+            (moved - g * (late_s - before)).abs() < 1e-12,
+            "moved {moved}"
+        );
         // No incoming track (the camera lost the ball): nothing learnt.
         let before = fb.corrections.timing_s;
         fb.learn(&ballstriker::strike::sequence::StrikeRecord {

@@ -360,18 +360,30 @@ pub fn check_typed_lateral(lateral_m: f64) -> Result<f64, TypedLandingError> {
 }
 
 impl StrikeRecord {
-    /// How late the ball came against the plan, from what the camera saw:
-    /// when its incoming track passed the height the plan meant to meet it
-    /// at, less when the plan (with its timing correction) put it there
-    /// (positive: the ball came late, so the next plan waits longer).
+    /// How late the contact came against the plan, from what the camera
+    /// saw (positive: late, so the next plan waits longer): the observed
+    /// contact (where the outgoing track leaves the incoming one) less when
+    /// the plan, with its timing correction, put it; for a ball the camera
+    /// saw no contact of, when its incoming track passed the height the
+    /// plan meant to meet it at.
     ///
-    /// The ball's own time, not the height the face met it at: the face is
-    /// a disc swept across the ball's fall, so a face early or late by δ
-    /// meets the ball only about a quarter of δ higher or lower (the face's
-    /// sweep along its tilt against the fall), and a correction learnt from
-    /// those heights walks far past the ball's real error without settling.
+    /// The contact's own time, because the face may not be where the
+    /// camera's frame puts it: a camera whose scale or pose is a little
+    /// off reads the face's height a few millimetres wrong, the ball falls
+    /// that much further (or less) before the face meets it, and the
+    /// contact comes a few milliseconds after the ball passed the planned
+    /// height (5 ms on seed 101 with the camera calibrated). The contact
+    /// time follows the ball's fall, not the face's sweep, so it is the
+    /// plan's time, which the correction moves, that this error settles.
+    /// Not the height the face met the ball at: the face is a disc swept
+    /// across the ball's fall, so that height hardly moves with the
+    /// correction, and a correction learnt from it walks without settling.
+    /// Both times are on the camera's clock, so an error in its latency
+    /// cancels here (and is `calibrate latency`'s to find).
     pub fn timing_error_s(&self) -> Option<f64> {
-        Some(self.observed_ball_time_s? - self.predicted_strike_time_s?)
+        let predicted = self.predicted_strike_time_s?;
+        let seen = self.contact_time_s.or(self.observed_ball_time_s)?;
+        Some(seen - predicted)
     }
 
     /// How far from the target point the ball landed, m, from the landing
