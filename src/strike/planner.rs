@@ -254,11 +254,18 @@ pub struct Planner {
 }
 
 /// One σ of the second camera's reading of the radial offset at the zone,
-/// as the face's use sees it, m: 7.8 and 8.0 mm RMS against the world's on
-/// seeds 1 and 2 (`sim strike --cameras 2 --launches 200 --target-m 2.0
-/// --json`, `measured_offset_m` against `truth.radial_offset_m`). The
-/// face-angle choice keeps `MEASURED_OFFSET_SIGMA_M`.
+/// as the face's use sees it, m. It was 7.8 and 8.0 mm RMS against the
+/// world's on seeds 1 and 2 when the reading left out the spin's lift
+/// (`sim strike --cameras 2 --launches 200 --target-m 2.0 --json`,
+/// `measured_offset_m` against `truth.radial_offset_m`); with the lift in
+/// its fit it is 3.0 and 7.3 mm (`--calibrate`), seed 2's mostly a bias
+/// (−7.1 mm: the second camera's own pose, which no step calibrates), so
+/// the 8 mm stays. The face-angle choice keeps `MEASURED_OFFSET_SIGMA_M`.
 pub const SECOND_READING_SIGMA_M: f64 = 0.008;
+
+/// Fixed-point steps of a turned strike's angle against the room its
+/// contact leaves up the face (the room shrinks as the angle turns).
+const TURNED_ROOM_STEPS: usize = 6;
 
 /// One σ of a ball's offset across the camera's image at the zone, m: the
 /// track reads it to a millimetre or two.
@@ -395,13 +402,27 @@ impl Planner {
         if !met_square {
             // Too far along the swing to be met square: turn the strike
             // angle towards the ball until it is met within the face.
+            // The room up the face is the one the edge leaves at the angle
+            // the ball is met at: turned towards a ball far along the
+            // swing, the arm meets it further out along its radius (the
+            // ball lies off the paddle's circle), so less of the face is
+            // left above and below; a few steps find the angle and room
+            // that agree.
             let rho = ball_xy.xy().norm();
             let phi = ball_xy.y.atan2(ball_xy.x);
-            let q = (self.ball_radius_m * c2 - u0.signum() * u_max * s2) / rho;
-            if q.abs() >= 1.0 {
-                return None;
+            let mut room_m = u_max;
+            for _ in 0..TURNED_ROOM_STEPS {
+                let q = (self.ball_radius_m * c2 - u0.signum() * room_m * s2) / rho;
+                if q.abs() >= 1.0 {
+                    return None;
+                }
+                th1 = phi - q.asin();
+                let next_m = self.square_reach_m(&ball_xy, th1, s2).min(u_max);
+                if (next_m - room_m).abs() < 1e-6 {
+                    break;
+                }
+                room_m = next_m;
             }
-            th1 = phi - q.asin();
         }
         let t1 = Vector3::new(-th1.sin(), th1.cos(), 0.0);
         let r1 = Vector3::new(th1.cos(), th1.sin(), 0.0);

@@ -21,7 +21,7 @@
 use super::track::{fit_track, FitOptions, LaunchFit, TimestampModel, TrackPoint};
 use super::VisionError;
 use crate::model::ball::BallModel;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix4, Vector4};
 use serde::Serialize;
 
 /// One camera's detections of one launch.
@@ -49,6 +49,9 @@ pub struct LateralFit {
     pub vx0_mps: f64,
     /// The height's share in the sideways reading (a camera's roll, rad).
     pub height_coupling: f64,
+    /// The sideways push of the ball's spin (Magnus) per m/s of its
+    /// vertical speed, 1/s: up one way, down the other.
+    pub lift_per_s: f64,
     pub residual_rms_m: f64,
     pub points_used: usize,
 }
@@ -84,6 +87,11 @@ pub struct TwoViewFit {
 struct DriftTable {
     dt_s: f64,
     g: Vec<f64>,
+    /// The sideways offset of a unit lift: the Magnus push of a ball
+    /// spinning about a horizontal axis is, at the spin rates a launch
+    /// gives, the vertical speed times a constant (κ, 1/s), so its offset
+    /// is M(τ) = ∫₀^τ d(s) ∫₀^s v(r)/d(r) dr ds, d the drag's decay.
+    m: Vec<f64>,
 }
 
 impl DriftTable {
@@ -97,28 +105,49 @@ impl DriftTable {
             (-m.k_per_m * path).exp()
         };
         let mut g = Vec::with_capacity(n);
+        let mut mm = Vec::with_capacity(n);
         let (mut acc, mut prev) = (0.0, decay(0.0));
+        // The lift's speed integral ∫ v/d and its offset ∫ d·(∫ v/d).
+        let (mut inner, mut outer) = (0.0, 0.0);
+        let mut prev_q = v0 / prev;
+        let mut prev_r = 0.0;
         g.push(0.0);
+        mm.push(0.0);
         for i in 1..n {
-            let d = decay(i as f64 * dt_s);
+            let tau = i as f64 * dt_s;
+            let d = decay(tau);
             acc += 0.5 * (prev + d) * dt_s;
-            prev = d;
+            let q = m.vertical_state(v0, tau).1 / d;
+            inner += 0.5 * (prev_q + q) * dt_s;
+            let r = d * inner;
+            outer += 0.5 * (prev_r + r) * dt_s;
+            (prev, prev_q, prev_r) = (d, q, r);
             g.push(acc);
+            mm.push(outer);
         }
-        Self { dt_s, g }
+        Self { dt_s, g, m: mm }
+    }
+
+    /// M(τ) (0 before the launch) and its rate.
+    fn lift_at(&self, tau: f64) -> (f64, f64) {
+        Self::interp(&self.m, self.dt_s, tau)
     }
 
     /// G(τ) (0 before the launch) and its rate dG/dτ.
     fn at(&self, tau: f64) -> (f64, f64) {
+        Self::interp(&self.g, self.dt_s, tau)
+    }
+
+    fn interp(v: &[f64], dt_s: f64, tau: f64) -> (f64, f64) {
         if tau <= 0.0 {
             return (0.0, 0.0);
         }
-        let f = tau / self.dt_s;
-        let last = self.g.len().saturating_sub(2);
+        let f = tau / dt_s;
+        let last = v.len().saturating_sub(2);
         let i = (f.floor() as usize).min(last);
         let w = f - i as f64;
-        let slope = (self.g[i + 1] - self.g[i]) / self.dt_s;
-        (self.g[i] + w * (self.g[i + 1] - self.g[i]), slope)
+        let slope = (v[i + 1] - v[i]) / dt_s;
+        (v[i] + w * (v[i + 1] - v[i]), slope)
     }
 }
 
@@ -128,9 +157,27 @@ impl LateralFit {
     pub fn at(&self, m: &BallModel, v0_mps: f64, tau_s: f64) -> (f64, f64) {
         let t = DriftTable::new(m, v0_mps, tau_s + 0.01);
         let (g, dg) = t.at(tau_s);
-        (self.vx0_mps * g, self.vx0_mps * dg)
+        let (l, dl) = t.lift_at(tau_s);
+        (
+            self.vx0_mps * g + self.lift_per_s * l,
+            self.vx0_mps * dg + self.lift_per_s * dl,
+        )
     }
 }
+
+/// Points a sideways track needs before its fit takes the spin's lift.
+const LIFT_MIN_POINTS: usize = 6;
+
+/// One σ of the spin's lift before a track tells it, 1/s: [chosen] the
+/// world's Magnus push is κ·v with κ ≈ 0.014 per rad/s of spin (the
+/// profile's lift coefficient, 0.25, reached at a spin ratio of 0.1, on a
+/// 40 mm, 2.7 g ball), and a ball pushed up a tube leaves it at under half
+/// a turn a second (up to ~3 rad/s, so κ up to ~0.04).
+const LIFT_PRIOR_SIGMA_PER_S: f64 = 0.05;
+
+/// One σ of a sideways point about its track, m (a centroid's fraction of a
+/// pixel at the zone's 5 mm a pixel), for the lift prior's weight.
+const LIFT_POINT_SIGMA_M: f64 = 0.002;
 
 /// Fit the sideways drift of one view: `tau` the points' times since the
 /// launch, `x` their offsets across the image, `v0` the launch's vertical
@@ -149,7 +196,7 @@ pub fn fit_lateral(
     }
     let tau_max = tau_s.iter().copied().fold(0.0, f64::max);
     let table = DriftTable::new(m, v0_mps, tau_max);
-    let rows: Vec<Vector3<f64>> = tau_s
+    let rows: Vec<Vector4<f64>> = tau_s
         .iter()
         .map(|&t| {
             let h = if t > 0.0 {
@@ -157,14 +204,24 @@ pub fn fit_lateral(
             } else {
                 0.0
             };
-            Vector3::new(1.0, table.at(t).0, h)
+            Vector4::new(1.0, table.at(t).0, h, table.lift_at(t).0)
         })
         .collect();
+    // The lift is left out of a track too short to tell it from the drift,
+    // and held to its prior where the track barely tells it (a short track
+    // still on its way up): its weight is the points' scatter over the
+    // lift's σ, squared.
+    let lift_prior = if rows.len() >= LIFT_MIN_POINTS {
+        (LIFT_POINT_SIGMA_M / LIFT_PRIOR_SIGMA_PER_S).powi(2)
+    } else {
+        1e12
+    };
     let mut keep = vec![true; rows.len()];
-    let mut sol = Vector3::zeros();
+    let mut sol = Vector4::zeros();
     for _ in 0..5 {
-        let mut a = Matrix3::zeros();
-        let mut b = Vector3::zeros();
+        let mut a = Matrix4::zeros();
+        a[(3, 3)] = lift_prior;
+        let mut b = Vector4::zeros();
         for ((r, x), k) in rows.iter().zip(x_m).zip(&keep) {
             if *k {
                 a += r * r.transpose();
@@ -200,6 +257,7 @@ pub fn fit_lateral(
         x0_m: sol[0],
         vx0_mps: sol[1],
         height_coupling: sol[2],
+        lift_per_s: sol[3],
         residual_rms_m: (rss / used.max(1) as f64).sqrt(),
         points_used: used,
     })
@@ -586,5 +644,66 @@ mod tests {
             rel_biased.abs() > 2.0 * rel.abs(),
             "{rel_biased:+e} vs {rel:+e}"
         );
+    }
+
+    /// A ball spinning about a horizontal axis is pushed sideways by its
+    /// vertical speed (Magnus, at a launch's spin rates): one way up, the
+    /// other down. Integrated with the drag on its sideways speed, the
+    /// sideways fit finds that push and reads the ball where it will be
+    /// 0.2 s past its last point; the drift alone would be centimetres off.
+    #[test]
+    fn the_sideways_fit_takes_the_spins_lift() {
+        let m = BallModel::new(0.0027, 0.040, 0.45, 1.2, 9.807);
+        let (v0, vx0, kappa) = (6.7, 0.05, 0.04);
+        let dt = 1e-4;
+        let (mut t, mut x, mut vx) = (0.0, 0.0, vx0);
+        let (mut taus, mut xs) = (Vec::new(), Vec::new());
+        let mut next_frame = 0.01;
+        let last_point_s = 1.0;
+        let mut truth_later = None;
+        while t < last_point_s + 0.2 {
+            let (_, vz) = m.vertical_state(v0, t);
+            let speed = vz.hypot(vx);
+            let ax = kappa * vz - m.k_per_m * speed * vx;
+            x += vx * dt;
+            vx += ax * dt;
+            t += dt;
+            if t >= next_frame && t <= last_point_s {
+                taus.push(t);
+                // A camera 2 mm off the launch point, rolled 3 mrad.
+                xs.push(x + 0.002 + 0.003 * m.vertical_state(v0, t).0);
+                next_frame += 1.0 / 30.0;
+            }
+            if truth_later.is_none() && t >= last_point_s + 0.2 {
+                truth_later = Some(x);
+            }
+        }
+        let truth_later = truth_later.unwrap_or(x);
+        let fit = fit_lateral(&m, v0, &taus, &xs).unwrap();
+        assert!((fit.lift_per_s - kappa).abs() < 0.1 * kappa, "{fit:?}");
+        let (read, _) = fit.at(&m, v0, last_point_s + 0.2);
+        assert!(
+            (read - truth_later).abs() < 1e-3,
+            "read {read} against {truth_later}"
+        );
+        let drift_only = LateralFit {
+            lift_per_s: 0.0,
+            ..fit
+        };
+        let (off, _) = drift_only.at(&m, v0, last_point_s + 0.2);
+        assert!(
+            (off - truth_later).abs() > 5e-3,
+            "the lift moves it only {}",
+            off - truth_later
+        );
+        // A track too short to tell the lift from the drift leaves it out.
+        let short = fit_lateral(
+            &m,
+            v0,
+            &taus[..LIFT_MIN_POINTS - 1],
+            &xs[..LIFT_MIN_POINTS - 1],
+        )
+        .unwrap();
+        assert!(short.lift_per_s.abs() < 1e-9, "{short:?}");
     }
 }

@@ -8,6 +8,11 @@ use crate::vision::track::{drift_per_speed, BeyondFit};
 /// struck, to land as near the aim as it goes, m.
 const NEAREST_AIM_M: f64 = 0.25;
 
+/// A ball the second camera reads beyond the face's reach is still met, as
+/// near its reading as the face reaches, when the reach is within this many
+/// σ of the reading; further out, it is out of reach.
+const SECOND_READING_REACH_SIGMAS: f64 = 3.0;
+
 impl Sequence {
     /// The second camera's reading τ after the launch: the ball's offset
     /// across its image and its rate, from its own track's launch time and
@@ -126,12 +131,12 @@ impl Sequence {
         self.record.fit_points = Some(fit.points_used);
 
         let mut at = self.seen_at_zone(t_zone_s, fall_speed_mps);
+        let tau_zone = fit.strike.map(|s| s.time_s - fit.t_launch_s);
         let unread = at;
         // The unseen offset's σ, for how much of the face a ball may be met
         // square on: the launch spread (or the second camera's reading's)
         // until this track's reading says better.
         self.planner.unseen_sigma_m = self.planner.unseen_prior_sigma_m;
-        let tau_zone = fit.strike.map(|s| s.time_s - fit.t_launch_s);
         let second = tau_zone.and_then(|tau| self.second_reading(fit.v0_mps, tau));
         if let (None, Some(b), Some(tau)) = (second, fit.beyond, tau_zone) {
             // One camera: the drift along its line of sight, from the
@@ -203,7 +208,43 @@ impl Sequence {
         }
         if let Some((d, vd)) = second {
             self.record.measured_offset_m = Some(d);
-            at = at.with_along(self.planner.line_of_sight, d, vd);
+            // As the one camera's reading: a ball read just beyond the
+            // face's reach (the reading is a few millimetres off) is met as
+            // near its reading as the face reaches; one read further out
+            // than the reading's error could put it is out of reach.
+            let los = self.planner.line_of_sight;
+            let read = |w: f64| at.with_along(los, w * d, w * vd);
+            let meets = |w: f64| {
+                self.planner
+                    .outcome(
+                        &read(w),
+                        self.choice.tilt_rad,
+                        self.planner.pan_speed_range_rad_s.0,
+                        self.corrections.strike_angle_rad,
+                    )
+                    .is_some()
+            };
+            let w = if meets(1.0) || !meets(0.0) {
+                1.0
+            } else {
+                let (mut lo, mut hi) = (0.0, 1.0);
+                for _ in 0..12 {
+                    let mid = 0.5 * (lo + hi);
+                    if meets(mid) {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                lo
+            };
+            let beyond_m = (1.0 - w) * d.abs();
+            let w = if beyond_m > SECOND_READING_REACH_SIGMAS * self.planner.unseen_prior_sigma_m {
+                1.0
+            } else {
+                w
+            };
+            at = read(w);
         }
         let aim = self.target_m - self.corrections.range_m;
         let solved = self
