@@ -13,6 +13,25 @@ const NEAREST_AIM_M: f64 = 0.25;
 /// σ of the reading; further out, it is out of reach.
 const SECOND_READING_REACH_SIGMAS: f64 = 3.0;
 
+/// The largest share w of a reading (0..1) at which the face still meets
+/// the ball, `meets(w)`: the whole reading when it meets there, or when the
+/// face meets no share of it (the caller's plan then says why).
+fn nearest_share(meets: impl Fn(f64) -> bool) -> f64 {
+    if meets(1.0) || !meets(0.0) {
+        return 1.0;
+    }
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..12 {
+        let mid = 0.5 * (lo + hi);
+        if meets(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
 impl Sequence {
     /// The second camera's reading τ after the launch: the ball's offset
     /// across its image and its rate, from its own track's launch time and
@@ -190,20 +209,7 @@ impl Sequence {
                     )
                     .is_some()
             };
-            let w = if meets(1.0) || !meets(0.0) {
-                1.0
-            } else {
-                let (mut lo, mut hi) = (0.0, 1.0);
-                for _ in 0..12 {
-                    let mid = 0.5 * (lo + hi);
-                    if meets(mid) {
-                        lo = mid;
-                    } else {
-                        hi = mid;
-                    }
-                }
-                lo
-            };
+            let w = nearest_share(meets);
             at = read(w);
         }
         if let Some((d, vd)) = second {
@@ -224,20 +230,7 @@ impl Sequence {
                     )
                     .is_some()
             };
-            let w = if meets(1.0) || !meets(0.0) {
-                1.0
-            } else {
-                let (mut lo, mut hi) = (0.0, 1.0);
-                for _ in 0..12 {
-                    let mid = 0.5 * (lo + hi);
-                    if meets(mid) {
-                        lo = mid;
-                    } else {
-                        hi = mid;
-                    }
-                }
-                lo
-            };
+            let w = nearest_share(meets);
             let beyond_m = (1.0 - w) * d.abs();
             let w = if beyond_m > SECOND_READING_REACH_SIGMAS * self.planner.unseen_prior_sigma_m {
                 1.0
@@ -401,5 +394,20 @@ impl Sequence {
             trajectory: Box::new(traj.trajectory),
             t0_s,
         }]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::nearest_share;
+
+    #[test]
+    fn the_nearest_share_is_the_edge_of_what_the_face_meets() {
+        let w = nearest_share(|w| w <= 0.37);
+        assert!(w <= 0.37 && 0.37 - w < 1.0 / 4096.0, "{w}");
+        // Met in full: the whole reading. Met at no share: the whole reading
+        // too (the plan then refuses it with its reason).
+        assert_eq!(nearest_share(|_| true), 1.0);
+        assert_eq!(nearest_share(|_| false), 1.0);
     }
 }
