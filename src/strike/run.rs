@@ -283,8 +283,9 @@ impl Feedback {
     /// Take a finished strike's errors into the corrections: the range
     /// error off the aim, the lateral error turned into a strike-angle
     /// change (a face turned by δ sends the ball δ·D across at D), the
-    /// ball's timing error (seen on its incoming track, struck or missed)
-    /// onto the predicted contact. Each error is what a real rig reports:
+    /// timing error (the observed contact's, or for a ball with no contact
+    /// seen its incoming track's: [`StrikeRecord::timing_error_s`]) onto the
+    /// predicted contact. Each error is what a real rig reports:
     /// the typed landing and the camera's track.
     pub fn learn(&mut self, r: &StrikeRecord) {
         // The line-of-sight mean learns from every fitted track, struck or not.
@@ -295,7 +296,7 @@ impl Feedback {
                 .clamp(-MAX_BEYOND_SPEED_MPS, MAX_BEYOND_SPEED_MPS);
             c.beyond_launches = c.beyond_launches.saturating_add(1);
         }
-        // The ball's own timing, seen on its incoming track, struck or not.
+        // The contact's timing as the camera saw it, struck or not.
         if let Some(dt) = r.timing_error_s() {
             if dt.is_finite() && dt.abs() < 0.05 {
                 self.take(Bias::Timing, dt, 0.0);
