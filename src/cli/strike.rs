@@ -558,11 +558,7 @@ fn calibration_json(
     rows: &[ballstriker::sim::coverage::CoverageRow],
 ) -> serde_json::Value {
     let doc = serde_json::to_value(before).unwrap_or_default();
-    let profile_value = |key: &str| {
-        key.split('.')
-            .try_fold(&doc, |v, k| v.get(k))
-            .and_then(serde_json::Value::as_f64)
-    };
+    let profile_value = |key: &str| ballstriker::sim::world::value_at(&doc, key);
     let map: serde_json::Map<String, serde_json::Value> = rows
         .iter()
         .map(|r| {

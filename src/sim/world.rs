@@ -168,8 +168,8 @@ pub struct World {
 
 use crate::sim::effects::unit_draw;
 
-/// A numeric value of a profile by dotted key.
-fn value_at(p: &serde_json::Value, key: &str) -> Option<f64> {
+/// A numeric value of a profile (as JSON) by dotted key.
+pub fn value_at(p: &serde_json::Value, key: &str) -> Option<f64> {
     let mut v = p;
     for part in key.split('.') {
         v = v.get(part)?;

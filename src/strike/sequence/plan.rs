@@ -33,6 +33,18 @@ fn nearest_share(meets: impl Fn(f64) -> bool) -> f64 {
 }
 
 impl Sequence {
+    /// The model's outcome of meeting the ball `at` at this launch's face
+    /// angle, at the slowest swing and the learnt strike angle: `None` when
+    /// the face cannot meet it at all.
+    fn slowest_outcome(&self, at: &BallAtZone) -> Option<crate::strike::planner::Outcome> {
+        self.planner.outcome(
+            at,
+            self.choice.tilt_rad,
+            self.planner.pan_speed_range_rad_s.0,
+            self.corrections.strike_angle_rad,
+        )
+    }
+
     /// The second camera's reading τ after the launch: the ball's offset
     /// across its image and its rate, from its own track's launch time and
     /// the first camera's launch speed (`None` until its track fits).
@@ -92,12 +104,7 @@ impl Sequence {
     ) -> Vec<Command> {
         self.rest_moved = true;
         let at = self.seen_at_zone(t_zone_s, fall_speed_mps);
-        let Some(o) = self.planner.outcome(
-            &at,
-            self.choice.tilt_rad,
-            self.planner.pan_speed_range_rad_s.0,
-            self.corrections.strike_angle_rad,
-        ) else {
+        let Some(o) = self.slowest_outcome(&at) else {
             return Vec::new();
         };
         let Some(from_rad) = self.last_sample.map(|s| s.position_rad[0]) else {
@@ -200,14 +207,7 @@ impl Sequence {
             let read = |w: f64| at.with_along(los, sign * w * d, sign * w * vd);
             let meets = |w: f64| {
                 let a = read(w);
-                self.planner
-                    .outcome(
-                        &a,
-                        self.choice.tilt_rad,
-                        self.planner.pan_speed_range_rad_s.0,
-                        self.corrections.strike_angle_rad,
-                    )
-                    .is_some()
+                self.slowest_outcome(&a).is_some()
             };
             let w = nearest_share(meets);
             at = read(w);
@@ -220,16 +220,7 @@ impl Sequence {
             // than the reading's error could put it is out of reach.
             let los = self.planner.line_of_sight;
             let read = |w: f64| at.with_along(los, w * d, w * vd);
-            let meets = |w: f64| {
-                self.planner
-                    .outcome(
-                        &read(w),
-                        self.choice.tilt_rad,
-                        self.planner.pan_speed_range_rad_s.0,
-                        self.corrections.strike_angle_rad,
-                    )
-                    .is_some()
-            };
+            let meets = |w: f64| self.slowest_outcome(&read(w)).is_some();
             let w = nearest_share(meets);
             let beyond_m = (1.0 - w) * d.abs();
             let w = if beyond_m > SECOND_READING_REACH_SIGMAS * self.planner.unseen_prior_sigma_m {
@@ -253,15 +244,7 @@ impl Sequence {
                 // reads it to the target, yet the face meets it: swing as
                 // one camera would (the reading's offset unassumed) rather
                 // than let a ball within reach go by.
-                let meets = self
-                    .planner
-                    .outcome(
-                        &at,
-                        self.choice.tilt_rad,
-                        self.planner.pan_speed_range_rad_s.0,
-                        self.corrections.strike_angle_rad,
-                    )
-                    .is_some();
+                let meets = self.slowest_outcome(&at).is_some();
                 if self.record.measured_offset_m.is_some() && meets {
                     self.planner.solve_speed(
                         &unread,
@@ -296,16 +279,7 @@ impl Sequence {
         let plan = match solved {
             Ok(p) => p,
             Err(e) => {
-                let reason = if self
-                    .planner
-                    .outcome(
-                        &at,
-                        self.choice.tilt_rad,
-                        self.planner.pan_speed_range_rad_s.0,
-                        self.corrections.strike_angle_rad,
-                    )
-                    .is_none()
-                {
+                let reason = if self.slowest_outcome(&at).is_none() {
                     AbortReason::OutOfReach
                 } else {
                     AbortReason::PlanInfeasible(e.to_string())
